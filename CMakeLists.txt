@@ -1,0 +1,63 @@
+cmake_minimum_required(VERSION 3.25)
+project(tillsim VERSION 0.1.0 LANGUAGES CXX)
+
+set(TILLSIM_CUDA "AUTO" CACHE STRING "Build the CUDA backend: AUTO (when nvcc is found), ON or OFF")
+set_property(CACHE TILLSIM_CUDA PROPERTY STRINGS AUTO ON OFF)
+set(TILLSIM_PRECISION "double" CACHE STRING "Floating-point precision of the engine: double or float")
+set_property(CACHE TILLSIM_PRECISION PROPERTY STRINGS double float)
+option(TILLSIM_BUILD_TESTS "Build the test suite" ON)
+option(TILLSIM_WERROR "Treat compiler warnings as errors" OFF)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# --- CUDA: a first-class language, enabled when nvcc is found -----------------------------------
+set(TILLSIM_HAVE_CUDA OFF)
+if(NOT TILLSIM_CUDA STREQUAL "OFF")
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+      # Turing (7.5) to Hopper (9.0); override with -DCMAKE_CUDA_ARCHITECTURES=native.
+      set(CMAKE_CUDA_ARCHITECTURES "75;80;86;89;90")
+    endif()
+    enable_language(CUDA)
+    set(CMAKE_CUDA_STANDARD 17)
+    set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+    find_package(CUDAToolkit REQUIRED)
+    set(TILLSIM_HAVE_CUDA ON)
+  elseif(TILLSIM_CUDA STREQUAL "ON")
+    message(FATAL_ERROR "TILLSIM_CUDA=ON but no CUDA compiler was found (set CMAKE_CUDA_COMPILER or PATH)")
+  endif()
+endif()
+message(STATUS "tillsim: CUDA backend ${TILLSIM_HAVE_CUDA}, precision ${TILLSIM_PRECISION}")
+
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(ZLIB REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+
+# Compile options shared by every tillsim target.
+add_library(tillsim_options INTERFACE)
+target_include_directories(tillsim_options INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+if(TILLSIM_PRECISION STREQUAL "float")
+  target_compile_definitions(tillsim_options INTERFACE TILLSIM_SINGLE_PRECISION=1)
+elseif(NOT TILLSIM_PRECISION STREQUAL "double")
+  message(FATAL_ERROR "TILLSIM_PRECISION must be double or float, not '${TILLSIM_PRECISION}'")
+endif()
+target_compile_options(tillsim_options INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
+  $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)
+
+if(TILLSIM_HAVE_CUDA)
+  add_subdirectory(cuda)
+endif()
+add_subdirectory(src)
+
+if(TILLSIM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,51 @@
+// The backend contract: a coarse interface at the level of step stages. Both the CPU and the CUDA
+// backend run the same host+device physics functions (include/tillsim/physics/).
+#pragma once
+#include <memory>
+#include <string>
+
+#include "tillsim/physics/cell_grid.h"
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+// Scalars a driver reads between steps (cheap: no grain arrays move).
+struct BackendStatus {
+  TopWall top;                  // top wall state after the last step
+  Real t = 0;                   // simulated time, s
+  int64_t step = 0;             // steps since t = 0
+  uint32_t max_contacts_seen = 0;
+};
+
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  // Short name ("cpu", "cuda") and a one-line description of the hardware used.
+  virtual std::string name() const = 0;
+  virtual std::string description() const = 0;
+
+  // Copy a whole state in (grains in id order) / out (back in id order). upload() validates
+  // nothing: callers pass a validated state.
+  virtual void upload(const State& s) = 0;
+  virtual void download(State& s) = 0;
+
+  // Advance `steps` time steps. Throws RunError when a grain exceeds max_contacts.
+  virtual void advance(int64_t steps) = 0;
+  virtual BackendStatus status() = 0;
+
+  // Change the end-of-run independent parameters of an uploaded state (e.g. top-wall mode).
+  virtual void set_params(const SimParams& p) = 0;
+};
+
+// "cpu", "cuda" or "auto" (CUDA when compiled in and a usable device exists, else CPU).
+// Throws RunError with the reason when the requested backend is unavailable.
+std::unique_ptr<Backend> make_backend(const std::string& kind, int device = 0);
+
+// Cell grid for the contact search: cells at least 2 * r_max wide. Throws InputError when a
+// periodic axis is shorter than three cells.
+CellGrid make_cell_grid(const SimParams& p, Real r_max);
+
+// Message for a grain that exceeded max_contacts.
+std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t max_contacts, int64_t step);
+
+}  // namespace tillsim

@@ -1,0 +1,46 @@
+// Planar walls seen by grains, and the top wall's equation of motion.
+#pragma once
+#include "tillsim/params.h"
+
+namespace tillsim {
+
+struct Plane {
+  Vec3 point;     // a point on the plane, m
+  Vec3 normal;    // unit normal pointing into the domain
+  Vec3 velocity;  // m/s
+  int32_t active;
+};
+
+struct WallSet {
+  Plane plane[kMaxWalls];
+};
+
+// The walls of the current step: bottom plane, top wall, and side walls on non-periodic axes.
+TILLSIM_HD inline WallSet make_walls(const SimParams& p) {
+  WallSet w;
+  const Vec3 o = p.domain.origin, L = p.domain.length;
+  const Vec3 zero{0, 0, 0};
+  w.plane[kWallBottom] = {o, {0, 0, 1}, zero, p.bottom_wall ? 1 : 0};
+  w.plane[kWallTop] = {{o.x, o.y, p.top.z}, {0, 0, -1}, {0, 0, p.top.vz}, p.top.mode != int32_t(TopWallMode::kNone)};
+  w.plane[kWallXMin] = {o, {1, 0, 0}, zero, !p.domain.periodic_x};
+  w.plane[kWallXMax] = {{o.x + L.x, o.y, o.z}, {-1, 0, 0}, zero, !p.domain.periodic_x};
+  w.plane[kWallYMin] = {o, {0, 1, 0}, zero, !p.domain.periodic_y};
+  w.plane[kWallYMax] = {{o.x, o.y + L.y, o.z}, {0, -1, 0}, zero, !p.domain.periodic_y};
+  return w;
+}
+
+// Normal stress on the top wall at time t (sigma_0 + A sin 2 pi f t), Pa.
+TILLSIM_HD inline Real top_wall_stress(const TopWall& w, Real t) {
+  return w.sigma0 + w.sigma_amp * sin(Real(2) * kPi * w.sigma_freq * t);
+}
+
+// Half kick of the top wall's velocity (stress mode) with the grain force `force` (N, +z) at time t.
+TILLSIM_HD inline void top_wall_half_kick(TopWall& w, Real t, Real area, Real half_dt) {
+  if (w.mode == int32_t(TopWallMode::kStress)) w.vz += half_dt * (w.force - top_wall_stress(w, t) * area) / w.mass;
+  if (w.mode == int32_t(TopWallMode::kVelocity)) w.vz = w.velocity;
+  if (w.mode == int32_t(TopWallMode::kFixed) || w.mode == int32_t(TopWallMode::kNone)) w.vz = 0;
+}
+
+TILLSIM_HD inline void top_wall_drift(TopWall& w, Real dt) { w.z += dt * w.vz; }
+
+}  // namespace tillsim

@@ -1,0 +1,67 @@
+// The complete host-side state of a simulation: what a file holds and a backend uploads.
+// Grain arrays are structure-of-arrays in id order (index = grain id).
+#pragma once
+#include <string>
+#include <vector>
+
+#include "tillsim/params.h"
+
+namespace tillsim {
+
+struct GrainArrays {
+  std::vector<Real> x, y, z, radius;    // m
+  std::vector<Real> vx, vy, vz;         // m/s
+  std::vector<Real> wx, wy, wz;         // angular velocity, rad/s
+  std::vector<Real> ax, ay, az;         // angular position, rad (for visualisation only)
+  std::vector<Real> fx, fy, fz;         // total force at the last step, N (needed by the integrator)
+  std::vector<Real> tx, ty, tz;         // total torque at the last step, N m
+  std::vector<uint32_t> flags;          // GrainFlag bits
+  std::vector<uint32_t> n_contacts;     // contacts at the last step (grain and wall)
+
+  size_t size() const { return x.size(); }
+  void resize(size_t n);
+};
+
+// Tangential contact history in compressed-row form, grains in id order:
+// contacts of grain i are entries [offset[i], offset[i+1]).
+struct ContactHistory {
+  std::vector<uint64_t> offset;    // n_grains + 1
+  std::vector<uint32_t> partner;   // grain id, or kWallPartnerBase + wall index
+  std::vector<Real> dx, dy, dz;    // tangential displacement delta_t, m
+  void clear_for(size_t n_grains) {
+    offset.assign(n_grains + 1, 0);
+    partner.clear();
+    dx.clear();
+    dy.clear();
+    dz.clear();
+  }
+};
+
+struct TimeState {
+  Real t = 0;            // current simulated time, s
+  Real t_end = 1;        // s
+  Real file_dt = 0.1;    // snapshot interval, s
+  int64_t step = 0;      // steps taken since t = 0
+  int64_t file_index = 0;  // index of the next snapshot to write
+  Real dt_eps = Real(0.07);  // safety factor of the automatic step
+};
+
+// Stop when |volumetric strain rate| stays below `rate` for `hold_time` of simulated time.
+struct StopCriterion {
+  int32_t enabled = 0;
+  Real rate = 0;         // 1/s
+  Real hold_time = 0;    // s
+  Real below_since = -1; // time at which the rate first went below the threshold (-1: not below)
+};
+
+struct State {
+  SimParams params;
+  GrainArrays grains;
+  ContactHistory history;
+  TimeState time;
+  StopCriterion stop;
+  uint64_t seed = 0;        // the seed the builder used, kept for provenance
+  std::string name = "sim"; // simulation name (output/NAME.outputNNNNN.bin)
+};
+
+}  // namespace tillsim

@@ -1,0 +1,12 @@
+add_library(tillsim_core STATIC
+  backend_common.cpp
+  cpu_backend.cpp
+  grain_storage.cpp
+  state.cpp
+)
+target_include_directories(tillsim_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(tillsim_core PUBLIC tillsim_options OpenMP::OpenMP_CXX ZLIB::ZLIB)
+if(TILLSIM_HAVE_CUDA)
+  target_link_libraries(tillsim_core PUBLIC tillsim_cuda)
+  target_compile_definitions(tillsim_core PUBLIC TILLSIM_HAVE_CUDA=1)
+endif()

@@ -1,0 +1,68 @@
+// Backend-independent helpers: the cell grid, messages, and backend selection.
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "cpu_backend.h"
+#include "tillsim/backend.h"
+#include "tillsim/error.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
+
+namespace tillsim {
+
+CellGrid make_cell_grid(const SimParams& p, Real r_max) {
+  CellGrid g;
+  g.origin = p.domain.origin;
+  g.length = p.domain.length;
+  g.periodic_x = p.domain.periodic_x;
+  g.periodic_y = p.domain.periodic_y;
+  const Real width = std::max(Real(2) * r_max, Real(1e-300));
+  auto cells = [&](Real L) {
+    const double c = std::floor(double(L) / double(width));
+    return int32_t(std::max(1.0, std::min(c, 2048.0)));
+  };
+  g.nx = cells(g.length.x);
+  g.ny = cells(g.length.y);
+  g.nz = cells(g.length.z);
+  auto check = [&](int32_t n, int32_t periodic, const char* axis) {
+    if (periodic && n < 3) {
+      std::ostringstream m;
+      m << "domain length along " << axis << " is shorter than 3 contact cells (3 x 2 r_max = " << 3 * width
+        << " m) on a periodic axis: enlarge the domain or make the axis non-periodic";
+      throw InputError(m.str());
+    }
+  };
+  check(g.nx, g.periodic_x, "x");
+  check(g.ny, g.periodic_y, "y");
+  g.inv_size = {Real(g.nx) / g.length.x, Real(g.ny) / g.length.y, Real(g.nz) / g.length.z};
+  return g;
+}
+
+std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t max_contacts, int64_t step) {
+  std::ostringstream m;
+  m << "grain " << grain_id << " has " << count << " contacts at step " << step << ", more than max_contacts = "
+    << max_contacts << ": raise max_contacts in the input, or check for large overlaps (time step too large?)";
+  return m.str();
+}
+
+std::unique_ptr<Backend> make_backend(const std::string& kind, int device) {
+  if (kind == "cpu") return std::make_unique<CpuBackend>();
+  if (kind == "cuda" || kind == "auto") {
+#if defined(TILLSIM_HAVE_CUDA)
+    std::string why;
+    if (cuda_backend_usable(device, &why)) return make_cuda_backend(device);
+    if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
+    return std::make_unique<CpuBackend>();
+#else
+    (void)device;
+    if (kind == "cuda")
+      throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
+    return std::make_unique<CpuBackend>();
+#endif
+  }
+  throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");
+}
+
+}  // namespace tillsim
