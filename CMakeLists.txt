@@ -38,7 +38,17 @@ message(STATUS "tillsim: CUDA backend ${TILLSIM_HAVE_CUDA}, precision ${TILLSIM_
 
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(ZLIB REQUIRED)
-find_package(CLI11 CONFIG REQUIRED)
+# CLI11 (header-only): Debian's libcli11-dev; machines without it may carry the headers in
+# .third_party/CLI11/include (ignored by git).
+find_package(CLI11 CONFIG QUIET)
+if(NOT TARGET CLI11::CLI11)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/.third_party/CLI11/include/CLI/CLI.hpp)
+    add_library(CLI11::CLI11 INTERFACE IMPORTED)
+    target_include_directories(CLI11::CLI11 INTERFACE ${PROJECT_SOURCE_DIR}/.third_party/CLI11/include)
+  else()
+    message(FATAL_ERROR "CLI11 not found: apt-get install libcli11-dev")
+  endif()
+endif()
 
 # Compile options shared by every tillsim target.
 add_library(tillsim_options INTERFACE)
@@ -60,4 +70,5 @@ add_subdirectory(src)
 if(TILLSIM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  add_subdirectory(python)
 endif()

@@ -1,5 +1,8 @@
 add_library(tillsim_core STATIC
   backend_common.cpp
+  driver.cpp
+  info.cpp
+  timestep.cpp
   cpu_backend.cpp
   grain_storage.cpp
   state.cpp
@@ -10,3 +13,7 @@ if(TILLSIM_HAVE_CUDA)
   target_link_libraries(tillsim_core PUBLIC tillsim_cuda)
   target_compile_definitions(tillsim_core PUBLIC TILLSIM_HAVE_CUDA=1)
 endif()
+
+add_executable(tillsim main.cpp)
+target_link_libraries(tillsim PRIVATE tillsim_core CLI11::CLI11)
+set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

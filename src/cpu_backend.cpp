@@ -98,7 +98,13 @@ void CpuBackend::sort_and_bin() {
     const uint32_t s = slot_of_id[i];
     order_[cursor_[cell_of_[s]]++] = s;
   }
-  g_.reorder(order_);
+  // Grains rarely change cell between steps: skip the gather when the order is unchanged.
+  bool identity = true;
+  for (uint32_t k = 0; k < n && identity; ++k) identity = order_[k] == k;
+  if (identity)
+    g_.keep_order();
+  else
+    g_.reorder(order_);
 }
 
 void CpuBackend::compute_contacts(Real dt) {

@@ -32,10 +32,15 @@ TILLSIM_HD inline uint32_t cell_of(Vec3 x, const CellGrid& g) {
                     cell_coord(x.z, g.origin.z, g.inv_size.z, g.nz), g);
 }
 
-// Minimum-image component of a separation. Exactly antisymmetric (d -> -d gives the negated
-// result), which keeps the two copies of a contact's history exact negatives of each other.
+// Minimum-image component of a separation of two wrapped positions (|d| < length). Exactly
+// antisymmetric (d -> -d gives the negated result), which keeps the two copies of a contact's
+// history exact negatives of each other.
 TILLSIM_HD inline Real min_image(Real d, Real length, int32_t periodic) {
-  return periodic ? d - length * round(d / length) : d;
+  if (!periodic) return d;
+  const Real half = Real(0.5) * length;
+  if (d > half) return d - length;
+  if (d < -half) return d + length;
+  return d;
 }
 
 TILLSIM_HD inline Vec3 min_image(Vec3 d, const CellGrid& g) {

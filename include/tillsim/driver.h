@@ -1,0 +1,38 @@
+// The run driver: time loop, output cadence, stop criteria, progress and status.
+#pragma once
+#include <optional>
+#include <string>
+
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+struct RunOptions {
+  std::string input;                 // input/NAME.bin or output/NAME.outputNNNNN.bin
+  std::string backend = "auto";      // cpu | cuda | auto
+  int device = 0;                    // CUDA device index
+  std::string output_dir = "output";
+  bool quiet = false;                // no progress lines
+  bool force = false;                // accept a dt above the stability bound
+  std::optional<double> t_end;       // override the end time (continuing a run)
+  double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
+};
+
+struct RunSummary {
+  int64_t steps = 0;
+  double wall_s = 0;
+  double grain_steps_per_s = 0;
+  std::string last_file;
+  std::string stop_reason;  // "t_end", "strain rate", "signal"
+};
+
+// Runs a simulation to its end; throws InputError (bad input) or RunError (run failed).
+RunSummary run_simulation(const RunOptions& opt);
+
+// output_dir/NAME.outputNNNNN.bin
+std::string snapshot_path(const std::string& output_dir, const std::string& name, int64_t index);
+
+// Volumetric strain rate of the packing between the bottom and the top wall, 1/s.
+Real volumetric_strain_rate(const SimParams& p);
+
+}  // namespace tillsim

@@ -1,0 +1,170 @@
+#include "tillsim/driver.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "tillsim/backend.h"
+#include "tillsim/error.h"
+#include "tillsim/format.h"
+#include "tillsim/timestep.h"
+#include "tillsim/validate.h"
+
+namespace tillsim {
+
+namespace {
+
+std::atomic<int> g_signal{0};
+extern "C" void on_signal(int sig) { g_signal.store(sig); }
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  const long t = long(s + 0.5);
+  std::ostringstream m;
+  m << t / 3600 << ':' << std::setw(2) << std::setfill('0') << (t / 60) % 60 << ':' << std::setw(2) << t % 60;
+  return m.str();
+}
+
+// Written to a temporary name and renamed, so a reader never sees a partial status file.
+void write_status(const std::string& path, const State& s, const std::string& last_file, const std::string& state) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp);
+    const double pct = s.time.t_end > 0 ? 100.0 * double(s.time.t) / double(s.time.t_end) : 100.0;
+    f << std::setprecision(10) << "time " << s.time.t << "\nt_end " << s.time.t_end << "\npercent " << pct
+      << "\nstep " << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\n";
+    if (!f) throw RunError("cannot write status file " + tmp + " (disk full or not writable?)");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace
+
+std::string snapshot_path(const std::string& output_dir, const std::string& name, int64_t index) {
+  char num[32];
+  std::snprintf(num, sizeof num, "%05lld", static_cast<long long>(index));
+  return (std::filesystem::path(output_dir) / (name + ".output" + num + ".bin")).string();
+}
+
+Real volumetric_strain_rate(const SimParams& p) {
+  const Real h = p.top.z - p.domain.origin.z;
+  return h > 0 ? p.top.vz / h : Real(0);
+}
+
+RunSummary run_simulation(const RunOptions& opt) {
+  State s = read_state_unvalidated(opt.input);
+  if (opt.t_end) s.time.t_end = Real(*opt.t_end);
+  if (s.time.t_end < s.time.t)
+    throw InputError(opt.input + ": --t-end " + std::to_string(double(s.time.t_end)) +
+                     " is before the snapshot's time " + std::to_string(double(s.time.t)));
+  choose_time_step(s, opt.force, opt.input);
+  validate_state(s, opt.input);
+
+  std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
+  if (!opt.quiet) std::cerr << "tillsim: " << s.grains.size() << " grains, dt = " << s.params.dt << " s, backend "
+                            << backend->description() << "\n";
+  backend->upload(s);
+  std::filesystem::create_directories(opt.output_dir);
+  const std::string status_path = (std::filesystem::path(opt.output_dir) / (s.name + ".status")).string();
+
+  RunSummary sum;
+  auto write_snapshot = [&]() {
+    backend->download(s);
+    const std::string path = snapshot_path(opt.output_dir, s.name, s.time.file_index);
+    s.time.file_index += 1;  // the file records the index of the next snapshot to write
+    write_state(s, path);
+    sum.last_file = path;
+    write_status(status_path, s, path, "running");
+  };
+
+  const double dt = double(s.params.dt);
+  const double file_dt = double(s.time.file_dt);
+  // A fresh run writes its initial state as snapshot 0; a continued run resumes the numbering
+  // at the first output time after the snapshot's time.
+  if (s.time.step == 0 && s.time.file_index == 0) write_snapshot();
+  while (double(s.time.file_index) * file_dt < double(s.time.t) + 0.5 * dt) ++s.time.file_index;
+
+  g_signal.store(0);
+  auto old_int = std::signal(SIGINT, on_signal);
+  auto old_term = std::signal(SIGTERM, on_signal);
+
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_print = t0;
+  const int64_t step0 = s.time.step;
+  constexpr int64_t kChunk = 200;  // steps between checks of the stop criterion and the clock
+  sum.stop_reason = "t_end";
+  double t = double(s.time.t);
+  int64_t step = s.time.step;
+  while (true) {
+    const double t_end = double(s.time.t_end);
+    const double t_next = std::min(double(s.time.file_index) * file_dt, t_end);
+    if (t >= t_end - 0.5 * dt) break;
+    int64_t n = int64_t(std::ceil((t_next - t) / dt - 1e-6));
+    if (n < 1) n = 1;
+    bool stop = false;
+    while (n > 0 && !stop) {
+      const int64_t k = std::min(n, kChunk);
+      backend->advance(k);
+      n -= k;
+      const BackendStatus st = backend->status();
+      t = double(st.t);
+      step = st.step;
+      if (s.stop.enabled) {
+        SimParams now_params = s.params;
+        now_params.top = st.top;
+        const Real rate = volumetric_strain_rate(now_params);
+        if (std::fabs(double(rate)) < double(s.stop.rate)) {
+          if (s.stop.below_since < 0) s.stop.below_since = Real(t);
+          if (t - double(s.stop.below_since) >= double(s.stop.hold_time)) {
+            stop = true;
+            sum.stop_reason = "strain rate";
+          }
+        } else {
+          s.stop.below_since = -1;
+        }
+      }
+      if (g_signal.load()) {
+        stop = true;
+        sum.stop_reason = "signal";
+      }
+      const auto now = std::chrono::steady_clock::now();
+      if (!opt.quiet && std::chrono::duration<double>(now - last_print).count() >= opt.progress_interval_s) {
+        last_print = now;
+        const double wall = std::chrono::duration<double>(now - t0).count();
+        const double sps = double(step - step0) / wall;
+        const double eta = (t_end - t) / dt / sps;
+        std::fprintf(stderr, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s\n", t, 100.0 * t / t_end, sps,
+                     format_duration(eta).c_str());
+      }
+    }
+    const bool at_output = t >= t_next - 0.5 * dt;
+    if (at_output || stop) write_snapshot();
+    if (stop) break;
+  }
+  if (s.time.step != step) write_snapshot();  // never end without the final state on disk
+
+  std::signal(SIGINT, old_int);
+  std::signal(SIGTERM, old_term);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  sum.steps = step - step0;
+  sum.wall_s = wall;
+  sum.grain_steps_per_s = wall > 0 ? double(sum.steps) * double(s.grains.size()) / wall : 0;
+  write_status(status_path, s, sum.last_file, "finished (" + sum.stop_reason + ")");
+  if (!opt.quiet) {
+    std::fprintf(stderr,
+                 "tillsim: done (%s) at t = %.6g s: %lld steps in %.3f s wall, %.4g steps/s, %.4g grain-steps/s; "
+                 "last file %s\n",
+                 sum.stop_reason.c_str(), t, static_cast<long long>(sum.steps), wall, double(sum.steps) / wall,
+                 sum.grain_steps_per_s, sum.last_file.c_str());
+  }
+  return sum;
+}
+
+}  // namespace tillsim

@@ -1,0 +1,96 @@
+#include "tillsim/info.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iomanip>
+
+#include "tillsim/backend.h"
+#include "tillsim/timestep.h"
+
+namespace tillsim {
+
+DerivedNumbers derive_numbers(const State& s) {
+  DerivedNumbers d;
+  d.critical_dt = critical_time_step(s);
+  d.auto_dt = s.time.dt_eps * d.critical_dt;
+  const GrainArrays& g = s.grains;
+  const size_t n = g.size();
+  if (n == 0) return d;
+  // Contacts now: a CPU backend at step 0 computes them on upload (no motion).
+  State probe = s;
+  probe.time.step = 0;
+  probe.history.clear_for(n);
+  if (probe.params.dt <= 0) probe.params.dt = d.auto_dt;
+  probe.params.max_contacts = 256;
+  auto cpu = make_backend("cpu");
+  cpu->upload(probe);
+  cpu->download(probe);
+  uint64_t grain_contacts = 0;
+  for (uint32_t p : probe.history.partner)
+    if (!is_wall_partner(p)) ++grain_contacts;
+  d.mean_coordination = Real(double(grain_contacts) / double(n));
+  double v = 0, top = -1e300;
+  for (size_t i = 0; i < n; ++i) {
+    v += 4.0 / 3.0 * M_PI * std::pow(double(g.radius[i]), 3);
+    top = std::max(top, double(g.z[i] + g.radius[i]));
+  }
+  const Domain& dom = s.params.domain;
+  double h = top - double(dom.origin.z);
+  if (s.params.top.mode != int32_t(TopWallMode::kNone)) h = double(s.params.top.z - dom.origin.z);
+  d.packing_height = Real(h);
+  d.porosity = Real(1.0 - v / (double(dom.length.x) * double(dom.length.y) * h));
+  const Real dt = s.params.dt > 0 ? s.params.dt : d.auto_dt;
+  d.steps_to_end = int64_t(std::ceil(double((s.time.t_end - s.time.t) / dt)));
+  return d;
+}
+
+void print_info(const State& s, const std::string& path, std::ostream& out) {
+  const GrainArrays& g = s.grains;
+  const SimParams& p = s.params;
+  const DerivedNumbers d = derive_numbers(s);
+  out << std::setprecision(6);
+  out << "file           " << path << "\n";
+  out << "name           " << s.name << "   seed " << s.seed << "\n";
+  size_t n_fixed = 0, n_driven = 0;
+  for (uint32_t f : g.flags) {
+    n_fixed += (f & kFlagFixed) ? 1 : 0;
+    n_driven += (f & kFlagDriven) ? 1 : 0;
+  }
+  out << "grains         " << g.size() << " (" << n_fixed << " fixed, " << n_driven << " driven)\n";
+  if (g.size()) {
+    const auto [rmin, rmax] = std::minmax_element(g.radius.begin(), g.radius.end());
+    out << "radius         " << *rmin << " .. " << *rmax << " m\n";
+  }
+  const Domain& dm = p.domain;
+  out << "domain         origin (" << dm.origin.x << ", " << dm.origin.y << ", " << dm.origin.z << ") m, size ("
+      << dm.length.x << ", " << dm.length.y << ", " << dm.length.z << ") m, periodic x " << (dm.periodic_x ? "yes" : "no")
+      << ", y " << (dm.periodic_y ? "yes" : "no") << "\n";
+  static const char* modes[] = {"none", "fixed", "stress", "velocity"};
+  out << "bottom wall    " << (p.bottom_wall ? "plane at z = " + std::to_string(double(dm.origin.z)) + " m" : "none") << "\n";
+  out << "top wall       " << modes[std::clamp(p.top.mode, 0, 3)] << ", z = " << p.top.z << " m, vz = " << p.top.vz
+      << " m/s";
+  if (p.top.mode == int32_t(TopWallMode::kStress))
+    out << ", sigma0 = " << p.top.sigma0 << " Pa, A = " << p.top.sigma_amp << " Pa, f = " << p.top.sigma_freq
+        << " Hz, mass = " << p.top.mass << " kg";
+  if (p.top.mode == int32_t(TopWallMode::kVelocity)) out << ", velocity = " << p.top.velocity << " m/s";
+  out << "\n";
+  if (p.profile.n > 0) {
+    out << "shear profile  " << p.profile.n << " points, v_x from " << p.profile.vx[0] << " to "
+        << p.profile.vx[p.profile.n - 1] << " m/s\n";
+  }
+  out << "material       E = " << p.material.E << " Pa, mu = " << p.material.mu << ", rho_s = " << p.material.rho_s
+      << " kg/m^3, gamma_n = " << p.material.gamma_n << " N s/m\n";
+  out << "gravity        (" << p.gravity.x << ", " << p.gravity.y << ", " << p.gravity.z << ") m/s^2\n";
+  out << "time           t = " << s.time.t << " s, t_end = " << s.time.t_end << " s, file_dt = " << s.time.file_dt
+      << " s, step " << s.time.step << ", next file " << s.time.file_index << "\n";
+  out << "time step      dt = " << (p.dt > 0 ? std::to_string(double(p.dt)) + " s" : std::string("automatic"))
+      << ", critical sqrt(m_min/k_max) = " << d.critical_dt << " s, automatic " << d.auto_dt << " s (eps "
+      << s.time.dt_eps << ")\n";
+  out << "steps to end   " << d.steps_to_end << "\n";
+  if (s.stop.enabled) out << "stop           |strain rate| < " << s.stop.rate << " 1/s for " << s.stop.hold_time << " s\n";
+  out << "contacts       max " << p.max_contacts << " per grain, mean coordination number " << d.mean_coordination
+      << "\n";
+  out << "porosity       " << d.porosity << " (packing height " << d.packing_height << " m)\n";
+}
+
+}  // namespace tillsim
