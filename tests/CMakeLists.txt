@@ -1,1 +1,43 @@
+# GoogleTest suites. Add a suite with tillsim_add_test(test_name): builds tests/test_name.cpp.
 
+find_package(GTest CONFIG QUIET)
+if(NOT GTest_FOUND)
+  find_package(GTest QUIET)
+endif()
+if(NOT TARGET GTest::gtest_main)
+  set(_tillsim_gtest_src "${PROJECT_SOURCE_DIR}/.third_party/googletest")
+  if(EXISTS "${_tillsim_gtest_src}/CMakeLists.txt")
+    # Machines without a GoogleTest package carry Debian's /usr/src/googletest here.
+    set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+    set(BUILD_GMOCK OFF CACHE BOOL "" FORCE)
+    add_subdirectory("${_tillsim_gtest_src}" "${CMAKE_BINARY_DIR}/third_party/googletest" EXCLUDE_FROM_ALL SYSTEM)
+  else()
+    message(FATAL_ERROR "GoogleTest not found: install libgtest-dev (Debian) or set GTest_DIR, "
+                        "or configure with -DTILLSIM_BUILD_TESTS=OFF")
+  endif()
+endif()
+
+include(GoogleTest)
+
+# tillsim_add_test(name): tests/name.cpp linked to the engine, cases registered with ctest.
+# PRE_TEST discovery lists the cases when ctest runs, so building never runs a test binary.
+function(tillsim_add_test name)
+  add_executable(${name} ${name}.cpp)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE tillsim_core GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
+endfunction()
+
+tillsim_add_test(test_contact_law)
+tillsim_add_test(test_cell_grid)
+tillsim_add_test(test_collision)
+tillsim_add_test(test_resting_grain)
+tillsim_add_test(test_top_wall)
+tillsim_add_test(test_restart)
+tillsim_add_test(test_backend_conformance)
+tillsim_add_test(test_format)
+
+# format_roundtrip_tool IN OUT (read_state + write_state) for the C++ <-> Python round trip;
+# python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.
+add_executable(format_roundtrip_tool format_roundtrip_tool.cpp)
+target_link_libraries(format_roundtrip_tool PRIVATE tillsim_core)

@@ -1,0 +1,179 @@
+// Physics verification: elastic two-grain collisions (no gravity, no walls in reach).
+// Velocity Verlet conserves a shadow energy: the energy error is O(dt^2) and returns to a small
+// residue after the collision; momentum and angular momentum are conserved to round-off.
+#include <gtest/gtest.h>
+
+#include "test_support.h"
+
+namespace tillsim {
+namespace {
+
+using test::add_grain;
+
+struct Collision {
+  State s;
+  Real k = 0, m_eff = 0, t_contact = 0;  // stiffness, reduced mass, contact duration
+  int64_t steps = 0;                      // enough to finish the collision
+};
+
+// Grain 0 at the origin moving +x, grain 1 (smaller) coming from +x in the centre-of-mass frame.
+// `b` is the impact parameter as a fraction of r0 + r1, `gap` the initial surface gap (m); with
+// gap = 0 the contact starts exactly at t = 0, on the step grid. dt = t_contact / per_contact.
+Collision make_collision(Real b, Real gap, Real mu, Real per_contact, Vec3 w0 = {0, 0, 0}) {
+  Collision c;
+  c.s = test::empty_state({-0.1, -0.1, -0.1}, {0.2, 0.2, 0.2}, false);
+  State& s = c.s;
+  s.params.material.E = 1e6;
+  s.params.material.mu = mu;
+  const Real r0 = 0.01, r1 = 0.008, v0 = 0.5;
+  const Real m0 = grain_mass(r0, s.params.material.rho_s), m1 = grain_mass(r1, s.params.material.rho_s);
+  c.k = contact_stiffness(s.params.material.E, r0, r1);
+  c.m_eff = m0 * m1 / (m0 + m1);
+  c.t_contact = kPi * std::sqrt(c.m_eff / c.k);
+  const Real bb = b * (r0 + r1);
+  const Real dx = std::sqrt((r0 + r1) * (r0 + r1) - bb * bb);
+  add_grain(s, {0, 0, 0}, r0, {v0, 0, 0}, kFlagFree, w0);
+  add_grain(s, {dx + gap, bb, 0}, r1, {-v0 * m0 / m1, 0, 0});
+  s.params.dt = c.t_contact / per_contact;
+  const Real v_rel = v0 * (1 + m0 / m1);
+  c.steps = int64_t((Real(1.5) * c.t_contact + 2 * gap / v_rel) / s.params.dt) + 2;
+  return c;
+}
+
+Real elastic_energy(const State& s) {
+  const GrainArrays& g = s.grains;
+  const Real dx = g.x[0] - g.x[1], dy = g.y[0] - g.y[1], dz = g.z[0] - g.z[1];
+  const Real delta = g.radius[0] + g.radius[1] - std::sqrt(dx * dx + dy * dy + dz * dz);
+  if (delta <= 0) return 0;
+  return Real(0.5) * contact_stiffness(s.params.material.E, g.radius[0], g.radius[1]) * delta * delta;
+}
+
+struct EnergyRecord {
+  Real max_error = 0;   // max over full steps of |E(t) - E(0)| / E(0), E = kinetic + elastic
+  Real post_error = 0;  // (E_kin(end) - E(0)) / E(0), after the grains separated
+  State end;
+};
+
+EnergyRecord run_recording(const Collision& c) {
+  auto b = make_backend("cpu");
+  b->upload(c.s);
+  const Real e0 = test::kinetic_energy(c.s) + elastic_energy(c.s);
+  EnergyRecord rec;
+  rec.end = c.s;
+  bool touched = false;
+  for (int64_t k = 0; k < c.steps; ++k) {
+    b->advance(1);
+    b->download(rec.end);
+    touched = touched || elastic_energy(rec.end) > 0;
+    rec.max_error = std::max(rec.max_error, std::abs(test::kinetic_energy(rec.end) + elastic_energy(rec.end) - e0) / e0);
+  }
+  EXPECT_TRUE(touched);
+  EXPECT_EQ(elastic_energy(rec.end), 0.0) << "collision not over";
+  rec.post_error = (test::kinetic_energy(rec.end) - e0) / e0;
+  return rec;
+}
+
+class ElasticCollision : public ::testing::TestWithParam<Real> {};  // impact parameter
+
+TEST_P(ElasticCollision, EnergyErrorIsSecondOrder) {
+  const Real b = GetParam();
+  // dt = t_c/30, t_c/60, t_c/120, contact starting on the step grid: the energy error during the
+  // collision is the clean O(dt^2) shadow-energy deviation.
+  const EnergyRecord e1 = run_recording(make_collision(b, 0, 0, 30));
+  const EnergyRecord e2 = run_recording(make_collision(b, 0, 0, 60));
+  const EnergyRecord e3 = run_recording(make_collision(b, 0, 0, 120));
+  const Collision c = make_collision(b, 0, 0, 30);
+  const Real wdt2 = c.k / c.m_eff * c.s.params.dt * c.s.params.dt;  // (omega dt)^2
+  EXPECT_LT(e1.max_error, 0.5 * wdt2);
+  EXPECT_GT(e1.max_error / e2.max_error, 3.0);
+  EXPECT_LT(e1.max_error / e2.max_error, 5.0);
+  EXPECT_GT(e2.max_error / e3.max_error, 3.0);
+  EXPECT_LT(e2.max_error / e3.max_error, 5.0);
+  // After the collision the residue is smaller still and shrinks at least like dt^2.
+  EXPECT_LT(std::abs(e1.post_error), 0.2 * wdt2);
+  EXPECT_LT(std::abs(e2.post_error), 0.2 * wdt2 / 4);
+  EXPECT_GT(std::abs(e2.post_error) / std::abs(e3.post_error), 3.0);
+  // mu = 0: no tangential force, no spin.
+  for (const State* s : {&e1.end, &e2.end, &e3.end})
+    for (int i = 0; i < 2; ++i) {
+      EXPECT_EQ(s->grains.wx[i], 0.0);
+      EXPECT_EQ(s->grains.wy[i], 0.0);
+      EXPECT_EQ(s->grains.wz[i], 0.0);
+    }
+  // A contact starting between steps still conserves energy to O((omega dt)^2).
+  const EnergyRecord off = run_recording(make_collision(b, 0.37 * 1e-3, 0, 60));
+  EXPECT_LT(std::abs(off.post_error), 0.2 * wdt2 / 4);
+}
+
+INSTANTIATE_TEST_SUITE_P(HeadOnAndOblique, ElasticCollision, ::testing::Values(0.0, 0.5, 0.8));
+
+Real scale_of_angular_momentum(const State& s) {
+  Real l = 0;
+  for (size_t i = 0; i < s.grains.size(); ++i) {
+    const Vec3 x{s.grains.x[i], s.grains.y[i], s.grains.z[i]}, v{s.grains.vx[i], s.grains.vy[i], s.grains.vz[i]};
+    l += test::mass_of(s, i) * (norm(x) + s.grains.radius[i]) * norm(v);
+  }
+  return l;
+}
+
+TEST(Collision, MomentumAndAngularMomentumConservedWithFriction) {
+  for (Real mu : {0.0, 0.1, 0.5}) {
+    // Oblique, with grain 0 spinning: tangential forces, slip (mu 0.1) and sticking (mu 0.5).
+    const Collision c = make_collision(0.6, 2e-4, mu, 60, {10, -20, 30});
+    const Vec3 p0 = test::linear_momentum(c.s);
+    const Vec3 l0 = test::angular_momentum(c.s);
+    auto b = make_backend("cpu");
+    b->upload(c.s);
+    State s = c.s;
+    const Real p_scale = test::mass_of(s, 0) * 0.5 * 2;
+    const Real l_scale = scale_of_angular_momentum(s);
+    for (int64_t k = 0; k < c.steps; k += 5) {
+      b->advance(5);
+      b->download(s);
+      const Vec3 p = test::linear_momentum(s), l = test::angular_momentum(s);
+      EXPECT_LT(norm(p - p0), 1e-13 * p_scale) << "mu " << mu << " step " << k;
+      EXPECT_LT(norm(l - l0), 1e-12 * l_scale) << "mu " << mu << " step " << k;
+    }
+    EXPECT_EQ(s.grains.n_contacts[0], 0u);
+    // Friction changed the spins (so the angular-momentum test had something to balance).
+    if (mu > 0) {
+      EXPECT_GT(std::abs(s.grains.wz[1]), 1.0) << "mu " << mu;
+    }
+    // Friction never creates energy (beyond the integrator's O(dt^2)).
+    EXPECT_LT(test::kinetic_energy(s), test::kinetic_energy(c.s) * (1 + 1e-3)) << "mu " << mu;
+  }
+}
+
+TEST(Collision, FrictionlessObliqueCollisionConservesEnergy) {
+  const EnergyRecord e = run_recording(make_collision(0.7, 1e-4, 0, 100));
+  EXPECT_LT(std::abs(e.post_error), 1e-3);
+  // The grains separated along a new direction: a real oblique collision.
+  EXPECT_GT(std::abs(e.end.grains.vy[0]), 0.05);
+}
+
+// CabanaMD-style: integrate through a collision, flip the velocities, integrate back.
+TEST(Collision, HeadOnIsTimeReversible) {
+  const Collision c = make_collision(0, 3e-4, 0, 50);
+  auto b = make_backend("cpu");
+  b->upload(c.s);
+  b->advance(c.steps);
+  State s = c.s;
+  b->download(s);
+  ASSERT_GT(std::abs(s.grains.x[0] - c.s.grains.x[0]), 1e-4);  // it moved, and bounced
+  for (auto* v : {&s.grains.vx, &s.grains.vy, &s.grains.vz, &s.grains.wx, &s.grains.wy, &s.grains.wz})
+    for (Real& x : *v) x = -x;
+  auto back = make_backend("cpu");
+  back->upload(s);  // step > 0: the stored forces are those at the current positions
+  back->advance(c.steps);
+  back->download(s);
+  for (int i = 0; i < 2; ++i) {
+    const Real tol = 1e-10 * c.s.grains.radius[i];
+    EXPECT_NEAR(s.grains.x[i], c.s.grains.x[i], tol);
+    EXPECT_NEAR(s.grains.y[i], c.s.grains.y[i], tol);
+    EXPECT_NEAR(s.grains.z[i], c.s.grains.z[i], tol);
+    EXPECT_NEAR(s.grains.vx[i], -c.s.grains.vx[i], 1e-10 * std::abs(c.s.grains.vx[i]));
+  }
+}
+
+}  // namespace
+}  // namespace tillsim
