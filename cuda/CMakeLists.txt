@@ -1,6 +1,14 @@
 # The CUDA backend: kernels and their launchers. Nothing outside this folder needs nvcc.
-add_library(tillsim_cuda STATIC cuda_backend.cu)
+add_library(tillsim_cuda STATIC
+  cuda_backend.cu     # the Backend class: buffers, stage order, upload/download, errors
+  grain_kernels.cu    # integration, contact gather, top wall (thin kernels over physics/)
+  sort_kernels.cu     # (cell, id) radix sort, reorder of grains and history, cell bounds
+  reduce.cu           # wall force sum, max contact count (CUB)
+)
 target_include_directories(tillsim_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_cuda PUBLIC tillsim_options CUDA::cudart)
+# The backend stages its uploads through GrainStorage and uses the host helpers of tillsim_core
+# (cell grid, messages); the two static libraries depend on each other, which CMake resolves.
+target_link_libraries(tillsim_cuda PRIVATE tillsim_core)
 set_target_properties(tillsim_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF POSITION_INDEPENDENT_CODE ON)
 target_compile_options(tillsim_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -Xcompiler=-Wall>)

@@ -1,16 +1,363 @@
-// Stub of the CUDA backend (foundation issue): the interface exists, the kernels follow.
+// The CUDA backend: grains stay in device arrays, sorted by cell every step, and every stage of
+// the CPU backend runs as a kernel calling the same TILLSIM_HD physics. advance(n) launches
+// n steps without synchronising and checks for contact overflow once at the end.
+#include <algorithm>
+#include <cstdio>
+#include <sstream>
+
 #include "cuda_backend.h"
+#include "cuda_check.cuh"
+#include "device_buffer.cuh"
+#include "device_scalars.cuh"
+#include "grain_kernels.cuh"
+#include "grain_storage.h"
+#include "reduce.cuh"
+#include "sort_kernels.cuh"
 #include "tillsim/error.h"
 
 namespace tillsim {
+namespace gpu {
+namespace {
 
-bool cuda_backend_usable(int, std::string* why) {
-  if (why) *why = "the CUDA backend is not implemented in this build yet";
-  return false;
+__global__ void probe_kernel() {}
+
+std::string card_description(int device) {
+  cudaDeviceProp p{};
+  TILLSIM_CUDA_CHECK(cudaGetDeviceProperties(&p, device));
+  char mem[64];
+  std::snprintf(mem, sizeof mem, "%.1f GiB", double(p.totalGlobalMem) / double(1ull << 30));
+  std::ostringstream m;
+  m << "CUDA device " << device << ": " << p.name << ", " << mem << ", compute capability " << p.major << "."
+    << p.minor << ", " << p.multiProcessorCount << " SMs";
+  return m.str();
 }
 
-std::unique_ptr<Backend> make_cuda_backend(int) {
-  throw RunError("the CUDA backend is not implemented in this build yet");
+// Per-grain arrays that the cell sort moves (double-buffered) and those it does not.
+enum MovedReal { kX, kY, kZ, kR, kVX, kVY, kVZ, kWX, kWY, kWZ, kAX, kAY, kAZ, kMovedReal };
+enum StayReal { kFX, kFY, kFZ, kTX, kTY, kTZ, kWallFz, kStayReal };
+
+class CudaBackend final : public Backend {
+ public:
+  explicit CudaBackend(int device) : device_(device) {
+    TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+    TILLSIM_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
+    description_ = card_description(device_);
+  }
+  ~CudaBackend() override {
+    cudaSetDevice(device_);
+    cudaStreamSynchronize(stream_);
+    cudaStreamDestroy(stream_);
+  }
+
+  std::string name() const override { return "cuda"; }
+  std::string description() const override { return description_; }
+  void upload(const State& s) override;
+  void download(State& s) override;
+  void advance(int64_t steps) override;
+  BackendStatus status() override;
+  void set_params(const SimParams& p) override;
+
+  uint64_t device_bytes() const;
+
+ private:
+  static size_t bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells);
+  void allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells);
+  GrainView view(int set);
+  HistoryBuffers history() { return {h_partner_.data(), h_d_[0].data(), h_d_[1].data(), h_d_[2].data()}; }
+  HistoryBuffers prev_buffers() {
+    return {prev_partner_.data(), prev_d_[0].data(), prev_d_[1].data(), prev_d_[2].data()};
+  }
+  HistoryView prev_view() { return {prev_partner_.data(), prev_d_[0].data(), prev_d_[1].data(), prev_d_[2].data()}; }
+  DeviceScalars* scalars() { return scalars_.data(); }
+  void sort_stage();
+  void contact_stage(const SimParams& p);
+  void check_overflow();
+
+  int device_;
+  cudaStream_t stream_ = nullptr;
+  std::string description_;
+  SimParams params_{};
+  CellGrid grid_{};
+  uint32_t n_ = 0;
+  int32_t max_contacts_ = 0;
+  int cur_ = 0;  // which moved set holds the current slot order
+  DeviceBuffer<Real> moved_[2][kMovedReal];
+  DeviceBuffer<uint32_t> flags_[2], id_[2];
+  DeviceBuffer<Real> stay_[kStayReal];
+  DeviceBuffer<uint32_t> n_contacts_;
+  DeviceBuffer<uint32_t> h_partner_, prev_partner_;
+  DeviceBuffer<Real> h_d_[3], prev_d_[3];
+  CellSorter sorter_;
+  Reducer reducer_;
+  DeviceBuffer<DeviceScalars> scalars_;
+  DeviceBuffer<uint32_t> max_out_;
+  GrainStorage host_;  // staging area in id order for upload/download
+};
+
+GrainView CudaBackend::view(int set) {
+  GrainView v;
+  v.n = n_;
+  DeviceBuffer<Real>* m = moved_[set];
+  v.x = m[kX].data(), v.y = m[kY].data(), v.z = m[kZ].data(), v.r = m[kR].data();
+  v.vx = m[kVX].data(), v.vy = m[kVY].data(), v.vz = m[kVZ].data();
+  v.wx = m[kWX].data(), v.wy = m[kWY].data(), v.wz = m[kWZ].data();
+  v.ax = m[kAX].data(), v.ay = m[kAY].data(), v.az = m[kAZ].data();
+  v.fx = stay_[kFX].data(), v.fy = stay_[kFY].data(), v.fz = stay_[kFZ].data();
+  v.tx = stay_[kTX].data(), v.ty = stay_[kTY].data(), v.tz = stay_[kTZ].data();
+  v.wall_fz = stay_[kWallFz].data();
+  v.flags = flags_[set].data();
+  v.id = id_[set].data();
+  v.n_contacts = n_contacts_.data();
+  v.h_partner = h_partner_.data();
+  v.h_dx = h_d_[0].data(), v.h_dy = h_d_[1].data(), v.h_dz = h_d_[2].data();
+  v.cell_start = sorter_.cell_start();
+  v.cell_end = sorter_.cell_end();
+  return v;
+}
+
+size_t CudaBackend::bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
+  const size_t per_grain = 2 * (kMovedReal * sizeof(Real) + 2 * sizeof(uint32_t)) + kStayReal * sizeof(Real) +
+                           sizeof(uint32_t) + 2 * size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
+  return per_grain * n + CellSorter::bytes_for(n, n_cells) + Reducer::bytes_for(n) + sizeof(DeviceScalars) + 64;
+}
+
+uint64_t CudaBackend::device_bytes() const {
+  uint64_t b = 0;
+  for (const auto& set : moved_)
+    for (const auto& a : set) b += a.bytes();
+  for (const auto& a : flags_) b += a.bytes();
+  for (const auto& a : id_) b += a.bytes();
+  for (const auto& a : stay_) b += a.bytes();
+  b += n_contacts_.bytes() + h_partner_.bytes() + prev_partner_.bytes();
+  for (int c = 0; c < 3; ++c) b += h_d_[c].bytes() + prev_d_[c].bytes();
+  return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes();
+}
+
+void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
+  const size_t need = bytes_for(n, max_contacts, n_cells);
+  size_t free_b = 0, total_b = 0;
+  TILLSIM_CUDA_CHECK(cudaMemGetInfo(&free_b, &total_b));
+  // Room taken by buffers of an earlier upload counts as free: they are released first.
+  const size_t held = device_bytes();
+  auto fail = [&](size_t requested) {
+    uint32_t lo = 0, hi = n;
+    while (lo < hi) {  // largest grain count whose buffers fit in what is free
+      const uint32_t mid = lo + (hi - lo + 1) / 2;
+      if (bytes_for(mid, max_contacts, n_cells) <= free_b + held) lo = mid; else hi = mid - 1;
+    }
+    std::ostringstream m;
+    m << "out of device memory: " << n << " grains with max_contacts = " << max_contacts << " need " << need
+      << " bytes (" << need / std::max<uint32_t>(n, 1) << " per grain; this request: " << requested << " bytes), "
+      << free_b + held << " of " << total_b << " bytes are free on " << description_ << ": about " << lo
+      << " grains would fit";
+    throw RunError(m.str());
+  };
+  if (need > free_b + held) fail(need);
+  try {
+    for (auto& set : moved_)
+      for (auto& a : set) a.allocate(n);
+    for (int b = 0; b < 2; ++b) {
+      flags_[b].allocate(n);
+      id_[b].allocate(n);
+    }
+    for (auto& a : stay_) a.allocate(n);
+    n_contacts_.allocate(n);
+    const size_t slots = size_t(n) * size_t(max_contacts);
+    h_partner_.allocate(slots);
+    prev_partner_.allocate(slots);
+    for (int c = 0; c < 3; ++c) {
+      h_d_[c].allocate(slots);
+      prev_d_[c].allocate(slots);
+    }
+    sorter_.resize(n, n_cells);
+    reducer_.resize(n);
+    scalars_.allocate(1);
+    max_out_.allocate(1);
+  } catch (const DeviceAllocError& e) {
+    fail(e.bytes);
+  }
+}
+
+void CudaBackend::upload(const State& s) {
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  params_ = s.params;
+  n_ = uint32_t(s.grains.size());
+  max_contacts_ = s.params.max_contacts;
+  Real r_max = 0;
+  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  grid_ = make_cell_grid(params_, r_max);
+  allocate(n_, max_contacts_, grid_.n_cells());
+
+  host_.load(s);
+  cur_ = 0;
+  const GrainView h = host_.view();
+  const Real* hm[kMovedReal] = {h.x, h.y, h.z, h.r, h.vx, h.vy, h.vz, h.wx, h.wy, h.wz, h.ax, h.ay, h.az};
+  for (int f = 0; f < kMovedReal; ++f) moved_[0][f].copy_from_host(hm[f], n_, stream_);
+  const Real* hs[kStayReal] = {h.fx, h.fy, h.fz, h.tx, h.ty, h.tz, h.wall_fz};
+  for (int f = 0; f < kStayReal; ++f) stay_[f].copy_from_host(hs[f], n_, stream_);
+  flags_[0].copy_from_host(h.flags, n_, stream_);
+  id_[0].copy_from_host(h.id, n_, stream_);
+  n_contacts_.copy_from_host(h.n_contacts, n_, stream_);
+  const size_t slots = size_t(n_) * size_t(max_contacts_);
+  h_partner_.copy_from_host(h.h_partner, slots, stream_);
+  h_d_[0].copy_from_host(h.h_dx, slots, stream_);
+  h_d_[1].copy_from_host(h.h_dy, slots, stream_);
+  h_d_[2].copy_from_host(h.h_dz, slots, stream_);
+
+  DeviceScalars sc{};
+  sc.top = params_.top;
+  sc.walls = make_walls(params_);
+  sc.t = s.time.t;
+  sc.step = s.time.step;
+  sc.overflow = {kNoOverflow, kNoOverflow};
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(scalars(), &sc, sizeof sc, cudaMemcpyHostToDevice, stream_));
+
+  if (s.time.step == 0) {
+    // A fresh input has no forces yet: evaluate them at t = 0 with no tangential increment, so
+    // the first half kick uses F(0) and new contacts start with zero history (as the CPU backend).
+    launch_cell_keys(view(cur_), grid_, sorter_.id_bits(), sorter_.keys(), sorter_.slots(), stream_);
+    sort_stage();
+    SimParams p0 = params_;
+    p0.dt = 0;
+    contact_stage(p0);
+    check_overflow();
+  }
+  // Otherwise forces, torques, wall force and history come from the file (exact restart).
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+}
+
+void CudaBackend::sort_stage() {
+  sorter_.sort_and_reorder(view(cur_), view(1 - cur_), history(), prev_buffers(), max_contacts_, stream_);
+  cur_ = 1 - cur_;
+}
+
+void CudaBackend::contact_stage(const SimParams& p) {
+  launch_gather(view(cur_), prev_view(), grid_, p, scalars(), stream_);
+  // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
+  reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
+}
+
+void CudaBackend::check_overflow() {
+  OverflowRecord r{};
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&r, &scalars()->overflow, sizeof r, cudaMemcpyDeviceToHost, stream_));
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  if (r.step != kNoOverflow)
+    throw RunError(contact_overflow_message(uint32_t(r.id_count >> 32), uint32_t(r.id_count & 0xFFFFFFFFu),
+                                            max_contacts_, int64_t(r.step)));
+}
+
+void CudaBackend::advance(int64_t steps) {
+  if (steps <= 0) return;
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  for (int64_t k = 0; k < steps; ++k) {
+    // Second half of the previous step fused with the first half of this one.
+    const bool joined = k > 0;
+    launch_top_wall(scalars(), params_, joined, true, stream_);
+    launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
+                           stream_);
+    sort_stage();
+    contact_stage(params_);
+  }
+  launch_top_wall(scalars(), params_, true, false, stream_);
+  launch_finish_kick(view(cur_), params_, stream_);
+  check_overflow();
+}
+
+BackendStatus CudaBackend::status() {
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  reducer_.max(n_contacts_.data(), max_out_.data(), stream_);
+  DeviceScalars sc{};
+  uint32_t max_seen = 0;
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&max_seen, max_out_.data(), sizeof max_seen, cudaMemcpyDeviceToHost, stream_));
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  BackendStatus st;
+  st.top = sc.top;
+  st.t = sc.t;
+  st.step = sc.step;
+  st.max_contacts_seen = max_seen;
+  return st;
+}
+
+void CudaBackend::download(State& s) {
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  const GrainView h = host_.view();
+  Real* hm[kMovedReal] = {h.x, h.y, h.z, h.r, h.vx, h.vy, h.vz, h.wx, h.wy, h.wz, h.ax, h.ay, h.az};
+  for (int f = 0; f < kMovedReal; ++f) moved_[cur_][f].copy_to_host(hm[f], n_, stream_);
+  Real* hs[kStayReal] = {h.fx, h.fy, h.fz, h.tx, h.ty, h.tz, h.wall_fz};
+  for (int f = 0; f < kStayReal; ++f) stay_[f].copy_to_host(hs[f], n_, stream_);
+  flags_[cur_].copy_to_host(h.flags, n_, stream_);
+  id_[cur_].copy_to_host(h.id, n_, stream_);
+  n_contacts_.copy_to_host(h.n_contacts, n_, stream_);
+  const size_t slots = size_t(n_) * size_t(max_contacts_);
+  h_partner_.copy_to_host(h.h_partner, slots, stream_);
+  h_d_[0].copy_to_host(h.h_dx, slots, stream_);
+  h_d_[1].copy_to_host(h.h_dy, slots, stream_);
+  h_d_[2].copy_to_host(h.h_dz, slots, stream_);
+  DeviceScalars sc{};
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  host_.store(s);
+  s.params.top = sc.top;
+  s.time.t = sc.t;
+  s.time.step = sc.step;
+}
+
+void CudaBackend::set_params(const SimParams& p) {
+  if (n_ > 0 && p.max_contacts != max_contacts_)
+    throw RunError("set_params cannot change max_contacts of an uploaded state (" + std::to_string(max_contacts_) +
+                   " -> " + std::to_string(p.max_contacts) + "): upload the state again");
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  params_ = p;
+  if (!scalars_.data()) return;
+  // The top wall (its mode and state) comes with the parameters, as in the CPU backend.
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&scalars()->top, &params_.top, sizeof(TopWall), cudaMemcpyHostToDevice, stream_));
+  launch_make_walls(scalars(), params_, stream_);
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+}
+
+}  // namespace
+}  // namespace gpu
+
+bool cuda_backend_usable(int device, std::string* why) {
+  auto no = [&](const std::string& reason) {
+    if (why) *why = reason;
+    (void)cudaGetLastError();
+    return false;
+  };
+  int count = 0;
+  const cudaError_t e = cudaGetDeviceCount(&count);
+  if (e != cudaSuccess) return no(std::string("no CUDA device (") + cudaGetErrorString(e) + ")");
+  if (count == 0) return no("no CUDA device");
+  if (device < 0 || device >= count)
+    return no("CUDA device " + std::to_string(device) + " does not exist (" + std::to_string(count) +
+              " device" + (count == 1 ? "" : "s") + " visible)");
+  cudaDeviceProp p{};
+  if (cudaGetDeviceProperties(&p, device) != cudaSuccess) return no("cannot query CUDA device " + std::to_string(device));
+  if (p.major * 10 + p.minor < 75)
+    return no("CUDA device " + std::to_string(device) + " (" + p.name + ") has compute capability " +
+              std::to_string(p.major) + "." + std::to_string(p.minor) + "; tillsim needs 7.5 or newer");
+  if (cudaSetDevice(device) != cudaSuccess) return no("cannot select CUDA device " + std::to_string(device));
+  cudaFuncAttributes a{};
+  const cudaError_t k = cudaFuncGetAttributes(&a, gpu::probe_kernel);
+  if (k != cudaSuccess)
+    return no(std::string("CUDA device ") + std::to_string(device) + " (" + p.name + ", compute capability " +
+              std::to_string(p.major) + "." + std::to_string(p.minor) + ") cannot run this build's kernels (" +
+              cudaGetErrorString(k) + "): rebuild with CMAKE_CUDA_ARCHITECTURES including " +
+              std::to_string(p.major * 10 + p.minor));
+  return true;
+}
+
+std::unique_ptr<Backend> make_cuda_backend(int device) {
+  std::string why;
+  if (!cuda_backend_usable(device, &why)) throw RunError("CUDA backend unavailable: " + why);
+  return std::make_unique<gpu::CudaBackend>(device);
+}
+
+uint64_t cuda_device_bytes(const Backend& b) {
+  const auto* c = dynamic_cast<const gpu::CudaBackend*>(&b);
+  return c ? c->device_bytes() : 0;
 }
 
 }  // namespace tillsim

@@ -1,5 +1,6 @@
 // Entry points of the CUDA backend, callable from host code compiled without nvcc.
 #pragma once
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -7,10 +8,14 @@
 
 namespace tillsim {
 
-// True when device `device` exists and can run tillsim; otherwise false with the reason in *why.
+// True when device `device` exists and can run tillsim; otherwise false with the reason in *why
+// ("no CUDA device", compute capability below 7.5, no kernels for the card in this build).
 bool cuda_backend_usable(int device, std::string* why);
 
 // The CUDA backend on device `device`. Throws RunError when it cannot be created.
 std::unique_ptr<Backend> make_cuda_backend(int device);
+
+// Bytes of device memory held by `b` when it is a CUDA backend with an uploaded state, else 0.
+uint64_t cuda_device_bytes(const Backend& b);
 
 }  // namespace tillsim

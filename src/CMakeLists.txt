@@ -1,5 +1,6 @@
 add_library(tillsim_core STATIC
   backend_common.cpp
+  bench.cpp
   driver.cpp
   info.cpp
   timestep.cpp

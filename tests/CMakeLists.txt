@@ -41,3 +41,4 @@ tillsim_add_test(test_format)
 # python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.
 add_executable(format_roundtrip_tool format_roundtrip_tool.cpp)
 target_link_libraries(format_roundtrip_tool PRIVATE tillsim_core)
+tillsim_add_test(test_cuda_parity)

@@ -1,0 +1,102 @@
+#include <cub/device/device_radix_sort.cuh>
+
+#include "sort_kernels.cuh"
+
+namespace tillsim::gpu {
+namespace {
+
+constexpr int kBlock = 256;
+
+int32_t bits_for(uint64_t max_value) {
+  int32_t b = 1;
+  while (b < 64 && (max_value >> b) != 0) ++b;
+  return b;
+}
+
+__global__ void reorder_kernel(GrainView src, GrainView dst, HistoryBuffers hist, HistoryBuffers prev,
+                               int32_t max_contacts, const uint32_t* order, const unsigned long long* keys,
+                               int32_t id_bits, uint32_t* cell_start, uint32_t* cell_end) {
+  const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
+  const uint32_t n = src.n;
+  if (s >= n) return;
+  const uint32_t o = order[s];
+  dst.x[s] = src.x[o];
+  dst.y[s] = src.y[o];
+  dst.z[s] = src.z[o];
+  dst.r[s] = src.r[o];
+  dst.vx[s] = src.vx[o];
+  dst.vy[s] = src.vy[o];
+  dst.vz[s] = src.vz[o];
+  dst.wx[s] = src.wx[o];
+  dst.wy[s] = src.wy[o];
+  dst.wz[s] = src.wz[o];
+  dst.ax[s] = src.ax[o];
+  dst.ay[s] = src.ay[o];
+  dst.az[s] = src.az[o];
+  dst.flags[s] = src.flags[o];
+  dst.id[s] = src.id[o];
+  // History up to and including its terminator: entries after it are never read.
+  for (int32_t k = 0; k < max_contacts; ++k) {
+    const uint64_t from = uint64_t(k) * n + o, to = uint64_t(k) * n + s;
+    const uint32_t p = hist.partner[from];
+    prev.partner[to] = p;
+    if (p == kNoPartner) break;
+    prev.dx[to] = hist.dx[from];
+    prev.dy[to] = hist.dy[from];
+    prev.dz[to] = hist.dz[from];
+  }
+  // Cell bounds: slot s starts its cell when the previous slot is in another cell.
+  const uint32_t c = uint32_t(keys[s] >> id_bits);
+  if (s == 0 || uint32_t(keys[s - 1] >> id_bits) != c) cell_start[c] = s;
+  if (s == n - 1 || uint32_t(keys[s + 1] >> id_bits) != c) cell_end[c] = s + 1;
+}
+
+size_t sort_temp_bytes(uint32_t n, int32_t key_bits) {
+  size_t bytes = 0;
+  cub::DoubleBuffer<unsigned long long> k(nullptr, nullptr);
+  cub::DoubleBuffer<uint32_t> v(nullptr, nullptr);
+  TILLSIM_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(nullptr, bytes, k, v, n, 0, key_bits));
+  return bytes;
+}
+
+}  // namespace
+
+size_t CellSorter::bytes_for(uint32_t n, uint32_t n_cells) {
+  const int32_t key_bits = bits_for(n_cells ? n_cells - 1 : 0) + bits_for(n ? n - 1 : 0);
+  return size_t(n) * 2 * (sizeof(unsigned long long) + sizeof(uint32_t)) + size_t(n_cells) * 2 * sizeof(uint32_t) +
+         sort_temp_bytes(n, key_bits);
+}
+
+size_t CellSorter::bytes() const {
+  return keys_[0].bytes() + keys_[1].bytes() + slots_[0].bytes() + slots_[1].bytes() + cells_.bytes() +
+         temp_.bytes();
+}
+
+void CellSorter::resize(uint32_t n, uint32_t n_cells) {
+  n_ = n;
+  n_cells_ = n_cells;
+  id_bits_ = bits_for(n ? n - 1 : 0);
+  key_bits_ = id_bits_ + bits_for(n_cells ? n_cells - 1 : 0);
+  for (int b = 0; b < 2; ++b) {
+    keys_[b].allocate(n);
+    slots_[b].allocate(n);
+  }
+  cells_.allocate(size_t(2) * n_cells);
+  temp_.allocate(sort_temp_bytes(n, key_bits_));
+}
+
+void CellSorter::sort_and_reorder(const GrainView& src, const GrainView& dst, const HistoryBuffers& hist,
+                                  const HistoryBuffers& prev, int32_t max_contacts, cudaStream_t stream) {
+  if (n_ == 0) return;
+  cub::DoubleBuffer<unsigned long long> k(keys_[0].data(), keys_[1].data());
+  cub::DoubleBuffer<uint32_t> v(slots_[0].data(), slots_[1].data());
+  size_t temp_bytes = temp_.bytes();
+  TILLSIM_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(temp_.data(), temp_bytes, k, v, n_, 0, key_bits_, stream));
+  TILLSIM_CUDA_CHECK(cudaMemsetAsync(cells_.data(), 0, cells_.bytes(), stream));
+  reorder_kernel<<<(n_ + kBlock - 1) / kBlock, kBlock, 0, stream>>>(src, dst, hist, prev, max_contacts, v.Current(),
+                                                                     k.Current(), id_bits_, cells_.data(),
+                                                                     cells_.data() + n_cells_);
+  TILLSIM_CUDA_CHECK_LAUNCH("reorder_kernel");
+}
+
+}  // namespace tillsim::gpu

@@ -1,0 +1,23 @@
+// `tillsim bench`: time steps of a dense in-memory packing on a backend.
+#pragma once
+#include <cstdint>
+#include <ostream>
+#include <string>
+
+namespace tillsim {
+
+struct BenchOptions {
+  uint64_t grains = 1000000;  // approximate: rounded to a full lattice
+  int64_t steps = 200;        // timed steps
+  int64_t warmup = 20;        // untimed steps before
+  std::string backend = "auto";
+  int device = 0;
+  int32_t max_contacts = 16;  // history slots per grain (about 6 grain + wall contacts each)
+};
+
+// Build a jittered simple-cubic packing (spacing slightly below the diameter: ~6 contacts per
+// grain, periodic x/y, bottom plane, fixed top wall, gravity), upload it, warm up, time `steps`
+// steps and print the figures. Returns the process exit code (0).
+int run_bench(const BenchOptions& opt, std::ostream& out);
+
+}  // namespace tillsim

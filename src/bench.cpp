@@ -1,0 +1,117 @@
+#include "tillsim/bench.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "tillsim/backend.h"
+#include "tillsim/error.h"
+#include "tillsim/physics/contact_law.h"
+#include "tillsim/physics/integrator.h"
+#include "tillsim/state.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
+
+namespace tillsim {
+namespace {
+
+// nx * ny * nz >= n with nx = ny and nz about nx: a cube-like lattice.
+void lattice_shape(uint64_t n, int64_t& nx, int64_t& nz) {
+  nz = std::max<int64_t>(4, int64_t(std::llround(std::cbrt(double(std::max<uint64_t>(n, 64))))));
+  nx = std::max<int64_t>(4, int64_t(std::ceil(std::sqrt(double(n) / double(nz)))));
+}
+
+State bench_packing(uint64_t n_target, int32_t max_contacts) {
+  int64_t nx = 0, nz = 0;
+  lattice_shape(n_target, nx, nz);
+  const int64_t ny = nx;
+  const Real r = Real(0.01);
+  const Real a = Real(0.995) * 2 * r;  // lattice spacing: 0.5 % overlap along the axes
+  const Real jitter = Real(0.001) * 2 * r;
+  State s;
+  SimParams& p = s.params;
+  p.domain.origin = {0, 0, 0};
+  const Real z_top = Real(0.995) * r + Real(nz - 1) * a + Real(0.995) * r;
+  p.domain.length = {Real(nx) * a, Real(ny) * a, z_top + 2 * r};
+  p.domain.periodic_x = p.domain.periodic_y = 1;
+  p.bottom_wall = 1;
+  p.top.mode = int32_t(TopWallMode::kFixed);
+  p.top.z = z_top;
+  p.max_contacts = max_contacts;
+  std::mt19937_64 rng(12345);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const int64_t n = nx * ny * nz;
+  s.grains.resize(size_t(n));
+  GrainArrays& g = s.grains;
+  size_t i = 0;
+  for (int64_t k = 0; k < nz; ++k)
+    for (int64_t j = 0; j < ny; ++j)
+      for (int64_t l = 0; l < nx; ++l, ++i) {
+        g.x[i] = (Real(l) + Real(0.5)) * a + jitter * Real(u(rng));
+        g.y[i] = (Real(j) + Real(0.5)) * a + jitter * Real(u(rng));
+        g.z[i] = Real(0.995) * r + Real(k) * a + jitter * Real(u(rng));
+        g.radius[i] = r * Real(1 + 0.001 * u(rng));
+        g.flags[i] = kFlagFree;
+      }
+  s.history.clear_for(g.size());
+  const Real m = grain_mass(r * Real(0.999), p.material.rho_s);
+  const Real kmax = contact_stiffness(p.material.E, r * Real(1.001), r * Real(1.001));
+  p.dt = Real(0.07) * std::sqrt(m / kmax);
+  s.time.t_end = 1e9;
+  s.name = "bench";
+  return s;
+}
+
+}  // namespace
+
+int run_bench(const BenchOptions& opt, std::ostream& out) {
+  if (opt.grains < 64) throw InputError("bench needs at least 64 grains");
+  if (opt.steps < 1 || opt.warmup < 0) throw InputError("bench needs steps >= 1 and warmup >= 0");
+  State s = bench_packing(opt.grains, opt.max_contacts);
+  const uint64_t n = s.grains.size();
+  auto backend = make_backend(opt.backend, opt.device);
+  out << "tillsim bench: " << backend->description() << "\n";
+  backend->upload(s);
+  backend->advance(opt.warmup);
+  (void)backend->status();  // waits for the warm-up steps
+  // advance() returns after its overflow check, which waits for the device; status() too.
+  const auto t0 = std::chrono::steady_clock::now();
+  backend->advance(opt.steps);
+  const BackendStatus st = backend->status();
+  const auto t1 = std::chrono::steady_clock::now();
+  const double seconds = std::chrono::duration<double>(t1 - t0).count();
+  const double us_per_step = 1e6 * seconds / double(opt.steps);
+  const double grain_steps = double(n) * double(opt.steps) / seconds;
+  uint64_t bytes = 0;
+#if defined(TILLSIM_HAVE_CUDA)
+  bytes = cuda_device_bytes(*backend);
+#endif
+  char line[256];
+  out << "  backend       " << backend->name() << "\n";
+  out << "  precision     " << (sizeof(Real) == 8 ? "double" : "float") << "\n";
+  out << "  grains        " << n << "\n";
+  out << "  steps         " << opt.steps << " (after " << opt.warmup << " warm-up)\n";
+  out << "  max_contacts  " << opt.max_contacts << " (seen " << st.max_contacts_seen << ")\n";
+  std::snprintf(line, sizeof line, "  us/step       %.2f\n", us_per_step);
+  out << line;
+  std::snprintf(line, sizeof line, "  grain-steps/s %.4g\n", grain_steps);
+  out << line;
+  if (bytes) {
+    std::snprintf(line, sizeof line, "  device bytes  %llu (%.0f per grain)\n", (unsigned long long)bytes,
+                  double(bytes) / double(n));
+    out << line;
+  } else {
+    out << "  device bytes  - (host backend)\n";
+  }
+  std::snprintf(line, sizeof line, "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
+                "bytes_per_grain=%.0f\n",
+                backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
+                (long long)opt.steps, us_per_step, grain_steps, bytes ? double(bytes) / double(n) : 0.0);
+  out << line;
+  return 0;
+}
+
+}  // namespace tillsim

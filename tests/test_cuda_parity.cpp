@@ -1,0 +1,327 @@
+// CPU-GPU parity of the CUDA backend, run on a real GPU (every case skips without one):
+// one step agrees to round-off, 1000 steps agree in bulk statistics, GPU runs are bitwise
+// reproducible, download/upload round trips are exact, and contact overflow is an error.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "test_support.h"
+#include "tillsim/error.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
+
+namespace tillsim::test {
+namespace {
+
+bool gpu_usable(std::string* why) {
+#if defined(TILLSIM_HAVE_CUDA)
+  return cuda_backend_usable(0, why);
+#else
+  *why = "this build has no CUDA backend";
+  return false;
+#endif
+}
+
+#define TILLSIM_REQUIRE_GPU()                                          \
+  do {                                                                 \
+    std::string why_;                                                  \
+    if (!gpu_usable(&why_)) GTEST_SKIP() << "no usable GPU: " << why_; \
+  } while (0)
+
+constexpr double kRoundOff = sizeof(Real) == 8 ? 1e-12 : 2e-4;
+
+// A random polydisperse packing (radii r0 * [0.8, 1.0]) on a jittered lattice: a FIXED bottom
+// layer on the bottom plane, a DRIVEN top layer under a stress-controlled top wall, random
+// velocities; x periodic, y periodic or bounded by side walls.
+State parity_packing(uint64_t seed, bool periodic_y, int nx = 10, int ny = 10, int nz = 8) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Real r0 = Real(0.01);
+  const Real spacing = Real(1.99) * r0;
+  State s = empty_state({0, 0, 0}, {nx * spacing, ny * spacing, (nz + 2) * spacing}, true);
+  s.params.domain.periodic_y = periodic_y ? 1 : 0;
+  s.params.material.E = Real(1e6);
+  s.params.material.mu = Real(0.4);
+  s.params.gravity = {0, 0, Real(-9.81)};
+  s.params.bottom_wall = 1;
+  s.params.max_contacts = 24;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const Real r = r0 * Real(0.9 + 0.1 * u(rng));
+        const Vec3 x{(i + Real(0.5) + Real(0.05) * Real(u(rng))) * spacing,
+                     (j + Real(0.5) + Real(0.05) * Real(u(rng))) * spacing, r0 + k * spacing};
+        const Vec3 v{Real(0.05 * u(rng)), Real(0.05 * u(rng)), Real(0.05 * u(rng))};
+        const Vec3 w{Real(2 * u(rng)), Real(2 * u(rng)), Real(2 * u(rng))};
+        const uint32_t flags = k == 0 ? kFlagFixed : (k == nz - 1 ? kFlagDriven : kFlagFree);
+        add_grain(s, x, r, v, flags, w);
+      }
+  Real zmax = 0;
+  for (size_t i = 0; i < s.grains.size(); ++i) zmax = std::max(zmax, s.grains.z[i] + s.grains.radius[i]);
+  const Real k = contact_stiffness(s.params.material.E, r0, r0);
+  const Real m = grain_mass(r0, s.params.material.rho_s);
+  s.params.material.gamma_n = Real(0.3) * std::sqrt(k * m);
+  s.params.top.mode = int32_t(TopWallMode::kStress);
+  s.params.top.z = zmax - Real(0.002) * r0;
+  s.params.top.mass = Real(4) * m;
+  s.params.top.sigma0 = Real(0.002) * k * r0 / (spacing * spacing);
+  s.params.top.sigma_amp = Real(0.2) * s.params.top.sigma0;
+  s.params.top.sigma_freq = Real(10);
+  s.params.profile.n = 2;
+  s.params.profile.y[0] = Real(0.45) * s.params.domain.length.y;
+  s.params.profile.vx[0] = 0;
+  s.params.profile.y[1] = Real(0.55) * s.params.domain.length.y;
+  s.params.profile.vx[1] = Real(0.05);
+  s.params.dt = Real(0.07) * time_scale(s);
+  return s;
+}
+
+std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
+
+double max_abs(const std::vector<Real>& a) {
+  double m = 0;
+  for (Real v : a) m = std::max(m, std::fabs(double(v)));
+  return m;
+}
+
+// Largest |a_i - b_i| over a group of fields (e.g. the three force components), relative to the
+// largest |a_i| of the group: round-off shows as ~1e-16, a physics difference as >> 1e-12.
+double group_error(const std::vector<const std::vector<Real>*>& a, const std::vector<const std::vector<Real>*>& b) {
+  double scale = 0, err = 0;
+  for (size_t f = 0; f < a.size(); ++f) {
+    scale = std::max(scale, max_abs(*a[f]));
+    for (size_t i = 0; i < a[f]->size(); ++i) err = std::max(err, std::fabs(double((*a[f])[i] - (*b[f])[i])));
+  }
+  return scale > 0 ? err / scale : err;
+}
+
+void expect_round_off_equal(const State& c, const State& g, const char* when) {
+  const GrainArrays &a = c.grains, &b = g.grains;
+  ASSERT_EQ(a.size(), b.size());
+  const double e_f = group_error({&a.fx, &a.fy, &a.fz}, {&b.fx, &b.fy, &b.fz});
+  const double e_t = group_error({&a.tx, &a.ty, &a.tz}, {&b.tx, &b.ty, &b.tz});
+  const double e_x = group_error({&a.x, &a.y, &a.z}, {&b.x, &b.y, &b.z});
+  const double e_v = group_error({&a.vx, &a.vy, &a.vz}, {&b.vx, &b.vy, &b.vz});
+  const double e_w = group_error({&a.wx, &a.wy, &a.wz}, {&b.wx, &b.wy, &b.wz});
+  std::cout << "[parity " << when << "] relative max error: force " << e_f << ", torque " << e_t << ", position "
+            << e_x << ", velocity " << e_v << ", angular velocity " << e_w << "\n";
+  EXPECT_LE(e_f, kRoundOff) << when;
+  EXPECT_LE(e_t, kRoundOff) << when;
+  EXPECT_LE(e_x, kRoundOff) << when;
+  EXPECT_LE(e_v, kRoundOff) << when;
+  EXPECT_LE(e_w, kRoundOff) << when;
+  EXPECT_EQ(a.n_contacts, b.n_contacts) << when;
+  EXPECT_EQ(c.history.offset, g.history.offset) << when;
+  EXPECT_EQ(c.history.partner, g.history.partner) << when;
+  const double scale_wall = std::max(std::fabs(double(c.params.top.force)), 1e-300);
+  EXPECT_LE(std::fabs(double(c.params.top.force - g.params.top.force)) / scale_wall, kRoundOff) << when;
+  EXPECT_LE(std::fabs(double(c.params.top.z - g.params.top.z)), kRoundOff * double(c.params.top.z)) << when;
+  EXPECT_EQ(c.time.step, g.time.step);
+}
+
+class OneStepParity : public ::testing::TestWithParam<bool> {};
+
+TEST_P(OneStepParity, ForcesTorquesPositionsAgreeToRoundOff) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = parity_packing(GetParam() ? 7 : 8, GetParam());
+  // Step 0 (the priming force evaluation at upload), then one step.
+  expect_round_off_equal(run_cpu(s, 0), run(*gpu(), s, 0), "after upload");
+  expect_round_off_equal(run_cpu(s, 1), run(*gpu(), s, 1), "after one step");
+  expect_round_off_equal(run_cpu(s, 10), run(*gpu(), s, 10), "after ten steps");
+}
+
+INSTANTIATE_TEST_SUITE_P(Boundaries, OneStepParity, ::testing::Values(true, false),
+                         [](const ::testing::TestParamInfo<bool>& i) {
+                           return i.param ? std::string("PeriodicXY") : std::string("SideWallsY");
+                         });
+
+struct BulkStats {
+  std::vector<double> vx;  // mean v_x of grains in each z bin, m/s
+  double porosity = 0;     // of the bulk slab (between 1/4 and 3/4 of the wall height)
+  double wall_z = 0;       // m
+};
+
+BulkStats bulk_stats(const State& s, int bins) {
+  BulkStats b;
+  const GrainArrays& g = s.grains;
+  const double h = double(s.params.top.z - s.params.domain.origin.z);
+  std::vector<double> sum(bins, 0.0);
+  std::vector<int> count(bins, 0);
+  const double z0 = 0.25 * h, z1 = 0.75 * h;
+  double solid = 0;
+  for (size_t i = 0; i < g.size(); ++i) {
+    const double z = double(g.z[i] - s.params.domain.origin.z);
+    const int k = std::min(bins - 1, std::max(0, int(z / h * bins)));
+    sum[k] += double(g.vx[i]);
+    ++count[k];
+    if (z >= z0 && z < z1) solid += 4.0 / 3.0 * M_PI * std::pow(double(g.radius[i]), 3);
+  }
+  for (int k = 0; k < bins; ++k) b.vx.push_back(count[k] ? sum[k] / count[k] : 0.0);
+  const double slab = double(s.params.domain.length.x * s.params.domain.length.y) * (z1 - z0);
+  b.porosity = 1.0 - solid / slab;
+  b.wall_z = double(s.params.top.z);
+  return b;
+}
+
+TEST(CudaParity, BulkStatisticsAgreeAfter1000Steps) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = parity_packing(11, true, 12, 12, 10);
+  const State c = run_cpu(s, 1000);
+  const State g = run(*gpu(), s, 1000);
+  const int bins = 8;
+  const BulkStats a = bulk_stats(c, bins), b = bulk_stats(g, bins);
+  // Tolerances: the drive speed is 0.05 m/s; chaos amplifies round-off, so the two runs differ
+  // grain by grain, but their statistics must agree.
+  const double tol_vx = 0.05 * 0.05;  // 5 % of the drive speed in every bin
+  const double tol_phi = 5e-3;        // porosity of the bulk slab
+  const double tol_wall = 1e-4;       // m: 1 % of a grain radius
+  double e_vx = 0;
+  for (int k = 0; k < bins; ++k) e_vx = std::max(e_vx, std::fabs(a.vx[k] - b.vx[k]));
+  std::cout << "[parity 1000 steps] max |d mean v_x| over " << bins << " z bins " << e_vx << " m/s (tol " << tol_vx
+            << "), |d porosity| " << std::fabs(a.porosity - b.porosity) << " (tol " << tol_phi << ", cpu "
+            << a.porosity << "), |d wall z| " << std::fabs(a.wall_z - b.wall_z) << " m (tol " << tol_wall
+            << ", cpu " << a.wall_z << ")\n";
+  const double e_pos = group_error({&c.grains.x, &c.grains.y, &c.grains.z}, {&g.grains.x, &g.grains.y, &g.grains.z});
+  std::cout << "[parity 1000 steps] grain-by-grain relative position difference " << e_pos << "\n";
+  EXPECT_LE(e_vx, tol_vx);
+  EXPECT_LE(std::fabs(a.porosity - b.porosity), tol_phi);
+  EXPECT_LE(std::fabs(a.wall_z - b.wall_z), tol_wall);
+  EXPECT_EQ(c.time.step, g.time.step);
+}
+
+template <class T>
+bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
+}
+
+void expect_identical(const State& a, const State& b, const char* what) {
+  const GrainArrays &p = a.grains, &q = b.grains;
+  const std::vector<Real> GrainArrays::*fields[] = {
+      &GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,  &GrainArrays::radius, &GrainArrays::vx,
+      &GrainArrays::vy, &GrainArrays::vz, &GrainArrays::wx, &GrainArrays::wy,     &GrainArrays::wz,
+      &GrainArrays::ax, &GrainArrays::ay, &GrainArrays::az, &GrainArrays::fx,     &GrainArrays::fy,
+      &GrainArrays::fz, &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
+  for (size_t f = 0; f < sizeof(fields) / sizeof(fields[0]); ++f)
+    EXPECT_TRUE(same_bits(p.*fields[f], q.*fields[f])) << what << ": grain field " << f;
+  EXPECT_TRUE(same_bits(p.flags, q.flags)) << what;
+  EXPECT_TRUE(same_bits(p.n_contacts, q.n_contacts)) << what;
+  EXPECT_TRUE(same_bits(a.history.offset, b.history.offset)) << what;
+  EXPECT_TRUE(same_bits(a.history.partner, b.history.partner)) << what;
+  EXPECT_TRUE(same_bits(a.history.dx, b.history.dx)) << what;
+  EXPECT_TRUE(same_bits(a.history.dy, b.history.dy)) << what;
+  EXPECT_TRUE(same_bits(a.history.dz, b.history.dz)) << what;
+  EXPECT_EQ(0, std::memcmp(&a.params.top, &b.params.top, sizeof(TopWall))) << what << ": top wall";
+  EXPECT_EQ(0, std::memcmp(&a.time.t, &b.time.t, sizeof(Real))) << what << ": time";
+  EXPECT_EQ(a.time.step, b.time.step) << what;
+}
+
+TEST(CudaParity, TwoGpuRunsGiveIdenticalBits) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = parity_packing(21, true);
+  const State a = run(*gpu(), s, 300);
+  const State b = run(*gpu(), s, 300);
+  expect_identical(a, b, "two backends");
+  auto one = gpu();  // the same backend object, uploaded twice
+  const State c = run(*one, s, 300);
+  const State d = run(*one, s, 300);
+  expect_identical(a, c, "first and reused backend");
+  expect_identical(c, d, "reused backend");
+}
+
+TEST(CudaParity, DownloadUploadRoundTripPreservesTheState) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = parity_packing(31, false);
+  auto first = gpu();
+  const State mid = run(*first, s, 100);
+  auto second = gpu();
+  second->upload(mid);
+  State back = mid;
+  second->download(back);
+  expect_identical(mid, back, "upload then download");
+  // A run continued from the downloaded state equals the uninterrupted run, bit for bit.
+  first->advance(100);
+  State uninterrupted = mid;
+  first->download(uninterrupted);
+  second->advance(100);
+  State restarted = mid;
+  second->download(restarted);
+  expect_identical(uninterrupted, restarted, "restart from a download");
+  const BackendStatus st = second->status();
+  EXPECT_EQ(st.step, 200);
+  EXPECT_GT(st.max_contacts_seen, 0u);
+}
+
+// Three grains in a column closing in on each other: the middle one gets two contacts.
+State colliding_column(int32_t max_contacts) {
+  const Real r = Real(0.01);
+  State s = empty_state({0, 0, 0}, {6 * r, 6 * r, 20 * r}, false);
+  s.params.max_contacts = max_contacts;
+  add_grain(s, {3 * r, 3 * r, 5 * r}, r, {0, 0, Real(1)});
+  add_grain(s, {3 * r, 3 * r, Real(7.01) * r}, r);
+  add_grain(s, {3 * r, 3 * r, Real(9.02) * r}, r, {0, 0, Real(-1)});
+  s.params.dt = Real(0.07) * time_scale(s);
+  return s;
+}
+
+std::string overflow_message(Backend& b, const State& s, int64_t steps) {
+  try {
+    b.upload(s);
+    b.advance(steps);
+  } catch (const RunError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(CudaParity, MaxContactsOverflowRaisesRunError) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = colliding_column(1);
+  const std::string on_gpu = overflow_message(*gpu(), s, 2000);
+  EXPECT_NE(on_gpu.find("max_contacts"), std::string::npos) << on_gpu;
+  EXPECT_NE(on_gpu.find("grain 1 "), std::string::npos) << on_gpu;
+  auto cpu = make_backend("cpu");
+  EXPECT_EQ(on_gpu, overflow_message(*cpu, s, 2000)) << "the CPU backend reports the same grain and step";
+  // With room for both contacts the same run goes through.
+  auto b = gpu();
+  b->upload(colliding_column(2));
+  EXPECT_NO_THROW(b->advance(2000));
+  EXPECT_EQ(b->status().step, 2000);
+}
+
+TEST(CudaParity, OverflowAtUploadOfADensePacking) {
+  TILLSIM_REQUIRE_GPU();
+  State s = parity_packing(41, true, 6, 6, 5);
+  for (Real& r : s.grains.radius) r = Real(0.0115);  // every lattice neighbour overlaps: ~6 contacts
+  s.params.max_contacts = 2;
+  const std::string m = overflow_message(*gpu(), s, 1);
+  EXPECT_NE(m.find("max_contacts = 2"), std::string::npos) << m;
+}
+
+TEST(CudaParity, DescriptionNamesTheCard) {
+  TILLSIM_REQUIRE_GPU();
+  auto b = gpu();
+  EXPECT_EQ(b->name(), "cuda");
+  EXPECT_NE(b->description().find("compute capability"), std::string::npos) << b->description();
+  std::cout << "[cuda] " << b->description() << "\n";
+}
+
+TEST(CudaParity, MissingDeviceIsAClearError) {
+#if defined(TILLSIM_HAVE_CUDA)
+  std::string why;
+  EXPECT_FALSE(cuda_backend_usable(1000, &why));
+  EXPECT_FALSE(why.empty());
+  EXPECT_THROW(make_backend("cuda", 1000), RunError);
+#else
+  GTEST_SKIP() << "this build has no CUDA backend";
+#endif
+}
+
+}  // namespace
+}  // namespace tillsim::test
