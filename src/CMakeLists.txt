@@ -2,6 +2,8 @@ add_library(tillsim_core STATIC
   backend_common.cpp
   bench.cpp
   driver.cpp
+  format.cpp
+  validate.cpp
   info.cpp
   timestep.cpp
   cpu_backend.cpp

@@ -1,0 +1,66 @@
+// The tillsim binary format, version 1 (specification: docs/format.md).
+//
+// A file is a small header followed by named, self-describing sections (dtype, shape, byte length,
+// CRC32). Readers build a name -> array dictionary, skip sections they do not know, give missing
+// optional sections their defaults and refuse files that lack a required one. Floating point is
+// always stored as float64, whatever the build's Real is. The Python reader/writer
+// (python/tillsim/format.py) is the only other place that knows this layout.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+constexpr char kFormatMagic[8] = {'T', 'I', 'L', 'L', 'S', 'I', 'M', '\0'};
+constexpr uint32_t kFormatVersion = 1;         // the version this build writes
+constexpr uint32_t kFormatMinVersion = 1;      // oldest version this build reads
+constexpr size_t kFileHeaderBytes = 24;        // magic[8], u32 version, u32 n_sections, u64 reserved
+constexpr size_t kSectionHeaderBytes = 96;     // see docs/format.md
+constexpr size_t kSectionNameBytes = 48;       // NUL-padded ASCII, at most 47 characters
+constexpr int kMaxSectionDims = 4;
+
+// Element type codes of a section (stored as one byte). 0 is never valid.
+enum class DType : uint8_t { kF64 = 1, kF32 = 2, kI32 = 3, kU32 = 4, kI64 = 5, kU64 = 6, kU8 = 7 };
+
+// Size in bytes of one element; 0 for an unknown code.
+size_t dtype_size(DType t);
+// "f64", "f32", ... ; "?" for an unknown code.
+const char* dtype_name(DType t);
+
+// One section as stored: raw little-endian payload bytes, no padding.
+struct Section {
+  std::string name;
+  DType dtype = DType::kU8;
+  uint8_t ndim = 0;
+  uint64_t shape[kMaxSectionDims] = {0, 0, 0, 0};
+  std::vector<unsigned char> data;
+
+  uint64_t count() const;  // number of elements (1 for a scalar)
+};
+
+// Low level: every section of a file, in file order, after checking the magic, version, section
+// headers, byte lengths, truncation and CRCs. Throws InputError ("FILE: ...; fix the input").
+std::vector<Section> read_sections(const std::string& path);
+
+// Low level: write sections atomically (path + ".tmp", fflush + fsync, rename). Throws RunError
+// naming the path when the file cannot be written completely (full disk, no permission, ...).
+void write_sections(const std::vector<Section>& sections, const std::string& path);
+
+// Read a state and validate it (validate_state). Throws InputError.
+State read_state(const std::string& path);
+
+// Read a state, checking the file's structure (dtypes, shapes, counts) but not the values, so that
+// a caller can change settings (e.g. t_end of a continued run) and call validate_state itself.
+State read_state_unvalidated(const std::string& path);
+
+// Write a state atomically: never a half-written file under the final name. Throws RunError.
+void write_state(const State& s, const std::string& path);
+
+// The sections of a state in canonical order, as write_state writes them.
+std::vector<Section> state_to_sections(const State& s);
+
+}  // namespace tillsim

@@ -1,0 +1,457 @@
+"""A minimal builder of tillsim input files.
+
+    from tillsim.builder import Simulation
+    sim = Simulation("settle")
+    sim.set_domain(length=(0.16, 0.16, 0.5), periodic=(True, True))
+    sim.add_random_grains(1000, radius_mean=0.01, radius_rel_std=0.05, seed=1)
+    sim.set_material(E=1e8, mu=0.5, rho_s=2600.0)
+    sim.set_bottom_wall(True)
+    sim.set_time(t_end=0.5, file_dt=0.05)
+    sim.write()                       # -> input/settle.bin
+
+Every setter checks its arguments and raises ValueError naming the parameter.  The fuller Python
+API is a later issue; this covers what the README example and the tests need.
+"""
+
+import math
+import os
+import re
+
+import numpy as np
+
+from . import format as _fmt
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9._-]{1,200}$")
+TOP_WALL_MODES = {"none": 0, "fixed": 1, "stress": 2, "velocity": 3}
+FLAG_FIXED = _fmt.FLAG_FIXED
+FLAG_DRIVEN = _fmt.FLAG_DRIVEN
+
+
+def _finite(name, v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, not {v!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, not {x!r}")
+    return x
+
+
+def _positive(name, v):
+    x = _finite(name, v)
+    if not x > 0:
+        raise ValueError(f"{name} must be > 0, not {x!r}")
+    return x
+
+
+def _non_negative(name, v):
+    x = _finite(name, v)
+    if not x >= 0:
+        raise ValueError(f"{name} must be >= 0, not {x!r}")
+    return x
+
+
+def _triple(name, v, check):
+    try:
+        t = tuple(v)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of 3 numbers, not {v!r}") from None
+    if len(t) != 3:
+        raise ValueError(f"{name} must have 3 entries, not {len(t)}")
+    return tuple(check(f"{name}[{i}]", x) for i, x in enumerate(t))
+
+
+def _bool(name, v):
+    if isinstance(v, (bool, np.bool_)) or v in (0, 1):
+        return bool(v)
+    raise ValueError(f"{name} must be True or False, not {v!r}")
+
+
+class Simulation:
+    """An input file under construction (grains, domain, material, walls, time, profile)."""
+
+    def __init__(self, name):
+        if not isinstance(name, str) or not _NAME_RE.match(name) or name in (".", ".."):
+            raise ValueError(f"name must be 1..200 characters from A-Z a-z 0-9 . _ -, not {name!r}")
+        self.name = name
+        self.origin = None
+        self.length = None
+        self.periodic = (True, True)
+        self.x = np.zeros((0, 3))
+        self.radius = np.zeros(0)
+        self.flags = np.zeros(0, dtype=np.uint32)
+        self.seed = 0
+        self.E, self.mu, self.rho_s, self.gamma_n = 7e8, 0.5, 2600.0, 0.0
+        self.gravity = (0.0, 0.0, -9.81)
+        self.bottom_wall = True
+        self.top = dict(mode=0, z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0)
+        self.t_end = None
+        self.file_dt = None
+        self.dt = None
+        self.dt_eps = 0.07
+        self.profile_y = np.zeros(0)
+        self.profile_vx = np.zeros(0)
+        self.stop = None
+        self.max_contacts = 24
+
+    # ---- geometry -------------------------------------------------------------------------
+    def set_domain(self, length, origin=(0.0, 0.0, 0.0), periodic=(True, True)):
+        """Box [origin, origin + length] (m); periodic = (x, y)."""
+        length = _triple("length", length, _positive)
+        origin = _triple("origin", origin, _finite)
+        try:
+            px, py = periodic
+        except (TypeError, ValueError):
+            raise ValueError(f"periodic must be a pair (x, y) of booleans, not {periodic!r}") from None
+        periodic = (_bool("periodic[0]", px), _bool("periodic[1]", py))
+        if len(self.radius):
+            raise ValueError("length: set the domain before adding grains")
+        self.origin, self.length, self.periodic = origin, length, periodic
+        return self
+
+    def _need_domain(self, what):
+        if self.length is None:
+            raise ValueError(f"{what}: call set_domain() first")
+
+    def add_random_grains(self, n, radius_mean, radius_rel_std=0.05, distribution="uniform", seed=None,
+                          z_range=None, placement="auto", max_attempts=500):
+        """Place n non-overlapping grains at random in the domain (or in the slab z_range).
+
+        Radii: 'uniform' (mean radius_mean, relative standard deviation radius_rel_std) or
+        'lognormal' (same mean and relative standard deviation).  Grains keep clear of the
+        non-periodic faces (and the bottom/top of z_range) by their radius.
+        placement: 'random' (random sequential addition: each grain at a uniformly random free spot,
+        found by rejection on a cell grid), 'lattice' (a random subset of the sites of a cubic
+        lattice of spacing >= 2 r_max, each grain jittered at random within its site), or 'auto'
+        (random below a volume fraction of 0.25 or when random fails, else lattice; random
+        addition cannot go much beyond 0.3).  Raises ValueError naming n when the grains do not fit.
+        """
+        self._need_domain("add_random_grains")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be a positive integer, not {n!r}")
+        n = int(n)
+        r_mean = _positive("radius_mean", radius_mean)
+        rel = _non_negative("radius_rel_std", radius_rel_std)
+        if distribution not in ("uniform", "lognormal"):
+            raise ValueError(f"distribution must be 'uniform' or 'lognormal', not {distribution!r}")
+        if distribution == "uniform" and rel * math.sqrt(3.0) >= 1.0:
+            raise ValueError(f"radius_rel_std must be < 1/sqrt(3) = 0.577 for a uniform distribution, not {rel}")
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % (1 << 63))
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0 or seed >= 1 << 64:
+            raise ValueError(f"seed must be an integer in 0 .. 2**64-1, not {seed!r}")
+        seed = int(seed)
+        o = np.array(self.origin, dtype=float)
+        L = np.array(self.length, dtype=float)
+        if z_range is None:
+            z_lo, z_hi = o[2], o[2] + L[2]
+        else:
+            try:
+                z_lo, z_hi = (_finite("z_range[0]", z_range[0]), _finite("z_range[1]", z_range[1]))
+            except (TypeError, IndexError):
+                raise ValueError(f"z_range must be a pair (z_min, z_max), not {z_range!r}") from None
+            if not (o[2] <= z_lo < z_hi <= o[2] + L[2]):
+                raise ValueError(f"z_range must satisfy {o[2]} <= z_min < z_max <= {o[2] + L[2]} (the domain), "
+                                 f"not {z_range!r}")
+        rng = np.random.default_rng(seed)
+        if distribution == "uniform":
+            r = r_mean * (1.0 + rel * math.sqrt(3.0) * rng.uniform(-1.0, 1.0, n))
+        else:
+            s2 = math.log1p(rel * rel)
+            r = rng.lognormal(math.log(r_mean) - 0.5 * s2, math.sqrt(s2), n)
+        r = np.sort(r)[::-1].copy()  # largest first: they are the hardest to place
+        periodic = (self.periodic[0], self.periodic[1], False)
+        lo = np.array([o[0], o[1], z_lo])
+        hi = np.array([o[0] + L[0], o[1] + L[1], z_hi])
+        for a in range(3):
+            if not periodic[a] and hi[a] - lo[a] <= 2 * r[0]:
+                axis = "xyz"[a]
+                raise ValueError(f"radius_mean: the largest grain (r = {r[0]:.4g} m) does not fit along {axis}")
+
+        per = np.array(periodic)
+        volume_fraction = float(np.sum(4.0 / 3.0 * math.pi * r ** 3) / np.prod(hi - lo))
+        if placement not in ("auto", "random", "lattice"):
+            raise ValueError(f"placement must be 'auto', 'random' or 'lattice', not {placement!r}")
+        placed = None
+        if placement == "random" or (placement == "auto" and volume_fraction < 0.25):
+            placed, k = self._place_random(r, o, L, lo, hi, per, rng, max_attempts)
+            if placed is None and placement == "random":
+                raise ValueError(f"n: could only place {k} of {n} grains (radius_mean {r_mean} m) without overlap "
+                                 f"after {max_attempts} attempts each; reduce n or radius_mean, enlarge the domain, "
+                                 "or use placement='lattice'")
+        if placed is None:
+            placed = self._place_lattice(r, o, L, lo, hi, per, rng)
+            if placed is None:
+                raise ValueError(f"n: {n} grains (radius_mean {r_mean} m, volume fraction {volume_fraction:.2f}) "
+                                 "do not fit in the domain without overlap; reduce n or radius_mean, or enlarge "
+                                 "the domain")
+        self.x = np.concatenate([self.x, placed])
+        self.radius = np.concatenate([self.radius, r])
+        self.flags = np.concatenate([self.flags, np.zeros(n, dtype=np.uint32)])
+        self.seed = seed
+        return self
+
+    def _existing_grid(self, o, csize, nc):
+        grid = {}
+        for i, p in enumerate(self.x):
+            c = np.minimum(np.maximum(np.floor((p - o) / csize).astype(int), 0), nc - 1)
+            grid.setdefault(tuple(int(v) for v in c), []).append(i)
+        return grid
+
+    def _place_random(self, r, o, L, lo, hi, per, rng, max_attempts):
+        """Random sequential addition on a cell grid; (positions, n) or (None, number placed)."""
+        n = len(r)
+        cell = 2.0 * float(max(r.max(), self.radius.max() if len(self.radius) else 0.0))
+        nc = np.maximum(1, np.floor(L / cell).astype(int))
+        csize = L / nc
+        xs = [p for p in self.x]
+        rs = list(self.radius)
+        grid = self._existing_grid(o, csize, nc)
+        offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+
+        def neighbours(c):
+            out = set()
+            for d in offsets:
+                q = [c[a] + d[a] for a in range(3)]
+                ok = True
+                for a in range(3):
+                    if per[a]:
+                        q[a] %= nc[a]
+                    elif not 0 <= q[a] < nc[a]:
+                        ok = False
+                if ok:
+                    out.add(tuple(int(v) for v in q))
+            return out
+
+        placed = np.zeros((n, 3))
+        for k in range(n):
+            rk = r[k]
+            a_lo = np.where(per, lo, lo + rk)
+            a_hi = np.where(per, hi, hi - rk)
+            for _ in range(max_attempts):
+                p = a_lo + (a_hi - a_lo) * rng.random(3)
+                for a in range(2):  # periodic axes: [o, o + L)
+                    if per[a] and p[a] >= hi[a]:
+                        p[a] = lo[a]
+                c = tuple(int(v) for v in np.minimum(np.maximum(np.floor((p - o) / csize).astype(int), 0), nc - 1))
+                idx = [j for q in neighbours(c) for j in grid.get(q, ())]
+                if idx:
+                    d = np.asarray([xs[j] for j in idx]) - p
+                    for a in range(2):
+                        if per[a]:
+                            d[:, a] -= L[a] * np.round(d[:, a] / L[a])
+                    rr = np.asarray([rs[j] for j in idx]) + rk
+                    if np.any(np.einsum("ij,ij->i", d, d) < rr * rr):
+                        continue
+                break
+            else:
+                return None, k
+            grid.setdefault(c, []).append(len(xs))
+            xs.append(p)
+            rs.append(rk)
+            placed[k] = p
+        return placed, n
+
+    def _place_lattice(self, r, o, L, lo, hi, per, rng):
+        """Jittered cubic lattice; positions or None when there are too few free sites."""
+        n = len(r)
+        r_max = float(r.max())
+        d = 2.0 * r_max * (1.0 + 1e-9)
+        axes = []
+        for a in range(3):
+            if per[a]:
+                m = int(math.floor(L[a] / d))
+                if m < 1:
+                    return None
+                axes.append(lo[a] + (np.arange(m) + 0.5) * (L[a] / m))
+            else:
+                span = hi[a] - lo[a] - 2.0 * r_max
+                if span < 0:
+                    return None
+                m = int(math.floor(span / d)) + 1
+                axes.append(lo[a] + r_max + (np.arange(m) * (span / (m - 1)) if m > 1 else np.array([0.5 * span])))
+        spacing = np.array([ax[1] - ax[0] if len(ax) > 1 else (L[a] if per[a] else np.inf)
+                            for a, ax in enumerate(axes)])
+        sites = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        # Jitter within the slack of the site (neighbouring grains stay >= 2 r_max apart).
+        slack = np.minimum(0.5 * (spacing - d), r_max)
+        reach = r_max + float(np.sqrt(np.sum(slack ** 2)))
+        if len(self.radius):  # drop sites where a jittered grain could touch an existing one
+            keep = np.ones(len(sites), dtype=bool)
+            for p, rp in zip(self.x, self.radius):
+                dd = sites - p
+                for a in range(2):
+                    if per[a]:
+                        dd[:, a] -= L[a] * np.round(dd[:, a] / L[a])
+                keep &= np.einsum("ij,ij->i", dd, dd) >= (rp + reach) ** 2
+            sites = sites[keep]
+        if len(sites) < n:
+            return None
+        chosen = sites[rng.choice(len(sites), size=n, replace=False)]
+        placed = chosen + rng.uniform(-1.0, 1.0, (n, 3)) * slack
+        for a in range(3):
+            if per[a]:
+                placed[:, a] = lo[a] + np.mod(placed[:, a] - lo[a], L[a])
+                placed[:, a] = np.where(placed[:, a] >= hi[a], lo[a], placed[:, a])
+            else:  # clipping moves a grain towards its site: still clear of its neighbours
+                placed[:, a] = np.clip(placed[:, a], lo[a] + r, hi[a] - r)
+        return placed
+
+    # ---- material, walls, time --------------------------------------------------------------
+    def set_material(self, E=7e8, mu=0.5, rho_s=2600.0, gamma_n=0.0):
+        """Young's modulus E (Pa), friction coefficient mu, grain density rho_s (kg/m^3), normal damping gamma_n (N s/m)."""
+        self.E = _positive("E", E)
+        self.mu = _non_negative("mu", mu)
+        self.rho_s = _positive("rho_s", rho_s)
+        self.gamma_n = _non_negative("gamma_n", gamma_n)
+        return self
+
+    def set_gravity(self, g=(0.0, 0.0, -9.81)):
+        self.gravity = _triple("g", g, _finite)
+        return self
+
+    def set_bottom_wall(self, enabled=True):
+        self.bottom_wall = _bool("enabled", enabled)
+        return self
+
+    def set_top_wall(self, mode="none", z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0):
+        """Top wall: 'none', 'fixed', 'stress' (sigma0 + sigma_amp sin(2 pi sigma_freq t), Pa, integrated
+        with its mass in kg) or 'velocity' (m/s).  z defaults to just above the highest grain when written."""
+        if mode not in TOP_WALL_MODES:
+            raise ValueError(f"mode must be one of {', '.join(TOP_WALL_MODES)}, not {mode!r}")
+        zz = None if z is None else _finite("z", z)
+        if zz is not None and self.origin is not None and not zz > self.origin[2]:
+            raise ValueError(f"z must be above the domain bottom {self.origin[2]}, not {zz}")
+        m = _finite("mass", mass)
+        if mode == "stress" and not m > 0:
+            raise ValueError(f"mass must be > 0 for a stress-controlled wall, not {m}")
+        self.top = dict(mode=TOP_WALL_MODES[mode], z=zz, mass=m, sigma0=_finite("sigma0", sigma0),
+                        sigma_amp=_finite("sigma_amp", sigma_amp), sigma_freq=_non_negative("sigma_freq", sigma_freq),
+                        velocity=_finite("velocity", velocity))
+        return self
+
+    def set_time(self, t_end, file_dt, dt=None, dt_eps=0.07):
+        """End time and snapshot interval (s); dt None chooses dt_eps*sqrt(m_min/k_max) when written."""
+        self.t_end = _positive("t_end", t_end)
+        self.file_dt = _positive("file_dt", file_dt)
+        self.dt = None if dt is None else _positive("dt", dt)
+        self.dt_eps = _positive("dt_eps", dt_eps)
+        if self.dt_eps > 1:
+            raise ValueError(f"dt_eps must be <= 1 (about 0.07 is usual), not {self.dt_eps}")
+        return self
+
+    def set_profile(self, y, vx):
+        """Piecewise-linear v_x(y) (m, m/s) imposed on DRIVEN grains; y strictly increasing."""
+        ya = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else None
+        va = np.asarray(vx, dtype=float).reshape(-1) if np.ndim(vx) else None
+        if ya is None or not 1 <= len(ya) <= _fmt.MAX_PROFILE_POINTS:
+            raise ValueError(f"y must be a sequence of 1..{_fmt.MAX_PROFILE_POINTS} points")
+        if va is None or len(va) != len(ya):
+            raise ValueError(f"vx must have as many points as y ({len(ya)})")
+        if not np.all(np.isfinite(ya)):
+            raise ValueError("y must be finite")
+        if not np.all(np.isfinite(va)):
+            raise ValueError("vx must be finite")
+        if np.any(np.diff(ya) <= 0):
+            raise ValueError("y must be strictly increasing")
+        self.profile_y, self.profile_vx = ya, va
+        return self
+
+    def fix_grains_below(self, z):
+        """Flag grains with centre z < z FIXED (a rough bottom layer). Returns the number flagged."""
+        z = _finite("z", z)
+        sel = self.x[:, 2] < z
+        if not np.any(sel):
+            raise ValueError(f"z: no grain has its centre below z = {z}")
+        self.flags[sel] |= FLAG_FIXED
+        return int(sel.sum())
+
+    def drive_grains_above(self, z):
+        """Flag grains with centre z > z DRIVEN (v_x follows the profile). Returns the number flagged."""
+        z = _finite("z", z)
+        sel = self.x[:, 2] > z
+        if not np.any(sel):
+            raise ValueError(f"z: no grain has its centre above z = {z}")
+        self.flags[sel] |= FLAG_DRIVEN
+        return int(sel.sum())
+
+    def set_stop(self, rate, hold_time):
+        """Stop once |volumetric strain rate| < rate (1/s) for hold_time (s)."""
+        self.stop = (_positive("rate", rate), _non_negative("hold_time", hold_time))
+        return self
+
+    def set_max_contacts(self, n):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 256:
+            raise ValueError(f"n must be an integer in 1..256, not {n!r}")
+        self.max_contacts = int(n)
+        return self
+
+    # ---- derived numbers and output -----------------------------------------------------------
+    def critical_dt(self):
+        """sqrt(m_min / k_max) with k_max = E pi r_max (PHYSICS.md, 'Critical step')."""
+        if not len(self.radius):
+            raise ValueError("n: no grains yet (call add_random_grains)")
+        m_min = 4.0 / 3.0 * math.pi * float(self.radius.min()) ** 3 * self.rho_s
+        k_max = self.E * math.pi * float(self.radius.max())
+        return math.sqrt(m_min / k_max)
+
+    def sections(self):
+        """The file's sections as {name: numpy array}."""
+        self._need_domain("write")
+        if not len(self.radius):
+            raise ValueError("n: no grains yet (call add_random_grains)")
+        if self.t_end is None:
+            raise ValueError("t_end: call set_time(t_end, file_dt) first")
+        n = len(self.radius)
+        top_z = float(np.max(self.x[:, 2] + self.radius))
+        tz = self.top["z"]
+        if tz is None:
+            tz = top_z + 1e-3 * float(self.radius.mean()) if self.top["mode"] else self.origin[2] + self.length[2]
+        if self.top["mode"]:
+            if tz < float(np.max(self.x[:, 2])):
+                raise ValueError(f"z: the top wall at z = {tz} is below the centre of the highest grain")
+            if tz > self.origin[2] + self.length[2]:
+                raise ValueError(f"z: the top wall at z = {tz} is above the domain top "
+                                 f"{self.origin[2] + self.length[2]} (enlarge length[2])")
+        dt = self.dt if self.dt is not None else self.dt_eps * self.critical_dt()
+        f64, i32 = np.float64, np.int32
+        s = {
+            "meta/name": _fmt.name_array(self.name),
+            "meta/seed": np.uint64(self.seed),
+            "time/t": f64(0.0), "time/t_end": f64(self.t_end), "time/file_dt": f64(self.file_dt),
+            "time/step": np.int64(0), "time/file_index": np.int64(0), "time/dt_eps": f64(self.dt_eps),
+            "params/dt": f64(dt), "params/max_contacts": i32(self.max_contacts),
+            "material/E": f64(self.E), "material/mu": f64(self.mu), "material/rho_s": f64(self.rho_s),
+            "material/gamma_n": f64(self.gamma_n),
+            "domain/origin": np.array(self.origin, dtype=f64), "domain/length": np.array(self.length, dtype=f64),
+            "domain/periodic": np.array([int(p) for p in self.periodic], dtype=i32),
+            "gravity": np.array(self.gravity, dtype=f64),
+            "walls/bottom": i32(int(self.bottom_wall)),
+            "walls/top/mode": i32(self.top["mode"]), "walls/top/z": f64(tz), "walls/top/vz": f64(0.0),
+            "walls/top/mass": f64(self.top["mass"]), "walls/top/force": f64(0.0),
+            "walls/top/sigma0": f64(self.top["sigma0"]), "walls/top/sigma_amp": f64(self.top["sigma_amp"]),
+            "walls/top/sigma_freq": f64(self.top["sigma_freq"]), "walls/top/velocity": f64(self.top["velocity"]),
+            "profile/y": np.array(self.profile_y, dtype=f64), "profile/vx": np.array(self.profile_vx, dtype=f64),
+            "stop/enabled": i32(1 if self.stop else 0),
+            "stop/rate": f64(self.stop[0] if self.stop else 0.0),
+            "stop/hold_time": f64(self.stop[1] if self.stop else 0.0),
+            "stop/below_since": f64(-1.0),
+            "grains/x": np.array(self.x, dtype=f64), "grains/radius": np.array(self.radius, dtype=f64),
+            "grains/velocity": np.zeros((n, 3)), "grains/angular_velocity": np.zeros((n, 3)),
+            "grains/angular_position": np.zeros((n, 3)), "grains/force": np.zeros((n, 3)),
+            "grains/torque": np.zeros((n, 3)),
+            "grains/flags": np.array(self.flags, dtype=np.uint32), "grains/n_contacts": np.zeros(n, dtype=np.uint32),
+            "history/offset": np.zeros(n + 1, dtype=np.uint64), "history/partner": np.zeros(0, dtype=np.uint32),
+            "history/delta_t": np.zeros((0, 3)),
+        }
+        return s
+
+    def write(self, path=None):
+        """Write input/NAME.bin (or path); creates the folder. Returns the path written."""
+        s = self.sections()
+        if path is None:
+            path = os.path.join("input", self.name + ".bin")
+        d = os.path.dirname(os.fspath(path))
+        if d:
+            os.makedirs(d, exist_ok=True)
+        return _fmt.write(path, s)

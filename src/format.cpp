@@ -1,0 +1,705 @@
+// tillsim binary format v1: section I/O (read_sections/write_sections) and the State <-> sections
+// mapping. The byte layout is specified in docs/format.md; python/tillsim/format.py mirrors it.
+#include "tillsim/format.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+
+#include "tillsim/error.h"
+#include "tillsim/validate.h"
+
+#if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "tillsim's format code assumes a little-endian host"
+#endif
+
+namespace tillsim {
+
+size_t dtype_size(DType t) {
+  switch (t) {
+    case DType::kF64: return 8;
+    case DType::kF32: return 4;
+    case DType::kI32: return 4;
+    case DType::kU32: return 4;
+    case DType::kI64: return 8;
+    case DType::kU64: return 8;
+    case DType::kU8: return 1;
+  }
+  return 0;
+}
+
+const char* dtype_name(DType t) {
+  switch (t) {
+    case DType::kF64: return "f64";
+    case DType::kF32: return "f32";
+    case DType::kI32: return "i32";
+    case DType::kU32: return "u32";
+    case DType::kI64: return "i64";
+    case DType::kU64: return "u64";
+    case DType::kU8: return "u8";
+  }
+  return "?";
+}
+
+uint64_t Section::count() const {
+  uint64_t c = 1;
+  for (int d = 0; d < ndim && d < kMaxSectionDims; ++d) c *= shape[d];
+  return c;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Small helpers
+
+[[noreturn]] void input_error(const std::string& path, const std::string& msg) {
+  throw InputError(path + ": " + msg + "; fix the input");
+}
+
+[[noreturn]] void section_error(const std::string& path, const std::string& name, const std::string& msg) {
+  input_error(path, "section '" + name + "': " + msg);
+}
+
+uint32_t crc_of(const unsigned char* p, size_t n) {
+  uLong c = crc32(0L, Z_NULL, 0);
+  while (n > 0) {
+    const uInt k = n > (size_t(1) << 30) ? uInt(1u << 30) : uInt(n);
+    c = crc32(c, p, k);
+    p += k;
+    n -= k;
+  }
+  return uint32_t(c);
+}
+
+void put_u32(unsigned char* p, uint32_t v) {
+  for (int i = 0; i < 4; ++i) p[i] = (unsigned char)(v >> (8 * i));
+}
+void put_u64(unsigned char* p, uint64_t v) {
+  for (int i = 0; i < 8; ++i) p[i] = (unsigned char)(v >> (8 * i));
+}
+uint32_t get_u32(const unsigned char* p) {
+  uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v |= uint32_t(p[i]) << (8 * i);
+  return v;
+}
+uint64_t get_u64(const unsigned char* p) {
+  uint64_t v = 0;
+  for (int i = 0; i < 8; ++i) v |= uint64_t(p[i]) << (8 * i);
+  return v;
+}
+
+std::string hex32(uint32_t v) {
+  char b[16];
+  std::snprintf(b, sizeof b, "0x%08x", v);
+  return b;
+}
+
+std::string shape_str(uint8_t ndim, const uint64_t* shape) {
+  std::string s = "[";
+  for (int d = 0; d < ndim; ++d) {
+    if (d) s += ",";
+    s += std::to_string(shape[d]);
+  }
+  return s + "]";
+}
+
+bool valid_dtype(uint8_t code) { return dtype_size(DType(code)) != 0; }
+
+bool valid_section_name(const std::string& n) {
+  if (n.empty() || n.size() >= kSectionNameBytes) return false;
+  for (char c : n)
+    if (c < 0x21 || c > 0x7e) return false;
+  return true;
+}
+
+struct FileCloser {
+  void operator()(std::FILE* f) const {
+    if (f) std::fclose(f);
+  }
+};
+using File = std::unique_ptr<std::FILE, FileCloser>;
+
+// ---------------------------------------------------------------------------------------------
+// Section builders (writer side)
+
+Section make_section(const std::string& name, DType t, std::initializer_list<uint64_t> shape, const void* data,
+                     size_t n_elems) {
+  Section s;
+  s.name = name;
+  s.dtype = t;
+  s.ndim = uint8_t(shape.size());
+  int d = 0;
+  for (uint64_t e : shape) s.shape[d++] = e;
+  s.data.resize(n_elems * dtype_size(t));
+  if (!s.data.empty()) std::memcpy(s.data.data(), data, s.data.size());
+  return s;
+}
+
+Section f64_scalar(const std::string& name, Real v) {
+  const double d = double(v);
+  return make_section(name, DType::kF64, {}, &d, 1);
+}
+Section i32_scalar(const std::string& name, int32_t v) { return make_section(name, DType::kI32, {}, &v, 1); }
+Section i64_scalar(const std::string& name, int64_t v) { return make_section(name, DType::kI64, {}, &v, 1); }
+Section u64_scalar(const std::string& name, uint64_t v) { return make_section(name, DType::kU64, {}, &v, 1); }
+Section f64_vec3(const std::string& name, Vec3 v) {
+  const double d[3] = {double(v.x), double(v.y), double(v.z)};
+  return make_section(name, DType::kF64, {3}, d, 3);
+}
+Section f64_array(const std::string& name, const Real* v, size_t n) {
+  std::vector<double> d(v, v + n);
+  return make_section(name, DType::kF64, {n}, d.data(), n);
+}
+Section f64_rows3(const std::string& name, const std::vector<Real>& a, const std::vector<Real>& b,
+                  const std::vector<Real>& c) {
+  const size_t n = a.size();
+  std::vector<double> d(3 * n);
+  for (size_t i = 0; i < n; ++i) {
+    d[3 * i] = double(a[i]);
+    d[3 * i + 1] = double(b[i]);
+    d[3 * i + 2] = double(c[i]);
+  }
+  return make_section(name, DType::kF64, {n, 3}, d.data(), 3 * n);
+}
+
+void require_size(const char* what, size_t got, size_t want) {
+  if (got != want)
+    throw RunError(std::string("write_state: internal error: ") + what + " has " + std::to_string(got) +
+                   " entries, expected " + std::to_string(want));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Decoder (reader side): name -> section, with dtype/shape checks for the known sections.
+
+class Decoder {
+ public:
+  Decoder(const std::string& path, const std::vector<Section>& sections) : path_(path) {
+    for (const Section& s : sections) by_name_[s.name] = &s;
+  }
+
+  const Section* find(const std::string& name, bool required) const {
+    auto it = by_name_.find(name);
+    if (it == by_name_.end()) {
+      if (required) input_error(path_, "required section '" + name + "' is missing");
+      return nullptr;
+    }
+    return it->second;
+  }
+
+  // Checks dtype, ndim and the fixed dims (-1: any length).
+  void expect(const Section& s, DType t, std::initializer_list<int64_t> shape) const {
+    bool ok = s.dtype == t && s.ndim == shape.size();
+    std::string want = std::string(dtype_name(t)) + " with shape [";
+    int d = 0;
+    for (int64_t e : shape) {
+      if (d) want += ",";
+      want += e < 0 ? std::string("n") : std::to_string(e);
+      if (ok && e >= 0 && s.shape[d] != uint64_t(e)) ok = false;
+      ++d;
+    }
+    want += "]";
+    if (shape.size() == 0) want = std::string(dtype_name(t)) + " scalar (shape [])";
+    if (!ok)
+      section_error(path_, s.name, std::string("has dtype ") + dtype_name(s.dtype) + " and shape " +
+                                       shape_str(s.ndim, s.shape) + ", expected " + want);
+  }
+
+  void count_must_be(const Section& s, uint64_t got, uint64_t want, const std::string& why) const {
+    if (got != want)
+      section_error(path_, s.name, "has " + std::to_string(got) + " entries/rows, but " + why + " (expected " +
+                                       std::to_string(want) + ")");
+  }
+
+  template <class T>
+  T raw_scalar(const Section& s) const {
+    T v;
+    std::memcpy(&v, s.data.data(), sizeof v);
+    return v;
+  }
+
+  void f64(const std::string& name, Real& out, bool required) const {
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kF64, {});
+      out = Real(raw_scalar<double>(*s));
+    }
+  }
+  void i32(const std::string& name, int32_t& out, bool required) const {
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kI32, {});
+      out = raw_scalar<int32_t>(*s);
+    }
+  }
+  void i64(const std::string& name, int64_t& out, bool required) const {
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kI64, {});
+      out = raw_scalar<int64_t>(*s);
+    }
+  }
+  void u64(const std::string& name, uint64_t& out, bool required) const {
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kU64, {});
+      out = raw_scalar<uint64_t>(*s);
+    }
+  }
+  void vec3(const std::string& name, Vec3& out, bool required) const {
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kF64, {3});
+      double d[3];
+      std::memcpy(d, s->data.data(), sizeof d);
+      out = Vec3{Real(d[0]), Real(d[1]), Real(d[2])};
+    }
+  }
+  // [N,3] f64 -> three SoA vectors (left zero-filled of length n when the section is absent).
+  void rows3(const std::string& name, uint64_t n, std::vector<Real>& a, std::vector<Real>& b, std::vector<Real>& c,
+             bool required, const std::string& why) const {
+    a.assign(n, Real(0));
+    b.assign(n, Real(0));
+    c.assign(n, Real(0));
+    if (const Section* s = find(name, required)) {
+      expect(*s, DType::kF64, {-1, 3});
+      count_must_be(*s, s->shape[0], n, why);
+      const unsigned char* p = s->data.data();
+      for (uint64_t i = 0; i < n; ++i) {
+        double d[3];
+        std::memcpy(d, p + 24 * i, sizeof d);
+        a[i] = Real(d[0]);
+        b[i] = Real(d[1]);
+        c[i] = Real(d[2]);
+      }
+    }
+  }
+  void reals(const Section& s, Real* out) const {
+    const uint64_t n = s.count();
+    for (uint64_t i = 0; i < n; ++i) {
+      double d;
+      std::memcpy(&d, s.data.data() + 8 * i, sizeof d);
+      out[i] = Real(d);
+    }
+  }
+  template <class T>
+  void ints(const Section& s, std::vector<T>& out) const {
+    out.resize(s.count());
+    if (!out.empty()) std::memcpy(out.data(), s.data.data(), out.size() * sizeof(T));
+  }
+
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::map<std::string, const Section*> by_name_;
+};
+
+State decode_state(const std::string& path, const std::vector<Section>& sections) {
+  Decoder dec(path, sections);
+  State st;
+  SimParams& p = st.params;
+
+  // meta
+  if (const Section* s = dec.find("meta/name", false)) {
+    dec.expect(*s, DType::kU8, {-1});
+    st.name.assign(reinterpret_cast<const char*>(s->data.data()), s->data.size());
+  }
+  dec.u64("meta/seed", st.seed, false);
+
+  // time
+  dec.f64("time/t", st.time.t, false);
+  dec.f64("time/t_end", st.time.t_end, true);
+  dec.f64("time/file_dt", st.time.file_dt, true);
+  dec.i64("time/step", st.time.step, false);
+  dec.i64("time/file_index", st.time.file_index, false);
+  dec.f64("time/dt_eps", st.time.dt_eps, false);
+
+  // params, material, domain
+  dec.f64("params/dt", p.dt, false);
+  dec.i32("params/max_contacts", p.max_contacts, false);
+  dec.f64("material/E", p.material.E, true);
+  dec.f64("material/mu", p.material.mu, true);
+  dec.f64("material/rho_s", p.material.rho_s, true);
+  dec.f64("material/gamma_n", p.material.gamma_n, false);
+  dec.vec3("domain/origin", p.domain.origin, true);
+  dec.vec3("domain/length", p.domain.length, true);
+  if (const Section* s = dec.find("domain/periodic", false)) {
+    dec.expect(*s, DType::kI32, {2});
+    int32_t v[2];
+    std::memcpy(v, s->data.data(), sizeof v);
+    p.domain.periodic_x = v[0];
+    p.domain.periodic_y = v[1];
+  }
+  dec.vec3("gravity", p.gravity, false);
+
+  // walls
+  dec.i32("walls/bottom", p.bottom_wall, false);
+  dec.i32("walls/top/mode", p.top.mode, false);
+  dec.f64("walls/top/z", p.top.z, false);
+  dec.f64("walls/top/vz", p.top.vz, false);
+  dec.f64("walls/top/mass", p.top.mass, false);
+  dec.f64("walls/top/force", p.top.force, false);
+  dec.f64("walls/top/sigma0", p.top.sigma0, false);
+  dec.f64("walls/top/sigma_amp", p.top.sigma_amp, false);
+  dec.f64("walls/top/sigma_freq", p.top.sigma_freq, false);
+  dec.f64("walls/top/velocity", p.top.velocity, false);
+
+  // velocity profile
+  {
+    const Section* sy = dec.find("profile/y", false);
+    const Section* sv = dec.find("profile/vx", false);
+    if (sy && !sv) input_error(path, "section 'profile/y' is present but 'profile/vx' is missing");
+    if (sv && !sy) input_error(path, "section 'profile/vx' is present but 'profile/y' is missing");
+    p.profile.n = 0;
+    if (sy) {
+      dec.expect(*sy, DType::kF64, {-1});
+      dec.expect(*sv, DType::kF64, {-1});
+      dec.count_must_be(*sv, sv->shape[0], sy->shape[0], "'profile/y' has " + std::to_string(sy->shape[0]));
+      if (sy->shape[0] > uint64_t(kMaxProfilePoints))
+        section_error(path, "profile/y",
+                      "has " + std::to_string(sy->shape[0]) + " points, more than the " +
+                          std::to_string(kMaxProfilePoints) + " supported (kMaxProfilePoints)");
+      p.profile.n = int32_t(sy->shape[0]);
+      dec.reals(*sy, p.profile.y);
+      dec.reals(*sv, p.profile.vx);
+    }
+  }
+
+  // stop criterion
+  dec.i32("stop/enabled", st.stop.enabled, false);
+  dec.f64("stop/rate", st.stop.rate, false);
+  dec.f64("stop/hold_time", st.stop.hold_time, false);
+  dec.f64("stop/below_since", st.stop.below_since, false);
+
+  // grains
+  GrainArrays& g = st.grains;
+  const Section* sx = dec.find("grains/x", true);
+  dec.expect(*sx, DType::kF64, {-1, 3});
+  const uint64_t n = sx->shape[0];
+  if (n > uint64_t(kWallPartnerBase))
+    section_error(path, "grains/x",
+                  "holds " + std::to_string(n) + " grains, more than the " + std::to_string(kWallPartnerBase) +
+                      " that grain ids (u32) allow");
+  g.resize(size_t(n));
+  const std::string per_grain = "'grains/x' has " + std::to_string(n) + " rows (one per grain)";
+  dec.rows3("grains/x", n, g.x, g.y, g.z, true, per_grain);
+  {
+    const Section* s = dec.find("grains/radius", true);
+    dec.expect(*s, DType::kF64, {-1});
+    dec.count_must_be(*s, s->shape[0], n, per_grain);
+    dec.reals(*s, g.radius.data());
+  }
+  dec.rows3("grains/velocity", n, g.vx, g.vy, g.vz, false, per_grain);
+  dec.rows3("grains/angular_velocity", n, g.wx, g.wy, g.wz, false, per_grain);
+  dec.rows3("grains/angular_position", n, g.ax, g.ay, g.az, false, per_grain);
+  dec.rows3("grains/force", n, g.fx, g.fy, g.fz, false, per_grain);
+  dec.rows3("grains/torque", n, g.tx, g.ty, g.tz, false, per_grain);
+  for (auto [name, vec] : {std::pair<const char*, std::vector<uint32_t>*>{"grains/flags", &g.flags},
+                           {"grains/n_contacts", &g.n_contacts}}) {
+    if (const Section* s = dec.find(name, false)) {
+      dec.expect(*s, DType::kU32, {-1});
+      dec.count_must_be(*s, s->shape[0], n, per_grain);
+      dec.ints(*s, *vec);
+    }
+  }
+
+  // contact history
+  ContactHistory& h = st.history;
+  h.clear_for(size_t(n));
+  {
+    const Section* so = dec.find("history/offset", false);
+    const Section* sp = dec.find("history/partner", false);
+    const Section* sd = dec.find("history/delta_t", false);
+    if (!so && (sp || sd))
+      input_error(path, std::string("section '") + (sp ? "history/partner" : "history/delta_t") +
+                            "' is present but 'history/offset' is missing");
+    if (so) {
+      dec.expect(*so, DType::kU64, {-1});
+      dec.count_must_be(*so, so->shape[0], n + 1, per_grain + ", and the offsets need one more");
+      if (!sp) input_error(path, "section 'history/offset' is present but 'history/partner' is missing");
+      if (!sd) input_error(path, "section 'history/offset' is present but 'history/delta_t' is missing");
+      dec.expect(*sp, DType::kU32, {-1});
+      const uint64_t m = sp->shape[0];
+      dec.ints(*so, h.offset);
+      dec.ints(*sp, h.partner);
+      dec.rows3("history/delta_t", m, h.dx, h.dy, h.dz, true,
+                "'history/partner' has " + std::to_string(m) + " entries (one per contact)");
+    }
+  }
+  return st;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Section I/O
+
+std::vector<Section> read_sections(const std::string& path) {
+  File f(std::fopen(path.c_str(), "rb"));
+  if (!f) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
+  struct stat sb;
+  if (fstat(fileno(f.get()), &sb) != 0) input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
+  if (!S_ISREG(sb.st_mode)) input_error(path, "not a regular file");
+  const uint64_t size = uint64_t(sb.st_size);
+  uint64_t pos = 0;
+
+  auto read_exact = [&](void* dst, uint64_t nbytes, const std::string& what) {
+    unsigned char* d = static_cast<unsigned char*>(dst);
+    while (nbytes > 0) {
+      const size_t chunk = nbytes > (uint64_t(1) << 30) ? (size_t(1) << 30) : size_t(nbytes);
+      const size_t got = std::fread(d, 1, chunk, f.get());
+      if (got != chunk) {
+        if (std::ferror(f.get())) input_error(path, "read error while reading " + what + " (" + std::strerror(errno) + ")");
+        input_error(path, "truncated: the file ended while reading " + what);
+      }
+      d += got;
+      nbytes -= got;
+      pos += got;
+    }
+  };
+
+  unsigned char hdr[kFileHeaderBytes];
+  const size_t head = size_t(std::min<uint64_t>(size, kFileHeaderBytes));
+  read_exact(hdr, head, "the file header");
+  if (head < 8 || std::memcmp(hdr, kFormatMagic, 8) != 0)
+    input_error(path, "not a tillsim file (it does not start with the magic bytes \"TILLSIM\\0\")");
+  if (head < kFileHeaderBytes)
+    input_error(path, "truncated: the file ends inside its " + std::to_string(kFileHeaderBytes) + "-byte header (" +
+                          std::to_string(size) + " bytes)");
+  const uint32_t version = get_u32(hdr + 8);
+  const uint32_t n_sections = get_u32(hdr + 12);
+  if (version < kFormatMinVersion || version > kFormatVersion)
+    input_error(path, "unsupported format version " + std::to_string(version) + " (this build of tillsim reads version " +
+                          (kFormatMinVersion == kFormatVersion
+                               ? std::to_string(kFormatVersion)
+                               : std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion)) +
+                          ")");
+
+  std::vector<Section> out;
+  std::set<std::string> seen;
+  std::string prev;
+  for (uint32_t k = 0; k < n_sections; ++k) {
+    const std::string which = "section " + std::to_string(k + 1) + " of " + std::to_string(n_sections);
+    if (size - pos < kSectionHeaderBytes)
+      input_error(path, "truncated: the file ends inside the header of " + which +
+                            (k ? " (after section '" + prev + "')" : std::string(" (the first section)")));
+    unsigned char sh[kSectionHeaderBytes];
+    read_exact(sh, kSectionHeaderBytes, "the header of " + which);
+
+    // Name: NUL-padded ASCII, at least one NUL, zeros after it.
+    size_t len = 0;
+    while (len < kSectionNameBytes && sh[len] != 0) ++len;
+    bool name_ok = len > 0 && len < kSectionNameBytes;
+    for (size_t i = len; name_ok && i < kSectionNameBytes; ++i) name_ok = sh[i] == 0;
+    std::string name(reinterpret_cast<const char*>(sh), len);
+    name_ok = name_ok && valid_section_name(name);
+    if (!name_ok) input_error(path, which + " has an invalid name (expected 1..47 printable ASCII characters, NUL-padded)");
+    if (!seen.insert(name).second) section_error(path, name, "appears twice");
+
+    Section s;
+    s.name = name;
+    const uint8_t code = sh[48];
+    s.ndim = sh[49];
+    const uint32_t crc = get_u32(sh + 52);
+    for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
+    const uint64_t nbytes = get_u64(sh + 88);
+    if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
+    s.dtype = DType(code);
+    if (s.ndim > kMaxSectionDims)
+      section_error(path, name, "has ndim " + std::to_string(s.ndim) + " (at most " + std::to_string(kMaxSectionDims) + ")");
+    uint64_t count = 1;
+    bool overflow = false;
+    for (int d = 0; d < kMaxSectionDims; ++d) {
+      if (d >= s.ndim) {
+        if (s.shape[d] != 0)
+          section_error(path, name, "shape entry " + std::to_string(d) + " is " + std::to_string(s.shape[d]) +
+                                        " but ndim is " + std::to_string(s.ndim) + " (unused entries must be 0)");
+        continue;
+      }
+      if (s.shape[d] != 0 && count > std::numeric_limits<uint64_t>::max() / s.shape[d]) overflow = true;
+      count *= s.shape[d];
+    }
+    const uint64_t isz = dtype_size(s.dtype);
+    if (overflow || count > std::numeric_limits<uint64_t>::max() / isz || count * isz != nbytes)
+      section_error(path, name, "byte length " + std::to_string(nbytes) + " does not match dtype " + dtype_name(s.dtype) +
+                                    " and shape " + shape_str(s.ndim, s.shape));
+    const uint64_t pad = (8 - nbytes % 8) % 8;
+    if (size - pos < nbytes || size - pos - nbytes < pad)
+      input_error(path, "truncated: section '" + name + "' needs " + std::to_string(nbytes) + " payload bytes (+" +
+                            std::to_string(pad) + " padding) at offset " + std::to_string(pos) +
+                            ", but the file has only " + std::to_string(size) + " bytes");
+    s.data.resize(size_t(nbytes));
+    read_exact(s.data.data(), nbytes, "the payload of section '" + name + "'");
+    unsigned char padbuf[8];
+    read_exact(padbuf, pad, "the padding of section '" + name + "'");
+    const uint32_t got = crc_of(s.data.data(), s.data.size());
+    if (got != crc)
+      section_error(path, name, "checksum mismatch (stored CRC32 " + hex32(crc) + ", computed " + hex32(got) +
+                                    "): the file is damaged");
+    prev = name;
+    out.push_back(std::move(s));
+  }
+  if (pos != size)
+    input_error(path, std::to_string(size - pos) + " unexpected bytes after the last of the " +
+                          std::to_string(n_sections) + " sections (damaged header or appended data)");
+  return out;
+}
+
+void write_sections(const std::vector<Section>& sections, const std::string& path) {
+  // Check the sections first: a malformed one is a programming error, never a half-written file.
+  for (const Section& s : sections) {
+    if (!valid_section_name(s.name)) throw RunError(path + ": cannot write: invalid section name '" + s.name + "'");
+    if (!valid_dtype(uint8_t(s.dtype)) || s.ndim > kMaxSectionDims || s.count() * dtype_size(s.dtype) != s.data.size())
+      throw RunError(path + ": cannot write: section '" + s.name + "' has inconsistent dtype/shape/data");
+  }
+  if (sections.size() > std::numeric_limits<uint32_t>::max()) throw RunError(path + ": cannot write: too many sections");
+
+  const std::string tmp = path + ".tmp";
+  std::FILE* raw = std::fopen(tmp.c_str(), "wb");
+  if (!raw) throw RunError(path + ": cannot write: cannot create '" + tmp + "' (" + std::strerror(errno) + ")");
+  File f(raw);
+  auto fail = [&](const char* what, int err) {
+    f.reset();
+    std::remove(tmp.c_str());
+    throw RunError(path + ": cannot write: " + what + " failed (" + std::strerror(err) +
+                   "); no file was written under this name (an older one is unchanged)");
+  };
+  auto put = [&](const void* p, size_t n) {
+    if (n && std::fwrite(p, 1, n, f.get()) != n) fail("write", errno ? errno : EIO);
+  };
+
+  unsigned char hdr[kFileHeaderBytes] = {};
+  std::memcpy(hdr, kFormatMagic, 8);
+  put_u32(hdr + 8, kFormatVersion);
+  put_u32(hdr + 12, uint32_t(sections.size()));
+  put_u64(hdr + 16, 0);
+  put(hdr, sizeof hdr);
+  static const unsigned char zeros[8] = {};
+  for (const Section& s : sections) {
+    unsigned char sh[kSectionHeaderBytes] = {};
+    std::memcpy(sh, s.name.data(), s.name.size());
+    sh[48] = uint8_t(s.dtype);
+    sh[49] = s.ndim;
+    put_u32(sh + 52, crc_of(s.data.data(), s.data.size()));
+    for (int d = 0; d < s.ndim; ++d) put_u64(sh + 56 + 8 * d, s.shape[d]);
+    put_u64(sh + 88, s.data.size());
+    put(sh, sizeof sh);
+    put(s.data.data(), s.data.size());
+    put(zeros, (8 - s.data.size() % 8) % 8);
+  }
+  errno = 0;
+  if (std::fflush(f.get()) != 0) fail("flush", errno ? errno : EIO);
+  if (fsync(fileno(f.get())) != 0) fail("fsync", errno);
+  std::FILE* done = f.release();
+  if (std::fclose(done) != 0) {
+    const int err = errno;
+    std::remove(tmp.c_str());
+    throw RunError(path + ": cannot write: close failed (" + std::strerror(err) + "); no file was written under this name");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    std::remove(tmp.c_str());
+    throw RunError(path + ": cannot write: rename from '" + tmp + "' failed (" + std::strerror(err) + ")");
+  }
+  // Make the rename durable (best effort).
+  const size_t slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    (void)fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// State <-> sections
+
+std::vector<Section> state_to_sections(const State& st) {
+  const SimParams& p = st.params;
+  const GrainArrays& g = st.grains;
+  const ContactHistory& h = st.history;
+  const size_t n = g.size();
+  for (auto [what, v] : {std::pair<const char*, const std::vector<Real>*>{"grains.y", &g.y}, {"grains.z", &g.z},
+                         {"grains.radius", &g.radius}, {"grains.vx", &g.vx}, {"grains.vy", &g.vy},
+                         {"grains.vz", &g.vz}, {"grains.wx", &g.wx}, {"grains.wy", &g.wy}, {"grains.wz", &g.wz},
+                         {"grains.ax", &g.ax}, {"grains.ay", &g.ay}, {"grains.az", &g.az}, {"grains.fx", &g.fx},
+                         {"grains.fy", &g.fy}, {"grains.fz", &g.fz}, {"grains.tx", &g.tx}, {"grains.ty", &g.ty},
+                         {"grains.tz", &g.tz}})
+    require_size(what, v->size(), n);
+  require_size("grains.flags", g.flags.size(), n);
+  require_size("grains.n_contacts", g.n_contacts.size(), n);
+  require_size("history.offset", h.offset.size(), n + 1);
+  const size_t m = h.partner.size();
+  require_size("history.dx", h.dx.size(), m);
+  require_size("history.dy", h.dy.size(), m);
+  require_size("history.dz", h.dz.size(), m);
+  if (p.profile.n < 0 || p.profile.n > kMaxProfilePoints)
+    throw RunError("write_state: internal error: profile has " + std::to_string(p.profile.n) + " points");
+
+  std::vector<Section> out;
+  out.push_back(make_section("meta/name", DType::kU8, {st.name.size()}, st.name.data(), st.name.size()));
+  out.push_back(u64_scalar("meta/seed", st.seed));
+  out.push_back(f64_scalar("time/t", st.time.t));
+  out.push_back(f64_scalar("time/t_end", st.time.t_end));
+  out.push_back(f64_scalar("time/file_dt", st.time.file_dt));
+  out.push_back(i64_scalar("time/step", st.time.step));
+  out.push_back(i64_scalar("time/file_index", st.time.file_index));
+  out.push_back(f64_scalar("time/dt_eps", st.time.dt_eps));
+  out.push_back(f64_scalar("params/dt", p.dt));
+  out.push_back(i32_scalar("params/max_contacts", p.max_contacts));
+  out.push_back(f64_scalar("material/E", p.material.E));
+  out.push_back(f64_scalar("material/mu", p.material.mu));
+  out.push_back(f64_scalar("material/rho_s", p.material.rho_s));
+  out.push_back(f64_scalar("material/gamma_n", p.material.gamma_n));
+  out.push_back(f64_vec3("domain/origin", p.domain.origin));
+  out.push_back(f64_vec3("domain/length", p.domain.length));
+  const int32_t per[2] = {p.domain.periodic_x, p.domain.periodic_y};
+  out.push_back(make_section("domain/periodic", DType::kI32, {2}, per, 2));
+  out.push_back(f64_vec3("gravity", p.gravity));
+  out.push_back(i32_scalar("walls/bottom", p.bottom_wall));
+  out.push_back(i32_scalar("walls/top/mode", p.top.mode));
+  out.push_back(f64_scalar("walls/top/z", p.top.z));
+  out.push_back(f64_scalar("walls/top/vz", p.top.vz));
+  out.push_back(f64_scalar("walls/top/mass", p.top.mass));
+  out.push_back(f64_scalar("walls/top/force", p.top.force));
+  out.push_back(f64_scalar("walls/top/sigma0", p.top.sigma0));
+  out.push_back(f64_scalar("walls/top/sigma_amp", p.top.sigma_amp));
+  out.push_back(f64_scalar("walls/top/sigma_freq", p.top.sigma_freq));
+  out.push_back(f64_scalar("walls/top/velocity", p.top.velocity));
+  out.push_back(f64_array("profile/y", p.profile.y, size_t(p.profile.n)));
+  out.push_back(f64_array("profile/vx", p.profile.vx, size_t(p.profile.n)));
+  out.push_back(i32_scalar("stop/enabled", st.stop.enabled));
+  out.push_back(f64_scalar("stop/rate", st.stop.rate));
+  out.push_back(f64_scalar("stop/hold_time", st.stop.hold_time));
+  out.push_back(f64_scalar("stop/below_since", st.stop.below_since));
+  out.push_back(f64_rows3("grains/x", g.x, g.y, g.z));
+  out.push_back(f64_array("grains/radius", g.radius.data(), n));
+  out.push_back(f64_rows3("grains/velocity", g.vx, g.vy, g.vz));
+  out.push_back(f64_rows3("grains/angular_velocity", g.wx, g.wy, g.wz));
+  out.push_back(f64_rows3("grains/angular_position", g.ax, g.ay, g.az));
+  out.push_back(f64_rows3("grains/force", g.fx, g.fy, g.fz));
+  out.push_back(f64_rows3("grains/torque", g.tx, g.ty, g.tz));
+  out.push_back(make_section("grains/flags", DType::kU32, {n}, g.flags.data(), n));
+  out.push_back(make_section("grains/n_contacts", DType::kU32, {n}, g.n_contacts.data(), n));
+  out.push_back(make_section("history/offset", DType::kU64, {n + 1}, h.offset.data(), n + 1));
+  out.push_back(make_section("history/partner", DType::kU32, {m}, h.partner.data(), m));
+  out.push_back(f64_rows3("history/delta_t", h.dx, h.dy, h.dz));
+  return out;
+}
+
+State read_state_unvalidated(const std::string& path) { return decode_state(path, read_sections(path)); }
+
+State read_state(const std::string& path) {
+  State s = read_state_unvalidated(path);
+  validate_state(s, path);
+  return s;
+}
+
+void write_state(const State& s, const std::string& path) { write_sections(state_to_sections(s), path); }
+
+}  // namespace tillsim

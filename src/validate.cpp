@@ -1,0 +1,244 @@
+// Semantic validation of a State: every value a run depends on, with one-line messages that name
+// the file, the section (docs/format.md) and the problem.
+#include "tillsim/validate.h"
+
+#include <charconv>
+#include <cmath>
+#include <string>
+
+#include "tillsim/error.h"
+
+namespace tillsim {
+
+namespace {
+
+std::string num(double v) {
+  char b[64];
+  auto r = std::to_chars(b, b + sizeof b, v);
+  return std::string(b, r.ptr);
+}
+
+class Checker {
+ public:
+  explicit Checker(const std::string& where) : where_(where) {}
+
+  [[noreturn]] void fail(const std::string& section, const std::string& msg) const {
+    throw InputError(where_ + ": section '" + section + "': " + msg + "; fix the input");
+  }
+
+  void finite(const std::string& sec, Real v) const {
+    if (!std::isfinite(v)) fail(sec, "value " + num(double(v)) + " is not finite");
+  }
+  void positive(const std::string& sec, Real v, const char* unit) const {
+    if (!std::isfinite(v) || !(v > 0)) fail(sec, "value " + num(double(v)) + " " + unit + " (must be finite and > 0)");
+  }
+  void non_negative(const std::string& sec, Real v, const char* unit) const {
+    if (!std::isfinite(v) || !(v >= 0)) fail(sec, "value " + num(double(v)) + " " + unit + " (must be finite and >= 0)");
+  }
+  void flag01(const std::string& sec, int32_t v) const {
+    if (v != 0 && v != 1) fail(sec, "value " + std::to_string(v) + " (must be 0 or 1)");
+  }
+  void vec_finite(const std::string& sec, Vec3 v) const {
+    if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+      fail(sec, "(" + num(double(v.x)) + ", " + num(double(v.y)) + ", " + num(double(v.z)) + ") is not finite");
+  }
+  void size(const std::string& sec, size_t got, size_t want, const std::string& why) const {
+    if (got != want)
+      fail(sec, "has " + std::to_string(got) + " entries, expected " + std::to_string(want) + " (" + why + ")");
+  }
+  // Per-grain 3-vectors must be finite.
+  void rows_finite(const std::string& sec, const std::vector<Real>& a, const std::vector<Real>& b,
+                   const std::vector<Real>& c, const char* what, const char* unit) const {
+    for (size_t i = 0; i < a.size(); ++i)
+      if (!std::isfinite(a[i]) || !std::isfinite(b[i]) || !std::isfinite(c[i]))
+        fail(sec, "grain " + std::to_string(i) + " has " + what + " (" + num(double(a[i])) + ", " + num(double(b[i])) +
+                      ", " + num(double(c[i])) + ") " + unit + " (must be finite)");
+  }
+
+ private:
+  std::string where_;
+};
+
+}  // namespace
+
+bool valid_simulation_name(const std::string& name) {
+  if (name.empty() || name.size() > kMaxNameLength || name == "." || name == "..") return false;
+  for (char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+void validate_state(const State& s, const std::string& where) {
+  const Checker c(where);
+  const SimParams& p = s.params;
+  const TimeState& t = s.time;
+
+  // meta
+  if (!valid_simulation_name(s.name))
+    c.fail("meta/name", "name '" + s.name + "' is not usable (1.." + std::to_string(kMaxNameLength) +
+                            " characters from A-Z a-z 0-9 . _ -, not '.' or '..')");
+
+  // time
+  if (!std::isfinite(t.t) || t.t < 0) c.fail("time/t", "time " + num(double(t.t)) + " s (must be finite and >= 0)");
+  if (!std::isfinite(t.t_end)) c.fail("time/t_end", "value " + num(double(t.t_end)) + " is not finite");
+  if (t.t_end < t.t)
+    c.fail("time/t_end", "end time " + num(double(t.t_end)) + " s is before the current time time/t = " + num(double(t.t)) + " s");
+  c.positive("time/file_dt", t.file_dt, "s");
+  c.positive("time/dt_eps", t.dt_eps, "");
+  if (t.step < 0) c.fail("time/step", "value " + std::to_string(t.step) + " (must be >= 0)");
+  if (t.file_index < 0) c.fail("time/file_index", "value " + std::to_string(t.file_index) + " (must be >= 0)");
+  if (!std::isfinite(p.dt) || p.dt < 0)
+    c.fail("params/dt", "time step " + num(double(p.dt)) + " s (must be finite and >= 0; 0 means automatic)");
+  if (p.max_contacts < kMinMaxContacts || p.max_contacts > kMaxMaxContacts)
+    c.fail("params/max_contacts", "value " + std::to_string(p.max_contacts) + " (must be " +
+                                      std::to_string(kMinMaxContacts) + ".." + std::to_string(kMaxMaxContacts) + ")");
+
+  // material
+  c.positive("material/E", p.material.E, "Pa");
+  c.non_negative("material/mu", p.material.mu, "");
+  c.positive("material/rho_s", p.material.rho_s, "kg/m^3");
+  c.non_negative("material/gamma_n", p.material.gamma_n, "N s/m");
+
+  // domain, gravity
+  const Domain& d = p.domain;
+  c.vec_finite("domain/origin", d.origin);
+  const Real L[3] = {d.length.x, d.length.y, d.length.z};
+  for (int a = 0; a < 3; ++a)
+    if (!std::isfinite(L[a]) || !(L[a] > 0))
+      c.fail("domain/length", std::string("length along ") + "xyz"[a] + " is " + num(double(L[a])) +
+                                  " m (must be finite and > 0)");
+  c.flag01("domain/periodic", d.periodic_x);
+  c.flag01("domain/periodic", d.periodic_y);
+  c.vec_finite("gravity", p.gravity);
+
+  // walls
+  c.flag01("walls/bottom", p.bottom_wall);
+  const TopWall& w = p.top;
+  if (w.mode < int32_t(TopWallMode::kNone) || w.mode > int32_t(TopWallMode::kVelocity))
+    c.fail("walls/top/mode", "mode " + std::to_string(w.mode) + " (must be 0 none, 1 fixed, 2 stress or 3 velocity)");
+  c.finite("walls/top/z", w.z);
+  c.finite("walls/top/vz", w.vz);
+  c.finite("walls/top/mass", w.mass);
+  c.finite("walls/top/force", w.force);
+  c.finite("walls/top/sigma0", w.sigma0);
+  c.finite("walls/top/sigma_amp", w.sigma_amp);
+  c.finite("walls/top/sigma_freq", w.sigma_freq);
+  c.finite("walls/top/velocity", w.velocity);
+  if (w.mode == int32_t(TopWallMode::kStress) && !(w.mass > 0))
+    c.fail("walls/top/mass", "mass " + num(double(w.mass)) + " kg with a stress-controlled top wall (must be > 0)");
+  if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > d.origin.z))
+    c.fail("walls/top/z", "top wall at z = " + num(double(w.z)) + " m is not above the domain bottom z = " +
+                              num(double(d.origin.z)) + " m");
+
+  // velocity profile
+  const VelocityProfile& pr = p.profile;
+  if (pr.n < 0 || pr.n > kMaxProfilePoints)
+    c.fail("profile/y", "has " + std::to_string(pr.n) + " points (at most " + std::to_string(kMaxProfilePoints) + ")");
+  for (int k = 0; k < pr.n; ++k) {
+    if (!std::isfinite(pr.y[k])) c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(double(pr.y[k])) + " m (must be finite)");
+    if (!std::isfinite(pr.vx[k]))
+      c.fail("profile/vx", "point " + std::to_string(k) + " has vx = " + num(double(pr.vx[k])) + " m/s (must be finite)");
+    if (k > 0 && !(pr.y[k] > pr.y[k - 1]))
+      c.fail("profile/y", "y is not strictly increasing: point " + std::to_string(k) + " has y = " + num(double(pr.y[k])) +
+                              " m after " + num(double(pr.y[k - 1])) + " m");
+  }
+
+  // stop criterion
+  c.flag01("stop/enabled", s.stop.enabled);
+  c.non_negative("stop/rate", s.stop.rate, "1/s");
+  c.non_negative("stop/hold_time", s.stop.hold_time, "s");
+  c.finite("stop/below_since", s.stop.below_since);
+
+  // grains: counts
+  const GrainArrays& g = s.grains;
+  const size_t n = g.x.size();
+  const std::string per = "one per grain, " + std::to_string(n) + " grains";
+  if (n == 0) c.fail("grains/x", "the file holds no grains (at least one is needed)");
+  if (n >= size_t(kWallPartnerBase)) c.fail("grains/x", "too many grains (" + std::to_string(n) + ")");
+  c.size("grains/x", g.y.size(), n, per);
+  c.size("grains/x", g.z.size(), n, per);
+  c.size("grains/radius", g.radius.size(), n, per);
+  for (auto [sec, v] : {std::pair<const char*, const std::vector<Real>*>{"grains/velocity", &g.vx},
+                        {"grains/velocity", &g.vy}, {"grains/velocity", &g.vz},
+                        {"grains/angular_velocity", &g.wx}, {"grains/angular_velocity", &g.wy},
+                        {"grains/angular_velocity", &g.wz}, {"grains/angular_position", &g.ax},
+                        {"grains/angular_position", &g.ay}, {"grains/angular_position", &g.az},
+                        {"grains/force", &g.fx}, {"grains/force", &g.fy}, {"grains/force", &g.fz},
+                        {"grains/torque", &g.tx}, {"grains/torque", &g.ty}, {"grains/torque", &g.tz}})
+    c.size(sec, v->size(), n, per);
+  c.size("grains/flags", g.flags.size(), n, per);
+  c.size("grains/n_contacts", g.n_contacts.size(), n, per);
+
+  // grains: values
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(g.radius[i]) || !(g.radius[i] > 0))
+      c.fail("grains/radius", "grain " + std::to_string(i) + " has radius " + num(double(g.radius[i])) +
+                                  " m (must be finite and > 0)");
+  c.rows_finite("grains/x", g.x, g.y, g.z, "position", "m");
+  c.rows_finite("grains/velocity", g.vx, g.vy, g.vz, "velocity", "m/s");
+  c.rows_finite("grains/angular_velocity", g.wx, g.wy, g.wz, "angular velocity", "rad/s");
+  c.rows_finite("grains/angular_position", g.ax, g.ay, g.az, "angular position", "rad");
+  c.rows_finite("grains/force", g.fx, g.fy, g.fz, "force", "N");
+  c.rows_finite("grains/torque", g.tx, g.ty, g.tz, "torque", "N m");
+  const Real o[3] = {d.origin.x, d.origin.y, d.origin.z};
+  const bool periodic[3] = {d.periodic_x != 0, d.periodic_y != 0, false};
+  const std::vector<Real>* pos[3] = {&g.x, &g.y, &g.z};
+  for (size_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) {
+      const Real v = (*pos[a])[i], lo = o[a], hi = o[a] + L[a];
+      const bool inside = periodic[a] ? (v >= lo && v < hi) : (v >= lo && v <= hi);
+      if (!inside)
+        c.fail("grains/x", "grain " + std::to_string(i) + " at " + "xyz"[a] + " = " + num(double(v)) +
+                               " m is outside the domain [" + num(double(lo)) + ", " + num(double(hi)) +
+                               (periodic[a] ? ") on periodic axis " : "] on axis ") + "xyz"[a]);
+    }
+    if (w.mode != int32_t(TopWallMode::kNone) && g.z[i] > w.z)
+      c.fail("grains/x", "grain " + std::to_string(i) + " at z = " + num(double(g.z[i])) +
+                             " m is above the top wall at walls/top/z = " + num(double(w.z)) + " m");
+    if (g.flags[i] & ~kKnownGrainFlags)
+      c.fail("grains/flags", "grain " + std::to_string(i) + " has unknown flag bits " + std::to_string(g.flags[i]) +
+                                 " (known: 1 FIXED, 2 DRIVEN)");
+  }
+
+  // contact history
+  const ContactHistory& h = s.history;
+  const size_t m = h.partner.size();
+  c.size("history/offset", h.offset.size(), n + 1, "number of grains + 1");
+  c.size("history/delta_t", h.dx.size(), m, "one per entry of history/partner");
+  c.size("history/delta_t", h.dy.size(), m, "one per entry of history/partner");
+  c.size("history/delta_t", h.dz.size(), m, "one per entry of history/partner");
+  if (h.offset[0] != 0) c.fail("history/offset", "first offset is " + std::to_string(h.offset[0]) + " (must be 0)");
+  for (size_t i = 0; i < n; ++i) {
+    const uint64_t b = h.offset[i], e = h.offset[i + 1];
+    if (e < b)
+      c.fail("history/offset", "offsets are not monotone: grain " + std::to_string(i) + " has offsets " +
+                                   std::to_string(b) + " .. " + std::to_string(e));
+    if (e > m)
+      c.fail("history/offset", "grain " + std::to_string(i) + " ends at offset " + std::to_string(e) +
+                                   ", beyond the " + std::to_string(m) + " entries of history/partner");
+    if (e - b > uint64_t(p.max_contacts))
+      c.fail("history/offset", "grain " + std::to_string(i) + " has " + std::to_string(e - b) +
+                                   " history entries, more than params/max_contacts = " + std::to_string(p.max_contacts));
+    for (uint64_t k = b; k < e; ++k) {
+      const uint32_t q = h.partner[k];
+      const bool grain = q < n && q != i;
+      const bool wall = q >= kWallPartnerBase && q - kWallPartnerBase < uint32_t(kMaxWalls);
+      if (!grain && !wall)
+        c.fail("history/partner", "entry " + std::to_string(k) + " of grain " + std::to_string(i) + " has partner " +
+                                      std::to_string(q) + " (must be another grain id < " + std::to_string(n) +
+                                      " or a wall code " + std::to_string(kWallPartnerBase) + "+0.." +
+                                      std::to_string(kMaxWalls - 1) + ")");
+      if (!std::isfinite(h.dx[k]) || !std::isfinite(h.dy[k]) || !std::isfinite(h.dz[k]))
+        c.fail("history/delta_t", "entry " + std::to_string(k) + " of grain " + std::to_string(i) +
+                                      " is not finite");
+    }
+  }
+  if (h.offset[n] != m)
+    c.fail("history/offset", "last offset is " + std::to_string(h.offset[n]) + ", but history/partner has " +
+                                 std::to_string(m) + " entries (they must be equal)");
+}
+
+}  // namespace tillsim
