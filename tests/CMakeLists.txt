@@ -9,6 +9,7 @@ if(NOT TARGET GTest::gtest_main)
   if(EXISTS "${_tillsim_gtest_src}/CMakeLists.txt")
     # Machines without a GoogleTest package carry Debian's /usr/src/googletest here.
     set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+    set(CMAKE_POLICY_VERSION_MINIMUM 3.5)  # CMake 4.x: accept googletest's old minimum
     set(BUILD_GMOCK OFF CACHE BOOL "" FORCE)
     add_subdirectory("${_tillsim_gtest_src}" "${CMAKE_BINARY_DIR}/third_party/googletest" EXCLUDE_FROM_ALL SYSTEM)
   else()
@@ -19,13 +20,18 @@ endif()
 
 include(GoogleTest)
 
+# Test systems are small: OpenMP threads cost more than they give, and under `ctest -j` on two
+# cores they oversubscribe. Tests that need several threads set them themselves.
+set(TILLSIM_TEST_OMP_THREADS "1" CACHE STRING "OMP_NUM_THREADS of each test process")
+
 # tillsim_add_test(name): tests/name.cpp linked to the engine, cases registered with ctest.
 # PRE_TEST discovery lists the cases when ctest runs, so building never runs a test binary.
 function(tillsim_add_test name)
   add_executable(${name} ${name}.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE tillsim_core GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                       PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=${TILLSIM_TEST_OMP_THREADS}")
 endfunction()
 
 tillsim_add_test(test_contact_law)

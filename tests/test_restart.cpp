@@ -2,6 +2,10 @@
 // a file); the same input gives the same bits; exceeding max_contacts is an error that says so.
 #include "backend_conformance.h"
 
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
+
 namespace tillsim {
 namespace {
 
@@ -43,6 +47,19 @@ TEST(Restart, HistoryMatters) {
 }
 
 TEST(Restart, SameInputSameBits) { conformance::deterministic("cpu"); }
+
+#if defined(_OPENMP)
+TEST(Restart, ThreadCountDoesNotChangeBits) {
+  const State s = test::settling_packing(13);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const State one = test::run_cpu(s, 200);
+  omp_set_num_threads(3);
+  const State three = test::run_cpu(s, 200);
+  omp_set_num_threads(saved);
+  conformance::expect_states_equal(one, three);
+}
+#endif
 
 TEST(Restart, HistoryCopiesStayExactNegatives) {
   const State e = test::run_cpu(test::settling_packing(3), 300);
