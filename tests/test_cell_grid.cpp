@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 #include <set>
 
@@ -172,6 +173,14 @@ TEST(CellGrid, CellCoordClampsToEdgeCells) {
   EXPECT_EQ(cell_coord(0.5, 0.0, 10.0, 5), 4);
   EXPECT_EQ(cell_coord(123.0, 0.0, 10.0, 5), 4);
   EXPECT_EQ(cell_coord(1.25, 1.0, 10.0, 5), 2);  // origin offset
+  // A diverged grain (far away, or NaN) must still land in a valid cell, never out of the table.
+  // (volatile: evaluated at run time, as in a real run, not folded by the compiler)
+  volatile Real far = 1e12, nan = std::nan(""), inf = HUGE_VAL;
+  EXPECT_EQ(cell_coord(far, 0.0, 10.0, 5), 4);
+  EXPECT_EQ(cell_coord(-far, 0.0, 10.0, 5), 0);
+  EXPECT_EQ(cell_coord(inf, 0.0, 10.0, 5), 4);
+  const int32_t c_nan = cell_coord(nan, 0.0, 10.0, 5);
+  EXPECT_TRUE(c_nan >= 0 && c_nan < 5) << c_nan;
 }
 
 TEST(CellGrid, WrapCoord) {

@@ -16,11 +16,13 @@ struct CellGrid {
 };
 
 // Cell coordinate along one axis; positions outside the grid are clamped to the edge cells,
-// which keeps neighbouring grains in neighbouring (or the same) cells.
+// which keeps neighbouring grains in neighbouring (or the same) cells. Clamping happens before
+// the conversion to int, so a diverged grain (far away, inf or NaN) still gets a valid cell.
 TILLSIM_HD inline int32_t cell_coord(Real p, Real origin, Real inv_size, int32_t n) {
   const Real u = (p - origin) * inv_size;
-  int32_t c = u < Real(0) ? 0 : int32_t(u);
-  return c >= n ? n - 1 : c;
+  if (!(u >= Real(0))) return 0;  // also NaN
+  if (u >= Real(n)) return n - 1;
+  return int32_t(u);
 }
 
 TILLSIM_HD inline uint32_t cell_index(int32_t ix, int32_t iy, int32_t iz, const CellGrid& g) {
