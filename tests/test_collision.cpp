@@ -151,6 +151,25 @@ TEST(Collision, FrictionlessObliqueCollisionConservesEnergy) {
   EXPECT_GT(std::abs(e.end.grains.vy[0]), 0.05);
 }
 
+TEST(Collision, NormalDampingDissipates) {
+  // With gamma_n > 0 the collision is inelastic: energy goes down, and more with more damping.
+  Real previous = 1;
+  for (Real zeta : {0.05, 0.2, 0.5}) {
+    Collision c = make_collision(0, 2e-4, 0.5, 60);
+    c.s.params.material.gamma_n = 2 * zeta * std::sqrt(c.k * c.m_eff);
+    c.steps *= 2;
+    const State e = test::run_cpu(c.s, c.steps);
+    ASSERT_EQ(e.grains.n_contacts[0], 0u);
+    const Real ratio = test::kinetic_energy(e) / test::kinetic_energy(c.s);
+    EXPECT_LT(ratio, previous) << "zeta " << zeta;
+    EXPECT_GT(ratio, 0.0) << "zeta " << zeta;
+    previous = ratio;
+    // Momentum is still conserved.
+    EXPECT_LT(norm(test::linear_momentum(e) - test::linear_momentum(c.s)), 1e-15);
+  }
+  EXPECT_LT(previous, 0.5);
+}
+
 // CabanaMD-style: integrate through a collision, flip the velocities, integrate back.
 TEST(Collision, HeadOnIsTimeReversible) {
   const Collision c = make_collision(0, 3e-4, 0, 50);
