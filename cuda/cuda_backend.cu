@@ -3,6 +3,7 @@
 // n steps without synchronising and checks for contact overflow once at the end.
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <sstream>
 
 #include "cuda_backend.h"
@@ -42,9 +43,13 @@ class CudaBackend final : public Backend {
     TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
     TILLSIM_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     description_ = card_description(device_);
+    // TILLSIM_CUDA_GRAPHS=0 launches every kernel directly (for timing comparisons).
+    const char* g = std::getenv("TILLSIM_CUDA_GRAPHS");
+    use_graphs_ = !(g && std::string(g) == "0");
   }
   ~CudaBackend() override {
     cudaSetDevice(device_);
+    reset_graphs();
     cudaStreamSynchronize(stream_);
     cudaStreamDestroy(stream_);
   }
@@ -58,19 +63,26 @@ class CudaBackend final : public Backend {
   void set_params(const SimParams& p) override;
 
   uint64_t device_bytes() const;
+  // Run `steps` steps with an event between stages and return the mean time per stage (a table).
+  std::string profile(int64_t steps);
 
  private:
+  // Stage boundaries of one step, for profile(); null outside profiling.
+  enum Stage { kStageIntegrate, kStageSort, kStageReorder, kStageGather, kStageWallSum, kStages };
+  void mark(int stage);
+  void launch_step(bool joined);
+  cudaGraphExec_t graph_of_steps();
+  void reset_graphs();
   static size_t bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   void allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   GrainView view(int set);
-  HistoryBuffers history() { return {h_partner_.data(), h_d_[0].data(), h_d_[1].data(), h_d_[2].data()}; }
-  HistoryBuffers prev_buffers() {
-    return {prev_partner_.data(), prev_d_[0].data(), prev_d_[1].data(), prev_d_[2].data()};
+  HistoryView history_of(int set) {
+    return {h_partner_[set].data(), h_d_[set][0].data(), h_d_[set][1].data(), h_d_[set][2].data()};
   }
-  HistoryView prev_view() { return {prev_partner_.data(), prev_d_[0].data(), prev_d_[1].data(), prev_d_[2].data()}; }
   DeviceScalars* scalars() { return scalars_.data(); }
-  void sort_stage();
-  void contact_stage(const SimParams& p);
+  // Sort, move the grains into the other set, gather contacts there (reading the old history
+  // through the sort order, writing the new one in the new order), sum the wall force.
+  void sort_and_contacts(const SimParams& p);
   void check_overflow();
 
   int device_;
@@ -85,14 +97,75 @@ class CudaBackend final : public Backend {
   DeviceBuffer<uint32_t> flags_[2], id_[2];
   DeviceBuffer<Real> stay_[kStayReal];
   DeviceBuffer<uint32_t> n_contacts_;
-  DeviceBuffer<uint32_t> h_partner_, prev_partner_;
-  DeviceBuffer<Real> h_d_[3], prev_d_[3];
+  // Contact history, one table per set: set cur_ holds the history of the current slot order.
+  DeviceBuffer<uint32_t> h_partner_[2];
+  DeviceBuffer<Real> h_d_[2][3];
   CellSorter sorter_;
   Reducer reducer_;
   DeviceBuffer<DeviceScalars> scalars_;
   DeviceBuffer<uint32_t> max_out_;
   GrainStorage host_;  // staging area in id order for upload/download
+  // advance() replays kGraphSteps joined steps as one CUDA graph (launch latency dominates small
+  // systems); one graph per starting moved set, rebuilt after upload() and set_params().
+  static constexpr int64_t kGraphSteps = 8;  // even: the moved set returns to where it started
+  cudaGraphExec_t graphs_[2] = {nullptr, nullptr};
+  bool use_graphs_ = true;
+  cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
 };
+
+void CudaBackend::reset_graphs() {
+  for (auto& g : graphs_) {
+    if (g) cudaGraphExecDestroy(g);
+    g = nullptr;
+  }
+}
+
+void CudaBackend::mark(int stage) {
+  if (stage_events_) TILLSIM_CUDA_CHECK(cudaEventRecord(stage_events_[stage], stream_));
+}
+
+// One time step. joined: the second half of the previous step runs first, fused into the same
+// kernels (the first step of an advance() call has none).
+void CudaBackend::launch_step(bool joined) {
+  mark(kStageIntegrate);
+  launch_top_wall(scalars(), params_, joined, true, stream_);
+  launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
+                         stream_);
+  sort_and_contacts(params_);
+}
+
+void CudaBackend::sort_and_contacts(const SimParams& p) {
+  mark(kStageSort);
+  sorter_.sort(stream_);
+  mark(kStageReorder);
+  sorter_.reorder(view(cur_), view(1 - cur_), stream_);
+  mark(kStageGather);
+  launch_gather(view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
+  cur_ = 1 - cur_;
+  mark(kStageWallSum);
+  // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
+  reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
+  mark(kStages);
+}
+
+cudaGraphExec_t CudaBackend::graph_of_steps() {
+  cudaGraphExec_t& exec = graphs_[cur_];
+  if (exec) return exec;
+  cudaGraph_t graph = nullptr;
+  TILLSIM_CUDA_CHECK(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
+  try {
+    for (int64_t k = 0; k < kGraphSteps; ++k) launch_step(true);
+  } catch (...) {
+    cudaStreamEndCapture(stream_, &graph);
+    if (graph) cudaGraphDestroy(graph);
+    throw;
+  }
+  TILLSIM_CUDA_CHECK(cudaStreamEndCapture(stream_, &graph));
+  const cudaError_t e = cudaGraphInstantiate(&exec, graph, 0);
+  cudaGraphDestroy(graph);
+  TILLSIM_CUDA_CHECK(e);
+  return exec;
+}
 
 GrainView CudaBackend::view(int set) {
   GrainView v;
@@ -108,8 +181,8 @@ GrainView CudaBackend::view(int set) {
   v.flags = flags_[set].data();
   v.id = id_[set].data();
   v.n_contacts = n_contacts_.data();
-  v.h_partner = h_partner_.data();
-  v.h_dx = h_d_[0].data(), v.h_dy = h_d_[1].data(), v.h_dz = h_d_[2].data();
+  v.h_partner = h_partner_[set].data();
+  v.h_dx = h_d_[set][0].data(), v.h_dy = h_d_[set][1].data(), v.h_dz = h_d_[set][2].data();
   v.cell_start = sorter_.cell_start();
   v.cell_end = sorter_.cell_end();
   return v;
@@ -128,8 +201,11 @@ uint64_t CudaBackend::device_bytes() const {
   for (const auto& a : flags_) b += a.bytes();
   for (const auto& a : id_) b += a.bytes();
   for (const auto& a : stay_) b += a.bytes();
-  b += n_contacts_.bytes() + h_partner_.bytes() + prev_partner_.bytes();
-  for (int c = 0; c < 3; ++c) b += h_d_[c].bytes() + prev_d_[c].bytes();
+  b += n_contacts_.bytes();
+  for (int set = 0; set < 2; ++set) {
+    b += h_partner_[set].bytes();
+    for (int c = 0; c < 3; ++c) b += h_d_[set][c].bytes();
+  }
   return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes();
 }
 
@@ -163,11 +239,9 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
     for (auto& a : stay_) a.allocate(n);
     n_contacts_.allocate(n);
     const size_t slots = size_t(n) * size_t(max_contacts);
-    h_partner_.allocate(slots);
-    prev_partner_.allocate(slots);
-    for (int c = 0; c < 3; ++c) {
-      h_d_[c].allocate(slots);
-      prev_d_[c].allocate(slots);
+    for (int set = 0; set < 2; ++set) {
+      h_partner_[set].allocate(slots);
+      for (int c = 0; c < 3; ++c) h_d_[set][c].allocate(slots);
     }
     sorter_.resize(n, n_cells);
     reducer_.resize(n);
@@ -181,6 +255,7 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
 void CudaBackend::upload(const State& s) {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  reset_graphs();
   params_ = s.params;
   n_ = uint32_t(s.grains.size());
   max_contacts_ = s.params.max_contacts;
@@ -200,10 +275,10 @@ void CudaBackend::upload(const State& s) {
   id_[0].copy_from_host(h.id, n_, stream_);
   n_contacts_.copy_from_host(h.n_contacts, n_, stream_);
   const size_t slots = size_t(n_) * size_t(max_contacts_);
-  h_partner_.copy_from_host(h.h_partner, slots, stream_);
-  h_d_[0].copy_from_host(h.h_dx, slots, stream_);
-  h_d_[1].copy_from_host(h.h_dy, slots, stream_);
-  h_d_[2].copy_from_host(h.h_dz, slots, stream_);
+  h_partner_[0].copy_from_host(h.h_partner, slots, stream_);
+  h_d_[0][0].copy_from_host(h.h_dx, slots, stream_);
+  h_d_[0][1].copy_from_host(h.h_dy, slots, stream_);
+  h_d_[0][2].copy_from_host(h.h_dz, slots, stream_);
 
   DeviceScalars sc{};
   sc.top = params_.top;
@@ -217,25 +292,13 @@ void CudaBackend::upload(const State& s) {
     // A fresh input has no forces yet: evaluate them at t = 0 with no tangential increment, so
     // the first half kick uses F(0) and new contacts start with zero history (as the CPU backend).
     launch_cell_keys(view(cur_), grid_, sorter_.id_bits(), sorter_.keys(), sorter_.slots(), stream_);
-    sort_stage();
     SimParams p0 = params_;
     p0.dt = 0;
-    contact_stage(p0);
+    sort_and_contacts(p0);
     check_overflow();
   }
   // Otherwise forces, torques, wall force and history come from the file (exact restart).
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
-}
-
-void CudaBackend::sort_stage() {
-  sorter_.sort_and_reorder(view(cur_), view(1 - cur_), history(), prev_buffers(), max_contacts_, stream_);
-  cur_ = 1 - cur_;
-}
-
-void CudaBackend::contact_stage(const SimParams& p) {
-  launch_gather(view(cur_), prev_view(), grid_, p, scalars(), stream_);
-  // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
-  reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
 }
 
 void CudaBackend::check_overflow() {
@@ -250,15 +313,11 @@ void CudaBackend::check_overflow() {
 void CudaBackend::advance(int64_t steps) {
   if (steps <= 0) return;
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
-  for (int64_t k = 0; k < steps; ++k) {
-    // Second half of the previous step fused with the first half of this one.
-    const bool joined = k > 0;
-    launch_top_wall(scalars(), params_, joined, true, stream_);
-    launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
-                           stream_);
-    sort_stage();
-    contact_stage(params_);
-  }
+  launch_step(false);
+  int64_t left = steps - 1;
+  if (use_graphs_ && !stage_events_)
+    for (; left >= kGraphSteps; left -= kGraphSteps) TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(), stream_));
+  for (; left > 0; --left) launch_step(true);
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
@@ -291,10 +350,10 @@ void CudaBackend::download(State& s) {
   id_[cur_].copy_to_host(h.id, n_, stream_);
   n_contacts_.copy_to_host(h.n_contacts, n_, stream_);
   const size_t slots = size_t(n_) * size_t(max_contacts_);
-  h_partner_.copy_to_host(h.h_partner, slots, stream_);
-  h_d_[0].copy_to_host(h.h_dx, slots, stream_);
-  h_d_[1].copy_to_host(h.h_dy, slots, stream_);
-  h_d_[2].copy_to_host(h.h_dz, slots, stream_);
+  h_partner_[cur_].copy_to_host(h.h_partner, slots, stream_);
+  h_d_[cur_][0].copy_to_host(h.h_dx, slots, stream_);
+  h_d_[cur_][1].copy_to_host(h.h_dy, slots, stream_);
+  h_d_[cur_][2].copy_to_host(h.h_dz, slots, stream_);
   DeviceScalars sc{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
@@ -309,12 +368,57 @@ void CudaBackend::set_params(const SimParams& p) {
     throw RunError("set_params cannot change max_contacts of an uploaded state (" + std::to_string(max_contacts_) +
                    " -> " + std::to_string(p.max_contacts) + "): upload the state again");
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  reset_graphs();
   params_ = p;
   if (!scalars_.data()) return;
   // The top wall (its mode and state) comes with the parameters, as in the CPU backend.
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&scalars()->top, &params_.top, sizeof(TopWall), cudaMemcpyHostToDevice, stream_));
   launch_make_walls(scalars(), params_, stream_);
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+}
+
+std::string CudaBackend::profile(int64_t steps) {
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
+  cudaEvent_t ev[kStages + 1];
+  for (auto& e : ev) TILLSIM_CUDA_CHECK(cudaEventCreate(&e));
+  double ms[kStages] = {0};
+  stage_events_ = ev;
+  try {
+    for (int64_t k = 0; k < steps; ++k) {
+      launch_step(k > 0);  // the second half of the step before is part of the integrate stage
+      TILLSIM_CUDA_CHECK(cudaEventSynchronize(ev[kStages]));
+      for (int st = 0; st < kStages; ++st) {
+        float t = 0;
+        TILLSIM_CUDA_CHECK(cudaEventElapsedTime(&t, ev[st], ev[st + 1]));
+        ms[st] += t;
+      }
+    }
+  } catch (...) {
+    stage_events_ = nullptr;
+    for (auto& e : ev) cudaEventDestroy(e);
+    throw;
+  }
+  stage_events_ = nullptr;
+  for (auto& e : ev) cudaEventDestroy(e);
+  // Close the last step so that the state is consistent again.
+  launch_top_wall(scalars(), params_, true, false, stream_);
+  launch_finish_kick(view(cur_), params_, stream_);
+  check_overflow();
+  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "radix sort (CUB)",
+                                       "reorder grains, cell bounds", "contact gather (+ history via order)",
+                                       "wall force sum (CUB)"};
+  double total = 0;
+  for (double v : ms) total += v;
+  std::ostringstream m;
+  char line[160];
+  for (int st = 0; st < kStages; ++st) {
+    std::snprintf(line, sizeof line, "    %-42s %9.2f us  %5.1f %%\n", names[st], 1e3 * ms[st] / double(steps),
+                  total > 0 ? 100.0 * ms[st] / total : 0.0);
+    m << line;
+  }
+  std::snprintf(line, sizeof line, "    %-42s %9.2f us (events, no graph)\n", "total", 1e3 * total / double(steps));
+  m << line;
+  return m.str();
 }
 
 }  // namespace
@@ -353,6 +457,11 @@ std::unique_ptr<Backend> make_cuda_backend(int device) {
   std::string why;
   if (!cuda_backend_usable(device, &why)) throw RunError("CUDA backend unavailable: " + why);
   return std::make_unique<gpu::CudaBackend>(device);
+}
+
+std::string cuda_profile_steps(Backend& b, int64_t steps) {
+  auto* c = dynamic_cast<gpu::CudaBackend*>(&b);
+  return c && steps > 0 ? c->profile(steps) : std::string();
 }
 
 uint64_t cuda_device_bytes(const Backend& b) {

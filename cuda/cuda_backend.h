@@ -18,4 +18,8 @@ std::unique_ptr<Backend> make_cuda_backend(int device);
 // Bytes of device memory held by `b` when it is a CUDA backend with an uploaded state, else 0.
 uint64_t cuda_device_bytes(const Backend& b);
 
+// When `b` is a CUDA backend: run `steps` more steps with CUDA events between the stages and
+// return a table of the mean time per stage; else "".
+std::string cuda_profile_steps(Backend& b, int64_t steps);
+
 }  // namespace tillsim

@@ -22,12 +22,6 @@ struct DeviceScalars {
   OverflowRecord overflow;
 };
 
-// Pointers to one history table (slot-major, entry k of slot s at k * n + s).
-struct HistoryBuffers {
-  uint32_t* partner;
-  Real *dx, *dy, *dz;
-};
-
 // Sort key of a grain: cell in the high bits, id in the low `id_bits`, so that an ascending
 // sort orders slots by (cell, id) exactly as the CPU backend does.
 TILLSIM_HD inline unsigned long long cell_sort_key(uint32_t cell, uint32_t id, int32_t id_bits) {

@@ -8,6 +8,10 @@ namespace tillsim::gpu {
 namespace {
 
 constexpr int kBlock = 128;
+// Resident blocks per SM the gather kernel is compiled for (caps its registers): a tuning knob.
+#ifndef TILLSIM_GATHER_MIN_BLOCKS
+#define TILLSIM_GATHER_MIN_BLOCKS 1
+#endif
 
 inline unsigned blocks_for(uint32_t n) { return (n + kBlock - 1) / kBlock; }
 
@@ -29,11 +33,19 @@ __global__ void kick_drift_keys_kernel(GrainView v, SimParams p, CellGrid grid, 
   slots[s] = s;
 }
 
-__global__ void __launch_bounds__(kBlock) gather_kernel(GrainView v, HistoryView prev, CellGrid grid, SimParams p,
-                                                        DeviceScalars* sc) {
+// The history table of slot s seen at the slot the grain had before the sort: find_history reads
+// entry k of slot s at k * n + s, so the base pointers are offset by order[s] - s. The history
+// thereby moves with its grain without a copy.
+__device__ inline HistoryView history_before_sort(const HistoryView& old, uint32_t s, uint32_t from) {
+  const ptrdiff_t d = ptrdiff_t(from) - ptrdiff_t(s);
+  return {old.partner + d, old.dx + d, old.dy + d, old.dz + d};
+}
+
+__global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS) gather_kernel(GrainView v, HistoryView old, const uint32_t* order,
+                                                        CellGrid grid, SimParams p, DeviceScalars* sc) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   if (s >= v.n) return;
-  gather_contacts(s, v, prev, grid, p, sc->walls);
+  gather_contacts(s, v, history_before_sort(old, s, order[s]), grid, p, sc->walls);
   const uint32_t count = v.n_contacts[s];
   if (count > uint32_t(p.max_contacts)) {
     // Only the first overflowing step is recorded: later steps see an earlier step and skip.
@@ -86,10 +98,10 @@ void launch_kick_drift_keys(const GrainView& v, const SimParams& p, const CellGr
   TILLSIM_CUDA_CHECK_LAUNCH("kick_drift_keys_kernel");
 }
 
-void launch_gather(const GrainView& v, const HistoryView& prev, const CellGrid& grid, const SimParams& p,
-                   DeviceScalars* sc, cudaStream_t stream) {
+void launch_gather(const GrainView& v, const HistoryView& old, const uint32_t* order, const CellGrid& grid,
+                   const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
   if (v.n == 0) return;
-  gather_kernel<<<blocks_for(v.n), kBlock, 0, stream>>>(v, prev, grid, p, sc);
+  gather_kernel<<<blocks_for(v.n), kBlock, 0, stream>>>(v, old, order, grid, p, sc);
   TILLSIM_CUDA_CHECK_LAUNCH("gather_kernel");
 }
 

@@ -13,8 +13,7 @@ int32_t bits_for(uint64_t max_value) {
   return b;
 }
 
-__global__ void reorder_kernel(GrainView src, GrainView dst, HistoryBuffers hist, HistoryBuffers prev,
-                               int32_t max_contacts, const uint32_t* order, const unsigned long long* keys,
+__global__ void reorder_kernel(GrainView src, GrainView dst, const uint32_t* order, const unsigned long long* keys,
                                int32_t id_bits, uint32_t* cell_start, uint32_t* cell_end) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   const uint32_t n = src.n;
@@ -35,16 +34,6 @@ __global__ void reorder_kernel(GrainView src, GrainView dst, HistoryBuffers hist
   dst.az[s] = src.az[o];
   dst.flags[s] = src.flags[o];
   dst.id[s] = src.id[o];
-  // History up to and including its terminator: entries after it are never read.
-  for (int32_t k = 0; k < max_contacts; ++k) {
-    const uint64_t from = uint64_t(k) * n + o, to = uint64_t(k) * n + s;
-    const uint32_t p = hist.partner[from];
-    prev.partner[to] = p;
-    if (p == kNoPartner) break;
-    prev.dx[to] = hist.dx[from];
-    prev.dy[to] = hist.dy[from];
-    prev.dz[to] = hist.dz[from];
-  }
   // Cell bounds: slot s starts its cell when the previous slot is in another cell.
   const uint32_t c = uint32_t(keys[s] >> id_bits);
   if (s == 0 || uint32_t(keys[s - 1] >> id_bits) != c) cell_start[c] = s;
@@ -85,16 +74,22 @@ void CellSorter::resize(uint32_t n, uint32_t n_cells) {
   temp_.allocate(sort_temp_bytes(n, key_bits_));
 }
 
-void CellSorter::sort_and_reorder(const GrainView& src, const GrainView& dst, const HistoryBuffers& hist,
-                                  const HistoryBuffers& prev, int32_t max_contacts, cudaStream_t stream) {
+void CellSorter::sort(cudaStream_t stream) {
   if (n_ == 0) return;
   cub::DoubleBuffer<unsigned long long> k(keys_[0].data(), keys_[1].data());
   cub::DoubleBuffer<uint32_t> v(slots_[0].data(), slots_[1].data());
   size_t temp_bytes = temp_.bytes();
   TILLSIM_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(temp_.data(), temp_bytes, k, v, n_, 0, key_bits_, stream));
+  // Which buffer holds the result depends only on the number of passes (fixed by key_bits_).
+  sorted_keys_ = k.Current();
+  order_ = v.Current();
+}
+
+void CellSorter::reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream) {
+  if (n_ == 0) return;
   TILLSIM_CUDA_CHECK(cudaMemsetAsync(cells_.data(), 0, cells_.bytes(), stream));
-  reorder_kernel<<<(n_ + kBlock - 1) / kBlock, kBlock, 0, stream>>>(src, dst, hist, prev, max_contacts, v.Current(),
-                                                                     k.Current(), id_bits_, cells_.data(),
+  reorder_kernel<<<(n_ + kBlock - 1) / kBlock, kBlock, 0, stream>>>(src, dst, order_,
+                                                                     sorted_keys_, id_bits_, cells_.data(),
                                                                      cells_.data() + n_cells_);
   TILLSIM_CUDA_CHECK_LAUNCH("reorder_kernel");
 }

@@ -1,6 +1,7 @@
-// The cell sort: (cell, id) keys -> CUB radix sort -> gather of every moved grain array and of the
-// contact history into the new slot order -> cell start/end. Slots are ordered by (cell, id), a
-// function of the state alone, as in the CPU backend.
+// The cell sort: (cell, id) keys -> CUB radix sort -> gather of every moved grain array into the
+// new slot order -> cell start/end. Slots are ordered by (cell, id), a function of the state
+// alone, as in the CPU backend. The contact history follows its grain through order(): the
+// contact stage reads the old table at the old slot and writes the new table in the new order.
 #pragma once
 #include <cuda_runtime.h>
 
@@ -24,12 +25,15 @@ class CellSorter {
   const uint32_t* cell_start() const { return cells_.data(); }
   const uint32_t* cell_end() const { return cells_.data() + n_cells_; }
 
-  // Sort the keys, write slot s of `dst` from slot order[s] of `src` (moved fields: position,
-  // radius, velocities, angles, flags, id), copy each slot's history from `hist` into `prev` in
-  // the new order, and fill the cell bounds. Forces, torques and contact counts are not moved:
-  // the contact stage that follows rewrites them.
-  void sort_and_reorder(const GrainView& src, const GrainView& dst, const HistoryBuffers& hist,
-                        const HistoryBuffers& prev, int32_t max_contacts, cudaStream_t stream);
+  // Sort the keys (radix sort of the key bits in use only).
+  void sort(cudaStream_t stream);
+  // Then write slot s of `dst` from slot order[s] of `src` (moved fields: position, radius,
+  // velocities, angles, flags, id) and fill the cell bounds. Forces, torques and contact counts
+  // are not moved: the contact stage that follows rewrites them. The history is not moved either:
+  // the contact stage reads slot s's old history at slot order[s] of the old table.
+  void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
+  // order[s]: the slot (before the sort) of the grain now in slot s. Valid after sort().
+  const uint32_t* order() const { return order_; }
 
  private:
   uint32_t n_ = 0, n_cells_ = 0;
@@ -38,6 +42,8 @@ class CellSorter {
   DeviceBuffer<uint32_t> slots_[2];
   DeviceBuffer<uint32_t> cells_;  // start[n_cells] then end[n_cells]
   DeviceBuffer<unsigned char> temp_;
+  unsigned long long* sorted_keys_ = nullptr;
+  uint32_t* order_ = nullptr;
 };
 
 }  // namespace tillsim::gpu

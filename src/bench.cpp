@@ -106,6 +106,10 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   } else {
     out << "  device bytes  - (host backend)\n";
   }
+#if defined(TILLSIM_HAVE_CUDA)
+  const std::string stages = cuda_profile_steps(*backend, std::min<int64_t>(opt.steps, 50));
+  if (!stages.empty()) out << "  per stage (mean of " << std::min<int64_t>(opt.steps, 50) << " steps):\n" << stages;
+#endif
   std::snprintf(line, sizeof line, "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
                 "bytes_per_grain=%.0f\n",
                 backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
