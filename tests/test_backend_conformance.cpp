@@ -21,6 +21,16 @@ TEST_P(Conformance, SameInputSameBits) { conformance::deterministic(GetParam());
 
 TEST_P(Conformance, RestartEqualsUninterruptedRun) { conformance::restart_equals_uninterrupted(GetParam()); }
 
+TEST_P(Conformance, ContactsMatchBruteForceSearch) {
+  for (uint64_t seed : {1u, 2u, 3u}) conformance::contacts_match_brute_force(GetParam(), seed);
+}
+
+TEST_P(Conformance, CollisionConservesMomenta) { conformance::collision_conserves_momenta(GetParam()); }
+
+TEST_P(Conformance, StressWallSettles) { conformance::stress_wall_settles(GetParam()); }
+
+TEST_P(Conformance, DrivenAndFixedGrains) { conformance::driven_and_fixed(GetParam()); }
+
 TEST_P(Conformance, ContactOverflowIsAnError) {
   // A grain overlapping three others with max_contacts = 2.
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);

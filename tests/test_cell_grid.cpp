@@ -7,7 +7,7 @@
 #include <random>
 #include <set>
 
-#include "test_support.h"
+#include "backend_conformance.h"
 #include "tillsim/error.h"
 #include "tillsim/physics/cell_grid.h"
 
@@ -15,152 +15,11 @@ namespace tillsim {
 namespace {
 
 using test::add_grain;
-
-// Independent minimum image (branches, not round()).
-Real brute_image(Real d, Real L, int periodic) {
-  if (!periodic) return d;
-  while (d > L / 2) d -= L;
-  while (d < -L / 2) d += L;
-  return d;
-}
-
-// All partners of every grain (grain ids and wall codes), by brute force.
-std::vector<std::vector<uint32_t>> brute_contacts(const State& s) {
-  const GrainArrays& g = s.grains;
-  const Domain& d = s.params.domain;
-  const size_t n = g.size();
-  std::vector<std::vector<uint32_t>> out(n);
-  for (size_t i = 0; i < n; ++i) {
-    for (size_t j = 0; j < n; ++j) {
-      if (i == j) continue;
-      const Real dx = brute_image(g.x[i] - g.x[j], d.length.x, d.periodic_x);
-      const Real dy = brute_image(g.y[i] - g.y[j], d.length.y, d.periodic_y);
-      const Real dz = g.z[i] - g.z[j];
-      const Real rs = g.radius[i] + g.radius[j];
-      if (dx * dx + dy * dy + dz * dz < rs * rs) out[i].push_back(uint32_t(j));
-    }
-    const Real r = g.radius[i];
-    auto wall = [&](bool touching, int w) {
-      if (touching) out[i].push_back(kWallPartnerBase + uint32_t(w));
-    };
-    wall(s.params.bottom_wall && g.z[i] - d.origin.z < r, kWallBottom);
-    wall(s.params.top.mode != int32_t(TopWallMode::kNone) && s.params.top.z - g.z[i] < r, kWallTop);
-    wall(!d.periodic_x && g.x[i] - d.origin.x < r, kWallXMin);
-    wall(!d.periodic_x && d.origin.x + d.length.x - g.x[i] < r, kWallXMax);
-    wall(!d.periodic_y && g.y[i] - d.origin.y < r, kWallYMin);
-    wall(!d.periodic_y && d.origin.y + d.length.y - g.y[i] < r, kWallYMax);
-    std::sort(out[i].begin(), out[i].end());
-  }
-  return out;
-}
-
-// Random polydisperse grains in the box, a quarter of them straddling a periodic face or corner.
-State random_packing(uint64_t seed, int n, bool px, bool py) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
-  const Real r0 = 0.01;
-  State s = test::empty_state({-0.05, 0.02, -0.01}, {0.2, 0.16, 0.1}, true);
-  s.params.domain.periodic_x = px;
-  s.params.domain.periodic_y = py;
-  s.params.material.E = 1e5;
-  s.params.bottom_wall = 1;
-  s.params.top.mode = int32_t(TopWallMode::kFixed);
-  s.params.top.z = s.params.domain.origin.z + s.params.domain.length.z;
-  s.params.max_contacts = 64;
-  const Vec3 o = s.params.domain.origin, L = s.params.domain.length;
-  for (int k = 0; k < n; ++k) {
-    const Real r = r0 * Real(0.7 + 0.6 * u(rng));
-    Vec3 x{o.x + L.x * u(rng), o.y + L.y * u(rng), o.z + r * Real(0.9) + (L.z - Real(1.8) * r) * u(rng)};
-    const int near_face = int(u(rng) * 8);
-    if (near_face == 0) x.x = o.x + r * Real(u(rng));
-    if (near_face == 1) x.x = o.x + L.x - r * Real(u(rng));
-    if (near_face == 2) x.y = o.y + r * Real(u(rng));
-    if (near_face == 3) x.y = o.y + L.y - r * Real(u(rng)) * Real(0.999);
-    add_grain(s, x, r);
-  }
-  // Two grains at opposite corners, touching only through both periodic faces.
-  add_grain(s, {o.x + Real(0.002), o.y + Real(0.002), o.z + L.z / 2}, r0);
-  add_grain(s, {o.x + L.x - Real(0.002), o.y + L.y - Real(0.002), o.z + L.z / 2}, r0);
-  s.params.dt = Real(0.07) * test::time_scale(s);
-  return s;
-}
-
-void expect_contacts_match(const State& s, const std::string& what) {
-  const auto brute = brute_contacts(s);
-  const ContactHistory& h = s.history;
-  ASSERT_EQ(h.offset.size(), s.grains.size() + 1);
-  size_t total = 0, periodic_pairs = 0;
-  for (size_t i = 0; i < s.grains.size(); ++i) {
-    std::vector<uint32_t> found(h.partner.begin() + long(h.offset[i]), h.partner.begin() + long(h.offset[i + 1]));
-    std::sort(found.begin(), found.end());
-    EXPECT_EQ(found, brute[i]) << what << ": grain " << i;
-    EXPECT_EQ(s.grains.n_contacts[i], brute[i].size()) << what << ": grain " << i;
-    total += brute[i].size();
-    for (uint32_t j : brute[i])
-      if (j < s.grains.size() && std::abs(s.grains.x[i] - s.grains.x[j]) + std::abs(s.grains.y[i] - s.grains.y[j]) >
-                                     s.params.domain.length.y / 2)
-        ++periodic_pairs;
-  }
-  EXPECT_GT(total, s.grains.size()) << what;  // a real test: many contacts
-  if (s.params.domain.periodic_x && s.params.domain.periodic_y) {
-    EXPECT_GT(periodic_pairs, 10u) << what;
-  }
-}
-
-// delta_t(i, j) == -delta_t(j, i), bit for bit.
-void expect_history_antisymmetric(const State& s) {
-  const ContactHistory& h = s.history;
-  auto find = [&](uint32_t i, uint32_t j) -> long {
-    for (uint64_t k = h.offset[i]; k < h.offset[i + 1]; ++k)
-      if (h.partner[k] == j) return long(k);
-    return -1;
-  };
-  size_t nonzero = 0;
-  for (uint32_t i = 0; i < s.grains.size(); ++i)
-    for (uint64_t k = h.offset[i]; k < h.offset[i + 1]; ++k) {
-      const uint32_t j = h.partner[k];
-      if (is_wall_partner(j)) continue;
-      const long kk = find(j, i);
-      ASSERT_GE(kk, 0) << "contact " << i << "-" << j << " missing on " << j << "'s side";
-      EXPECT_EQ(h.dx[k], -h.dx[size_t(kk)]);
-      EXPECT_EQ(h.dy[k], -h.dy[size_t(kk)]);
-      EXPECT_EQ(h.dz[k], -h.dz[size_t(kk)]);
-      if (h.dx[k] != 0) ++nonzero;
-    }
-  EXPECT_GT(nonzero, 0u);
-}
+using namespace conformance;  // shared scenario builders
 
 class CellGridContacts : public ::testing::TestWithParam<uint64_t> {};
 
-TEST_P(CellGridContacts, MatchBruteForceAtUploadAndAfterSteps) {
-  const uint64_t seed = GetParam();
-  const bool px = seed % 3 != 1, py = seed % 3 != 2;  // both periodic, or one axis bounded by walls
-  const State s0 = random_packing(seed, 300, px, py);
-  auto b = make_backend("cpu");
-  b->upload(s0);
-  State s = s0;
-  b->download(s);
-  expect_contacts_match(s, "at upload");
-  for (size_t k = 0; k < s.history.partner.size(); ++k) {
-    EXPECT_EQ(s.history.dx[k], 0.0);  // new contacts start with no tangential displacement
-    EXPECT_EQ(s.history.dy[k], 0.0);
-    EXPECT_EQ(s.history.dz[k], 0.0);
-  }
-  // Grains move, some across the periodic faces; contacts are those of the downloaded positions.
-  b->advance(20);
-  b->download(s);
-  for (size_t i = 0; i < s.grains.size(); ++i) {
-    const Domain& d = s.params.domain;
-    if (d.periodic_x) {
-      EXPECT_TRUE(s.grains.x[i] >= d.origin.x && s.grains.x[i] < d.origin.x + d.length.x);
-    }
-    if (d.periodic_y) {
-      EXPECT_TRUE(s.grains.y[i] >= d.origin.y && s.grains.y[i] < d.origin.y + d.length.y);
-    }
-  }
-  expect_contacts_match(s, "after 20 steps");
-  expect_history_antisymmetric(s);
-}
+TEST_P(CellGridContacts, MatchBruteForceAtUploadAndAfterSteps) { conformance::contacts_match_brute_force("cpu", GetParam()); }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, CellGridContacts, ::testing::Values(1u, 2u, 3u, 4u, 5u, 6u));
 

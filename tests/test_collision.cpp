@@ -3,42 +3,13 @@
 // residue after the collision; momentum and angular momentum are conserved to round-off.
 #include <gtest/gtest.h>
 
-#include "test_support.h"
+#include "backend_conformance.h"
 
 namespace tillsim {
 namespace {
 
 using test::add_grain;
-
-struct Collision {
-  State s;
-  Real k = 0, m_eff = 0, t_contact = 0;  // stiffness, reduced mass, contact duration
-  int64_t steps = 0;                      // enough to finish the collision
-};
-
-// Grain 0 at the origin moving +x, grain 1 (smaller) coming from +x in the centre-of-mass frame.
-// `b` is the impact parameter as a fraction of r0 + r1, `gap` the initial surface gap (m); with
-// gap = 0 the contact starts exactly at t = 0, on the step grid. dt = t_contact / per_contact.
-Collision make_collision(Real b, Real gap, Real mu, Real per_contact, Vec3 w0 = {0, 0, 0}) {
-  Collision c;
-  c.s = test::empty_state({-0.1, -0.1, -0.1}, {0.2, 0.2, 0.2}, false);
-  State& s = c.s;
-  s.params.material.E = 1e6;
-  s.params.material.mu = mu;
-  const Real r0 = 0.01, r1 = 0.008, v0 = 0.5;
-  const Real m0 = grain_mass(r0, s.params.material.rho_s), m1 = grain_mass(r1, s.params.material.rho_s);
-  c.k = contact_stiffness(s.params.material.E, r0, r1);
-  c.m_eff = m0 * m1 / (m0 + m1);
-  c.t_contact = kPi * std::sqrt(c.m_eff / c.k);
-  const Real bb = b * (r0 + r1);
-  const Real dx = std::sqrt((r0 + r1) * (r0 + r1) - bb * bb);
-  add_grain(s, {0, 0, 0}, r0, {v0, 0, 0}, kFlagFree, w0);
-  add_grain(s, {dx + gap, bb, 0}, r1, {-v0 * m0 / m1, 0, 0});
-  s.params.dt = c.t_contact / per_contact;
-  const Real v_rel = v0 * (1 + m0 / m1);
-  c.steps = int64_t((Real(1.5) * c.t_contact + 2 * gap / v_rel) / s.params.dt) + 2;
-  return c;
-}
+using namespace conformance;  // shared scenario builders
 
 Real elastic_energy(const State& s) {
   const GrainArrays& g = s.grains;
@@ -107,41 +78,8 @@ TEST_P(ElasticCollision, EnergyErrorIsSecondOrder) {
 
 INSTANTIATE_TEST_SUITE_P(HeadOnAndOblique, ElasticCollision, ::testing::Values(0.0, 0.5, 0.8));
 
-Real scale_of_angular_momentum(const State& s) {
-  Real l = 0;
-  for (size_t i = 0; i < s.grains.size(); ++i) {
-    const Vec3 x{s.grains.x[i], s.grains.y[i], s.grains.z[i]}, v{s.grains.vx[i], s.grains.vy[i], s.grains.vz[i]};
-    l += test::mass_of(s, i) * (norm(x) + s.grains.radius[i]) * norm(v);
-  }
-  return l;
-}
-
 TEST(Collision, MomentumAndAngularMomentumConservedWithFriction) {
-  for (Real mu : {0.0, 0.1, 0.5}) {
-    // Oblique, with grain 0 spinning: tangential forces, slip (mu 0.1) and sticking (mu 0.5).
-    const Collision c = make_collision(0.6, 2e-4, mu, 60, {10, -20, 30});
-    const Vec3 p0 = test::linear_momentum(c.s);
-    const Vec3 l0 = test::angular_momentum(c.s);
-    auto b = make_backend("cpu");
-    b->upload(c.s);
-    State s = c.s;
-    const Real p_scale = test::mass_of(s, 0) * 0.5 * 2;
-    const Real l_scale = scale_of_angular_momentum(s);
-    for (int64_t k = 0; k < c.steps; k += 5) {
-      b->advance(5);
-      b->download(s);
-      const Vec3 p = test::linear_momentum(s), l = test::angular_momentum(s);
-      EXPECT_LT(norm(p - p0), 1e-13 * p_scale) << "mu " << mu << " step " << k;
-      EXPECT_LT(norm(l - l0), 1e-12 * l_scale) << "mu " << mu << " step " << k;
-    }
-    EXPECT_EQ(s.grains.n_contacts[0], 0u);
-    // Friction changed the spins (so the angular-momentum test had something to balance).
-    if (mu > 0) {
-      EXPECT_GT(std::abs(s.grains.wz[1]), 1.0) << "mu " << mu;
-    }
-    // Friction never creates energy (beyond the integrator's O(dt^2)).
-    EXPECT_LT(test::kinetic_energy(s), test::kinetic_energy(c.s) * (1 + 1e-3)) << "mu " << mu;
-  }
+  conformance::collision_conserves_momenta("cpu");
 }
 
 TEST(Collision, FrictionlessObliqueCollisionConservesEnergy) {
