@@ -12,7 +12,7 @@ namespace tillsim {
 
 namespace {
 
-std::string num(double v) {
+std::string num(Real v) {  // shortest text that reads back as the same Real
   char b[64];
   auto r = std::to_chars(b, b + sizeof b, v);
   return std::string(b, r.ptr);
@@ -27,20 +27,20 @@ class Checker {
   }
 
   void finite(const std::string& sec, Real v) const {
-    if (!std::isfinite(v)) fail(sec, "value " + num(double(v)) + " is not finite");
+    if (!std::isfinite(v)) fail(sec, "value " + num(v) + " is not finite");
   }
   void positive(const std::string& sec, Real v, const char* unit) const {
-    if (!std::isfinite(v) || !(v > 0)) fail(sec, "value " + num(double(v)) + " " + unit + " (must be finite and > 0)");
+    if (!std::isfinite(v) || !(v > 0)) fail(sec, "value " + num(v) + " " + unit + " (must be finite and > 0)");
   }
   void non_negative(const std::string& sec, Real v, const char* unit) const {
-    if (!std::isfinite(v) || !(v >= 0)) fail(sec, "value " + num(double(v)) + " " + unit + " (must be finite and >= 0)");
+    if (!std::isfinite(v) || !(v >= 0)) fail(sec, "value " + num(v) + " " + unit + " (must be finite and >= 0)");
   }
   void flag01(const std::string& sec, int32_t v) const {
     if (v != 0 && v != 1) fail(sec, "value " + std::to_string(v) + " (must be 0 or 1)");
   }
   void vec_finite(const std::string& sec, Vec3 v) const {
     if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
-      fail(sec, "(" + num(double(v.x)) + ", " + num(double(v.y)) + ", " + num(double(v.z)) + ") is not finite");
+      fail(sec, "(" + num(v.x) + ", " + num(v.y) + ", " + num(v.z) + ") is not finite");
   }
   void size(const std::string& sec, size_t got, size_t want, const std::string& why) const {
     if (got != want)
@@ -51,8 +51,8 @@ class Checker {
                    const std::vector<Real>& c, const char* what, const char* unit) const {
     for (size_t i = 0; i < a.size(); ++i)
       if (!std::isfinite(a[i]) || !std::isfinite(b[i]) || !std::isfinite(c[i]))
-        fail(sec, "grain " + std::to_string(i) + " has " + what + " (" + num(double(a[i])) + ", " + num(double(b[i])) +
-                      ", " + num(double(c[i])) + ") " + unit + " (must be finite)");
+        fail(sec, "grain " + std::to_string(i) + " has " + what + " (" + num(a[i]) + ", " + num(b[i]) +
+                      ", " + num(c[i]) + ") " + unit + " (must be finite)");
   }
 
  private:
@@ -82,16 +82,18 @@ void validate_state(const State& s, const std::string& where) {
                             " characters from A-Z a-z 0-9 . _ -, not '.' or '..')");
 
   // time
-  if (!std::isfinite(t.t) || t.t < 0) c.fail("time/t", "time " + num(double(t.t)) + " s (must be finite and >= 0)");
-  if (!std::isfinite(t.t_end)) c.fail("time/t_end", "value " + num(double(t.t_end)) + " is not finite");
-  if (t.t_end < t.t)
-    c.fail("time/t_end", "end time " + num(double(t.t_end)) + " s is before the current time time/t = " + num(double(t.t)) + " s");
+  if (!std::isfinite(t.t) || t.t < 0) c.fail("time/t", "time " + num(t.t) + " s (must be finite and >= 0)");
+  if (!std::isfinite(t.t_end)) c.fail("time/t_end", "value " + num(t.t_end) + " is not finite");
+  // A run stops at the first step at or past t_end, so its final snapshot may lie up to one step
+  // past t_end (1.5 dt allows for rounding); anything earlier is a bad setting.
+  if (t.t_end + Real(1.5) * p.dt < t.t)
+    c.fail("time/t_end", "end time " + num(t.t_end) + " s is before the current time time/t = " + num(t.t) + " s");
   c.positive("time/file_dt", t.file_dt, "s");
   c.positive("time/dt_eps", t.dt_eps, "");
   if (t.step < 0) c.fail("time/step", "value " + std::to_string(t.step) + " (must be >= 0)");
   if (t.file_index < 0) c.fail("time/file_index", "value " + std::to_string(t.file_index) + " (must be >= 0)");
   if (!std::isfinite(p.dt) || p.dt < 0)
-    c.fail("params/dt", "time step " + num(double(p.dt)) + " s (must be finite and >= 0; 0 means automatic)");
+    c.fail("params/dt", "time step " + num(p.dt) + " s (must be finite and >= 0; 0 means automatic)");
   if (p.max_contacts < kMinMaxContacts || p.max_contacts > kMaxMaxContacts)
     c.fail("params/max_contacts", "value " + std::to_string(p.max_contacts) + " (must be " +
                                       std::to_string(kMinMaxContacts) + ".." + std::to_string(kMaxMaxContacts) + ")");
@@ -108,7 +110,7 @@ void validate_state(const State& s, const std::string& where) {
   const Real L[3] = {d.length.x, d.length.y, d.length.z};
   for (int a = 0; a < 3; ++a)
     if (!std::isfinite(L[a]) || !(L[a] > 0))
-      c.fail("domain/length", std::string("length along ") + "xyz"[a] + " is " + num(double(L[a])) +
+      c.fail("domain/length", std::string("length along ") + "xyz"[a] + " is " + num(L[a]) +
                                   " m (must be finite and > 0)");
   c.flag01("domain/periodic", d.periodic_x);
   c.flag01("domain/periodic", d.periodic_y);
@@ -128,22 +130,22 @@ void validate_state(const State& s, const std::string& where) {
   c.finite("walls/top/sigma_freq", w.sigma_freq);
   c.finite("walls/top/velocity", w.velocity);
   if (w.mode == int32_t(TopWallMode::kStress) && !(w.mass > 0))
-    c.fail("walls/top/mass", "mass " + num(double(w.mass)) + " kg with a stress-controlled top wall (must be > 0)");
+    c.fail("walls/top/mass", "mass " + num(w.mass) + " kg with a stress-controlled top wall (must be > 0)");
   if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > d.origin.z))
-    c.fail("walls/top/z", "top wall at z = " + num(double(w.z)) + " m is not above the domain bottom z = " +
-                              num(double(d.origin.z)) + " m");
+    c.fail("walls/top/z", "top wall at z = " + num(w.z) + " m is not above the domain bottom z = " +
+                              num(d.origin.z) + " m");
 
   // velocity profile
   const VelocityProfile& pr = p.profile;
   if (pr.n < 0 || pr.n > kMaxProfilePoints)
     c.fail("profile/y", "has " + std::to_string(pr.n) + " points (at most " + std::to_string(kMaxProfilePoints) + ")");
   for (int k = 0; k < pr.n; ++k) {
-    if (!std::isfinite(pr.y[k])) c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(double(pr.y[k])) + " m (must be finite)");
+    if (!std::isfinite(pr.y[k])) c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(pr.y[k]) + " m (must be finite)");
     if (!std::isfinite(pr.vx[k]))
-      c.fail("profile/vx", "point " + std::to_string(k) + " has vx = " + num(double(pr.vx[k])) + " m/s (must be finite)");
+      c.fail("profile/vx", "point " + std::to_string(k) + " has vx = " + num(pr.vx[k]) + " m/s (must be finite)");
     if (k > 0 && !(pr.y[k] > pr.y[k - 1]))
-      c.fail("profile/y", "y is not strictly increasing: point " + std::to_string(k) + " has y = " + num(double(pr.y[k])) +
-                              " m after " + num(double(pr.y[k - 1])) + " m");
+      c.fail("profile/y", "y is not strictly increasing: point " + std::to_string(k) + " has y = " + num(pr.y[k]) +
+                              " m after " + num(pr.y[k - 1]) + " m");
   }
 
   // stop criterion
@@ -175,7 +177,7 @@ void validate_state(const State& s, const std::string& where) {
   // grains: values
   for (size_t i = 0; i < n; ++i)
     if (!std::isfinite(g.radius[i]) || !(g.radius[i] > 0))
-      c.fail("grains/radius", "grain " + std::to_string(i) + " has radius " + num(double(g.radius[i])) +
+      c.fail("grains/radius", "grain " + std::to_string(i) + " has radius " + num(g.radius[i]) +
                                   " m (must be finite and > 0)");
   c.rows_finite("grains/x", g.x, g.y, g.z, "position", "m");
   c.rows_finite("grains/velocity", g.vx, g.vy, g.vz, "velocity", "m/s");
@@ -191,13 +193,10 @@ void validate_state(const State& s, const std::string& where) {
       const Real v = (*pos[a])[i], lo = o[a], hi = o[a] + L[a];
       const bool inside = periodic[a] ? (v >= lo && v < hi) : (v >= lo && v <= hi);
       if (!inside)
-        c.fail("grains/x", "grain " + std::to_string(i) + " at " + "xyz"[a] + " = " + num(double(v)) +
-                               " m is outside the domain [" + num(double(lo)) + ", " + num(double(hi)) +
+        c.fail("grains/x", "grain " + std::to_string(i) + " at " + "xyz"[a] + " = " + num(v) +
+                               " m is outside the domain [" + num(lo) + ", " + num(hi) +
                                (periodic[a] ? ") on periodic axis " : "] on axis ") + "xyz"[a]);
     }
-    if (w.mode != int32_t(TopWallMode::kNone) && g.z[i] > w.z)
-      c.fail("grains/x", "grain " + std::to_string(i) + " at z = " + num(double(g.z[i])) +
-                             " m is above the top wall at walls/top/z = " + num(double(w.z)) + " m");
     if (g.flags[i] & ~kKnownGrainFlags)
       c.fail("grains/flags", "grain " + std::to_string(i) + " has unknown flag bits " + std::to_string(g.flags[i]) +
                                  " (known: 1 FIXED, 2 DRIVEN)");

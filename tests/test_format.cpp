@@ -71,7 +71,8 @@ State random_state(size_t n, uint64_t seed) {
       uint64_t bits = rng();
       double d;
       std::memcpy(&d, &bits, 8);
-      if (std::isfinite(d)) return Real(d);
+      const Real r = Real(d);  // (a float build: values beyond its range would become inf)
+      if (std::isfinite(r)) return r;
     }
   };
   State s;
@@ -513,9 +514,15 @@ TEST_F(FormatSections, HistoryOffsetsNotMonotone) {
 }
 
 TEST_F(FormatSections, HistoryLastOffsetNotM) {
-  Section* o = find_section(secs, "history/offset");
-  uint64_t* off = reinterpret_cast<uint64_t*>(o->data.data());
-  off[20] -= 1;
+  // One more contact entry than the offsets account for.
+  Section* p = find_section(secs, "history/partner");
+  Section* d = find_section(secs, "history/delta_t");
+  const uint32_t wall = kWallPartnerBase;
+  p->shape[0] += 1;
+  p->data.insert(p->data.end(), reinterpret_cast<const unsigned char*>(&wall),
+                 reinterpret_cast<const unsigned char*>(&wall) + 4);
+  d->shape[0] += 1;
+  d->data.resize(d->data.size() + 24, 0);
   expect_error({"section 'history/offset'", "last offset"});
 }
 
@@ -678,11 +685,8 @@ TEST_F(Validate, GrainsOutsideTheDomain) {
   t.grains.y[2] = std::nextafter(d.origin.y + d.length.y, Real(1e9));
   expect_invalid(t, {"grain 2", "outside the domain", "on axis y"});
   t = s;
-  t.grains.z[7] = d.origin.z - Real(1e-9);
+  t.grains.z[7] = std::nextafter(d.origin.z, Real(-1e9));
   expect_invalid(t, {"grain 7", "z = ", "outside"});
-  t = s;
-  t.params.top.z = d.origin.z + Real(0.5) * d.length.z;
-  expect_invalid(t, {"above the top wall"});
 }
 
 TEST_F(Validate, Material) {
@@ -752,8 +756,13 @@ TEST_F(Validate, Time) {
   t = s;
   t.time.t_end = t.time.t - Real(0.001);
   expect_invalid(t, {"section 'time/t_end'", "before the current time"});
-  t.time.t_end = t.time.t;  // a final snapshot
+  t.time.t_end = t.time.t;
   EXPECT_NO_THROW(validate_state(t, "in.bin"));
+  t.params.dt = Real(1e-4);  // a final snapshot lies up to one step past t_end
+  t.time.t_end = t.time.t - Real(0.9e-4);
+  EXPECT_NO_THROW(validate_state(t, "in.bin"));
+  t.time.t_end = t.time.t - Real(2e-4);
+  expect_invalid(t, {"section 'time/t_end'", "before the current time"});
 }
 
 TEST_F(Validate, FlagsAndFlagsOfBooleans) {

@@ -197,3 +197,21 @@ def test_name_and_order_checks(tmp_path):
     sim.set_top_wall("fixed", z=0.25)  # above the domain top 0.2
     with pytest.raises(ValueError, match="^z"):
         sim.write(tmp_path / "x.bin")
+
+
+@pytest.mark.parametrize("n, length, periodic", [
+    (1500, (0.16, 0.16, 0.6), (True, True)),     # the README example: volume fraction 0.41
+    (1200, (0.16, 0.17, 0.5), (False, True)),
+    (450, (0.1, 0.1, 0.5), (False, False)),
+])
+def test_lattice_reaches_dense_packings(n, length, periodic):
+    sim = Simulation("dense2")
+    sim.set_domain(length=length, periodic=periodic)
+    sim.add_random_grains(n, radius_mean=0.01, seed=3, placement="lattice")
+    x, r = sim.x, sim.radius
+    assert min_gap(x, r, length, periodic) >= 0
+    for a in range(3):
+        if a < 2 and periodic[a]:
+            assert np.all(x[:, a] >= 0) and np.all(x[:, a] < length[a])
+        else:
+            assert np.all(x[:, a] - r >= 0) and np.all(x[:, a] + r <= length[a])

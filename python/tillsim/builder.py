@@ -121,8 +121,9 @@ class Simulation:
         'lognormal' (same mean and relative standard deviation).  Grains keep clear of the
         non-periodic faces (and the bottom/top of z_range) by their radius.
         placement: 'random' (random sequential addition: each grain at a uniformly random free spot,
-        found by rejection on a cell grid), 'lattice' (a random subset of the sites of a cubic
-        lattice of spacing >= 2 r_max, each grain jittered at random within its site), or 'auto'
+        found by rejection on a cell grid), 'lattice' (a random subset of the sites of a
+        face-centred cubic lattice with sites >= 2 r_max apart, each grain jittered at random
+        within the spare room; up to a volume fraction of about 0.7 (r_mean/r_max)^3), or 'auto'
         (random below a volume fraction of 0.25 or when random fails, else lattice; random
         addition cannot go much beyond 0.3).  Raises ValueError naming n when the grains do not fit.
         """
@@ -253,29 +254,43 @@ class Simulation:
         return placed, n
 
     def _place_lattice(self, r, o, L, lo, hi, per, rng):
-        """Jittered cubic lattice; positions or None when there are too few free sites."""
+        """Jittered face-centred cubic lattice; positions or None when there are too few free sites.
+
+        Sites are the points (i, j, k) of a grid with i + j + k even (FCC), the grid spacing h >=
+        r_max * sqrt(2) on each axis (stretched to fit the box), so that sites are >= 2 r_max apart;
+        each grain moves at random by at most half the spare distance between sites.
+        """
         n = len(r)
         r_max = float(r.max())
         d = 2.0 * r_max * (1.0 + 1e-9)
-        axes = []
+        h_min = d / math.sqrt(2.0)
+        levels, h, first = [], [], []
         for a in range(3):
             if per[a]:
-                m = int(math.floor(L[a] / d))
+                m = int(math.floor(L[a] / (2.0 * h_min)))
                 if m < 1:
                     return None
-                axes.append(lo[a] + (np.arange(m) + 0.5) * (L[a] / m))
+                levels.append(2 * m)  # even: the FCC parity survives the periodic wrap
+                h.append(L[a] / (2 * m))
+                first.append(lo[a] + 0.25 * L[a] / m)
             else:
                 span = hi[a] - lo[a] - 2.0 * r_max
                 if span < 0:
                     return None
-                m = int(math.floor(span / d)) + 1
-                axes.append(lo[a] + r_max + (np.arange(m) * (span / (m - 1)) if m > 1 else np.array([0.5 * span])))
-        spacing = np.array([ax[1] - ax[0] if len(ax) > 1 else (L[a] if per[a] else np.inf)
-                            for a, ax in enumerate(axes)])
-        sites = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        # Jitter within the slack of the site (neighbouring grains stay >= 2 r_max apart).
-        slack = np.minimum(0.5 * (spacing - d), r_max)
-        reach = r_max + float(np.sqrt(np.sum(slack ** 2)))
+                q = int(math.floor(span / h_min)) + 1
+                levels.append(q)
+                h.append(span / (q - 1) if q > 1 else math.inf)
+                first.append(lo[a] + r_max + (0.0 if q > 1 else 0.5 * span))
+        idx = np.stack(np.meshgrid(*[np.arange(q) for q in levels], indexing="ij"), axis=-1).reshape(-1, 3)
+        idx = idx[idx.sum(axis=1) % 2 == 0]
+        hh = np.array(h)
+        sites = np.array(first) + idx * np.where(np.isfinite(hh), hh, 0.0)
+        # Nearest-site distance of the stretched lattice; half the spare room is the jitter radius.
+        cand = [2 * hh[0], 2 * hh[1], 2 * hh[2], math.hypot(hh[0], hh[1]), math.hypot(hh[0], hh[2]),
+                math.hypot(hh[1], hh[2])]
+        d_min = min(c for c in cand if math.isfinite(c)) if any(math.isfinite(c) for c in cand) else math.inf
+        jitter = min(0.5 * (d_min - d), r_max) if math.isfinite(d_min) else r_max
+        reach = r_max + jitter
         if len(self.radius):  # drop sites where a jittered grain could touch an existing one
             keep = np.ones(len(sites), dtype=bool)
             for p, rp in zip(self.x, self.radius):
@@ -288,7 +303,7 @@ class Simulation:
         if len(sites) < n:
             return None
         chosen = sites[rng.choice(len(sites), size=n, replace=False)]
-        placed = chosen + rng.uniform(-1.0, 1.0, (n, 3)) * slack
+        placed = chosen + rng.uniform(-1.0, 1.0, (n, 3)) * (jitter / math.sqrt(3.0))
         for a in range(3):
             if per[a]:
                 placed[:, a] = lo[a] + np.mod(placed[:, a] - lo[a], L[a])
