@@ -404,7 +404,7 @@ std::string CudaBackend::profile(int64_t steps) {
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
-  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "radix sort (CUB)",
+  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (counting or CUB radix)",
                                        "reorder grains, cell bounds", "contact gather (+ history via order)",
                                        "wall force sum (CUB)"};
   double total = 0;

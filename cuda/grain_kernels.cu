@@ -10,7 +10,7 @@ namespace {
 constexpr int kBlock = 128;
 // Resident blocks per SM the gather kernel is compiled for (caps its registers): a tuning knob.
 #ifndef TILLSIM_GATHER_MIN_BLOCKS
-#define TILLSIM_GATHER_MIN_BLOCKS 1
+#define TILLSIM_GATHER_MIN_BLOCKS 6  // 80 registers, small spills: 9 % faster at 1e6 grains on H100
 #endif
 
 inline unsigned blocks_for(uint32_t n) { return (n + kBlock - 1) / kBlock; }

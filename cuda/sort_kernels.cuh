@@ -23,9 +23,11 @@ class CellSorter {
   unsigned long long* keys() { return keys_[0].data(); }
   uint32_t* slots() { return slots_[0].data(); }
   const uint32_t* cell_start() const { return cells_.data(); }
-  const uint32_t* cell_end() const { return cells_.data() + n_cells_; }
+  const uint32_t* cell_end() const { return cells_.data() + (counting_ ? 1 : n_cells_ + 1); }
 
-  // Sort the keys (radix sort of the key bits in use only).
+  // Order the grains by key. Counting sort (default): count grains per cell, scan, scatter,
+  // then sort each cell's few grains by id, which makes the order independent of the atomics.
+  // Radix sort (TILLSIM_CUDA_SORT=radix): CUB radix sort of the key bits in use.
   void sort(cudaStream_t stream);
   // Then write slot s of `dst` from slot order[s] of `src` (moved fields: position, radius,
   // velocities, angles, flags, id) and fill the cell bounds. Forces, torques and contact counts
@@ -40,7 +42,10 @@ class CellSorter {
   int32_t id_bits_ = 1, key_bits_ = 2;
   DeviceBuffer<unsigned long long> keys_[2];
   DeviceBuffer<uint32_t> slots_[2];
-  DeviceBuffer<uint32_t> cells_;  // start[n_cells] then end[n_cells]
+  bool counting_ = true;
+  // Radix: start[n_cells + 1], end[n_cells + 1]. Counting: start[n_cells + 1] (end = start + 1),
+  // then the per-cell counts[n_cells + 1].
+  DeviceBuffer<uint32_t> cells_;
   DeviceBuffer<unsigned char> temp_;
   unsigned long long* sorted_keys_ = nullptr;
   uint32_t* order_ = nullptr;
