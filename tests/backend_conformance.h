@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -79,15 +80,16 @@ inline void resting_grain(const std::string& backend) {
   const State e = test::run(*b, s, 3000);
   const Real mg = m * 9.81;
   EXPECT_NEAR(e.grains.fz[0], mg, 1e-6 * mg);
-  EXPECT_NEAR(e.grains.fx[0], 0, 1e-12 * mg);
-  EXPECT_NEAR(e.grains.fy[0], 0, 1e-12 * mg);
-  EXPECT_NEAR(e.grains.z[0], r - mg / k, 1e-6 * mg / k);
-  EXPECT_NEAR(e.grains.vz[0], 0, 1e-6 * std::sqrt(m / k) * 9.81);
+  EXPECT_NEAR(e.grains.fx[0], 0, test::roundoff(1e-12) * mg);
+  EXPECT_NEAR(e.grains.fy[0], 0, test::roundoff(1e-12) * mg);
+  const Real z_ulp = std::numeric_limits<Real>::epsilon() * r;  // resolution of z itself
+  EXPECT_NEAR(e.grains.z[0], r - mg / k, 1e-6 * mg / k + 4 * z_ulp);
+  EXPECT_NEAR(e.grains.vz[0], 0, 1e-6 * std::sqrt(m / k) * 9.81 + 4 * z_ulp / s.params.dt);
   ASSERT_EQ(e.grains.n_contacts[0], 1u);
   ASSERT_EQ(e.history.partner.size(), 1u);
   EXPECT_EQ(e.history.partner[0], kWallPartnerBase + uint32_t(kWallBottom));
-  EXPECT_EQ(e.grains.x[0], 0.05);  // nothing pushed it sideways
-  EXPECT_EQ(e.grains.y[0], 0.05);
+  EXPECT_EQ(e.grains.x[0], Real(0.05));  // nothing pushed it sideways
+  EXPECT_EQ(e.grains.y[0], Real(0.05));
 }
 
 // Same input twice on fresh backends: identical bits.
@@ -188,7 +190,7 @@ inline State random_packing(uint64_t seed, int n, bool px, bool py) {
   const Vec3 o = s.params.domain.origin, L = s.params.domain.length;
   for (int k = 0; k < n; ++k) {
     const Real r = r0 * Real(0.7 + 0.6 * u(rng));
-    Vec3 x{o.x + L.x * u(rng), o.y + L.y * u(rng), o.z + r * Real(0.9) + (L.z - Real(1.8) * r) * u(rng)};
+    Vec3 x = test::v3(o.x + L.x * u(rng), o.y + L.y * u(rng), o.z + r * Real(0.9) + (L.z - Real(1.8) * r) * u(rng));
     const int near_face = int(u(rng) * 8);
     if (near_face == 0) x.x = o.x + r * Real(u(rng));
     if (near_face == 1) x.x = o.x + L.x - r * Real(u(rng));
@@ -293,8 +295,8 @@ inline State small_packing(uint64_t seed, int nx, int ny, int nz) {
     for (int j = 0; j < ny; ++j)
       for (int i = 0; i < nx; ++i)
         add_grain(s,
-                  {(i + 0.5 + 0.1 * u(rng)) * spacing, (j + 0.5 + 0.1 * u(rng)) * spacing,
-                   r0 + k * spacing + 0.1 * r0 * std::abs(u(rng))},
+                  test::v3((i + 0.5 + 0.1 * u(rng)) * spacing, (j + 0.5 + 0.1 * u(rng)) * spacing,
+                           r0 + k * spacing + 0.1 * r0 * std::abs(u(rng))),
                   r0 * (1 + 0.02 * u(rng)));
   const Real k = contact_stiffness(s.params.material.E, r0, r0);
   const Real m = grain_mass(r0, s.params.material.rho_s);
@@ -370,7 +372,7 @@ inline void driven_and_fixed(const std::string& backend) {
   }
   for (size_t i = n - layer; i < n; ++i) {
     const Real vx = expected_profile(s.grains.y[i]);
-    EXPECT_NEAR(e.grains.vx[i], vx, 1e-15) << "driven grain " << i;
+    EXPECT_NEAR(e.grains.vx[i], vx, test::roundoff(1e-15)) << "driven grain " << i;
     EXPECT_EQ(e.grains.vy[i], 0.0);
     EXPECT_EQ(e.grains.y[i], s.grains.y[i]);
     EXPECT_EQ(e.grains.wx[i], 0.0);
@@ -379,7 +381,7 @@ inline void driven_and_fixed(const std::string& backend) {
     const Real L = s.params.domain.length.x;
     Real dx = e.grains.x[i] - s.grains.x[i];
     if (dx < -L / 2) dx += L;  // crossed the periodic face
-    EXPECT_NEAR(dx, vx * t, 1e-12) << "driven grain " << i;
+    EXPECT_NEAR(dx, vx * t, test::roundoff(1e-12)) << "driven grain " << i;
     vertical += e.grains.z[i] != s.grains.z[i];
   }
   EXPECT_EQ(vertical, layer);  // z stays free
@@ -450,8 +452,8 @@ inline void collision_conserves_momenta(const std::string& backend) {
       b->advance(5);
       b->download(s);
       const Vec3 p = test::linear_momentum(s), l = test::angular_momentum(s);
-      EXPECT_LT(norm(p - p0), 1e-13 * p_scale) << "mu " << mu << " step " << k;
-      EXPECT_LT(norm(l - l0), 1e-12 * l_scale) << "mu " << mu << " step " << k;
+      EXPECT_LT(norm(p - p0), test::roundoff(1e-13) * p_scale) << "mu " << mu << " step " << k;
+      EXPECT_LT(norm(l - l0), test::roundoff(1e-12) * l_scale) << "mu " << mu << " step " << k;
     }
     EXPECT_EQ(s.grains.n_contacts[0], 0u);
     // Friction changed the spins (so the angular-momentum test had something to balance).

@@ -36,10 +36,10 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);
   s.params.max_contacts = 2;
   const Real r = 0.01;
-  test::add_grain(s, {0.1, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1 + 1.9 * r, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1 - 1.9 * r, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1, 0.1 + 1.9 * r, 0.1}, r);
+  test::add_grain(s, test::v3(0.1, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 + 1.9 * r, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 - 1.9 * r, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1, 0.1 + 1.9 * r, 0.1), r);
   s.params.dt = 0.07 * test::time_scale(s);
   auto b = make_backend(GetParam());
   try {

@@ -44,12 +44,12 @@ TEST(CellGrid, CellCoordClampsToEdgeCells) {
 
 TEST(CellGrid, WrapCoord) {
   const Real o = -0.3, L = 0.7;
-  EXPECT_NEAR(wrap_coord(0.1, o, L, 1), 0.1, 1e-15);
-  EXPECT_NEAR(wrap_coord(o + L + 0.1, o, L, 1), o + 0.1, 1e-15);
-  EXPECT_NEAR(wrap_coord(o - 0.1, o, L, 1), o + L - 0.1, 1e-15);
-  EXPECT_NEAR(wrap_coord(o + 5 * L + 0.2, o, L, 1), o + 0.2, 1e-14);
+  EXPECT_NEAR(wrap_coord(0.1, o, L, 1), 0.1, test::roundoff(1e-15));
+  EXPECT_NEAR(wrap_coord(o + L + 0.1, o, L, 1), o + 0.1, test::roundoff(1e-15));
+  EXPECT_NEAR(wrap_coord(o - 0.1, o, L, 1), o + L - 0.1, test::roundoff(1e-15));
+  EXPECT_NEAR(wrap_coord(o + 5 * L + 0.2, o, L, 1), o + 0.2, test::roundoff(1e-14));
   EXPECT_EQ(wrap_coord(o + L, o, L, 1), o);
-  EXPECT_EQ(wrap_coord(o - 1.0, o, L, 0), o - 1.0);  // non-periodic: untouched
+  EXPECT_EQ(wrap_coord(o - Real(1), o, L, 0), o - Real(1));  // non-periodic: untouched
   // Rounding cases: the result is always inside [o, o + L).
   for (Real eps : {1e-18, 1e-17, 1e-16, 1e-15}) {
     for (Real p : {o - eps, o + L - eps, o + L + eps, Real(0) - eps}) {
@@ -71,7 +71,7 @@ TEST(CellGrid, MinImageIsAntisymmetricAndShortest) {
     const Real m = min_image(d, L, 1);
     EXPECT_EQ(min_image(-d, L, 1), -m);
     EXPECT_LE(std::abs(m), L / 2);
-    EXPECT_NEAR(m, brute_image(d, L, 1), 1e-15);
+    EXPECT_NEAR(m, brute_image(d, L, 1), test::roundoff(1e-15));
     EXPECT_EQ(min_image(d, L, 0), d);
   }
 }

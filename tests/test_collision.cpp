@@ -3,6 +3,8 @@
 // residue after the collision; momentum and angular momentum are conserved to round-off.
 #include <gtest/gtest.h>
 
+#include <type_traits>
+
 #include "backend_conformance.h"
 
 namespace tillsim {
@@ -63,7 +65,9 @@ TEST_P(ElasticCollision, EnergyErrorIsSecondOrder) {
   // After the collision the residue is smaller still and shrinks at least like dt^2.
   EXPECT_LT(std::abs(e1.post_error), 0.2 * wdt2);
   EXPECT_LT(std::abs(e2.post_error), 0.2 * wdt2 / 4);
-  EXPECT_GT(std::abs(e2.post_error) / std::abs(e3.post_error), 3.0);
+  if (std::is_same<Real, double>::value) {  // in float the finest residue is round-off
+    EXPECT_GT(std::abs(e2.post_error) / std::abs(e3.post_error), 3.0);
+  }
   // mu = 0: no tangential force, no spin.
   for (const State* s : {&e1.end, &e2.end, &e3.end})
     for (int i = 0; i < 2; ++i) {
@@ -103,7 +107,7 @@ TEST(Collision, NormalDampingDissipates) {
     EXPECT_GT(ratio, 0.0) << "zeta " << zeta;
     previous = ratio;
     // Momentum is still conserved.
-    EXPECT_LT(norm(test::linear_momentum(e) - test::linear_momentum(c.s)), 1e-15);
+    EXPECT_LT(norm(test::linear_momentum(e) - test::linear_momentum(c.s)), test::roundoff(1e-15));
   }
   EXPECT_LT(previous, 0.5);
 }
@@ -124,11 +128,11 @@ TEST(Collision, HeadOnIsTimeReversible) {
   back->advance(c.steps);
   back->download(s);
   for (int i = 0; i < 2; ++i) {
-    const Real tol = 1e-10 * c.s.grains.radius[i];
+    const Real tol = test::roundoff(1e-10) * c.s.grains.radius[i];
     EXPECT_NEAR(s.grains.x[i], c.s.grains.x[i], tol);
     EXPECT_NEAR(s.grains.y[i], c.s.grains.y[i], tol);
     EXPECT_NEAR(s.grains.z[i], c.s.grains.z[i], tol);
-    EXPECT_NEAR(s.grains.vx[i], -c.s.grains.vx[i], 1e-10 * std::abs(c.s.grains.vx[i]));
+    EXPECT_NEAR(s.grains.vx[i], -c.s.grains.vx[i], test::roundoff(1e-10) * std::abs(c.s.grains.vx[i]));
   }
 }
 

@@ -4,6 +4,7 @@
 
 #include <random>
 
+#include "test_support.h"
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/physics/contact_law.h"
 
@@ -43,7 +44,7 @@ TEST(ContactLaw, NormalForceValue) {
   const Vec3 n{0.6, 0.0, 0.8};
   const ContactOutcome o = contact_law(n, delta, k, ri - delta / 2, {0, 0, 0}, {0, 0, 0}, mat, 1e-6);
   const Real fn = mat.E * kPi * (ri + rj) / 2 * delta;
-  expect_vec_near(o.force, fn * n, 1e-12 * fn);
+  expect_vec_near(o.force, fn * n, test::roundoff(1e-12) * fn);
   expect_vec_near(o.torque, {0, 0, 0}, 0);
   expect_vec_near(o.delta_t, {0, 0, 0}, 0);
 }
@@ -54,7 +55,7 @@ TEST(ContactLaw, NormalDampingNeverAttracts) {
   const Vec3 n{0, 0, 1};
   // Approaching (v_n < 0): the viscous term adds to the spring.
   ContactOutcome o = contact_law(n, delta, k, 0.01, {0, 0, -0.3}, {0, 0, 0}, mat, 1e-6);
-  EXPECT_NEAR(o.force.z, k * delta + 2.0 * 0.3, 1e-12 * k * delta);
+  EXPECT_NEAR(o.force.z, k * delta + 2.0 * 0.3, test::roundoff(1e-12) * k * delta);
   // Separating fast: the sum would be negative, the force is clamped to zero.
   o = contact_law(n, delta, k, 0.01, {0, 0, 1e3}, {0, 0, 0}, mat, 1e-6);
   EXPECT_EQ(o.force.z, 0.0);
@@ -68,10 +69,10 @@ TEST(ContactLaw, TangentialSpringBelowCap) {
   const Vec3 d_old{2e-6, -1e-6, 0};
   const Vec3 vc{0.1, 0.2, -0.05};  // the normal part does not enter the history
   const ContactOutcome o = contact_law(n, delta, k, ri - delta / 2, vc, d_old, mat, dt);
-  const Vec3 d_new{2e-6 + 0.1 * dt, -1e-6 + 0.2 * dt, 0};
-  expect_vec_near(o.delta_t, d_new, 1e-18);
+  const Vec3 d_new = test::v3(2e-6 + 0.1 * dt, -1e-6 + 0.2 * dt, 0);
+  expect_vec_near(o.delta_t, d_new, test::roundoff(1e-18));
   ASSERT_LT(k * norm(d_new), mat.mu * k * delta);  // really below the cap
-  expect_vec_near(o.force, k * delta * n - k * d_new, 1e-12 * k * delta);
+  expect_vec_near(o.force, k * delta * n - k * d_new, test::roundoff(1e-12) * k * delta);
 }
 
 TEST(ContactLaw, SlipThreshold) {
@@ -86,8 +87,8 @@ TEST(ContactLaw, SlipThreshold) {
   {
     const Vec3 d_old = (0.999 * cap / k) * t_dir;
     const ContactOutcome o = contact_law(n, delta, k, ri - delta / 2, {0, 0, 0}, d_old, mat, dt);
-    expect_vec_near(o.delta_t, d_old, 1e-18);
-    EXPECT_NEAR(norm(o.force - fn * n), 0.999 * cap, 1e-12 * cap);
+    expect_vec_near(o.delta_t, d_old, test::roundoff(1e-18));
+    EXPECT_NEAR(norm(o.force - fn * n), 0.999 * cap, test::roundoff(1e-12) * cap);
   }
   // Beyond: force on the cap, spring reset to mu f_n / k, direction kept.
   Vec3 d = (0.99 * cap / k) * t_dir;
@@ -95,11 +96,11 @@ TEST(ContactLaw, SlipThreshold) {
   for (int step = 0; step < 20; ++step) {
     const ContactOutcome o = contact_law(n, delta, k, ri - delta / 2, vc, d, mat, dt);
     const Vec3 ft = o.force - fn * n;
-    EXPECT_NEAR(dot(o.force, n), fn, 1e-12 * fn);
-    EXPECT_NEAR(norm(ft), cap, 1e-12 * cap) << "step " << step;
-    EXPECT_NEAR(norm(o.delta_t), cap / k, 1e-12 * cap / k) << "step " << step;
-    expect_vec_near((1 / norm(ft)) * ft, -1.0 * t_dir, 1e-12);
-    expect_vec_near((1 / norm(o.delta_t)) * o.delta_t, t_dir, 1e-12);
+    EXPECT_NEAR(dot(o.force, n), fn, test::roundoff(1e-12) * fn);
+    EXPECT_NEAR(norm(ft), cap, test::roundoff(1e-12) * cap) << "step " << step;
+    EXPECT_NEAR(norm(o.delta_t), cap / k, test::roundoff(1e-12) * cap / k) << "step " << step;
+    expect_vec_near((1 / norm(ft)) * ft, -1.0 * t_dir, test::roundoff(1e-12));
+    expect_vec_near((1 / norm(o.delta_t)) * o.delta_t, t_dir, test::roundoff(1e-12));
     d = o.delta_t;
   }
   // Reversing the slip direction unloads the spring: below the cap again.
@@ -111,14 +112,14 @@ TEST(ContactLaw, HistoryRotationKeepsLengthRemovesNormal) {
   std::mt19937_64 rng(7);
   std::normal_distribution<double> g;
   for (int trial = 0; trial < 100; ++trial) {
-    Vec3 n{g(rng), g(rng), g(rng)};
+    Vec3 n = test::v3(g(rng), g(rng), g(rng));
     n = (1 / norm(n)) * n;
-    const Vec3 d_old{1e-5 * g(rng), 1e-5 * g(rng), 1e-5 * g(rng)};
+    const Vec3 d_old = test::v3(1e-5 * g(rng), 1e-5 * g(rng), 1e-5 * g(rng));
     const Vec3 r = rotate_history(d_old, n);
-    EXPECT_NEAR(norm(r), norm(d_old), 1e-14 * norm(d_old));
-    EXPECT_NEAR(dot(r, n), 0.0, 1e-14 * norm(d_old));
+    EXPECT_NEAR(norm(r), norm(d_old), test::roundoff(1e-14) * norm(d_old));
+    EXPECT_NEAR(dot(r, n), 0.0, test::roundoff(1e-14) * norm(d_old));
     // r lies in the plane of d_old and n, on d_old's side.
-    EXPECT_NEAR(dot(cross(d_old, n), r), 0.0, 1e-14 * norm(d_old) * norm(d_old));
+    EXPECT_NEAR(dot(cross(d_old, n), r), 0.0, test::roundoff(1e-14) * norm(d_old) * norm(d_old));
     EXPECT_GT(dot(r, d_old), 0.0);
   }
   // Purely normal history has no tangential direction left: it vanishes.
@@ -128,7 +129,7 @@ TEST(ContactLaw, HistoryRotationKeepsLengthRemovesNormal) {
   const Vec3 n{0, 0, 1};
   const Vec3 d_old{3e-7, 0, 4e-7};
   const ContactOutcome o = contact_law(n, 1e-4, contact_stiffness(mat.E, 0.01, 0.01), 0.01, {0, 0, 0}, d_old, mat, 1e-5);
-  expect_vec_near(o.delta_t, {5e-7, 0, 0}, 1e-20);
+  expect_vec_near(o.delta_t, {5e-7, 0, 0}, test::roundoff(1e-20));
 }
 
 TEST(ContactLaw, TorqueIsLeverCrossTangentialForce) {
@@ -142,7 +143,7 @@ TEST(ContactLaw, TorqueIsLeverCrossTangentialForce) {
   const Vec3 ft = -k * d_old;
   // Contact point at -lever n from i's centre; tau = (-lever n) x f_t.
   const Vec3 expected{lever * ft.y, -lever * ft.x, 0};
-  expect_vec_near(o.torque, expected, 1e-12 * lever * norm(ft));
+  expect_vec_near(o.torque, expected, test::roundoff(1e-12) * lever * norm(ft));
   // The normal force makes no torque, even when large.
   const ContactOutcome pure = contact_law(n, 10 * delta, k, lever, {0, 0, 0}, {0, 0, 0}, mat, dt);
   expect_vec_near(pure.torque, {0, 0, 0}, 0);
@@ -177,17 +178,17 @@ TEST(ContactLaw, PairIsExactlyAntisymmetricAcrossPeriodicFaces) {
     a.r = 0.01 * (1 + 0.1 * u(rng));
     b.r = 0.01 * (1 + 0.1 * u(rng));
     // a near a corner of the periodic box, b overlapping it from across the face (or not).
-    a.x = {0.005 * std::abs(u(rng)), grid.length.y - 0.005 * std::abs(u(rng)), 0.1};
-    Vec3 off{u(rng), u(rng), u(rng)};
-    off = ((a.r + b.r) * (1 - 0.01 * std::abs(u(rng))) / norm(off)) * off;
+    a.x = test::v3(0.005 * std::abs(u(rng)), grid.length.y - 0.005 * std::abs(u(rng)), 0.1);
+    Vec3 off = test::v3(u(rng), u(rng), u(rng));
+    off = Real((a.r + b.r) * (1 - 0.01 * std::abs(u(rng))) / norm(off)) * off;
     b.x = {wrap_coord(a.x.x - off.x, 0, grid.length.x, 1), wrap_coord(a.x.y - off.y, 0, grid.length.y, 1),
            a.x.z - off.z};
     if (std::abs(a.x.x - b.x.x) > grid.length.x / 2 || std::abs(a.x.y - b.x.y) > grid.length.y / 2) ++periodic;
-    a.v = {u(rng), u(rng), u(rng)};
-    b.v = {u(rng), u(rng), u(rng)};
-    a.w = {100 * u(rng), 100 * u(rng), 100 * u(rng)};
-    b.w = {100 * u(rng), 100 * u(rng), 100 * u(rng)};
-    const Vec3 d_old{1e-6 * u(rng), 1e-6 * u(rng), 1e-6 * u(rng)};
+    a.v = test::v3(u(rng), u(rng), u(rng));
+    b.v = test::v3(u(rng), u(rng), u(rng));
+    a.w = test::v3(100 * u(rng), 100 * u(rng), 100 * u(rng));
+    b.w = test::v3(100 * u(rng), 100 * u(rng), 100 * u(rng));
+    const Vec3 d_old = test::v3(1e-6 * u(rng), 1e-6 * u(rng), 1e-6 * u(rng));
     const Real dt = 1e-5;
     const ContactOutcome ij = pair_from(a, b, d_old, grid, mat, dt);
     const ContactOutcome ji = pair_from(b, a, -d_old, grid, mat, dt);

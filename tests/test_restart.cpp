@@ -87,10 +87,10 @@ TEST(Restart, ContactOverflowAtUpload) {
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);
   s.params.max_contacts = 2;
   const Real r = 0.01;
-  test::add_grain(s, {0.1, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1 + 1.9 * r, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1 - 1.9 * r, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1, 0.1 - 1.9 * r, 0.1}, r);
+  test::add_grain(s, test::v3(0.1, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 + 1.9 * r, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 - 1.9 * r, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1, 0.1 - 1.9 * r, 0.1), r);
   s.params.dt = 0.07 * test::time_scale(s);
   try {
     make_backend("cpu")->upload(s);
@@ -107,10 +107,10 @@ TEST(Restart, ContactOverflowDuringRun) {
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);
   s.params.max_contacts = 2;
   const Real r = 0.01, gap = 0.05 * r;
-  test::add_grain(s, {0.1, 0.1, 0.1}, r);
-  test::add_grain(s, {0.1 + 2 * r + gap, 0.1, 0.1}, r, {-1, 0, 0});
-  test::add_grain(s, {0.1 - 2 * r - gap, 0.1, 0.1}, r, {1, 0, 0});
-  test::add_grain(s, {0.1, 0.1 + 2 * r + gap, 0.1}, r, {0, -1, 0});
+  test::add_grain(s, test::v3(0.1, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 + 2 * r + gap, 0.1, 0.1), r, {-1, 0, 0});
+  test::add_grain(s, test::v3(0.1 - 2 * r - gap, 0.1, 0.1), r, {1, 0, 0});
+  test::add_grain(s, test::v3(0.1, 0.1 + 2 * r + gap, 0.1), r, {0, -1, 0});
   s.params.dt = 0.07 * test::time_scale(s);
   auto b = make_backend("cpu");
   ASSERT_NO_THROW(b->upload(s));

@@ -27,12 +27,12 @@ TEST(RestingGrain, SlidingGrainDeceleratesAtMuG) {
   auto b = make_backend("cpu");
   const State e = test::run(*b, s, n);
   const Real t = e.time.t;
-  EXPECT_NEAR(t, n * s.params.dt, 1e-12);
+  EXPECT_NEAR(t, n * s.params.dt, test::roundoff(1e-12));
   const Real decel = (v0 - e.grains.vx[0]) / t;
   EXPECT_NEAR(decel, mu * g, 0.02 * mu * g);
   const Real spin_up = e.grains.wy[0] / t;  // +y: rolling forward along +x
   EXPECT_NEAR(spin_up, 2.5 * mu * g / r, 0.02 * 2.5 * mu * g / r);
-  EXPECT_NEAR(e.grains.vy[0], 0, 1e-12);
+  EXPECT_NEAR(e.grains.vy[0], 0, test::roundoff(1e-12));
   EXPECT_NEAR(e.grains.fz[0], m * g, 0.01 * m * g);  // still on the floor
   // Still slipping: the contact point moves forward.
   EXPECT_GT(e.grains.vx[0] - r * e.grains.wy[0], 0.5 * v0);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -12,6 +13,13 @@
 #include "tillsim/state.h"
 
 namespace tillsim::test {
+
+// A Vec3 from doubles, whatever Real is (no narrowing in a float build).
+inline Vec3 v3(double x, double y, double z) { return {Real(x), Real(y), Real(z)}; }
+
+// Round-off tolerances are written for double; a float build scales them by the ratio of epsilons.
+constexpr double kRoundoffScale = double(std::numeric_limits<Real>::epsilon()) / std::numeric_limits<double>::epsilon();
+inline double roundoff(double tol_in_double) { return tol_in_double * kRoundoffScale; }
 
 // A state with no grains: box [origin, origin + length), gravity off, no walls.
 inline State empty_state(Vec3 origin, Vec3 length, bool periodic_xy) {

@@ -49,7 +49,7 @@ TEST(TopWall, VelocityModeMovesAtThePrescribedSpeed) {
   b->advance(n);
   const BackendStatus st = b->status();
   EXPECT_EQ(st.top.vz, v);
-  EXPECT_NEAR(st.top.z, z0 + v * n * s.params.dt, 1e-12);
+  EXPECT_NEAR(st.top.z, z0 + v * n * s.params.dt, test::roundoff(1e-12));
   EXPECT_GT(st.top.force, 0.0);  // in contact, and the grains did not slow it down
 }
 
