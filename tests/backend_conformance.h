@@ -42,8 +42,8 @@ inline void expect_states_equal(const State& a, const State& b) {
       &GrainArrays::vy, &GrainArrays::vz, &GrainArrays::wx, &GrainArrays::wy,     &GrainArrays::wz,
       &GrainArrays::ax, &GrainArrays::ay, &GrainArrays::az, &GrainArrays::fx,     &GrainArrays::fy,
       &GrainArrays::fz, &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
-  const char* names[] = {"x", "y", "z", "radius", "vx", "vy", "vz", "wx", "wy", "wz",
-                         "ax", "ay", "az", "fx", "fy", "fz", "tx", "ty", "tz"};
+  const char* names[] = {"x",  "y",  "z",  "radius", "vx", "vy", "vz", "wx", "wy", "wz",
+                         "ax", "ay", "az", "fx",     "fy", "fz", "tx", "ty", "tz"};
   int shown = 0;
   for (size_t f = 0; f < sizeof(fields) / sizeof(fields[0]); ++f)
     for (size_t i = 0; i < ga.size(); ++i)
@@ -351,8 +351,8 @@ inline void driven_and_fixed(const std::string& backend) {
   const Real py[] = {0.02, 0.04, 0.06}, pv[] = {0.0, 0.01, 0.05};
   for (int k = 0; k < 3; ++k) s.params.profile.y[k] = py[k], s.params.profile.vx[k] = pv[k];
   const size_t n = s.grains.size(), layer = 16;
-  for (size_t i = 0; i < layer; ++i) s.grains.flags[i] = kFlagFixed;          // bottom layer
-  for (size_t i = n - layer; i < n; ++i) s.grains.flags[i] = kFlagDriven;     // top layer
+  for (size_t i = 0; i < layer; ++i) s.grains.flags[i] = kFlagFixed;       // bottom layer
+  for (size_t i = n - layer; i < n; ++i) s.grains.flags[i] = kFlagDriven;  // top layer
   s.grains.vx[0] = 1.0;  // a FIXED grain's initial velocity is overridden
   s.grains.wz[n - 1] = 5.0;
   s.params.top.mode = int32_t(TopWallMode::kStress);
@@ -400,7 +400,7 @@ inline void driven_and_fixed(const std::string& backend) {
 struct Collision {
   State s;
   Real k = 0, m_eff = 0, t_contact = 0;  // stiffness, reduced mass, contact duration
-  int64_t steps = 0;                      // enough to finish the collision
+  int64_t steps = 0;                     // enough to finish the collision
 };
 
 // Grain 0 at the origin moving +x, grain 1 (smaller) coming from +x in the centre-of-mass frame.

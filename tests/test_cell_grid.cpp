@@ -19,7 +19,9 @@ using namespace conformance;  // shared scenario builders
 
 class CellGridContacts : public ::testing::TestWithParam<uint64_t> {};
 
-TEST_P(CellGridContacts, MatchBruteForceAtUploadAndAfterSteps) { conformance::contacts_match_brute_force("cpu", GetParam()); }
+TEST_P(CellGridContacts, MatchBruteForceAtUploadAndAfterSteps) {
+  conformance::contacts_match_brute_force("cpu", GetParam());
+}
 
 INSTANTIATE_TEST_SUITE_P(Seeds, CellGridContacts, ::testing::Values(1u, 2u, 3u, 4u, 5u, 6u));
 

@@ -38,7 +38,8 @@ EnergyRecord run_recording(const Collision& c) {
     b->advance(1);
     b->download(rec.end);
     touched = touched || elastic_energy(rec.end) > 0;
-    rec.max_error = std::max(rec.max_error, std::abs(test::kinetic_energy(rec.end) + elastic_energy(rec.end) - e0) / e0);
+    rec.max_error =
+        std::max(rec.max_error, std::abs(test::kinetic_energy(rec.end) + elastic_energy(rec.end) - e0) / e0);
   }
   EXPECT_TRUE(touched);
   EXPECT_EQ(elastic_energy(rec.end), 0.0) << "collision not over";
@@ -82,9 +83,7 @@ TEST_P(ElasticCollision, EnergyErrorIsSecondOrder) {
 
 INSTANTIATE_TEST_SUITE_P(HeadOnAndOblique, ElasticCollision, ::testing::Values(0.0, 0.5, 0.8));
 
-TEST(Collision, MomentumAndAngularMomentumConservedWithFriction) {
-  conformance::collision_conserves_momenta("cpu");
-}
+TEST(Collision, MomentumAndAngularMomentumConservedWithFriction) { conformance::collision_conserves_momenta("cpu"); }
 
 TEST(Collision, FrictionlessObliqueCollisionConservesEnergy) {
   const EnergyRecord e = run_recording(make_collision(0.7, 1e-4, 0, 100));

@@ -128,7 +128,8 @@ TEST(ContactLaw, HistoryRotationKeepsLengthRemovesNormal) {
   const Material mat = material(1e6, 0.5);
   const Vec3 n{0, 0, 1};
   const Vec3 d_old{3e-7, 0, 4e-7};
-  const ContactOutcome o = contact_law(n, 1e-4, contact_stiffness(mat.E, 0.01, 0.01), 0.01, {0, 0, 0}, d_old, mat, 1e-5);
+  const ContactOutcome o =
+      contact_law(n, 1e-4, contact_stiffness(mat.E, 0.01, 0.01), 0.01, {0, 0, 0}, d_old, mat, 1e-5);
   expect_vec_near(o.delta_t, {5e-7, 0, 0}, test::roundoff(1e-20));
 }
 

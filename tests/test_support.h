@@ -61,9 +61,7 @@ inline Real time_scale(const State& s) {
 }
 
 inline Real mass_of(const State& s, size_t i) { return grain_mass(s.grains.radius[i], s.params.material.rho_s); }
-inline Real inertia_of(const State& s, size_t i) {
-  return grain_inertia(s.grains.radius[i], s.params.material.rho_s);
-}
+inline Real inertia_of(const State& s, size_t i) { return grain_inertia(s.grains.radius[i], s.params.material.rho_s); }
 
 // Kinetic energy (translation + rotation), J.
 inline Real kinetic_energy(const State& s) {
