@@ -58,7 +58,12 @@ if(TILLSIM_PRECISION STREQUAL "float")
 elseif(NOT TILLSIM_PRECISION STREQUAL "double")
   message(FATAL_ERROR "TILLSIM_PRECISION must be double or float, not '${TILLSIM_PRECISION}'")
 endif()
+# No floating-point contraction: a fused multiply-add rounds `a*b + c*d` differently from
+# `c*d + a*b`, which would break the exact antisymmetry of a contact's two history copies and
+# CPU-GPU agreement (PHYSICS.md).
 target_compile_options(tillsim_options INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
+  $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
   $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)
 
