@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
 #include "tillsim/physics/walls.h"
@@ -42,6 +43,170 @@ void CpuBackend::upload(const State& s) {
   }
   // Otherwise forces, torques, wall force and history come from the file (exact restart); the
   // first step sorts the grains.
+
+  // Fluid grid: arrays from the file, or p = p_top(t) and the porosity of the grains at step 0.
+  fluid_on_ = params_.fluid.enabled != 0;
+  fluid_steps_ = fluid_unconverged_total_ = 0;
+  fluid_iterations_ = 0;
+  fluid_residual_ = 0;
+  fluid_unconverged_run_ = s.fluid.unconverged;
+  if (!fluid_on_) return;
+  const FluidParams& fp = params_.fluid;
+  fgrid_ = make_fluid_grid(params_);
+  const size_t nc = fgrid_.n_cells();
+  auto from = [&](const std::vector<Real>& src, std::vector<Real>& dst, Real def) {
+    if (src.size() == nc)
+      dst = src;
+    else
+      dst.assign(nc, def);
+  };
+  from(s.fluid.p, fp_, fluid_p_top(fp, t_));
+  from(s.fluid.phi, fphi_, fp.phi_max);
+  from(s.fluid.dphi_dt, fdphi_, 0);
+  from(s.fluid.k, fk_, 0);
+  from(s.fluid.vx, fvx_, 0);
+  from(s.fluid.vy, fvy_, 0);
+  from(s.fluid.vz, fvz_, 0);
+  for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_}) a->assign(nc, 0);
+  const uint32_t n = g_.size();
+  auto grain = [&](const std::vector<Real>& src, std::vector<Real>& dst) {
+    if (src.size() == n)
+      dst = src;  // slot == id after load
+    else
+      dst.assign(n, 0);
+  };
+  grain(s.fluid.grain_fx, ffx_);
+  grain(s.fluid.grain_fy, ffy_);
+  grain(s.fluid.grain_fz, ffz_);
+  if (fp.fixed_porosity) {
+    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
+    for (size_t c = 0; c < nc; ++c) fk_[c] = kozeny_carman(fphi_[c], fp.k_c);
+    std::fill(fdphi_.begin(), fdphi_.end(), Real(0));
+    std::fill(fvx_.begin(), fvx_.end(), Real(0));
+    std::fill(fvy_.begin(), fvy_.end(), Real(0));
+    std::fill(fvz_.begin(), fvz_.end(), Real(0));
+  }
+  if (step_ == 0) {
+    // Dirichlet layers take p_top(t) now; the porosity of the initial packing (no dphi/dt yet);
+    // the fluid force joins F(0).
+    const int32_t k_top = fluid_top_layer(fgrid_, params_.top);
+    const Real pt = fluid_p_top(fp, t_);
+    for (size_t c = size_t(k_top) * size_t(fgrid_.nx) * size_t(fgrid_.ny); c < nc; ++c) fp_[c] = pt;
+    if (!fp.fixed_porosity) fluid_grain_to_grid(true);
+    fluid_gradients();
+    fluid_forces();
+  } else {
+    fluid_gradients();  // a function of p alone: the same bits as after the solve that wrote p
+  }
+}
+
+FluidView CpuBackend::fluid_view() {
+  FluidView f;
+  f.n_cells = fgrid_.n_cells();
+  f.p = fp_.data(), f.p_next = fp_next_.data(), f.p_old = fp_old_.data();
+  f.phi = fphi_.data(), f.dphi_dt = fdphi_.data(), f.k = fk_.data();
+  f.vx = fvx_.data(), f.vy = fvy_.data(), f.vz = fvz_.data();
+  f.src = fsrc_.data();
+  f.gx = fgx_.data(), f.gy = fgy_.data(), f.gz = fgz_.data();
+  return f;
+}
+
+void CpuBackend::fluid_grain_to_grid(bool first) {
+  const GrainView v = g_.view();
+  const FluidView f = fluid_view();
+  const FluidGrid fg = fgrid_;
+  const CellGrid cg = grid_;
+  const FluidParams fp = params_.fluid;
+  const Real dt_f = Real(fp.n_dem) * params_.dt;
+  const int32_t fst = first ? 1 : 0;
+#pragma omp parallel for schedule(static)
+  for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_porosity(uint32_t(c), v, cg, fg, fp, f, dt_f, fst);
+}
+
+void CpuBackend::fluid_gradients() {
+  const FluidView f = fluid_view();
+  const FluidGrid fg = fgrid_;
+#pragma omp parallel for schedule(static)
+  for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_gradient(uint32_t(c), fg, f);
+}
+
+void CpuBackend::fluid_solve() {
+  const FluidParams fp = params_.fluid;
+  const FluidGrid fg = fgrid_;
+  const Real dt_f = Real(fp.n_dem) * params_.dt;
+  const int32_t k_top = fluid_top_layer(fg, params_.top);
+  const Real pt = fluid_p_top(fp, t_);
+  {
+    const FluidView f = fluid_view();
+#pragma omp parallel for schedule(static)
+    for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
+      fluid_cell_source(uint32_t(c), fg, fp, f);
+      f.p_old[c] = f.p[c];  // time level n; also the warm start of the iteration
+    }
+  }
+  // Dirichlet cells hold p_top(t_{n+1}) from the first sweep on.
+  const size_t nc = fg.n_cells();
+  for (size_t c = size_t(k_top) * size_t(fg.nx) * size_t(fg.ny); c < nc; ++c) fp_[c] = pt;
+  bool converged = false;
+  Real residual = 0;
+  int32_t it = 0;
+  while (it < fp.max_iter) {
+    ++it;
+    const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
+    const FluidView f = fluid_view();
+    Real max_dp = 0, max_p = 0;
+    if (check) {
+#pragma omp parallel for schedule(static) reduction(max : max_dp, max_p)
+      for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
+        const Real pn = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+        f.p_next[c] = pn;
+        max_dp = std::max(max_dp, Real(std::fabs(pn - f.p[c])));
+        max_p = std::max(max_p, Real(std::fabs(pn)));
+      }
+    } else {
+#pragma omp parallel for schedule(static)
+      for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
+        f.p_next[c] = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+    }
+    fp_.swap(fp_next_);
+    if (check) {
+      residual = jacobi_scaled_residual(JacobiResidual{max_dp, max_p});
+      if (residual <= fp.tolerance) {
+        converged = true;
+        break;
+      }
+    }
+  }
+  ++fluid_steps_;
+  fluid_iterations_ = it;
+  fluid_residual_ = residual;
+  if (converged) {
+    fluid_unconverged_run_ = 0;
+  } else {
+    ++fluid_unconverged_total_;
+    ++fluid_unconverged_run_;
+    if (fluid_unconverged_run_ >= fp.max_unconverged)
+      throw RunError(fluid_unconverged_message(fluid_unconverged_run_, step_, residual, it, fp));
+  }
+  fluid_gradients();
+}
+
+void CpuBackend::fluid_forces() {
+  const GrainView v = g_.view();
+  const FluidView f = fluid_view();
+  const FluidGrid fg = fgrid_;
+  const FluidParams fp = params_.fluid;
+  const Vec3 grav = params_.gravity;
+  ffx_.resize(v.n), ffy_.resize(v.n), ffz_.resize(v.n);
+  Real *fx = ffx_.data(), *fy = ffy_.data(), *fz = ffz_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    const Vec3 ff = grain_fluid_force(uint32_t(s), v, fg, fp, f, grav);
+    fx[s] = ff.x, fy[s] = ff.y, fz[s] = ff.z;
+    v.fx[s] += ff.x;
+    v.fy[s] += ff.y;
+    v.fz[s] += ff.z;
+  }
 }
 
 void CpuBackend::download(State& s) {
@@ -49,6 +214,18 @@ void CpuBackend::download(State& s) {
   s.params.top = params_.top;
   s.time.t = t_;
   s.time.step = step_;
+  if (fluid_on_) {
+    FluidState& f = s.fluid;
+    f.p = fp_, f.phi = fphi_, f.dphi_dt = fdphi_, f.k = fk_;
+    f.vx = fvx_, f.vy = fvy_, f.vz = fvz_;
+    f.unconverged = fluid_unconverged_run_;
+    const GrainView v = g_.view();
+    f.grain_fx.assign(v.n, 0), f.grain_fy.assign(v.n, 0), f.grain_fz.assign(v.n, 0);
+    for (uint32_t sl = 0; sl < v.n; ++sl) {
+      const uint32_t i = v.id[sl];
+      f.grain_fx[i] = ffx_[sl], f.grain_fy[i] = ffy_[sl], f.grain_fz[i] = ffz_[sl];
+    }
+  }
 }
 
 void CpuBackend::set_params(const SimParams& p) {
@@ -61,6 +238,11 @@ BackendStatus CpuBackend::status() {
   st.t = t_;
   st.step = step_;
   st.max_contacts_seen = max_seen_;
+  st.fluid_steps = fluid_steps_;
+  st.fluid_unconverged_total = fluid_unconverged_total_;
+  st.fluid_unconverged_run = fluid_unconverged_run_;
+  st.fluid_iterations = fluid_iterations_;
+  st.fluid_residual = fluid_residual_;
   return st;
 }
 
@@ -148,6 +330,13 @@ void CpuBackend::advance(int64_t steps) {
     compute_contacts(params_.dt);
     ++step_;
     t_ += params_.dt;
+    if (fluid_on_) {
+      if (step_ % params_.fluid.n_dem == 0) {
+        if (!params_.fluid.fixed_porosity) fluid_grain_to_grid(false);
+        fluid_solve();
+      }
+      fluid_forces();
+    }
     integrate_second_half();
   }
 }

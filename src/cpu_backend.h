@@ -2,6 +2,7 @@
 #pragma once
 #include "grain_storage.h"
 #include "tillsim/backend.h"
+#include "tillsim/physics/fluid.h"
 
 namespace tillsim {
 
@@ -14,12 +15,17 @@ class CpuBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
+  bool supports_fluid() const override { return true; }
 
   // Stages of one step, public for tests.
   void integrate_first_half();
   void sort_and_bin();
   void compute_contacts(Real dt);
   void integrate_second_half();
+  // Fluid stage (params.fluid.enabled), in this order every n_dem steps; fluid_forces every step.
+  void fluid_grain_to_grid(bool first);  // porosity, dphi/dt, vbar, k per cell (gather over grains)
+  void fluid_solve();                    // source term, Jacobi sweeps to the tolerance, grad p
+  void fluid_forces();                   // f += -V grad p_total - rho_f V g per grain
 
  private:
   SimParams params_{};
@@ -29,6 +35,17 @@ class CpuBackend final : public Backend {
   int64_t step_ = 0;
   uint32_t max_seen_ = 0;
   std::vector<uint32_t> cell_of_, order_, cursor_;
+
+  // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).
+  FluidView fluid_view();
+  void fluid_gradients();
+  bool fluid_on_ = false;
+  FluidGrid fgrid_{};
+  std::vector<Real> fp_, fp_next_, fp_old_, fphi_, fdphi_, fk_, fvx_, fvy_, fvz_, fsrc_, fgx_, fgy_, fgz_;
+  std::vector<Real> ffx_, ffy_, ffz_;
+  int64_t fluid_steps_ = 0, fluid_unconverged_total_ = 0;
+  int32_t fluid_unconverged_run_ = 0, fluid_iterations_ = 0;
+  Real fluid_residual_ = 0;
 };
 
 }  // namespace tillsim

@@ -178,6 +178,60 @@ void require_size(const char* what, size_t got, size_t want) {
                    " entries, expected " + std::to_string(want));
 }
 
+// fluid/ sections, written when the fluid is enabled; cell fields only when present.
+void append_fluid_sections(const State& st, std::vector<Section>& out) {
+  const FluidParams& f = st.params.fluid;
+  const FluidState& fs = st.fluid;
+  out.push_back(i32_scalar("fluid/enabled", f.enabled));
+  const int32_t grid[3] = {f.nx, f.ny, f.nz};
+  out.push_back(make_section("fluid/grid", DType::kI32, {3}, grid, 3));
+  out.push_back(f64_scalar("fluid/eta", f.eta));
+  out.push_back(f64_scalar("fluid/beta_f", f.beta_f));
+  out.push_back(f64_scalar("fluid/k_c", f.k_c));
+  out.push_back(f64_scalar("fluid/rho_f", f.rho_f));
+  out.push_back(f64_scalar("fluid/phi_min", f.phi_min));
+  out.push_back(f64_scalar("fluid/phi_max", f.phi_max));
+  out.push_back(f64_scalar("fluid/p_top", f.p_top));
+  out.push_back(f64_scalar("fluid/p_top_amp", f.p_top_amp));
+  out.push_back(f64_scalar("fluid/p_top_freq", f.p_top_freq));
+  const double grad[2] = {double(f.grad_x), double(f.grad_y)};
+  out.push_back(make_section("fluid/gradient", DType::kF64, {2}, grad, 2));
+  out.push_back(f64_scalar("fluid/tolerance", f.tolerance));
+  out.push_back(i32_scalar("fluid/max_iter", f.max_iter));
+  out.push_back(i32_scalar("fluid/n_dem", f.n_dem));
+  const int32_t bc[2] = {f.side_bc_x, f.side_bc_y};
+  out.push_back(make_section("fluid/side_bc", DType::kI32, {2}, bc, 2));
+  out.push_back(i32_scalar("fluid/max_unconverged", f.max_unconverged));
+  out.push_back(i32_scalar("fluid/fixed_porosity", f.fixed_porosity));
+  out.push_back(i32_scalar("fluid/unconverged", fs.unconverged));
+  const uint64_t nz = uint64_t(f.nz), ny = uint64_t(f.ny), nx = uint64_t(f.nx);
+  const size_t nc = size_t(nx * ny * nz);
+  auto field = [&](const char* name, const std::vector<Real>& a) {
+    if (a.empty()) return;
+    require_size(name, a.size(), nc);
+    std::vector<double> d(a.begin(), a.end());
+    out.push_back(make_section(name, DType::kF64, {nz, ny, nx}, d.data(), nc));
+  };
+  field("fluid/pressure", fs.p);
+  field("fluid/porosity", fs.phi);
+  field("fluid/dphi_dt", fs.dphi_dt);
+  field("fluid/permeability", fs.k);
+  if (!fs.vx.empty()) {
+    require_size("fluid.vy", fs.vy.size(), fs.vx.size());
+    require_size("fluid.vz", fs.vz.size(), fs.vx.size());
+    require_size("fluid/velocity", fs.vx.size(), nc);
+    std::vector<double> d(3 * nc);
+    for (size_t c = 0; c < nc; ++c) d[3 * c] = fs.vx[c], d[3 * c + 1] = fs.vy[c], d[3 * c + 2] = fs.vz[c];
+    out.push_back(make_section("fluid/velocity", DType::kF64, {nz, ny, nx, 3}, d.data(), 3 * nc));
+  }
+  if (!fs.grain_fx.empty()) {
+    require_size("fluid.grain_fx", fs.grain_fx.size(), st.grains.size());
+    require_size("fluid.grain_fy", fs.grain_fy.size(), st.grains.size());
+    require_size("fluid.grain_fz", fs.grain_fz.size(), st.grains.size());
+    out.push_back(f64_rows3("fluid/grain_force", fs.grain_fx, fs.grain_fy, fs.grain_fz));
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Decoder (reader side): name -> section, with dtype/shape checks for the known sections.
 
@@ -298,6 +352,75 @@ class Decoder {
   std::string path_;
   std::map<std::string, const Section*> by_name_;
 };
+
+// The optional fluid/ sections (docs/format.md "Pore-pressure grid"). Absent: fluid disabled.
+void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
+  FluidParams& f = st.params.fluid;
+  const std::string& path = dec.path();
+  dec.i32("fluid/enabled", f.enabled, false);
+  if (const Section* s = dec.find("fluid/grid", f.enabled != 0)) {
+    dec.expect(*s, DType::kI32, {3});
+    int32_t v[3];
+    std::memcpy(v, s->data.data(), sizeof v);
+    f.nx = v[0], f.ny = v[1], f.nz = v[2];
+  }
+  dec.f64("fluid/eta", f.eta, false);
+  dec.f64("fluid/beta_f", f.beta_f, false);
+  dec.f64("fluid/k_c", f.k_c, false);
+  dec.f64("fluid/rho_f", f.rho_f, false);
+  dec.f64("fluid/phi_min", f.phi_min, false);
+  dec.f64("fluid/phi_max", f.phi_max, false);
+  dec.f64("fluid/p_top", f.p_top, false);
+  dec.f64("fluid/p_top_amp", f.p_top_amp, false);
+  dec.f64("fluid/p_top_freq", f.p_top_freq, false);
+  if (const Section* s = dec.find("fluid/gradient", false)) {
+    dec.expect(*s, DType::kF64, {2});
+    double v[2];
+    std::memcpy(v, s->data.data(), sizeof v);
+    f.grad_x = Real(v[0]), f.grad_y = Real(v[1]);
+  }
+  dec.f64("fluid/tolerance", f.tolerance, false);
+  dec.i32("fluid/max_iter", f.max_iter, false);
+  dec.i32("fluid/n_dem", f.n_dem, false);
+  if (const Section* s = dec.find("fluid/side_bc", false)) {
+    dec.expect(*s, DType::kI32, {2});
+    int32_t v[2];
+    std::memcpy(v, s->data.data(), sizeof v);
+    f.side_bc_x = v[0], f.side_bc_y = v[1];
+  }
+  dec.i32("fluid/max_unconverged", f.max_unconverged, false);
+  dec.i32("fluid/fixed_porosity", f.fixed_porosity, false);
+  dec.i32("fluid/unconverged", st.fluid.unconverged, false);
+
+  const char* fields[] = {"fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity"};
+  bool any = false;
+  for (const char* name : fields) any = any || dec.find(name, false);
+  if (!any) return;
+  if (f.nx <= 0 || f.ny <= 0 || f.nz <= 0)
+    input_error(path, "fluid cell fields are present but 'fluid/grid' is missing or not positive");
+  const int64_t nz = f.nz, ny = f.ny, nx = f.nx;
+  const size_t nc = size_t(nx) * size_t(ny) * size_t(nz);
+  std::vector<Real>* dst[] = {&st.fluid.p, &st.fluid.phi, &st.fluid.dphi_dt, &st.fluid.k};
+  for (int q = 0; q < 4; ++q) {
+    if (const Section* s = dec.find(fields[q], false)) {
+      dec.expect(*s, DType::kF64, {nz, ny, nx});
+      dst[q]->resize(nc);
+      dec.reals(*s, dst[q]->data());
+    }
+  }
+  if (dec.find("fluid/velocity", false)) {
+    const Section* s = dec.find("fluid/velocity", false);
+    dec.expect(*s, DType::kF64, {nz, ny, nx, 3});
+    std::vector<Real> all(3 * nc);
+    dec.reals(*s, all.data());
+    st.fluid.vx.resize(nc), st.fluid.vy.resize(nc), st.fluid.vz.resize(nc);
+    for (size_t c = 0; c < nc; ++c)
+      st.fluid.vx[c] = all[3 * c], st.fluid.vy[c] = all[3 * c + 1], st.fluid.vz[c] = all[3 * c + 2];
+  }
+  if (dec.find("fluid/grain_force", false))
+    dec.rows3("fluid/grain_force", n_grains, st.fluid.grain_fx, st.fluid.grain_fy, st.fluid.grain_fz, false,
+              "'grains/x' has " + std::to_string(n_grains) + " rows (one per grain)");
+}
 
 State decode_state(const std::string& path, const std::vector<Section>& sections) {
   Decoder dec(path, sections);
@@ -431,6 +554,7 @@ State decode_state(const std::string& path, const std::vector<Section>& sections
                 "'history/partner' has " + std::to_string(m) + " entries (one per contact)");
     }
   }
+  decode_fluid(dec, st, n);
   return st;
 }
 
@@ -689,6 +813,7 @@ std::vector<Section> state_to_sections(const State& st) {
   out.push_back(make_section("history/offset", DType::kU64, {n + 1}, h.offset.data(), n + 1));
   out.push_back(make_section("history/partner", DType::kU32, {m}, h.partner.data(), m));
   out.push_back(f64_rows3("history/delta_t", h.dx, h.dy, h.dz));
+  if (p.fluid.enabled) append_fluid_sections(st, out);
   return out;
 }
 

@@ -5,6 +5,7 @@
 #include <iomanip>
 
 #include "tillsim/backend.h"
+#include "tillsim/fluid.h"
 #include "tillsim/timestep.h"
 
 namespace tillsim {
@@ -91,6 +92,31 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   out << "contacts       max " << p.max_contacts << " per grain, mean coordination number " << d.mean_coordination
       << "\n";
   out << "porosity       " << d.porosity << " (packing height " << d.packing_height << " m)\n";
+  const FluidParams& f = p.fluid;
+  if (!f.enabled) {
+    out << "fluid          off\n";
+    return;
+  }
+  const FluidNumbers fn = fluid_numbers(s);
+  static const char* bc[] = {"no-flow", "fixed pressure"};
+  auto side = [&](int32_t periodic, int32_t b) { return periodic ? "periodic" : bc[std::clamp(b, 0, 1)]; };
+  out << "fluid grid     " << f.nx << " x " << f.ny << " x " << f.nz << " cells of (" << dm.length.x / f.nx << ", "
+      << dm.length.y / f.ny << ", " << dm.length.z / f.nz << ") m; x " << side(dm.periodic_x, f.side_bc_x) << ", y "
+      << side(dm.periodic_y, f.side_bc_y) << ", bottom no-flow, top p_top from layer " << fn.top_layer << "\n";
+  out << "fluid          eta = " << f.eta << " Pa s, beta_f = " << f.beta_f << " 1/Pa, k_c = " << f.k_c
+      << " m^2, rho_f = " << f.rho_f << " kg/m^3, phi in [" << f.phi_min << ", " << f.phi_max << "]"
+      << (f.fixed_porosity ? ", porosity fixed (rigid frame)" : "") << "\n";
+  out << "fluid bounds   p_top = " << f.p_top << " + " << f.p_top_amp << " sin(2 pi " << f.p_top_freq
+      << " t) Pa, imposed gradient (" << f.grad_x << ", " << f.grad_y << ") Pa/m\n";
+  out << "fluid solver   every " << f.n_dem << " steps (dt_f = " << fn.dt_fluid << " s), Jacobi tolerance "
+      << f.tolerance << ", max_iter " << f.max_iter << ", stop after " << f.max_unconverged
+      << " unconverged steps in a row\n";
+  out << "fluid derived  phi ~ " << fn.phi << ", k = " << fn.k << " m^2, hydraulic diffusivity D = k/(beta_f phi eta) = "
+      << fn.diffusivity << " m^2/s, explicit stable step h^2/(6D) = " << fn.explicit_dt << " s, D dt_f/h^2 = "
+      << fn.stiffness << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << fn.jacobi_sweeps
+      << " sweeps per step)\n";
+  const std::string warn = fluid_stiffness_warning(s);
+  if (!warn.empty()) out << "fluid warning  " << warn << "\n";
 }
 
 }  // namespace tillsim

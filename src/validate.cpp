@@ -7,6 +7,7 @@
 #include <string>
 
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
 
 namespace tillsim {
 
@@ -238,6 +239,9 @@ void validate_state(const State& s, const std::string& where) {
   if (h.offset[n] != m)
     c.fail("history/offset", "last offset is " + std::to_string(h.offset[n]) + ", but history/partner has " +
                                  std::to_string(m) + " entries (they must be equal)");
+
+  // pore-pressure grid (params.fluid)
+  validate_fluid(s, where);
 }
 
 }  // namespace tillsim

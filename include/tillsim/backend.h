@@ -15,6 +15,14 @@ struct BackendStatus {
   Real t = 0;                   // simulated time, s
   int64_t step = 0;             // steps since t = 0
   uint32_t max_contacts_seen = 0;
+  // Pore-pressure stage (params.fluid): fluid steps taken by this backend since upload, fluid
+  // steps whose Jacobi solve did not converge (total since upload, and in a row now), and the
+  // sweeps and scaled residual of the last solve.
+  int64_t fluid_steps = 0;
+  int64_t fluid_unconverged_total = 0;
+  int32_t fluid_unconverged_run = 0;
+  int32_t fluid_iterations = 0;
+  Real fluid_residual = 0;
 };
 
 class Backend {
@@ -32,6 +40,10 @@ class Backend {
   // Advance `steps` time steps. Throws RunError when a grain exceeds max_contacts.
   virtual void advance(int64_t steps) = 0;
   virtual BackendStatus status() = 0;
+
+  // True when the backend runs the pore-pressure stage (params.fluid.enabled); a backend without it
+  // must not be given a state with the fluid enabled (the driver checks).
+  virtual bool supports_fluid() const { return false; }
 
   // Change the end-of-run independent parameters of an uploaded state (e.g. top-wall mode).
   virtual void set_params(const SimParams& p) = 0;

@@ -1,6 +1,7 @@
 // Simulation parameters: plain structs passed by value to every kernel (no globals, no __constant__).
 // All quantities are SI.
 #pragma once
+#include "tillsim/fluid_params.h"
 #include "tillsim/real.h"
 
 namespace tillsim {
@@ -68,6 +69,7 @@ struct SimParams {
   VelocityProfile profile;
   int32_t max_contacts = 24;        // history slots per grain
   Real dt = 0;                      // s
+  FluidParams fluid;                // pore-pressure grid (off unless fluid.enabled)
 };
 
 }  // namespace tillsim

@@ -54,12 +54,28 @@ struct StopCriterion {
   Real below_since = -1; // time at which the rate first went below the threshold (-1: not below)
 };
 
+// Pore-pressure grid state (params.fluid), cells in C order [nz][ny][nx]: index (k*ny + j)*nx + i.
+// Empty vectors mean "not given": upload() then starts from p = p_top(t) and the porosity of the
+// grains. Everything an exact restart needs is here (phi is the porosity of the last fluid step,
+// from which the next dphi/dt is taken).
+struct FluidState {
+  std::vector<Real> p;                // excess pore pressure, Pa
+  std::vector<Real> phi;              // porosity (clamped), -
+  std::vector<Real> dphi_dt;          // dphi/dt over the last fluid step, 1/s
+  std::vector<Real> k;                // Kozeny-Carman permeability, m^2
+  std::vector<Real> vx, vy, vz;       // volume-weighted mean grain velocity vbar, m/s
+  std::vector<Real> grain_fx, grain_fy, grain_fz;  // per grain (id order): fluid force, N
+  int32_t unconverged = 0;            // consecutive unconverged fluid steps so far
+  size_t cells() const { return p.size(); }
+};
+
 struct State {
   SimParams params;
   GrainArrays grains;
   ContactHistory history;
   TimeState time;
   StopCriterion stop;
+  FluidState fluid;
   uint64_t seed = 0;        // the seed the builder used, kept for provenance
   std::string name = "sim"; // simulation name (output/NAME.outputNNNNN.bin)
 };

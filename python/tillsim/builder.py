@@ -93,6 +93,7 @@ class Simulation:
         self.profile_vx = np.zeros(0)
         self.stop = None
         self.max_contacts = 24
+        self.fluid = None
 
     # ---- geometry -------------------------------------------------------------------------
     def set_domain(self, length, origin=(0.0, 0.0, 0.0), periodic=(True, True)):
@@ -401,6 +402,98 @@ class Simulation:
         self.max_contacts = int(n)
         return self
 
+    # ---- pore-pressure grid ---------------------------------------------------------------------
+    def set_fluid(self, grid, eta=1e-3, beta_f=4.5e-10, k_c=1e-12, rho_f=1000.0, phi_min=0.1, phi_max=0.9,
+                  p_top=0.0, p_top_amp=0.0, p_top_freq=0.0, gradient=(0.0, 0.0), tolerance=1e-8, max_iter=10000,
+                  n_dem=1, side_bc=("no-flow", "no-flow"), max_unconverged=10, p_initial=None, porosity=None):
+        """Enable the Darcy pore-pressure grid (seed eq. 5; docs/format.md "Pore-pressure grid").
+
+        grid = (nx, ny, nz) cells over the domain, each >= 3 and each cell at least one grain
+        diameter wide (checked when writing). eta (Pa s), beta_f (1/Pa), k_c (m^2) > 0; rho_f
+        (kg/m^3) >= 0; 0 < phi_min < phi_max < 1. Top Dirichlet p_top + p_top_amp sin(2 pi
+        p_top_freq t) (Pa); gradient = imposed (dp/dx, dp/dy) in Pa/m; side_bc per non-periodic
+        axis: "no-flow" or "fixed-pressure". p_initial: initial excess pressure (a number or a
+        [nz, ny, nx] array; default p_top). porosity: a number or [nz, ny, nx] array held fixed
+        (a rigid porous frame); None (default) takes the porosity from the grains.
+        """
+        try:
+            g = tuple(grid)
+        except TypeError:
+            raise ValueError(f"grid must be (nx, ny, nz), not {grid!r}") from None
+        if len(g) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 3 for v in g):
+            raise ValueError(f"grid must be three integers >= 3 (cells along x, y, z), not {grid!r}")
+        f = dict(grid=tuple(int(v) for v in g), eta=_positive("eta", eta), beta_f=_positive("beta_f", beta_f),
+                 k_c=_positive("k_c", k_c), rho_f=_non_negative("rho_f", rho_f),
+                 phi_min=_positive("phi_min", phi_min), phi_max=_positive("phi_max", phi_max),
+                 p_top=_finite("p_top", p_top), p_top_amp=_finite("p_top_amp", p_top_amp),
+                 p_top_freq=_finite("p_top_freq", p_top_freq), tolerance=_positive("tolerance", tolerance))
+        if not f["phi_min"] < f["phi_max"] < 1:
+            raise ValueError(f"phi_max must satisfy phi_min < phi_max < 1, not phi_min = {phi_min}, phi_max = {phi_max}")
+        try:
+            gx, gy = gradient
+        except (TypeError, ValueError):
+            raise ValueError(f"gradient must be a pair (dp/dx, dp/dy) in Pa/m, not {gradient!r}") from None
+        f["gradient"] = (_finite("gradient[0]", gx), _finite("gradient[1]", gy))
+        for name, v in (("max_iter", max_iter), ("n_dem", n_dem), ("max_unconverged", max_unconverged)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, not {v!r}")
+            f[name] = int(v)
+        codes = {"no-flow": 0, "fixed-pressure": 1}
+        try:
+            bx, by = side_bc
+        except (TypeError, ValueError):
+            raise ValueError(f"side_bc must be a pair of 'no-flow'/'fixed-pressure', not {side_bc!r}") from None
+        for i, b in enumerate((bx, by)):
+            if b not in codes:
+                raise ValueError(f"side_bc[{i}] must be 'no-flow' or 'fixed-pressure', not {b!r}")
+        f["side_bc"] = (codes[bx], codes[by])
+        shape = (f["grid"][2], f["grid"][1], f["grid"][0])
+
+        def field(name, v, lo=None, hi=None):
+            if v is None:
+                return None
+            a = np.array(v, dtype=np.float64)
+            if a.ndim == 0:
+                a = np.full(shape, float(a))
+            if a.shape != shape:
+                raise ValueError(f"{name} must be a number or an array of shape [nz, ny, nx] = {list(shape)}, "
+                                 f"not {list(a.shape)}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite")
+            if lo is not None and not (np.all(a >= lo) and np.all(a <= hi)):
+                raise ValueError(f"{name} must lie in [phi_min, phi_max] = [{lo}, {hi}]")
+            return a
+        f["p_initial"] = field("p_initial", p_initial)
+        f["porosity"] = field("porosity", porosity, f["phi_min"], f["phi_max"])
+        self.fluid = f
+        return self
+
+    def _fluid_sections(self):
+        f = self.fluid
+        f64, i32 = np.float64, np.int32
+        r_max = float(self.radius.max())
+        for a, (n, L) in enumerate(zip(f["grid"], self.length)):
+            if L / n < 2 * r_max:
+                raise ValueError(f"grid: {n} cells along {'xyz'[a]} are {L / n} m wide, smaller than the largest "
+                                 f"grain diameter {2 * r_max} m (use at most {int(L // (2 * r_max))})")
+        shape = (f["grid"][2], f["grid"][1], f["grid"][0])
+        p0 = f["p_initial"] if f["p_initial"] is not None else np.full(shape, f["p_top"])
+        s = {
+            "fluid/enabled": i32(1), "fluid/grid": np.array(f["grid"], dtype=i32),
+            "fluid/eta": f64(f["eta"]), "fluid/beta_f": f64(f["beta_f"]), "fluid/k_c": f64(f["k_c"]),
+            "fluid/rho_f": f64(f["rho_f"]), "fluid/phi_min": f64(f["phi_min"]), "fluid/phi_max": f64(f["phi_max"]),
+            "fluid/p_top": f64(f["p_top"]), "fluid/p_top_amp": f64(f["p_top_amp"]),
+            "fluid/p_top_freq": f64(f["p_top_freq"]), "fluid/gradient": np.array(f["gradient"], dtype=f64),
+            "fluid/tolerance": f64(f["tolerance"]), "fluid/max_iter": i32(f["max_iter"]),
+            "fluid/n_dem": i32(f["n_dem"]), "fluid/side_bc": np.array(f["side_bc"], dtype=i32),
+            "fluid/max_unconverged": i32(f["max_unconverged"]),
+            "fluid/fixed_porosity": i32(0 if f["porosity"] is None else 1), "fluid/unconverged": i32(0),
+            "fluid/pressure": np.array(p0, dtype=f64),
+        }
+        if f["porosity"] is not None:
+            s["fluid/porosity"] = np.array(f["porosity"], dtype=f64)
+        return s
+
     # ---- derived numbers and output -----------------------------------------------------------
     def critical_dt(self):
         """sqrt(m_min / k_max) with k_max = E pi r_max (PHYSICS.md, 'Critical step')."""
@@ -459,6 +552,8 @@ class Simulation:
             "history/offset": np.zeros(n + 1, dtype=np.uint64), "history/partner": np.zeros(0, dtype=np.uint32),
             "history/delta_t": np.zeros((0, 3)),
         }
+        if self.fluid is not None:
+            s.update(self._fluid_sections())
         return s
 
     def write(self, path=None):

@@ -94,7 +94,35 @@ SCHEMA = {
     "history/offset": (_U64, ("N+1",), False),
     "history/partner": (_U32, ("M",), False),
     "history/delta_t": (_F64, ("M", 3), False),
+    # Pore-pressure grid (optional; docs/format.md "Pore-pressure grid"). Cell fields are [Z, Y, X]
+    # with (X, Y, Z) = fluid/grid; check_schema checks that.
+    "fluid/enabled": (_I32, (), False),
+    "fluid/grid": (_I32, (3,), False),
+    "fluid/eta": (_F64, (), False),
+    "fluid/beta_f": (_F64, (), False),
+    "fluid/k_c": (_F64, (), False),
+    "fluid/rho_f": (_F64, (), False),
+    "fluid/phi_min": (_F64, (), False),
+    "fluid/phi_max": (_F64, (), False),
+    "fluid/p_top": (_F64, (), False),
+    "fluid/p_top_amp": (_F64, (), False),
+    "fluid/p_top_freq": (_F64, (), False),
+    "fluid/gradient": (_F64, (2,), False),
+    "fluid/tolerance": (_F64, (), False),
+    "fluid/max_iter": (_I32, (), False),
+    "fluid/n_dem": (_I32, (), False),
+    "fluid/side_bc": (_I32, (2,), False),
+    "fluid/max_unconverged": (_I32, (), False),
+    "fluid/fixed_porosity": (_I32, (), False),
+    "fluid/unconverged": (_I32, (), False),
+    "fluid/pressure": (_F64, ("n", "n", "n"), False),
+    "fluid/porosity": (_F64, ("n", "n", "n"), False),
+    "fluid/dphi_dt": (_F64, ("n", "n", "n"), False),
+    "fluid/permeability": (_F64, ("n", "n", "n"), False),
+    "fluid/velocity": (_F64, ("n", "n", "n", 3), False),
+    "fluid/grain_force": (_F64, ("N", 3), False),
 }
+FLUID_CELL_FIELDS = ("fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity")
 MAX_PROFILE_POINTS = 64
 WALL_PARTNER_BASE = 0xFFFFFFF0
 FLAG_FIXED = 1
@@ -160,6 +188,18 @@ def check_schema(sections, where="<sections>", require=True):
                        name)
     if counts.get("P", 0) > MAX_PROFILE_POINTS:
         raise _err(where, f"has {counts['P']} points, more than the {MAX_PROFILE_POINTS} supported", "profile/y")
+    if "fluid/enabled" in sections and int(sections["fluid/enabled"]) and "fluid/grid" not in sections and require:
+        raise _err(where, "required section 'fluid/grid' is missing (fluid/enabled = 1)")
+    cells = [f for f in FLUID_CELL_FIELDS if f in sections]
+    if cells:
+        if "fluid/grid" not in sections:
+            raise _err(where, "fluid cell fields are present but 'fluid/grid' is missing")
+        gx, gy, gz = (int(v) for v in sections["fluid/grid"])
+        for name in cells:
+            want = (gz, gy, gx) + ((3,) if name == "fluid/velocity" else ())
+            if tuple(sections[name].shape) != want:
+                raise _err(where, f"has shape {_shape_str(sections[name].shape)}, but fluid/grid "
+                                  f"[{gx},{gy},{gz}] needs {_shape_str(want)}", name)
     for a, b in (("profile/y", "profile/vx"), ("profile/vx", "profile/y"), ("history/partner", "history/offset"),
                  ("history/delta_t", "history/offset"), ("history/offset", "history/partner"),
                  ("history/offset", "history/delta_t")):

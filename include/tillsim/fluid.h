@@ -1,0 +1,48 @@
+// Host-side helpers of the pore-pressure stage: setup checks, derived numbers for `tillsim info`,
+// derived output fields (Darcy flux, relative fluid velocity, eq. 6 stability ratio), messages.
+// The physics itself is in tillsim/physics/fluid.h (host+device).
+#pragma once
+#include <string>
+#include <vector>
+
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+// One-line InputError for an unusable fluid setup (grid, material, solver settings, arrays),
+// naming the file and the section. Called by validate_state when params.fluid.enabled.
+void validate_fluid(const State& s, const std::string& where);
+
+// Numbers derived from the settings (mean porosity of the state's field, or of the packing).
+struct FluidNumbers {
+  Real phi = 0;            // porosity used (mean of the field, else of the packing), -
+  Real k = 0;              // Kozeny-Carman permeability at phi, m^2
+  Real diffusivity = 0;    // D = k / (beta_f phi eta), m^2/s
+  Real dt_fluid = 0;       // n_dem dt, s
+  Real h_min = 0;          // smallest cell size, m
+  Real explicit_dt = 0;    // h_min^2 / (6 D): stable step of an explicit scheme, s
+  Real stiffness = 0;      // D dt_fluid / h_min^2
+  Real jacobi_rho = 0;     // spectral radius estimate of the Jacobi iteration of one implicit step
+  Real jacobi_sweeps = 0;  // sweeps to reduce an error by `tolerance`: ln(tol)/ln(rho)
+  int32_t top_layer = 0;   // first Dirichlet cell layer
+};
+FluidNumbers fluid_numbers(const State& s);
+
+// A warning (one line, no trailing newline) when the settings make the Jacobi solve stiff
+// (expected sweeps above max_iter, or D dt_f/h^2 > 1e3); empty when fine.
+std::string fluid_stiffness_warning(const State& s);
+
+// RunError text after `count` consecutive unconverged fluid steps.
+std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual, int32_t iterations,
+                                      const FluidParams& f);
+
+// Derived fields of a state with the fluid enabled and its arrays present.
+struct FluidDerivedFields {
+  std::vector<Real> qx, qy, qz;  // per cell: Darcy flux q = -(k/eta) grad p_total, m/s
+  std::vector<Real> ux, uy, uz;  // per cell: fluid velocity relative to the grains q/phi, m/s
+  std::vector<Real> gx, gy, gz;  // per cell: grad p_total, Pa/m
+  std::vector<Real> stability;   // per grain: eq. 6 ratio |grad_xy p_total| V / (mu |f_z,contact|)
+};
+FluidDerivedFields fluid_derived_fields(const State& s);
+
+}  // namespace tillsim

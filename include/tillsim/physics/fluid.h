@@ -1,0 +1,365 @@
+// The Darcy pore-pressure stage (seed eq. 5) as host+device functions of values, called per fluid
+// cell or per grain by both backends (CPU loops, CUDA kernels 1:1). No atomics: the grain -> grid
+// step is a per-cell gather over the contact-cell list, the grid -> grain step a per-grain gather
+// over 8 cells, and the Jacobi sweep reads one array and writes another.
+//
+// Grid: nx x ny x nz cells covering the domain box, cell-centred values, cell (i, j, k) at index
+// (k ny + j) nx + i, centre origin + (i + 1/2, j + 1/2, k + 1/2) h.
+// Equation (seed eq. 5 multiplied by beta_f phi eta; PHYSICS.md "Pore pressure"), for the excess
+// pressure p with p_total = p + G.(x - origin):
+//   beta_f phi eta dp/dt = div(k grad p_total) - eta/(1-phi) (dphi/dt + vbar.grad phi)
+// (G constant, so dp_total/dt = dp/dt; div(k G) is non-zero where k varies along G.)
+// Backward Euler over the fluid step dt_f = n_dem dt, faces with the harmonic mean of the two
+// cells' k, solved by Jacobi sweeps (darcy_jacobi_update).
+#pragma once
+#include "tillsim/physics/cell_grid.h"
+#include "tillsim/physics/grain_view.h"
+
+namespace tillsim {
+
+struct FluidGrid {
+  int32_t nx = 0, ny = 0, nz = 0;
+  Vec3 origin{0, 0, 0};
+  Vec3 h{1, 1, 1};      // cell size, m
+  Vec3 inv_h{1, 1, 1};  // 1/h, 1/m
+  Vec3 length{1, 1, 1}; // domain lengths (minimum image), m
+  int32_t periodic_x = 0, periodic_y = 0;
+  TILLSIM_HD uint32_t n_cells() const { return uint32_t(nx) * uint32_t(ny) * uint32_t(nz); }
+};
+
+// The fluid grid of a parameter set (no checks: validate_state refuses unusable grids).
+TILLSIM_HD inline FluidGrid make_fluid_grid(const SimParams& p) {
+  FluidGrid g;
+  g.nx = p.fluid.nx, g.ny = p.fluid.ny, g.nz = p.fluid.nz;
+  g.origin = p.domain.origin;
+  g.length = p.domain.length;
+  g.h = {p.domain.length.x / Real(g.nx), p.domain.length.y / Real(g.ny), p.domain.length.z / Real(g.nz)};
+  g.inv_h = {Real(g.nx) / p.domain.length.x, Real(g.ny) / p.domain.length.y, Real(g.nz) / p.domain.length.z};
+  g.periodic_x = p.domain.periodic_x, g.periodic_y = p.domain.periodic_y;
+  return g;
+}
+
+// Pointers to the per-cell arrays of a backend (host or device), n_cells entries each.
+struct FluidView {
+  uint32_t n_cells = 0;
+  Real* p;          // excess pressure: current Jacobi iterate, and the result of a fluid step, Pa
+  Real* p_next;     // Jacobi target (the backend swaps p and p_next after each sweep)
+  Real* p_old;      // pressure at the start of the fluid step (time level n), Pa
+  Real* phi;        // porosity of the last grain -> grid step
+  Real* dphi_dt;    // 1/s
+  Real* k;          // permeability, m^2
+  Real *vx, *vy, *vz;  // mean grain velocity, m/s
+  Real* src;        // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa/m^2 (fluid_cell_source)
+  Real *gx, *gy, *gz;  // grad p (excess) at cell centres, Pa/m (fluid_cell_gradient)
+};
+
+TILLSIM_HD inline uint32_t fluid_index(int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
+  return (uint32_t(k) * uint32_t(g.ny) + uint32_t(j)) * uint32_t(g.nx) + uint32_t(i);
+}
+
+TILLSIM_HD inline void fluid_ijk(uint32_t c, const FluidGrid& g, int32_t& i, int32_t& j, int32_t& k) {
+  i = int32_t(c % uint32_t(g.nx));
+  j = int32_t((c / uint32_t(g.nx)) % uint32_t(g.ny));
+  k = int32_t(c / (uint32_t(g.nx) * uint32_t(g.ny)));
+}
+
+TILLSIM_HD inline Vec3 fluid_centre(int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
+  return {g.origin.x + (Real(i) + Real(0.5)) * g.h.x, g.origin.y + (Real(j) + Real(0.5)) * g.h.y,
+          g.origin.z + (Real(k) + Real(0.5)) * g.h.z};
+}
+
+// Kozeny-Carman: k = k_c phi^3 / (1 - phi)^2, m^2.
+TILLSIM_HD inline Real kozeny_carman(Real phi, Real k_c) {
+  const Real s = Real(1) - phi;
+  return k_c * phi * phi * phi / (s * s);
+}
+
+TILLSIM_HD inline Real harmonic_mean(Real a, Real b) {
+  const Real s = a + b;
+  return s > Real(0) ? Real(2) * a * b / s : Real(0);
+}
+
+// Top Dirichlet pressure p_0 + A sin(2 pi f t), Pa.
+TILLSIM_HD inline Real fluid_p_top(const FluidParams& f, Real t) {
+  return f.p_top + f.p_top_amp * sin(Real(2) * kPi * f.p_top_freq * t);
+}
+
+// First cell layer held at p_top: the layer containing the top wall (the top of the granular
+// column), or the top grid layer when there is no top wall. Layers at and above it are Dirichlet.
+TILLSIM_HD inline int32_t fluid_top_layer(const FluidGrid& g, const TopWall& top) {
+  if (top.mode == int32_t(TopWallMode::kNone)) return g.nz - 1;
+  return cell_coord(top.z, g.origin.z, g.inv_h.z, g.nz);
+}
+
+// Trilinear ("hat") weight along one axis of a grain at u = (x - centre)/h cell widths from a
+// cell centre. On the first/last cell of a non-periodic axis the hat is extended to a constant
+// beyond the centre, so the weights of every grain sum to one.
+TILLSIM_HD inline Real hat_weight(Real u, bool extend_lo, bool extend_hi) {
+  if (u <= Real(0) && extend_lo) return Real(1);
+  if (u >= Real(0) && extend_hi) return Real(1);
+  const Real a = fabs(u);
+  return a < Real(1) ? Real(1) - a : Real(0);
+}
+
+// Contact cells along one axis whose grains can have a weight in fluid cell `i`: those
+// overlapping [centre - h, centre + h] (to the edge of the grid on an extended side).
+struct CellRange {
+  int32_t start, count;  // cells start .. start + count - 1, wrapped on a periodic axis
+};
+TILLSIM_HD inline CellRange contact_cell_range(int32_t i, int32_t n_fluid, Real centre, Real h, Real origin,
+                                               Real inv_cell, int32_t n_cells, int32_t periodic) {
+  if (periodic) {
+    const int32_t lo = int32_t(floor((centre - h - origin) * inv_cell));
+    const int32_t hi = int32_t(floor((centre + h - origin) * inv_cell));
+    int32_t count = hi - lo + 1;
+    if (count > n_cells) count = n_cells;
+    return {lo, count};
+  }
+  const int32_t lo = i == 0 ? 0 : cell_coord(centre - h, origin, inv_cell, n_cells);
+  const int32_t hi = i == n_fluid - 1 ? n_cells - 1 : cell_coord(centre + h, origin, inv_cell, n_cells);
+  return {lo, hi - lo + 1};
+}
+
+TILLSIM_HD inline int32_t wrap_index(int32_t i, int32_t n) {
+  i %= n;
+  return i < 0 ? i + n : i;
+}
+
+// Grain -> grid for fluid cell c (a gather over the grains of the nearby contact cells, in cell-list
+// order): solid volume by trilinear weights, porosity clamped to [phi_min, phi_max], dphi/dt from
+// the porosity of the previous fluid step (0 when `first`), volume-weighted mean grain velocity,
+// Kozeny-Carman permeability. Writes phi, dphi_dt, vx, vy, vz, k of cell c.
+TILLSIM_HD inline void fluid_cell_porosity(uint32_t c, const GrainView& g, const CellGrid& cg, const FluidGrid& fg,
+                                           const FluidParams& fp, const FluidView& f, Real dt_f, int32_t first) {
+  int32_t i, j, k;
+  fluid_ijk(c, fg, i, j, k);
+  const Vec3 ctr = fluid_centre(i, j, k, fg);
+  const CellRange rx = contact_cell_range(i, fg.nx, ctr.x, fg.h.x, cg.origin.x, cg.inv_size.x, cg.nx, cg.periodic_x);
+  const CellRange ry = contact_cell_range(j, fg.ny, ctr.y, fg.h.y, cg.origin.y, cg.inv_size.y, cg.ny, cg.periodic_y);
+  const CellRange rz = contact_cell_range(k, fg.nz, ctr.z, fg.h.z, cg.origin.z, cg.inv_size.z, cg.nz, 0);
+  const bool lo_x = !fg.periodic_x && i == 0, hi_x = !fg.periodic_x && i == fg.nx - 1;
+  const bool lo_y = !fg.periodic_y && j == 0, hi_y = !fg.periodic_y && j == fg.ny - 1;
+  const bool lo_z = k == 0, hi_z = k == fg.nz - 1;
+  Real vs = 0;
+  Vec3 mv{0, 0, 0};
+  for (int32_t a = 0; a < rz.count; ++a) {
+    const int32_t iz = rz.start + a;
+    for (int32_t b = 0; b < ry.count; ++b) {
+      const int32_t iy = cg.periodic_y ? wrap_index(ry.start + b, cg.ny) : ry.start + b;
+      for (int32_t e = 0; e < rx.count; ++e) {
+        const int32_t ix = cg.periodic_x ? wrap_index(rx.start + e, cg.nx) : rx.start + e;
+        const uint32_t cell = cell_index(ix, iy, iz, cg);
+        const uint32_t end = g.cell_end[cell];
+        for (uint32_t t = g.cell_start[cell]; t < end; ++t) {
+          const Real ux = min_image(g.x[t] - ctr.x, fg.length.x, fg.periodic_x) * fg.inv_h.x;
+          const Real uy = min_image(g.y[t] - ctr.y, fg.length.y, fg.periodic_y) * fg.inv_h.y;
+          const Real uz = (g.z[t] - ctr.z) * fg.inv_h.z;
+          const Real w = hat_weight(ux, lo_x, hi_x) * hat_weight(uy, lo_y, hi_y) * hat_weight(uz, lo_z, hi_z);
+          if (w == Real(0)) continue;
+          const Real r = g.r[t];
+          const Real wv = w * (Real(4) / Real(3) * kPi * r * r * r);
+          vs += wv;
+          mv += wv * Vec3{g.vx[t], g.vy[t], g.vz[t]};
+        }
+      }
+    }
+  }
+  const Real v_cell = fg.h.x * fg.h.y * fg.h.z;
+  Real phi = Real(1) - vs / v_cell;
+  phi = phi < fp.phi_min ? fp.phi_min : (phi > fp.phi_max ? fp.phi_max : phi);
+  f.dphi_dt[c] = first ? Real(0) : (phi - f.phi[c]) / dt_f;
+  f.phi[c] = phi;
+  f.k[c] = kozeny_carman(phi, fp.k_c);
+  const Real inv = vs > Real(0) ? Real(1) / vs : Real(0);
+  f.vx[c] = mv.x * inv;
+  f.vy[c] = mv.y * inv;
+  f.vz[c] = mv.z * inv;
+}
+
+// Neighbour offsets (-1/0, 0/+1) and scale of a difference along one axis at index q: centred,
+// one-sided at the edges of a non-periodic axis (n >= 3).
+TILLSIM_HD inline Real axis_difference(const Real* a, uint32_t c, int32_t q, int32_t n, int32_t periodic, Real inv_h,
+                                       uint32_t stride) {
+  int32_t om = -1, op = 1;
+  Real scale = Real(0.5) * inv_h;
+  if (periodic) {
+    if (q == 0) om = n - 1;
+    if (q == n - 1) op = 1 - n;
+  } else if (q == 0) {
+    om = 0, scale = inv_h;
+  } else if (q == n - 1) {
+    op = 0, scale = inv_h;
+  }
+  const Real am = a[uint32_t(int64_t(c) + int64_t(om) * int64_t(stride))];
+  const Real ap = a[uint32_t(int64_t(c) + int64_t(op) * int64_t(stride))];
+  return (ap - am) * scale;
+}
+
+// Centred difference of a cell field at cell c = (i, j, k); one-sided at the edges of
+// non-periodic axes (z always).
+TILLSIM_HD inline Vec3 cell_gradient(const Real* a, uint32_t c, int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
+  const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
+  return {axis_difference(a, c, i, g.nx, g.periodic_x, g.inv_h.x, 1),
+          axis_difference(a, c, j, g.ny, g.periodic_y, g.inv_h.y, sy), axis_difference(a, c, k, g.nz, 0, g.inv_h.z, sz)};
+}
+
+// Source term of cell c, once per fluid step after the porosity of every cell is known:
+// src = eta/(1-phi) (dphi/dt + vbar.grad phi).
+TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f) {
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  const Vec3 gphi = cell_gradient(f.phi, c, i, j, k, g);
+  const Real phi = f.phi[c];
+  f.src[c] = fp.eta / (Real(1) - phi) * (f.dphi_dt[c] + dot(Vec3{f.vx[c], f.vy[c], f.vz[c]}, gphi));
+}
+
+// One Jacobi update of cell c for the backward-Euler system
+//   (C + sum_f a_f) p_c = C p_old_c - src_c + sum_f a_f v_f,   C = beta_f phi eta / dt_f,
+// with a_f = k_f / h^2 (k_f harmonic mean) and v_f the neighbour's excess pressure plus the
+// background difference G.(x_nb - x_c) (so that a_f (v_f - p_c) is the total-pressure difference).
+// Boundary faces: bottom and no-flow sides a_f = 0; fixed-pressure sides a_f = 2 k_c/h^2 with the
+// face value p_top(t) + G.(x_face - x_c); periodic axes wrap. Cells at and above layer k_top are
+// Dirichlet: p = p_top. Reads f.p, writes nothing; returns the new value.
+TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                          Real dt_f, int32_t k_top, Real p_top) {
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  if (k >= k_top) return p_top;
+  const Real kc = f.k[c];
+  const Real C = fp.beta_f * f.phi[c] * fp.eta / dt_f;
+  Real diag = C;
+  Real rhs = C * f.p_old[c] - f.src[c];
+  const Real ax = g.inv_h.x * g.inv_h.x, ay = g.inv_h.y * g.inv_h.y, az = g.inv_h.z * g.inv_h.z;
+  // x faces
+  for (int32_t s = -1; s <= 1; s += 2) {
+    const int32_t q = i + s;
+    const Real dx = Real(s) * g.h.x;
+    if (q >= 0 && q < g.nx) {
+      const uint32_t nb = fluid_index(q, j, k, g);
+      const Real a = harmonic_mean(kc, f.k[nb]) * ax;
+      diag += a, rhs += a * (f.p[nb] + fp.grad_x * dx);
+    } else if (g.periodic_x) {
+      const uint32_t nb = fluid_index(wrap_index(q, g.nx), j, k, g);
+      const Real a = harmonic_mean(kc, f.k[nb]) * ax;
+      diag += a, rhs += a * (f.p[nb] + fp.grad_x * dx);
+    } else if (fp.side_bc_x == int32_t(FluidSideBC::kFixedPressure)) {
+      const Real a = Real(2) * kc * ax;
+      diag += a, rhs += a * (p_top + fp.grad_x * Real(0.5) * dx);
+    }
+  }
+  // y faces
+  for (int32_t s = -1; s <= 1; s += 2) {
+    const int32_t q = j + s;
+    const Real dy = Real(s) * g.h.y;
+    if (q >= 0 && q < g.ny) {
+      const uint32_t nb = fluid_index(i, q, k, g);
+      const Real a = harmonic_mean(kc, f.k[nb]) * ay;
+      diag += a, rhs += a * (f.p[nb] + fp.grad_y * dy);
+    } else if (g.periodic_y) {
+      const uint32_t nb = fluid_index(i, wrap_index(q, g.ny), k, g);
+      const Real a = harmonic_mean(kc, f.k[nb]) * ay;
+      diag += a, rhs += a * (f.p[nb] + fp.grad_y * dy);
+    } else if (fp.side_bc_y == int32_t(FluidSideBC::kFixedPressure)) {
+      const Real a = Real(2) * kc * ay;
+      diag += a, rhs += a * (p_top + fp.grad_y * Real(0.5) * dy);
+    }
+  }
+  // z faces: no-flow bottom; the layer above always exists (k < k_top <= nz - 1).
+  if (k > 0) {
+    const uint32_t nb = fluid_index(i, j, k - 1, g);
+    const Real a = harmonic_mean(kc, f.k[nb]) * az;
+    diag += a, rhs += a * f.p[nb];
+  }
+  {
+    const uint32_t nb = fluid_index(i, j, k + 1, g);
+    const Real a = harmonic_mean(kc, f.k[nb]) * az;
+    diag += a, rhs += a * f.p[nb];
+  }
+  return rhs / diag;
+}
+
+// The Jacobi residual is reduced (on the device that holds the field) after every
+// kJacobiCheckEvery-th sweep and after the last allowed one; both backends use the same cadence,
+// so they take the same number of sweeps.
+constexpr int32_t kJacobiCheckEvery = 4;
+
+// Per-sweep residual contribution of one cell (reduced with max over cells): |p_new - p_old|, and
+// |p_new| for the scale. Converged when max|dp| <= tolerance * max(max|p|, 1 Pa).
+struct JacobiResidual {
+  Real max_dp = 0;
+  Real max_p = 0;
+};
+TILLSIM_HD inline JacobiResidual jacobi_residual_combine(JacobiResidual a, JacobiResidual b) {
+  return {a.max_dp > b.max_dp ? a.max_dp : b.max_dp, a.max_p > b.max_p ? a.max_p : b.max_p};
+}
+TILLSIM_HD inline Real jacobi_scaled_residual(JacobiResidual r) {
+  const Real scale = r.max_p > Real(1) ? r.max_p : Real(1);
+  return r.max_dp / scale;
+}
+
+// grad p (excess) at the centre of cell c, after the solve: f.gx/gy/gz.
+TILLSIM_HD inline void fluid_cell_gradient(uint32_t c, const FluidGrid& g, const FluidView& f) {
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  const Vec3 gp = cell_gradient(f.p, c, i, j, k, g);
+  f.gx[c] = gp.x, f.gy[c] = gp.y, f.gz[c] = gp.z;
+}
+
+// Interpolation stencil along one axis for a point at x: cells i0, i1 with weights 1-w, w (the
+// transpose of hat_weight: the same weights the grain gives its volume to).
+TILLSIM_HD inline void interp_axis(Real x, Real origin, Real inv_h, int32_t n, int32_t periodic, int32_t& i0,
+                                   int32_t& i1, Real& w) {
+  const Real u = (x - origin) * inv_h - Real(0.5);
+  if (periodic) {
+    const Real fl = floor(u);
+    w = u - fl;
+    i0 = wrap_index(int32_t(fl), n);
+    i1 = wrap_index(i0 + 1, n);
+    return;
+  }
+  if (!(u > Real(0))) {
+    i0 = i1 = 0, w = 0;
+  } else if (u >= Real(n - 1)) {
+    i0 = i1 = n - 1, w = 0;
+  } else {
+    const Real fl = floor(u);
+    i0 = int32_t(fl), i1 = i0 + 1, w = u - fl;
+  }
+}
+
+// Gradient of the total pressure at a point: trilinear interpolation of the cell-centre grad p,
+// plus the background G. Pa/m
+TILLSIM_HD inline Vec3 fluid_total_gradient_at(Vec3 x, const FluidGrid& g, const FluidParams& fp, const FluidView& f) {
+  int32_t i0, i1, j0, j1, k0, k1;
+  Real wx, wy, wz;
+  interp_axis(x.x, g.origin.x, g.inv_h.x, g.nx, g.periodic_x, i0, i1, wx);
+  interp_axis(x.y, g.origin.y, g.inv_h.y, g.ny, g.periodic_y, j0, j1, wy);
+  interp_axis(x.z, g.origin.z, g.inv_h.z, g.nz, 0, k0, k1, wz);
+  Vec3 grad{0, 0, 0};
+  for (int32_t c = 0; c < 8; ++c) {
+    const int32_t ii = (c & 1) ? i1 : i0, jj = (c & 2) ? j1 : j0, kk = (c & 4) ? k1 : k0;
+    const Real w = ((c & 1) ? wx : Real(1) - wx) * ((c & 2) ? wy : Real(1) - wy) * ((c & 4) ? wz : Real(1) - wz);
+    if (w == Real(0)) continue;
+    const uint32_t q = fluid_index(ii, jj, kk, g);
+    grad += w * Vec3{f.gx[q], f.gy[q], f.gz[q]};
+  }
+  return grad + Vec3{fp.grad_x, fp.grad_y, 0};
+}
+
+// Grid -> grain: fluid force on the grain in slot s, f = -V grad p_total - rho_f V g (seepage plus
+// buoyancy; p is the excess pressure, PHYSICS.md "Fluid force on a grain"). N
+TILLSIM_HD inline Vec3 grain_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidParams& fp,
+                                         const FluidView& f, Vec3 gravity) {
+  const Real r = gv.r[s];
+  const Real V = Real(4) / Real(3) * kPi * r * r * r;
+  const Vec3 grad = fluid_total_gradient_at(Vec3{gv.x[s], gv.y[s], gv.z[s]}, g, fp, f);
+  return (-V) * grad - (fp.rho_f * V) * gravity;
+}
+
+// Darcy flux q = -(k/eta) grad p_total at the centre of cell c (needs f.gx/gy/gz), m/s.
+TILLSIM_HD inline Vec3 fluid_darcy_flux(uint32_t c, const FluidParams& fp, const FluidView& f) {
+  const Real s = -f.k[c] / fp.eta;
+  return {s * (f.gx[c] + fp.grad_x), s * (f.gy[c] + fp.grad_y), s * f.gz[c]};
+}
+
+}  // namespace tillsim

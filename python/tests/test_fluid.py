@@ -1,0 +1,90 @@
+"""The pore-pressure grid in the Python package: builder.set_fluid checks, the fluid/ sections,
+and the C++ program reading them (round trip, `tillsim info`)."""
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+import tillsim.format as tf
+from tillsim.builder import Simulation
+
+
+def _sim():
+    sim = Simulation("fl")
+    sim.set_domain(length=(0.12, 0.12, 0.16))
+    sim.add_random_grains(30, radius_mean=0.01, seed=2, z_range=(0.0, 0.1))
+    sim.set_time(0.01, 0.005)
+    return sim
+
+
+@pytest.mark.parametrize("kwargs, param", [
+    (dict(grid=(2, 3, 3)), "grid"),
+    (dict(grid=(3, 3)), "grid"),
+    (dict(grid=(3, 3, 3), eta=0), "eta"),
+    (dict(grid=(3, 3, 3), beta_f=-1.0), "beta_f"),
+    (dict(grid=(3, 3, 3), k_c=0.0), "k_c"),
+    (dict(grid=(3, 3, 3), rho_f=-1.0), "rho_f"),
+    (dict(grid=(3, 3, 3), phi_min=0.5, phi_max=0.4), "phi_max"),
+    (dict(grid=(3, 3, 3), tolerance=0), "tolerance"),
+    (dict(grid=(3, 3, 3), max_iter=0), "max_iter"),
+    (dict(grid=(3, 3, 3), n_dem=0), "n_dem"),
+    (dict(grid=(3, 3, 3), max_unconverged=0), "max_unconverged"),
+    (dict(grid=(3, 3, 3), side_bc=("no-flow", "open")), r"side_bc\[1\]"),
+    (dict(grid=(3, 3, 3), gradient=(1.0, float("nan"))), r"gradient\[1\]"),
+    (dict(grid=(3, 3, 3), porosity=0.95), "porosity"),
+    (dict(grid=(3, 3, 3), p_initial=np.zeros((3, 3, 2))), "p_initial"),
+])
+def test_set_fluid_names_the_parameter(kwargs, param):
+    with pytest.raises(ValueError, match=rf"^{param}"):
+        _sim().set_fluid(**kwargs)
+
+
+def test_cells_smaller_than_a_grain_are_refused():
+    sim = _sim().set_fluid(grid=(3, 3, 12))  # 13 mm cells, grains up to ~21 mm
+    with pytest.raises(ValueError, match="^grid: .* smaller than the largest grain diameter"):
+        sim.sections()
+
+
+def test_sections_and_schema(tmp_path):
+    sim = _sim().set_fluid(grid=(3, 3, 4), eta=2.08e-7, p_top=100.0, gradient=(50.0, 0.0), n_dem=2,
+                           side_bc=("fixed-pressure", "no-flow"))
+    path = sim.write(tmp_path / "f.bin")
+    s = tf.read(path)
+    assert int(s["fluid/enabled"]) == 1
+    assert list(s["fluid/grid"]) == [3, 3, 4]
+    assert s["fluid/pressure"].shape == (4, 3, 3)
+    assert np.all(s["fluid/pressure"] == 100.0)
+    assert "fluid/porosity" not in s and int(s["fluid/fixed_porosity"]) == 0
+    bad = dict(s)
+    bad["fluid/pressure"] = np.zeros((3, 3, 3))
+    with pytest.raises(tf.FormatError, match="fluid/pressure"):
+        tf.write(tmp_path / "bad.bin", bad)
+
+
+def _tool(env):
+    p = os.environ.get(env)
+    if not p or not os.path.exists(p):
+        pytest.skip(f"{env} is not set (ctest sets it)")
+    return p
+
+
+def test_cpp_round_trip_keeps_the_fluid(tmp_path):
+    tool = _tool("TILLSIM_FORMAT_TOOL")
+    sim = _sim().set_fluid(grid=(3, 3, 4), porosity=0.4, p_initial=np.arange(36.0).reshape(4, 3, 3))
+    src = sim.write(tmp_path / "in.bin")
+    out = tmp_path / "out.bin"
+    subprocess.run([tool, str(src), str(out)], check=True)
+    a, b = tf.read(src), tf.read(out)
+    for name in ("fluid/grid", "fluid/pressure", "fluid/porosity", "fluid/fixed_porosity", "fluid/eta"):
+        assert np.array_equal(a[name], b[name]), name
+
+
+def test_info_shows_the_fluid(tmp_path):
+    exe = _tool("TILLSIM_BIN")
+    sim = _sim().set_fluid(grid=(3, 3, 4), eta=1e-3, beta_f=4.5e-10, k_c=1e-10)
+    path = sim.write(tmp_path / "in.bin")
+    r = subprocess.run([exe, "info", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "fluid grid     3 x 3 x 4" in r.stdout
+    assert "hydraulic diffusivity" in r.stdout and "Jacobi convergence factor" in r.stdout

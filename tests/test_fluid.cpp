@@ -1,0 +1,312 @@
+// Pore-pressure stage: verification per backend (fluid_conformance.h) and CPU/host unit tests
+// (weights, stencil against a direct sparse solve, setup checks, format, info).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <sstream>
+
+#include "backend_conformance.h"
+#include "fluid_conformance.h"
+#include "tillsim/format.h"
+#include "tillsim/info.h"
+#include "tillsim/validate.h"
+
+#if defined(TILLSIM_TEST_HAVE_EIGEN)
+#include <Eigen/Sparse>
+#include <Eigen/SparseLU>
+#endif
+
+namespace tillsim {
+namespace {
+
+using test::v3;
+
+class Fluid : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    std::string why;
+    auto b = conformance::try_backend(GetParam(), &why);
+    if (!b) GTEST_SKIP() << GetParam() << " backend unavailable: " << why;
+    if (!b->supports_fluid()) GTEST_SKIP() << GetParam() << " backend has no fluid stage yet";
+  }
+};
+
+TEST_P(Fluid, TerzaghiConsolidation) { fluid_test::terzaghi_consolidation(GetParam()); }
+TEST_P(Fluid, SteadyStateWithImposedGradientPeriodic) { fluid_test::steady_gradient(GetParam(), true); }
+TEST_P(Fluid, SteadyStateWithImposedGradientFixedPressureSides) { fluid_test::steady_gradient(GetParam(), false); }
+TEST_P(Fluid, LatticePorosityAndPermeability) { fluid_test::lattice_porosity(GetParam()); }
+TEST_P(Fluid, SeepageForceAndBuoyancy) { fluid_test::seepage_force(GetParam()); }
+TEST_P(Fluid, NonConvergenceReportedThenStops) { fluid_test::nonconvergence_stops(GetParam()); }
+TEST_P(Fluid, CoupledRestartEqualsUninterruptedRun) { fluid_test::coupled_restart(GetParam()); }
+
+INSTANTIATE_TEST_SUITE_P(Backends, Fluid, ::testing::Values(std::string("cpu"), std::string("cuda")),
+                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+
+// ---------------------------------------------------------------------------------------------
+// Physics functions
+
+TEST(FluidPhysics, HatWeightsSumToOne) {
+  // A grain anywhere in a 5-cell non-periodic axis gives weights summing to one.
+  for (double x = 0.0; x <= 5.0; x += 0.0173) {
+    double sum = 0;
+    for (int i = 0; i < 5; ++i) sum += double(hat_weight(Real(x - (i + 0.5)), i == 0, i == 4));
+    EXPECT_NEAR(sum, 1.0, 1e-12) << x;
+  }
+}
+
+TEST(FluidPhysics, InterpolationIsTheTransposeOfTheWeights) {
+  FluidGrid g;
+  g.nx = 4, g.ny = 1, g.nz = 1;
+  g.origin = {0, 0, 0};
+  g.h = {1, 1, 1};
+  g.inv_h = {1, 1, 1};
+  g.length = {4, 1, 1};
+  for (int periodic = 0; periodic < 2; ++periodic)
+    for (double x = 0.0; x < 4.0; x += 0.0371) {
+      int32_t i0, i1;
+      Real w;
+      interp_axis(Real(x), 0, 1, 4, periodic, i0, i1, w);
+      for (int i = 0; i < 4; ++i) {
+        const Real u = min_image(Real(x - (i + 0.5)), Real(4), periodic);
+        const Real hw = hat_weight(u, !periodic && i == 0, !periodic && i == 3);
+        Real iw = 0;
+        if (i == i0) iw += Real(1) - w;
+        if (i == i1) iw += w;
+        EXPECT_NEAR(double(hw), double(iw), 1e-12) << "x " << x << " cell " << i << " periodic " << periodic;
+      }
+    }
+}
+
+TEST(FluidPhysics, SourceTermOfALinearPorosityField) {
+  // phi linear in x and z, uniform dphi/dt and vbar: src = eta/(1-phi) (dphi/dt + v.grad phi).
+  SimParams p;
+  p.domain.length = {Real(0.5), Real(0.4), Real(0.6)};
+  p.domain.periodic_x = 0, p.domain.periodic_y = 1;
+  p.fluid.nx = 5, p.fluid.ny = 4, p.fluid.nz = 6;
+  p.fluid.eta = Real(2e-3);
+  const FluidGrid g = make_fluid_grid(p);
+  const size_t nc = g.n_cells();
+  std::vector<Real> phi(nc), dphi(nc, Real(0.01)), vx(nc, Real(0.2)), vy(nc, Real(-0.1)), vz(nc, Real(0.3)), src(nc);
+  for (uint32_t c = 0; c < nc; ++c) {
+    int32_t i, j, k;
+    fluid_ijk(c, g, i, j, k);
+    const Vec3 x = fluid_centre(i, j, k, g);
+    phi[c] = Real(0.3) + Real(0.1) * x.x - Real(0.05) * x.z;
+  }
+  FluidView f{};
+  f.n_cells = uint32_t(nc);
+  f.phi = phi.data(), f.dphi_dt = dphi.data(), f.vx = vx.data(), f.vy = vy.data(), f.vz = vz.data(), f.src = src.data();
+  for (uint32_t c = 0; c < nc; ++c) {
+    fluid_cell_source(c, g, p.fluid, f);
+    const double expect = 2e-3 / (1 - double(phi[c])) * (0.01 + 0.2 * 0.1 + 0.3 * -0.05);
+    EXPECT_NEAR(double(src[c]), expect, test::roundoff(1e-12)) << c;
+  }
+}
+
+#if defined(TILLSIM_TEST_HAVE_EIGEN)
+// The Jacobi solution of one implicit step equals a direct sparse solve (Eigen SparseLU) of the
+// same discrete system, assembled here independently, on a random heterogeneous porosity field.
+TEST(FluidSolver, JacobiEqualsDirectSparseSolve) {
+  for (int variant = 0; variant < 2; ++variant) {
+    const int nx = 5, ny = 4, nz = 7;
+    const double h = 0.02;
+    State s = fluid_test::porous_frame(nx, ny, nz, h, 0.3, 0.0, variant == 0);
+    FluidParams& f = s.params.fluid;
+    f.p_top = Real(50);
+    f.grad_x = Real(400);
+    f.grad_y = Real(-150);
+    f.side_bc_x = int32_t(FluidSideBC::kFixedPressure);
+    f.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+    f.tolerance = Real(1e-15);
+    std::mt19937_64 rng(5 + variant);
+    std::uniform_real_distribution<double> u(0.15, 0.7), up(-300, 300);
+    for (auto& v : s.fluid.phi) v = Real(u(rng));
+    for (auto& v : s.fluid.p) v = Real(up(rng));
+    s.params.dt = Real(2.0 * h * h / double(fluid_test::diffusivity(s, Real(0.4))));
+    const int k_top = nz - 1;
+    for (int c = k_top * nx * ny; c < nx * ny * nz; ++c) s.fluid.p[size_t(c)] = f.p_top;
+    const State out = test::run_cpu(s, 1);
+
+    // Direct solve of the same backward-Euler system.
+    const int nu = k_top * nx * ny;
+    std::vector<Eigen::Triplet<double>> t;
+    Eigen::VectorXd rhs(nu);
+    auto K = [&](int i, int j, int k) {
+      return double(kozeny_carman(s.fluid.phi[size_t((k * ny + j) * nx + i)], f.k_c));
+    };
+    auto hm = [](double a, double b) { return 2 * a * b / (a + b); };
+    for (int k = 0; k < k_top; ++k)
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) {
+          const int c = (k * ny + j) * nx + i;
+          const double phi = double(s.fluid.phi[size_t(c)]);
+          const double C = double(f.beta_f) * phi * double(f.eta) / double(s.params.dt);
+          double diag = C, b = C * double(s.fluid.p[size_t(c)]);
+          const double kc = K(i, j, k);
+          const int per[2] = {s.params.domain.periodic_x, s.params.domain.periodic_y};
+          const int n2[2] = {nx, ny};
+          const double G[2] = {double(f.grad_x), double(f.grad_y)};
+          const bool fixed[2] = {true, false};
+          for (int ax = 0; ax < 2; ++ax)
+            for (int sgn = -1; sgn <= 1; sgn += 2) {
+              int q = (ax == 0 ? i : j) + sgn;
+              if (q < 0 || q >= n2[ax]) {
+                if (per[ax]) {
+                  q = (q + n2[ax]) % n2[ax];
+                } else {
+                  if (fixed[ax]) {
+                    const double a = 2 * kc / (h * h);
+                    diag += a;
+                    b += a * (double(f.p_top) + G[ax] * sgn * h / 2);
+                  }
+                  continue;
+                }
+              }
+              const int ii = ax == 0 ? q : i, jj = ax == 0 ? j : q;
+              const double a = hm(kc, K(ii, jj, k)) / (h * h);
+              diag += a;
+              b += a * G[ax] * sgn * h;
+              t.emplace_back(c, (k * ny + jj) * nx + ii, -a);
+            }
+          for (int sgn = -1; sgn <= 1; sgn += 2) {
+            const int q = k + sgn;
+            if (q < 0) continue;
+            const double a = hm(kc, K(i, j, q)) / (h * h);
+            diag += a;
+            if (q >= k_top)
+              b += a * double(f.p_top);
+            else
+              t.emplace_back(c, (q * ny + j) * nx + i, -a);
+          }
+          t.emplace_back(c, c, diag);
+          rhs[c] = b;
+        }
+    Eigen::SparseMatrix<double> A(nu, nu);
+    A.setFromTriplets(t.begin(), t.end());
+    Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+    lu.compute(A);
+    ASSERT_EQ(lu.info(), Eigen::Success);
+    const Eigen::VectorXd x = lu.solve(rhs);
+    double worst = 0, scale = 0;
+    for (int c = 0; c < nu; ++c) {
+      worst = std::max(worst, std::fabs(double(out.fluid.p[size_t(c)]) - x[c]));
+      scale = std::max(scale, std::fabs(x[c]));
+    }
+    EXPECT_LT(worst / scale, test::roundoff(1e-11)) << "variant " << variant;
+    std::printf("[jacobi vs SparseLU, %s] max |p_J - p_LU| / max|p| = %.2e\n",
+                variant == 0 ? "periodic" : "fixed-pressure x sides", worst / scale);
+  }
+}
+#endif
+
+// ---------------------------------------------------------------------------------------------
+// Setup checks, format, info
+
+State checked_setup() {
+  State s = fluid_test::porous_frame(4, 4, 4, 0.02, 0.3, 0.0);
+  s.fluid.phi.clear();
+  s.fluid.p.clear();
+  s.params.fluid.fixed_porosity = 0;
+  s.params.dt = Real(1e-5);
+  s.time.t_end = 1, s.time.file_dt = Real(0.1);
+  return s;
+}
+
+void expect_refused(const State& s, const std::string& section, const std::string& words) {
+  try {
+    validate_state(s, "in.bin");
+    ADD_FAILURE() << "accepted; expected an error naming " << section;
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("in.bin: section '" + section + "'"), std::string::npos) << m;
+    EXPECT_NE(m.find(words), std::string::npos) << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  }
+}
+
+TEST(FluidSetup, GoodSetupAccepted) { EXPECT_NO_THROW(validate_state(checked_setup(), "in.bin")); }
+
+TEST(FluidSetup, BadSetupsRefusedWithOneLine) {
+  State s = checked_setup();
+  s.params.fluid.nx = 2;
+  expect_refused(s, "fluid/grid", "at least 3 cells");
+  s = checked_setup();
+  s.params.fluid.nz = 40;  // 2 mm cells, grain diameter 10 mm
+  expect_refused(s, "fluid/grid", "smaller than the largest grain diameter");
+  s = checked_setup();
+  s.params.fluid.eta = 0;
+  expect_refused(s, "fluid/eta", "must be finite and > 0");
+  s = checked_setup();
+  s.params.fluid.beta_f = Real(-1e-9);
+  expect_refused(s, "fluid/beta_f", "must be finite and > 0");
+  s = checked_setup();
+  s.params.fluid.k_c = 0;
+  expect_refused(s, "fluid/k_c", "must be finite and > 0");
+  s = checked_setup();
+  s.params.fluid.phi_min = Real(0.95);
+  expect_refused(s, "fluid/phi_min", "0 < phi_min < phi_max < 1");
+  s = checked_setup();
+  s.params.fluid.n_dem = 0;
+  expect_refused(s, "fluid/n_dem", ">= 1");
+  s = checked_setup();
+  s.params.fluid.fixed_porosity = 1;
+  expect_refused(s, "fluid/porosity", "fixed_porosity");
+  s = checked_setup();
+  s.time.step = 10;
+  expect_refused(s, "fluid/pressure", "continued run");
+}
+
+TEST(FluidFormat, RoundTripAndOldFilesStayReadable) {
+  const State s = fluid_test::coupled_packing();
+  const State run = test::run_cpu(s, 9);
+  const std::string path = ::testing::TempDir() + "/fluid_roundtrip.bin";
+  write_state(run, path);
+  const State back = read_state(path);
+  EXPECT_EQ(back.params.fluid.enabled, 1);
+  EXPECT_EQ(back.params.fluid.nz, 4);
+  EXPECT_EQ(back.params.fluid.n_dem, 3);
+  EXPECT_EQ(back.params.fluid.grad_x, run.params.fluid.grad_x);
+  EXPECT_EQ(back.params.fluid.p_top_freq, run.params.fluid.p_top_freq);
+  EXPECT_EQ(back.fluid.p, run.fluid.p);
+  EXPECT_EQ(back.fluid.phi, run.fluid.phi);
+  EXPECT_EQ(back.fluid.dphi_dt, run.fluid.dphi_dt);
+  EXPECT_EQ(back.fluid.k, run.fluid.k);
+  EXPECT_EQ(back.fluid.vz, run.fluid.vz);
+  EXPECT_EQ(back.fluid.grain_fx, run.fluid.grain_fx);
+  // Continuing from the file equals continuing in memory.
+  const State a = test::run_cpu(run, 12), b = test::run_cpu(back, 12);
+  EXPECT_EQ(a.fluid.p, b.fluid.p);
+  EXPECT_EQ(a.grains.x, b.grains.x);
+  // A dry file has no fluid/ sections and reads with the fluid disabled.
+  State dry = s;
+  dry.params.fluid = FluidParams{};
+  dry.fluid = FluidState{};
+  write_state(dry, path);
+  for (const Section& sec : read_sections(path)) EXPECT_NE(sec.name.rfind("fluid/", 0), 0u) << sec.name;
+  EXPECT_EQ(read_state(path).params.fluid.enabled, 0);
+  std::remove(path.c_str());
+}
+
+TEST(FluidInfo, ShowsSettingsAndDerivedNumbers) {
+  State s = checked_setup();
+  std::ostringstream o;
+  print_info(s, "in.bin", o);
+  const std::string t = o.str();
+  EXPECT_NE(t.find("fluid grid"), std::string::npos) << t;
+  EXPECT_NE(t.find("diffusivity"), std::string::npos) << t;
+  EXPECT_NE(t.find("explicit"), std::string::npos) << t;
+  EXPECT_NE(t.find("Jacobi"), std::string::npos) << t;
+  const FluidNumbers n = fluid_numbers(s);
+  EXPECT_GT(n.diffusivity, 0);
+  EXPECT_NEAR(double(n.explicit_dt), double(n.h_min * n.h_min / (6 * n.diffusivity)), 1e-15);
+  EXPECT_GT(n.jacobi_rho, 0);
+  EXPECT_LT(n.jacobi_rho, 1);
+  // A huge fluid step is stiff: warned.
+  s.params.dt = Real(1e3);
+  EXPECT_NE(fluid_stiffness_warning(s).find("stiff"), std::string::npos);
+  s.params.dt = Real(1e-9);
+  EXPECT_EQ(fluid_stiffness_warning(s), "");
+}
+
+}  // namespace
+}  // namespace tillsim
