@@ -38,6 +38,15 @@ message(STATUS "tillsim: CUDA backend ${TILLSIM_HAVE_CUDA}, precision ${TILLSIM_
 
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(ZLIB REQUIRED)
+# VTK output (optional): Debian's libvtk9-dev. Without it the program builds and `tillsim vtk` /
+# `run --vtk` say how to get it. Only the modules the writers need (a bare find_package(VTK) fails
+# on Debian 12 on unrelated modules).
+find_package(VTK 9 COMPONENTS CommonCore CommonDataModel IOXML QUIET)
+set(TILLSIM_HAVE_VTK OFF)
+if(VTK_FOUND)
+  set(TILLSIM_HAVE_VTK ON)
+endif()
+message(STATUS "tillsim: VTK output ${TILLSIM_HAVE_VTK}")
 # CLI11 (header-only): Debian's libcli11-dev; machines without it may carry the headers in
 # .third_party/CLI11/include (ignored by git).
 find_package(CLI11 CONFIG QUIET)

@@ -16,6 +16,7 @@
 #include "tillsim/format.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
+#include "tillsim/vtk_writer.h"
 
 namespace tillsim {
 
@@ -67,6 +68,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   choose_time_step(s, opt.force, opt.input);
   validate_state(s, opt.input);
 
+  if (opt.vtk) require_vtk();  // refuse before running, not at the first snapshot
   std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
   if (!opt.quiet) std::cerr << "tillsim: " << s.grains.size() << " grains, dt = " << s.params.dt << " s, backend "
                             << backend->description() << "\n";
@@ -74,12 +76,22 @@ RunSummary run_simulation(const RunOptions& opt) {
   std::filesystem::create_directories(opt.output_dir);
   const std::string status_path = (std::filesystem::path(opt.output_dir) / (s.name + ".status")).string();
 
+  std::unique_ptr<VtkRunWriter> vtk;
+  if (opt.vtk) {
+    VtkOptions vo;
+    vo.ascii = opt.vtk_ascii;
+    const bool continued = !(s.time.step == 0 && s.time.file_index == 0);
+    vtk = std::make_unique<VtkRunWriter>(opt.output_dir, s.name, vo, continued, double(s.time.t));
+  }
+
   RunSummary sum;
   auto write_snapshot = [&]() {
     backend->download(s);
-    const std::string path = snapshot_path(opt.output_dir, s.name, s.time.file_index);
+    const int64_t index = s.time.file_index;
+    const std::string path = snapshot_path(opt.output_dir, s.name, index);
     s.time.file_index += 1;  // the file records the index of the next snapshot to write
     write_state(s, path);
+    if (vtk) vtk->write(s, index);
     sum.last_file = path;
     write_status(status_path, s, path, "running");
   };

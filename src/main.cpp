@@ -1,4 +1,4 @@
-// The tillsim program: run | info | bench.
+// The tillsim program: run | info | vtk | bench.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
@@ -6,6 +6,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/info.h"
+#include "tillsim/vtk_writer.h"
 #if __has_include("tillsim/bench.h")
 #include "tillsim/bench.h"
 #define TILLSIM_HAVE_BENCH 1
@@ -29,10 +30,24 @@ int main(int argc, char** argv) {
   cmd_run->add_option("--t-end", t_end, "new end time in s (continue a run beyond its old end)");
   cmd_run->add_flag("--quiet", run.quiet, "no progress lines");
   cmd_run->add_flag("--force", run.force, "accept a time step above the stability bound");
+  cmd_run->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
+  cmd_run->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
 
   std::string info_file;
   auto* cmd_info = app.add_subcommand("info", "print what a file holds and the derived numbers");
   cmd_info->add_option("file", info_file, "a tillsim .bin file")->required()->check(CLI::ExistingFile);
+
+  std::vector<std::string> vtk_files;
+  VtkConvertOptions vtk_conv;
+  auto* cmd_vtk = app.add_subcommand("vtk", "convert snapshots to VTK files for ParaView (.vtu, .vtp, .pvd)");
+  cmd_vtk->add_option("files", vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go (default: beside each snapshot)");
+  cmd_vtk->add_option("--jobs", vtk_conv.jobs, "snapshots converted at once (default: all CPU cores)")
+      ->check(CLI::NonNegativeNumber);
+  cmd_vtk->add_flag("--vtk-ascii", vtk_conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");
+  cmd_vtk->add_flag("--quiet", vtk_conv.quiet, "no line per file");
 
 #if defined(TILLSIM_HAVE_BENCH)
   BenchOptions bench;
@@ -48,9 +63,12 @@ int main(int argc, char** argv) {
   try {
     if (cmd_run->parsed()) {
       if (t_end >= 0) run.t_end = t_end;
+      if (run.vtk_ascii) run.vtk = true;
       run_simulation(run);
     } else if (cmd_info->parsed()) {
       print_info(read_state(info_file), info_file, std::cout);
+    } else if (cmd_vtk->parsed()) {
+      convert_snapshots_to_vtk(vtk_files, vtk_conv);
     }
 #if defined(TILLSIM_HAVE_BENCH)
     else if (cmd_bench->parsed()) {

@@ -54,3 +54,12 @@ if(TARGET Eigen3::Eigen)  # host-side reference solve of the fluid system
   target_link_libraries(test_fluid PRIVATE Eigen3::Eigen)
   target_compile_definitions(test_fluid PRIVATE TILLSIM_TEST_HAVE_EIGEN=1)
 endif()
+
+# VTK output (only where CMake found VTK): test_vtk reads every written file back with VTK's readers;
+# vtk_bench_tool times one frame of 1e6 grains and prints compressed vs uncompressed sizes.
+if(TILLSIM_HAVE_VTK)
+  tillsim_add_test(test_vtk)
+  target_link_libraries(test_vtk PRIVATE VTK::CommonCore VTK::CommonDataModel VTK::IOXML)
+  add_executable(vtk_bench_tool vtk_bench_tool.cpp)
+  target_link_libraries(vtk_bench_tool PRIVATE tillsim_core)
+endif()

@@ -16,6 +16,8 @@ struct RunOptions {
   bool force = false;                // accept a dt above the stability bound
   std::optional<double> t_end;       // override the end time (continuing a run)
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
+  bool vtk = false;                  // also write VTK frames and .pvd series beside each snapshot
+  bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
 };
 
 struct RunSummary {
