@@ -100,6 +100,10 @@ void CpuBackend::upload(const State& s) {
   }
 }
 
+// Fluid loops over few cells are cheaper on one thread than a parallel region (the Jacobi loop
+// opens one per sweep).
+constexpr uint32_t kFluidParallelCells = 4096;
+
 FluidView CpuBackend::fluid_view() {
   FluidView f;
   f.n_cells = fgrid_.n_cells();
@@ -119,14 +123,14 @@ void CpuBackend::fluid_grain_to_grid(bool first) {
   const FluidParams fp = params_.fluid;
   const Real dt_f = Real(fp.n_dem) * params_.dt;
   const int32_t fst = first ? 1 : 0;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
   for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_porosity(uint32_t(c), v, cg, fg, fp, f, dt_f, fst);
 }
 
 void CpuBackend::fluid_gradients() {
   const FluidView f = fluid_view();
   const FluidGrid fg = fgrid_;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
   for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_gradient(uint32_t(c), fg, f);
 }
 
@@ -138,7 +142,7 @@ void CpuBackend::fluid_solve() {
   const Real pt = fluid_p_top(fp, t_);
   {
     const FluidView f = fluid_view();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
       fluid_cell_source(uint32_t(c), fg, fp, f);
       f.p_old[c] = f.p[c];  // time level n; also the warm start of the iteration
@@ -156,7 +160,7 @@ void CpuBackend::fluid_solve() {
     const FluidView f = fluid_view();
     Real max_dp = 0, max_p = 0;
     if (check) {
-#pragma omp parallel for schedule(static) reduction(max : max_dp, max_p)
+#pragma omp parallel for schedule(static) reduction(max : max_dp, max_p) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
         const Real pn = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
         f.p_next[c] = pn;
@@ -164,7 +168,7 @@ void CpuBackend::fluid_solve() {
         max_p = std::max(max_p, Real(std::fabs(pn)));
       }
     } else {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
         f.p_next[c] = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
     }

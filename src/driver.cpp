@@ -13,6 +13,7 @@
 
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
 #include "tillsim/format.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
@@ -70,6 +71,16 @@ RunSummary run_simulation(const RunOptions& opt) {
 
   if (opt.vtk) require_vtk();  // refuse before running, not at the first snapshot
   std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
+  if (s.params.fluid.enabled && !backend->supports_fluid()) {
+    // The pore-pressure stage runs on the CPU backend only so far (issue 4: CUDA port pending).
+    if (opt.backend != "auto")
+      throw RunError("the " + backend->name() + " backend has no pore-pressure stage yet (fluid/enabled = 1): use --backend cpu");
+    backend = make_backend("cpu");
+  }
+  if (s.params.fluid.enabled) {
+    const std::string w = fluid_stiffness_warning(s);
+    if (!w.empty()) std::cerr << "tillsim: " << w << "\n";
+  }
   if (!opt.quiet) std::cerr << "tillsim: " << s.grains.size() << " grains, dt = " << s.params.dt << " s, backend "
                             << backend->description() << "\n";
   backend->upload(s);
@@ -114,6 +125,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   sum.stop_reason = "t_end";
   double t = double(s.time.t);
   int64_t step = s.time.step;
+  int64_t fluid_reported = 0;
   while (true) {
     const double t_end = double(s.time.t_end);
     const double t_next = std::min(double(s.time.file_index) * file_dt, t_end);
@@ -128,6 +140,14 @@ RunSummary run_simulation(const RunOptions& opt) {
       const BackendStatus st = backend->status();
       t = double(st.t);
       step = st.step;
+      if (st.fluid_unconverged_total > fluid_reported) {  // never silent (the backend stops the run later)
+        std::fprintf(stderr,
+                     "tillsim: warning: fluid pressure solve did not converge at step %lld (scaled residual %.3g "
+                     "after %d sweeps; %lld unconverged fluid steps so far, %d in a row)\n",
+                     static_cast<long long>(step), double(st.fluid_residual), st.fluid_iterations,
+                     static_cast<long long>(st.fluid_unconverged_total), st.fluid_unconverged_run);
+        fluid_reported = st.fluid_unconverged_total;
+      }
       if (s.stop.enabled) {
         SimParams now_params = s.params;
         now_params.top = st.top;

@@ -88,3 +88,29 @@ def test_info_shows_the_fluid(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "fluid grid     3 x 3 x 4" in r.stdout
     assert "hydraulic diffusivity" in r.stdout and "Jacobi convergence factor" in r.stdout
+
+
+def test_run_writes_fluid_snapshots_and_reports_nonconvergence(tmp_path):
+    exe = _tool("TILLSIM_BIN")
+    env = dict(os.environ, OMP_NUM_THREADS="1")  # 30 grains: threads cost more than they give
+    sim = _sim()
+    sim.set_time(2e-3, 1e-3)
+    sim.set_fluid(grid=(3, 3, 4), eta=1e-3, beta_f=1e-8, k_c=1e-9, p_top=0.0, p_initial=1e3, gradient=(10.0, 0.0))
+    path = sim.write(tmp_path / "in.bin")
+    r = subprocess.run([exe, "run", str(path), "--backend", "cpu", "--output-dir", str(tmp_path / "out"), "--quiet"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    snaps = sorted((tmp_path / "out").glob("fl.output*.bin"))
+    assert len(snaps) >= 2
+    s = tf.read(snaps[-1])
+    assert s["fluid/pressure"].shape == (4, 3, 3) and s["fluid/grain_force"].shape == (30, 3)
+    assert float(s["time/t"]) > 0 and np.all(s["fluid/pressure"] < 1e3)
+    # max_iter = 1 cannot converge the transient: warned, then the run stops with a message.
+    sim.set_fluid(grid=(3, 3, 4), eta=1e-3, beta_f=1e-8, k_c=1e-9, p_initial=1e3, max_iter=1, max_unconverged=400,
+                  tolerance=1e-14)
+    path = sim.write(tmp_path / "bad.bin")
+    r = subprocess.run([exe, "run", str(path), "--backend", "cpu", "--output-dir", str(tmp_path / "out2"), "--quiet"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 3, r.stderr
+    assert "did not converge" in r.stderr
+    assert "consecutive fluid steps" in r.stderr.splitlines()[-1]
