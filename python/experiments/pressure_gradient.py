@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""The seed's second experiment: grain stability against horizontal pore-pressure gradients (Fig. 3).
+
+    /usr/bin/python3 python/experiments/pressure_gradient.py [--small] [--gradients G1,G2,...] [--backend ...]
+
+From the consolidated packing of shear_margin.py (made here when it is missing), one shear run per
+imposed gradient magnitude |dp/dx| (Pa/m), all else as in the shear-margin experiment.  The
+gradient is imposed as dp/dx = -|G| (the background field of the pore-pressure grid), so that the
+seepage force -V grad p drags the grains along +x, the shear direction (seed: "adding a drag
+along x").  Default gradients: 0, 0.5, 1 and 2 G_c with G_c = mu (rho_s - rho_f) g, the gradient at
+which the seepage force on the solids, (1 - phi) G per volume, equals the frictional resistance
+gained per unit depth, mu (1 - phi) (rho_s - rho_f) g: beyond it no depth is stable.
+
+Writes, in WORKDIR/output/figures/: NAME-fig3.{png,pdf} (v_grains/V_sh of the fast part over depth
+and time, one panel per gradient), NAME-table.{txt,json} (per gradient: mobilised fraction of the
+free grains, eq. 6, in the last snapshot and its maximum over the run; onset time and depth of
+v/V_sh > 1), and NAME-stress_strain-G.{png,pdf}.  NAME is pressure_gradient (or _small).
+"""
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+import numpy as np  # noqa: E402
+
+import shear_margin as sm  # noqa: E402
+import tillsim.analysis as an  # noqa: E402
+from tillsim import plots  # noqa: E402
+from tillsim.series import Series  # noqa: E402
+
+G_ACC = 9.81
+RHO_F = 1000.0
+
+
+def default_gradients(c, factors=(0.0, 0.5, 1.0, 2.0)):
+    g_c = c["mu"] * (c["rho_s"] - RHO_F) * G_ACC
+    return [round(f * g_c, 1) for f in factors]
+
+
+def analyse(c, runs, mobilised_threshold=1.0):
+    """Table rows per gradient: mobilised fraction (last, max over snapshots), onset of v/V_sh > 1."""
+    rows = []
+    for G, series in runs.items():
+        fr = [an.mobilised_fraction(s, mobilised_threshold) for s in series]
+        t, depth, ratio = an.velocity_ratio_map(series, sm.V_SH, y_range=sm.fast_range(c), bins=10)
+        t_on, d_on = an.onset_of_mobilisation(t, depth, ratio, 1.0)
+        last = series.last()
+        rows.append(dict(dpdx_Pa_per_m=-G, gradient_magnitude=G, mobilised_fraction_last=fr[-1],
+                         mobilised_fraction_max=float(np.nanmax(fr)), onset_time_s=t_on, onset_depth_m=d_on,
+                         max_velocity_ratio=float(np.nanmax(ratio)) if np.isfinite(ratio).any() else float("nan"),
+                         friction_last=an.friction(last, width=c["fast_width"]),
+                         fluid=an.has_fluid(last)))
+    return rows
+
+
+def write_table(rows, path):
+    cols = ["gradient_magnitude", "dpdx_Pa_per_m", "mobilised_fraction_last", "mobilised_fraction_max",
+            "onset_time_s", "onset_depth_m", "max_velocity_ratio", "friction_last"]
+    with open(path + ".txt", "w") as f:
+        f.write("# |dp/dx| (Pa/m), dp/dx, mobilised fraction (eq. 6 > 1; last, max), onset of v/V_sh > 1 "
+                "(time s, depth m below the top; nan: none), max v/V_sh, tau/sigma_n' (last)\n")
+        f.write("\t".join(cols) + "\n")
+        for r in rows:
+            f.write("\t".join(f"{r[k]:.6g}" for k in cols) + "\n")
+    with open(path + ".json", "w") as f:
+        json.dump(rows, f, indent=1)
+    return [path + ".txt", path + ".json"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--small", action="store_true")
+    ap.add_argument("--backend", default="auto", choices=("auto", "cpu", "cuda"))
+    ap.add_argument("--tillsim", default=None)
+    ap.add_argument("--workdir", default=str(sm.ROOT))
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--grains", type=int, default=None)
+    ap.add_argument("--t-shear", type=float, default=None)
+    ap.add_argument("--gradients", default=None, help="comma-separated |dp/dx| values in Pa/m")
+    ap.add_argument("--fresh", action="store_true")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    c = sm.config(args.small, n=args.grains, t_shear=args.t_shear)
+    if args.gradients:
+        grads = [abs(float(v)) for v in args.gradients.split(",")]
+    else:
+        grads = default_gradients(c, (0.0, 1.0, 4.0) if args.small else (0.0, 0.5, 1.0, 2.0))
+    os.makedirs(args.workdir, exist_ok=True)
+    os.chdir(args.workdir)
+    ex = sm.executor(args)
+    t0 = time.time()
+    consolidated = sm.prepare(c, ex, args.fresh)
+    base = c["name"].replace("shear_margin", "pressure_gradient")
+    runs, walls = {}, {}
+    for i, G in enumerate(grads):
+        name = f"{base}-G{i}"
+        t1 = time.time()
+        ex(sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)))
+        walls[G] = round(time.time() - t1, 1)
+        runs[G] = Series(name)
+    figs = os.path.join("output", "figures")
+    out = plots.fig3_velocity_ratio(runs, sm.V_SH, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
+                                    bins=10)
+    for i, (G, series) in enumerate(runs.items()):
+        out += plots.stress_strain(series, sm.V_SH, os.path.join(figs, f"{base}-stress_strain-G{i}"),
+                                   width=c["fast_width"], label=f"|dp/dx| = {G:g} Pa/m")
+    rows = analyse(c, runs)
+    for r in rows:
+        r["wall_time_s"] = walls[r["gradient_magnitude"]]
+    out += write_table(rows, os.path.join(figs, base + "-table"))
+    print("pressure_gradient: wrote " + " ".join(out))
+    for r in rows:
+        print(f"|dp/dx| = {r['gradient_magnitude']:>9.1f} Pa/m: mobilised {r['mobilised_fraction_last']:.3f} "
+              f"(max {r['mobilised_fraction_max']:.3f}), onset t = {r['onset_time_s']:.3g} s at depth "
+              f"{r['onset_depth_m']:.3g} m, max v/V_sh {r['max_velocity_ratio']:.3g}")
+    print(f"pressure_gradient: {time.time() - t0:.1f} s wall")
+    return out
+
+
+if __name__ == "__main__":
+    main()

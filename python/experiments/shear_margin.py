@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""The seed's first experiment: flow localisation under an imposed velocity discontinuity (Fig. 2).
+
+    /usr/bin/python3 python/experiments/shear_margin.py [--small] [--backend auto|cpu|cuda] [--workdir DIR]
+
+1. settle: grains of mean diameter 0.02 m (uniform radii, 5 % relative standard deviation, seeded)
+   placed at random in a box periodic along x and y fall onto the bottom plane under gravity (with
+   a small normal damping for this stage only);
+2. consolidate: a stress-controlled top wall at N until the volumetric strain rate stays below
+   `stop_rate` for `stop_hold` (the engine's stop criterion: `stop/` sections);
+3. shear: the grains in the top layer are DRIVEN with v_x(y) = V_sh = 1.114e-2 m/s in the band
+   L_y/4 < y < 3 L_y/4 and at rest outside it (one-grain-diameter ramps in the profile table): two
+   mirror-image velocity discontinuities in a y-periodic box, no side walls whose friction would
+   load the fast part; the bottom layer is FIXED, the
+   wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s) runs on its grid, until t_shear.
+
+Writes WORKDIR/input/NAME-*.bin, WORKDIR/output/NAME-*.output*.bin and, in WORKDIR/output/figures/:
+NAME-fig2.{png,pdf} (the Fig. 2 analogue over the last `--mean-fraction` of the shear stage),
+NAME-stress_strain, NAME-porosity_time, NAME-profiles (depth profiles in the fast part) and
+NAME-summary.txt (shear-zone thickness, porosity contrast, wall time).  NAME is shear_margin, or
+shear_margin_small with --small (a few hundred grains, short times, softer grains: a CPU test).
+"""
+import argparse
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "python"))
+
+import numpy as np  # noqa: E402
+
+import tillsim.analysis as an  # noqa: E402
+import tillsim.format as tf  # noqa: E402
+from tillsim import plots  # noqa: E402
+from tillsim.builder import FLAG_DRIVEN, FLAG_FIXED, Simulation  # noqa: E402
+from tillsim.run import last_snapshot, run, snapshot_paths  # noqa: E402
+from tillsim.series import Series  # noqa: E402
+
+V_SH = 1.114e-2  # m/s, the seed's shear velocity
+ETA = 2.08e-7    # Pa s, the seed's scaled fluid viscosity
+
+# E: "two orders of magnitude below quartz" (7e8 Pa) in the full run.  The small run (a CPU test)
+# uses softer grains (a 19x longer time step), coarser fluid cells and a 100x more compressible
+# fluid: with water's beta_f the hydraulic diffusivity k/(beta_f phi eta) ~ 2600 m^2/s needs ~1200
+# Jacobi sweeps per fluid step; at 100 beta_f the pressure still diffuses across the layer in
+# ~1e-3 s, three orders faster than the grains move by a diameter (d / V_sh ~ 2 s), so the regime
+# (drained, rapid diffusion) is kept.  (A 100x larger eta instead makes the explicit grain-fluid
+# coupling unstable at this time step: the pressure runs away.)
+CONFIGS = {
+    "full": dict(name="shear_margin", n=10000, r=0.01, rel_std=0.05, Lx=0.30, Ly=0.50, E=7e8, mu=0.5,
+                 rho_s=2600.0, N=20e3, t_settle=1.5, t_consolidate=3.0, stop_rate=1e-3, stop_hold=0.1,
+                 t_shear=20.0, file_dt=0.05, shear_file_dt=0.25, cell=0.04, k_c=3.5e-13, n_dem=10, eta=ETA, beta_f=4.5e-10),
+    "small": dict(name="shear_margin_small", n=300, r=0.01, rel_std=0.05, Lx=0.10, Ly=0.16, E=2e6, mu=0.5,
+                  rho_s=2600.0, N=10e3, t_settle=0.35, t_consolidate=0.4, stop_rate=6e-2, stop_hold=0.02,
+                  t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.04, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8),
+}
+
+
+def config(small, **overrides):
+    c = dict(CONFIGS["small" if small else "full"])
+    c.update({k: v for k, v in overrides.items() if v is not None})
+    c["d"] = 2 * c["r"]
+    c["y_d"] = 0.25 * c["Ly"]  # the velocity discontinuities: y_d and L_y - y_d
+    c["fast_width"] = c["Ly"] - 2 * c["y_d"]
+    return c
+
+
+def fast_range(c):
+    """y range of the fast part away from the discontinuity (the seed's Fig. 3 window, y in [0.3, 0.5] m)."""
+    return (0.375 * c["Ly"], 0.625 * c["Ly"])
+
+
+def _reset_time(s, name, t_end, file_dt):
+    s["meta/name"] = tf.name_array(name)
+    s["time/t"] = np.float64(0.0)
+    s["time/step"] = np.int64(0)
+    s["time/file_index"] = np.int64(0)
+    s["time/t_end"] = np.float64(t_end)
+    s["time/file_dt"] = np.float64(file_dt)
+    s["stop/below_since"] = np.float64(-1.0)
+
+
+def _shrink_domain(s, margin):
+    """Lower the domain top to just above the packing (or the wall): fewer empty fluid cells."""
+    x, r = s["grains/x"], s["grains/radius"]
+    z0 = float(s["domain/origin"][2])
+    top = max(float(np.max(x[:, 2] + r)), float(s["walls/top/z"]) if int(s["walls/top/mode"]) else 0.0)
+    L = np.array(s["domain/length"], dtype=float)
+    L[2] = min(L[2], top - z0 + margin)
+    s["domain/length"] = L
+
+
+def settle(c, ex):
+    sim = Simulation(c["name"] + "-settle")
+    solid = c["n"] * 4.0 / 3.0 * math.pi * c["r"] ** 3
+    Lz = solid / 0.2 / (c["Lx"] * c["Ly"])  # random placement at a volume fraction of 0.2
+    sim.set_domain(length=(c["Lx"], c["Ly"], Lz), periodic=(True, True))
+    sim.add_random_grains(c["n"], radius_mean=c["r"], radius_rel_std=c["rel_std"], distribution="uniform",
+                          seed=c.get("seed", 42))
+    m = 4.0 / 3.0 * math.pi * c["r"] ** 3 * c["rho_s"]
+    k = c["E"] * math.pi * c["r"]
+    sim.set_material(E=c["E"], mu=c["mu"], rho_s=c["rho_s"], gamma_n=0.2 * 2.0 * math.sqrt(k * m))
+    sim.set_bottom_wall(True)
+    sim.set_time(t_end=c["t_settle"], file_dt=c["file_dt"])
+    path = sim.write(os.path.join("input", sim.name + ".bin"))
+    ex(path)
+    return last_snapshot(sim.name)
+
+
+def consolidate(c, settled, ex):
+    s = dict(tf.read(settled))
+    name = c["name"] + "-consolidate"
+    _reset_time(s, name, c["t_consolidate"], c["file_dt"])
+    top = float(np.max(s["grains/x"][:, 2] + s["grains/radius"]))
+    mass = float(np.sum(an.grain_volume(s)) * c["rho_s"])
+    s.update({"walls/top/mode": np.int32(2), "walls/top/z": np.float64(top + 0.05 * c["d"]),
+              "walls/top/vz": np.float64(0.0), "walls/top/mass": np.float64(mass),
+              "walls/top/force": np.float64(0.0), "walls/top/sigma0": np.float64(c["N"]),
+              "stop/enabled": np.int32(1), "stop/rate": np.float64(c["stop_rate"]),
+              "stop/hold_time": np.float64(c["stop_hold"])})
+    _shrink_domain(s, 3 * c["d"])
+    path = os.path.join("input", name + ".bin")
+    tf.write(path, s)
+    ex(path)
+    return last_snapshot(name)
+
+
+def fluid_sections(s, c, gradient=(0.0, 0.0)):
+    """The fluid/ sections for snapshot s (through tillsim.builder's set_fluid and its checks)."""
+    sim = Simulation("fluid")
+    L = tuple(float(v) for v in s["domain/length"])
+    sim.set_domain(length=L, origin=tuple(float(v) for v in s["domain/origin"]),
+                   periodic=tuple(bool(v) for v in s["domain/periodic"]))
+    sim.x, sim.radius = np.array(s["grains/x"]), np.array(s["grains/radius"])
+    grid = tuple(max(3, int(L[a] // c["cell"])) for a in range(3))
+    sim.set_fluid(grid=grid, eta=c["eta"], beta_f=c["beta_f"], k_c=c["k_c"], gradient=gradient, n_dem=c["n_dem"], p_top=0.0)
+    return sim._fluid_sections()
+
+
+def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
+    """The shear-stage input from the consolidated snapshot: DRIVEN top layer with the v_x(y)
+    step, FIXED bottom layer, pore fluid (when builder.set_fluid exists), no damping, no stop."""
+    s = dict(tf.read(consolidated))
+    _reset_time(s, name, t_end, c["shear_file_dt"])
+    x = s["grains/x"]
+    z_top = float(s["walls/top/z"])
+    flags = np.zeros(len(x), dtype=np.uint32)
+    flags[x[:, 2] > z_top - 1.5 * c["d"]] = FLAG_DRIVEN
+    flags[x[:, 2] < float(s["domain/origin"][2]) + 1.2 * c["d"]] = FLAG_FIXED
+    s["grains/flags"] = flags
+    v = np.array(s["grains/velocity"])
+    v[flags == FLAG_FIXED] = 0.0
+    s["grains/velocity"] = v
+    s["grains/angular_velocity"] = np.where((flags == FLAG_FIXED)[:, None], 0.0, s["grains/angular_velocity"])
+    w = 0.5 * c["d"]
+    y2 = c["Ly"] - c["y_d"]
+    s["profile/y"] = np.array([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w])
+    s["profile/vx"] = np.array([0.0, V_SH, V_SH, 0.0])
+    s["material/gamma_n"] = np.float64(0.0)
+    s["stop/enabled"] = np.int32(0)
+    _shrink_domain(s, 3 * c["d"])
+    if fluid and hasattr(Simulation, "set_fluid"):
+        s.update(fluid_sections(s, c, gradient))
+    path = os.path.join("input", name + ".bin")
+    tf.write(path, s)
+    return path
+
+
+def executor(args):
+    def ex(path, **kw):
+        print(f"+ tillsim run {path} --backend {args.backend}", flush=True)
+        return run(path, backend=args.backend, tillsim=args.tillsim, quiet=args.quiet, threads=args.threads, **kw)
+    return ex
+
+
+def prepare(c, ex, fresh=False):
+    """Settled and consolidated packing (reused when its snapshots exist, unless fresh)."""
+    name = c["name"] + "-consolidate"
+    if not fresh and snapshot_paths(name):
+        return last_snapshot(name)
+    return consolidate(c, settle(c, ex), ex)
+
+
+def summarise(c, shear, mean_fraction):
+    """Shear-zone thickness (depth where v_x/V_sh falls below 0.1 in the fast part), porosity across y."""
+    n = max(1, int(round(len(shear) * mean_fraction)))
+    crit = list(shear[len(shear) - n:])
+    t, depth, ratio = an.velocity_ratio_map(crit, V_SH, y_range=fast_range(c), bins=12, exclude_flagged=False)
+    prof = an.mean_snapshot_quantity(list(ratio.T), lambda r: r)
+    thick = an.shear_zone_thickness(depth, prof, 0.1)
+    phi_y = an.mean_snapshot_quantity(crit, lambda s: an.porosity_profile(s, "y", bins=8).value)
+    return dict(shear_zone_thickness_m=thick, shear_zone_thickness_diameters=thick / c["d"],
+                porosity_across_y=[round(float(v), 4) for v in phi_y],
+                porosity_contrast=float(np.max(phi_y) - np.min(phi_y)),
+                velocity_ratio_by_depth=[round(float(v), 3) for v in prof],
+                depth_m=[round(float(v), 4) for v in depth], mean_over_snapshots=len(crit))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--small", action="store_true", help="a few hundred grains, short times (CPU test)")
+    ap.add_argument("--backend", default="auto", choices=("auto", "cpu", "cuda"))
+    ap.add_argument("--tillsim", default=None, help="the program (default: TILLSIM_BIN or the build folders)")
+    ap.add_argument("--workdir", default=str(ROOT), help="where input/ and output/ go (default: the repo)")
+    ap.add_argument("--threads", type=int, default=None, help="OpenMP threads of the CPU backend")
+    ap.add_argument("--grains", type=int, default=None)
+    ap.add_argument("--t-shear", type=float, default=None, help="length of the shear stage (s)")
+    ap.add_argument("--fresh", action="store_true", help="settle and consolidate again even if done")
+    ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
+    ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    c = config(args.small, n=args.grains, t_shear=args.t_shear)
+    os.makedirs(args.workdir, exist_ok=True)
+    os.chdir(args.workdir)
+    ex = executor(args)
+    t0 = time.time()
+    consolidated = prepare(c, ex, args.fresh)
+    t1 = time.time()
+    shear_name = c["name"] + "-shear"
+    ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid))
+    t2 = time.time()
+    figs = os.path.join("output", "figures")
+    shear = Series(shear_name)
+    out = []
+    out += plots.fig2_shear_margin(list(shear[len(shear) // 2:]), V_SH, os.path.join(figs, c["name"] + "-fig2"),
+                                   y_discontinuity=c["y_d"])
+    out += plots.stress_strain(shear, V_SH, os.path.join(figs, c["name"] + "-stress_strain"),
+                               width=c["fast_width"], label="driven layer, over the fast band")
+    out += plots.porosity_time({"consolidation": Series(c["name"] + "-consolidate"), "shear": shear},
+                               os.path.join(figs, c["name"] + "-porosity_time"))
+    out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
+                                     bins=12, y_range=fast_range(c))
+    summ = summarise(c, shear, args.mean_fraction)
+    summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), wall_time_prepare_s=round(t1 - t0, 1),
+                wall_time_shear_s=round(t2 - t1, 1), backend=args.backend, t_shear_s=c["t_shear"],
+                shear_strain=V_SH * c["t_shear"] / an.layer_height(shear.last()))
+    table = os.path.join(figs, c["name"] + "-summary.txt")
+    with open(table, "w") as f:
+        json.dump(summ, f, indent=1)
+        f.write("\n")
+    out.append(table)
+    print("shear_margin: wrote " + " ".join(out))
+    print(json.dumps({k: summ[k] for k in ("shear_zone_thickness_m", "porosity_contrast", "wall_time_shear_s")}))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""tillsim.plots: the figures are written (PNG and PDF) from synthetic snapshots."""
+import numpy as np
+
+from synthetic import lattice
+from tillsim import plots
+
+
+def _run(fluid=True, n=4, G=0.0):
+    out = []
+    for i in range(n):
+        s = lattice(n=(4, 8, 5), fluid=(4, 4, 5) if fluid else None, t=0.5 * i)
+        y = s["grains/x"][:, 1]
+        s["grains/velocity"][:, 0] = np.where(y > 0.08, 0.01, 0.0) * s["grains/x"][:, 2] / 0.1 * (1 + G * i)
+        s["walls/top/force"] = np.float64(10.0)
+        top = s["grains/x"][:, 2] > 0.08
+        s["grains/flags"][top] = 2
+        s["grains/force"][top, 0] = -0.1
+        if fluid:
+            s["fluid/gradient"] = np.array([-G, 0.0])
+        out.append(s)
+    return out
+
+
+def _check(paths):
+    assert [p[-4:] for p in paths] == [".png", ".pdf"]
+    for p in paths:
+        with open(p, "rb") as f:
+            head = f.read(8)
+        assert head.startswith(b"\x89PNG") or head.startswith(b"%PDF")
+
+
+def test_figures(tmp_path):
+    _check(plots.fig2_shear_margin(_run(), 0.01, tmp_path / "f" / "fig2", y_discontinuity=0.08))
+    _check(plots.fig2_shear_margin(_run(fluid=False), 0.01, tmp_path / "fig2-nofluid"))
+    _check(plots.fig3_velocity_ratio({0.0: _run(), 500.0: _run(G=0.5)}, 0.01, tmp_path / "fig3",
+                                     y_range=(0.08, 0.16), bins=5))
+    _check(plots.stress_strain(_run(), 0.01, tmp_path / "ss", width=0.08))
+    _check(plots.porosity_time({"a": _run(), "b": _run(fluid=False)}, tmp_path / "pt"))
+    _check(plots.profiles_with_depth(_run()[0], tmp_path / "prof.png", v_sh=0.01, bins=5))

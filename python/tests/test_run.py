@@ -1,0 +1,60 @@
+"""tillsim.run: calling the program, its errors, continuing a run."""
+import os
+
+import numpy as np
+import pytest
+
+import tillsim.format as tf
+from tillsim.builder import Simulation
+from tillsim.run import RunError, continue_run, find_tillsim, last_snapshot, run, snapshot_paths
+
+
+def _exe():
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    return exe
+
+
+def _sim(name="r"):
+    sim = Simulation(name)
+    sim.set_domain(length=(0.1, 0.1, 0.1))
+    sim.add_random_grains(6, radius_mean=0.01, seed=4)
+    sim.set_time(t_end=0.002, file_dt=0.001)
+    return sim
+
+
+def test_bad_file_raises_with_the_programs_message(tmp_path):
+    exe = _exe()
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(b"not a tillsim file at all, just bytes" * 4)
+    with pytest.raises(RunError) as e:
+        run(bad, backend="cpu", tillsim=exe, output_dir=tmp_path / "out", quiet=True)
+    assert e.value.returncode == 2
+    assert "not a tillsim file" in str(e.value) and "fix the input" in str(e.value)
+
+
+def test_argument_checks(tmp_path):
+    with pytest.raises(FileNotFoundError, match="^input_path"):
+        run(tmp_path / "missing.bin", tillsim=_exe())
+    with pytest.raises(ValueError, match="^backend"):
+        run(tmp_path / "missing.bin", backend="gpu")
+    with pytest.raises(FileNotFoundError):
+        find_tillsim(str(tmp_path / "no-such-program"))
+    with pytest.raises(FileNotFoundError, match="^name: no snapshots"):
+        last_snapshot("nothing", tmp_path)
+
+
+def test_run_streams_progress_and_continues(tmp_path, capfd):
+    exe = _exe()
+    os.chdir(tmp_path)
+    path = _sim().write()
+    snaps = run(path, backend="cpu", tillsim=exe, threads=1)
+    assert [os.path.basename(p) for p in snaps] == [f"r.output0000{i}.bin" for i in range(3)]
+    err = capfd.readouterr().err
+    assert "tillsim: done" in err  # the program's end summary reached our stderr
+    more = continue_run("r", t_end=0.004, backend="cpu", tillsim=exe, quiet=True)
+    assert len(more) == 5 and more == snapshot_paths("r")
+    assert float(tf.read(more[-1])["time/t"]) == pytest.approx(0.004, abs=2e-4)
+    assert np.all(np.isfinite(tf.read(more[-1])["grains/x"]))
+    assert capfd.readouterr().err == ""  # quiet

@@ -1,0 +1,188 @@
+"""Plots of tillsim runs (matplotlib with the Agg backend, no LaTeX; PNG and PDF).
+
+    from tillsim import plots
+    plots.fig2_shear_margin(snapshots, v_sh=1.114e-2, path="figures/fig2")    # fig2.png, fig2.pdf
+    plots.fig3_velocity_ratio({dpdx: series, ...}, v_sh, y_range, path="figures/fig3")
+    plots.stress_strain(series, v_sh, y_range, path="figures/stress_strain")
+    plots.porosity_time({"consolidation": s1, "shear": s2}, path="figures/porosity_time")
+
+Each function returns the list of files written (``path`` + ".png" and ".pdf").
+"""
+
+import os
+import warnings
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import analysis as an  # noqa: E402
+
+__all__ = ["save", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth"]
+
+plt.rcParams.update({"text.usetex": False, "font.size": 9, "figure.dpi": 110})
+warnings.filterwarnings("ignore", message="Mean of empty slice", category=RuntimeWarning, module=__name__)
+
+
+def save(fig, path, formats=("png", "pdf")):
+    """Save fig as path.png and path.pdf (folders created); closes it; returns the paths."""
+    path = os.fspath(path)
+    base = path[:-4] if path.endswith((".png", ".pdf")) else path
+    d = os.path.dirname(base)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    out = []
+    for f in formats:
+        p = f"{base}.{f}"
+        fig.savefig(p, bbox_inches="tight")
+        out.append(p)
+    plt.close(fig)
+    return out
+
+
+def _depth_extent(s):
+    z0, z1 = an.layer_bounds(s)
+    return z0, z1
+
+
+def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None):
+    """The seed's Fig. 2 analogue, averaged over the given (critical-state) snapshots and over x:
+    maps in the (y, z) plane of grain velocity v_x / V_sh, porosity, and the fluid velocity
+    relative to the grains (|q/phi| horizontal; from the fluid grid when there is one), with the
+    profiles across y below them."""
+    snaps = list(snapshots)
+    if not snaps:
+        raise ValueError("snapshots: none given")
+    s0 = snaps[-1]
+    zr = _depth_extent(s0)
+    fluid = an.has_fluid(s0)
+    vx = an.mean_snapshot_quantity(snaps, lambda s: an.grain_map(s, "vx", bins, z_range=zr)[2]) / v_sh
+    ye, ze, _ = an.grain_map(s0, "vx", bins, z_range=zr)
+    if fluid:
+        xc, yc, zc = an.fluid_cell_centres(s0)
+        phi = an.mean_snapshot_quantity(snaps, lambda s: an.fluid_profile_yz(s, "porosity"))
+        rel = an.mean_snapshot_quantity(snaps, lambda s: an.fluid_profile_yz(s, "relative_velocity", component="xy"))
+        h = np.diff(yc[:2])[0] if len(yc) > 1 else 1.0
+        hz = np.diff(zc[:2])[0] if len(zc) > 1 else 1.0
+        fy = np.concatenate([yc - h / 2, [yc[-1] + h / 2]])
+        fz = np.concatenate([zc - hz / 2, [zc[-1] + hz / 2]])
+    else:
+        phi = an.mean_snapshot_quantity(snaps, lambda s: an.grain_map(s, "porosity", bins, z_range=zr)[2])
+        fy, fz, rel = ye, ze, None
+    fig, ax = plt.subplots(2, 3, figsize=(11, 6), gridspec_kw={"height_ratios": [2, 1]}, constrained_layout=True)
+    m = ax[0, 0].pcolormesh(ye, ze, vx, cmap="viridis", shading="flat")
+    fig.colorbar(m, ax=ax[0, 0], label=r"$v_x / V_{sh}$")
+    ax[0, 0].set_title("grain velocity")
+    m = ax[0, 1].pcolormesh(fy, fz, phi, cmap="magma", shading="flat")
+    fig.colorbar(m, ax=ax[0, 1], label="porosity")
+    ax[0, 1].set_title("porosity" + (" (fluid grid)" if fluid else " (grains)"))
+    if rel is not None:
+        m = ax[0, 2].pcolormesh(fy, fz, rel, cmap="cividis", shading="flat")
+        fig.colorbar(m, ax=ax[0, 2], label=r"$|q_{xy}/\phi|$ (m/s)")
+        ax[0, 2].set_title("fluid velocity relative to grains")
+    else:
+        ax[0, 2].text(0.5, 0.5, "no pore-pressure grid\nin these snapshots", ha="center", va="center",
+                      transform=ax[0, 2].transAxes)
+        ax[0, 2].set_title("fluid velocity relative to grains")
+    for a in ax[0]:
+        a.set_xlabel("y (m)")
+        a.set_ylabel("z (m)")
+        a.set_ylim(zr)
+    yc_g = 0.5 * (ye[:-1] + ye[1:])
+    ax[1, 0].plot(yc_g, np.nanmean(vx, axis=0), "k.-")
+    ax[1, 0].set_ylabel(r"depth-mean $v_x/V_{sh}$")
+    ax[1, 1].plot(0.5 * (fy[:-1] + fy[1:]), np.nanmean(phi, axis=0), "k.-")
+    ax[1, 1].set_ylabel("depth-mean porosity")
+    if rel is not None:
+        ax[1, 2].plot(0.5 * (fy[:-1] + fy[1:]), np.nanmean(rel, axis=0), "k.-")
+        ax[1, 2].set_ylabel(r"depth-mean $|q_{xy}/\phi|$ (m/s)")
+    for a in ax[1]:
+        a.set_xlabel("y (m)")
+        if y_discontinuity is not None:
+            a.axvline(y_discontinuity, color="0.6", lw=0.8, ls="--")
+    t0, t1 = float(snaps[0]["time/t"]), float(snaps[-1]["time/t"])
+    fig.suptitle(f"Shear margin: mean over x and t = {t0:.3g}..{t1:.3g} s ({len(snaps)} snapshots)")
+    return save(fig, path)
+
+
+def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
+    """The seed's Fig. 3 analogue: v_grains / V_sh of the grains in y_range over depth (vertical)
+    and time (horizontal), one panel per dp/dx.  runs: {dp/dx (Pa/m): snapshots}."""
+    keys = list(runs)
+    if not keys:
+        raise ValueError("runs: none given")
+    maps = {k: an.velocity_ratio_map(runs[k], v_sh, y_range=y_range, bins=bins) for k in keys}
+    top = max(np.nanmax(m[2]) if np.isfinite(m[2]).any() else 1.0 for m in maps.values())
+    vmax = vmax or max(1.5, float(top))
+    fig, ax = plt.subplots(1, len(keys), figsize=(3.4 * len(keys) + 1, 3.4), squeeze=False, sharey=True,
+                           constrained_layout=True)
+    m = None
+    for a, k in zip(ax[0], keys):
+        t, depth, r = maps[k]
+        dt = np.diff(t).mean() if len(t) > 1 else 1.0
+        te = np.concatenate([t - dt / 2, [t[-1] + dt / 2]])
+        dd = depth[1] - depth[0] if len(depth) > 1 else 1.0
+        de = np.concatenate([depth - dd / 2, [depth[-1] + dd / 2]])
+        m = a.pcolormesh(te, de, r, cmap="RdYlBu", vmin=0.0, vmax=vmax, shading="flat")
+        a.set_title(f"dp/dx = {k:g} Pa/m")
+        a.set_xlabel("t (s)")
+        a.invert_yaxis() if a is ax[0, 0] else None
+    ax[0, 0].set_ylabel("depth below the top (m)")
+    fig.colorbar(m, ax=ax[0, -1], label=r"$v_{grains} / V_{sh}$")
+    return save(fig, path)
+
+
+def stress_strain(snapshots, v_sh, path, y_range=None, label=None, width=None):
+    """Shear stress and friction (tau / sigma_n') against the shear strain V_sh t / H."""
+    snaps = list(snapshots)
+    t = np.array([float(s["time/t"]) for s in snaps])
+    H = np.array([an.layer_height(s) for s in snaps])
+    gamma = v_sh * (t - t[0]) / H
+    tau = np.array([an.shear_stress(s, y_range, width) for s in snaps])
+    sig = np.array([an.normal_stress(s) for s in snaps])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mu = tau / sig
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
+    ax[0].plot(gamma, tau / 1e3, "k.-", label="shear stress")
+    ax[0].plot(gamma, sig / 1e3, "b.-", label="effective normal stress")
+    ax[0].set_xlabel("shear strain")
+    ax[0].set_ylabel("stress (kPa)")
+    ax[0].legend()
+    ax[1].plot(gamma, mu, "k.-")
+    ax[1].set_xlabel("shear strain")
+    ax[1].set_ylabel(r"$\tau / \sigma_n'$")
+    if label:
+        fig.suptitle(label)
+    return save(fig, path)
+
+
+def porosity_time(stages, path):
+    """Bulk porosity against time, one curve per stage.  stages: {label: snapshots}."""
+    fig, ax = plt.subplots(figsize=(5, 3.4), constrained_layout=True)
+    for label, snaps in stages.items():
+        t, phi = an.time_series(snaps, an.bulk_porosity)
+        ax.plot(t, phi, ".-", label=label)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("bulk porosity")
+    ax.legend()
+    return save(fig, path)
+
+
+def profiles_with_depth(s, path, v_sh=None, bins=15, y_range=None):
+    """Porosity, grain velocity and shear strain rate against depth (z) for one snapshot."""
+    phi = an.porosity_profile(s, "z", bins=bins)
+    vel = an.velocity_profile(s, "z", bins=bins, y_range=y_range)
+    ssr = an.shear_strain_rate_profile(s, "z", bins=bins, y_range=y_range)
+    fig, ax = plt.subplots(1, 3, figsize=(9, 3.4), sharey=True, constrained_layout=True)
+    ax[0].plot(phi.value, phi.centre, "k.-")
+    ax[0].set_xlabel("porosity")
+    ax[0].set_ylabel("z (m)")
+    scale = v_sh or 1.0
+    ax[1].plot(vel.value / scale, vel.centre, "k.-")
+    ax[1].set_xlabel(r"$v_x / V_{sh}$" if v_sh else r"$v_x$ (m/s)")
+    ax[2].plot(ssr.value, ssr.centre, "k.-")
+    ax[2].set_xlabel(r"$\partial v_x/\partial z$ (1/s)")
+    fig.suptitle(f"t = {float(s['time/t']):.3g} s")
+    return save(fig, path)

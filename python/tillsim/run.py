@@ -1,0 +1,166 @@
+"""Running the ``tillsim`` program from Python.
+
+    from tillsim.run import run, continue_run
+    run("input/shear.bin", backend="cpu")            # streams the progress lines to stderr
+    continue_run("shear", t_end=20.0)                  # from output/shear.outputNNNNN.bin (the last one)
+
+``run`` raises ``RunError`` (a ``RuntimeError``) carrying the program's exit code and its last
+message when the program fails (exit code 2: bad input, 3: the run failed).  The program is found
+from the ``tillsim`` argument, else the environment variable ``TILLSIM_BIN``, else the build
+folders of the repository (``build/bin``, ``build-ci/bin``, ...), else ``tillsim`` on the PATH.
+"""
+
+import glob
+import os
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+
+__all__ = ["RunError", "find_tillsim", "run", "continue_run", "last_snapshot", "snapshot_paths", "run_simulation"]
+
+_ROOT = pathlib.Path(__file__).resolve().parents[2]
+_BUILD_DIRS = ("build", "build-ci", "build-release", "build-py", "build-fluid", "build-cuda")
+_SNAP_RE = re.compile(r"\.output(\d+)\.bin$")
+
+
+class RunError(RuntimeError):
+    """The tillsim program exited with a non-zero code; .returncode, .message (its last error lines)."""
+
+    def __init__(self, cmd, returncode, message):
+        self.cmd, self.returncode, self.message = list(cmd), returncode, message
+        kind = {2: "refused the input", 3: "the run failed"}.get(returncode, "failed")
+        super().__init__(f"tillsim {kind} (exit code {returncode}): {message or '(no message)'}")
+
+
+def find_tillsim(tillsim=None):
+    """Path of the tillsim program (see the module docstring); FileNotFoundError when there is none."""
+    if tillsim is not None:
+        p = shutil.which(str(tillsim)) or (str(tillsim) if os.path.isfile(str(tillsim)) else None)
+        if p is None:
+            raise FileNotFoundError(f"tillsim: the program {tillsim!s} does not exist")
+        return p
+    env = os.environ.get("TILLSIM_BIN")
+    if env:
+        if not os.path.isfile(env):
+            raise FileNotFoundError(f"tillsim: TILLSIM_BIN={env} does not exist")
+        return env
+    for d in _BUILD_DIRS:
+        p = _ROOT / d / "bin" / "tillsim"
+        if p.is_file():
+            return str(p)
+    p = shutil.which("tillsim")
+    if p:
+        return p
+    raise FileNotFoundError("tillsim: program not found; build it (cmake --preset release && cmake --build "
+                            "--preset release), or pass tillsim=PATH, or set TILLSIM_BIN")
+
+
+def _stream(cmd, quiet, cwd, env=None):
+    """Run cmd, copying its stderr line by line to sys.stderr (unless quiet); (rc, stdout, tail of stderr)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd, bufsize=1,
+                            env=env)
+    tail = []
+    try:
+        for line in proc.stderr:
+            if not quiet:
+                sys.stderr.write(line)
+                sys.stderr.flush()
+            tail.append(line.rstrip("\n"))
+            if len(tail) > 50:
+                del tail[0]
+        out = proc.stdout.read()
+        rc = proc.wait()
+    except BaseException:  # KeyboardInterrupt: let the program write its final snapshot, then go on
+        proc.terminate()
+        proc.wait()
+        raise
+    return rc, out, tail
+
+
+def _message(tail, out):
+    lines = [ln for ln in tail if ln.strip()]
+    errs = [ln for ln in lines if "error" in ln.lower() or "fix the input" in ln or ln.startswith(("tillsim:", "/"))]
+    pick = errs[-3:] if errs else lines[-3:]
+    if not pick and out:
+        pick = [ln for ln in out.splitlines() if ln.strip()][-3:]
+    return " | ".join(pick)
+
+
+def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
+        threads=None, extra_args=(), cwd=None):
+    """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
+
+    backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
+    threads: OpenMP threads of the CPU backend (OMP_NUM_THREADS; default: the environment's; 1 is
+    much faster than 2 on a busy 2-core machine).
+    Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
+    RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
+    program is missing, ValueError on a bad backend.
+    """
+    if backend not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+    exe = find_tillsim(tillsim)
+    input_path = os.fspath(input_path)
+    base = cwd or os.getcwd()
+    if not os.path.isfile(os.path.join(base, input_path)):
+        raise FileNotFoundError(f"input_path: {input_path} does not exist")
+    cmd = [exe, "run", input_path, "--backend", backend, "--output-dir", os.fspath(output_dir)]
+    if t_end is not None:
+        t = float(t_end)
+        if not t > 0:
+            raise ValueError(f"t_end must be > 0, not {t_end!r}")
+        cmd += ["--t-end", repr(t)]
+    if quiet:
+        cmd.append("--quiet")
+    if vtk:
+        cmd.append("--vtk")
+    cmd += list(extra_args)
+    env = None
+    if threads is not None:
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive integer, not {threads!r}")
+        env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    rc, out, tail = _stream(cmd, quiet, cwd, env)
+    if rc != 0:
+        raise RunError(cmd, rc, _message(tail, out))
+    name = _name_of(input_path)
+    return snapshot_paths(name, os.fspath(output_dir) if cwd is None else os.path.join(cwd, os.fspath(output_dir)))
+
+
+def _name_of(path):
+    """The simulation name of an input or snapshot file (meta/name, else from the file name)."""
+    try:
+        from . import format as _fmt
+        return _fmt.get_name(_fmt.read(path, verify=False, check=False))
+    except Exception:  # noqa: BLE001 (a file the program refused has no trustworthy name; fall back)
+        b = _SNAP_RE.sub("", os.path.basename(os.fspath(path)))
+        return b[:-4] if b.endswith(".bin") else b
+
+
+def snapshot_paths(name, output_dir="output"):
+    """output_dir/NAME.outputNNNNN.bin, sorted by their number."""
+    pat = os.path.join(glob.escape(os.fspath(output_dir)), glob.escape(name) + ".output*.bin")
+    found = [p for p in glob.glob(pat) if _SNAP_RE.search(p) and _SNAP_RE.sub("", os.path.basename(p)) == name]
+    return sorted(found, key=lambda p: int(_SNAP_RE.search(p).group(1)))
+
+
+def last_snapshot(name, output_dir="output"):
+    """The newest snapshot of simulation NAME; FileNotFoundError when there is none."""
+    paths = snapshot_paths(name, output_dir)
+    if not paths:
+        raise FileNotFoundError(f"name: no snapshots {name}.output*.bin in {output_dir}")
+    return paths[-1]
+
+
+def continue_run(name, t_end, backend="auto", tillsim=None, output_dir="output", quiet=False, **kw):
+    """Continue simulation NAME from its last snapshot up to the new end time t_end (s)."""
+    return run(last_snapshot(name, output_dir), backend=backend, tillsim=tillsim, output_dir=output_dir,
+               t_end=t_end, quiet=quiet, **kw)
+
+
+def run_simulation(sim, backend="auto", path=None, **kw):
+    """Write a tillsim.builder.Simulation (input/NAME.bin, or path) and run it; returns the snapshot paths."""
+    written = sim.write(path)
+    return run(written, backend=backend, **kw)
