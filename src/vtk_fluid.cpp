@@ -5,20 +5,13 @@
 // relative to the grains q/phi (fluid_derived_fields), and per grain the fluid force, the excess
 // pressure of the grain's cell and the eq. 6 stability ratio. write_vtk_frame then writes
 // NAME.fluid.NNNNN.vti, its .pvd series and the grains' fluid arrays.
-#include "tillsim/vtk_writer.h"
-
-#if __has_include("tillsim/fluid.h")
-#include <algorithm>
 #include <cmath>
 
 #include "tillsim/fluid.h"
 #include "tillsim/physics/fluid.h"
-#define TILLSIM_VTK_HAVE_FLUID 1
-#endif
+#include "tillsim/vtk_writer.h"
 
 namespace tillsim {
-
-#if defined(TILLSIM_VTK_HAVE_FLUID)
 
 namespace {
 
@@ -71,11 +64,5 @@ bool make_fluid_frame(const State& s, FluidFrame& out) {
   }
   return true;
 }
-
-#else
-
-bool make_fluid_frame(const State& /*s*/, FluidFrame& /*out*/) { return false; }
-
-#endif
 
 }  // namespace tillsim

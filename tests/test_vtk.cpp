@@ -436,7 +436,6 @@ TEST(VtkRun, SnapshotIndexFromTheFileName) {
   EXPECT_EQ(snapshot_index("input/a.bin", s), 0);
 }
 
-#if __has_include("tillsim/fluid.h")
 // A state with the pore-pressure grid: its frame holds the .vti (grid of params.fluid over the
 // domain, the state's cell arrays) and the grains' fluid arrays.
 TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
@@ -491,4 +490,3 @@ TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
     EXPECT_EQ(gp->GetTuple1(i), double(float(s.fluid.p[size_t(img->ComputeCellId(sub))]))) << i;
   }
 }
-#endif

@@ -99,3 +99,30 @@ def test_convert_snapshots_read_by_meshio(vtk_run):
     for _, f in entries:
         a, b = meshio.read(str(conv / f)), meshio.read(str(out / f))
         np.testing.assert_array_equal(a.points, b.points)
+
+
+def test_fluid_run_writes_vti_and_grain_fluid_arrays(tmp_path):
+    sim = Simulation("meshio-fluid")
+    sim.set_domain(length=(0.12, 0.12, 0.3), periodic=(True, True))
+    sim.add_random_grains(150, radius_mean=0.01, seed=1)
+    sim.set_top_wall(mode="fixed")
+    sim.set_fluid((3, 3, 5), p_top=1000.0)
+    sim.set_time(t_end=0.002, file_dt=0.002)
+    inp = sim.write(str(tmp_path / "input" / "meshio-fluid.bin"))
+    out = tmp_path / "out"
+    run(["run", inp, "--backend", "cpu", "--output-dir", str(out), "--vtk", "--quiet"], cwd=tmp_path)
+    entries = pvd_entries(out / "meshio-fluid.fluid.pvd")
+    assert [f for _, f in entries] == [f"meshio-fluid.fluid.{i:05d}.vti" for i in range(2)]
+    s = tf.read(str(out / "meshio-fluid.output00001.bin"))
+    m = meshio.read(str(out / "meshio-fluid.grains.00001.vtu"))
+    n = s["grains/radius"].shape[0]
+    assert m.point_data["fluid_force"].shape == (n, 3)
+    assert m.point_data["pressure"].shape == (n,)
+    assert m.point_data["stability_ratio"].shape == (n,)
+    # The .vti's XML header (before the appended binary): extent and spacing of the grid.
+    head = (out / entries[1][1]).read_bytes().split(b"<AppendedData")[0].decode()
+    assert 'WholeExtent="0 3 0 3 0 5"' in head
+    sp = [float(v) for v in head.split('Spacing="')[1].split('"')[0].split()]
+    np.testing.assert_allclose(sp, [0.04, 0.04, 0.06], rtol=1e-12)
+    for name in ("pressure", "porosity", "permeability", "dphi_dt", "darcy_flux", "relative_fluid_velocity"):
+        assert f'Name="{name}"' in head, name
