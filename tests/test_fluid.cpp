@@ -50,7 +50,7 @@ TEST(FluidPhysics, HatWeightsSumToOne) {
   for (double x = 0.0; x <= 5.0; x += 0.0173) {
     double sum = 0;
     for (int i = 0; i < 5; ++i) sum += double(hat_weight(Real(x - (i + 0.5)), i == 0, i == 4));
-    EXPECT_NEAR(sum, 1.0, 1e-12) << x;
+    EXPECT_NEAR(sum, 1.0, test::roundoff(1e-12)) << x;
   }
 }
 
@@ -72,7 +72,7 @@ TEST(FluidPhysics, InterpolationIsTheTransposeOfTheWeights) {
         Real iw = 0;
         if (i == i0) iw += Real(1) - w;
         if (i == i1) iw += w;
-        EXPECT_NEAR(double(hw), double(iw), 1e-12) << "x " << x << " cell " << i << " periodic " << periodic;
+        EXPECT_NEAR(double(hw), double(iw), test::roundoff(1e-12)) << "x " << x << " cell " << i << " periodic " << periodic;
       }
     }
 }
