@@ -55,16 +55,18 @@ def analyse(c, runs, mobilised_threshold=1.0):
                          mobilised_fraction_max=float(np.nanmax(fr)), onset_time_s=t_on, onset_depth_m=d_on,
                          max_velocity_ratio=float(np.nanmax(ratio)) if np.isfinite(ratio).any() else float("nan"),
                          friction_last=an.friction(last, width=c["fast_width"]),
+                         friction_base_last=an.friction(last, width=c["fast_width"], layer="fixed"),
                          fluid=an.has_fluid(last)))
     return rows
 
 
 def write_table(rows, path):
     cols = ["gradient_magnitude", "dpdx_Pa_per_m", "mobilised_fraction_last", "mobilised_fraction_max",
-            "onset_time_s", "onset_depth_m", "max_velocity_ratio", "friction_last"]
+            "onset_time_s", "onset_depth_m", "max_velocity_ratio", "friction_last", "friction_base_last"]
     with open(path + ".txt", "w") as f:
         f.write("# |dp/dx| (Pa/m), dp/dx, mobilised fraction (eq. 6 > 1; last, max), onset of v/V_sh > 1 "
-                "(time s, depth m below the top; nan: none), max v/V_sh, tau/sigma_n' (last)\n")
+                "(time s, depth m below the top; nan: none), max v/V_sh, tau/sigma_n' (last; driven layer incl. "
+                "wall friction, and at the FIXED base)\n")
         f.write("\t".join(cols) + "\n")
         for r in rows:
             f.write("\t".join(f"{r[k]:.6g}" for k in cols) + "\n")
@@ -105,7 +107,7 @@ def main(argv=None):
         walls[G] = round(time.time() - t1, 1)
         runs[G] = Series(name)
     figs = os.path.join("output", "figures")
-    out = plots.fig3_velocity_ratio(runs, sm.V_SH, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
+    out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, sm.V_SH, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
                                     bins=10)
     for i, (G, series) in enumerate(runs.items()):
         out += plots.stress_strain(series, sm.V_SH, os.path.join(figs, f"{base}-stress_strain-G{i}"),

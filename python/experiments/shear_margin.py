@@ -227,8 +227,10 @@ def main(argv=None):
     figs = os.path.join("output", "figures")
     shear = Series(shear_name)
     out = []
+    H = an.layer_height(shear.last())
+    bins = (max(4, int(c["Ly"] / c["d"])), max(4, int(H / c["d"])))  # ~5 grains per bin and snapshot
     out += plots.fig2_shear_margin(list(shear[len(shear) // 2:]), V_SH, os.path.join(figs, c["name"] + "-fig2"),
-                                   y_discontinuity=c["y_d"])
+                                   bins=bins, y_discontinuity=[c["y_d"], c["Ly"] - c["y_d"]])
     out += plots.stress_strain(shear, V_SH, os.path.join(figs, c["name"] + "-stress_strain"),
                                width=c["fast_width"], label="driven layer, over the fast band")
     out += plots.porosity_time({"consolidation": Series(c["name"] + "-consolidate"), "shear": shear},
@@ -236,9 +238,15 @@ def main(argv=None):
     out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
                                      bins=12, y_range=fast_range(c))
     summ = summarise(c, shear, args.mean_fraction)
+    crit_snaps = list(shear[len(shear) - summ["mean_over_snapshots"]:])
     summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), wall_time_prepare_s=round(t1 - t0, 1),
                 wall_time_shear_s=round(t2 - t1, 1), backend=args.backend, t_shear_s=c["t_shear"],
-                shear_strain=V_SH * c["t_shear"] / an.layer_height(shear.last()))
+                shear_strain=V_SH * c["t_shear"] / an.layer_height(shear.last()),
+                friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
+                friction_base_mean=float(np.nanmean([an.friction(x, width=c["fast_width"], layer="fixed")
+                                                     for x in crit_snaps])),
+                bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
+                bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
     table = os.path.join(figs, c["name"] + "-summary.txt")
     with open(table, "w") as f:
         json.dump(summ, f, indent=1)

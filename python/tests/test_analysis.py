@@ -247,3 +247,18 @@ def test_grain_map():
     np.testing.assert_allclose(phi, SC, atol=1e-12)  # one whole sphere per bin column cell
     ye, ze, vx = an.grain_map(s, "vx", bins=(4, 5))
     np.testing.assert_allclose(vx, np.broadcast_to(0.5 * (ye[:-1] + ye[1:]), (5, 4)))
+
+
+def test_shear_stress_at_the_fixed_base():
+    s = lattice(n=(4, 5, 3))
+    A = 0.08 * 0.1
+    z = s["grains/x"][:, 2]
+    s["grains/flags"][z < 0.02] = 1
+    s["grains/force"][z < 0.02, 0] = 0.5
+    s["grains/flags"][z > 0.04] = 2
+    s["grains/force"][z > 0.04, 0] = -0.8  # the driven layer also feels the wall's friction
+    n = int((z < 0.02).sum())
+    assert an.shear_stress(s, layer="fixed") == pytest.approx(0.5 * n / A)
+    assert an.shear_stress(s) == pytest.approx(0.8 * n / A)
+    with pytest.raises(ValueError, match="^layer"):
+        an.shear_stress(s, layer="top")

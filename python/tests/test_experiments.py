@@ -39,7 +39,7 @@ def test_pressure_gradient_small(workdir):
     d, exe = workdir  # reuses the consolidated packing of test_shear_margin_small when it ran first
     import pressure_gradient
     out = pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                                  "--workdir", str(d), "--gradients", "0,30000"])
+                                  "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
     names = {os.path.basename(p) for p in out}
     assert {"pressure_gradient_small-fig3.png", "pressure_gradient_small-fig3.pdf",
             "pressure_gradient_small-table.txt"} <= names

@@ -21,19 +21,21 @@ def _run(fluid=True, n=4, G=0.0):
     return out
 
 
-def _check(paths):
-    assert [p[-4:] for p in paths] == [".png", ".pdf"]
+def _check(paths, formats=(".png", ".pdf")):
+    assert [p[-4:] for p in paths] == list(formats)
     for p in paths:
         with open(p, "rb") as f:
             head = f.read(8)
         assert head.startswith(b"\x89PNG") or head.startswith(b"%PDF")
 
 
-def test_figures(tmp_path):
-    _check(plots.fig2_shear_margin(_run(), 0.01, tmp_path / "f" / "fig2", y_discontinuity=0.08))
-    _check(plots.fig2_shear_margin(_run(fluid=False), 0.01, tmp_path / "fig2-nofluid"))
-    _check(plots.fig3_velocity_ratio({0.0: _run(), 500.0: _run(G=0.5)}, 0.01, tmp_path / "fig3",
-                                     y_range=(0.08, 0.16), bins=5))
-    _check(plots.stress_strain(_run(), 0.01, tmp_path / "ss", width=0.08))
-    _check(plots.porosity_time({"a": _run(), "b": _run(fluid=False)}, tmp_path / "pt"))
-    _check(plots.profiles_with_depth(_run()[0], tmp_path / "prof.png", v_sh=0.01, bins=5))
+def test_figures(tmp_path, monkeypatch):
+    _check(plots.fig2_shear_margin(_run(), 0.01, tmp_path / "f" / "fig2", y_discontinuity=[0.04, 0.12]))
+    monkeypatch.setattr(plots, "FORMATS", ("png",))  # PDF output checked once above: faster
+    _check(plots.fig2_shear_margin(_run(fluid=False), 0.01, tmp_path / "fig2-nofluid"), (".png",))
+    png = (".png",)
+    _check(plots.fig3_velocity_ratio({0.0: _run(), -500.0: _run(G=0.5)}, 0.01, tmp_path / "fig3",
+                                     y_range=(0.08, 0.16), bins=5), png)
+    _check(plots.stress_strain(_run(), 0.01, tmp_path / "ss", width=0.08), png)
+    _check(plots.porosity_time({"a": _run(), "b": _run(fluid=False)}, tmp_path / "pt"), png)
+    _check(plots.profiles_with_depth(_run()[0], tmp_path / "prof.png", v_sh=0.01, bins=5), png)

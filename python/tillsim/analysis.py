@@ -6,7 +6,7 @@ Grain profiles (with depth ``axis="z"`` or across ``axis="y"``):
     shear_strain_rate_profile   d<v_x>/dz (or d<v_x>/dy) of the velocity profile
 Bulk: bulk_porosity, layer_height, volumetric_strain (+ its rate), normal_stress (the top wall's
 z-force over the area: the effective normal stress, the wall force comes from the grains only),
-shear_stress (from the x-forces on the DRIVEN grains), friction.
+shear_stress (from the x-forces on the DRIVEN grains, or on the FIXED base), friction.
 Fluid (when the snapshot has ``fluid/`` sections, docs/format.md): fluid_profile (porosity,
 permeability, pressure, ... per cell layer), pressure_gradient, darcy_flux, relative_fluid_velocity
 (q / phi), transmissivity and horizontal_discharge (per column), stability_ratio (seed eq. 6, per
@@ -259,14 +259,25 @@ def _contact_force(s):
     return f
 
 
-def shear_stress(s, y_range=None, width=None):
-    """Shear stress (Pa) transmitted by the DRIVEN grains (those with y in y_range, default all):
-    minus the sum of their contact x-forces (fluid force removed) over the area L_x * width (default
-    the width of y_range, else L_y).  Summing all driven grains cancels the forces between them;
-    width = the fast band's width then gives the basal shear stress under it when the slow part
-    carries none."""
+def shear_stress(s, y_range=None, width=None, layer="driven"):
+    """Shear stress (Pa) from the x-forces on a boundary layer of grains (fluid force removed), over
+    the area L_x * width (default the width of y_range, else L_y).
+
+    layer="driven": minus the sum over the DRIVEN grains (those with y in y_range, default all):
+    what the imposed motion costs.  It includes the friction of the top wall on the driven grains
+    (the wall does not move along x), about mu sigma_n when they slide along it.
+    layer="fixed": plus the sum over the FIXED grains: the shear stress that reaches the base of the
+    layer, free of the wall's friction (equal to the driven-layer value less the wall part once the
+    free grains no longer accelerate on average).
+    Summing a whole layer cancels the forces between its grains; width = the fast band's width gives
+    the stress under that band when the slow part carries none."""
     flags = np.asarray(s["grains/flags"])
-    m = (flags & _fmt.FLAG_DRIVEN) != 0
+    if layer == "driven":
+        m, sign = (flags & _fmt.FLAG_DRIVEN) != 0, -1.0
+    elif layer == "fixed":
+        m, sign = (flags & _fmt.FLAG_FIXED) != 0, 1.0
+    else:
+        raise ValueError(f"layer must be 'driven' or 'fixed', not {layer!r}")
     L = np.asarray(s["domain/length"], dtype=float)
     w = L[1]
     if y_range is not None:
@@ -275,10 +286,9 @@ def shear_stress(s, y_range=None, width=None):
         w = float(y_range[1]) - float(y_range[0])
     if width is not None:
         w = _positive_width(width)
-    width = w
     if not m.any():
         return 0.0
-    return -float(np.sum(_contact_force(s)[m, 0])) / (L[0] * width)
+    return sign * float(np.sum(_contact_force(s)[m, 0])) / (L[0] * w)
 
 
 def _positive_width(w):
@@ -288,11 +298,11 @@ def _positive_width(w):
     return w
 
 
-def friction(s, y_range=None, width=None):
+def friction(s, y_range=None, width=None, layer="driven"):
     """Shear stress (shear_stress's arguments) over effective normal stress at the top (NaN without a
     wall load)."""
     n = normal_stress(s)
-    return shear_stress(s, y_range, width) / n if n > 0 else float("nan")
+    return shear_stress(s, y_range, width, layer) / n if n > 0 else float("nan")
 
 
 # ---- the pore-pressure grid --------------------------------------------------------------------

@@ -23,11 +23,22 @@ from . import analysis as an  # noqa: E402
 __all__ = ["save", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth"]
 
 plt.rcParams.update({"text.usetex": False, "font.size": 9, "figure.dpi": 110})
-warnings.filterwarnings("ignore", message="Mean of empty slice", category=RuntimeWarning, module=__name__)
 
 
-def save(fig, path, formats=("png", "pdf")):
-    """Save fig as path.png and path.pdf (folders created); closes it; returns the paths."""
+def _nanmean(a, axis=None):
+    """np.nanmean without the warning for all-NaN slices (empty bins): they stay NaN."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(a, axis=axis)
+
+
+FORMATS = ("png", "pdf")  # what every plot function writes
+
+
+def save(fig, path, formats=None):
+    """Save fig as path.png and path.pdf (or the given formats, default FORMATS; folders created);
+    closes it; returns the paths."""
+    formats = FORMATS if formats is None else formats
     path = os.fspath(path)
     base = path[:-4] if path.endswith((".png", ".pdf")) else path
     d = os.path.dirname(base)
@@ -51,7 +62,8 @@ def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None
     """The seed's Fig. 2 analogue, averaged over the given (critical-state) snapshots and over x:
     maps in the (y, z) plane of grain velocity v_x / V_sh, porosity, and the fluid velocity
     relative to the grains (|q/phi| horizontal; from the fluid grid when there is one), with the
-    profiles across y below them."""
+    profiles across y below them.  y_discontinuity: y of the imposed discontinuities (a number or
+    a list), drawn as dashed lines."""
     snaps = list(snapshots)
     if not snaps:
         raise ValueError("snapshots: none given")
@@ -60,24 +72,26 @@ def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None
     fluid = an.has_fluid(s0)
     vx = an.mean_snapshot_quantity(snaps, lambda s: an.grain_map(s, "vx", bins, z_range=zr)[2]) / v_sh
     ye, ze, _ = an.grain_map(s0, "vx", bins, z_range=zr)
+    # porosity from the grains (finer than the fluid grid); its profile across y from exact slicing
+    phi = an.mean_snapshot_quantity(snaps, lambda s: an.grain_map(s, "porosity", bins, z_range=zr)[2])
+    phi_y = an.mean_snapshot_quantity(snaps, lambda s: an.porosity_profile(s, "y", bins=bins[0]).value)
+    rel = None
     if fluid:
         xc, yc, zc = an.fluid_cell_centres(s0)
-        phi = an.mean_snapshot_quantity(snaps, lambda s: an.fluid_profile_yz(s, "porosity"))
         rel = an.mean_snapshot_quantity(snaps, lambda s: an.fluid_profile_yz(s, "relative_velocity", component="xy"))
         h = np.diff(yc[:2])[0] if len(yc) > 1 else 1.0
         hz = np.diff(zc[:2])[0] if len(zc) > 1 else 1.0
         fy = np.concatenate([yc - h / 2, [yc[-1] + h / 2]])
         fz = np.concatenate([zc - hz / 2, [zc[-1] + hz / 2]])
-    else:
-        phi = an.mean_snapshot_quantity(snaps, lambda s: an.grain_map(s, "porosity", bins, z_range=zr)[2])
-        fy, fz, rel = ye, ze, None
+        in_layer = (zc >= zr[0]) & (zc <= zr[1])
+        rel_y = _nanmean(rel[in_layer] if in_layer.any() else rel, axis=0)
     fig, ax = plt.subplots(2, 3, figsize=(11, 6), gridspec_kw={"height_ratios": [2, 1]}, constrained_layout=True)
     m = ax[0, 0].pcolormesh(ye, ze, vx, cmap="viridis", shading="flat")
     fig.colorbar(m, ax=ax[0, 0], label=r"$v_x / V_{sh}$")
     ax[0, 0].set_title("grain velocity")
-    m = ax[0, 1].pcolormesh(fy, fz, phi, cmap="magma", shading="flat")
+    m = ax[0, 1].pcolormesh(ye, ze, phi, cmap="magma", shading="flat")
     fig.colorbar(m, ax=ax[0, 1], label="porosity")
-    ax[0, 1].set_title("porosity" + (" (fluid grid)" if fluid else " (grains)"))
+    ax[0, 1].set_title("porosity (grains)")
     if rel is not None:
         m = ax[0, 2].pcolormesh(fy, fz, rel, cmap="cividis", shading="flat")
         fig.colorbar(m, ax=ax[0, 2], label=r"$|q_{xy}/\phi|$ (m/s)")
@@ -91,17 +105,17 @@ def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None
         a.set_ylabel("z (m)")
         a.set_ylim(zr)
     yc_g = 0.5 * (ye[:-1] + ye[1:])
-    ax[1, 0].plot(yc_g, np.nanmean(vx, axis=0), "k.-")
+    ax[1, 0].plot(yc_g, _nanmean(vx, axis=0), "k.-")
     ax[1, 0].set_ylabel(r"depth-mean $v_x/V_{sh}$")
-    ax[1, 1].plot(0.5 * (fy[:-1] + fy[1:]), np.nanmean(phi, axis=0), "k.-")
-    ax[1, 1].set_ylabel("depth-mean porosity")
+    ax[1, 1].plot(yc_g, phi_y, "k.-")
+    ax[1, 1].set_ylabel("porosity of the layer")
     if rel is not None:
-        ax[1, 2].plot(0.5 * (fy[:-1] + fy[1:]), np.nanmean(rel, axis=0), "k.-")
-        ax[1, 2].set_ylabel(r"depth-mean $|q_{xy}/\phi|$ (m/s)")
+        ax[1, 2].plot(yc, rel_y, "k.-")
+        ax[1, 2].set_ylabel(r"layer-mean $|q_{xy}/\phi|$ (m/s)")
     for a in ax[1]:
         a.set_xlabel("y (m)")
-        if y_discontinuity is not None:
-            a.axvline(y_discontinuity, color="0.6", lw=0.8, ls="--")
+        for yd in np.atleast_1d(y_discontinuity if y_discontinuity is not None else []):
+            a.axvline(float(yd), color="0.6", lw=0.8, ls="--")
     t0, t1 = float(snaps[0]["time/t"]), float(snaps[-1]["time/t"])
     fig.suptitle(f"Shear margin: mean over x and t = {t0:.3g}..{t1:.3g} s ({len(snaps)} snapshots)")
     return save(fig, path)
@@ -109,12 +123,13 @@ def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None
 
 def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
     """The seed's Fig. 3 analogue: v_grains / V_sh of the grains in y_range over depth (vertical)
-    and time (horizontal), one panel per dp/dx.  runs: {dp/dx (Pa/m): snapshots}."""
+    and time (horizontal), one panel per dp/dx.  runs: {dp/dx (Pa/m): snapshots}; the free grains
+    (neither FIXED nor DRIVEN) are averaged."""
     keys = list(runs)
     if not keys:
         raise ValueError("runs: none given")
     maps = {k: an.velocity_ratio_map(runs[k], v_sh, y_range=y_range, bins=bins) for k in keys}
-    top = max(np.nanmax(m[2]) if np.isfinite(m[2]).any() else 1.0 for m in maps.values())
+    top = max(float(np.nanmax(m[2])) if np.isfinite(m[2]).any() else 1.0 for m in maps.values())
     vmax = vmax or max(1.5, float(top))
     fig, ax = plt.subplots(1, len(keys), figsize=(3.4 * len(keys) + 1, 3.4), squeeze=False, sharey=True,
                            constrained_layout=True)
@@ -135,22 +150,29 @@ def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
 
 
 def stress_strain(snapshots, v_sh, path, y_range=None, label=None, width=None):
-    """Shear stress and friction (tau / sigma_n') against the shear strain V_sh t / H."""
+    """Shear stress and friction (tau / sigma_n') against the shear strain V_sh t / H: from the
+    DRIVEN layer and, when there are FIXED grains, at the base (analysis.shear_stress)."""
     snaps = list(snapshots)
     t = np.array([float(s["time/t"]) for s in snaps])
     H = np.array([an.layer_height(s) for s in snaps])
     gamma = v_sh * (t - t[0]) / H
     tau = np.array([an.shear_stress(s, y_range, width) for s in snaps])
+    has_base = any(np.any(np.asarray(s["grains/flags"]) & 1) for s in snaps[:1])
+    base = np.array([an.shear_stress(s, y_range, width, layer="fixed") for s in snaps]) if has_base else None
     sig = np.array([an.normal_stress(s) for s in snaps])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mu = tau / sig
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
-    ax[0].plot(gamma, tau / 1e3, "k.-", label="shear stress")
+    ax[0].plot(gamma, tau / 1e3, "k.-", label="shear stress (driven layer, incl. wall friction)")
+    if base is not None:
+        ax[0].plot(gamma, base / 1e3, "r.-", label="shear stress at the base (FIXED layer)")
     ax[0].plot(gamma, sig / 1e3, "b.-", label="effective normal stress")
     ax[0].set_xlabel("shear strain")
     ax[0].set_ylabel("stress (kPa)")
-    ax[0].legend()
-    ax[1].plot(gamma, mu, "k.-")
+    ax[0].legend(fontsize=7)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ax[1].plot(gamma, tau / sig, "k.-", label="driven layer")
+        if base is not None:
+            ax[1].plot(gamma, base / sig, "r.-", label="base")
+    ax[1].legend(fontsize=7)
     ax[1].set_xlabel("shear strain")
     ax[1].set_ylabel(r"$\tau / \sigma_n'$")
     if label:
