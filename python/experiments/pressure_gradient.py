@@ -14,7 +14,7 @@ gained per unit depth, mu (1 - phi) (rho_s - rho_f) g: beyond it no depth is sta
 Writes, in WORKDIR/output/figures/: NAME-fig3.{png,pdf} (v_grains/V_sh of the fast part over depth
 and time, one panel per gradient), NAME-table.{txt,json} (per gradient: mobilised fraction of the
 free grains, eq. 6, in the last snapshot and its maximum over the run; onset time and depth of
-v/V_sh > 1), and NAME-stress_strain-G.{png,pdf}.  NAME is pressure_gradient (or _small).
+v/V_sh > 1.1 in the fast band), and NAME-stress_strain-G.{png,pdf}.  NAME is pressure_gradient (or _small).
 """
 import argparse
 import json
@@ -43,13 +43,16 @@ def default_gradients(c, factors=(0.0, 0.5, 1.0, 2.0)):
     return [round(f * g_c, 1) for f in factors]
 
 
+ONSET = 1.1  # v/V_sh above which a depth bin counts as mobilised beyond the imposed shear (1.0 catches noise)
+
+
 def analyse(c, runs, mobilised_threshold=1.0):
-    """Table rows per gradient: mobilised fraction (last, max over snapshots), onset of v/V_sh > 1."""
+    """Table rows per gradient: mobilised fraction (last, max over snapshots), onset of v/V_sh > ONSET."""
     rows = []
     for G, series in runs.items():
         fr = [an.mobilised_fraction(s, mobilised_threshold) for s in series]
         t, depth, ratio = an.velocity_ratio_map(series, sm.V_SH, y_range=sm.fast_range(c), bins=10)
-        t_on, d_on = an.onset_of_mobilisation(t, depth, ratio, 1.0)
+        t_on, d_on = an.onset_of_mobilisation(t, depth, ratio, ONSET)
         last = series.last()
         rows.append(dict(dpdx_Pa_per_m=-G, gradient_magnitude=G, mobilised_fraction_last=fr[-1],
                          mobilised_fraction_max=float(np.nanmax(fr)), onset_time_s=t_on, onset_depth_m=d_on,
@@ -64,7 +67,7 @@ def write_table(rows, path):
     cols = ["gradient_magnitude", "dpdx_Pa_per_m", "mobilised_fraction_last", "mobilised_fraction_max",
             "onset_time_s", "onset_depth_m", "max_velocity_ratio", "friction_last", "friction_base_last"]
     with open(path + ".txt", "w") as f:
-        f.write("# |dp/dx| (Pa/m), dp/dx, mobilised fraction (eq. 6 > 1; last, max), onset of v/V_sh > 1 "
+        f.write(f"# |dp/dx| (Pa/m), dp/dx, mobilised fraction (eq. 6 > 1; last, max), onset of v/V_sh > {ONSET} "
                 "(time s, depth m below the top; nan: none), max v/V_sh, tau/sigma_n' (last; driven layer incl. "
                 "wall friction, and at the FIXED base)\n")
         f.write("\t".join(cols) + "\n")
