@@ -76,6 +76,8 @@ target_compile_options(tillsim_options INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
   $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)
 
+include(cmake/reliability.cmake)  # TILLSIM_SANITIZE, TILLSIM_FUZZ (the asan preset)
+
 if(TILLSIM_HAVE_CUDA)
   add_subdirectory(cuda)
 endif()

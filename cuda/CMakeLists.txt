@@ -4,6 +4,9 @@ add_library(tillsim_cuda STATIC
   grain_kernels.cu    # integration, contact gather, top wall (thin kernels over physics/)
   sort_kernels.cu     # (cell, id) radix sort, reorder of grains and history, cell bounds
   reduce.cu           # wall force sum, max contact count (CUB)
+  fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
+  fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
+  watchdog.cu         # the watchdog's device scan (issue 7)
 )
 target_include_directories(tillsim_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_cuda PUBLIC tillsim_options CUDA::cudart)

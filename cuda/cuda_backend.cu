@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <sstream>
 
 #include "cuda_backend.h"
@@ -15,6 +16,7 @@
 #include "reduce.cuh"
 #include "sort_kernels.cuh"
 #include "tillsim/error.h"
+#include "watchdog.cuh"
 
 namespace tillsim {
 namespace gpu {
@@ -61,6 +63,7 @@ class CudaBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
+  WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
 
   uint64_t device_bytes() const;
   // Run `steps` steps with an event between stages and return the mean time per stage (a table).
@@ -104,6 +107,7 @@ class CudaBackend final : public Backend {
   Reducer reducer_;
   DeviceBuffer<DeviceScalars> scalars_;
   DeviceBuffer<uint32_t> max_out_;
+  DeviceBuffer<WatchdogWords> watch_;  // check(): the two reduced words
   GrainStorage host_;  // staging area in id order for upload/download
   // advance() replays kGraphSteps joined steps as one CUDA graph (launch latency dominates small
   // systems); one graph per starting moved set, rebuilt after upload() and set_params().
@@ -321,6 +325,37 @@ void CudaBackend::advance(int64_t steps) {
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
+}
+
+// Watchdog (issue 7): a device scan reduced to two words; only when it finds a problem does the
+// state travel, for the host reference scan to name the grain and the partner.
+WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim) {
+  const BackendStatus st = status();
+  SimParams now = params_;
+  now.top = st.top;
+  if (!watch_.data()) watch_.allocate(1);
+  const WatchdogWords w = run_watchdog_scan(view(cur_), now, grid_, lim, watch_.data(), stream_);
+  Real worst = 0;
+  if (w.overlap) {
+#if defined(TILLSIM_SINGLE_PRECISION)
+    const uint32_t b = uint32_t(w.overlap);
+#else
+    const unsigned long long b = w.overlap;
+#endif
+    std::memcpy(&worst, &b, sizeof worst);
+  }
+  WatchdogReport r;
+  r.step = st.step;
+  r.t = st.t;
+  if (w.first == ~0ull && !(worst > lim.overlap_fraction) && watchdog_top_wall(st.top, now.domain) == kWatchOk) return r;
+  r = Backend::check(p, lim);
+  if (r.ok()) {  // (the host scan saw nothing: report what the device saw)
+    r.code = w.first != ~0ull ? uint32_t(w.first >> 32) : (worst > lim.overlap_fraction ? kWatchOverlap : kWatchWall);
+    if (w.first != ~0ull) r.grain = uint32_t(w.first & 0xFFFFFFFFu);
+    r.value = worst;
+    r.limit = lim.overlap_fraction;
+  }
+  return r;
 }
 
 BackendStatus CudaBackend::status() {

@@ -5,6 +5,8 @@ add_library(tillsim_core STATIC
   fluid.cpp
   format.cpp
   validate.cpp
+  watchdog.cpp
+  limits.cpp
   info.cpp
   timestep.cpp
   cpu_backend.cpp

@@ -5,6 +5,7 @@
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/limits.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
 #include "tillsim/physics/walls.h"
@@ -26,6 +27,7 @@ std::string CpuBackend::description() const {
 }
 
 void CpuBackend::upload(const State& s) {
+  check_cpu_memory(s, available_host_memory());  // before allocating (RunError with the grains that fit)
   params_ = s.params;
   t_ = s.time.t;
   step_ = s.time.step;

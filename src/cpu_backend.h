@@ -16,6 +16,7 @@ class CpuBackend final : public Backend {
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
   bool supports_fluid() const override { return true; }
+  WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // src/watchdog.cpp
 
   // Stages of one step, public for tests.
   void integrate_first_half();

@@ -18,6 +18,7 @@
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 #include "tillsim/vtk_writer.h"
+#include "tillsim/watchdog.h"
 
 namespace tillsim {
 
@@ -42,7 +43,11 @@ void write_status(const std::string& path, const State& s, const std::string& la
     const double pct = s.time.t_end > 0 ? 100.0 * double(s.time.t) / double(s.time.t_end) : 100.0;
     f << std::setprecision(10) << "time " << s.time.t << "\nt_end " << s.time.t_end << "\npercent " << pct
       << "\nstep " << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\n";
-    if (!f) throw RunError("cannot write status file " + tmp + " (disk full or not writable?)");
+    f.close();  // flushes: a full disk shows here
+    if (!f) {
+      std::remove(tmp.c_str());
+      throw RunError("cannot write status file " + tmp + " (disk full or not writable?)");
+    }
   }
   std::filesystem::rename(tmp, path);
 }
@@ -63,9 +68,10 @@ Real volumetric_strain_rate(const SimParams& p) {
 RunSummary run_simulation(const RunOptions& opt) {
   State s = read_state_unvalidated(opt.input);
   if (opt.t_end) s.time.t_end = Real(*opt.t_end);
-  if (s.time.t_end < s.time.t)
+  if (opt.t_end && s.time.t_end < s.time.t)  // (a file's own t_end is checked by validate_state)
     throw InputError(opt.input + ": --t-end " + std::to_string(double(s.time.t_end)) +
                      " is before the snapshot's time " + std::to_string(double(s.time.t)));
+  validate_state(s, opt.input);  // first: a bad radius is named as such, not as a bad automatic dt
   choose_time_step(s, opt.force, opt.input);
   validate_state(s, opt.input);
 
@@ -107,6 +113,31 @@ RunSummary run_simulation(const RunOptions& opt) {
     write_status(status_path, s, path, "running");
   };
 
+  // Watchdog, after every chunk and so before any snapshot: a diverged state is never written as
+  // a snapshot (the last good one stays the newest); it goes to NAME.crash.bin for inspection.
+  const WatchdogLimits watch_limits;
+  auto watchdog = [&](const char* failed_step) {
+    const WatchdogReport wr = backend->check(s.params, watch_limits);
+    if (wr.ok()) return;
+    std::string msg = watchdog_message(wr, s.params);
+    if (failed_step) msg += std::string(" (the step failed with: ") + failed_step + ")";
+    const std::string crash = (std::filesystem::path(opt.output_dir) / (s.name + ".crash.bin")).string();
+    try {
+      State bad = s;
+      backend->download(bad);
+      write_state(bad, crash);
+      msg += "; the diverged state is in " + crash;
+    } catch (const std::exception& e) {
+      msg += std::string("; (the diverged state could not be written: ") + e.what() + ")";
+    }
+    msg += "; the last good snapshot is " + (sum.last_file.empty() ? opt.input : sum.last_file);
+    try {
+      write_status(status_path, s, sum.last_file, "failed (watchdog at step " + std::to_string(wr.step) + ")");
+    } catch (const std::exception&) {
+    }
+    throw RunError(msg);
+  };
+
   const double dt = double(s.params.dt);
   const double file_dt = double(s.time.file_dt);
   // A fresh run writes its initial state as snapshot 0; a continued run resumes the numbering
@@ -135,11 +166,17 @@ RunSummary run_simulation(const RunOptions& opt) {
     bool stop = false;
     while (n > 0 && !stop) {
       const int64_t k = std::min(n, kChunk);
-      backend->advance(k);
+      try {
+        backend->advance(k);
+      } catch (const RunError& e) {
+        watchdog(e.what());  // a diverged state is named by the watchdog (NaN grains overflow contacts)
+        throw;
+      }
       n -= k;
       const BackendStatus st = backend->status();
       t = double(st.t);
       step = st.step;
+      watchdog(nullptr);
       if (st.fluid_unconverged_total > fluid_reported) {  // never silent (the backend stops the run later)
         std::fprintf(stderr,
                      "tillsim: warning: fluid pressure solve did not converge at step %lld (scaled residual %.3g "

@@ -28,6 +28,13 @@ void choose_time_step(State& s, bool force, const std::string& where) {
     return;
   }
   if (s.params.dt == Real(0)) {
+    if (s.time.dt_eps > Real(0.2) && !force) {
+      std::ostringstream m;
+      m << where << ": section 'time/dt_eps': dt_eps = " << s.time.dt_eps
+        << " makes the automatic step dt_eps*sqrt(m_min/k_max) larger than the stability bound "
+           "0.2*sqrt(m_min/k_max); use dt_eps <= 0.2 (0.07 is usual), or --force";
+      throw InputError(m.str());
+    }
     s.params.dt = s.time.dt_eps * tc;
     return;
   }

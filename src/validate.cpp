@@ -2,9 +2,13 @@
 // the file, the section (docs/format.md) and the problem.
 #include "tillsim/validate.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <string>
+#include <vector>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
@@ -17,6 +21,12 @@ std::string num(Real v) {  // shortest text that reads back as the same Real
   char b[64];
   auto r = std::to_chars(b, b + sizeof b, v);
   return std::string(b, r.ptr);
+}
+
+std::string pct(double fraction) {  // 0.2 -> "20%"
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g%%", 100 * fraction);
+  return b;
 }
 
 class Checker {
@@ -60,6 +70,133 @@ class Checker {
   std::string where_;
 };
 
+
+// Contact cells per axis as the backends build them (make_cell_grid: at least 2 r_max wide, at
+// most 2048 per axis); their product must fit the 32-bit cell indices.
+uint64_t contact_cells(const Domain& d, Real r_max) {
+  const double width = std::max(2.0 * double(r_max), 1e-300);
+  uint64_t n = 1;
+  for (Real L : {d.length.x, d.length.y, d.length.z}) n *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
+  return n;
+}
+
+// Initial overlaps (a fresh input, step 0): the worst grain pair and grain-wall overlap relative
+// to the smaller radius, found with a cell grid (O(N)); above kMaxInitialOverlap the run would
+// start with a violent, unphysical repulsion.
+void check_initial_overlaps(const State& s, const Checker& c) {
+  const GrainArrays& g = s.grains;
+  const Domain& d = s.params.domain;
+  const size_t n = g.size();
+  Real r_max = 0;
+  for (Real r : g.radius) r_max = std::max(r_max, r);
+  const Real L[3] = {d.length.x, d.length.y, d.length.z}, o[3] = {d.origin.x, d.origin.y, d.origin.z};
+  const bool per[3] = {d.periodic_x != 0, d.periodic_y != 0, false};
+  // Cells at least 2 r_max wide, and not many more cells than grains (a sparse box stays cheap).
+  double width = 2.0 * double(r_max);
+  const double cap = 8.0 * double(n) + 64.0;
+  int64_t nc[3];
+  for (int it = 0; it < 64; ++it) {
+    double total = 1;
+    for (int a = 0; a < 3; ++a) {
+      nc[a] = int64_t(std::max(1.0, std::min(std::floor(double(L[a]) / width), 1e6)));
+      total *= double(nc[a]);
+    }
+    if (total <= cap) break;
+    width *= std::cbrt(total / cap) * 1.01;
+  }
+  auto coord = [&](Real x, int a) {
+    const double u = (double(x) - double(o[a])) / double(L[a]) * double(nc[a]);
+    return int64_t(std::clamp(u, 0.0, double(nc[a] - 1)));
+  };
+  const size_t cells = size_t(nc[0] * nc[1] * nc[2]);
+  std::vector<uint32_t> start(cells + 1, 0), cell(n), order(n);
+  for (size_t i = 0; i < n; ++i) {
+    cell[i] = uint32_t((coord(g.z[i], 2) * nc[1] + coord(g.y[i], 1)) * nc[0] + coord(g.x[i], 0));
+    ++start[cell[i] + 1];
+  }
+  for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
+  {
+    std::vector<uint32_t> cur(start.begin(), start.end() - 1);
+    for (size_t i = 0; i < n; ++i) order[cur[cell[i]]++] = uint32_t(i);
+  }
+  // Distinct neighbour indices along an axis (fewer than 3 cells: all of them).
+  auto neighbours = [&](int64_t ci, int a, int64_t* out) {
+    int m = 0;
+    if (nc[a] <= 3) {
+      for (int64_t k = 0; k < nc[a]; ++k) out[m++] = k;
+      return m;
+    }
+    for (int64_t dd = -1; dd <= 1; ++dd) {
+      int64_t k = ci + dd;
+      if (k < 0 || k >= nc[a]) {
+        if (!per[a]) continue;
+        k = (k + nc[a]) % nc[a];
+      }
+      out[m++] = k;
+    }
+    return m;
+  };
+  auto image = [&](Real dx, int a) {
+    if (!per[a]) return double(dx);
+    double v = double(dx);
+    if (v > 0.5 * double(L[a])) v -= double(L[a]);
+    if (v < -0.5 * double(L[a])) v += double(L[a]);
+    return v;
+  };
+  double worst = 0;
+  size_t wi = 0, wj = 0, above = 0;
+  const std::vector<Real>* pos[3] = {&g.x, &g.y, &g.z};
+  for (size_t i = 0; i < n; ++i) {
+    int64_t ci[3], nb[3][3];
+    int m[3];
+    for (int a = 0; a < 3; ++a) {
+      ci[a] = coord((*pos[a])[i], a);
+      m[a] = neighbours(ci[a], a, nb[a]);
+    }
+    for (int kz = 0; kz < m[2]; ++kz)
+      for (int ky = 0; ky < m[1]; ++ky)
+        for (int kx = 0; kx < m[0]; ++kx) {
+          const size_t q = size_t((nb[2][kz] * nc[1] + nb[1][ky]) * nc[0] + nb[0][kx]);
+          for (uint32_t t = start[q]; t < start[q + 1]; ++t) {
+            const size_t j = order[t];
+            if (j <= i) continue;  // each pair once
+            const double dx = image(g.x[i] - g.x[j], 0), dy = image(g.y[i] - g.y[j], 1), dz = double(g.z[i] - g.z[j]);
+            const double rs = double(g.radius[i]) + double(g.radius[j]);
+            const double d2 = dx * dx + dy * dy + dz * dz;
+            if (d2 >= rs * rs) continue;
+            const double ratio = (rs - std::sqrt(d2)) / double(std::min(g.radius[i], g.radius[j]));
+            if (ratio > double(kMaxInitialOverlap)) ++above;
+            if (ratio > worst) worst = ratio, wi = i, wj = j;
+          }
+        }
+  }
+  if (worst > double(kMaxInitialOverlap))
+    c.fail("grains/x", "grains " + std::to_string(wi) + " and " + std::to_string(wj) + " overlap by " +
+                           pct(worst) + " of the smaller radius at the start (the worst of " +
+                           std::to_string(above) + " pairs above the bound of " +
+                           pct(double(kMaxInitialOverlap)) + "): move the grains apart or shrink them (a looser initial packing)");
+  // Grain-wall overlaps of the walls active at the start.
+  const Real r_min_wall_ratio = kMaxInitialOverlap;
+  for (size_t i = 0; i < n; ++i) {
+    const Real r = g.radius[i];
+    struct W {
+      bool on;
+      Real delta;
+      const char* name;
+    } walls[] = {{s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), "bottom wall"},
+                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (s.params.top.z - g.z[i]), "top wall"},
+                 {!per[0], r - (g.x[i] - o[0]), "x-min side wall"},
+                 {!per[0], r - (o[0] + L[0] - g.x[i]), "x-max side wall"},
+                 {!per[1], r - (g.y[i] - o[1]), "y-min side wall"},
+                 {!per[1], r - (o[1] + L[1] - g.y[i]), "y-max side wall"}};
+    for (const W& w : walls)
+      if (w.on && w.delta > r_min_wall_ratio * r)
+        c.fail("grains/x", "grain " + std::to_string(i) + " overlaps the " + w.name + " by " + pct(double(w.delta / r)) +
+                               " of its radius at the start (bound " + pct(double(kMaxInitialOverlap)) +
+                               "): move it away from the wall or shrink it");
+  }
+}
+
 }  // namespace
 
 bool valid_simulation_name(const std::string& name) {
@@ -98,6 +235,14 @@ void validate_state(const State& s, const std::string& where) {
   if (p.max_contacts < kMinMaxContacts || p.max_contacts > kMaxMaxContacts)
     c.fail("params/max_contacts", "value " + std::to_string(p.max_contacts) + " (must be " +
                                       std::to_string(kMinMaxContacts) + ".." + std::to_string(kMaxMaxContacts) + ")");
+
+  if (p.dt > 0 && p.dt > t.file_dt)
+    c.fail("params/dt", "time step " + num(p.dt) + " s is longer than the snapshot interval time/file_dt = " +
+                            num(t.file_dt) + " s (use a smaller dt, 0 for the automatic step, or a longer file_dt)");
+  if (p.dt > 0 && double(t.t_end - t.t) / double(p.dt) > 9.0e15)
+    c.fail("time/t_end", "reaching t_end = " + num(t.t_end) + " s with dt = " + num(p.dt) +
+                             " s takes more than 9e15 steps (the 64-bit step counter and the clock would lose "
+                             "precision): use an earlier t_end");
 
   // material
   c.positive("material/E", p.material.E, "Pa");
@@ -144,6 +289,10 @@ void validate_state(const State& s, const std::string& where) {
     if (!std::isfinite(pr.y[k])) c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(pr.y[k]) + " m (must be finite)");
     if (!std::isfinite(pr.vx[k]))
       c.fail("profile/vx", "point " + std::to_string(k) + " has vx = " + num(pr.vx[k]) + " m/s (must be finite)");
+    if (pr.y[k] < d.origin.y || pr.y[k] > d.origin.y + d.length.y)
+      c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(pr.y[k]) + " m, outside the domain [" +
+                              num(d.origin.y) + ", " + num(d.origin.y + d.length.y) +
+                              "] m (the profile is constant beyond its end points: give points inside the domain)");
     if (k > 0 && !(pr.y[k] > pr.y[k - 1]))
       c.fail("profile/y", "y is not strictly increasing: point " + std::to_string(k) + " has y = " + num(pr.y[k]) +
                               " m after " + num(pr.y[k - 1]) + " m");
@@ -160,7 +309,9 @@ void validate_state(const State& s, const std::string& where) {
   const size_t n = g.x.size();
   const std::string per = "one per grain, " + std::to_string(n) + " grains";
   if (n == 0) c.fail("grains/x", "the file holds no grains (at least one is needed)");
-  if (n >= size_t(kWallPartnerBase)) c.fail("grains/x", "too many grains (" + std::to_string(n) + ")");
+  if (n >= size_t(kMaxGrains))
+    c.fail("grains/x", "too many grains (" + std::to_string(n) + "): grain ids are 32-bit, at most " +
+                           std::to_string(kMaxGrains - 1) + " grains; split the domain into several runs");
   c.size("grains/x", g.y.size(), n, per);
   c.size("grains/x", g.z.size(), n, per);
   c.size("grains/radius", g.radius.size(), n, per);
@@ -202,6 +353,17 @@ void validate_state(const State& s, const std::string& where) {
       c.fail("grains/flags", "grain " + std::to_string(i) + " has unknown flag bits " + std::to_string(g.flags[i]) +
                                  " (known: 1 FIXED, 2 DRIVEN)");
   }
+
+  {
+    Real r_max = 0;
+    for (Real r : g.radius) r_max = std::max(r_max, r);
+    const uint64_t cells = contact_cells(d, r_max);
+    if (cells > uint64_t(UINT32_MAX))
+      c.fail("domain/length", "the contact cell grid (cells of 2 r_max = " + num(2 * r_max) + " m) would have " +
+                                  std::to_string(cells) +
+                                  " cells, more than 32-bit cell indices allow: use a smaller domain or larger grains");
+  }
+  if (t.step == 0) check_initial_overlaps(s, c);
 
   // contact history
   const ContactHistory& h = s.history;

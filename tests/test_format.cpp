@@ -97,7 +97,7 @@ State random_state(size_t n, uint64_t seed) {
   p.top.velocity = any();
   p.profile.n = 5;
   for (int k = 0; k < 5; ++k) {
-    p.profile.y[k] = Real(k) + Real(0.5 * u(rng));
+    p.profile.y[k] = p.domain.origin.y + p.domain.length.y * Real((k + 0.5 * u(rng)) / 5);  // inside the domain
     p.profile.vx[k] = any();
   }
   p.max_contacts = 20;

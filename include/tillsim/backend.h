@@ -6,6 +6,7 @@
 
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/state.h"
+#include "tillsim/watchdog.h"
 
 namespace tillsim {
 
@@ -44,6 +45,12 @@ class Backend {
   // True when the backend runs the pore-pressure stage (params.fluid.enabled); a backend without it
   // must not be given a state with the fluid enabled (the driver checks).
   virtual bool supports_fluid() const { return false; }
+
+  // Watchdog (src/watchdog.cpp): a cheap health scan of the current state (non-finite values,
+  // grains outside the domain or moving more than lim.step_fraction of their radius per step,
+  // overlaps above lim.overlap_fraction, the top wall outside the domain); the first problem, or
+  // an ok() report. `p` are the run's parameters. The default downloads and scans on the host.
+  virtual WatchdogReport check(const SimParams& p, const WatchdogLimits& lim);
 
   // Change the end-of-run independent parameters of an uploaded state (e.g. top-wall mode).
   virtual void set_params(const SimParams& p) = 0;

@@ -13,6 +13,11 @@ constexpr int32_t kMaxMaxContacts = 256;
 // Grain flag bits this build knows; a file with other bits set is refused.
 constexpr uint32_t kKnownGrainFlags = kFlagFixed | kFlagDriven;
 constexpr size_t kMaxNameLength = 200;
+// Largest initial (step 0) overlap of two grains, or of a grain and a wall, as a fraction of the
+// smaller radius; a fresh input above it is refused (the worst pair is named).
+constexpr Real kMaxInitialOverlap = Real(0.05);
+// Grain ids are 32-bit and the top 16 codes name walls in the contact history.
+constexpr uint64_t kMaxGrains = uint64_t(kWallPartnerBase);
 
 // Throws InputError for the first problem found. `where` is the file name (or another label).
 void validate_state(const State& s, const std::string& where);

@@ -1,0 +1,229 @@
+// The run watchdog (NaN, grains too fast, overlaps, the top wall leaving the domain) and the
+// memory limits (issue 7).
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <limits>
+#include <memory>
+
+#include "test_support.h"
+#include "tillsim/driver.h"
+#include "tillsim/error.h"
+#include "tillsim/format.h"
+#include "tillsim/limits.h"
+#include "tillsim/timestep.h"
+#include "tillsim/validate.h"
+#include "tillsim/watchdog.h"
+
+namespace tillsim {
+namespace {
+
+bool has(const std::string& m, const std::string& s) { return m.find(s) != std::string::npos; }
+
+TEST(Watchdog, HealthyRunIsNotFlagged) {
+  const State s = test::settling_packing(4);
+  auto b = make_backend("cpu");
+  b->upload(s);
+  for (int k = 0; k < 10; ++k) {
+    b->advance(100);
+    const WatchdogReport r = b->check(s.params, {});
+    ASSERT_TRUE(r.ok()) << watchdog_message(r, s.params);
+  }
+  State end = s;
+  b->download(end);
+  EXPECT_TRUE(watchdog_scan(end).ok());
+}
+
+TEST(Watchdog, InjectedNaNVelocityIsNamed) {
+  State s = test::settling_packing(4);
+  s.time.step = 1;  // a restart state: upload() evaluates no forces, so only grain 17 is bad
+  s.grains.vy[17] = std::numeric_limits<Real>::quiet_NaN();  // bypasses validation: straight to the backend
+  auto b = make_backend("cpu");
+  b->upload(s);
+  WatchdogReport r = b->check(s.params, {});
+  ASSERT_EQ(r.code, kWatchNonFinite);
+  EXPECT_EQ(r.grain, 17u);
+  EXPECT_EQ(r.step, 1);
+  EXPECT_EQ(watchdog_scan(s).grain, 17u);  // the host reference agrees
+  // A NaN position touches everything (pair_touching), so the step itself may stop on the
+  // contact count; the driver then asks the watchdog, which still names the cause.
+  try {
+    b->advance(7);
+  } catch (const RunError&) {
+  }
+  r = b->check(s.params, {});
+  ASSERT_EQ(r.code, kWatchNonFinite);
+  EXPECT_GE(r.step, 1);
+  const std::string m = watchdog_message(r, s.params);
+  EXPECT_TRUE(has(m, "at step " + std::to_string(r.step))) << m;
+  EXPECT_TRUE(has(m, "grain " + std::to_string(r.grain))) << m;
+  EXPECT_TRUE(has(m, "time step too large")) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos);
+}
+
+TEST(Watchdog, GrainMovingTooFarPerStep) {
+  State s = test::settling_packing(4);
+  s.grains.vz[9] = Real(0.3) * s.grains.radius[9] / s.params.dt;  // 0.3 r per step
+  auto b = make_backend("cpu");
+  b->upload(s);
+  const WatchdogReport r = b->check(s.params, {});
+  ASSERT_EQ(r.code, kWatchTooFast) << watchdog_message(r, s.params);
+  EXPECT_EQ(r.grain, 9u);
+  EXPECT_NEAR(double(r.value), 0.3, 1e-6);
+  EXPECT_TRUE(has(watchdog_message(r, s.params), "time step is likely too large"));
+}
+
+TEST(Watchdog, LargeOverlapNamesBothGrains) {
+  State s = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
+  const Real r = Real(0.01);
+  test::add_grain(s, test::v3(0.1, 0.1, 0.1), r);
+  test::add_grain(s, test::v3(0.1 + 1.6 * 0.01, 0.1, 0.1), r);  // 40% of r
+  test::add_grain(s, test::v3(0.05, 0.05, 0.05), r);
+  s.params.dt = Real(1e-9);
+  auto b = make_backend("cpu");
+  b->upload(s);
+  b->advance(1);
+  const WatchdogReport w = b->check(s.params, {});
+  ASSERT_EQ(w.code, kWatchOverlap) << watchdog_message(w, s.params);
+  EXPECT_TRUE((w.grain == 0 && w.partner == 1) || (w.grain == 1 && w.partner == 0));
+  EXPECT_NEAR(double(w.value), 0.4, 1e-3);
+  EXPECT_TRUE(has(watchdog_message(w, s.params), "stiffness"));
+}
+
+TEST(Watchdog, TopWallLeavingTheDomain) {
+  State s = test::settling_packing(4);
+  s.params.top.z = s.params.domain.origin.z + s.params.domain.length.z * Real(1.5);
+  auto b = make_backend("cpu");
+  b->upload(s);
+  const WatchdogReport r = b->check(s.params, {});
+  ASSERT_EQ(r.code, kWatchWall);
+  EXPECT_TRUE(has(watchdog_message(r, s.params), "top wall"));
+}
+
+// Every backend compiled in (CUDA when a device is usable) finds the same problems as the CPU.
+TEST(Watchdog, EveryBackendFindsTheSameProblems) {
+  for (const char* kind : {"cpu", "cuda"}) {
+    std::unique_ptr<Backend> b;
+    try {
+      b = make_backend(kind);
+    } catch (const RunError&) {
+      continue;  // not compiled in, or no device
+    }
+    SCOPED_TRACE(kind);
+    State s = test::settling_packing(4);
+    b->upload(s);
+    b->advance(300);
+    EXPECT_TRUE(b->check(s.params, {}).ok());
+    State bad = s;
+    bad.time.step = 1;
+    bad.grains.vx[11] = std::numeric_limits<Real>::infinity();
+    b->upload(bad);
+    WatchdogReport r = b->check(bad.params, {});
+    EXPECT_EQ(r.code, kWatchNonFinite);
+    EXPECT_EQ(r.grain, 11u);
+    State fast = s;
+    fast.grains.vz[5] = Real(0.5) * s.grains.radius[5] / s.params.dt;
+    b->upload(fast);
+    r = b->check(fast.params, {});
+    EXPECT_EQ(r.code, kWatchTooFast);
+    EXPECT_EQ(r.grain, 5u);
+    State ov = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
+    test::add_grain(ov, test::v3(0.1, 0.1, 0.1), Real(0.01));
+    test::add_grain(ov, test::v3(0.1 + 1.7 * 0.01, 0.1, 0.1), Real(0.01));
+    ov.params.dt = Real(1e-9);
+    b->upload(ov);
+    b->advance(2);
+    r = b->check(ov.params, {});
+    EXPECT_EQ(r.code, kWatchOverlap);
+    EXPECT_NEAR(double(r.value), 0.3, 1e-3);
+  }
+}
+
+std::filesystem::path fresh_dir(const std::string& tag) {
+  auto d = std::filesystem::temp_directory_path() / ("tillsim_wd_" + tag + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+// A run with a time step 10x the stability bound (--force) stops with the watchdog's message; the
+// last good snapshot is intact and not overwritten, the diverged state is in NAME.crash.bin.
+TEST(Watchdog, TimeStepTenTimesTooLargeStopsTheRun) {
+  const auto dir = fresh_dir("dt");
+  State s = test::settling_packing(6);
+  for (Real& r : s.grains.radius) r *= Real(0.9);  // no initial overlaps (a valid fresh input)
+  s.name = "wd";
+  s.params.dt = 10 * max_stable_time_step(s);
+  s.time.t_end = 4000 * s.params.dt;
+  s.time.file_dt = 200 * s.params.dt;
+  const std::string in = (dir / "wd.bin").string();
+  write_state(s, in);
+  RunOptions opt;
+  opt.input = in;
+  opt.backend = "cpu";
+  opt.output_dir = (dir / "out").string();
+  opt.quiet = true;
+  opt.force = true;
+  std::string msg;
+  try {
+    run_simulation(opt);
+    FAIL() << "the run did not stop";
+  } catch (const RunError& e) {
+    msg = e.what();
+  }
+  EXPECT_TRUE(has(msg, "watchdog")) << msg;
+  EXPECT_TRUE(has(msg, "at step")) << msg;
+  EXPECT_TRUE(has(msg, "grain ")) << msg;
+  EXPECT_TRUE(has(msg, "time step")) << msg;
+  EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+  const std::string crash = (dir / "out" / "wd.crash.bin").string();
+  ASSERT_TRUE(std::filesystem::exists(crash)) << msg;
+  EXPECT_TRUE(has(msg, crash)) << msg;
+  // Every snapshot on disk reads back and validates (none holds the diverged state).
+  int snapshots = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir / "out")) {
+    const std::string p = e.path().string();
+    if (p.find(".output") == std::string::npos || p.substr(p.size() - 4) != ".bin") continue;
+    ++snapshots;
+    EXPECT_NO_THROW(read_state(p)) << p;
+    EXPECT_TRUE(watchdog_scan(read_state_unvalidated(p)).ok()) << p;
+  }
+  EXPECT_GE(snapshots, 1);
+  EXPECT_TRUE(has(msg, "last good snapshot is")) << msg;
+  // The crash file holds the bad state for inspection (it reads structurally).
+  EXPECT_NO_THROW(read_state_unvalidated(crash));
+}
+
+TEST(Limits, MemoryNeededIsCheckedBeforeAllocating) {
+  State s = test::settling_packing(4);
+  const uint64_t n = s.grains.size();
+  EXPECT_NO_THROW(check_cpu_memory(s, 0));  // unknown: no check
+  EXPECT_NO_THROW(check_cpu_memory(s, uint64_t(1) << 40));
+  const uint64_t avail = cpu_backend_bytes(n / 2, s.params.max_contacts, 1, 0) + 1000;
+  try {
+    check_cpu_memory(s, avail);
+    FAIL() << "accepted";
+  } catch (const RunError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(has(m, "not enough memory")) << m;
+    EXPECT_TRUE(has(m, std::to_string(n) + " grains")) << m;
+    EXPECT_TRUE(has(m, "at most ")) << m;
+    const uint64_t fit = std::stoull(m.substr(m.find("at most ") + 8));
+    const uint64_t cells = std::stoull(m.substr(m.find("max_contacts 24, ") + 17));
+    EXPECT_GT(fit, 0u);
+    EXPECT_LT(fit, n);
+    // The largest count that fits: fit grains do, one more does not.
+    EXPECT_LE(cpu_backend_bytes(fit, s.params.max_contacts, cells, 0), avail);
+    EXPECT_GT(cpu_backend_bytes(fit + 1, s.params.max_contacts, cells, 0), avail);
+  }
+  // Through the backend, before anything is allocated.
+  ::setenv("TILLSIM_MEMORY_LIMIT", "4096", 1);
+  EXPECT_THROW(make_backend("cpu")->upload(s), RunError);
+  ::unsetenv("TILLSIM_MEMORY_LIMIT");
+  EXPECT_NO_THROW(make_backend("cpu")->upload(s));
+}
+
+}  // namespace
+}  // namespace tillsim
