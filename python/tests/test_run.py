@@ -58,3 +58,10 @@ def test_run_streams_progress_and_continues(tmp_path, capfd):
     assert float(tf.read(more[-1])["time/t"]) == pytest.approx(0.004, abs=2e-4)
     assert np.all(np.isfinite(tf.read(more[-1])["grains/x"]))
     assert capfd.readouterr().err == ""  # quiet
+
+
+def test_simulation_run_writes_and_runs(tmp_path):
+    exe = _exe()
+    os.chdir(tmp_path)
+    snaps = _sim("sr").run(backend="cpu", tillsim=exe, quiet=True, threads=1)
+    assert os.path.exists("input/sr.bin") and len(snaps) == 3 and snaps[-1] == os.path.join("output", "sr.output00002.bin")

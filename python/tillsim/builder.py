@@ -565,3 +565,10 @@ class Simulation:
         if d:
             os.makedirs(d, exist_ok=True)
         return _fmt.write(path, s)
+
+    def run(self, backend="auto", path=None, **kw):
+        """Write the input (input/NAME.bin, or path) and run it with the tillsim program, streaming
+        its progress (tillsim.run.run: tillsim=, output_dir=, t_end=, quiet=, threads=).  Returns the
+        snapshot paths; raises tillsim.run.RunError with the program's message when it fails."""
+        from .run import run_simulation
+        return run_simulation(self, backend=backend, path=path, **kw)
