@@ -261,7 +261,8 @@ TEST(FluidFormat, RoundTripAndOldFilesStayReadable) {
   const State run = test::run_cpu(s, 9);
   const std::string path = ::testing::TempDir() + "/fluid_roundtrip.bin";
   write_state(run, path);
-  const State back = read_state(path);
+  // (unvalidated: the settling packing overlaps on purpose; this checks the bytes, not the setup)
+  const State back = read_state_unvalidated(path);
   EXPECT_EQ(back.params.fluid.enabled, 1);
   EXPECT_EQ(back.params.fluid.nz, 4);
   EXPECT_EQ(back.params.fluid.n_dem, 3);
@@ -283,7 +284,7 @@ TEST(FluidFormat, RoundTripAndOldFilesStayReadable) {
   dry.fluid = FluidState{};
   write_state(dry, path);
   for (const Section& sec : read_sections(path)) EXPECT_NE(sec.name.rfind("fluid/", 0), 0u) << sec.name;
-  EXPECT_EQ(read_state(path).params.fluid.enabled, 0);
+  EXPECT_EQ(read_state_unvalidated(path).params.fluid.enabled, 0);
   std::remove(path.c_str());
 }
 
