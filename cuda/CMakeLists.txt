@@ -2,6 +2,7 @@
 add_library(tillsim_cuda STATIC
   cuda_backend.cu     # the Backend class: buffers, stage order, upload/download, errors
   grain_kernels.cu    # integration, contact gather, top wall (thin kernels over physics/)
+  gather_lanes.cu     # multi-lane contact gather (8/16/32 lanes per grain) for small systems
   sort_kernels.cu     # (cell, id) radix sort, reorder of grains and history, cell bounds
   reduce.cu           # wall force sum, max contact count (CUB)
   fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force

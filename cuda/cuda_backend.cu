@@ -11,6 +11,7 @@
 #include "cuda_check.cuh"
 #include "device_buffer.cuh"
 #include "device_scalars.cuh"
+#include "gather_lanes.cuh"
 #include "grain_kernels.cuh"
 #include "grain_storage.h"
 #include "reduce.cuh"
@@ -48,6 +49,7 @@ class CudaBackend final : public Backend {
     // TILLSIM_CUDA_GRAPHS=0 launches every kernel directly (for timing comparisons).
     const char* g = std::getenv("TILLSIM_CUDA_GRAPHS");
     use_graphs_ = !(g && std::string(g) == "0");
+    gather_request_ = gather_request_from_env();
   }
   ~CudaBackend() override {
     cudaSetDevice(device_);
@@ -66,6 +68,9 @@ class CudaBackend final : public Backend {
   WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
 
   uint64_t device_bytes() const;
+  // The contact gather of the uploaded state: "thread" (one thread per grain) or "laneN" (N lanes
+  // per grain), with "(auto)" when chosen by grain count.
+  std::string gather_name() const;
   // Run `steps` steps with an event between stages and return the mean time per stage (a table).
   std::string profile(int64_t steps);
 
@@ -74,7 +79,7 @@ class CudaBackend final : public Backend {
   enum Stage { kStageIntegrate, kStageSort, kStageReorder, kStageGather, kStageWallSum, kStages };
   void mark(int stage);
   void launch_step(bool joined);
-  cudaGraphExec_t graph_of_steps();
+  cudaGraphExec_t graph_of_steps(int size);
   void reset_graphs();
   static size_t bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   void allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells);
@@ -87,6 +92,11 @@ class CudaBackend final : public Backend {
   // through the sort order, writing the new one in the new order), sum the wall force.
   void sort_and_contacts(const SimParams& p);
   void check_overflow();
+  // --- contact gather choice (TILLSIM_CUDA_GATHER = auto | thread | warp | lanes16 | lanes8) ---
+  static int gather_request_from_env();  // lanes per grain; 0 = thread, -1 = auto
+  int choose_gather_lanes() const;
+  int gather_request_ = -1;
+  int gather_lanes_ = 0;  // of the uploaded state; 0: one thread per grain
 
   int device_;
   cudaStream_t stream_ = nullptr;
@@ -109,19 +119,22 @@ class CudaBackend final : public Backend {
   DeviceBuffer<uint32_t> max_out_;
   DeviceBuffer<WatchdogWords> watch_;  // check(): the two reduced words
   GrainStorage host_;  // staging area in id order for upload/download
-  // advance() replays kGraphSteps joined steps as one CUDA graph (launch latency dominates small
-  // systems); one graph per starting moved set, rebuilt after upload() and set_params().
-  static constexpr int64_t kGraphSteps = 8;  // even: the moved set returns to where it started
-  cudaGraphExec_t graphs_[2] = {nullptr, nullptr};
+  // advance() replays joined steps as CUDA graphs of kGraphSteps[0], then kGraphSteps[1] steps
+  // (launch latency dominates small systems); one graph per size and starting moved set, rebuilt
+  // after upload() and set_params().
+  static constexpr int kGraphSizes = 2;
+  static constexpr int64_t kGraphSteps[kGraphSizes] = {64, 8};  // even: the moved set returns to where it started
+  cudaGraphExec_t graphs_[kGraphSizes][2] = {{nullptr, nullptr}, {nullptr, nullptr}};
   bool use_graphs_ = true;
   cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
 };
 
 void CudaBackend::reset_graphs() {
-  for (auto& g : graphs_) {
-    if (g) cudaGraphExecDestroy(g);
-    g = nullptr;
-  }
+  for (auto& by_set : graphs_)
+    for (auto& g : by_set) {
+      if (g) cudaGraphExecDestroy(g);
+      g = nullptr;
+    }
 }
 
 void CudaBackend::mark(int stage) {
@@ -144,7 +157,10 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   mark(kStageReorder);
   sorter_.reorder(view(cur_), view(1 - cur_), stream_);
   mark(kStageGather);
-  launch_gather(view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
+  if (gather_lanes_ > 0)
+    launch_gather_lanes(gather_lanes_, view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
+  else
+    launch_gather(view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
   cur_ = 1 - cur_;
   mark(kStageWallSum);
   // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
@@ -152,23 +168,32 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   mark(kStages);
 }
 
-cudaGraphExec_t CudaBackend::graph_of_steps() {
-  cudaGraphExec_t& exec = graphs_[cur_];
-  if (exec) return exec;
-  cudaGraph_t graph = nullptr;
-  TILLSIM_CUDA_CHECK(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
-  try {
-    for (int64_t k = 0; k < kGraphSteps; ++k) launch_step(true);
-  } catch (...) {
-    cudaStreamEndCapture(stream_, &graph);
-    if (graph) cudaGraphDestroy(graph);
-    throw;
+cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
+  if (graphs_[size][cur_]) return graphs_[size][cur_];
+  // Capture the graph for both starting sets now (an even step count leaves cur_ where it was), so
+  // that no later call pays an instantiation inside a timed loop.
+  const int start = cur_;
+  for (int set : {1 - start, start}) {
+    cudaGraphExec_t& exec = graphs_[size][set];
+    if (exec) continue;
+    cur_ = set;
+    cudaGraph_t graph = nullptr;
+    TILLSIM_CUDA_CHECK(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
+    try {
+      for (int64_t k = 0; k < kGraphSteps[size]; ++k) launch_step(true);
+    } catch (...) {
+      cudaStreamEndCapture(stream_, &graph);
+      if (graph) cudaGraphDestroy(graph);
+      cur_ = start;
+      throw;
+    }
+    TILLSIM_CUDA_CHECK(cudaStreamEndCapture(stream_, &graph));
+    const cudaError_t e = cudaGraphInstantiate(&exec, graph, 0);
+    cudaGraphDestroy(graph);
+    cur_ = start;
+    TILLSIM_CUDA_CHECK(e);
   }
-  TILLSIM_CUDA_CHECK(cudaStreamEndCapture(stream_, &graph));
-  const cudaError_t e = cudaGraphInstantiate(&exec, graph, 0);
-  cudaGraphDestroy(graph);
-  TILLSIM_CUDA_CHECK(e);
-  return exec;
+  return graphs_[size][cur_];
 }
 
 GrainView CudaBackend::view(int set) {
@@ -267,6 +292,7 @@ void CudaBackend::upload(const State& s) {
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   grid_ = make_cell_grid(params_, r_max);
   allocate(n_, max_contacts_, grid_.n_cells());
+  gather_lanes_ = choose_gather_lanes();
 
   host_.load(s);
   cur_ = 0;
@@ -305,6 +331,36 @@ void CudaBackend::upload(const State& s) {
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
 }
 
+// --- contact gather choice ---
+int CudaBackend::gather_request_from_env() {
+  const char* e = std::getenv("TILLSIM_CUDA_GATHER");
+  const std::string g = e ? e : "";
+  if (g.empty() || g == "auto") return -1;
+  if (g == "thread") return 0;
+  if (g == "warp") return 32;
+  if (g == "lanes16") return 16;
+  if (g == "lanes8") return 8;
+  throw RunError("TILLSIM_CUDA_GATHER='" + g + "': use auto, thread, warp, lanes16 or lanes8");
+}
+
+// Auto: 8 lanes per grain while n * 8 threads fit about four times into the GPU's resident
+// threads (n <= 4 * 256 * SMs ~ 1.35e5 on an H100), one thread per grain above (enough grains
+// to hide latency, no lane overhead). A lane gather needing more than the default 48 KB of shared
+// memory per block (a huge max_contacts) falls back to one thread per grain.
+int CudaBackend::choose_gather_lanes() const {
+  const auto fits = [&](int lanes) { return gather_lanes_shared_bytes(lanes, max_contacts_) <= 48 * 1024; };
+  if (gather_request_ >= 0) return gather_request_ > 0 && fits(gather_request_) ? gather_request_ : 0;
+  int sms = 0;
+  TILLSIM_CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device_));
+  return uint64_t(n_) <= 4ull * 256ull * uint64_t(sms) && fits(8) ? 8 : 0;
+}
+
+std::string CudaBackend::gather_name() const {
+  std::string name = gather_lanes_ > 0 ? "lanes" + std::to_string(gather_lanes_) : "thread";
+  if (gather_lanes_ == 32) name = "warp";
+  return name + (gather_request_ < 0 ? " (auto)" : " (TILLSIM_CUDA_GATHER)");
+}
+
 void CudaBackend::check_overflow() {
   OverflowRecord r{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&r, &scalars()->overflow, sizeof r, cudaMemcpyDeviceToHost, stream_));
@@ -320,7 +376,9 @@ void CudaBackend::advance(int64_t steps) {
   launch_step(false);
   int64_t left = steps - 1;
   if (use_graphs_ && !stage_events_)
-    for (; left >= kGraphSteps; left -= kGraphSteps) TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(), stream_));
+    for (int g = 0; g < kGraphSizes; ++g)
+      for (; left >= kGraphSteps[g]; left -= kGraphSteps[g])
+        TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(g), stream_));
   for (; left > 0; --left) launch_step(true);
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
@@ -497,6 +555,11 @@ std::unique_ptr<Backend> make_cuda_backend(int device) {
 std::string cuda_profile_steps(Backend& b, int64_t steps) {
   auto* c = dynamic_cast<gpu::CudaBackend*>(&b);
   return c && steps > 0 ? c->profile(steps) : std::string();
+}
+
+std::string cuda_gather_name(const Backend& b) {
+  const auto* c = dynamic_cast<const gpu::CudaBackend*>(&b);
+  return c ? c->gather_name() : std::string();
 }
 
 uint64_t cuda_device_bytes(const Backend& b) {

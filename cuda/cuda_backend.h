@@ -18,6 +18,10 @@ std::unique_ptr<Backend> make_cuda_backend(int device);
 // Bytes of device memory held by `b` when it is a CUDA backend with an uploaded state, else 0.
 uint64_t cuda_device_bytes(const Backend& b);
 
+// The contact gather a CUDA backend runs for its uploaded state ("thread", "lanes8", "lanes16",
+// "warp", with "(auto)" or "(TILLSIM_CUDA_GATHER)"); "" for other backends.
+std::string cuda_gather_name(const Backend& b);
+
 // When `b` is a CUDA backend: run `steps` more steps with CUDA events between the stages and
 // return a table of the mean time per stage; else "".
 std::string cuda_profile_steps(Backend& b, int64_t steps);

@@ -1,3 +1,4 @@
+#include "contact_overflow.cuh"
 #include "cuda_check.cuh"
 #include "grain_kernels.cuh"
 #include "tillsim/physics/contact_gather.h"
@@ -46,15 +47,7 @@ __global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS) gather_kern
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   if (s >= v.n) return;
   gather_contacts(s, v, history_before_sort(old, s, order[s]), grid, p, sc->walls);
-  const uint32_t count = v.n_contacts[s];
-  if (count > uint32_t(p.max_contacts)) {
-    // Only the first overflowing step is recorded: later steps see an earlier step and skip.
-    const unsigned long long step = static_cast<unsigned long long>(sc->step);
-    if (sc->overflow.step >= step) {
-      atomicMin(&sc->overflow.step, step);
-      atomicMin(&sc->overflow.id_count, (static_cast<unsigned long long>(v.id[s]) << 32) | count);
-    }
-  }
+  record_contact_overflow(sc, v.id[s], v.n_contacts[s], p.max_contacts);
 }
 
 __global__ void finish_kick_kernel(GrainView v, SimParams p) {

@@ -76,6 +76,8 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   out << "tillsim bench: " << backend->description() << "\n";
   backend->upload(s);
   backend->advance(opt.warmup);
+  // One untimed call of the timed length: CUDA builds the graphs that call replays here.
+  backend->advance(opt.steps);
   (void)backend->status();  // waits for the warm-up steps
   // advance() returns after its overflow check, which waits for the device; status() too.
   const auto t0 = std::chrono::steady_clock::now();
@@ -94,6 +96,11 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   out << "  precision     " << (sizeof(Real) == 8 ? "double" : "float") << "\n";
   out << "  grains        " << n << "\n";
   out << "  steps         " << opt.steps << " (after " << opt.warmup << " warm-up)\n";
+  std::string gather;
+#if defined(TILLSIM_HAVE_CUDA)
+  gather = cuda_gather_name(*backend);
+  if (!gather.empty()) out << "  gather        " << gather << "\n";
+#endif
   out << "  max_contacts  " << opt.max_contacts << " (seen " << st.max_contacts_seen << ")\n";
   std::snprintf(line, sizeof line, "  us/step       %.2f\n", us_per_step);
   out << line;
@@ -111,9 +118,10 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   if (!stages.empty()) out << "  per stage (mean of " << std::min<int64_t>(opt.steps, 50) << " steps):\n" << stages;
 #endif
   std::snprintf(line, sizeof line, "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
-                "bytes_per_grain=%.0f\n",
+                "bytes_per_grain=%.0f gather=%s\n",
                 backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
-                (long long)opt.steps, us_per_step, grain_steps, bytes ? double(bytes) / double(n) : 0.0);
+                (long long)opt.steps, us_per_step, grain_steps, bytes ? double(bytes) / double(n) : 0.0,
+                gather.empty() ? "-" : gather.substr(0, gather.find(' ')).c_str());
   out << line;
   return 0;
 }

@@ -1,35 +1,45 @@
 // The conformance suite, once per backend. CUDA cases skip where CUDA is not compiled in or no
 // device is usable; CPU-GPU parity lives in its own suite.
+#include <memory>
+
 #include "backend_conformance.h"
+#include "cuda_gather_env.h"
 
 namespace tillsim {
 namespace {
 
+// Parameter: a backend name, or "cuda:GATHER" for the CUDA backend with a chosen contact gather.
 class Conformance : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
+    gather_ = std::make_unique<test::ScopedCudaGather>(test::gather_of(GetParam()));
     std::string why;
-    if (!conformance::try_backend(GetParam(), &why)) GTEST_SKIP() << GetParam() << " backend unavailable: " << why;
+    if (!conformance::try_backend(backend(), &why)) GTEST_SKIP() << backend() << " backend unavailable: " << why;
   }
+  void TearDown() override { gather_.reset(); }
+  std::string backend() const { return test::backend_of(GetParam()); }
+
+ private:
+  std::unique_ptr<test::ScopedCudaGather> gather_;
 };
 
-TEST_P(Conformance, NameMatches) { EXPECT_EQ(make_backend(GetParam())->name(), GetParam()); }
+TEST_P(Conformance, NameMatches) { EXPECT_EQ(make_backend(backend())->name(), backend()); }
 
-TEST_P(Conformance, RestingGrainCarriesItsWeight) { conformance::resting_grain(GetParam()); }
+TEST_P(Conformance, RestingGrainCarriesItsWeight) { conformance::resting_grain(backend()); }
 
-TEST_P(Conformance, SameInputSameBits) { conformance::deterministic(GetParam()); }
+TEST_P(Conformance, SameInputSameBits) { conformance::deterministic(backend()); }
 
-TEST_P(Conformance, RestartEqualsUninterruptedRun) { conformance::restart_equals_uninterrupted(GetParam()); }
+TEST_P(Conformance, RestartEqualsUninterruptedRun) { conformance::restart_equals_uninterrupted(backend()); }
 
 TEST_P(Conformance, ContactsMatchBruteForceSearch) {
-  for (uint64_t seed : {1u, 2u, 3u}) conformance::contacts_match_brute_force(GetParam(), seed);
+  for (uint64_t seed : {1u, 2u, 3u}) conformance::contacts_match_brute_force(backend(), seed);
 }
 
-TEST_P(Conformance, CollisionConservesMomenta) { conformance::collision_conserves_momenta(GetParam()); }
+TEST_P(Conformance, CollisionConservesMomenta) { conformance::collision_conserves_momenta(backend()); }
 
-TEST_P(Conformance, StressWallSettles) { conformance::stress_wall_settles(GetParam()); }
+TEST_P(Conformance, StressWallSettles) { conformance::stress_wall_settles(backend()); }
 
-TEST_P(Conformance, DrivenAndFixedGrains) { conformance::driven_and_fixed(GetParam()); }
+TEST_P(Conformance, DrivenAndFixedGrains) { conformance::driven_and_fixed(backend()); }
 
 TEST_P(Conformance, ContactOverflowIsAnError) {
   // A grain overlapping three others with max_contacts = 2.
@@ -41,7 +51,7 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
   test::add_grain(s, test::v3(0.1 - 1.9 * r, 0.1, 0.1), r);
   test::add_grain(s, test::v3(0.1, 0.1 + 1.9 * r, 0.1), r);
   s.params.dt = 0.07 * test::time_scale(s);
-  auto b = make_backend(GetParam());
+  auto b = make_backend(backend());
   try {
     b->upload(s);
     b->advance(1);
@@ -52,8 +62,14 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, Conformance, ::testing::Values(std::string("cpu"), std::string("cuda")),
-                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
+                         ::testing::Values(std::string("cpu"), std::string("cuda"), std::string("cuda:thread"),
+                                           std::string("cuda:lanes8"), std::string("cuda:warp")),
+                         [](const ::testing::TestParamInfo<std::string>& i) {
+                           std::string name = i.param;
+                           std::replace(name.begin(), name.end(), ':', '_');
+                           return name;
+                         });
 
 }  // namespace
 }  // namespace tillsim

@@ -1,16 +1,21 @@
 // CPU-GPU parity of the CUDA backend, run on a real GPU (every case skips without one):
 // one step agrees to round-off, 1000 steps agree in bulk statistics, GPU runs are bitwise
 // reproducible, download/upload round trips are exact, and contact overflow is an error.
+// Every case runs with each contact gather of the CUDA backend (kCudaGathers: one thread per
+// grain, 8 lanes, a warp per grain), and the gathers agree with each other bit for bit.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <iostream>
+#include <memory>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
+#include "cuda_gather_env.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -110,8 +115,8 @@ void expect_round_off_equal(const State& c, const State& g, const char* when) {
   const double e_x = group_error({&a.x, &a.y, &a.z}, {&b.x, &b.y, &b.z});
   const double e_v = group_error({&a.vx, &a.vy, &a.vz}, {&b.vx, &b.vy, &b.vz});
   const double e_w = group_error({&a.wx, &a.wy, &a.wz}, {&b.wx, &b.wy, &b.wz});
-  std::cout << "[parity " << when << "] relative max error: force " << e_f << ", torque " << e_t << ", position "
-            << e_x << ", velocity " << e_v << ", angular velocity " << e_w << "\n";
+  std::cout << "[parity " << when << "] relative max error: force " << e_f << ", torque " << e_t << ", position " << e_x
+            << ", velocity " << e_v << ", angular velocity " << e_w << "\n";
   EXPECT_LE(e_f, kRoundOff) << when;
   EXPECT_LE(e_t, kRoundOff) << when;
   EXPECT_LE(e_x, kRoundOff) << when;
@@ -126,21 +131,42 @@ void expect_round_off_equal(const State& c, const State& g, const char* when) {
   EXPECT_EQ(c.time.step, g.time.step);
 }
 
-class OneStepParity : public ::testing::TestWithParam<bool> {};
+// Parameter: (periodic y, gather).
+class OneStepParity : public ::testing::TestWithParam<std::tuple<bool, std::string>> {
+ protected:
+  void SetUp() override { gather_ = std::make_unique<ScopedCudaGather>(std::get<1>(GetParam())); }
+  void TearDown() override { gather_.reset(); }
+
+ private:
+  std::unique_ptr<ScopedCudaGather> gather_;
+};
 
 TEST_P(OneStepParity, ForcesTorquesPositionsAgreeToRoundOff) {
   TILLSIM_REQUIRE_GPU();
-  const State s = parity_packing(GetParam() ? 7 : 8, GetParam());
+  const bool periodic_y = std::get<0>(GetParam());
+  const State s = parity_packing(periodic_y ? 7 : 8, periodic_y);
   // Step 0 (the priming force evaluation at upload), then one step.
   expect_round_off_equal(run_cpu(s, 0), run(*gpu(), s, 0), "after upload");
   expect_round_off_equal(run_cpu(s, 1), run(*gpu(), s, 1), "after one step");
   expect_round_off_equal(run_cpu(s, 10), run(*gpu(), s, 10), "after ten steps");
 }
 
-INSTANTIATE_TEST_SUITE_P(Boundaries, OneStepParity, ::testing::Values(true, false),
-                         [](const ::testing::TestParamInfo<bool>& i) {
-                           return i.param ? std::string("PeriodicXY") : std::string("SideWallsY");
+INSTANTIATE_TEST_SUITE_P(BoundariesAndGathers, OneStepParity,
+                         ::testing::Combine(::testing::Values(true, false), ::testing::ValuesIn(kCudaGathers)),
+                         [](const ::testing::TestParamInfo<std::tuple<bool, std::string>>& i) {
+                           return (std::get<0>(i.param) ? std::string("PeriodicXY_") : std::string("SideWallsY_")) +
+                                  std::get<1>(i.param);
                          });
+
+// The suites below run once per gather (parameter: TILLSIM_CUDA_GATHER's value).
+class ByGather : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override { gather_ = std::make_unique<ScopedCudaGather>(GetParam()); }
+  void TearDown() override { gather_.reset(); }
+
+ private:
+  std::unique_ptr<ScopedCudaGather> gather_;
+};
 
 struct BulkStats {
   std::vector<double> vx;  // mean v_x of grains in each z bin, m/s
@@ -170,7 +196,7 @@ BulkStats bulk_stats(const State& s, int bins) {
   return b;
 }
 
-TEST(CudaParity, BulkStatisticsAgreeAfter1000Steps) {
+TEST_P(ByGather, BulkStatisticsAgreeAfter1000Steps) {
   TILLSIM_REQUIRE_GPU();
   const State s = parity_packing(11, true, 12, 12, 10);
   const State c = run_cpu(s, 1000);
@@ -185,9 +211,9 @@ TEST(CudaParity, BulkStatisticsAgreeAfter1000Steps) {
   double e_vx = 0;
   for (int k = 0; k < bins; ++k) e_vx = std::max(e_vx, std::fabs(a.vx[k] - b.vx[k]));
   std::cout << "[parity 1000 steps] max |d mean v_x| over " << bins << " z bins " << e_vx << " m/s (tol " << tol_vx
-            << "), |d porosity| " << std::fabs(a.porosity - b.porosity) << " (tol " << tol_phi << ", cpu "
-            << a.porosity << "), |d wall z| " << std::fabs(a.wall_z - b.wall_z) << " m (tol " << tol_wall
-            << ", cpu " << a.wall_z << ")\n";
+            << "), |d porosity| " << std::fabs(a.porosity - b.porosity) << " (tol " << tol_phi << ", cpu " << a.porosity
+            << "), |d wall z| " << std::fabs(a.wall_z - b.wall_z) << " m (tol " << tol_wall << ", cpu " << a.wall_z
+            << ")\n";
   const double e_pos = group_error({&c.grains.x, &c.grains.y, &c.grains.z}, {&g.grains.x, &g.grains.y, &g.grains.z});
   std::cout << "[parity 1000 steps] grain-by-grain relative position difference " << e_pos << "\n";
   EXPECT_LE(e_vx, tol_vx);
@@ -222,7 +248,7 @@ void expect_identical(const State& a, const State& b, const char* what) {
   EXPECT_EQ(a.time.step, b.time.step) << what;
 }
 
-TEST(CudaParity, TwoGpuRunsGiveIdenticalBits) {
+TEST_P(ByGather, TwoGpuRunsGiveIdenticalBits) {
   TILLSIM_REQUIRE_GPU();
   const State s = parity_packing(21, true);
   const State a = run(*gpu(), s, 300);
@@ -235,7 +261,7 @@ TEST(CudaParity, TwoGpuRunsGiveIdenticalBits) {
   expect_identical(c, d, "reused backend");
 }
 
-TEST(CudaParity, DownloadUploadRoundTripPreservesTheState) {
+TEST_P(ByGather, DownloadUploadRoundTripPreservesTheState) {
   TILLSIM_REQUIRE_GPU();
   const State s = parity_packing(31, false);
   auto first = gpu();
@@ -280,7 +306,7 @@ std::string overflow_message(Backend& b, const State& s, int64_t steps) {
   return "";
 }
 
-TEST(CudaParity, MaxContactsOverflowRaisesRunError) {
+TEST_P(ByGather, MaxContactsOverflowRaisesRunError) {
   TILLSIM_REQUIRE_GPU();
   const State s = colliding_column(1);
   const std::string on_gpu = overflow_message(*gpu(), s, 2000);
@@ -295,13 +321,46 @@ TEST(CudaParity, MaxContactsOverflowRaisesRunError) {
   EXPECT_EQ(b->status().step, 2000);
 }
 
-TEST(CudaParity, OverflowAtUploadOfADensePacking) {
+TEST_P(ByGather, OverflowAtUploadOfADensePacking) {
   TILLSIM_REQUIRE_GPU();
   State s = parity_packing(41, true, 6, 6, 5);
   for (Real& r : s.grains.radius) r = Real(0.0115);  // every lattice neighbour overlaps: ~6 contacts
   s.params.max_contacts = 2;
   const std::string m = overflow_message(*gpu(), s, 1);
   EXPECT_NE(m.find("max_contacts = 2"), std::string::npos) << m;
+}
+
+INSTANTIATE_TEST_SUITE_P(Gathers, ByGather, ::testing::ValuesIn(kCudaGathers),
+                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+
+#if defined(TILLSIM_HAVE_CUDA)
+// The gather a backend runs for an uploaded state, forced through TILLSIM_CUDA_GATHER.
+std::string gather_run(const State& s, const std::string& gather, int64_t steps, State* out) {
+  ScopedCudaGather env(gather);
+  auto b = gpu();
+  *out = run(*b, s, steps);
+  return cuda_gather_name(*b);
+}
+#endif
+
+TEST(CudaParity, AllGathersGiveIdenticalBits) {
+  TILLSIM_REQUIRE_GPU();
+#if defined(TILLSIM_HAVE_CUDA)
+  for (bool periodic_y : {true, false}) {
+    const State s = parity_packing(periodic_y ? 51 : 52, periodic_y);
+    State ref, other;
+    EXPECT_EQ(gather_run(s, "thread", 300, &ref).rfind("thread", 0), 0u);
+    for (const std::string g : {"lanes8", "lanes16", "warp"}) {
+      const std::string ran = gather_run(s, g, 300, &other);
+      EXPECT_EQ(ran.rfind(g, 0), 0u) << "asked for " << g << ", ran " << ran;
+      expect_identical(ref, other, ("thread vs " + g).c_str());
+    }
+    // The automatic choice for this small packing is a lane gather; it must agree too.
+    const std::string ran = gather_run(s, "", 300, &other);
+    std::cout << "[cuda] auto gather for " << s.grains.size() << " grains: " << ran << "\n";
+    expect_identical(ref, other, "thread vs auto");
+  }
+#endif
 }
 
 TEST(CudaParity, DescriptionNamesTheCard) {

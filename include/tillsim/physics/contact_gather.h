@@ -39,15 +39,78 @@ TILLSIM_HD inline void store_history(uint32_t s, GatherAccumulator& acc, uint32_
   ++acc.count;
 }
 
+// The 27 neighbour cells of cell (cx, cy, cz) in the fixed search order c = 0..26
+// (c = 9 (oz + 1) + 3 (oy + 1) + (ox + 1): z outermost, x innermost). False when neighbour c lies
+// outside a non-periodic face; else its index in *cell. Every gather (per grain, multi-lane)
+// visits cells in this order, which fixes the order of each grain's force sum.
+TILLSIM_HD inline bool neighbour_cell(int32_t c, int32_t cx, int32_t cy, int32_t cz, const CellGrid& grid,
+                                      uint32_t* cell) {
+  const int32_t iz = cz + c / 9 - 1;
+  if (iz < 0 || iz >= grid.nz) return false;
+  int32_t iy = cy + (c / 3) % 3 - 1;
+  if (iy < 0 || iy >= grid.ny) {
+    if (!grid.periodic_y) return false;
+    iy = (iy + grid.ny) % grid.ny;
+  }
+  int32_t ix = cx + c % 3 - 1;
+  if (ix < 0 || ix >= grid.nx) {
+    if (!grid.periodic_x) return false;
+    ix = (ix + grid.nx) % grid.nx;
+  }
+  *cell = cell_index(ix, iy, iz, grid);
+  return true;
+}
+constexpr int32_t kNeighbourCells = 27;
+
+// Separation d (minimum image, from partner j to grain i) and its square; true when the two
+// grains overlap. (A NaN distance counts as overlapping, so that a diverged state shows.)
+TILLSIM_HD inline bool pair_touching(Vec3 xi, Real ri, Vec3 xj, Real rj, const CellGrid& grid, Vec3* d,
+                                     Real* dist2) {
+  *d = min_image(Vec3{xi.x - xj.x, xi.y - xj.y, xi.z - xj.z}, grid);
+  *dist2 = dot(*d, *d);
+  const Real rsum = ri + rj;
+  return !(*dist2 >= rsum * rsum);
+}
+
+// Contact of grain i (radius ri, velocity vi, angular velocity wi) with grain j at separation d
+// (dist2 = |d|^2, from pair_touching), with the tangential history d_old of the step before.
+TILLSIM_HD inline ContactOutcome evaluate_pair(Vec3 d, Real dist2, Real ri, Real rj, Vec3 vi, Vec3 wi, Vec3 vj,
+                                               Vec3 wj, Vec3 d_old, const SimParams& p) {
+  const Real rsum = ri + rj;
+  const Real dist = sqrt(dist2);
+  const Vec3 n = (Real(1) / dist) * d;
+  const Real delta = rsum - dist;
+  const Vec3 vc = vi - vj - cross(ri * wi + rj * wj, n);
+  return contact_law(n, delta, contact_stiffness(p.material.E, ri, rj), ri - Real(0.5) * delta, vc, d_old,
+                     p.material, p.dt);
+}
+
+// Overlap *delta (m) of grain i with plane pl; true when the plane is active and they touch.
+TILLSIM_HD inline bool wall_touching(const Plane& pl, Vec3 xi, Real ri, Real* delta) {
+  if (!pl.active) return false;
+  const Real dist = dot(xi - pl.point, pl.normal);
+  *delta = ri - dist;
+  return !(*delta <= Real(0));
+}
+
+// Contact of grain i with plane pl (same law, k = E pi r_i, contact point on the plane).
+TILLSIM_HD inline ContactOutcome evaluate_wall(const Plane& pl, Real delta, Real ri, Vec3 vi, Vec3 wi, Vec3 d_old,
+                                               const SimParams& p) {
+  const Vec3 n = pl.normal;
+  const Vec3 vc = vi - pl.velocity - cross(ri * wi, n);
+  return contact_law(n, delta, contact_stiffness(p.material.E, ri, ri), ri - delta, vc, d_old, p.material, p.dt);
+}
+
 // Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz
 // and the new history of slot s. `prev` is the previous history, already in slot order.
+// Order of the sums: the 27 cells in neighbour_cell order, slots ascending within a cell, then
+// the walls by index. The CUDA multi-lane gather (cuda/gather_lanes.cu) keeps this order.
 TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const HistoryView& prev, const CellGrid& grid,
                                        const SimParams& p, const WallSet& walls) {
   const Vec3 xi{g.x[s], g.y[s], g.z[s]};
   const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
   const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
   const Real ri = g.r[s];
-  const Real dt = p.dt;
   const int32_t maxc = p.max_contacts;
   GatherAccumulator acc;
   Real wall_fz = 0;
@@ -55,61 +118,34 @@ TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const His
   const int32_t cx = cell_coord(xi.x, grid.origin.x, grid.inv_size.x, grid.nx);
   const int32_t cy = cell_coord(xi.y, grid.origin.y, grid.inv_size.y, grid.ny);
   const int32_t cz = cell_coord(xi.z, grid.origin.z, grid.inv_size.z, grid.nz);
-  for (int32_t oz = -1; oz <= 1; ++oz) {
-    const int32_t iz = cz + oz;
-    if (iz < 0 || iz >= grid.nz) continue;
-    for (int32_t oy = -1; oy <= 1; ++oy) {
-      int32_t iy = cy + oy;
-      if (iy < 0 || iy >= grid.ny) {
-        if (!grid.periodic_y) continue;
-        iy = (iy + grid.ny) % grid.ny;
-      }
-      for (int32_t ox = -1; ox <= 1; ++ox) {
-        int32_t ix = cx + ox;
-        if (ix < 0 || ix >= grid.nx) {
-          if (!grid.periodic_x) continue;
-          ix = (ix + grid.nx) % grid.nx;
-        }
-        const uint32_t c = cell_index(ix, iy, iz, grid);
-        const uint32_t end = g.cell_end[c];
-        for (uint32_t t = g.cell_start[c]; t < end; ++t) {
-          if (t == s) continue;
-          const Vec3 d = min_image(Vec3{xi.x - g.x[t], xi.y - g.y[t], xi.z - g.z[t]}, grid);
-          const Real rj = g.r[t];
-          const Real dist2 = dot(d, d);
-          const Real rsum = ri + rj;
-          if (dist2 >= rsum * rsum) continue;
-          const Real dist = sqrt(dist2);
-          const Vec3 n = (Real(1) / dist) * d;
-          const Real delta = rsum - dist;
-          const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
-          const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
-          const Vec3 vc = vi - vj - cross(ri * wi + rj * wj, n);
-          const uint32_t idj = g.id[t];
-          const Vec3 d_old = find_history(s, idj, g.n, maxc, prev);
-          const ContactOutcome o = contact_law(n, delta, contact_stiffness(p.material.E, ri, rj),
-                                               ri - Real(0.5) * delta, vc, d_old, p.material, dt);
-          acc.force += o.force;
-          acc.torque += o.torque;
-          store_history(s, acc, idj, o.delta_t, g, maxc);
-        }
-      }
+  for (int32_t nc = 0; nc < kNeighbourCells; ++nc) {
+    uint32_t c = 0;
+    if (!neighbour_cell(nc, cx, cy, cz, grid, &c)) continue;
+    const uint32_t end = g.cell_end[c];
+    for (uint32_t t = g.cell_start[c]; t < end; ++t) {
+      if (t == s) continue;
+      Vec3 d;
+      Real dist2;
+      const Real rj = g.r[t];
+      if (!pair_touching(xi, ri, Vec3{g.x[t], g.y[t], g.z[t]}, rj, grid, &d, &dist2)) continue;
+      const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
+      const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
+      const uint32_t idj = g.id[t];
+      const Vec3 d_old = find_history(s, idj, g.n, maxc, prev);
+      const ContactOutcome o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, d_old, p);
+      acc.force += o.force;
+      acc.torque += o.torque;
+      store_history(s, acc, idj, o.delta_t, g, maxc);
     }
   }
 
-  // Walls (same law, k = E pi r_i, contact point on the plane).
   for (int32_t w = 0; w < kMaxWalls; ++w) {
     const Plane& pl = walls.plane[w];
-    if (!pl.active) continue;
-    const Real dist = dot(xi - pl.point, pl.normal);
-    const Real delta = ri - dist;
-    if (delta <= Real(0)) continue;
-    const Vec3 n = pl.normal;
-    const Vec3 vc = vi - pl.velocity - cross(ri * wi, n);
+    Real delta;
+    if (!wall_touching(pl, xi, ri, &delta)) continue;
     const uint32_t code = kWallPartnerBase + uint32_t(w);
     const Vec3 d_old = find_history(s, code, g.n, maxc, prev);
-    const ContactOutcome o = contact_law(n, delta, contact_stiffness(p.material.E, ri, ri), ri - delta, vc, d_old,
-                                         p.material, dt);
+    const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, d_old, p);
     acc.force += o.force;
     acc.torque += o.torque;
     if (w == kWallTop) wall_fz -= o.force.z;
