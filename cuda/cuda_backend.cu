@@ -11,6 +11,7 @@
 #include "cuda_check.cuh"
 #include "device_buffer.cuh"
 #include "device_scalars.cuh"
+#include "fluid_stage.cuh"
 #include "gather_lanes.cuh"
 #include "grain_kernels.cuh"
 #include "grain_storage.h"
@@ -65,6 +66,7 @@ class CudaBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
+  bool supports_fluid() const override { return true; }  // fluid (issue 4): cuda/fluid_stage.cuh
   WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
 
   uint64_t device_bytes() const;
@@ -127,6 +129,7 @@ class CudaBackend final : public Backend {
   cudaGraphExec_t graphs_[kGraphSizes][2] = {{nullptr, nullptr}, {nullptr, nullptr}};
   bool use_graphs_ = true;
   cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
+  FluidStage fluid_;  // fluid (issue 4): the pore-pressure grid and its stage
 };
 
 void CudaBackend::reset_graphs() {
@@ -149,6 +152,7 @@ void CudaBackend::launch_step(bool joined) {
   launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
                          stream_);
   sort_and_contacts(params_);
+  if (fluid_.enabled()) fluid_.after_contacts(view(cur_), scalars(), stream_);  // fluid (issue 4)
 }
 
 void CudaBackend::sort_and_contacts(const SimParams& p) {
@@ -235,7 +239,7 @@ uint64_t CudaBackend::device_bytes() const {
     b += h_partner_[set].bytes();
     for (int c = 0; c < 3; ++c) b += h_d_[set][c].bytes();
   }
-  return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes();
+  return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes() + fluid_.bytes();
 }
 
 void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
@@ -328,6 +332,7 @@ void CudaBackend::upload(const State& s) {
     check_overflow();
   }
   // Otherwise forces, torques, wall force and history come from the file (exact restart).
+  fluid_.upload(s, grid_, view(cur_), scalars(), stream_);  // fluid (issue 4)
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
 }
 
@@ -375,7 +380,9 @@ void CudaBackend::advance(int64_t steps) {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   launch_step(false);
   int64_t left = steps - 1;
-  if (use_graphs_ && !stage_events_)
+  // fluid (issue 4): its data-dependent Jacobi loop reads the device once per fluid step, so
+  // steps with the fluid on are launched directly, never from a graph (fluid_stage.cuh).
+  if (use_graphs_ && !stage_events_ && !fluid_.enabled())
     for (int g = 0; g < kGraphSizes; ++g)
       for (; left >= kGraphSteps[g]; left -= kGraphSteps[g])
         TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(g), stream_));
@@ -429,6 +436,7 @@ BackendStatus CudaBackend::status() {
   st.t = sc.t;
   st.step = sc.step;
   st.max_contacts_seen = max_seen;
+  fluid_.fill_status(st);  // fluid (issue 4)
   return st;
 }
 
@@ -450,6 +458,7 @@ void CudaBackend::download(State& s) {
   DeviceScalars sc{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  fluid_.download(s, h.id, stream_);  // fluid (issue 4): h.id holds the ids of the current slots
   host_.store(s);
   s.params.top = sc.top;
   s.time.t = sc.t;
@@ -463,6 +472,7 @@ void CudaBackend::set_params(const SimParams& p) {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   reset_graphs();
   params_ = p;
+  fluid_.set_params(p);  // fluid (issue 4)
   if (!scalars_.data()) return;
   // The top wall (its mode and state) comes with the parameters, as in the CPU backend.
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&scalars()->top, &params_.top, sizeof(TopWall), cudaMemcpyHostToDevice, stream_));

@@ -1,0 +1,152 @@
+#include <cub/block/block_reduce.cuh>
+
+#include "cuda_check.cuh"
+#include "fluid_kernels.cuh"
+
+namespace tillsim::gpu {
+namespace {
+
+struct CombineResidual {
+  __device__ JacobiResidual operator()(const JacobiResidual& a, const JacobiResidual& b) const {
+    return jacobi_residual_combine(a, b);
+  }
+};
+using ResidualReduce = cub::BlockReduce<JacobiResidual, kFluidBlock>;
+
+__global__ void fluid_begin_kernel(FluidGrid g, FluidParams fp, const DeviceScalars* sc, FluidScalars* fs,
+                                   Real t_ahead) {
+  FluidScalars s{};
+  s.k_top = fluid_top_layer(g, sc->top);
+  s.p_top = fluid_p_top(fp, sc->t + t_ahead);
+  s.residual = 0;
+  s.done = 0;
+  s.iterations = 0;
+  *fs = s;
+}
+
+__global__ void fluid_porosity_kernel(GrainView v, CellGrid cg, FluidGrid g, FluidParams fp, FluidView f, Real dt_f,
+                                      int32_t first) {
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  if (c >= f.n_cells) return;
+  fluid_cell_porosity(c, v, cg, g, fp, f, dt_f, first);
+}
+
+__global__ void fluid_source_kernel(FluidGrid g, FluidParams fp, FluidView f, const FluidScalars* fs,
+                                    int32_t with_source) {
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  if (c >= f.n_cells) return;
+  // Each thread reads and writes only its own cell of p: no ordering between cells is needed.
+  if (with_source) {
+    fluid_cell_source(c, g, fp, f);
+    f.p_old[c] = f.p[c];  // time level n; also the warm start of the iteration
+  }
+  const uint64_t first_dirichlet = uint64_t(fs->k_top) * uint64_t(g.nx) * uint64_t(g.ny);
+  if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
+}
+
+template <bool Check>
+__global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidParams fp, FluidView f,
+                                                                   Real dt_f, const FluidScalars* fs,
+                                                                   JacobiResidual* block_out) {
+  if (fs->done) return;  // the same value for every thread: whole blocks leave together
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  JacobiResidual r{};
+  if (c < f.n_cells) {
+    const Real pn = darcy_jacobi_update(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+    if (Check) r = JacobiResidual{Real(fabs(pn - f.p[c])), Real(fabs(pn))};
+    f.p_next[c] = pn;
+  }
+  if (Check) {
+    __shared__ typename ResidualReduce::TempStorage temp;
+    const JacobiResidual b = ResidualReduce(temp).Reduce(r, CombineResidual{});
+    if (threadIdx.x == 0) block_out[blockIdx.x] = b;
+  }
+}
+
+__global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiResidual* block_in, uint32_t n_blocks,
+                                                                   FluidScalars* fs, Real tolerance, int32_t it) {
+  if (fs->done) return;
+  JacobiResidual r{};
+  for (uint32_t b = threadIdx.x; b < n_blocks; b += blockDim.x) r = jacobi_residual_combine(r, block_in[b]);
+  __shared__ typename ResidualReduce::TempStorage temp;
+  const JacobiResidual all = ResidualReduce(temp).Reduce(r, CombineResidual{});
+  if (threadIdx.x == 0) {
+    const Real residual = jacobi_scaled_residual(all);
+    fs->residual = residual;
+    fs->iterations = it;
+    if (residual <= tolerance) fs->done = 1;
+  }
+}
+
+__global__ void fluid_gradient_kernel(FluidGrid g, FluidView f) {
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  if (c >= f.n_cells) return;
+  fluid_cell_gradient(c, g, f);
+}
+
+__global__ void fluid_force_kernel(GrainView v, FluidGrid g, FluidParams fp, FluidView f, Vec3 gravity, Real* out_x,
+                                   Real* out_y, Real* out_z) {
+  const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
+  if (s >= v.n) return;
+  const Vec3 ff = grain_fluid_force(s, v, g, fp, f, gravity);
+  out_x[s] = ff.x, out_y[s] = ff.y, out_z[s] = ff.z;
+  v.fx[s] += ff.x;
+  v.fy[s] += ff.y;
+  v.fz[s] += ff.z;
+}
+
+}  // namespace
+
+void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceScalars* sc, FluidScalars* fs,
+                        Real t_ahead, cudaStream_t stream) {
+  fluid_begin_kernel<<<1, 1, 0, stream>>>(g, fp, sc, fs, t_ahead);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_begin_kernel");
+}
+
+void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGrid& g, const FluidParams& fp,
+                           const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  fluid_porosity_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(v, cg, g, fp, f, dt_f, first);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_porosity_kernel");
+}
+
+void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidView& f, const FluidScalars* fs,
+                         int32_t with_source, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  fluid_source_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(g, fp, f, fs, with_source);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_source_kernel");
+}
+
+void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                         const FluidScalars* fs, bool check, JacobiResidual* block_out, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  const uint32_t blocks = fluid_blocks(f.n_cells);
+  if (check) {
+    jacobi_sweep_kernel<true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
+    TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel<check>");
+  } else {
+    jacobi_sweep_kernel<false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
+    TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel");
+  }
+}
+
+void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,
+                         int32_t it, cudaStream_t stream) {
+  jacobi_check_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs, tolerance, it);
+  TILLSIM_CUDA_CHECK_LAUNCH("jacobi_check_kernel");
+}
+
+void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  fluid_gradient_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(g, f);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_gradient_kernel");
+}
+
+void launch_fluid_forces(const GrainView& v, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                         Vec3 gravity, Real* out_x, Real* out_y, Real* out_z, cudaStream_t stream) {
+  if (v.n == 0) return;
+  fluid_force_kernel<<<fluid_blocks(v.n), kFluidBlock, 0, stream>>>(v, g, fp, f, gravity, out_x, out_y, out_z);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_force_kernel");
+}
+
+}  // namespace tillsim::gpu

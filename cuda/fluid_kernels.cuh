@@ -1,0 +1,59 @@
+// Launchers of the pore-pressure kernels (seed eq. 5). Each kernel is thin: one thread per fluid
+// cell (or per grain), calling the TILLSIM_HD functions of tillsim/physics/fluid.h exactly as the
+// CPU loops of CpuBackend::fluid_grain_to_grid / fluid_solve / fluid_forces do.
+#pragma once
+#include <cuda_runtime.h>
+
+#include "device_scalars.cuh"
+#include "tillsim/physics/fluid.h"
+
+namespace tillsim::gpu {
+
+// Per fluid step scalars kept on the device: the Dirichlet layer and value of the step, and the
+// state of the Jacobi iteration (set by the check kernel, read back once per batch of sweeps).
+struct FluidScalars {
+  Real p_top;          // p_top(t) of this fluid step, Pa
+  Real residual;       // scaled residual of the last checked sweep
+  int32_t k_top;       // first Dirichlet cell layer
+  int32_t done;        // 1 once a checked sweep met the tolerance: later sweeps return at once
+  int32_t iterations;  // sweep index of the last checked sweep
+  int32_t pad;
+};
+
+// Threads per block of the per-cell kernels; the sweep writes one JacobiResidual per block.
+constexpr int kFluidBlock = 256;
+inline uint32_t fluid_blocks(uint32_t n) { return (n + kFluidBlock - 1) / kFluidBlock; }
+
+// Start of a fluid step: k_top = fluid_top_layer(grid, sc->top), p_top = fluid_p_top(fp, sc->t +
+// t_ahead) (t_ahead = dt inside a step, whose clock the device advances only in the next kernel;
+// 0 at upload), done = iterations = 0, residual = 0.
+void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceScalars* sc, FluidScalars* fs,
+                        Real t_ahead, cudaStream_t stream);
+
+// fluid_cell_porosity of every cell (gather over the grains of the contact cells of `v`).
+void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGrid& g, const FluidParams& fp,
+                           const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream);
+
+// with_source: fluid_cell_source and p_old = p of every cell; then (always) the cells of the layers
+// at and above fs->k_top take p = fs->p_top.
+void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidView& f, const FluidScalars* fs,
+                         int32_t with_source, cudaStream_t stream);
+
+// One Jacobi sweep f.p -> f.p_next (darcy_jacobi_update), skipped when fs->done. check: each block
+// also writes the max-combined JacobiResidual of its cells to block_out[blockIdx.x].
+void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                         const FluidScalars* fs, bool check, JacobiResidual* block_out, cudaStream_t stream);
+
+// After a checked sweep `it`: combine the n_blocks block results (one block, fixed order), set
+// fs->residual, fs->iterations = it and fs->done when residual <= tolerance. Skipped when fs->done.
+void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,
+                         int32_t it, cudaStream_t stream);
+
+// fluid_cell_gradient of every cell (grad p of f.p).
+void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream);
+
+// Per grain: ff = grain_fluid_force; out = ff; v.f += ff.
+void launch_fluid_forces(const GrainView& v, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                         Vec3 gravity, Real* out_x, Real* out_y, Real* out_z, cudaStream_t stream);
+
+}  // namespace tillsim::gpu

@@ -1,0 +1,213 @@
+#include <algorithm>
+#include <vector>
+
+#include "fluid_stage.cuh"
+#include "tillsim/error.h"
+#include "tillsim/fluid.h"
+
+namespace tillsim::gpu {
+
+FluidStage::~FluidStage() {
+  if (host_scalars_) cudaFreeHost(host_scalars_);
+}
+
+FluidView FluidStage::view() const {
+  FluidView f;
+  f.n_cells = grid_.n_cells();
+  f.p = cell_[kP0 + pcur_].data(), f.p_next = cell_[kP0 + (1 - pcur_)].data(), f.p_old = cell_[kPOld].data();
+  f.phi = cell_[kPhi].data(), f.dphi_dt = cell_[kDphi].data(), f.k = cell_[kK].data();
+  f.vx = cell_[kVX].data(), f.vy = cell_[kVY].data(), f.vz = cell_[kVZ].data();
+  f.src = cell_[kSrc].data();
+  f.gx = cell_[kGX].data(), f.gy = cell_[kGY].data(), f.gz = cell_[kGZ].data();
+  return f;
+}
+
+uint64_t FluidStage::bytes() const {
+  uint64_t b = block_res_.bytes() + scalars_.bytes();
+  for (const auto& a : cell_) b += a.bytes();
+  for (const auto& a : ff_) b += a.bytes();
+  return b;
+}
+
+void FluidStage::fill_status(BackendStatus& st) const {
+  st.fluid_steps = fluid_steps_;
+  st.fluid_unconverged_total = unconverged_total_;
+  st.fluid_unconverged_run = unconverged_run_;
+  st.fluid_iterations = iterations_;
+  st.fluid_residual = residual_;
+}
+
+void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, const DeviceScalars* sc,
+                        cudaStream_t stream) {
+  params_ = s.params;
+  cgrid_ = cg;
+  n_grains_ = uint32_t(s.grains.size());
+  step_ = s.time.step;
+  pcur_ = 0;
+  fluid_steps_ = unconverged_total_ = 0;
+  iterations_ = 0;
+  residual_ = 0;
+  batch_hint_ = 0;
+  unconverged_run_ = s.fluid.unconverged;
+  on_ = params_.fluid.enabled != 0;
+  if (!on_) {
+    for (auto& a : cell_) a.release();
+    for (auto& a : ff_) a.release();
+    block_res_.release();
+    scalars_.release();
+    return;
+  }
+  const FluidParams& fp = params_.fluid;
+  grid_ = make_fluid_grid(params_);
+  const size_t nc = grid_.n_cells();
+  for (auto& a : cell_) a.allocate(nc);
+  for (auto& a : ff_) a.allocate(n_grains_);
+  block_res_.allocate(fluid_blocks(uint32_t(nc)));
+  scalars_.allocate(1);
+  if (!host_scalars_) {
+    void* h = nullptr;
+    TILLSIM_CUDA_CHECK(cudaMallocHost(&h, sizeof(FluidScalars)));
+    host_scalars_ = static_cast<FluidScalars*>(h);
+  }
+
+  // Host staging exactly as CpuBackend::upload: arrays of the file, or the defaults.
+  auto from = [&](const std::vector<Real>& src, Real def) {
+    return src.size() == nc ? src : std::vector<Real>(nc, def);
+  };
+  std::vector<Real> p = from(s.fluid.p, fluid_p_top(fp, s.time.t));
+  std::vector<Real> phi = from(s.fluid.phi, fp.phi_max), dphi = from(s.fluid.dphi_dt, 0), k = from(s.fluid.k, 0);
+  std::vector<Real> vx = from(s.fluid.vx, 0), vy = from(s.fluid.vy, 0), vz = from(s.fluid.vz, 0);
+  if (fp.fixed_porosity) {
+    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
+    for (size_t c = 0; c < nc; ++c) k[c] = kozeny_carman(phi[c], fp.k_c);
+    std::fill(dphi.begin(), dphi.end(), Real(0));
+    std::fill(vx.begin(), vx.end(), Real(0));
+    std::fill(vy.begin(), vy.end(), Real(0));
+    std::fill(vz.begin(), vz.end(), Real(0));
+  }
+  cell_[kP0].copy_from_host(p.data(), nc, stream);
+  cell_[kPhi].copy_from_host(phi.data(), nc, stream);
+  cell_[kDphi].copy_from_host(dphi.data(), nc, stream);
+  cell_[kK].copy_from_host(k.data(), nc, stream);
+  cell_[kVX].copy_from_host(vx.data(), nc, stream);
+  cell_[kVY].copy_from_host(vy.data(), nc, stream);
+  cell_[kVZ].copy_from_host(vz.data(), nc, stream);
+  for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ)})
+    if (nc) TILLSIM_CUDA_CHECK(cudaMemsetAsync(cell_[a].data(), 0, nc * sizeof(Real), stream));
+  // Per-grain fluid force: slot == id after the upload of the grains (id order).
+  const std::vector<Real>* fsrc[3] = {&s.fluid.grain_fx, &s.fluid.grain_fy, &s.fluid.grain_fz};
+  for (int d = 0; d < 3; ++d) {
+    if (fsrc[d]->size() == n_grains_)
+      ff_[d].copy_from_host(fsrc[d]->data(), n_grains_, stream);
+    else if (n_grains_)
+      TILLSIM_CUDA_CHECK(cudaMemsetAsync(ff_[d].data(), 0, size_t(n_grains_) * sizeof(Real), stream));
+  }
+
+  if (s.time.step == 0) {
+    // Dirichlet layers take p_top(t) now; the porosity of the initial packing (no dphi/dt yet);
+    // the fluid force joins F(0).
+    launch_fluid_begin(grid_, fp, sc, scalars_.data(), Real(0), stream);
+    launch_fluid_source(grid_, fp, view(), scalars_.data(), 0, stream);
+    if (!fp.fixed_porosity)
+      launch_fluid_porosity(v, cgrid_, grid_, fp, view(), Real(fp.n_dem) * params_.dt, 1, stream);
+    gradients(stream);
+    forces(v, stream);
+  } else {
+    gradients(stream);  // a function of p alone: the same bits as after the solve that wrote p
+  }
+  // The staging vectors die here.
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
+}
+
+void FluidStage::after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream) {
+  ++step_;
+  if (step_ % params_.fluid.n_dem == 0) {
+    if (!params_.fluid.fixed_porosity)
+      launch_fluid_porosity(v, cgrid_, grid_, params_.fluid, view(), Real(params_.fluid.n_dem) * params_.dt, 0,
+                            stream);
+    solve(sc, stream);
+  }
+  forces(v, stream);
+}
+
+void FluidStage::forces(const GrainView& v, cudaStream_t stream) {
+  launch_fluid_forces(v, grid_, params_.fluid, view(), params_.gravity, ff_[0].data(), ff_[1].data(), ff_[2].data(),
+                      stream);
+}
+
+void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
+  const FluidParams fp = params_.fluid;
+  const Real dt_f = Real(fp.n_dem) * params_.dt;
+  FluidScalars* fs = scalars_.data();
+  // The device clock is advanced by the next step's first kernel: this step ends at sc->t + dt.
+  launch_fluid_begin(grid_, fp, sc, fs, params_.dt, stream);
+  launch_fluid_source(grid_, fp, view(), fs, 1, stream);
+  const uint32_t nb = fluid_blocks(grid_.n_cells());
+  const int64_t max_iter = fp.max_iter;
+  const int64_t every = kJacobiCheckEvery;
+  auto round_up = [&](int64_t n) { return (n + every - 1) / every * every; };
+  // Batches end on checked sweeps. The first is as long as the last step's iteration; if that is
+  // not enough, the step is probably close: add batches of an eighth of it, doubling.
+  int64_t batch = std::max<int64_t>(every, round_up(batch_hint_));
+  int64_t more = std::max<int64_t>(4 * every, round_up(batch / 8));
+  FluidScalars r{};
+  int64_t it = 0;
+  while (it < max_iter) {
+    const int64_t end = std::min(max_iter, round_up(it + batch));
+    for (; it < end;) {
+      ++it;
+      const bool check = it % every == 0 || it == max_iter;
+      FluidView f = view();
+      if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
+      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, block_res_.data(), stream);
+      if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
+    }
+    TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, fs, sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));
+    TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
+    r = *host_scalars_;
+    if (r.done) break;
+    batch = more;
+    more = std::min<int64_t>(2 * more, 1 << 14);
+  }
+  // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
+  if (r.iterations & 1) pcur_ = 1 - pcur_;
+  batch_hint_ = r.iterations;
+  ++fluid_steps_;
+  iterations_ = r.iterations;
+  residual_ = r.residual;
+  if (r.done) {
+    unconverged_run_ = 0;
+  } else {
+    ++unconverged_total_;
+    ++unconverged_run_;
+    if (unconverged_run_ >= fp.max_unconverged)
+      throw RunError(fluid_unconverged_message(unconverged_run_, step_, residual_, iterations_, fp));
+  }
+  gradients(stream);
+}
+
+void FluidStage::download(State& s, const uint32_t* ids, cudaStream_t stream) {
+  if (!on_) return;
+  const size_t nc = grid_.n_cells();
+  FluidState& f = s.fluid;
+  std::vector<Real>* dst[7] = {&f.p, &f.phi, &f.dphi_dt, &f.k, &f.vx, &f.vy, &f.vz};
+  const int src[7] = {kP0 + pcur_, kPhi, kDphi, kK, kVX, kVY, kVZ};
+  for (int a = 0; a < 7; ++a) {
+    dst[a]->resize(nc);
+    cell_[src[a]].copy_to_host(dst[a]->data(), nc, stream);
+  }
+  std::vector<Real> ff[3];
+  for (int d = 0; d < 3; ++d) {
+    ff[d].resize(n_grains_);
+    ff_[d].copy_to_host(ff[d].data(), n_grains_, stream);
+  }
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
+  f.unconverged = unconverged_run_;
+  f.grain_fx.assign(n_grains_, 0), f.grain_fy.assign(n_grains_, 0), f.grain_fz.assign(n_grains_, 0);
+  for (uint32_t sl = 0; sl < n_grains_; ++sl) {
+    const uint32_t i = ids[sl];
+    f.grain_fx[i] = ff[0][sl], f.grain_fy[i] = ff[1][sl], f.grain_fz[i] = ff[2][sl];
+  }
+}
+
+}  // namespace tillsim::gpu

@@ -1,0 +1,72 @@
+// The pore-pressure stage of the CUDA backend (params.fluid.enabled): the fluid grid in device
+// arrays and the stage order of CpuBackend (the reference), kernel for loop.
+//
+// One fluid step (every n_dem grain steps, after the contact gather):
+//   begin (1 thread: k_top from the device top wall, p_top at the device clock), porosity
+//   (unless fixed_porosity), source + p_old + Dirichlet layers, then Jacobi sweeps p <-> p_next
+//   enqueued in batches. Every kJacobiCheckEvery-th sweep (and the max_iter-th) writes per-block
+//   maxima of (|dp|, |p|) and a one-block check kernel combines them (order-free max: the CPU
+//   takes the same number of sweeps), stores the residual and sets a device `done` flag; every
+//   sweep and check after it returns at once. The host reads one FluidScalars (pinned) per batch:
+//   the first batch is the previous step's sweep count, so a warm-started step normally costs one
+//   host sync; an unconverged batch doubles. Then the gradient. Every step: the fluid force per grain.
+// Non-convergence is counted on the host exactly as the CPU backend counts it (same RunError).
+// The data-dependent sweep count does not fit a fixed CUDA graph: the backend runs steps with the
+// fluid on outside graphs (see CudaBackend::advance).
+#pragma once
+#include <cuda_runtime.h>
+
+#include "device_buffer.cuh"
+#include "fluid_kernels.cuh"
+#include "tillsim/backend.h"
+#include "tillsim/state.h"
+
+namespace tillsim::gpu {
+
+class FluidStage {
+ public:
+  FluidStage() = default;
+  ~FluidStage();
+  FluidStage(const FluidStage&) = delete;
+  FluidStage& operator=(const FluidStage&) = delete;
+
+  bool enabled() const { return on_; }
+  // After the grains, the device scalars and (at step 0) the priming contacts are on the device:
+  // fluid arrays from the file (or defaults), and at step 0 the Dirichlet layers, the porosity of
+  // the packing and the fluid force added to F(0). `v` is the current slot order (sorted at step 0).
+  void upload(const State& s, const CellGrid& cg, const GrainView& v, const DeviceScalars* sc, cudaStream_t stream);
+  // After the contact stage of a step (grains in `v`, clock and step of the device not yet
+  // advanced): the fluid step when (step + 1) % n_dem == 0, then the fluid force of every grain.
+  void after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream);
+  // Fluid arrays into s.fluid; `ids` are the grain ids of the current slots (host copy).
+  void download(State& s, const uint32_t* ids, cudaStream_t stream);
+  void set_params(const SimParams& p) { params_ = p; }
+  void fill_status(BackendStatus& st) const;
+  uint64_t bytes() const;
+
+ private:
+  enum CellArray { kP0, kP1, kPOld, kPhi, kDphi, kK, kVX, kVY, kVZ, kSrc, kGX, kGY, kGZ, kCellArrays };
+  FluidView view() const;  // p = current pressure buffer, p_next = the other
+  void solve(const DeviceScalars* sc, cudaStream_t stream);
+  void forces(const GrainView& v, cudaStream_t stream);
+  void gradients(cudaStream_t stream) { launch_fluid_gradient(grid_, view(), stream); }
+
+  bool on_ = false;
+  SimParams params_{};
+  CellGrid cgrid_{};
+  FluidGrid grid_{};
+  uint32_t n_grains_ = 0;
+  int pcur_ = 0;         // which of kP0/kP1 holds p
+  int64_t step_ = 0;     // host mirror of the device step count (advance runs exactly n steps)
+  DeviceBuffer<Real> cell_[kCellArrays];
+  DeviceBuffer<Real> ff_[3];  // fluid force per grain, slot order
+  DeviceBuffer<JacobiResidual> block_res_;
+  DeviceBuffer<FluidScalars> scalars_;
+  FluidScalars* host_scalars_ = nullptr;  // pinned read-back of scalars_
+  int64_t fluid_steps_ = 0, unconverged_total_ = 0;
+  int32_t unconverged_run_ = 0, iterations_ = 0;
+  Real residual_ = 0;
+  int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
+};
+
+}  // namespace tillsim::gpu

@@ -1,0 +1,331 @@
+// CPU-GPU parity of the pore-pressure stage (issue 4), run on a real GPU (every case skips
+// without one): pressure, porosity fields and fluid forces after upload, one and many coupled
+// steps; the same Jacobi sweep counts and the same non-convergence error; bitwise reproducible GPU
+// runs with the fluid on. The verification cases themselves (Terzaghi, steady state, lattice
+// porosity, seepage, non-convergence, restart) run on both backends in test_fluid.cpp.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "fluid_conformance.h"
+#include "test_support.h"
+#include "tillsim/error.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
+
+namespace tillsim::test {
+namespace {
+
+bool gpu_usable(std::string* why) {
+#if defined(TILLSIM_HAVE_CUDA)
+  return cuda_backend_usable(0, why);
+#else
+  *why = "this build has no CUDA backend";
+  return false;
+#endif
+}
+
+#define TILLSIM_REQUIRE_GPU()                                          \
+  do {                                                                 \
+    std::string why_;                                                  \
+    if (!gpu_usable(&why_)) GTEST_SKIP() << "no usable GPU: " << why_; \
+  } while (0)
+
+constexpr double kRoundOff = sizeof(Real) == 8 ? 1e-12 : 2e-4;
+
+// The one-grain-per-thread contact gather sums a grain's contacts in the CPU's order; parity to
+// round-off is asked of it (other gathers are covered by test_cuda_parity). Restores the variable.
+class ThreadGather {
+ public:
+  ThreadGather() {
+    const char* old = std::getenv("TILLSIM_CUDA_GATHER");
+    had_ = old != nullptr;
+    if (had_) old_ = old;
+    setenv("TILLSIM_CUDA_GATHER", "thread", 1);
+  }
+  ~ThreadGather() {
+    if (had_)
+      setenv("TILLSIM_CUDA_GATHER", old_.c_str(), 1);
+    else
+      unsetenv("TILLSIM_CUDA_GATHER");
+  }
+
+ private:
+  bool had_ = false;
+  std::string old_;
+};
+
+std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
+
+double max_abs(const std::vector<Real>& a) {
+  double m = 0;
+  for (Real v : a) m = std::max(m, std::fabs(double(v)));
+  return m;
+}
+
+// Largest |a_i - b_i| over a group of fields relative to `scale` (default: the largest |a_i|).
+double group_error(const std::vector<const std::vector<Real>*>& a, const std::vector<const std::vector<Real>*>& b,
+                   double scale = -1) {
+  double s = 0, err = 0;
+  for (size_t f = 0; f < a.size(); ++f) {
+    s = std::max(s, max_abs(*a[f]));
+    EXPECT_EQ(a[f]->size(), b[f]->size());
+    for (size_t i = 0; i < std::min(a[f]->size(), b[f]->size()); ++i)
+      err = std::max(err, std::fabs(double((*a[f])[i]) - double((*b[f])[i])));
+  }
+  if (scale >= 0) s = scale;
+  return s > 0 ? err / s : err;
+}
+
+// Fluid fields and forces of a CPU and a GPU state agree to `tol` (relative to each group's
+// largest value; dphi/dt in units of the porosity change over one fluid step).
+void expect_fluid_close(const State& c, const State& g, double tol, const std::string& when) {
+  const FluidState &a = c.fluid, &b = g.fluid;
+  ASSERT_EQ(a.p.size(), b.p.size()) << when;
+  ASSERT_FALSE(a.p.empty()) << when << ": no fluid arrays downloaded";
+  const double dt_f = double(c.params.fluid.n_dem) * double(c.params.dt);
+  const double e_p = group_error({&a.p}, {&b.p});
+  const double e_phi = group_error({&a.phi}, {&b.phi});
+  const double e_dphi = group_error({&a.dphi_dt}, {&b.dphi_dt}, max_abs(a.phi) / dt_f);
+  const double e_k = group_error({&a.k}, {&b.k});
+  const double e_v = group_error({&a.vx, &a.vy, &a.vz}, {&b.vx, &b.vy, &b.vz});
+  const double e_ff = group_error({&a.grain_fx, &a.grain_fy, &a.grain_fz}, {&b.grain_fx, &b.grain_fy, &b.grain_fz});
+  const double e_f = group_error({&c.grains.fx, &c.grains.fy, &c.grains.fz}, {&g.grains.fx, &g.grains.fy, &g.grains.fz});
+  const double e_x = group_error({&c.grains.x, &c.grains.y, &c.grains.z}, {&g.grains.x, &g.grains.y, &g.grains.z});
+  const bool bits = a.p == b.p && a.phi == b.phi && a.grain_fz == b.grain_fz && c.grains.fz == g.grains.fz;
+  std::cout << "[fluid parity " << when << "] relative max error: p " << e_p << ", phi " << e_phi << ", dphi/dt "
+            << e_dphi << ", k " << e_k << ", vbar " << e_v << ", fluid force " << e_ff << ", total force " << e_f
+            << ", position " << e_x << (bits ? " (p, phi, forces bit-identical)" : "") << " (tolerance " << tol
+            << ")\n";
+  EXPECT_LE(e_p, tol) << when << ": pressure";
+  EXPECT_LE(e_phi, tol) << when << ": porosity";
+  EXPECT_LE(e_dphi, tol) << when << ": dphi/dt";
+  EXPECT_LE(e_k, tol) << when << ": permeability";
+  EXPECT_LE(e_v, tol) << when << ": mean grain velocity";
+  EXPECT_LE(e_ff, tol) << when << ": fluid force per grain";
+  EXPECT_LE(e_f, tol) << when << ": total force per grain";
+  EXPECT_LE(e_x, tol) << when << ": positions";
+  EXPECT_EQ(c.fluid.unconverged, g.fluid.unconverged) << when;
+  EXPECT_EQ(c.time.step, g.time.step) << when;
+}
+
+struct Pair {
+  State cpu, gpu;
+  BackendStatus st_cpu, st_gpu;
+};
+
+Pair run_both(const State& s, int64_t steps) {
+  Pair r;
+  auto c = make_backend("cpu");
+  r.cpu = run(*c, s, steps);
+  r.st_cpu = c->status();
+  auto g = gpu();
+  r.gpu = run(*g, s, steps);
+  r.st_gpu = g->status();
+  return r;
+}
+
+void expect_same_solver_history(const Pair& r, const std::string& when, bool exact_sweeps) {
+  std::cout << "[fluid parity " << when << "] fluid steps cpu " << r.st_cpu.fluid_steps << " gpu "
+            << r.st_gpu.fluid_steps << ", last sweeps cpu " << r.st_cpu.fluid_iterations << " gpu "
+            << r.st_gpu.fluid_iterations << ", last residual cpu " << double(r.st_cpu.fluid_residual) << " gpu "
+            << double(r.st_gpu.fluid_residual) << "\n";
+  EXPECT_EQ(r.st_cpu.fluid_steps, r.st_gpu.fluid_steps) << when;
+  EXPECT_EQ(r.st_cpu.fluid_unconverged_total, r.st_gpu.fluid_unconverged_total) << when;
+  EXPECT_EQ(r.st_cpu.fluid_unconverged_run, r.st_gpu.fluid_unconverged_run) << when;
+  if (exact_sweeps) {
+    EXPECT_EQ(r.st_cpu.fluid_iterations, r.st_gpu.fluid_iterations) << when << ": Jacobi sweeps";
+  }
+}
+
+// The coupled settling packing of the conformance suite (porosity from the grains, dphi/dt, vbar,
+// imposed gradient, stress-controlled top wall holding the Dirichlet layer). smooth: no sinusoidal
+// wall stress or top pressure, whose sin() may differ in the last bit between host and device.
+State coupled(int32_t n_dem, bool smooth) {
+  State s = fluid_test::coupled_packing();
+  s.params.fluid.n_dem = n_dem;
+  if (smooth) {
+    s.params.fluid.p_top_amp = 0;
+    s.params.top.sigma_amp = 0;
+  }
+  return s;
+}
+
+TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
+  TILLSIM_REQUIRE_GPU();
+  ThreadGather thread_gather;
+  for (int32_t n_dem : {1, 3}) {
+    const State s = coupled(n_dem, true);
+    const std::string tag = "n_dem " + std::to_string(n_dem);
+    const Pair up = run_both(s, 0);  // priming at step 0: porosity of the packing, forces F(0)
+    expect_fluid_close(up.cpu, up.gpu, kRoundOff, tag + ", after upload");
+    const Pair one = run_both(s, n_dem);  // one grain step (n_dem 1) or one full fluid period
+    expect_fluid_close(one.cpu, one.gpu, kRoundOff, tag + ", after one fluid step");
+    expect_same_solver_history(one, tag + ", one fluid step", true);
+    EXPECT_EQ(one.st_gpu.fluid_steps, 1) << tag;
+    EXPECT_GT(one.st_gpu.fluid_iterations, 0) << tag;
+  }
+}
+
+TEST(CudaFluidParity, CoupledPackingAfterManySteps) {
+  TILLSIM_REQUIRE_GPU();
+  ThreadGather thread_gather;
+  {
+    // No transcendental boundary values: only the wall-force sum (serial on the CPU, a CUB tree on
+    // the GPU) rounds differently, and 60 coupled steps of contact dynamics amplify that little.
+    const State s = coupled(3, true);
+    const Pair r = run_both(s, 60);
+    expect_fluid_close(r.cpu, r.gpu, 1e4 * kRoundOff, "smooth, 60 steps");
+    expect_same_solver_history(r, "smooth, 60 steps", false);
+    EXPECT_EQ(r.st_gpu.fluid_steps, 20);
+  }
+  {
+    // Sinusoidal top pressure and wall stress (sin on host vs device: last-bit differences that the
+    // contact dynamics amplifies over 150 steps; the fluid fields stay close).
+    const State s = coupled(1, false);
+    const Pair r = run_both(s, 150);
+    expect_fluid_close(r.cpu, r.gpu, sizeof(Real) == 8 ? 1e-7 : 1e-2, "sinusoidal, 150 steps");
+    expect_same_solver_history(r, "sinusoidal, 150 steps", false);
+    EXPECT_EQ(r.st_gpu.fluid_steps, 150);
+  }
+}
+
+// A rigid porous frame (fixed porosity, layered) with a sinusoidal top pressure and an imposed
+// gradient: the fluid alone, 200 steps, sweep counts equal step by step.
+TEST(CudaFluidParity, RigidFrameManyStepsAndSweepCounts) {
+  TILLSIM_REQUIRE_GPU();
+  State s = fluid_test::porous_frame(6, 5, 12, 0.01, 0.3, 2e3);
+  for (int k = 0; k < 12; ++k)
+    for (int c = 0; c < 30; ++c) s.fluid.phi[size_t(k) * 30 + size_t(c)] = Real(0.25 + 0.02 * ((k * 7) % 9));
+  FluidParams& f = s.params.fluid;
+  f.p_top = Real(100);
+  f.p_top_amp = Real(50);
+  f.p_top_freq = Real(20);
+  f.grad_x = Real(150);
+  f.grad_y = Real(-80);
+  f.tolerance = Real(1e-11);
+  s.params.dt = Real(2.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
+  auto c = make_backend("cpu");
+  auto g = gpu();
+  c->upload(s);
+  g->upload(s);
+  for (int chunk = 0; chunk < 20; ++chunk) {
+    c->advance(10);
+    g->advance(10);
+    const BackendStatus a = c->status(), b = g->status();
+    EXPECT_EQ(a.fluid_iterations, b.fluid_iterations) << "after " << (chunk + 1) * 10 << " steps";
+    EXPECT_EQ(a.fluid_steps, b.fluid_steps);
+  }
+  State oc = s, og = s;
+  c->download(oc);
+  g->download(og);
+  expect_fluid_close(oc, og, kRoundOff, "rigid frame, 200 steps");
+  EXPECT_EQ(c->status().fluid_unconverged_total, g->status().fluid_unconverged_total);
+}
+
+// max_iter too small: the same counts after each advance and the same RunError text.
+TEST(CudaFluidParity, NonConvergenceCountsAndMessageMatchTheCpu) {
+  TILLSIM_REQUIRE_GPU();
+  State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
+  s.params.fluid.max_iter = 6;  // not a multiple of the check cadence: the last sweep is checked
+  s.params.fluid.max_unconverged = 4;
+  s.params.dt = Real(0.5 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
+  auto messages = [&](Backend& b, std::vector<BackendStatus>& st) {
+    b.upload(s);
+    try {
+      for (int k = 0; k < 6; ++k) {
+        b.advance(1);
+        st.push_back(b.status());
+      }
+    } catch (const RunError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  auto c = make_backend("cpu");
+  auto g = gpu();
+  std::vector<BackendStatus> sc, sg;
+  const std::string mc = messages(*c, sc), mg = messages(*g, sg);
+  std::cout << "[fluid parity] cpu: " << mc << "\n[fluid parity] gpu: " << mg << "\n";
+  EXPECT_FALSE(mg.empty()) << "the GPU run did not stop";
+  EXPECT_EQ(mc, mg);
+  ASSERT_EQ(sc.size(), sg.size());
+  for (size_t k = 0; k < sc.size(); ++k) {
+    EXPECT_EQ(sc[k].fluid_unconverged_total, sg[k].fluid_unconverged_total) << k;
+    EXPECT_EQ(sc[k].fluid_unconverged_run, sg[k].fluid_unconverged_run) << k;
+    EXPECT_EQ(sg[k].fluid_iterations, 6) << k;
+    EXPECT_EQ(sc[k].fluid_residual, sg[k].fluid_residual) << k;
+  }
+}
+
+template <class T>
+bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
+}
+
+void expect_identical(const State& a, const State& b, const std::string& what) {
+  const std::vector<Real> GrainArrays::*grain[] = {&GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,
+                                                   &GrainArrays::vx, &GrainArrays::vy, &GrainArrays::vz,
+                                                   &GrainArrays::wx, &GrainArrays::wy, &GrainArrays::wz,
+                                                   &GrainArrays::fx, &GrainArrays::fy, &GrainArrays::fz,
+                                                   &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
+  for (size_t f = 0; f < sizeof(grain) / sizeof(grain[0]); ++f)
+    EXPECT_TRUE(same_bits(a.grains.*grain[f], b.grains.*grain[f])) << what << ": grain field " << f;
+  const std::vector<Real> FluidState::*fluid[] = {&FluidState::p,        &FluidState::phi,      &FluidState::dphi_dt,
+                                                  &FluidState::k,        &FluidState::vx,       &FluidState::vy,
+                                                  &FluidState::vz,       &FluidState::grain_fx, &FluidState::grain_fy,
+                                                  &FluidState::grain_fz};
+  for (size_t f = 0; f < sizeof(fluid) / sizeof(fluid[0]); ++f)
+    EXPECT_TRUE(same_bits(a.fluid.*fluid[f], b.fluid.*fluid[f])) << what << ": fluid field " << f;
+  EXPECT_EQ(a.fluid.unconverged, b.fluid.unconverged) << what;
+  EXPECT_EQ(0, std::memcmp(&a.params.top, &b.params.top, sizeof(TopWall))) << what << ": top wall";
+  EXPECT_EQ(a.time.step, b.time.step) << what;
+}
+
+TEST(CudaFluidDeterminism, TwoGpuRunsWithTheFluidGiveIdenticalBits) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = coupled(3, false);
+  const State a = run(*gpu(), s, 90);
+  const State b = run(*gpu(), s, 90);
+  expect_identical(a, b, "two backends");
+  auto one = gpu();
+  const State c = run(*one, s, 90);
+  const State d = run(*one, s, 90);
+  expect_identical(a, c, "first and reused backend");
+  expect_identical(c, d, "reused backend");
+  EXPECT_EQ(one->status().fluid_steps, 30);
+  // The fluid did something.
+  double dmax = 0;
+  for (Real v : a.fluid.dphi_dt) dmax = std::max(dmax, std::fabs(double(v)));
+  EXPECT_GT(dmax, 0.0);
+}
+
+// Download, upload into a fresh backend, continue: bit-identical to the uninterrupted GPU run
+// (at a step that is not a multiple of n_dem, and with an odd sweep count possible).
+TEST(CudaFluidDeterminism, RestartFromADownloadIsExact) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = coupled(3, false);
+  auto first = gpu();
+  const State mid = run(*first, s, 37);
+  auto second = gpu();
+  second->upload(mid);
+  State back = mid;
+  second->download(back);
+  expect_identical(mid, back, "upload then download");
+  first->advance(41);
+  second->advance(41);
+  State u = mid, r = mid;
+  first->download(u);
+  second->download(r);
+  expect_identical(u, r, "restart from a download");
+}
+
+}  // namespace
+}  // namespace tillsim::test
