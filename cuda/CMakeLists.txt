@@ -7,8 +7,6 @@ add_library(tillsim_cuda STATIC
   reduce.cu           # wall force sum, max contact count (CUB)
   fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
   fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
-  fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
-  fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
   watchdog.cu         # the watchdog's device scan (issue 7)
 )
 target_include_directories(tillsim_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -49,7 +49,6 @@ add_executable(format_roundtrip_tool format_roundtrip_tool.cpp)
 target_link_libraries(format_roundtrip_tool PRIVATE tillsim_core)
 tillsim_add_test(test_cuda_parity)
 tillsim_add_test(test_cuda_fluid_parity)  # CPU-GPU parity of the fluid stage (skips without a GPU)
-tillsim_add_test(test_cuda_fluid_parity)  # CPU-GPU parity of the fluid stage (skips without a GPU)
 tillsim_add_test(test_fluid)
 find_package(Eigen3 QUIET NO_MODULE)
 if(TARGET Eigen3::Eigen)  # host-side reference solve of the fluid system
