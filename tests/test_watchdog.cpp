@@ -79,7 +79,7 @@ TEST(Watchdog, LargeOverlapNamesBothGrains) {
   State s = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
   const Real r = Real(0.01);
   test::add_grain(s, test::v3(0.1, 0.1, 0.1), r);
-  test::add_grain(s, test::v3(0.1 + 1.6 * 0.01, 0.1, 0.1), r);  // 40% of r
+  test::add_grain(s, test::v3(0.1 + 1.4 * 0.01, 0.1, 0.1), r);  // 60% of r
   test::add_grain(s, test::v3(0.05, 0.05, 0.05), r);
   s.params.dt = Real(1e-9);
   auto b = make_backend("cpu");
@@ -88,7 +88,7 @@ TEST(Watchdog, LargeOverlapNamesBothGrains) {
   const WatchdogReport w = b->check(s.params, {});
   ASSERT_EQ(w.code, kWatchOverlap) << watchdog_message(w, s.params);
   EXPECT_TRUE((w.grain == 0 && w.partner == 1) || (w.grain == 1 && w.partner == 0));
-  EXPECT_NEAR(double(w.value), 0.4, 1e-3);
+  EXPECT_NEAR(double(w.value), 0.6, 1e-3);
   EXPECT_TRUE(has(watchdog_message(w, s.params), "stiffness"));
 }
 
@@ -131,13 +131,13 @@ TEST(Watchdog, EveryBackendFindsTheSameProblems) {
     EXPECT_EQ(r.grain, 5u);
     State ov = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
     test::add_grain(ov, test::v3(0.1, 0.1, 0.1), Real(0.01));
-    test::add_grain(ov, test::v3(0.1 + 1.7 * 0.01, 0.1, 0.1), Real(0.01));
+    test::add_grain(ov, test::v3(0.1 + 1.3 * 0.01, 0.1, 0.1), Real(0.01));
     ov.params.dt = Real(1e-9);
     b->upload(ov);
     b->advance(2);
     r = b->check(ov.params, {});
     EXPECT_EQ(r.code, kWatchOverlap);
-    EXPECT_NEAR(double(r.value), 0.3, 1e-3);
+    EXPECT_NEAR(double(r.value), 0.7, 1e-3);
   }
 }
 

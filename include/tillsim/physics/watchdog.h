@@ -18,7 +18,7 @@ enum WatchdogCode : uint32_t {
 
 struct WatchdogLimits {
   Real step_fraction = Real(0.1);     // of the grain's radius per step
-  Real overlap_fraction = Real(0.1);  // of the smaller radius
+  Real overlap_fraction = Real(0.5);  // of the smaller radius (soft test materials reach 0.1-0.2 legitimately)
 };
 
 TILLSIM_HD inline bool watchdog_finite(Real v) { return v - v == Real(0); }  // false for inf and NaN
