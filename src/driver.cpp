@@ -202,6 +202,7 @@ RunSummary run_simulation(const RunOptions& opt) {
       if (g_signal.load()) {
         stop = true;
         sum.stop_reason = "signal";
+        sum.signal = g_signal.load();
       }
       const auto now = std::chrono::steady_clock::now();
       if (!opt.quiet && std::chrono::duration<double>(now - last_print).count() >= opt.progress_interval_s) {

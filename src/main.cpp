@@ -64,7 +64,10 @@ int main(int argc, char** argv) {
     if (cmd_run->parsed()) {
       if (t_end >= 0) run.t_end = t_end;
       if (run.vtk_ascii) run.vtk = true;
-      run_simulation(run);
+      // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
+      // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
+      const RunSummary sum = run_simulation(run);
+      if (sum.signal) return 128 + sum.signal;
     } else if (cmd_info->parsed()) {
       print_info(read_state(info_file), info_file, std::cout);
     } else if (cmd_vtk->parsed()) {

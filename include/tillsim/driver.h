@@ -26,6 +26,7 @@ struct RunSummary {
   double grain_steps_per_s = 0;
   std::string last_file;
   std::string stop_reason;  // "t_end", "strain rate", "signal"
+  int signal = 0;           // SIGINT/SIGTERM that ended the run, 0 if none
 };
 
 // Runs a simulation to its end; throws InputError (bad input) or RunError (run failed).

@@ -140,7 +140,7 @@ def test_sigterm_ends_the_run_with_a_final_snapshot(tmp_path):
     time.sleep(0.05)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=20)
-    assert p.returncode == 0, err
+    assert p.returncode == 128 + signal.SIGTERM, err  # clean stop, but not a finished run
     st = read_status(os.path.join(out, "term.status"))
     assert st["state"] == "finished (signal)"
     final = snapshots(out)[-1]
