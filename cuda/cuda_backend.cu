@@ -66,7 +66,13 @@ class CudaBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
-  bool supports_fluid() const override { return true; }  // fluid (issue 4): cuda/fluid_stage.cuh
+  // fluid (issue 4): cuda/fluid_stage.cuh. Written and compiled, but not yet run on a GPU, so it is
+  // opt-in (TILLSIM_CUDA_FLUID=1; the GPU tests set it) and fluid runs under --backend auto use
+  // the verified CPU stage until a GPU run of test_cuda_fluid_parity passes.
+  bool supports_fluid() const override {
+    const char* e = std::getenv("TILLSIM_CUDA_FLUID");
+    return e && std::string(e) == "1";
+  }
   WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
 
   uint64_t device_bytes() const;
@@ -355,6 +361,10 @@ int CudaBackend::gather_request_from_env() {
 int CudaBackend::choose_gather_lanes() const {
   const auto fits = [&](int lanes) { return gather_lanes_shared_bytes(lanes, max_contacts_) <= 48 * 1024; };
   if (gather_request_ >= 0) return gather_request_ > 0 && fits(gather_request_) ? gather_request_ : 0;
+  // The lane gathers have not run on a GPU yet: auto keeps the verified one-thread gather until
+  // test_cuda_parity's AllGathersGiveIdenticalBits passes on a card (then set this to true).
+  constexpr bool kAutoLaneGather = false;
+  if constexpr (!kAutoLaneGather) return 0;
   int sms = 0;
   TILLSIM_CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device_));
   return uint64_t(n_) <= 4ull * 256ull * uint64_t(sms) && fits(8) ? 8 : 0;
@@ -395,6 +405,12 @@ void CudaBackend::advance(int64_t steps) {
 // Watchdog (issue 7): a device scan reduced to two words; only when it finds a problem does the
 // state travel, for the host reference scan to name the grain and the partner.
 WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim) {
+  // The device scan below has not run on a GPU yet: unless TILLSIM_CUDA_WATCHDOG=device, use the
+  // host scan of a download (verified code; a download every watchdog chunk of 200 steps).
+  {
+    const char* e = std::getenv("TILLSIM_CUDA_WATCHDOG");
+    if (!(e && std::string(e) == "device")) return Backend::check(p, lim);
+  }
   const BackendStatus st = status();
   SimParams now = params_;
   now.top = st.top;

@@ -78,9 +78,10 @@ RunSummary run_simulation(const RunOptions& opt) {
   if (opt.vtk) require_vtk();  // refuse before running, not at the first snapshot
   std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
-    // The pore-pressure stage runs on the CPU backend only so far (issue 4: CUDA port pending).
+    // The CUDA pore-pressure stage exists but is opt-in until verified on a GPU (issue 4).
     if (opt.backend != "auto")
-      throw RunError("the " + backend->name() + " backend has no pore-pressure stage yet (fluid/enabled = 1): use --backend cpu");
+      throw RunError("the " + backend->name() + " backend's pore-pressure stage (fluid/enabled = 1) is not verified "
+                     "on a GPU yet: use --backend cpu, or set TILLSIM_CUDA_FLUID=1 to try it");
     backend = make_backend("cpu");
   }
   if (s.params.fluid.enabled) {
