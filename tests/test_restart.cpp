@@ -24,6 +24,22 @@ TEST(Restart, TwoNStepsEqualNPlusRestartPlusN) {
   EXPECT_NE(end.params.top.vz, 0.0);
 }
 
+// set_params may change the top wall or the material, not what sizes the uploaded storage.
+TEST(Restart, SetParamsRefusesStorageChanges) {
+  const State s = test::settling_packing(3);
+  auto b = make_backend("cpu");
+  b->upload(s);
+  SimParams p = s.params;
+  p.top.sigma0 = 1234;
+  EXPECT_NO_THROW(b->set_params(p));
+  SimParams more = s.params;
+  more.max_contacts += 8;
+  EXPECT_THROW(b->set_params(more), RunError);
+  SimParams wider = s.params;
+  wider.domain.length.x *= 2;
+  EXPECT_THROW(b->set_params(wider), RunError);
+}
+
 TEST(Restart, ChainOfShortRunsEqualsOneRun) {
   const State s = test::settling_packing(8);
   const State ref = test::run_cpu(s, 150);
