@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "fluid_conformance.h"
+#include "gpu_test_support.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -28,22 +29,6 @@
 namespace tillsim::test {
 namespace {
 
-bool gpu_usable(std::string* why) {
-#if defined(TILLSIM_HAVE_CUDA)
-  return cuda_backend_usable(0, why);
-#else
-  *why = "this build has no CUDA backend";
-  return false;
-#endif
-}
-
-#define TILLSIM_REQUIRE_GPU()                                          \
-  do {                                                                 \
-    std::string why_;                                                  \
-    if (!gpu_usable(&why_)) GTEST_SKIP() << "no usable GPU: " << why_; \
-  } while (0)
-
-constexpr double kRoundOff = sizeof(Real) == 8 ? 1e-12 : 2e-4;
 
 // The one-grain-per-thread contact gather sums a grain's contacts in the CPU's order; parity to
 // round-off is asked of it (other gathers are covered by test_cuda_parity). Restores the variable.

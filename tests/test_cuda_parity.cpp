@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "cuda_gather_env.h"
+#include "gpu_test_support.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -25,22 +26,6 @@
 namespace tillsim::test {
 namespace {
 
-bool gpu_usable(std::string* why) {
-#if defined(TILLSIM_HAVE_CUDA)
-  return cuda_backend_usable(0, why);
-#else
-  *why = "this build has no CUDA backend";
-  return false;
-#endif
-}
-
-#define TILLSIM_REQUIRE_GPU()                                          \
-  do {                                                                 \
-    std::string why_;                                                  \
-    if (!gpu_usable(&why_)) GTEST_SKIP() << "no usable GPU: " << why_; \
-  } while (0)
-
-constexpr double kRoundOff = sizeof(Real) == 8 ? 1e-12 : 2e-4;
 
 // A random polydisperse packing (radii r0 * [0.8, 1.0]) on a jittered lattice: a FIXED bottom
 // layer on the bottom plane, a DRIVEN top layer under a stress-controlled top wall, random
@@ -68,23 +53,7 @@ State parity_packing(uint64_t seed, bool periodic_y, int nx = 10, int ny = 10, i
         const uint32_t flags = k == 0 ? kFlagFixed : (k == nz - 1 ? kFlagDriven : kFlagFree);
         add_grain(s, x, r, v, flags, w);
       }
-  Real zmax = 0;
-  for (size_t i = 0; i < s.grains.size(); ++i) zmax = std::max(zmax, s.grains.z[i] + s.grains.radius[i]);
-  const Real k = contact_stiffness(s.params.material.E, r0, r0);
-  const Real m = grain_mass(r0, s.params.material.rho_s);
-  s.params.material.gamma_n = Real(0.3) * std::sqrt(k * m);
-  s.params.top.mode = int32_t(TopWallMode::kStress);
-  s.params.top.z = zmax - Real(0.002) * r0;
-  s.params.top.mass = Real(4) * m;
-  s.params.top.sigma0 = Real(0.002) * k * r0 / (spacing * spacing);
-  s.params.top.sigma_amp = Real(0.2) * s.params.top.sigma0;
-  s.params.top.sigma_freq = Real(10);
-  s.params.profile.n = 2;
-  s.params.profile.y[0] = Real(0.45) * s.params.domain.length.y;
-  s.params.profile.vx[0] = 0;
-  s.params.profile.y[1] = Real(0.55) * s.params.domain.length.y;
-  s.params.profile.vx[1] = Real(0.05);
-  s.params.dt = Real(0.07) * time_scale(s);
+  load_packing_top(s, r0, spacing);
   return s;
 }
 

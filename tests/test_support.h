@@ -106,6 +106,28 @@ inline State run_cpu(const State& s, int64_t steps) {
   return run(*b, s, steps);
 }
 
+// Damping, a modulated stress-controlled top wall resting on the packing and a step-like v_x(y)
+// profile for its DRIVEN layer; grains of radius about r0 on a lattice of `spacing`; sets dt.
+inline void load_packing_top(State& s, Real r0, Real spacing) {
+  Real zmax = 0;
+  for (size_t i = 0; i < s.grains.size(); ++i) zmax = std::max(zmax, s.grains.z[i] + s.grains.radius[i]);
+  const Real k = contact_stiffness(s.params.material.E, r0, r0);
+  const Real m = grain_mass(r0, s.params.material.rho_s);
+  s.params.material.gamma_n = Real(0.3) * std::sqrt(k * m);
+  s.params.top.mode = int32_t(TopWallMode::kStress);
+  s.params.top.z = zmax - Real(0.002) * r0;
+  s.params.top.mass = Real(4) * m;
+  s.params.top.sigma0 = Real(0.002) * k * r0 / (spacing * spacing);
+  s.params.top.sigma_amp = Real(0.2) * s.params.top.sigma0;
+  s.params.top.sigma_freq = Real(10);
+  s.params.profile.n = 2;
+  s.params.profile.y[0] = Real(0.45) * s.params.domain.length.y;
+  s.params.profile.vx[0] = 0;
+  s.params.profile.y[1] = Real(0.55) * s.params.domain.length.y;
+  s.params.profile.vx[1] = Real(0.05);
+  s.params.dt = Real(0.07) * time_scale(s);
+}
+
 // A settling polydisperse packing: periodic x/y, bottom plane, stress-controlled top wall resting
 // on the top layer, the top layer DRIVEN by a step-like v_x(y) profile, random initial velocities
 // and slight initial overlaps, so that contacts form, slip and end during a short run.
@@ -130,23 +152,7 @@ inline State settling_packing(uint64_t seed, int nx = 6, int ny = 6, int nz = 5)
         const Vec3 w{Real(2 * u(rng)), Real(2 * u(rng)), Real(2 * u(rng))};
         add_grain(s, x, r, v, k == nz - 1 ? kFlagDriven : kFlagFree, w);
       }
-  Real zmax = 0;
-  for (size_t i = 0; i < s.grains.size(); ++i) zmax = std::max(zmax, s.grains.z[i] + s.grains.radius[i]);
-  const Real k = contact_stiffness(s.params.material.E, r0, r0);
-  const Real m = grain_mass(r0, s.params.material.rho_s);
-  s.params.material.gamma_n = Real(0.3) * std::sqrt(k * m);
-  s.params.top.mode = int32_t(TopWallMode::kStress);
-  s.params.top.z = zmax - Real(0.002) * r0;
-  s.params.top.mass = Real(4) * m;
-  s.params.top.sigma0 = Real(0.002) * k * r0 / (spacing * spacing);
-  s.params.top.sigma_amp = Real(0.2) * s.params.top.sigma0;
-  s.params.top.sigma_freq = Real(10);
-  s.params.profile.n = 2;
-  s.params.profile.y[0] = Real(0.45) * s.params.domain.length.y;
-  s.params.profile.vx[0] = 0;
-  s.params.profile.y[1] = Real(0.55) * s.params.domain.length.y;
-  s.params.profile.vx[1] = Real(0.05);
-  s.params.dt = Real(0.07) * time_scale(s);
+  load_packing_top(s, r0, spacing);
   return s;
 }
 
