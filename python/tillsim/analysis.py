@@ -381,16 +381,9 @@ def _cell_mask_in_layer(s):
     return (zc >= z0) & (zc <= z1)
 
 
-def fluid_profile(s, field="porosity", axis="z", component=None, layer_only=True):
-    """Mean of a cell field over the two other axes: per cell layer along z, or per column row
-    across y or x (then over the cells whose centre lies in the granular layer when layer_only).
-
-    field: a fluid section name ('porosity', 'permeability', 'pressure', 'dphi_dt', 'velocity'),
-    'flux' (Darcy flux), 'relative_velocity' (q/phi), or an array [Z, Y, X] / [Z, Y, X, 3];
-    component 'x'/'y'/'z' (or 'xy': the horizontal magnitude) of a vector field.  Returns
-    (cell-centre coordinates, values)."""
-    _need_fluid(s, "fluid_profile")
-    a = _axis(axis)
+def _cell_field(s, field, component):
+    """A scalar cell field [Z, Y, X]: a fluid section, 'flux', 'relative_velocity' or an array;
+    a vector field reduced to its component 'x'/'y'/'z' or its horizontal magnitude 'xy'."""
     if isinstance(field, str):
         f = {"flux": darcy_flux, "relative_velocity": relative_fluid_velocity}.get(field)
         f = f(s) if f else _fluid_field(s, field)
@@ -403,6 +396,20 @@ def fluid_profile(s, field="porosity", axis="z", component=None, layer_only=True
             f = f[..., _AX[component]]
         else:
             raise ValueError(f"component must be 'x', 'y', 'z' or 'xy' for a vector field, not {component!r}")
+    return f
+
+
+def fluid_profile(s, field="porosity", axis="z", component=None, layer_only=True):
+    """Mean of a cell field over the two other axes: per cell layer along z, or per column row
+    across y or x (then over the cells whose centre lies in the granular layer when layer_only).
+
+    field: a fluid section name ('porosity', 'permeability', 'pressure', 'dphi_dt', 'velocity'),
+    'flux' (Darcy flux), 'relative_velocity' (q/phi), or an array [Z, Y, X] / [Z, Y, X, 3];
+    component 'x'/'y'/'z' (or 'xy': the horizontal magnitude) of a vector field.  Returns
+    (cell-centre coordinates, values)."""
+    _need_fluid(s, "fluid_profile")
+    a = _axis(axis)
+    f = _cell_field(s, field, component)
     centres = fluid_cell_centres(s)
     if a == 2:
         return centres[2], f.mean(axis=(1, 2))
@@ -595,16 +602,5 @@ def mean_snapshot_quantity(snapshots, fn):
 def fluid_profile_yz(s, field="porosity", component=None):
     """A cell field (as in fluid_profile) averaged over x: [Z, Y] on the fluid grid's cells."""
     _need_fluid(s, "fluid_profile_yz")
-    if isinstance(field, str):
-        f = {"flux": darcy_flux, "relative_velocity": relative_fluid_velocity}.get(field)
-        f = f(s) if f else _fluid_field(s, field)
-    else:
-        f = np.asarray(field, dtype=float)
-    if f.ndim == 4:
-        if component == "xy":
-            f = np.hypot(f[..., 0], f[..., 1])
-        elif component in ("x", "y", "z"):
-            f = f[..., _AX[component]]
-        else:
-            raise ValueError(f"component must be 'x', 'y', 'z' or 'xy' for a vector field, not {component!r}")
+    f = _cell_field(s, field, component)
     return f.mean(axis=2)
