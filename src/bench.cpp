@@ -24,6 +24,22 @@ void lattice_shape(uint64_t n, int64_t& nx, int64_t& nz) {
   nx = std::max<int64_t>(4, int64_t(std::ceil(std::sqrt(double(n) / double(nz)))));
 }
 
+// The fluid grid of the bench: cells of about cell_d grain diameters covering the domain box.
+void add_fluid(State& s, double cell_d, int32_t every) {
+  FluidParams& f = s.params.fluid;
+  const Real d = Real(0.02);
+  const Real h = Real(cell_d) * d;
+  auto cells = [&](Real len) { return std::max<int32_t>(3, int32_t(std::llround(double(len / h)))); };
+  f.enabled = 1;
+  f.nx = cells(s.params.domain.length.x);
+  f.ny = cells(s.params.domain.length.y);
+  f.nz = cells(s.params.domain.length.z);
+  f.eta = Real(2.08e-7);
+  f.beta_f = Real(4.5e-10);
+  f.k_c = Real(3.5e-13);
+  f.n_dem = every;
+}
+
 State bench_packing(uint64_t n_target, int32_t max_contacts) {
   int64_t nx = 0, nz = 0;
   lattice_shape(n_target, nx, nz);
@@ -70,9 +86,15 @@ State bench_packing(uint64_t n_target, int32_t max_contacts) {
 int run_bench(const BenchOptions& opt, std::ostream& out) {
   if (opt.grains < 64) throw InputError("bench needs at least 64 grains");
   if (opt.steps < 1 || opt.warmup < 0) throw InputError("bench needs steps >= 1 and warmup >= 0");
+  if (opt.fluid && (opt.fluid_cell < 1.0 || opt.fluid_every < 1))
+    throw InputError("bench --fluid-cell must be >= 1 grain diameter and --fluid-every >= 1");
   State s = bench_packing(opt.grains, opt.max_contacts);
+  if (opt.fluid) add_fluid(s, opt.fluid_cell, opt.fluid_every);
   const uint64_t n = s.grains.size();
   auto backend = make_backend(opt.backend, opt.device);
+  if (s.params.fluid.enabled && !backend->supports_fluid())
+    throw RunError("bench --fluid: the " + backend->name() + " backend's pore-pressure stage is opt-in until "
+                   "verified on a GPU: set TILLSIM_CUDA_FLUID=1, or use --backend cpu");
   out << "tillsim bench: " << backend->description() << "\n";
   backend->upload(s);
   backend->advance(opt.warmup);
@@ -101,6 +123,14 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   gather = cuda_gather_name(*backend);
   if (!gather.empty()) out << "  gather        " << gather << "\n";
 #endif
+  const FluidParams& f = s.params.fluid;
+  if (f.enabled) {
+    std::snprintf(line, sizeof line, "  fluid grid    %d x %d x %d cells, every %d steps; last solve %d sweeps, residual %.3g\n",
+                  f.nx, f.ny, f.nz, f.n_dem, st.fluid_iterations, double(st.fluid_residual));
+    out << line;
+  } else {
+    out << "  fluid grid    - (dry)\n";
+  }
   out << "  max_contacts  " << opt.max_contacts << " (seen " << st.max_contacts_seen << ")\n";
   std::snprintf(line, sizeof line, "  us/step       %.2f\n", us_per_step);
   out << line;
@@ -118,10 +148,11 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   if (!stages.empty()) out << "  per stage (mean of " << std::min<int64_t>(opt.steps, 50) << " steps):\n" << stages;
 #endif
   std::snprintf(line, sizeof line, "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
-                "bytes_per_grain=%.0f gather=%s\n",
+                "bytes_per_grain=%.0f gather=%s fluid=%s sweeps=%d\n",
                 backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
                 (long long)opt.steps, us_per_step, grain_steps, bytes ? double(bytes) / double(n) : 0.0,
-                gather.empty() ? "-" : gather.substr(0, gather.find(' ')).c_str());
+                gather.empty() ? "-" : gather.substr(0, gather.find(' ')).c_str(), f.enabled ? "yes" : "no",
+                f.enabled ? int(st.fluid_iterations) : 0);
   out << line;
   return 0;
 }

@@ -57,6 +57,9 @@ int main(int argc, char** argv) {
   cmd_bench->add_option("--warmup", bench.warmup, "untimed steps first");
   cmd_bench->add_option("--backend", bench.backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   cmd_bench->add_option("--device", bench.device, "CUDA device index");
+  cmd_bench->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
+  cmd_bench->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters (default 2)");
+  cmd_bench->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps (default 1)");
 #endif
 
   CLI11_PARSE(app, argc, argv);

@@ -13,6 +13,12 @@ struct BenchOptions {
   std::string backend = "auto";
   int device = 0;
   int32_t max_contacts = 16;  // history slots per grain (about 6 grain + wall contacts each)
+  // Pore-pressure grid (issue 4's "fluid option"): 0 = dry. Cells of fluid_cell grain diameters
+  // (the seed's case: about 2), the fluid step every fluid_every grain steps, and the seed's
+  // scaled fluid (eta 2.08e-7 Pa s, water's beta_f, k_c 3.5e-13 m^2).
+  int fluid = 0;
+  double fluid_cell = 2.0;     // fluid cell edge, grain diameters
+  int32_t fluid_every = 1;     // n_dem
 };
 
 // Build a jittered simple-cubic packing (spacing slightly below the diameter: ~6 contacts per
