@@ -291,4 +291,63 @@ inline void coupled_restart(const std::string& backend) {
   EXPECT_GT(pdev, 0.0);
 }
 
+// Eq. 6 (mobilisation by a horizontal pressure gradient). A loaded layer: grains (apart from each
+// other) squeezed between the frictional bottom plane and a fixed top wall that carries N_t per
+// grain, pushed along x by the seepage force F = V |G| of an imposed gradient G. Eq. 6 neglects
+// rotation; with it, a grain between two planes at rest needs equal friction at both contacts
+// (torque balance about its centre), T_bottom = T_top = F/2, and the top one, with the smaller
+// normal force, slips first: the layer stays put for V |G| < 2 mu N_t and moves above. The
+// gradient is ramped in 2 % steps (a step load would overshoot the static force by up to 2x).
+// Measured (CPU): dx = 1.2e-5 m at 0.99 G*, 5e-4 m and accelerating at 1.01 G*, 9e-3 m at 1.15 G*.
+inline void mobilisation_threshold(const std::string& backend) {
+  const double r = 0.01, h = 0.04;
+  auto setup = [&] {
+    State s = test::empty_state({0, 0, 0}, v3(4 * h, 3 * h, 3 * r), true);
+    s.params.material.E = Real(1e6);
+    s.params.material.mu = Real(0.4);
+    s.params.material.gamma_n = Real(0.5);  // N s/m: settles the normal oscillation of the squeeze
+    s.params.gravity = v3(0, 0, -9.81);
+    s.params.bottom_wall = 1;
+    s.params.top.mode = int32_t(TopWallMode::kFixed);
+    s.params.top.z = Real(2 * r - 6e-5);  // ~3e-5 m overlap at each plane: N ~ 1 N, ~10 grain weights
+    for (int i = 0; i < 4; ++i)
+      test::add_grain(s, v3((i + 0.5) * h, (i % 3 + 0.5) * h, r - 3e-5), Real(r));
+    FluidParams& f = s.params.fluid;
+    f.enabled = 1;
+    f.nx = 4, f.ny = 3, f.nz = 3;
+    f.eta = Real(1e-3), f.beta_f = Real(4.5e-10), f.k_c = Real(1e-10), f.rho_f = Real(1000);
+    f.fixed_porosity = 1;
+    s.fluid.phi.assign(36, Real(0.4));
+    s.fluid.p.assign(36, Real(0));
+    s.params.dt = Real(0.05) * test::time_scale(s);
+    return s;
+  };
+  auto b = make_backend(backend);
+  State s = test::run(*b, setup(), 4000);  // settle: the normal oscillation decays (gamma_n)
+  const double V = 4.0 / 3.0 * M_PI * r * r * r, mu = 0.4;
+  const double n_top = std::fabs(double(s.params.top.force)) / 4;
+  ASSERT_GT(n_top, 5 * 2600 * V * 9.81) << "the top wall does not load the layer";
+  for (size_t i = 0; i < 4; ++i) ASSERT_LT(std::fabs(double(s.grains.vz[i])), 1e-4) << "not settled";
+  const double g_star = 2 * mu * n_top / V;  // Pa/m
+  for (const double ratio : {0.97, 1.03}) {
+    b->upload(s);
+    SimParams p = s.params;
+    for (int k = 1; k <= 50; ++k) {  // ramp to ratio * G* in 50 steps of 0.02 G* ratio
+      p.fluid.grad_x = Real(-ratio * g_star * k / 50);  // -G: the seepage force -V G points along +x
+      b->set_params(p);
+      b->advance(40);
+    }
+    b->advance(1500);  // hold
+    State out = s;
+    b->download(out);
+    for (size_t i = 0; i < 4; ++i) {
+      const double dx = double(out.grains.x[i]) - double(s.grains.x[i]);
+      if (ratio < 1)
+        EXPECT_LT(std::fabs(dx), 0.005 * r) << "grain " << i << " moved at " << ratio << " of 2 mu N_t / V";
+      else
+        EXPECT_GT(dx, 0.05 * r) << "grain " << i << " did not move at " << ratio << " of 2 mu N_t / V";
+    }
+  }
+}
+
 }  // namespace tillsim::fluid_test

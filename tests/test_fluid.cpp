@@ -44,6 +44,7 @@ TEST_P(Fluid, LatticePorosityAndPermeability) { fluid_test::lattice_porosity(Get
 TEST_P(Fluid, SeepageForceAndBuoyancy) { fluid_test::seepage_force(GetParam()); }
 TEST_P(Fluid, NonConvergenceReportedThenStops) { fluid_test::nonconvergence_stops(GetParam()); }
 TEST_P(Fluid, CoupledRestartEqualsUninterruptedRun) { fluid_test::coupled_restart(GetParam()); }
+TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) { fluid_test::mobilisation_threshold(GetParam()); }
 
 INSTANTIATE_TEST_SUITE_P(Backends, Fluid, ::testing::Values(std::string("cpu"), std::string("cuda")),
                          [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
