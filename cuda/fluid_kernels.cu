@@ -44,15 +44,45 @@ __global__ void fluid_source_kernel(FluidGrid g, FluidParams fp, FluidView f, co
   if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
 }
 
-template <bool Check>
+__global__ void __launch_bounds__(kFluidBlock) chebyshev_bound_kernel(FluidGrid g, FluidParams fp, FluidView f,
+                                                                      Real dt_f, const FluidScalars* fs,
+                                                                      JacobiResidual* block_out) {
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  JacobiResidual r{};
+  if (c < f.n_cells) r.max_dp = darcy_jacobi_ratio(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+  __shared__ typename ResidualReduce::TempStorage temp;
+  const JacobiResidual b = ResidualReduce(temp).Reduce(r, CombineResidual{});
+  if (threadIdx.x == 0) block_out[blockIdx.x] = b;
+}
+
+__global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const JacobiResidual* block_in,
+                                                                      uint32_t n_blocks, FluidScalars* fs) {
+  JacobiResidual r{};
+  for (uint32_t b = threadIdx.x; b < n_blocks; b += blockDim.x) r = jacobi_residual_combine(r, block_in[b]);
+  __shared__ typename ResidualReduce::TempStorage temp;
+  const JacobiResidual all = ResidualReduce(temp).Reduce(r, CombineResidual{});
+  if (threadIdx.x == 0) {
+    fs->rho2 = all.max_dp * all.max_dp;  // max is exact: the CPU's value bit for bit
+    fs->omega[1] = Real(1);              // omega_1: sweep 1 is a plain Jacobi sweep
+  }
+}
+
+template <bool Check, bool Cheb>
 __global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidParams fp, FluidView f,
-                                                                   Real dt_f, const FluidScalars* fs,
+                                                                   Real dt_f, FluidScalars* fs, int32_t it,
                                                                    JacobiResidual* block_out) {
   if (fs->done) return;  // the same value for every thread: whole blocks leave together
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiResidual r{};
+  Real omega = 1;
+  if (Cheb) {
+    omega = fs->omega[it & 1];
+    // The other slot is read by the next sweep only (a later kernel): no race with this one's reads.
+    if (blockIdx.x == 0 && threadIdx.x == 0) fs->omega[(it + 1) & 1] = chebyshev_next_omega(it, fs->rho2, omega);
+  }
   if (c < f.n_cells) {
-    const Real pn = darcy_jacobi_update(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+    Real pn = darcy_jacobi_update(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+    if (Cheb) pn = chebyshev_update(pn, f.p_next[c], omega, it);
     if (Check) r = JacobiResidual{Real(fabs(pn - f.p[c])), Real(fabs(pn))};
     f.p_next[c] = pn;
   }
@@ -117,17 +147,30 @@ void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidV
   TILLSIM_CUDA_CHECK_LAUNCH("fluid_source_kernel");
 }
 
-void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                         const FluidScalars* fs, bool check, JacobiResidual* block_out, cudaStream_t stream) {
+void launch_chebyshev_bound(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                            FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint32_t blocks = fluid_blocks(f.n_cells);
-  if (check) {
-    jacobi_sweep_kernel<true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
-    TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel<check>");
-  } else {
-    jacobi_sweep_kernel<false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
-    TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel");
-  }
+  chebyshev_bound_kernel<<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
+  TILLSIM_CUDA_CHECK_LAUNCH("chebyshev_bound_kernel");
+  chebyshev_begin_kernel<<<1, kFluidBlock, 0, stream>>>(block_out, blocks, fs);
+  TILLSIM_CUDA_CHECK_LAUNCH("chebyshev_begin_kernel");
+}
+
+void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                         FluidScalars* fs, bool check, int32_t it, JacobiResidual* block_out, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  const uint32_t blocks = fluid_blocks(f.n_cells);
+  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
+  if (check && cheb)
+    jacobi_sweep_kernel<true, true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+  else if (check)
+    jacobi_sweep_kernel<true, false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+  else if (cheb)
+    jacobi_sweep_kernel<false, true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+  else
+    jacobi_sweep_kernel<false, false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+  TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel");
 }
 
 void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,

@@ -14,6 +14,8 @@ namespace tillsim::gpu {
 struct FluidScalars {
   Real p_top;          // p_top(t) of this fluid step, Pa
   Real residual;       // scaled residual of the last checked sweep
+  Real rho2;           // Chebyshev: square of the bound of J's spectrum (launch_chebyshev_bound)
+  Real omega[2];       // Chebyshev: omega_m of sweep m in omega[m & 1] (sweep m writes the next)
   int32_t k_top;       // first Dirichlet cell layer
   int32_t done;        // 1 once a checked sweep met the tolerance: later sweeps return at once
   int32_t iterations;  // sweep index of the last checked sweep
@@ -39,10 +41,17 @@ void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGr
 void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidView& f, const FluidScalars* fs,
                          int32_t with_source, cudaStream_t stream);
 
-// One Jacobi sweep f.p -> f.p_next (darcy_jacobi_update), skipped when fs->done. check: each block
-// also writes the max-combined JacobiResidual of its cells to block_out[blockIdx.x].
+// Chebyshev (fluid/solver = 1), after launch_fluid_source: fs->rho2 = (max over cells of
+// darcy_jacobi_ratio)^2 and fs->omega[1] = 1 (omega_1), through block_out (fluid_blocks entries).
+void launch_chebyshev_bound(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                            FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream);
+
+// Sweep `it` (from 1) f.p -> f.p_next, skipped when fs->done: darcy_jacobi_update, and with
+// fp.solver = Chebyshev the extrapolation chebyshev_update with f.p_next's old value and
+// fs->omega[it & 1] (block 0 writes omega_{it+1} into the other slot). check: each block also
+// writes the max-combined JacobiResidual of its cells to block_out[blockIdx.x].
 void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                         const FluidScalars* fs, bool check, JacobiResidual* block_out, cudaStream_t stream);
+                         FluidScalars* fs, bool check, int32_t it, JacobiResidual* block_out, cudaStream_t stream);
 
 // After a checked sweep `it`: combine the n_blocks block results (one block, fixed order), set
 // fs->residual, fs->iterations = it and fs->done when residual <= tolerance. Skipped when fs->done.

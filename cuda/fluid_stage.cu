@@ -142,6 +142,8 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   // The device clock is advanced by the next step's first kernel: this step ends at sc->t + dt.
   launch_fluid_begin(grid_, fp, sc, fs, params_.dt, stream);
   launch_fluid_source(grid_, fp, view(), fs, 1, stream);
+  if (fp.solver == int32_t(FluidSolver::kChebyshev))
+    launch_chebyshev_bound(grid_, fp, view(), dt_f, fs, block_res_.data(), stream);
   const uint32_t nb = fluid_blocks(grid_.n_cells());
   const int64_t max_iter = fp.max_iter;
   const int64_t every = kJacobiCheckEvery;
@@ -159,7 +161,7 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
       const bool check = it % every == 0 || it == max_iter;
       FluidView f = view();
       if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
-      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, block_res_.data(), stream);
+      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, int32_t(it), block_res_.data(), stream);
       if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
     }
     TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, fs, sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));

@@ -25,7 +25,7 @@ void lattice_shape(uint64_t n, int64_t& nx, int64_t& nz) {
 }
 
 // The fluid grid of the bench: cells of about cell_d grain diameters covering the domain box.
-void add_fluid(State& s, double cell_d, int32_t every) {
+void add_fluid(State& s, double cell_d, int32_t every, const std::string& solver) {
   FluidParams& f = s.params.fluid;
   const Real d = Real(0.02);
   const Real h = Real(cell_d) * d;
@@ -38,6 +38,7 @@ void add_fluid(State& s, double cell_d, int32_t every) {
   f.beta_f = Real(4.5e-10);
   f.k_c = Real(3.5e-13);
   f.n_dem = every;
+  f.solver = int32_t(solver == "jacobi" ? FluidSolver::kJacobi : FluidSolver::kChebyshev);
 }
 
 State bench_packing(uint64_t n_target, int32_t max_contacts) {
@@ -89,7 +90,7 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   if (opt.fluid && (opt.fluid_cell < 1.0 || opt.fluid_every < 1))
     throw InputError("bench --fluid-cell must be >= 1 grain diameter and --fluid-every >= 1");
   State s = bench_packing(opt.grains, opt.max_contacts);
-  if (opt.fluid) add_fluid(s, opt.fluid_cell, opt.fluid_every);
+  if (opt.fluid) add_fluid(s, opt.fluid_cell, opt.fluid_every, opt.fluid_solver);
   const uint64_t n = s.grains.size();
   auto backend = make_backend(opt.backend, opt.device);
   if (s.params.fluid.enabled && !backend->supports_fluid())
@@ -125,8 +126,8 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
 #endif
   const FluidParams& f = s.params.fluid;
   if (f.enabled) {
-    std::snprintf(line, sizeof line, "  fluid grid    %d x %d x %d cells, every %d steps; last solve %d sweeps, residual %.3g\n",
-                  f.nx, f.ny, f.nz, f.n_dem, st.fluid_iterations, double(st.fluid_residual));
+    std::snprintf(line, sizeof line, "  fluid grid    %d x %d x %d cells, every %d steps, %s; last solve %d sweeps, residual %.3g\n",
+                  f.nx, f.ny, f.nz, f.n_dem, opt.fluid_solver.c_str(), st.fluid_iterations, double(st.fluid_residual));
     out << line;
   } else {
     out << "  fluid grid    - (dry)\n";

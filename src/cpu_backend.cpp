@@ -153,6 +153,16 @@ void CpuBackend::fluid_solve() {
   // Dirichlet cells hold p_top(t_{n+1}) from the first sweep on.
   const size_t nc = fg.n_cells();
   for (size_t c = size_t(k_top) * size_t(fg.nx) * size_t(fg.ny); c < nc; ++c) fp_[c] = pt;
+  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
+  Real rho2 = 0, omega = 1;  // Chebyshev: rho^2 of the bound of J's spectrum, omega_m of sweep m
+  if (cheb) {
+    const FluidView f = fluid_view();
+    Real rho = 0;
+#pragma omp parallel for schedule(static) reduction(max : rho) if (f.n_cells >= kFluidParallelCells)
+    for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
+      rho = std::max(rho, darcy_jacobi_ratio(uint32_t(c), fg, fp, f, dt_f, k_top, pt));
+    rho2 = rho * rho;
+  }
   bool converged = false;
   Real residual = 0;
   int32_t it = 0;
@@ -161,19 +171,24 @@ void CpuBackend::fluid_solve() {
     const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
     const FluidView f = fluid_view();
     Real max_dp = 0, max_p = 0;
+    // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
+    auto update = [&](int64_t c) {
+      const Real pj = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+      return cheb ? chebyshev_update(pj, f.p_next[c], omega, it) : pj;
+    };
     if (check) {
 #pragma omp parallel for schedule(static) reduction(max : max_dp, max_p) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
-        const Real pn = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+        const Real pn = update(c);
         f.p_next[c] = pn;
         max_dp = std::max(max_dp, Real(std::fabs(pn - f.p[c])));
         max_p = std::max(max_p, Real(std::fabs(pn)));
       }
     } else {
 #pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
-      for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-        f.p_next[c] = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+      for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
     }
+    if (cheb) omega = chebyshev_next_omega(it, rho2, omega);
     fp_.swap(fp_next_);
     if (check) {
       residual = jacobi_scaled_residual(JacobiResidual{max_dp, max_p});

@@ -114,6 +114,8 @@ void validate_fluid(const State& s, const std::string& where) {
   flag01(where, "fluid/side_bc", f.side_bc_x);
   flag01(where, "fluid/side_bc", f.side_bc_y);
   flag01(where, "fluid/fixed_porosity", f.fixed_porosity);
+  if (f.solver != int32_t(FluidSolver::kJacobi) && f.solver != int32_t(FluidSolver::kChebyshev))
+    fail(where, "fluid/solver", "value " + std::to_string(f.solver) + " (use 0 for Jacobi or 1 for Chebyshev-accelerated Jacobi)");
   if (s.fluid.unconverged < 0) fail(where, "fluid/unconverged", "value " + std::to_string(s.fluid.unconverged) + " (must be >= 0)");
 
   const size_t nc = size_t(f.nx) * size_t(f.ny) * size_t(f.nz);
@@ -167,6 +169,12 @@ FluidNumbers fluid_numbers(const State& s) {
   const Real cz = std::cos(kPi / Real(2 * std::max(1, n.top_layer) + 1));
   n.jacobi_rho = (2 * rx * cx + 2 * ry * cy + 2 * rz * cz) / (1 + 2 * rx + 2 * ry + 2 * rz);
   n.jacobi_sweeps = n.jacobi_rho > 0 && n.jacobi_rho < 1 ? Real(std::log(double(f.tolerance)) / std::log(double(n.jacobi_rho))) : 1;
+  n.chebyshev_rho = (2 * rx + 2 * ry + 2 * rz) / (1 + 2 * rx + 2 * ry + 2 * rz);
+  n.chebyshev_factor = n.chebyshev_rho / (1 + std::sqrt(1 - n.chebyshev_rho * n.chebyshev_rho));
+  n.chebyshev_sweeps = n.chebyshev_factor > 0 && n.chebyshev_factor < 1
+                           ? Real(std::log(double(f.tolerance)) / std::log(double(n.chebyshev_factor)))
+                           : 1;
+  n.sweeps = f.solver == int32_t(FluidSolver::kChebyshev) ? n.chebyshev_sweeps : n.jacobi_sweeps;
   return n;
 }
 
@@ -176,10 +184,10 @@ std::string fluid_stiffness_warning(const State& s) {
   const FluidNumbers n = fluid_numbers(s);
   std::ostringstream m;
   m.precision(3);
-  if (n.jacobi_sweeps > Real(f.max_iter) || n.stiffness > Real(1e3)) {
+  if (n.sweeps > Real(f.max_iter) || n.stiffness > Real(1e3)) {
     m << "warning: the fluid solve is stiff: D dt_f/h^2 = " << n.stiffness << " (D = " << n.diffusivity
       << " m^2/s, dt_f = " << n.dt_fluid << " s, h = " << n.h_min << " m), Jacobi factor " << n.jacobi_rho
-      << ", about " << n.jacobi_sweeps << " sweeps per fluid step (max_iter " << f.max_iter
+      << ", about " << n.sweeps << " sweeps per fluid step (max_iter " << f.max_iter
       << "): reduce n_dem or dt, coarsen the grid, or raise fluid/eta or fluid/beta_f";
   }
   return m.str();

@@ -203,6 +203,7 @@ void append_fluid_sections(const State& st, std::vector<Section>& out) {
   out.push_back(make_section("fluid/side_bc", DType::kI32, {2}, bc, 2));
   out.push_back(i32_scalar("fluid/max_unconverged", f.max_unconverged));
   out.push_back(i32_scalar("fluid/fixed_porosity", f.fixed_porosity));
+  out.push_back(i32_scalar("fluid/solver", f.solver));
   out.push_back(i32_scalar("fluid/unconverged", fs.unconverged));
   const uint64_t nz = uint64_t(f.nz), ny = uint64_t(f.ny), nx = uint64_t(f.nx);
   const size_t nc = size_t(nx * ny * nz);
@@ -390,6 +391,8 @@ void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
   }
   dec.i32("fluid/max_unconverged", f.max_unconverged, false);
   dec.i32("fluid/fixed_porosity", f.fixed_porosity, false);
+  f.solver = int32_t(FluidSolver::kJacobi);  // absent (files before the section existed): Jacobi
+  dec.i32("fluid/solver", f.solver, false);
   dec.i32("fluid/unconverged", st.fluid.unconverged, false);
 
   const char* fields[] = {"fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity"};

@@ -108,13 +108,16 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << (f.fixed_porosity ? ", porosity fixed (rigid frame)" : "") << "\n";
   out << "fluid bounds   p_top = " << f.p_top << " + " << f.p_top_amp << " sin(2 pi " << f.p_top_freq
       << " t) Pa, imposed gradient (" << f.grad_x << ", " << f.grad_y << ") Pa/m\n";
-  out << "fluid solver   every " << f.n_dem << " steps (dt_f = " << fn.dt_fluid << " s), Jacobi tolerance "
+  const bool cheb = f.solver == int32_t(FluidSolver::kChebyshev);
+  out << "fluid solver   " << (cheb ? "Chebyshev-accelerated Jacobi" : "Jacobi") << " every " << f.n_dem
+      << " steps (dt_f = " << fn.dt_fluid << " s), tolerance "
       << f.tolerance << ", max_iter " << f.max_iter << ", stop after " << f.max_unconverged
       << " unconverged steps in a row\n";
   out << "fluid derived  phi ~ " << fn.phi << ", k = " << fn.k << " m^2, hydraulic diffusivity D = k/(beta_f phi eta) = "
       << fn.diffusivity << " m^2/s, explicit stable step h^2/(6D) = " << fn.explicit_dt << " s, D dt_f/h^2 = "
       << fn.stiffness << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << fn.jacobi_sweeps
-      << " sweeps per step)\n";
+      << " sweeps per step), Chebyshev factor ~ " << fn.chebyshev_factor << " (~" << fn.chebyshev_sweeps
+      << " sweeps)\n";
   const std::string warn = fluid_stiffness_warning(s);
   if (!warn.empty()) out << "fluid warning  " << warn << "\n";
 }

@@ -60,6 +60,8 @@ int main(int argc, char** argv) {
   cmd_bench->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
   cmd_bench->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters (default 2)");
   cmd_bench->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps (default 1)");
+  cmd_bench->add_option("--fluid-solver", bench.fluid_solver, "chebyshev (default) or jacobi")
+      ->check(CLI::IsMember({"chebyshev", "jacobi"}));
 #endif
 
   CLI11_PARSE(app, argc, argv);

@@ -60,10 +60,11 @@ inline double terzaghi(double p0, double zeta, double H, double T) {
 // 1-D consolidation of a loaded column (excess p0 everywhere at t = 0), drained top (p = 0 in the
 // top cell layer, whose centre is z = H), no-flow bottom: the profile follows the analytic series
 // within 1% of p0 at T = 0.05, 0.1, 0.2, 0.5.
-inline void terzaghi_consolidation(const std::string& backend) {
+inline void terzaghi_consolidation(const std::string& backend, FluidSolver solver = FluidSolver::kJacobi) {
   const int nz = 40;
   const double h = 0.01, phi = 0.3, p0 = 1e4;
   State s = porous_frame(3, 3, nz, h, phi, p0);
+  s.params.fluid.solver = int32_t(solver);
   const double H = (nz - 0.5) * h;
   const double D = double(diffusivity(s, Real(phi)));
   const double T_end = 0.5;

@@ -151,9 +151,10 @@ State coupled(int32_t n_dem, bool smooth) {
 TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
   TILLSIM_REQUIRE_GPU();
   ThreadGather thread_gather;
-  for (int32_t n_dem : {1, 3}) {
-    const State s = coupled(n_dem, true);
-    const std::string tag = "n_dem " + std::to_string(n_dem);
+  for (int32_t n_dem : {1, 3}) for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+    State s = coupled(n_dem, true);
+    s.params.fluid.solver = int32_t(solver);
+    const std::string tag = "n_dem " + std::to_string(n_dem) + (solver == FluidSolver::kChebyshev ? ", chebyshev" : ", jacobi");
     const Pair up = run_both(s, 0);  // priming at step 0: porosity of the packing, forces F(0)
     expect_fluid_close(up.cpu, up.gpu, kRoundOff, tag + ", after upload");
     const Pair one = run_both(s, n_dem);  // one grain step (n_dem 1) or one full fluid period
@@ -188,8 +189,9 @@ TEST(CudaFluidParity, CoupledPackingAfterManySteps) {
 }
 
 // A rigid porous frame (fixed porosity, layered) with a sinusoidal top pressure and an imposed
-// gradient: the fluid alone, 200 steps, sweep counts equal step by step.
-TEST(CudaFluidParity, RigidFrameManyStepsAndSweepCounts) {
+// gradient: the fluid alone, 200 steps, sweep counts equal step by step (both solvers).
+class CudaFluidSolverParity : public ::testing::TestWithParam<FluidSolver> {};
+TEST_P(CudaFluidSolverParity, RigidFrameManyStepsAndSweepCounts) {
   TILLSIM_REQUIRE_GPU();
   State s = fluid_test::porous_frame(6, 5, 12, 0.01, 0.3, 2e3);
   for (int k = 0; k < 12; ++k)
@@ -201,6 +203,7 @@ TEST(CudaFluidParity, RigidFrameManyStepsAndSweepCounts) {
   f.grad_x = Real(150);
   f.grad_y = Real(-80);
   f.tolerance = Real(1e-11);
+  f.solver = int32_t(GetParam());
   s.params.dt = Real(2.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
   auto c = make_backend("cpu");
   auto g = gpu();
@@ -219,6 +222,10 @@ TEST(CudaFluidParity, RigidFrameManyStepsAndSweepCounts) {
   expect_fluid_close(oc, og, kRoundOff, "rigid frame, 200 steps");
   EXPECT_EQ(c->status().fluid_unconverged_total, g->status().fluid_unconverged_total);
 }
+INSTANTIATE_TEST_SUITE_P(Solvers, CudaFluidSolverParity,
+                         ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev), [](const auto& param_info) {
+                           return std::string(param_info.param == FluidSolver::kChebyshev ? "chebyshev" : "jacobi");
+                         });
 
 // max_iter too small: the same counts after each advance and the same RunError text.
 TEST(CudaFluidParity, NonConvergenceCountsAndMessageMatchTheCpu) {

@@ -38,6 +38,9 @@ class Fluid : public ::testing::TestWithParam<std::string> {
 };
 
 TEST_P(Fluid, TerzaghiConsolidation) { fluid_test::terzaghi_consolidation(GetParam()); }
+TEST_P(Fluid, TerzaghiConsolidationChebyshev) {
+  fluid_test::terzaghi_consolidation(GetParam(), FluidSolver::kChebyshev);
+}
 TEST_P(Fluid, SteadyStateWithImposedGradientPeriodic) { fluid_test::steady_gradient(GetParam(), true); }
 TEST_P(Fluid, SteadyStateWithImposedGradientFixedPressureSides) { fluid_test::steady_gradient(GetParam(), false); }
 TEST_P(Fluid, LatticePorosityAndPermeability) { fluid_test::lattice_porosity(GetParam()); }
@@ -113,7 +116,11 @@ TEST(FluidPhysics, SourceTermOfALinearPorosityField) {
 #if defined(TILLSIM_TEST_HAVE_EIGEN)
 // The Jacobi solution of one implicit step equals a direct sparse solve (Eigen SparseLU) of the
 // same discrete system, assembled here independently, on a random heterogeneous porosity field.
-TEST(FluidSolver, JacobiEqualsDirectSparseSolve) {
+class FluidSolverP : public ::testing::TestWithParam<FluidSolver> {};
+
+TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
+  const FluidSolver solver = GetParam();
+  const char* solver_name = solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi";
   for (int variant = 0; variant < 2; ++variant) {
     const int nx = 5, ny = 4, nz = 7;
     const double h = 0.02;
@@ -125,6 +132,7 @@ TEST(FluidSolver, JacobiEqualsDirectSparseSolve) {
     f.side_bc_x = int32_t(FluidSideBC::kFixedPressure);
     f.side_bc_y = int32_t(FluidSideBC::kNoFlow);
     f.tolerance = Real(1e-15);
+    f.solver = int32_t(solver);
     std::mt19937_64 rng(5 + variant);
     std::uniform_real_distribution<double> u(0.15, 0.7), up(-300, 300);
     for (auto& v : s.fluid.phi) v = Real(u(rng));
@@ -132,7 +140,12 @@ TEST(FluidSolver, JacobiEqualsDirectSparseSolve) {
     s.params.dt = Real(2.0 * h * h / double(fluid_test::diffusivity(s, Real(0.4))));
     const int k_top = nz - 1;
     for (int c = k_top * nx * ny; c < nx * ny * nz; ++c) s.fluid.p[size_t(c)] = f.p_top;
-    const State out = test::run_cpu(s, 1);
+    auto backend = make_backend("cpu");
+    backend->upload(s);
+    backend->advance(1);
+    const BackendStatus st = backend->status();
+    State out = s;
+    backend->download(out);
 
     // Direct solve of the same backward-Euler system.
     const int nu = k_top * nx * ny;
@@ -199,10 +212,42 @@ TEST(FluidSolver, JacobiEqualsDirectSparseSolve) {
       worst = std::max(worst, std::fabs(double(out.fluid.p[size_t(c)]) - x[c]));
       scale = std::max(scale, std::fabs(x[c]));
     }
-    EXPECT_LT(worst / scale, test::roundoff(1e-11)) << "variant " << variant;
-    std::printf("[jacobi vs SparseLU, %s] max |p_J - p_LU| / max|p| = %.2e\n",
-                variant == 0 ? "periodic" : "fixed-pressure x sides", worst / scale);
+    EXPECT_LT(worst / scale, test::roundoff(1e-11)) << solver_name << " variant " << variant;
+    std::printf("[%s vs SparseLU, %s] max |p - p_LU| / max|p| = %.2e after %d sweeps\n", solver_name,
+                variant == 0 ? "periodic" : "fixed-pressure x sides", worst / scale, st.fluid_iterations);
   }
+}
+INSTANTIATE_TEST_SUITE_P(Solvers, FluidSolverP, ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),
+                         [](const auto& param_info) {
+                           return std::string(param_info.param == FluidSolver::kChebyshev ? "chebyshev" : "jacobi");
+                         });
+
+// Chebyshev takes far fewer sweeps than Jacobi on a stiff step (D dt/h^2 = 20), to the same answer.
+TEST(FluidSolver, ChebyshevNeedsFarFewerSweepsThanJacobi) {
+  int sweeps[2] = {0, 0};
+  std::vector<Real> p[2];
+  for (int which = 0; which < 2; ++which) {
+    State s = fluid_test::porous_frame(6, 5, 12, 0.02, 0.35, 0.0);
+    s.params.fluid.p_top = Real(100);
+    s.params.fluid.tolerance = Real(1e-10);
+    s.params.fluid.solver = int32_t(which ? FluidSolver::kChebyshev : FluidSolver::kJacobi);
+    std::mt19937_64 rng(9);
+    std::uniform_real_distribution<double> u(0.25, 0.45);
+    for (auto& v : s.fluid.phi) v = Real(u(rng));
+    s.params.dt = Real(20 * 0.02 * 0.02 / double(fluid_test::diffusivity(s, Real(0.35))));
+    auto b = make_backend("cpu");
+    b->upload(s);
+    b->advance(1);
+    sweeps[which] = b->status().fluid_iterations;
+    State out = s;
+    b->download(out);
+    p[which] = out.fluid.p;
+  }
+  double worst = 0;
+  for (size_t c = 0; c < p[0].size(); ++c) worst = std::max(worst, std::fabs(double(p[0][c] - p[1][c])));
+  std::printf("[stiff step] jacobi %d sweeps, chebyshev %d sweeps, max |dp| %.2e Pa\n", sweeps[0], sweeps[1], worst);
+  EXPECT_LT(sweeps[1] * 4, sweeps[0]);
+  EXPECT_LT(worst, 1e-5);  // both within ~1e-8 relative of the 100 Pa solution
 }
 #endif
 

@@ -19,6 +19,7 @@ struct BenchOptions {
   int fluid = 0;
   double fluid_cell = 2.0;     // fluid cell edge, grain diameters
   int32_t fluid_every = 1;     // n_dem
+  std::string fluid_solver = "chebyshev";  // or "jacobi"
 };
 
 // Build a jittered simple-cubic packing (spacing slightly below the diameter: ~6 contacts per

@@ -24,6 +24,10 @@ struct FluidNumbers {
   Real stiffness = 0;      // D dt_fluid / h_min^2
   Real jacobi_rho = 0;     // spectral radius estimate of the Jacobi iteration of one implicit step
   Real jacobi_sweeps = 0;  // sweeps to reduce an error by `tolerance`: ln(tol)/ln(rho)
+  // Chebyshev (fluid/solver = 1): the bound rho_hat of J's spectrum it uses (the row-sum norm, at
+  // phi), its per-sweep factor r = rho_hat / (1 + sqrt(1 - rho_hat^2)), and ln(tol)/ln(r).
+  Real chebyshev_rho = 0, chebyshev_factor = 0, chebyshev_sweeps = 0;
+  Real sweeps = 0;         // of the chosen solver
   int32_t top_layer = 0;   // first Dirichlet cell layer
 };
 FluidNumbers fluid_numbers(const State& s);

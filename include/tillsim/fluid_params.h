@@ -8,6 +8,11 @@ namespace tillsim {
 // Boundary condition of the fluid on a non-periodic side (x or y).
 enum class FluidSideBC : int32_t { kNoFlow = 0, kFixedPressure = 1 };
 
+// Iteration for the implicit pressure step: plain Jacobi (the reference), or Jacobi with Chebyshev
+// semi-iterative acceleration (the same sweep, extrapolated with the Golub-Varga weights; about
+// the square root of Jacobi's sweep count on a stiff grid).
+enum class FluidSolver : int32_t { kJacobi = 0, kChebyshev = 1 };
+
 struct FluidParams {
   int32_t enabled = 0;            // 1: the fluid stage runs (every n_dem grain steps)
   int32_t nx = 0, ny = 0, nz = 0; // cells per axis; the grid covers the domain box
@@ -28,6 +33,7 @@ struct FluidParams {
   int32_t side_bc_y = int32_t(FluidSideBC::kNoFlow);
   int32_t max_unconverged = 10;   // consecutive unconverged fluid steps before the run stops
   int32_t fixed_porosity = 0;     // 1: porosity/permeability held as given (a rigid porous frame)
+  int32_t solver = int32_t(FluidSolver::kJacobi);  // FluidSolver; files without fluid/solver: Jacobi
 };
 
 }  // namespace tillsim

@@ -405,7 +405,8 @@ class Simulation:
     # ---- pore-pressure grid ---------------------------------------------------------------------
     def set_fluid(self, grid, eta=1e-3, beta_f=4.5e-10, k_c=1e-12, rho_f=1000.0, phi_min=0.1, phi_max=0.9,
                   p_top=0.0, p_top_amp=0.0, p_top_freq=0.0, gradient=(0.0, 0.0), tolerance=1e-8, max_iter=10000,
-                  n_dem=1, side_bc=("no-flow", "no-flow"), max_unconverged=10, p_initial=None, porosity=None):
+                  n_dem=1, side_bc=("no-flow", "no-flow"), max_unconverged=10, p_initial=None, porosity=None,
+                  solver="chebyshev"):
         """Enable the Darcy pore-pressure grid (seed eq. 5; docs/format.md "Pore-pressure grid").
 
         grid = (nx, ny, nz) cells over the domain, each >= 3 and each cell at least one grain
@@ -414,8 +415,13 @@ class Simulation:
         p_top_freq t) (Pa); gradient = imposed (dp/dx, dp/dy) in Pa/m; side_bc per non-periodic
         axis: "no-flow" or "fixed-pressure". p_initial: initial excess pressure (a number or a
         [nz, ny, nx] array; default p_top). porosity: a number or [nz, ny, nx] array held fixed
-        (a rigid porous frame); None (default) takes the porosity from the grains.
+        (a rigid porous frame); None (default) takes the porosity from the grains. solver:
+        "chebyshev" (default: Chebyshev-accelerated Jacobi, far fewer sweeps on stiff grids) or
+        "jacobi" (plain Jacobi sweeps, the reference iteration).
         """
+        solvers = {"jacobi": 0, "chebyshev": 1}
+        if solver not in solvers:
+            raise ValueError(f"solver must be 'jacobi' or 'chebyshev', not {solver!r}")
         try:
             g = tuple(grid)
         except TypeError:
@@ -447,6 +453,7 @@ class Simulation:
             if b not in codes:
                 raise ValueError(f"side_bc[{i}] must be 'no-flow' or 'fixed-pressure', not {b!r}")
         f["side_bc"] = (codes[bx], codes[by])
+        f["solver"] = solvers[solver]
         shape = (f["grid"][2], f["grid"][1], f["grid"][0])
 
         def field(name, v, lo=None, hi=None):
@@ -488,6 +495,7 @@ class Simulation:
             "fluid/n_dem": i32(f["n_dem"]), "fluid/side_bc": np.array(f["side_bc"], dtype=i32),
             "fluid/max_unconverged": i32(f["max_unconverged"]),
             "fluid/fixed_porosity": i32(0 if f["porosity"] is None else 1), "fluid/unconverged": i32(0),
+            "fluid/solver": i32(f["solver"]),
             "fluid/pressure": np.array(p0, dtype=f64),
         }
         if f["porosity"] is not None:

@@ -114,6 +114,7 @@ SCHEMA = {
     "fluid/side_bc": (_I32, (2,), False),
     "fluid/max_unconverged": (_I32, (), False),
     "fluid/fixed_porosity": (_I32, (), False),
+    "fluid/solver": (_I32, (), False),
     "fluid/unconverged": (_I32, (), False),
     "fluid/pressure": (_F64, ("n", "n", "n"), False),
     "fluid/porosity": (_F64, ("n", "n", "n"), False),

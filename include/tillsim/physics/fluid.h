@@ -213,18 +213,18 @@ TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const F
   f.src[c] = fp.eta / (Real(1) - phi) * (f.dphi_dt[c] + dot(Vec3{f.vx[c], f.vy[c], f.vz[c]}, gphi));
 }
 
-// One Jacobi update of cell c for the backward-Euler system
+// The row of cell c (an unknown cell: k < k_top) of the backward-Euler system
 //   (C + sum_f a_f) p_c = C p_old_c - src_c + sum_f a_f v_f,   C = beta_f phi eta / dt_f,
 // with a_f = k_f / h^2 (k_f harmonic mean) and v_f the neighbour's excess pressure plus the
 // background difference G.(x_nb - x_c) (so that a_f (v_f - p_c) is the total-pressure difference).
 // Boundary faces: bottom and no-flow sides a_f = 0; fixed-pressure sides a_f = 2 k_c/h^2 with the
-// face value p_top(t) + G.(x_face - x_c); periodic axes wrap. Cells at and above layer k_top are
-// Dirichlet: p = p_top. Reads f.p, writes nothing; returns the new value.
-TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
-                                          Real dt_f, int32_t k_top, Real p_top) {
-  int32_t i, j, k;
-  fluid_ijk(c, g, i, j, k);
-  if (k >= k_top) return p_top;
+// face value p_top(t) + G.(x_face - x_c); periodic axes wrap. The layer above always exists
+// (k < k_top <= nz - 1). Reads f.p (neighbours), writes nothing: diagonal, right-hand side, C.
+struct DarcyRow {
+  Real diag, rhs, C;
+};
+TILLSIM_HD inline DarcyRow darcy_row(uint32_t c, int32_t i, int32_t j, int32_t k, const FluidGrid& g,
+                                     const FluidParams& fp, const FluidView& f, Real dt_f, Real p_top) {
   const Real kc = f.k[c];
   const Real C = fp.beta_f * f.phi[c] * fp.eta / dt_f;
   Real diag = C;
@@ -275,7 +275,40 @@ TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const
     const Real a = harmonic_mean(kc, f.k[nb]) * az;
     diag += a, rhs += a * f.p[nb];
   }
-  return rhs / diag;
+  return DarcyRow{diag, rhs, C};
+}
+
+// One Jacobi update of cell c (darcy_row); cells at and above layer k_top are Dirichlet: p_top.
+TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                          Real dt_f, int32_t k_top, Real p_top) {
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  if (k >= k_top) return p_top;
+  const DarcyRow r = darcy_row(c, i, j, k, g, fp, f, dt_f, p_top);
+  return r.rhs / r.diag;
+}
+
+// Chebyshev acceleration (Golub & Varga 1961) of the Jacobi iteration p <- J p + b. J = D^-1 N
+// is similar to the symmetric D^-1/2 N D^-1/2 (the system is symmetric with a positive diagonal),
+// so its eigenvalues are real, in [-rho, rho]. rho is bounded by J's row-sum norm:
+// max_c sum_f a_f / (C + sum_f a_f) < 1 (darcy_jacobi_ratio, reduced with max; an overestimate
+// only slows the convergence, an underestimate could diverge). Sweep m (from 1) writes
+//   p_{m} = omega_m (J p_{m-1} + b - p_{m-2}) + p_{m-2},
+// omega_1 = 1 (a plain Jacobi sweep), omega_2 = 1/(1 - rho^2/2), omega_{m+1} = 1/(1 - rho^2 omega_m/4).
+// p_{m-2} at cell c is read only by cell c: the sweep overwrites it in place (the Jacobi target).
+TILLSIM_HD inline Real darcy_jacobi_ratio(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                         Real dt_f, int32_t k_top, Real p_top) {
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  if (k >= k_top) return 0;
+  const DarcyRow r = darcy_row(c, i, j, k, g, fp, f, dt_f, p_top);
+  return (r.diag - r.C) / r.diag;
+}
+TILLSIM_HD inline Real chebyshev_update(Real jacobi, Real p_before_last, Real omega, int32_t m) {
+  return m <= 1 ? jacobi : omega * (jacobi - p_before_last) + p_before_last;
+}
+TILLSIM_HD inline Real chebyshev_next_omega(int32_t m, Real rho2, Real omega_m) {
+  return m <= 1 ? Real(1) / (Real(1) - Real(0.5) * rho2) : Real(1) / (Real(1) - Real(0.25) * rho2 * omega_m);
 }
 
 // The Jacobi residual is reduced (on the device that holds the field) after every
