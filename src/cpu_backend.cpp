@@ -125,7 +125,9 @@ void CpuBackend::fluid_grain_to_grid(bool first) {
   const FluidParams fp = params_.fluid;
   const Real dt_f = Real(fp.n_dem) * params_.dt;
   const int32_t fst = first ? 1 : 0;
-#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
+  // Each cell gathers the grains of its contact cells (~ grains per cell x 27 of work): parallel
+  // even on small grids, unlike the cheap per-cell loops below.
+#pragma omp parallel for schedule(dynamic, 16)
   for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_porosity(uint32_t(c), v, cg, fg, fp, f, dt_f, fst);
 }
 
