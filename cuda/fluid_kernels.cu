@@ -108,6 +108,50 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiR
   }
 }
 
+using BlockSolveReduce = cub::BlockReduce<JacobiResidual, kBlockSolveThreads>;
+
+template <bool Cheb>
+__global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(FluidGrid g, FluidParams fp,
+                                                                                FluidView f, Real dt_f,
+                                                                                FluidScalars* fs) {
+  __shared__ typename BlockSolveReduce::TempStorage temp;
+  __shared__ int32_t stop;
+  const int32_t k_top = fs->k_top;
+  const Real p_top = fs->p_top;
+  const Real rho2 = Cheb ? fs->rho2 : Real(0);
+  Real omega = 1;
+  Real* cur = f.p;
+  Real* nxt = f.p_next;
+  for (int32_t it = 1; it <= fp.max_iter; ++it) {
+    const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
+    FluidView v = f;
+    v.p = cur, v.p_next = nxt;
+    JacobiResidual r{};
+    for (uint32_t c = threadIdx.x; c < f.n_cells; c += kBlockSolveThreads) {
+      Real pn = darcy_jacobi_update(c, g, fp, v, dt_f, k_top, p_top);
+      if (Cheb) pn = chebyshev_update(pn, nxt[c], omega, it);
+      if (check) r = jacobi_residual_combine(r, JacobiResidual{Real(fabs(pn - cur[c])), Real(fabs(pn))});
+      nxt[c] = pn;
+    }
+    if (Cheb) omega = chebyshev_next_omega(it, rho2, omega);
+    __syncthreads();  // this sweep's writes are visible to the whole block before the next reads them
+    if (check) {
+      const JacobiResidual all = BlockSolveReduce(temp).Reduce(r, CombineResidual{});
+      if (threadIdx.x == 0) {
+        const Real residual = jacobi_scaled_residual(all);
+        fs->residual = residual;
+        fs->iterations = it;
+        stop = residual <= fp.tolerance ? 1 : 0;
+        if (stop) fs->done = 1;
+      }
+      __syncthreads();
+      if (stop) return;
+    }
+    Real* t = cur;
+    cur = nxt, nxt = t;
+  }
+}
+
 __global__ void fluid_gradient_kernel(FluidGrid g, FluidView f) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   if (c >= f.n_cells) return;
@@ -177,6 +221,16 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
                          int32_t it, cudaStream_t stream) {
   jacobi_check_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs, tolerance, it);
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_check_kernel");
+}
+
+void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                               FluidScalars* fs, cudaStream_t stream) {
+  if (f.n_cells == 0) return;
+  if (fp.solver == int32_t(FluidSolver::kChebyshev))
+    jacobi_solve_block_kernel<true><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, dt_f, fs);
+  else
+    jacobi_solve_block_kernel<false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, dt_f, fs);
+  TILLSIM_CUDA_CHECK_LAUNCH("jacobi_solve_block_kernel");
 }
 
 void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream) {

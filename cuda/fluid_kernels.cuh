@@ -58,6 +58,16 @@ void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidV
 void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,
                          int32_t it, cudaStream_t stream);
 
+// Grids of at most kBlockSolveMaxCells cells: the whole solve of a fluid step in one kernel of one
+// block (launch_jacobi_solve_block): the same sweeps (darcy_jacobi_update, chebyshev_update with
+// fs->rho2) and the same check cadence and test as the sweep/check kernels, with __syncthreads
+// between sweeps instead of kernel boundaries — bit-identical results and sweep counts, one launch
+// instead of ~1.25 per sweep. Sets fs->residual, fs->iterations and fs->done like the check kernel.
+constexpr uint32_t kBlockSolveThreads = 1024;
+constexpr uint32_t kBlockSolveMaxCells = 8192;
+void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                               FluidScalars* fs, cudaStream_t stream);
+
 // fluid_cell_gradient of every cell (grad p of f.p).
 void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream);
 

@@ -1,4 +1,6 @@
 #include <algorithm>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include "fluid_stage.cuh"
@@ -60,6 +62,17 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   const FluidParams& fp = params_.fluid;
   grid_ = make_fluid_grid(params_);
   const size_t nc = grid_.n_cells();
+  // TILLSIM_CUDA_FLUID_SOLVE = auto (default) | block | sweeps: the one-block solve for small grids.
+  {
+    const char* e = std::getenv("TILLSIM_CUDA_FLUID_SOLVE");
+    const std::string m = e ? e : "auto";
+    if (m != "auto" && m != "block" && m != "sweeps")
+      throw RunError("TILLSIM_CUDA_FLUID_SOLVE='" + m + "': use auto, block or sweeps");
+    block_solve_ = m == "block" || (m == "auto" && nc <= kBlockSolveMaxCells);
+    if (m == "block" && nc > kBlockSolveMaxCells)
+      throw RunError("TILLSIM_CUDA_FLUID_SOLVE=block: the fluid grid has " + std::to_string(nc) +
+                     " cells, more than the one-block solve's " + std::to_string(kBlockSolveMaxCells));
+  }
   for (auto& a : cell_) a.allocate(nc);
   for (auto& a : ff_) a.allocate(n_grains_);
   block_res_.allocate(fluid_blocks(uint32_t(nc)));
@@ -154,6 +167,14 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   int64_t more = std::max<int64_t>(4 * every, round_up(batch / 8));
   FluidScalars r{};
   int64_t it = 0;
+  if (block_solve_) {
+    // Small grid: every sweep of the step in one launch (bit-identical to the batches below).
+    launch_jacobi_solve_block(grid_, fp, view(), dt_f, fs, stream);
+    TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, fs, sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));
+    TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
+    r = *host_scalars_;
+    it = max_iter;  // skips the batches
+  }
   while (it < max_iter) {
     const int64_t end = std::min(max_iter, round_up(it + batch));
     for (; it < end;) {

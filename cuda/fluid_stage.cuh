@@ -11,6 +11,8 @@
 //   the first batch is the previous step's sweep count, so a warm-started step normally costs one
 //   host sync; an unconverged batch doubles. Then the gradient. Every step: the fluid force per grain.
 // Non-convergence is counted on the host exactly as the CPU backend counts it (same RunError).
+// Grids of up to kBlockSolveMaxCells cells run all sweeps of a step in one one-block kernel instead
+// (same bits and sweep counts; TILLSIM_CUDA_FLUID_SOLVE=sweeps forces the batches).
 // The data-dependent sweep count does not fit a fixed CUDA graph: the backend runs steps with the
 // fluid on outside graphs (see CudaBackend::advance).
 #pragma once
@@ -67,6 +69,7 @@ class FluidStage {
   int32_t unconverged_run_ = 0, iterations_ = 0;
   Real residual_ = 0;
   int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
+  bool block_solve_ = false;  // small grid: launch_jacobi_solve_block (TILLSIM_CUDA_FLUID_SOLVE)
 };
 
 }  // namespace tillsim::gpu

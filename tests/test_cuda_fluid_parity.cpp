@@ -286,6 +286,34 @@ void expect_identical(const State& a, const State& b, const std::string& what) {
   EXPECT_EQ(a.time.step, b.time.step) << what;
 }
 
+// The one-block solve of small grids (TILLSIM_CUDA_FLUID_SOLVE=block, auto below 8192 cells) and
+// the batches of sweep/check kernels give the same bits and sweep counts, for both solvers.
+TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
+  TILLSIM_REQUIRE_GPU();
+  ThreadGather thread_gather;
+  for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+    State s = coupled(2, false);
+    s.params.fluid.solver = int32_t(solver);
+    State out[2];
+    BackendStatus st[2];
+    const char* mode[2] = {"block", "sweeps"};
+    for (int m = 0; m < 2; ++m) {
+      setenv("TILLSIM_CUDA_FLUID_SOLVE", mode[m], 1);
+      auto g = gpu();
+      out[m] = run(*g, s, 40);
+      st[m] = g->status();
+    }
+    unsetenv("TILLSIM_CUDA_FLUID_SOLVE");
+    const std::string tag = solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi";
+    std::cout << "[solve paths " << tag << "] last sweeps block " << st[0].fluid_iterations << " sweeps "
+              << st[1].fluid_iterations << "\n";
+    expect_identical(out[0], out[1], tag + ": block vs sweeps");
+    EXPECT_EQ(st[0].fluid_iterations, st[1].fluid_iterations) << tag;
+    EXPECT_EQ(st[0].fluid_residual, st[1].fluid_residual) << tag;
+    EXPECT_EQ(st[0].fluid_steps, 20) << tag;
+  }
+}
+
 TEST(CudaFluidDeterminism, TwoGpuRunsWithTheFluidGiveIdenticalBits) {
   TILLSIM_REQUIRE_GPU();
   const State s = coupled(3, false);
