@@ -2,6 +2,7 @@ add_library(tillsim_core STATIC
   backend_common.cpp
   bench.cpp
   driver.cpp
+  stop_criterion.cpp
   fluid.cpp
   format.cpp
   validate.cpp

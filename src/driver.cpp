@@ -15,6 +15,7 @@
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/format.h"
+#include "tillsim/stop_criterion.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 #include "tillsim/vtk_writer.h"
@@ -158,6 +159,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   double t = double(s.time.t);
   int64_t step = s.time.step;
   int64_t fluid_reported = 0;
+  StrainRateWindow strain_window(double(s.stop.hold_time));  // a continued run refills its window
   while (true) {
     const double t_end = double(s.time.t_end);
     const double t_next = std::min(double(s.time.file_index) * file_dt, t_end);
@@ -187,17 +189,11 @@ RunSummary run_simulation(const RunOptions& opt) {
         fluid_reported = st.fluid_unconverged_total;
       }
       if (s.stop.enabled) {
-        SimParams now_params = s.params;
-        now_params.top = st.top;
-        const Real rate = volumetric_strain_rate(now_params);
-        if (std::fabs(double(rate)) < double(s.stop.rate)) {
-          if (s.stop.below_since < 0) s.stop.below_since = Real(t);
-          if (t - double(s.stop.below_since) >= double(s.stop.hold_time)) {
-            stop = true;
-            sum.stop_reason = "strain rate";
-          }
-        } else {
-          s.stop.below_since = -1;
+        const std::optional<double> rate = strain_window.add(t, double(st.top.z - s.params.domain.origin.z));
+        if (rate && std::fabs(*rate) < double(s.stop.rate)) {
+          s.stop.below_since = Real(strain_window.window_start());
+          stop = true;
+          sum.stop_reason = "strain rate";
         }
       }
       if (g_signal.load()) {

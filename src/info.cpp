@@ -88,7 +88,8 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << ", critical sqrt(m_min/k_max) = " << d.critical_dt << " s, automatic " << d.auto_dt << " s (eps "
       << s.time.dt_eps << ")\n";
   out << "steps to end   " << d.steps_to_end << "\n";
-  if (s.stop.enabled) out << "stop           |strain rate| < " << s.stop.rate << " 1/s for " << s.stop.hold_time << " s\n";
+  if (s.stop.enabled) out << "stop           mean |volumetric strain rate| over the last " << s.stop.hold_time
+                          << " s < " << s.stop.rate << " 1/s\n";
   out << "contacts       max " << p.max_contacts << " per grain, mean coordination number " << d.mean_coordination
       << "\n";
   out << "porosity       " << d.porosity << " (packing height " << d.packing_height << " m)\n";
