@@ -190,7 +190,8 @@ inline State random_packing(uint64_t seed, int n, bool px, bool py) {
   const Vec3 o = s.params.domain.origin, L = s.params.domain.length;
   for (int k = 0; k < n; ++k) {
     const Real r = r0 * Real(0.7 + 0.6 * u(rng));
-    Vec3 x = test::v3(o.x + L.x * u(rng), o.y + L.y * u(rng), o.z + r * Real(0.9) + (L.z - Real(1.8) * r) * u(rng));
+    const double uz = u(rng), uy = u(rng), ux = u(rng);  // a fixed order (GCC's argument order)
+    Vec3 x = test::v3(o.x + L.x * ux, o.y + L.y * uy, o.z + r * Real(0.9) + (L.z - Real(1.8) * r) * uz);
     const int near_face = int(u(rng) * 8);
     if (near_face == 0) x.x = o.x + r * Real(u(rng));
     if (near_face == 1) x.x = o.x + L.x - r * Real(u(rng));
@@ -293,11 +294,16 @@ inline State small_packing(uint64_t seed, int nx, int ny, int nz) {
   s.params.bottom_wall = 1;
   for (int k = 0; k < nz; ++k)
     for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i)
+      for (int i = 0; i < nx; ++i) {
+        // Draws in a fixed order (radius, z, y, x: the order GCC evaluated the arguments in when
+        // the suites were verified); function arguments are evaluated in an unspecified order,
+        // and clang's differs.
+        const double ur = u(rng), uz = u(rng), uy = u(rng), ux = u(rng);
         add_grain(s,
-                  test::v3((i + 0.5 + 0.1 * u(rng)) * spacing, (j + 0.5 + 0.1 * u(rng)) * spacing,
-                           r0 + k * spacing + 0.1 * r0 * std::abs(u(rng))),
-                  r0 * (1 + 0.02 * u(rng)));
+                  test::v3((i + 0.5 + 0.1 * ux) * spacing, (j + 0.5 + 0.1 * uy) * spacing,
+                           r0 + k * spacing + 0.1 * r0 * std::abs(uz)),
+                  r0 * (1 + 0.02 * ur));
+      }
   const Real k = contact_stiffness(s.params.material.E, r0, r0);
   const Real m = grain_mass(r0, s.params.material.rho_s);
   s.params.material.gamma_n = 0.5 * std::sqrt(k * m);

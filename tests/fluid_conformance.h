@@ -200,8 +200,10 @@ inline void seepage_force(const std::string& backend) {
   s.grains.resize(0);
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> ux(0, 0.1), uy(0, 0.08), uz(0.0, 0.12);
-  for (int i = 0; i < 12; ++i)  // sparse: no two touch (r = 1 mm)
-    test::add_grain(s, v3(ux(rng), uy(rng), uz(rng)), Real(0.001) * Real(1 + 0.1 * i), {0, 0, 0}, kFlagFixed);
+  for (int i = 0; i < 12; ++i) {  // sparse: no two touch (r = 1 mm)
+    const double z = uz(rng), y = uy(rng), x = ux(rng);  // a fixed order (see test::v3_draw)
+    test::add_grain(s, v3(x, y, z), Real(0.001) * Real(1 + 0.1 * i), {0, 0, 0}, kFlagFixed);
+  }
   s.params.dt = Real(1e-4);
   auto b = make_backend(backend);
   const State out = test::run(*b, s, 3);

@@ -179,17 +179,21 @@ TEST(ContactLaw, PairIsExactlyAntisymmetricAcrossPeriodicFaces) {
     a.r = 0.01 * (1 + 0.1 * u(rng));
     b.r = 0.01 * (1 + 0.1 * u(rng));
     // a near a corner of the periodic box, b overlapping it from across the face (or not).
-    a.x = test::v3(0.005 * std::abs(u(rng)), grid.length.y - 0.005 * std::abs(u(rng)), 0.1);
-    Vec3 off = test::v3(u(rng), u(rng), u(rng));
+    const double uy = u(rng), ux = u(rng);  // a fixed order (see test::v3_draw)
+    a.x = test::v3(0.005 * std::abs(ux), grid.length.y - 0.005 * std::abs(uy), 0.1);
+    auto draw = [&] { return u(rng); };
+    Vec3 off = test::v3_draw(draw);
     off = Real((a.r + b.r) * (1 - 0.01 * std::abs(u(rng))) / norm(off)) * off;
     b.x = {wrap_coord(a.x.x - off.x, 0, grid.length.x, 1), wrap_coord(a.x.y - off.y, 0, grid.length.y, 1),
            a.x.z - off.z};
     if (std::abs(a.x.x - b.x.x) > grid.length.x / 2 || std::abs(a.x.y - b.x.y) > grid.length.y / 2) ++periodic;
-    a.v = test::v3(u(rng), u(rng), u(rng));
-    b.v = test::v3(u(rng), u(rng), u(rng));
-    a.w = test::v3(100 * u(rng), 100 * u(rng), 100 * u(rng));
-    b.w = test::v3(100 * u(rng), 100 * u(rng), 100 * u(rng));
-    const Vec3 d_old = test::v3(1e-6 * u(rng), 1e-6 * u(rng), 1e-6 * u(rng));
+    auto draw100 = [&] { return 100 * u(rng); };
+    auto draw_um = [&] { return 1e-6 * u(rng); };
+    a.v = test::v3_draw(draw);
+    b.v = test::v3_draw(draw);
+    a.w = test::v3_draw(draw100);
+    b.w = test::v3_draw(draw100);
+    const Vec3 d_old = test::v3_draw(draw_um);
     const Real dt = 1e-5;
     const ContactOutcome ij = pair_from(a, b, d_old, grid, mat, dt);
     const ContactOutcome ji = pair_from(b, a, -d_old, grid, mat, dt);

@@ -17,6 +17,17 @@ namespace tillsim::test {
 // A Vec3 from doubles, whatever Real is (no narrowing in a float build).
 inline Vec3 v3(double x, double y, double z) { return {Real(x), Real(y), Real(z)}; }
 
+// Three draws of f() into a Vec3 in a fixed order: z, then y, then x (the order GCC evaluated
+// v3(f(), f(), f())'s arguments in when the suites were verified; argument evaluation order is
+// unspecified and clang's differs, which gave clang builds other random packings).
+template <class F>
+inline Vec3 v3_draw(F&& f) {
+  const double z = f();
+  const double y = f();
+  const double x = f();
+  return v3(x, y, z);
+}
+
 // Round-off tolerances are written for double; a float build scales them by the ratio of epsilons.
 constexpr double kRoundoffScale = double(std::numeric_limits<Real>::epsilon()) / std::numeric_limits<double>::epsilon();
 inline double roundoff(double tol_in_double) { return tol_in_double * kRoundoffScale; }
