@@ -213,6 +213,29 @@ TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const F
   f.src[c] = fp.eta / (Real(1) - phi) * (f.dphi_dt[c] + dot(Vec3{f.vx[c], f.vy[c], f.vz[c]}, gphi));
 }
 
+// The two faces of cell c along a lateral axis (x or y): position `pos` of n cells, neighbours
+// `stride` cells apart in the index, cell size h, a_axis = 1/h^2, background gradient `grad`
+// along it. Inner faces and periodic wraps: harmonic-mean k; a fixed-pressure side: 2 k_c / h^2
+// with the face value p_top + grad h/2; a no-flow side: nothing.
+TILLSIM_HD inline void darcy_lateral_faces(uint32_t c, int32_t pos, int32_t n, int32_t stride, int32_t periodic,
+                                           int32_t side_bc, Real h, Real a_axis, Real grad, Real kc,
+                                           const FluidView& f, Real p_top, Real& diag, Real& rhs) {
+  for (int32_t s = -1; s <= 1; s += 2) {
+    const int32_t q = pos + s;
+    const Real d = Real(s) * h;
+    const bool inside = q >= 0 && q < n;
+    if (inside || periodic) {
+      const int32_t qq = inside ? q : wrap_index(q, n);
+      const uint32_t nb = uint32_t(int64_t(c) + int64_t(qq - pos) * int64_t(stride));
+      const Real a = harmonic_mean(kc, f.k[nb]) * a_axis;
+      diag += a, rhs += a * (f.p[nb] + grad * d);
+    } else if (side_bc == int32_t(FluidSideBC::kFixedPressure)) {
+      const Real a = Real(2) * kc * a_axis;
+      diag += a, rhs += a * (p_top + grad * Real(0.5) * d);
+    }
+  }
+}
+
 // The row of cell c (an unknown cell: k < k_top) of the backward-Euler system
 //   (C + sum_f a_f) p_c = C p_old_c - src_c + sum_f a_f v_f,   C = beta_f phi eta / dt_f,
 // with a_f = k_f / h^2 (k_f harmonic mean) and v_f the neighbour's excess pressure plus the
@@ -230,40 +253,8 @@ TILLSIM_HD inline DarcyRow darcy_row(uint32_t c, int32_t i, int32_t j, int32_t k
   Real diag = C;
   Real rhs = C * f.p_old[c] - f.src[c];
   const Real ax = g.inv_h.x * g.inv_h.x, ay = g.inv_h.y * g.inv_h.y, az = g.inv_h.z * g.inv_h.z;
-  // x faces
-  for (int32_t s = -1; s <= 1; s += 2) {
-    const int32_t q = i + s;
-    const Real dx = Real(s) * g.h.x;
-    if (q >= 0 && q < g.nx) {
-      const uint32_t nb = fluid_index(q, j, k, g);
-      const Real a = harmonic_mean(kc, f.k[nb]) * ax;
-      diag += a, rhs += a * (f.p[nb] + fp.grad_x * dx);
-    } else if (g.periodic_x) {
-      const uint32_t nb = fluid_index(wrap_index(q, g.nx), j, k, g);
-      const Real a = harmonic_mean(kc, f.k[nb]) * ax;
-      diag += a, rhs += a * (f.p[nb] + fp.grad_x * dx);
-    } else if (fp.side_bc_x == int32_t(FluidSideBC::kFixedPressure)) {
-      const Real a = Real(2) * kc * ax;
-      diag += a, rhs += a * (p_top + fp.grad_x * Real(0.5) * dx);
-    }
-  }
-  // y faces
-  for (int32_t s = -1; s <= 1; s += 2) {
-    const int32_t q = j + s;
-    const Real dy = Real(s) * g.h.y;
-    if (q >= 0 && q < g.ny) {
-      const uint32_t nb = fluid_index(i, q, k, g);
-      const Real a = harmonic_mean(kc, f.k[nb]) * ay;
-      diag += a, rhs += a * (f.p[nb] + fp.grad_y * dy);
-    } else if (g.periodic_y) {
-      const uint32_t nb = fluid_index(i, wrap_index(q, g.ny), k, g);
-      const Real a = harmonic_mean(kc, f.k[nb]) * ay;
-      diag += a, rhs += a * (f.p[nb] + fp.grad_y * dy);
-    } else if (fp.side_bc_y == int32_t(FluidSideBC::kFixedPressure)) {
-      const Real a = Real(2) * kc * ay;
-      diag += a, rhs += a * (p_top + fp.grad_y * Real(0.5) * dy);
-    }
-  }
+  darcy_lateral_faces(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ax, fp.grad_x, kc, f, p_top, diag, rhs);
+  darcy_lateral_faces(c, j, g.ny, g.nx, g.periodic_y, fp.side_bc_y, g.h.y, ay, fp.grad_y, kc, f, p_top, diag, rhs);
   // z faces: no-flow bottom; the layer above always exists (k < k_top <= nz - 1).
   if (k > 0) {
     const uint32_t nb = fluid_index(i, j, k - 1, g);
