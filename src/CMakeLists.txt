@@ -3,6 +3,7 @@ add_library(tillsim_core STATIC
   bench.cpp
   driver.cpp
   stop_criterion.cpp
+  contact_load.cpp
   fluid.cpp
   format.cpp
   validate.cpp

@@ -14,6 +14,7 @@
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/contact_load.h"
 #include "tillsim/format.h"
 #include "tillsim/stop_criterion.h"
 #include "tillsim/timestep.h"
@@ -106,6 +107,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   RunSummary sum;
   auto write_snapshot = [&]() {
     backend->download(s);
+    if (s.params.fluid.enabled) s.fluid.grain_load = vertical_contact_load(s);  // eq. 6 (derived)
     const int64_t index = s.time.file_index;
     const std::string path = snapshot_path(opt.output_dir, s.name, index);
     s.time.file_index += 1;  // the file records the index of the next snapshot to write

@@ -1,6 +1,8 @@
 // Host helpers of the pore-pressure stage: setup checks, derived numbers, derived output fields.
 #include "tillsim/fluid.h"
 
+#include "tillsim/contact_load.h"
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -224,15 +226,16 @@ FluidDerivedFields fluid_derived_fields(const State& s) {
     out.qx[c] = q.x, out.qy[c] = q.y, out.qz[c] = q.z;
     out.ux[c] = q.x / phi[c], out.uy[c] = q.y / phi[c], out.uz[c] = q.z / phi[c];
   }
-  // Eq. 6 per grain: |grad_xy p_total| V / (mu |f_z|), f_z the vertical contact force (the total
-  // force of the last step less its fluid part).
+  // Eq. 6 per grain: |grad_xy p_total| V / (mu f_z), f_z the vertical contact load (the vertical
+  // compressive force, contact_load.h): mu f_z is the frictional resistance of the contacts.
   const GrainArrays& gr = s.grains;
+  const std::vector<Real> load =
+      s.fluid.grain_load.size() == gr.size() ? s.fluid.grain_load : vertical_contact_load(s);
   out.stability.resize(gr.size());
   for (size_t i = 0; i < gr.size(); ++i) {
     const Vec3 grad = fluid_total_gradient_at(Vec3{gr.x[i], gr.y[i], gr.z[i]}, g, fp, f);
     const Real V = Real(4) / Real(3) * kPi * gr.radius[i] * gr.radius[i] * gr.radius[i];
-    const Real ffz = s.fluid.grain_fz.size() == gr.size() ? s.fluid.grain_fz[i] : Real(0);
-    const Real fz = std::fabs(gr.fz[i] - ffz);
+    const Real fz = load[i];
     const Real num_ = std::sqrt(grad.x * grad.x + grad.y * grad.y) * V;
     const Real den = s.params.material.mu * fz;
     out.stability[i] = den > 0 ? num_ / den : (num_ > 0 ? Real(INFINITY) : Real(0));

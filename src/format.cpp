@@ -231,6 +231,10 @@ void append_fluid_sections(const State& st, std::vector<Section>& out) {
     require_size("fluid.grain_fz", fs.grain_fz.size(), st.grains.size());
     out.push_back(f64_rows3("fluid/grain_force", fs.grain_fx, fs.grain_fy, fs.grain_fz));
   }
+  if (!fs.grain_load.empty()) {
+    require_size("fluid.grain_load", fs.grain_load.size(), st.grains.size());
+    out.push_back(f64_array("fluid/grain_load", fs.grain_load.data(), fs.grain_load.size()));
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

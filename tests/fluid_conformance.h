@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "test_support.h"
+#include "tillsim/contact_load.h"
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/physics/fluid.h"
@@ -332,6 +333,10 @@ inline void mobilisation_threshold(const std::string& backend) {
   ASSERT_GT(n_top, 5 * 2600 * V * 9.81) << "the top wall does not load the layer";
   for (size_t i = 0; i < 4; ++i) ASSERT_LT(std::fabs(double(s.grains.vz[i])), 1e-4) << "not settled";
   const double g_star = 2 * mu * n_top / V;  // Pa/m
+  // The eq. 6 load of each grain: both plane contacts, 2 N_t + W' (W' the buoyant weight).
+  const double w_b = (2600 - 1000) * V * 9.81;
+  const std::vector<Real> load = vertical_contact_load(s);
+  for (size_t i = 0; i < 4; ++i) EXPECT_NEAR(double(load[i]), 2 * n_top + w_b, 1e-3 * n_top) << i;
   for (const double ratio : {0.97, 1.03}) {
     b->upload(s);
     SimParams p = s.params;
@@ -342,7 +347,14 @@ inline void mobilisation_threshold(const std::string& backend) {
     }
     b->advance(1500);  // hold
     State out = s;
+    out.params.fluid = p.fluid;  // the gradient set through set_params
     b->download(out);
+    if (ratio < 1) {
+      // The reported eq. 6 ratio V |G| / (mu f_z) of the resting layer: ratio 2 N_t / (2 N_t + W').
+      const FluidDerivedFields d = fluid_derived_fields(out);
+      for (size_t i = 0; i < 4; ++i)
+        EXPECT_NEAR(double(d.stability[i]), ratio * 2 * n_top / (2 * n_top + w_b), 2e-3) << i;
+    }
     for (size_t i = 0; i < 4; ++i) {
       const double dx = double(out.grains.x[i]) - double(s.grains.x[i]);
       if (ratio < 1)

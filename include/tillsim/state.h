@@ -65,6 +65,9 @@ struct FluidState {
   std::vector<Real> k;                // Kozeny-Carman permeability, m^2
   std::vector<Real> vx, vy, vz;       // volume-weighted mean grain velocity vbar, m/s
   std::vector<Real> grain_fx, grain_fy, grain_fz;  // per grain (id order): fluid force, N
+  // Derived, for the eq. 6 analysis (not read back): per grain the vertical contact load
+  // (contact_load.h), N; the driver fills it before each snapshot.
+  std::vector<Real> grain_load;
   int32_t unconverged = 0;            // consecutive unconverged fluid steps so far
   size_t cells() const { return p.size(); }
 };

@@ -217,6 +217,23 @@ def test_stability_ratio_eq6_and_mobilised_fraction():
     assert math.isnan(an.mobilised_fraction(s))
 
 
+def test_stability_ratio_uses_the_engines_vertical_contact_load():
+    # With fluid/grain_load (the engine's sum of |f_n . z| over the contacts) the ratio uses it,
+    # not the net vertical contact force (here the same for every grain: its buoyant weight).
+    s = _fluid_snapshot()
+    N = len(s["grains/radius"])
+    V = 4 / 3 * math.pi * 0.01 ** 3
+    G = 3000.0
+    s["fluid/gradient"] = np.array([G, 0.0])
+    s["grains/force"][:, 2] = 0.0
+    s["fluid/grain_force"][:, 2] = -0.07
+    load = np.linspace(0.1, 2.0, N)
+    s["fluid/grain_load"] = load
+    np.testing.assert_allclose(an.stability_ratio(s), G * V / (0.5 * load), rtol=1e-12)
+    del s["fluid/grain_load"]
+    np.testing.assert_allclose(an.stability_ratio(s), G * V / (0.5 * 0.07), rtol=1e-12)
+
+
 def test_velocity_ratio_map_and_onset():
     snaps = []
     v_sh = 0.01

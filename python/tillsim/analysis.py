@@ -479,9 +479,11 @@ def interpolate_cells(s, field, points):
 
 
 def stability_ratio(s):
-    """Seed eq. 6 per grain: M_i = |grad_xy p_total| V_i / (mu |f_z,i|), f_z the vertical contact
-    force (the total force less the fluid force); inf where f_z = 0 and the gradient is not.  Zeros
-    without a pore-pressure grid (no gradient acts)."""
+    """Seed eq. 6 per grain: M_i = |grad_xy p_total| V_i / (mu f_z,i), f_z the vertical contact
+    load sum_c |f_n,c . z| (section fluid/grain_load, written by the engine with each snapshot: mu
+    f_z is the frictional resistance of the grain's contacts); files without it fall back to the
+    net vertical contact force (the total force less the fluid force), which at rest is only the
+    buoyant weight.  inf where f_z = 0 and the gradient is not.  Zeros without a pore-pressure grid."""
     n = len(s["grains/radius"])
     if not has_fluid(s):
         return np.zeros(n)
@@ -489,7 +491,9 @@ def stability_ratio(s):
     G = np.asarray(s.get("fluid/gradient", np.zeros(2)), dtype=float)
     gxy = np.hypot(g[:, 0] + G[0], g[:, 1] + G[1])
     num = gxy * grain_volume(s)
-    den = float(s["material/mu"]) * np.abs(_contact_force(s)[:, 2])
+    load = s.get("fluid/grain_load")
+    fz = np.asarray(load, dtype=float) if load is not None and len(load) == n else np.abs(_contact_force(s)[:, 2])
+    den = float(s["material/mu"]) * fz
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(den > 0, num / den, np.where(num > 0, np.inf, 0.0))
 

@@ -122,6 +122,7 @@ SCHEMA = {
     "fluid/permeability": (_F64, ("n", "n", "n"), False),
     "fluid/velocity": (_F64, ("n", "n", "n", 3), False),
     "fluid/grain_force": (_F64, ("N", 3), False),
+    "fluid/grain_load": (_F64, ("N",), False),
 }
 FLUID_CELL_FIELDS = ("fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity")
 MAX_PROFILE_POINTS = 64
