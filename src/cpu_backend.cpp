@@ -104,6 +104,9 @@ void CpuBackend::upload(const State& s) {
 
 // Fluid loops over few cells are cheaper on one thread than a parallel region (the Jacobi loop
 // opens one per sweep).
+// The residual's max-reduction keeps NaNs (jacobi_residual_combine), as the CUDA one does.
+#pragma omp declare reduction(jmax : JacobiResidual : omp_out = jacobi_residual_combine(omp_out, omp_in)) \
+    initializer(omp_priv = JacobiResidual{})
 constexpr uint32_t kFluidParallelCells = 4096;
 
 FluidView CpuBackend::fluid_view() {
@@ -159,11 +162,11 @@ void CpuBackend::fluid_solve() {
   Real rho2 = 0, omega = 1;  // Chebyshev: rho^2 of the bound of J's spectrum, omega_m of sweep m
   if (cheb) {
     const FluidView f = fluid_view();
-    Real rho = 0;
-#pragma omp parallel for schedule(static) reduction(max : rho) if (f.n_cells >= kFluidParallelCells)
+    JacobiResidual rho{};  // max_dp holds the bound (the device reduces it the same way)
+#pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho = std::max(rho, darcy_jacobi_ratio(uint32_t(c), fg, fp, f, dt_f, k_top, pt));
-    rho2 = rho * rho;
+      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_jacobi_ratio(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
+    rho2 = rho.max_dp * rho.max_dp;
   }
   bool converged = false;
   Real residual = 0;
@@ -172,19 +175,18 @@ void CpuBackend::fluid_solve() {
     ++it;
     const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
     const FluidView f = fluid_view();
-    Real max_dp = 0, max_p = 0;
+    JacobiResidual res{};
     // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
     auto update = [&](int64_t c) {
       const Real pj = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
       return cheb ? chebyshev_update(pj, f.p_next[c], omega, it) : pj;
     };
     if (check) {
-#pragma omp parallel for schedule(static) reduction(max : max_dp, max_p) if (f.n_cells >= kFluidParallelCells)
+#pragma omp parallel for schedule(static) reduction(jmax : res) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
         const Real pn = update(c);
         f.p_next[c] = pn;
-        max_dp = std::max(max_dp, Real(std::fabs(pn - f.p[c])));
-        max_p = std::max(max_p, Real(std::fabs(pn)));
+        res = jacobi_residual_combine(res, JacobiResidual{Real(std::fabs(pn - f.p[c])), Real(std::fabs(pn))});
       }
     } else {
 #pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
@@ -193,7 +195,7 @@ void CpuBackend::fluid_solve() {
     if (cheb) omega = chebyshev_next_omega(it, rho2, omega);
     fp_.swap(fp_next_);
     if (check) {
-      residual = jacobi_scaled_residual(JacobiResidual{max_dp, max_p});
+      residual = jacobi_scaled_residual(res);
       if (residual <= fp.tolerance) {
         converged = true;
         break;

@@ -250,6 +250,24 @@ inline void nonconvergence_stops(const std::string& backend) {
   }
 }
 
+// A field gone NaN (a diverged state) is never "converged": the max-reduction keeps the NaN on
+// both backends, whatever the order, and the step is counted as unconverged with residual NaN.
+inline void nan_field_not_converged(const std::string& backend) {
+  for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+    State s = porous_frame(4, 4, 6, 0.01, 0.3, 1e3);
+    s.params.fluid.solver = int32_t(solver);
+    s.params.fluid.max_unconverged = 100;
+    s.fluid.p[17] = Real(NAN);
+    s.params.dt = Real(0.5 * 1e-4 / double(diffusivity(s, Real(0.3))));
+    auto b = make_backend(backend);
+    b->upload(s);
+    b->advance(1);
+    const BackendStatus st = b->status();
+    EXPECT_EQ(st.fluid_unconverged_total, 1) << int(solver);
+    EXPECT_TRUE(std::isnan(double(st.fluid_residual))) << int(solver) << ": residual " << st.fluid_residual;
+  }
+}
+
 // A settling packing with the fluid coupled (porosity from the grains, dphi/dt, vbar, forces):
 // the same input gives the same bits, and a run continued from its downloaded state equals the
 // uninterrupted run (fluid arrays included).

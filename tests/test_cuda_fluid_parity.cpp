@@ -52,6 +52,27 @@ class ThreadGather {
   std::string old_;
 };
 
+// Sets an environment variable for a scope (read when a backend is made); restores it after.
+class ScopedEnv {
+ public:
+  ScopedEnv(const char* name, const char* value) : name_(name) {
+    const char* old = std::getenv(name);
+    had_ = old != nullptr;
+    if (had_) old_ = old;
+    setenv(name, value, 1);
+  }
+  ~ScopedEnv() {
+    if (had_)
+      setenv(name_.c_str(), old_.c_str(), 1);
+    else
+      unsetenv(name_.c_str());
+  }
+
+ private:
+  std::string name_, old_;
+  bool had_ = false;
+};
+
 std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
 
 double max_abs(const std::vector<Real>& a) {
@@ -298,12 +319,11 @@ TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
     BackendStatus st[2];
     const char* mode[2] = {"block", "sweeps"};
     for (int m = 0; m < 2; ++m) {
-      setenv("TILLSIM_CUDA_FLUID_SOLVE", mode[m], 1);
+      ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode[m]);
       auto g = gpu();
       out[m] = run(*g, s, 40);
       st[m] = g->status();
     }
-    unsetenv("TILLSIM_CUDA_FLUID_SOLVE");
     const std::string tag = solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi";
     std::cout << "[solve paths " << tag << "] last sweeps block " << st[0].fluid_iterations << " sweeps "
               << st[1].fluid_iterations << "\n";
@@ -312,6 +332,43 @@ TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
     EXPECT_EQ(st[0].fluid_residual, st[1].fluid_residual) << tag;
     EXPECT_EQ(st[0].fluid_steps, 20) << tag;
   }
+}
+
+// A rigid frame of 16 x 16 x 20 = 5120 cells: several cells per thread in the one-block solve,
+// and 20 blocks in the sweep kernels (cross-block omega slots and check reduction). No
+// transcendental boundary values: CPU, block and sweeps agree bit for bit, sweep counts too.
+// Then unconverged steps with max_iter 7 and 1 (odd sweep counts: the result buffer flips).
+TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
+  TILLSIM_REQUIRE_GPU();
+  for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev})
+    for (int32_t max_iter : {100000, 7, 1}) {
+      State s = fluid_test::porous_frame(16, 16, 20, 0.01, 0.3, 2e3);
+      for (size_t c = 0; c < s.fluid.phi.size(); ++c) s.fluid.phi[c] = Real(0.25 + 0.02 * double((c * 7) % 9));
+      FluidParams& f = s.params.fluid;
+      f.p_top = Real(100);
+      f.grad_x = Real(150);
+      f.tolerance = Real(1e-11);
+      f.solver = int32_t(solver);
+      f.max_iter = max_iter;
+      f.max_unconverged = 1000;
+      s.params.dt = Real(5.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
+      const std::string tag = std::string(solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi") +
+                              ", max_iter " + std::to_string(max_iter);
+      auto c = make_backend("cpu");
+      const State oc = run(*c, s, 5);
+      const BackendStatus sc = c->status();
+      for (const char* mode : {"block", "sweeps"}) {
+        ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode);
+        auto g = gpu();
+        const State og = run(*g, s, 5);
+        const BackendStatus sg = g->status();
+        EXPECT_TRUE(same_bits(oc.fluid.p, og.fluid.p)) << tag << ", " << mode << ": pressure bits";
+        EXPECT_EQ(sc.fluid_iterations, sg.fluid_iterations) << tag << ", " << mode;
+        EXPECT_EQ(sc.fluid_unconverged_total, sg.fluid_unconverged_total) << tag << ", " << mode;
+        std::cout << "[large grid " << tag << ", " << mode << "] sweeps cpu " << sc.fluid_iterations << " gpu "
+                  << sg.fluid_iterations << ", unconverged " << sg.fluid_unconverged_total << "\n";
+      }
+    }
 }
 
 TEST(CudaFluidDeterminism, TwoGpuRunsWithTheFluidGiveIdenticalBits) {
@@ -333,7 +390,7 @@ TEST(CudaFluidDeterminism, TwoGpuRunsWithTheFluidGiveIdenticalBits) {
 }
 
 // Download, upload into a fresh backend, continue: bit-identical to the uninterrupted GPU run
-// (at a step that is not a multiple of n_dem, and with an odd sweep count possible).
+// (at a step that is not a multiple of n_dem).
 TEST(CudaFluidDeterminism, RestartFromADownloadIsExact) {
   TILLSIM_REQUIRE_GPU();
   const State s = coupled(3, false);

@@ -46,6 +46,7 @@ TEST_P(Fluid, SteadyStateWithImposedGradientFixedPressureSides) { fluid_test::st
 TEST_P(Fluid, LatticePorosityAndPermeability) { fluid_test::lattice_porosity(GetParam()); }
 TEST_P(Fluid, SeepageForceAndBuoyancy) { fluid_test::seepage_force(GetParam()); }
 TEST_P(Fluid, NonConvergenceReportedThenStops) { fluid_test::nonconvergence_stops(GetParam()); }
+TEST_P(Fluid, NaNFieldIsNeverConverged) { fluid_test::nan_field_not_converged(GetParam()); }
 TEST_P(Fluid, CoupledRestartEqualsUninterruptedRun) { fluid_test::coupled_restart(GetParam()); }
 TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) { fluid_test::mobilisation_threshold(GetParam()); }
 

@@ -313,8 +313,12 @@ struct JacobiResidual {
   Real max_dp = 0;
   Real max_p = 0;
 };
+// max that keeps a NaN on either side: a diverged field never looks converged (NaN <= tol is
+// false), and a reduction's result does not depend on its order (std::max and a > b ? a : b drop
+// or keep a NaN depending on which side it is on).
+TILLSIM_HD inline Real max_keep_nan(Real a, Real b) { return (a > b || a != a) ? a : b; }
 TILLSIM_HD inline JacobiResidual jacobi_residual_combine(JacobiResidual a, JacobiResidual b) {
-  return {a.max_dp > b.max_dp ? a.max_dp : b.max_dp, a.max_p > b.max_p ? a.max_p : b.max_p};
+  return {max_keep_nan(a.max_dp, b.max_dp), max_keep_nan(a.max_p, b.max_p)};
 }
 TILLSIM_HD inline Real jacobi_scaled_residual(JacobiResidual r) {
   const Real scale = r.max_p > Real(1) ? r.max_p : Real(1);
