@@ -2,7 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 
+#include "test_support.h"
+#include "tillsim/driver.h"
+#include "tillsim/format.h"
 #include "tillsim/stop_criterion.h"
 
 namespace tillsim {
@@ -63,6 +67,71 @@ TEST(StopCriterion, ZeroHoldTimeUsesTheLastTwoSamples) {
   const auto r2 = w.add(1.0, 0.5);
   ASSERT_TRUE(r2);
   EXPECT_EQ(*r2, 0.0);
+}
+
+// End to end through the driver: a 4 x 4 x 4 simple-cubic column under an undamped
+// stress-controlled top wall (no damping anywhere: the wall keeps oscillating at ~75 Hz with an
+// instantaneous strain rate ~1/s). The window mean falls below 5e-3/s once the window fills, so
+// the run stops on "strain rate" and writes its last snapshot there; with a threshold of 1e-9/s
+// it runs to t_end.
+State loaded_column(double rate, double hold) {
+  const double r = 0.01;
+  State s = test::empty_state({0, 0, 0}, test::v3(8 * r, 8 * r, 12 * r), true);
+  s.params.material.E = Real(1e6);
+  s.params.material.gamma_n = 0;
+  s.params.gravity = test::v3(0, 0, -9.81);
+  s.params.bottom_wall = 1;
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 4; ++j)
+      for (int i = 0; i < 4; ++i) test::add_grain(s, test::v3((2 * i + 1) * r, (2 * j + 1) * r, (2 * k + 1) * r), Real(r));
+  const double m = double(test::mass_of(s, 0));
+  s.params.top.mode = int32_t(TopWallMode::kStress);
+  s.params.top.z = Real(8 * r);
+  s.params.top.mass = Real(16 * m);
+  s.params.top.sigma0 = Real(10 * m * 9.81 / (4 * r * r));  // 10 grain weights per column
+  s.params.dt = Real(0.07) * test::time_scale(s);
+  s.time.t_end = Real(1.5);
+  s.time.file_dt = Real(0.5);
+  s.stop.enabled = 1;
+  s.stop.rate = Real(rate);
+  s.stop.hold_time = Real(hold);
+  s.name = "column";
+  return s;
+}
+
+RunSummary run_column(const State& s, const std::string& tag) {
+  const auto dir = std::filesystem::temp_directory_path() / ("tillsim_stop_" + tag);
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string in = (dir / "column.bin").string();
+  write_state(s, in);
+  RunOptions opt;
+  opt.input = in;
+  opt.backend = "cpu";
+  opt.output_dir = (dir / "out").string();
+  opt.quiet = true;
+  return run_simulation(opt);
+}
+
+TEST(StopCriterion, UndampedWallRunStopsOnTheWindowMean) {
+  const RunSummary sum = run_column(loaded_column(5e-3, 0.2), "fires");
+  EXPECT_EQ(sum.stop_reason, "strain rate");
+  const State last = read_state(sum.last_file);
+  EXPECT_LT(double(last.time.t), 1.5);
+  EXPECT_GE(double(last.time.t), 0.2);  // not before the window spans hold_time
+  EXPECT_GE(double(last.stop.below_since), 0.0);
+  EXPECT_NEAR(double(last.time.t) - double(last.stop.below_since), 0.2, 0.02);
+  // The wall is still oscillating: its instantaneous rate is far above the threshold.
+  std::printf("[stop] at t = %.4f s, wall vz = %.3g m/s (instantaneous rate %.3g 1/s)\n", double(last.time.t),
+              double(last.params.top.vz), double(last.params.top.vz / last.params.top.z));
+}
+
+TEST(StopCriterion, StrictThresholdRunsToTheEnd) {
+  const RunSummary sum = run_column(loaded_column(1e-9, 0.2), "strict");
+  EXPECT_EQ(sum.stop_reason, "t_end");
+  const State last = read_state(sum.last_file);
+  EXPECT_NEAR(double(last.time.t), 1.5, 1e-4);
+  EXPECT_EQ(double(last.stop.below_since), -1.0);
 }
 
 }  // namespace
