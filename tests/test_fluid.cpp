@@ -355,6 +355,20 @@ TEST(FluidInfo, ShowsSettingsAndDerivedNumbers) {
   EXPECT_NEAR(double(n.explicit_dt), double(n.h_min * n.h_min / (6 * n.diffusivity)), 1e-15);
   EXPECT_GT(n.jacobi_rho, 0);
   EXPECT_LT(n.jacobi_rho, 1);
+  // Chebyshev: named, with the expected factor r = rho/(1 + sqrt(1 - rho^2)) of its row-sum bound.
+  // (This 4-layer grid at D dt/h^2 ~ 450 is a case where the bound is loose: the Dirichlet top
+  // makes most of Jacobi's spectral gap, and the estimates give Chebyshev no advantage.)
+  EXPECT_NE(t.find("fluid solver   Jacobi every"), std::string::npos) << t;
+  s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+  std::ostringstream oc;
+  print_info(s, "in.bin", oc);
+  EXPECT_NE(oc.str().find("Chebyshev-accelerated Jacobi"), std::string::npos) << oc.str();
+  const FluidNumbers c = fluid_numbers(s);
+  EXPECT_GE(c.chebyshev_rho, c.jacobi_rho);  // the bound is an upper bound of the estimate
+  EXPECT_NEAR(double(c.chebyshev_factor),
+              double(c.chebyshev_rho / (1 + std::sqrt(1 - c.chebyshev_rho * c.chebyshev_rho))), 1e-15);
+  EXPECT_EQ(c.sweeps, c.chebyshev_sweeps);
+  EXPECT_EQ(n.sweeps, n.jacobi_sweeps);
   // A huge fluid step is stiff: warned.
   s.params.dt = Real(1e3);
   EXPECT_NE(fluid_stiffness_warning(s).find("stiff"), std::string::npos);
