@@ -1,0 +1,66 @@
+// `tillsim bench`: the packing it builds and the figures it prints (CPU backend, a small system).
+#include <gtest/gtest.h>
+
+#include <regex>
+#include <sstream>
+
+#include "tillsim/bench.h"
+#include "tillsim/error.h"
+
+namespace tillsim {
+namespace {
+
+std::string bench_output(BenchOptions o) {
+  std::ostringstream out;
+  EXPECT_EQ(run_bench(o, out), 0);
+  return out.str();
+}
+
+BenchOptions small() {
+  BenchOptions o;
+  o.grains = 512;
+  o.steps = 5;
+  o.warmup = 2;
+  o.backend = "cpu";
+  return o;
+}
+
+TEST(Bench, DryRunPrintsItsFiguresAndAboutSixContactsPerGrain) {
+  const std::string t = bench_output(small());
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(t, m, std::regex("BENCH cpu (double|float) grains=(\\d+) steps=5 us_per_step=([0-9.]+) "
+                                                 "grain_steps_per_s=([0-9.e+]+) .* fluid=no sweeps=0")))
+      << t;
+  EXPECT_EQ(std::stoi(m[2]), 512);  // 8 x 8 x 8: the lattice the request rounds to
+  EXPECT_GT(std::stod(m[3]), 0.0);
+  // A dense jittered lattice: 6 face neighbours (plus walls at the bottom and top layer).
+  ASSERT_TRUE(std::regex_search(t, m, std::regex("max_contacts  16 \\(seen (\\d+)\\)"))) << t;
+  EXPECT_GE(std::stoi(m[1]), 6);
+  EXPECT_LE(std::stoi(m[1]), 8);
+}
+
+TEST(Bench, FluidOptionSolvesThePressureEveryStep) {
+  for (const char* solver : {"chebyshev", "jacobi"}) {
+    BenchOptions o = small();
+    o.fluid = 1;
+    o.fluid_solver = solver;
+    const std::string t = bench_output(o);
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(t, m, std::regex("fluid=yes sweeps=(\\d+)"))) << t;
+    EXPECT_GT(std::stoi(m[1]), 0) << solver;
+    EXPECT_NE(t.find(std::string("every 1 steps, ") + solver), std::string::npos) << t;
+  }
+}
+
+TEST(Bench, BadOptionsAreRefused) {
+  BenchOptions o = small();
+  o.grains = 10;
+  EXPECT_THROW(bench_output(o), InputError);
+  o = small();
+  o.fluid = 1;
+  o.fluid_cell = 0.5;
+  EXPECT_THROW(bench_output(o), InputError);
+}
+
+}  // namespace
+}  // namespace tillsim
