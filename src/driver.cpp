@@ -62,11 +62,6 @@ std::string snapshot_path(const std::string& output_dir, const std::string& name
   return (std::filesystem::path(output_dir) / (name + ".output" + num + ".bin")).string();
 }
 
-Real volumetric_strain_rate(const SimParams& p) {
-  const Real h = p.top.z - p.domain.origin.z;
-  return h > 0 ? p.top.vz / h : Real(0);
-}
-
 RunSummary run_simulation(const RunOptions& opt) {
   State s = read_state_unvalidated(opt.input);
   if (opt.t_end) s.time.t_end = Real(*opt.t_end);
@@ -129,6 +124,7 @@ RunSummary run_simulation(const RunOptions& opt) {
     try {
       State bad = s;
       backend->download(bad);
+      bad.fluid.grain_load.clear();  // derived from the last good snapshot: not this state's
       write_state(bad, crash);
       msg += "; the diverged state is in " + crash;
     } catch (const std::exception& e) {

@@ -1,9 +1,10 @@
-// Selects the CUDA backend's contact gather for the CUDA backends made while it lives, through
-// TILLSIM_CUDA_GATHER (read when a backend is made); restores the previous value at the end.
+// Environment switches of the CUDA backend for a scope: ScopedEnv, and ScopedCudaGather for
+// TILLSIM_CUDA_GATHER (read when a backend is made); each restores the previous value at the end.
 // Backend names in the parameterized suites: "cuda" (auto choice) or "cuda:GATHER".
 #pragma once
 #include <cstdlib>
 #include <string>
+#include <utility>
 
 namespace tillsim::test {
 
@@ -11,30 +12,38 @@ namespace tillsim::test {
 // (the auto choice for small systems) and at 32 lanes (a whole warp per grain).
 inline const std::string kCudaGathers[] = {"thread", "lanes8", "warp"};
 
-class ScopedCudaGather {
+// Sets (value non-empty) or unsets (empty) an environment variable while it lives and restores
+// the previous value at the end. The CUDA backend reads its TILLSIM_CUDA_* switches when made.
+class ScopedEnv {
  public:
-  explicit ScopedCudaGather(const std::string& gather) {
-    const char* old = std::getenv(kVar);
+  ScopedEnv(std::string name, const std::string& value) : name_(std::move(name)) {
+    const char* old = std::getenv(name_.c_str());
     had_ = old != nullptr;
     if (had_) old_ = old;
-    if (gather.empty())
-      unsetenv(kVar);
+    if (value.empty())
+      unsetenv(name_.c_str());
     else
-      setenv(kVar, gather.c_str(), 1);
+      setenv(name_.c_str(), value.c_str(), 1);
   }
-  ~ScopedCudaGather() {
+  ~ScopedEnv() {
     if (had_)
-      setenv(kVar, old_.c_str(), 1);
+      setenv(name_.c_str(), old_.c_str(), 1);
     else
-      unsetenv(kVar);
+      unsetenv(name_.c_str());
   }
-  ScopedCudaGather(const ScopedCudaGather&) = delete;
-  ScopedCudaGather& operator=(const ScopedCudaGather&) = delete;
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
 
  private:
-  static constexpr const char* kVar = "TILLSIM_CUDA_GATHER";
+  std::string name_;
   bool had_ = false;
   std::string old_;
+};
+
+// The contact gather of the CUDA backends made while it lives ("" = the auto choice).
+class ScopedCudaGather : public ScopedEnv {
+ public:
+  explicit ScopedCudaGather(const std::string& gather) : ScopedEnv("TILLSIM_CUDA_GATHER", gather) {}
 };
 
 // "cuda:lanes8" -> backend "cuda", gather "lanes8"; "cpu" -> "cpu", "".

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "cuda_gather_env.h"
 #include "fluid_conformance.h"
 #include "gpu_test_support.h"
 #include "test_support.h"
@@ -31,46 +32,9 @@ namespace {
 
 
 // The one-grain-per-thread contact gather sums a grain's contacts in the CPU's order; parity to
-// round-off is asked of it (other gathers are covered by test_cuda_parity). Restores the variable.
-class ThreadGather {
- public:
-  ThreadGather() {
-    const char* old = std::getenv("TILLSIM_CUDA_GATHER");
-    had_ = old != nullptr;
-    if (had_) old_ = old;
-    setenv("TILLSIM_CUDA_GATHER", "thread", 1);
-  }
-  ~ThreadGather() {
-    if (had_)
-      setenv("TILLSIM_CUDA_GATHER", old_.c_str(), 1);
-    else
-      unsetenv("TILLSIM_CUDA_GATHER");
-  }
-
- private:
-  bool had_ = false;
-  std::string old_;
-};
-
-// Sets an environment variable for a scope (read when a backend is made); restores it after.
-class ScopedEnv {
- public:
-  ScopedEnv(const char* name, const char* value) : name_(name) {
-    const char* old = std::getenv(name);
-    had_ = old != nullptr;
-    if (had_) old_ = old;
-    setenv(name, value, 1);
-  }
-  ~ScopedEnv() {
-    if (had_)
-      setenv(name_.c_str(), old_.c_str(), 1);
-    else
-      unsetenv(name_.c_str());
-  }
-
- private:
-  std::string name_, old_;
-  bool had_ = false;
+// round-off is asked of it (other gathers are covered by test_cuda_parity).
+struct ThreadGather : ScopedCudaGather {
+  ThreadGather() : ScopedCudaGather("thread") {}
 };
 
 std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }

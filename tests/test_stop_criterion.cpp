@@ -100,9 +100,7 @@ State loaded_column(double rate, double hold) {
 }
 
 RunSummary run_column(const State& s, const std::string& tag) {
-  const auto dir = std::filesystem::temp_directory_path() / ("tillsim_stop_" + tag);
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const auto dir = test::fresh_dir("stop_" + tag);
   const std::string in = (dir / "column.bin").string();
   write_state(s, in);
   RunOptions opt;

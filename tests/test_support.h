@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
+#include <string>
+#include <unistd.h>
 #include <limits>
 #include <random>
 #include <vector>
@@ -31,6 +34,14 @@ inline Vec3 v3_draw(F&& f) {
 // Round-off tolerances are written for double; a float build scales them by the ratio of epsilons.
 constexpr double kRoundoffScale = double(std::numeric_limits<Real>::epsilon()) / std::numeric_limits<double>::epsilon();
 inline double roundoff(double tol_in_double) { return tol_in_double * kRoundoffScale; }
+
+// An empty directory of its own under the system temp dir (tag and pid: parallel ctest safe).
+inline std::filesystem::path fresh_dir(const std::string& tag) {
+  auto d = std::filesystem::temp_directory_path() / ("tillsim_" + tag + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
 
 // A state with no grains: box [origin, origin + length), gravity off, no walls.
 inline State empty_state(Vec3 origin, Vec3 length, bool periodic_xy) {

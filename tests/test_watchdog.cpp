@@ -146,17 +146,10 @@ TEST(Watchdog, EveryBackendFindsTheSameProblems) {
   }
 }
 
-std::filesystem::path fresh_dir(const std::string& tag) {
-  auto d = std::filesystem::temp_directory_path() / ("tillsim_wd_" + tag + "_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
-
 // A run with a time step 10x the stability bound (--force) stops with the watchdog's message; the
 // last good snapshot is intact and not overwritten, the diverged state is in NAME.crash.bin.
 TEST(Watchdog, TimeStepTenTimesTooLargeStopsTheRun) {
-  const auto dir = fresh_dir("dt");
+  const auto dir = test::fresh_dir("wd_dt");
   State s = test::settling_packing(6);
   for (Real& r : s.grains.radius) r *= Real(0.9);  // no initial overlaps (a valid fresh input)
   s.name = "wd";

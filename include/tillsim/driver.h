@@ -35,7 +35,4 @@ RunSummary run_simulation(const RunOptions& opt);
 // output_dir/NAME.outputNNNNN.bin
 std::string snapshot_path(const std::string& output_dir, const std::string& name, int64_t index);
 
-// Volumetric strain rate of the packing between the bottom and the top wall, 1/s.
-Real volumetric_strain_rate(const SimParams& p);
-
 }  // namespace tillsim
