@@ -116,9 +116,23 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
                                                                                 FluidScalars* fs) {
   __shared__ typename BlockSolveReduce::TempStorage temp;
   __shared__ int32_t stop;
+  __shared__ Real rho2_shared;
   const int32_t k_top = fs->k_top;
   const Real p_top = fs->p_top;
-  const Real rho2 = Cheb ? fs->rho2 : Real(0);
+  Real rho2 = 0;
+  if (Cheb) {
+    // The Chebyshev bound, reduced here (as launch_chebyshev_bound does in two kernels).
+    JacobiResidual b{};
+    for (uint32_t c = threadIdx.x; c < f.n_cells; c += kBlockSolveThreads)
+      b = jacobi_residual_combine(b, JacobiResidual{darcy_jacobi_ratio(c, g, fp, f, dt_f, k_top, p_top), 0});
+    const JacobiResidual all = BlockSolveReduce(temp).Reduce(b, CombineResidual{});
+    if (threadIdx.x == 0) {
+      rho2_shared = all.max_dp * all.max_dp;
+      fs->rho2 = rho2_shared;
+    }
+    __syncthreads();  // also orders this use of temp before the first check's
+    rho2 = rho2_shared;
+  }
   Real omega = 1;
   Real* cur = f.p;
   Real* nxt = f.p_next;

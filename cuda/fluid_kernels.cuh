@@ -59,8 +59,9 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
                          int32_t it, cudaStream_t stream);
 
 // Grids of at most kBlockSolveMaxCells cells: the whole solve of a fluid step in one kernel of one
-// block (launch_jacobi_solve_block): the same sweeps (darcy_jacobi_update, chebyshev_update with
-// fs->rho2) and the same check cadence and test as the sweep/check kernels, with __syncthreads
+// block (launch_jacobi_solve_block): the Chebyshev bound (written to fs->rho2), the same sweeps
+// (darcy_jacobi_update, chebyshev_update) and the same check cadence and test as the
+// chebyshev_bound and sweep/check kernels, with __syncthreads
 // between sweeps instead of kernel boundaries — bit-identical results and sweep counts, one launch
 // instead of ~1.25 per sweep. Sets fs->residual, fs->iterations and fs->done like the check kernel.
 constexpr uint32_t kBlockSolveThreads = 1024;

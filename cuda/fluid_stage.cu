@@ -155,42 +155,16 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   // The device clock is advanced by the next step's first kernel: this step ends at sc->t + dt.
   launch_fluid_begin(grid_, fp, sc, fs, params_.dt, stream);
   launch_fluid_source(grid_, fp, view(), fs, 1, stream);
-  if (fp.solver == int32_t(FluidSolver::kChebyshev))
-    launch_chebyshev_bound(grid_, fp, view(), dt_f, fs, block_res_.data(), stream);
-  const uint32_t nb = fluid_blocks(grid_.n_cells());
-  const int64_t max_iter = fp.max_iter;
-  const int64_t every = kJacobiCheckEvery;
-  auto round_up = [&](int64_t n) { return (n + every - 1) / every * every; };
-  // Batches end on checked sweeps. The first is as long as the last step's iteration; if that is
-  // not enough, the step is probably close: add batches of an eighth of it, doubling.
-  int64_t batch = std::max<int64_t>(every, round_up(batch_hint_));
-  int64_t more = std::max<int64_t>(4 * every, round_up(batch / 8));
   FluidScalars r{};
-  int64_t it = 0;
   if (block_solve_) {
-    // Small grid: every sweep of the step in one launch (bit-identical to the batches below).
+    // Small grid: the Chebyshev bound and every sweep of the step in one launch (bit-identical
+    // to solve_in_batches).
     launch_jacobi_solve_block(grid_, fp, view(), dt_f, fs, stream);
-    TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, fs, sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));
-    TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
-    r = *host_scalars_;
-    it = max_iter;  // skips the batches
-  }
-  while (it < max_iter) {
-    const int64_t end = std::min(max_iter, round_up(it + batch));
-    for (; it < end;) {
-      ++it;
-      const bool check = it % every == 0 || it == max_iter;
-      FluidView f = view();
-      if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
-      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, int32_t(it), block_res_.data(), stream);
-      if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
-    }
-    TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, fs, sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));
-    TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
-    r = *host_scalars_;
-    if (r.done) break;
-    batch = more;
-    more = std::min<int64_t>(2 * more, 1 << 14);
+    r = read_scalars(stream);
+  } else {
+    if (fp.solver == int32_t(FluidSolver::kChebyshev))
+      launch_chebyshev_bound(grid_, fp, view(), dt_f, fs, block_res_.data(), stream);
+    r = solve_in_batches(dt_f, stream);
   }
   // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
   if (r.iterations & 1) pcur_ = 1 - pcur_;
@@ -207,6 +181,44 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
       throw RunError(fluid_unconverged_message(unconverged_run_, step_, residual_, iterations_, fp));
   }
   gradients(stream);
+}
+
+FluidScalars FluidStage::solve_in_batches(Real dt_f, cudaStream_t stream) {
+  const FluidParams& fp = params_.fluid;
+  FluidScalars* fs = scalars_.data();
+  const uint32_t nb = fluid_blocks(grid_.n_cells());
+  const int64_t max_iter = fp.max_iter;
+  const int64_t every = kJacobiCheckEvery;
+  auto round_up = [&](int64_t n) { return (n + every - 1) / every * every; };
+  // Batches end on checked sweeps. The first is as long as the last step's iteration; if that is
+  // not enough, the step is probably close: add batches of an eighth of it, doubling.
+  int64_t batch = std::max<int64_t>(every, round_up(batch_hint_));
+  int64_t more = std::max<int64_t>(4 * every, round_up(batch / 8));
+  FluidScalars r{};
+  int64_t it = 0;
+  while (it < max_iter) {
+    const int64_t end = std::min(max_iter, round_up(it + batch));
+    for (; it < end;) {
+      ++it;
+      const bool check = it % every == 0 || it == max_iter;
+      FluidView f = view();
+      if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
+      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, int32_t(it), block_res_.data(), stream);
+      if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
+    }
+    r = read_scalars(stream);
+    if (r.done) break;
+    batch = more;
+    more = std::min<int64_t>(2 * more, 1 << 14);
+  }
+  return r;
+}
+
+FluidScalars FluidStage::read_scalars(cudaStream_t stream) {
+  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, scalars_.data(), sizeof(FluidScalars), cudaMemcpyDeviceToHost,
+                                     stream));
+  TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
+  return *host_scalars_;
 }
 
 void FluidStage::download(State& s, const uint32_t* ids, cudaStream_t stream) {

@@ -50,6 +50,9 @@ class FluidStage {
   enum CellArray { kP0, kP1, kPOld, kPhi, kDphi, kK, kVX, kVY, kVZ, kSrc, kGX, kGY, kGZ, kCellArrays };
   FluidView view() const;  // p = current pressure buffer, p_next = the other
   void solve(const DeviceScalars* sc, cudaStream_t stream);
+  // The sweep/check kernels in batches, one host read of the scalars per batch.
+  FluidScalars solve_in_batches(Real dt_f, cudaStream_t stream);
+  FluidScalars read_scalars(cudaStream_t stream);  // waits for the stream
   void forces(const GrainView& v, cudaStream_t stream);
   void gradients(cudaStream_t stream) { launch_fluid_gradient(grid_, view(), stream); }
 
