@@ -60,6 +60,10 @@ TEST(Bench, BadOptionsAreRefused) {
   o.fluid = 1;
   o.fluid_cell = 0.5;
   EXPECT_THROW(bench_output(o), InputError);
+  o = small();
+  o.fluid = 1;
+  o.fluid_solver = "sor";
+  EXPECT_THROW(bench_output(o), InputError);
 }
 
 }  // namespace

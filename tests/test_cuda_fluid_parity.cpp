@@ -139,7 +139,7 @@ TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
   for (int32_t n_dem : {1, 3}) for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
     State s = coupled(n_dem, true);
     s.params.fluid.solver = int32_t(solver);
-    const std::string tag = "n_dem " + std::to_string(n_dem) + (solver == FluidSolver::kChebyshev ? ", chebyshev" : ", jacobi");
+    const std::string tag = "n_dem " + std::to_string(n_dem) + ", " + fluid_solver_name(solver);
     const Pair up = run_both(s, 0);  // priming at step 0: porosity of the packing, forces F(0)
     expect_fluid_close(up.cpu, up.gpu, kRoundOff, tag + ", after upload");
     const Pair one = run_both(s, n_dem);  // one grain step (n_dem 1) or one full fluid period
@@ -209,7 +209,7 @@ TEST_P(CudaFluidSolverParity, RigidFrameManyStepsAndSweepCounts) {
 }
 INSTANTIATE_TEST_SUITE_P(Solvers, CudaFluidSolverParity,
                          ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev), [](const auto& param_info) {
-                           return std::string(param_info.param == FluidSolver::kChebyshev ? "chebyshev" : "jacobi");
+                           return std::string(fluid_solver_name(param_info.param));
                          });
 
 // max_iter too small: the same counts after each advance and the same RunError text.
@@ -288,7 +288,7 @@ TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
       out[m] = run(*g, s, 40);
       st[m] = g->status();
     }
-    const std::string tag = solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi";
+    const std::string tag = fluid_solver_name(solver);
     std::cout << "[solve paths " << tag << "] last sweeps block " << st[0].fluid_iterations << " sweeps "
               << st[1].fluid_iterations << "\n";
     expect_identical(out[0], out[1], tag + ": block vs sweeps");
@@ -316,7 +316,7 @@ TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
       f.max_iter = max_iter;
       f.max_unconverged = 1000;
       s.params.dt = Real(5.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
-      const std::string tag = std::string(solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi") +
+      const std::string tag = std::string(fluid_solver_name(solver)) +
                               ", max_iter " + std::to_string(max_iter);
       auto c = make_backend("cpu");
       const State oc = run(*c, s, 5);

@@ -121,7 +121,7 @@ class FluidSolverP : public ::testing::TestWithParam<FluidSolver> {};
 
 TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
   const FluidSolver solver = GetParam();
-  const char* solver_name = solver == FluidSolver::kChebyshev ? "chebyshev" : "jacobi";
+  const char* solver_name = fluid_solver_name(solver);
   for (int variant = 0; variant < 2; ++variant) {
     const int nx = 5, ny = 4, nz = 7;
     const double h = 0.02;
@@ -220,7 +220,7 @@ TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
 }
 INSTANTIATE_TEST_SUITE_P(Solvers, FluidSolverP, ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),
                          [](const auto& param_info) {
-                           return std::string(param_info.param == FluidSolver::kChebyshev ? "chebyshev" : "jacobi");
+                           return std::string(fluid_solver_name(param_info.param));
                          });
 
 // Chebyshev takes far fewer sweeps than Jacobi on a stiff step (D dt/h^2 = 20), to the same answer.

@@ -12,6 +12,8 @@ enum class FluidSideBC : int32_t { kNoFlow = 0, kFixedPressure = 1 };
 // semi-iterative acceleration (the same sweep, extrapolated with the Golub-Varga weights; about
 // the square root of Jacobi's sweep count on a stiff grid).
 enum class FluidSolver : int32_t { kJacobi = 0, kChebyshev = 1 };
+// "jacobi" / "chebyshev" (the names of the Python builder and `tillsim bench --fluid-solver`).
+inline const char* fluid_solver_name(FluidSolver s) { return s == FluidSolver::kChebyshev ? "chebyshev" : "jacobi"; }
 
 struct FluidParams {
   int32_t enabled = 0;            // 1: the fluid stage runs (every n_dem grain steps)
