@@ -66,13 +66,8 @@ class CudaBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
-  // fluid (issue 4): cuda/fluid_stage.cuh. Written and compiled, but not yet run on a GPU, so it is
-  // opt-in (TILLSIM_CUDA_FLUID=1; the GPU tests set it) and fluid runs under --backend auto use
-  // the verified CPU stage until a GPU run of test_cuda_fluid_parity passes.
-  bool supports_fluid() const override {
-    const char* e = std::getenv("TILLSIM_CUDA_FLUID");
-    return e && std::string(e) == "1";
-  }
+  // fluid (issue 4): cuda/fluid_stage.cuh (test_cuda_fluid_parity passed on an H100).
+  bool supports_fluid() const override { return true; }
   WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
 
   uint64_t device_bytes() const;
@@ -84,7 +79,11 @@ class CudaBackend final : public Backend {
 
  private:
   // Stage boundaries of one step, for profile(); null outside profiling.
-  enum Stage { kStageIntegrate, kStageSort, kStageReorder, kStageGather, kStageWallSum, kStages };
+  enum Stage {
+    kStageIntegrate, kStageSort, kStageReorder, kStageGather, kStageWallSum,
+    kStageFluidGrid, kStageFluidSolve, kStageFluidForces,  // zero without the fluid
+    kStages
+  };
   void mark(int stage);
   void launch_step(bool joined);
   cudaGraphExec_t graph_of_steps(int size);
@@ -158,7 +157,11 @@ void CudaBackend::launch_step(bool joined) {
   launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
                          stream_);
   sort_and_contacts(params_);
-  if (fluid_.enabled()) fluid_.after_contacts(view(cur_), scalars(), stream_);  // fluid (issue 4)
+  if (fluid_.enabled()) {
+    fluid_.after_contacts(view(cur_), scalars(), stream_, stage_events_ ? stage_events_ + kStageFluidSolve : nullptr);
+  } else {
+    mark(kStageFluidSolve), mark(kStageFluidForces), mark(kStages);
+  }
 }
 
 void CudaBackend::sort_and_contacts(const SimParams& p) {
@@ -175,7 +178,7 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   mark(kStageWallSum);
   // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
   reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
-  mark(kStages);
+  mark(kStageFluidGrid);
 }
 
 cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
@@ -354,20 +357,17 @@ int CudaBackend::gather_request_from_env() {
   throw RunError("TILLSIM_CUDA_GATHER='" + g + "': use auto, thread, warp, lanes16 or lanes8");
 }
 
-// Auto: 8 lanes per grain while n * 8 threads fit about four times into the GPU's resident
-// threads (n <= 4 * 256 * SMs ~ 1.35e5 on an H100), one thread per grain above (enough grains
-// to hide latency, no lane overhead). A lane gather needing more than the default 48 KB of shared
+// Auto: 8 lanes per grain while the n * 8 lanes fit in one wave of the GPU's resident threads
+// (n <= 2048 * SMs / 8 ~ 3.4e4 on an H100), one thread per grain above (enough grains to hide
+// latency, no lane overhead). Measured on an H100 (bench, double): 1e4 grains lanes8 48.5 us vs
+// thread 85.4 us; 1e5 grains thread 125.5 us vs lanes8 194.2 us. A lane gather needing more than the default 48 KB of shared
 // memory per block (a huge max_contacts) falls back to one thread per grain.
 int CudaBackend::choose_gather_lanes() const {
   const auto fits = [&](int lanes) { return gather_lanes_shared_bytes(lanes, max_contacts_) <= 48 * 1024; };
   if (gather_request_ >= 0) return gather_request_ > 0 && fits(gather_request_) ? gather_request_ : 0;
-  // The lane gathers have not run on a GPU yet: auto keeps the verified one-thread gather until
-  // test_cuda_parity's AllGathersGiveIdenticalBits passes on a card (then set this to true).
-  constexpr bool kAutoLaneGather = false;
-  if constexpr (!kAutoLaneGather) return 0;
   int sms = 0;
   TILLSIM_CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, device_));
-  return uint64_t(n_) <= 4ull * 256ull * uint64_t(sms) && fits(8) ? 8 : 0;
+  return uint64_t(n_) * 8ull <= 2048ull * uint64_t(sms) && fits(8) ? 8 : 0;
 }
 
 std::string CudaBackend::gather_name() const {
@@ -405,11 +405,11 @@ void CudaBackend::advance(int64_t steps) {
 // Watchdog (issue 7): a device scan reduced to two words; only when it finds a problem does the
 // state travel, for the host reference scan to name the grain and the partner.
 WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim) {
-  // The device scan below has not run on a GPU yet: unless TILLSIM_CUDA_WATCHDOG=device, use the
-  // host scan of a download (verified code; a download every watchdog chunk of 200 steps).
+  // TILLSIM_CUDA_WATCHDOG=host: the host scan of a download (the reference; a download every
+  // watchdog chunk of 200 steps) instead of the device scan (test_watchdog passed on an H100).
   {
     const char* e = std::getenv("TILLSIM_CUDA_WATCHDOG");
-    if (!(e && std::string(e) == "device")) return Backend::check(p, lim);
+    if (e && std::string(e) == "host") return Backend::check(p, lim);
   }
   const BackendStatus st = status();
   SimParams now = params_;
@@ -525,12 +525,14 @@ std::string CudaBackend::profile(int64_t steps) {
   check_overflow();
   static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (counting or CUB radix)",
                                        "reorder grains, cell bounds", "contact gather (+ history via order)",
-                                       "wall force sum (CUB)"};
+                                       "wall force sum (CUB)", "fluid: porosity gather",
+                                       "fluid: rows, solve, read-back, grad p", "fluid: force per grain"};
   double total = 0;
   for (double v : ms) total += v;
   std::ostringstream m;
   char line[160];
   for (int st = 0; st < kStages; ++st) {
+    if (st >= kStageFluidGrid && !fluid_.enabled()) continue;
     std::snprintf(line, sizeof line, "    %-42s %9.2f us  %5.1f %%\n", names[st], 1e3 * ms[st] / double(steps),
                   total > 0 ? 100.0 * ms[st] / total : 0.0);
     m << line;

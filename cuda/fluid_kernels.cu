@@ -31,28 +31,24 @@ __global__ void fluid_porosity_kernel(GrainView v, CellGrid cg, FluidGrid g, Flu
   fluid_cell_porosity(c, v, cg, g, fp, f, dt_f, first);
 }
 
-__global__ void fluid_source_kernel(FluidGrid g, FluidParams fp, FluidView f, const FluidScalars* fs,
-                                    int32_t with_source) {
-  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
-  if (c >= f.n_cells) return;
-  // Each thread reads and writes only its own cell of p: no ordering between cells is needed.
-  if (with_source) {
-    fluid_cell_source(c, g, fp, f);
-    f.p_old[c] = f.p[c];  // time level n; also the warm start of the iteration
-  }
-  const uint64_t first_dirichlet = uint64_t(fs->k_top) * uint64_t(g.nx) * uint64_t(g.ny);
-  if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
-}
-
-__global__ void __launch_bounds__(kFluidBlock) chebyshev_bound_kernel(FluidGrid g, FluidParams fp, FluidView f,
-                                                                      Real dt_f, const FluidScalars* fs,
-                                                                      JacobiResidual* block_out) {
+// Each thread reads and writes only its own cell of p: no ordering between cells is needed (the
+// rows read k and phi of the neighbours, written by the porosity kernel before).
+__global__ void __launch_bounds__(kFluidBlock) fluid_prepare_kernel(FluidGrid g, FluidParams fp, FluidView f,
+                                                                    Real dt_f, const FluidScalars* fs,
+                                                                    JacobiResidual* block_out) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiResidual r{};
-  if (c < f.n_cells) r.max_dp = darcy_jacobi_ratio(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+  if (c < f.n_cells) r.max_dp = darcy_prepare_cell(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
   __shared__ typename ResidualReduce::TempStorage temp;
   const JacobiResidual b = ResidualReduce(temp).Reduce(r, CombineResidual{});
   if (threadIdx.x == 0) block_out[blockIdx.x] = b;
+}
+
+__global__ void fluid_dirichlet_kernel(FluidGrid g, FluidView f, const FluidScalars* fs) {
+  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  if (c >= f.n_cells) return;
+  const uint64_t first_dirichlet = uint64_t(fs->k_top) * uint64_t(g.nx) * uint64_t(g.ny);
+  if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
 }
 
 __global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const JacobiResidual* block_in,
@@ -68,9 +64,8 @@ __global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const Jaco
 }
 
 template <bool Check, bool Cheb>
-__global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidParams fp, FluidView f,
-                                                                   Real dt_f, FluidScalars* fs, int32_t it,
-                                                                   JacobiResidual* block_out) {
+__global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidView f, FluidScalars* fs,
+                                                                   int32_t it, JacobiResidual* block_out) {
   if (fs->done) return;  // the same value for every thread: whole blocks leave together
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiResidual r{};
@@ -81,7 +76,7 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, 
     if (blockIdx.x == 0 && threadIdx.x == 0) fs->omega[(it + 1) & 1] = chebyshev_next_omega(it, fs->rho2, omega);
   }
   if (c < f.n_cells) {
-    Real pn = darcy_jacobi_update(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+    Real pn = darcy_jacobi_update(c, g, f, fs->k_top, fs->p_top);
     if (Cheb) pn = chebyshev_update(pn, f.p_next[c], omega, it);
     if (Check) r = JacobiResidual{Real(fabs(pn - f.p[c])), Real(fabs(pn))};
     f.p_next[c] = pn;
@@ -112,8 +107,9 @@ using BlockSolveReduce = cub::BlockReduce<JacobiResidual, kBlockSolveThreads>;
 
 template <bool Cheb>
 __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(FluidGrid g, FluidParams fp,
-                                                                                FluidView f, Real dt_f,
-                                                                                FluidScalars* fs) {
+                                                                                FluidView f, FluidScalars* fs,
+                                                                                const JacobiResidual* bound_in,
+                                                                                uint32_t n_bound) {
   __shared__ typename BlockSolveReduce::TempStorage temp;
   __shared__ int32_t stop;
   __shared__ Real rho2_shared;
@@ -121,10 +117,9 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
   const Real p_top = fs->p_top;
   Real rho2 = 0;
   if (Cheb) {
-    // The Chebyshev bound, reduced here (as launch_chebyshev_bound does in two kernels).
+    // The Chebyshev bound from the prepare kernel's block maxima (as launch_chebyshev_begin).
     JacobiResidual b{};
-    for (uint32_t c = threadIdx.x; c < f.n_cells; c += kBlockSolveThreads)
-      b = jacobi_residual_combine(b, JacobiResidual{darcy_jacobi_ratio(c, g, fp, f, dt_f, k_top, p_top), 0});
+    for (uint32_t q = threadIdx.x; q < n_bound; q += kBlockSolveThreads) b = jacobi_residual_combine(b, bound_in[q]);
     const JacobiResidual all = BlockSolveReduce(temp).Reduce(b, CombineResidual{});
     if (threadIdx.x == 0) {
       rho2_shared = all.max_dp * all.max_dp;
@@ -142,7 +137,7 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
     v.p = cur, v.p_next = nxt;
     JacobiResidual r{};
     for (uint32_t c = threadIdx.x; c < f.n_cells; c += kBlockSolveThreads) {
-      Real pn = darcy_jacobi_update(c, g, fp, v, dt_f, k_top, p_top);
+      Real pn = darcy_jacobi_update(c, g, v, k_top, p_top);
       if (Cheb) pn = chebyshev_update(pn, nxt[c], omega, it);
       if (check) r = jacobi_residual_combine(r, JacobiResidual{Real(fabs(pn - cur[c])), Real(fabs(pn))});
       nxt[c] = pn;
@@ -198,36 +193,38 @@ void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGr
   TILLSIM_CUDA_CHECK_LAUNCH("fluid_porosity_kernel");
 }
 
-void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidView& f, const FluidScalars* fs,
-                         int32_t with_source, cudaStream_t stream) {
+void launch_fluid_prepare(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                          const FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream) {
   if (f.n_cells == 0) return;
-  fluid_source_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(g, fp, f, fs, with_source);
-  TILLSIM_CUDA_CHECK_LAUNCH("fluid_source_kernel");
+  fluid_prepare_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_prepare_kernel");
 }
 
-void launch_chebyshev_bound(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                            FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream) {
+void launch_fluid_dirichlet(const FluidGrid& g, const FluidView& f, const FluidScalars* fs, cudaStream_t stream) {
   if (f.n_cells == 0) return;
-  const uint32_t blocks = fluid_blocks(f.n_cells);
-  chebyshev_bound_kernel<<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, block_out);
-  TILLSIM_CUDA_CHECK_LAUNCH("chebyshev_bound_kernel");
-  chebyshev_begin_kernel<<<1, kFluidBlock, 0, stream>>>(block_out, blocks, fs);
+  fluid_dirichlet_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(g, f, fs);
+  TILLSIM_CUDA_CHECK_LAUNCH("fluid_dirichlet_kernel");
+}
+
+void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
+                            cudaStream_t stream) {
+  chebyshev_begin_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs);
   TILLSIM_CUDA_CHECK_LAUNCH("chebyshev_begin_kernel");
 }
 
-void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                         FluidScalars* fs, bool check, int32_t it, JacobiResidual* block_out, cudaStream_t stream) {
+void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs, bool check,
+                         int32_t it, JacobiResidual* block_out, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint32_t blocks = fluid_blocks(f.n_cells);
   const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
   if (check && cheb)
-    jacobi_sweep_kernel<true, true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+    jacobi_sweep_kernel<true, true><<<blocks, kFluidBlock, 0, stream>>>(g, f, fs, it, block_out);
   else if (check)
-    jacobi_sweep_kernel<true, false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+    jacobi_sweep_kernel<true, false><<<blocks, kFluidBlock, 0, stream>>>(g, f, fs, it, block_out);
   else if (cheb)
-    jacobi_sweep_kernel<false, true><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+    jacobi_sweep_kernel<false, true><<<blocks, kFluidBlock, 0, stream>>>(g, f, fs, it, block_out);
   else
-    jacobi_sweep_kernel<false, false><<<blocks, kFluidBlock, 0, stream>>>(g, fp, f, dt_f, fs, it, block_out);
+    jacobi_sweep_kernel<false, false><<<blocks, kFluidBlock, 0, stream>>>(g, f, fs, it, block_out);
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel");
 }
 
@@ -237,13 +234,14 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_check_kernel");
 }
 
-void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                               FluidScalars* fs, cudaStream_t stream) {
+void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs,
+                               const JacobiResidual* bound_in, cudaStream_t stream) {
   if (f.n_cells == 0) return;
+  const uint32_t nb = fluid_blocks(f.n_cells);
   if (fp.solver == int32_t(FluidSolver::kChebyshev))
-    jacobi_solve_block_kernel<true><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, dt_f, fs);
+    jacobi_solve_block_kernel<true><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
   else
-    jacobi_solve_block_kernel<false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, dt_f, fs);
+    jacobi_solve_block_kernel<false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_solve_block_kernel");
 }
 

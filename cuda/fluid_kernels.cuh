@@ -36,22 +36,26 @@ void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceS
 void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGrid& g, const FluidParams& fp,
                            const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream);
 
-// with_source: fluid_cell_source and p_old = p of every cell; then (always) the cells of the layers
-// at and above fs->k_top take p = fs->p_top.
-void launch_fluid_source(const FluidGrid& g, const FluidParams& fp, const FluidView& f, const FluidScalars* fs,
-                         int32_t with_source, cudaStream_t stream);
+// darcy_prepare_cell of every cell (source, p_old = p, the rows of this fluid step, the Dirichlet
+// layers at and above fs->k_top take fs->p_top); each block writes the max of its cells' Jacobi
+// ratios to block_out[blockIdx.x].max_dp (fluid_blocks entries: the Chebyshev bound's input).
+void launch_fluid_prepare(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
+                          const FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream);
 
-// Chebyshev (fluid/solver = 1), after launch_fluid_source: fs->rho2 = (max over cells of
-// darcy_jacobi_ratio)^2 and fs->omega[1] = 1 (omega_1), through block_out (fluid_blocks entries).
-void launch_chebyshev_bound(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                            FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream);
+// Only the Dirichlet layers: p = fs->p_top at and above fs->k_top (the upload of a fresh run).
+void launch_fluid_dirichlet(const FluidGrid& g, const FluidView& f, const FluidScalars* fs, cudaStream_t stream);
+
+// Chebyshev (fluid/solver = 1), after launch_fluid_prepare: fs->rho2 = (max of the n_blocks block
+// maxima)^2 and fs->omega[1] = 1 (omega_1).
+void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
+                            cudaStream_t stream);
 
 // Sweep `it` (from 1) f.p -> f.p_next, skipped when fs->done: darcy_jacobi_update, and with
 // fp.solver = Chebyshev the extrapolation chebyshev_update with f.p_next's old value and
 // fs->omega[it & 1] (block 0 writes omega_{it+1} into the other slot). check: each block also
 // writes the max-combined JacobiResidual of its cells to block_out[blockIdx.x].
-void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                         FluidScalars* fs, bool check, int32_t it, JacobiResidual* block_out, cudaStream_t stream);
+void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs, bool check,
+                         int32_t it, JacobiResidual* block_out, cudaStream_t stream);
 
 // After a checked sweep `it`: combine the n_blocks block results (one block, fixed order), set
 // fs->residual, fs->iterations = it and fs->done when residual <= tolerance. Skipped when fs->done.
@@ -59,15 +63,16 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
                          int32_t it, cudaStream_t stream);
 
 // Grids of at most kBlockSolveMaxCells cells: the whole solve of a fluid step in one kernel of one
-// block (launch_jacobi_solve_block): the Chebyshev bound (written to fs->rho2), the same sweeps
-// (darcy_jacobi_update, chebyshev_update) and the same check cadence and test as the
-// chebyshev_bound and sweep/check kernels, with __syncthreads
-// between sweeps instead of kernel boundaries — bit-identical results and sweep counts, one launch
-// instead of ~1.25 per sweep. Sets fs->residual, fs->iterations and fs->done like the check kernel.
+// block (launch_jacobi_solve_block), after launch_fluid_prepare: the Chebyshev bound from the
+// prepare kernel's block maxima `bound_in` (written to fs->rho2), the same sweeps
+// (darcy_jacobi_update, chebyshev_update) and the same check cadence and test as the sweep/check
+// kernels, with __syncthreads between sweeps instead of kernel boundaries — bit-identical results
+// and sweep counts, one launch instead of ~1.25 per sweep. Sets fs->residual, fs->iterations and
+// fs->done like the check kernel.
 constexpr uint32_t kBlockSolveThreads = 1024;
 constexpr uint32_t kBlockSolveMaxCells = 8192;
-void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
-                               FluidScalars* fs, cudaStream_t stream);
+void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs,
+                               const JacobiResidual* bound_in, cudaStream_t stream);
 
 // fluid_cell_gradient of every cell (grad p of f.p).
 void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream);

@@ -21,6 +21,8 @@ FluidView FluidStage::view() const {
   f.vx = cell_[kVX].data(), f.vy = cell_[kVY].data(), f.vz = cell_[kVZ].data();
   f.src = cell_[kSrc].data();
   f.gx = cell_[kGX].data(), f.gy = cell_[kGY].data(), f.gz = cell_[kGZ].data();
+  f.ax = cell_[kAX].data(), f.ay = cell_[kAY].data(), f.az = cell_[kAZ].data();
+  f.b = cell_[kB].data(), f.inv_diag = cell_[kInvDiag].data();
   return f;
 }
 
@@ -105,7 +107,8 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   cell_[kVX].copy_from_host(vx.data(), nc, stream);
   cell_[kVY].copy_from_host(vy.data(), nc, stream);
   cell_[kVZ].copy_from_host(vz.data(), nc, stream);
-  for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ)})
+  for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ), int(kAX), int(kAY), int(kAZ),
+                int(kB), int(kInvDiag)})
     if (nc) TILLSIM_CUDA_CHECK(cudaMemsetAsync(cell_[a].data(), 0, nc * sizeof(Real), stream));
   // Per-grain fluid force: slot == id after the upload of the grains (id order).
   const std::vector<Real>* fsrc[3] = {&s.fluid.grain_fx, &s.fluid.grain_fy, &s.fluid.grain_fz};
@@ -120,7 +123,7 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
     // Dirichlet layers take p_top(t) now; the porosity of the initial packing (no dphi/dt yet);
     // the fluid force joins F(0).
     launch_fluid_begin(grid_, fp, sc, scalars_.data(), Real(0), stream);
-    launch_fluid_source(grid_, fp, view(), scalars_.data(), 0, stream);
+    launch_fluid_dirichlet(grid_, view(), scalars_.data(), stream);
     if (!fp.fixed_porosity)
       launch_fluid_porosity(v, cgrid_, grid_, fp, view(), Real(fp.n_dem) * params_.dt, 1, stream);
     gradients(stream);
@@ -132,15 +135,19 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
 }
 
-void FluidStage::after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream) {
+void FluidStage::after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream, cudaEvent_t* marks) {
+  auto mark = [&](int m) {
+    if (marks) TILLSIM_CUDA_CHECK(cudaEventRecord(marks[m], stream));
+  };
   ++step_;
-  if (step_ % params_.fluid.n_dem == 0) {
-    if (!params_.fluid.fixed_porosity)
-      launch_fluid_porosity(v, cgrid_, grid_, params_.fluid, view(), Real(params_.fluid.n_dem) * params_.dt, 0,
-                            stream);
-    solve(sc, stream);
-  }
+  const bool fluid_step = step_ % params_.fluid.n_dem == 0;
+  if (fluid_step && !params_.fluid.fixed_porosity)
+    launch_fluid_porosity(v, cgrid_, grid_, params_.fluid, view(), Real(params_.fluid.n_dem) * params_.dt, 0, stream);
+  mark(0);
+  if (fluid_step) solve(sc, stream);
+  mark(1);
   forces(v, stream);
+  mark(2);
 }
 
 void FluidStage::forces(const GrainView& v, cudaStream_t stream) {
@@ -154,17 +161,17 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   FluidScalars* fs = scalars_.data();
   // The device clock is advanced by the next step's first kernel: this step ends at sc->t + dt.
   launch_fluid_begin(grid_, fp, sc, fs, params_.dt, stream);
-  launch_fluid_source(grid_, fp, view(), fs, 1, stream);
+  launch_fluid_prepare(grid_, fp, view(), dt_f, fs, block_res_.data(), stream);
   FluidScalars r{};
   if (block_solve_) {
     // Small grid: the Chebyshev bound and every sweep of the step in one launch (bit-identical
     // to solve_in_batches).
-    launch_jacobi_solve_block(grid_, fp, view(), dt_f, fs, stream);
+    launch_jacobi_solve_block(grid_, fp, view(), fs, block_res_.data(), stream);
     r = read_scalars(stream);
   } else {
     if (fp.solver == int32_t(FluidSolver::kChebyshev))
-      launch_chebyshev_bound(grid_, fp, view(), dt_f, fs, block_res_.data(), stream);
-    r = solve_in_batches(dt_f, stream);
+      launch_chebyshev_begin(block_res_.data(), fluid_blocks(grid_.n_cells()), fs, stream);
+    r = solve_in_batches(stream);
   }
   // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
   if (r.iterations & 1) pcur_ = 1 - pcur_;
@@ -183,7 +190,7 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   gradients(stream);
 }
 
-FluidScalars FluidStage::solve_in_batches(Real dt_f, cudaStream_t stream) {
+FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
   const FluidParams& fp = params_.fluid;
   FluidScalars* fs = scalars_.data();
   const uint32_t nb = fluid_blocks(grid_.n_cells());
@@ -203,7 +210,7 @@ FluidScalars FluidStage::solve_in_batches(Real dt_f, cudaStream_t stream) {
       const bool check = it % every == 0 || it == max_iter;
       FluidView f = view();
       if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
-      launch_jacobi_sweep(grid_, fp, f, dt_f, fs, check, int32_t(it), block_res_.data(), stream);
+      launch_jacobi_sweep(grid_, fp, f, fs, check, int32_t(it), block_res_.data(), stream);
       if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
     }
     r = read_scalars(stream);

@@ -3,7 +3,8 @@
 //
 // One fluid step (every n_dem grain steps, after the contact gather):
 //   begin (1 thread: k_top from the device top wall, p_top at the device clock), porosity
-//   (unless fixed_porosity), source + p_old + Dirichlet layers, then Jacobi sweeps p <-> p_next
+//   (unless fixed_porosity), the rows (source, p_old, coefficients, Dirichlet layers; the
+//   Chebyshev bound's block maxima), then Jacobi sweeps p <-> p_next
 //   enqueued in batches. Every kJacobiCheckEvery-th sweep (and the max_iter-th) writes per-block
 //   maxima of (|dp|, |p|) and a one-block check kernel combines them (order-free max: the CPU
 //   takes the same number of sweeps), stores the residual and sets a device `done` flag; every
@@ -39,7 +40,9 @@ class FluidStage {
   void upload(const State& s, const CellGrid& cg, const GrainView& v, const DeviceScalars* sc, cudaStream_t stream);
   // After the contact stage of a step (grains in `v`, clock and step of the device not yet
   // advanced): the fluid step when (step + 1) % n_dem == 0, then the fluid force of every grain.
-  void after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream);
+  // marks (profiling, else null): three events recorded after the porosity gather, the solve and
+  // the forces.
+  void after_contacts(const GrainView& v, const DeviceScalars* sc, cudaStream_t stream, cudaEvent_t* marks = nullptr);
   // Fluid arrays into s.fluid; `ids` are the grain ids of the current slots (host copy).
   void download(State& s, const uint32_t* ids, cudaStream_t stream);
   void set_params(const SimParams& p) { params_ = p; }
@@ -47,11 +50,15 @@ class FluidStage {
   uint64_t bytes() const;
 
  private:
-  enum CellArray { kP0, kP1, kPOld, kPhi, kDphi, kK, kVX, kVY, kVZ, kSrc, kGX, kGY, kGZ, kCellArrays };
+  enum CellArray {
+    kP0, kP1, kPOld, kPhi, kDphi, kK, kVX, kVY, kVZ, kSrc, kGX, kGY, kGZ,
+    kAX, kAY, kAZ, kB, kInvDiag,  // the rows of the current fluid step (darcy_prepare_cell)
+    kCellArrays
+  };
   FluidView view() const;  // p = current pressure buffer, p_next = the other
   void solve(const DeviceScalars* sc, cudaStream_t stream);
   // The sweep/check kernels in batches, one host read of the scalars per batch.
-  FluidScalars solve_in_batches(Real dt_f, cudaStream_t stream);
+  FluidScalars solve_in_batches(cudaStream_t stream);
   FluidScalars read_scalars(cudaStream_t stream);  // waits for the stream
   void forces(const GrainView& v, cudaStream_t stream);
   void gradients(cudaStream_t stream) { launch_fluid_gradient(grid_, view(), stream); }

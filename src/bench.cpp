@@ -96,8 +96,7 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   const uint64_t n = s.grains.size();
   auto backend = make_backend(opt.backend, opt.device);
   if (s.params.fluid.enabled && !backend->supports_fluid())
-    throw RunError("bench --fluid: the " + backend->name() + " backend's pore-pressure stage is opt-in until "
-                   "verified on a GPU: set TILLSIM_CUDA_FLUID=1, or use --backend cpu");
+    throw RunError("bench --fluid: the " + backend->name() + " backend has no pore-pressure stage: use --backend cpu");
   out << "tillsim bench: " << backend->description() << "\n";
   backend->upload(s);
   backend->advance(opt.warmup);

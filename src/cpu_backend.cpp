@@ -69,7 +69,8 @@ void CpuBackend::upload(const State& s) {
   from(s.fluid.vx, fvx_, 0);
   from(s.fluid.vy, fvy_, 0);
   from(s.fluid.vz, fvz_, 0);
-  for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_}) a->assign(nc, 0);
+  for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_, &fax_, &fay_, &faz_, &fb_, &finv_diag_})
+    a->assign(nc, 0);
   const uint32_t n = g_.size();
   auto grain = [&](const std::vector<Real>& src, std::vector<Real>& dst) {
     if (src.size() == n)
@@ -117,6 +118,7 @@ FluidView CpuBackend::fluid_view() {
   f.vx = fvx_.data(), f.vy = fvy_.data(), f.vz = fvz_.data();
   f.src = fsrc_.data();
   f.gx = fgx_.data(), f.gy = fgy_.data(), f.gz = fgz_.data();
+  f.ax = fax_.data(), f.ay = fay_.data(), f.az = faz_.data(), f.b = fb_.data(), f.inv_diag = finv_diag_.data();
   return f;
 }
 
@@ -147,25 +149,16 @@ void CpuBackend::fluid_solve() {
   const Real dt_f = Real(fp.n_dem) * params_.dt;
   const int32_t k_top = fluid_top_layer(fg, params_.top);
   const Real pt = fluid_p_top(fp, t_);
-  {
-    const FluidView f = fluid_view();
-#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
-    for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
-      fluid_cell_source(uint32_t(c), fg, fp, f);
-      f.p_old[c] = f.p[c];  // time level n; also the warm start of the iteration
-    }
-  }
-  // Dirichlet cells hold p_top(t_{n+1}) from the first sweep on.
-  const size_t nc = fg.n_cells();
-  for (size_t c = size_t(k_top) * size_t(fg.nx) * size_t(fg.ny); c < nc; ++c) fp_[c] = pt;
   const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
   Real rho2 = 0, omega = 1;  // Chebyshev: rho^2 of the bound of J's spectrum, omega_m of sweep m
-  if (cheb) {
+  {
+    // Source, p_old, the rows of this step and the Dirichlet layers (darcy_prepare_cell); the max
+    // of the rows' Jacobi ratios bounds J's spectrum (the device reduces it the same way).
     const FluidView f = fluid_view();
-    JacobiResidual rho{};  // max_dp holds the bound (the device reduces it the same way)
+    JacobiResidual rho{};  // max_dp holds the bound
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_jacobi_ratio(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
+      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
     rho2 = rho.max_dp * rho.max_dp;
   }
   bool converged = false;
@@ -178,7 +171,7 @@ void CpuBackend::fluid_solve() {
     JacobiResidual res{};
     // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
     auto update = [&](int64_t c) {
-      const Real pj = darcy_jacobi_update(uint32_t(c), fg, fp, f, dt_f, k_top, pt);
+      const Real pj = darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt);
       return cheb ? chebyshev_update(pj, f.p_next[c], omega, it) : pj;
     };
     if (check) {

@@ -43,6 +43,7 @@ class CpuBackend final : public Backend {
   bool fluid_on_ = false;
   FluidGrid fgrid_{};
   std::vector<Real> fp_, fp_next_, fp_old_, fphi_, fdphi_, fk_, fvx_, fvy_, fvz_, fsrc_, fgx_, fgy_, fgz_;
+  std::vector<Real> fax_, fay_, faz_, fb_, finv_diag_;  // the rows of the current fluid step
   std::vector<Real> ffx_, ffy_, ffz_;
   int64_t fluid_steps_ = 0, fluid_unconverged_total_ = 0;
   int32_t fluid_unconverged_run_ = 0, fluid_iterations_ = 0;

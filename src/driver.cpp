@@ -75,10 +75,10 @@ RunSummary run_simulation(const RunOptions& opt) {
   if (opt.vtk) require_vtk();  // refuse before running, not at the first snapshot
   std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
-    // The CUDA pore-pressure stage exists but is opt-in until verified on a GPU (issue 4).
+    // Both backends have one; a future backend without it falls back to the CPU under auto.
     if (opt.backend != "auto")
-      throw RunError("the " + backend->name() + " backend's pore-pressure stage (fluid/enabled = 1) is not verified "
-                     "on a GPU yet: use --backend cpu, or set TILLSIM_CUDA_FLUID=1 to try it");
+      throw RunError("the " + backend->name() + " backend has no pore-pressure stage (fluid/enabled = 1): "
+                     "use --backend cpu");
     backend = make_backend("cpu");
   }
   if (s.params.fluid.enabled) {

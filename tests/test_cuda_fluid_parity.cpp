@@ -23,13 +23,8 @@
 
 #endif
 
-// The CUDA fluid stage is opt-in until verified on a GPU (cuda_backend.cu, supports_fluid): the
-// tests opt in, so a GPU run of this suite verifies it.
-[[maybe_unused]] static const bool kCudaFluidOptIn = [] { return setenv("TILLSIM_CUDA_FLUID", "1", 0) == 0; }();
-
 namespace tillsim::test {
 namespace {
-
 
 // The one-grain-per-thread contact gather sums a grain's contacts in the CPU's order; parity to
 // round-off is asked of it (other gathers are covered by test_cuda_parity).

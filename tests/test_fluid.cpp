@@ -18,10 +18,6 @@
 #include <Eigen/SparseLU>
 #endif
 
-// The CUDA fluid stage is opt-in until verified on a GPU (cuda_backend.cu, supports_fluid): the
-// tests opt in, so a GPU run of this suite verifies it.
-[[maybe_unused]] static const bool kCudaFluidOptIn = [] { return setenv("TILLSIM_CUDA_FLUID", "1", 0) == 0; }();
-
 namespace tillsim {
 namespace {
 

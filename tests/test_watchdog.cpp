@@ -17,11 +17,6 @@
 #include "tillsim/validate.h"
 #include "tillsim/watchdog.h"
 
-// The CUDA backend's device scan is opt-in until verified on a GPU (cuda_backend.cu, check());
-// the tests opt in so that a GPU run of EveryBackendFindsTheSameProblems verifies it.
-[[maybe_unused]] static const bool kCudaWatchdogOptIn = [] { return setenv("TILLSIM_CUDA_WATCHDOG", "device", 0) == 0; }();
-
-
 namespace tillsim {
 namespace {
 

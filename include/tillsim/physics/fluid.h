@@ -10,7 +10,8 @@
 //   beta_f phi eta dp/dt = div(k grad p_total) - eta/(1-phi) (dphi/dt + vbar.grad phi)
 // (G constant, so dp_total/dt = dp/dt; div(k G) is non-zero where k varies along G.)
 // Backward Euler over the fluid step dt_f = n_dem dt, faces with the harmonic mean of the two
-// cells' k, solved by Jacobi sweeps (darcy_jacobi_update).
+// cells' k, assembled once per fluid step (darcy_prepare_cell) and solved by Jacobi sweeps
+// (darcy_jacobi_update), optionally Chebyshev-accelerated.
 #pragma once
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/physics/grain_view.h"
@@ -51,6 +52,10 @@ struct FluidView {
   Real *vx, *vy, *vz;  // mean grain velocity, m/s
   Real* src;        // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa/m^2 (fluid_cell_source)
   Real *gx, *gy, *gz;  // grad p (excess) at cell centres, Pa/m (fluid_cell_gradient)
+  // The row of each cell for this fluid step's sweeps (darcy_prepare_cell):
+  Real *ax, *ay, *az;  // coefficient k_f/h^2 of the cell's upper face along x, y, z, 1/(Pa s)
+  Real* b;             // right-hand side without the neighbours' pressures, Pa/(Pa s)
+  Real* inv_diag;      // 1 / diagonal, Pa s
 };
 
 TILLSIM_HD inline uint32_t fluid_index(int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
@@ -213,88 +218,124 @@ TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const F
   f.src[c] = fp.eta / (Real(1) - phi) * (f.dphi_dt[c] + dot(Vec3{f.vx[c], f.vy[c], f.vz[c]}, gphi));
 }
 
-// The two faces of cell c along a lateral axis (x or y): position `pos` of n cells, neighbours
-// `stride` cells apart in the index, cell size h, a_axis = 1/h^2, background gradient `grad`
-// along it. Inner faces and periodic wraps: harmonic-mean k; a fixed-pressure side: 2 k_c / h^2
-// with the face value p_top + grad h/2; a no-flow side: nothing.
-TILLSIM_HD inline void darcy_lateral_faces(uint32_t c, int32_t pos, int32_t n, int32_t stride, int32_t periodic,
-                                           int32_t side_bc, Real h, Real a_axis, Real grad, Real kc,
-                                           const FluidView& f, Real p_top, Real& diag, Real& rhs) {
-  for (int32_t s = -1; s <= 1; s += 2) {
-    const int32_t q = pos + s;
-    const Real d = Real(s) * h;
-    const bool inside = q >= 0 && q < n;
-    if (inside || periodic) {
-      const int32_t qq = inside ? q : wrap_index(q, n);
-      const uint32_t nb = uint32_t(int64_t(c) + int64_t(qq - pos) * int64_t(stride));
-      const Real a = harmonic_mean(kc, f.k[nb]) * a_axis;
-      diag += a, rhs += a * (f.p[nb] + grad * d);
-    } else if (side_bc == int32_t(FluidSideBC::kFixedPressure)) {
-      const Real a = Real(2) * kc * a_axis;
-      diag += a, rhs += a * (p_top + grad * Real(0.5) * d);
-    }
-  }
-}
-
-// The row of cell c (an unknown cell: k < k_top) of the backward-Euler system
-//   (C + sum_f a_f) p_c = C p_old_c - src_c + sum_f a_f v_f,   C = beta_f phi eta / dt_f,
-// with a_f = k_f / h^2 (k_f harmonic mean) and v_f the neighbour's excess pressure plus the
-// background difference G.(x_nb - x_c) (so that a_f (v_f - p_c) is the total-pressure difference).
-// Boundary faces: bottom and no-flow sides a_f = 0; fixed-pressure sides a_f = 2 k_c/h^2 with the
-// face value p_top(t) + G.(x_face - x_c); periodic axes wrap. The layer above always exists
-// (k < k_top <= nz - 1). Reads f.p (neighbours), writes nothing: diagonal, right-hand side, C.
-struct DarcyRow {
-  Real diag, rhs, C;
+// Neighbours of cell c along one axis (position `pos` of n cells, `stride` apart in the index):
+// the lower and the upper one, wrapped on a periodic axis. Without a neighbour (the edge of a
+// non-periodic axis) the index is still a cell of the grid, never read.
+struct AxisNeighbours {
+  uint32_t lo, hi;
+  bool has_lo, has_hi;
 };
-TILLSIM_HD inline DarcyRow darcy_row(uint32_t c, int32_t i, int32_t j, int32_t k, const FluidGrid& g,
-                                     const FluidParams& fp, const FluidView& f, Real dt_f, Real p_top) {
-  const Real kc = f.k[c];
-  const Real C = fp.beta_f * f.phi[c] * fp.eta / dt_f;
-  Real diag = C;
-  Real rhs = C * f.p_old[c] - f.src[c];
-  const Real ax = g.inv_h.x * g.inv_h.x, ay = g.inv_h.y * g.inv_h.y, az = g.inv_h.z * g.inv_h.z;
-  darcy_lateral_faces(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ax, fp.grad_x, kc, f, p_top, diag, rhs);
-  darcy_lateral_faces(c, j, g.ny, g.nx, g.periodic_y, fp.side_bc_y, g.h.y, ay, fp.grad_y, kc, f, p_top, diag, rhs);
-  // z faces: no-flow bottom; the layer above always exists (k < k_top <= nz - 1).
-  if (k > 0) {
-    const uint32_t nb = fluid_index(i, j, k - 1, g);
-    const Real a = harmonic_mean(kc, f.k[nb]) * az;
-    diag += a, rhs += a * f.p[nb];
-  }
-  {
-    const uint32_t nb = fluid_index(i, j, k + 1, g);
-    const Real a = harmonic_mean(kc, f.k[nb]) * az;
-    diag += a, rhs += a * f.p[nb];
-  }
-  return DarcyRow{diag, rhs, C};
+TILLSIM_HD inline AxisNeighbours axis_neighbours(uint32_t c, int32_t pos, int32_t n, uint32_t stride, int32_t periodic) {
+  AxisNeighbours a;
+  a.has_lo = pos > 0 || periodic;
+  a.has_hi = pos < n - 1 || periodic;
+  a.lo = pos > 0 ? c - stride : c + uint32_t(n - 1) * stride;
+  a.hi = pos < n - 1 ? c + stride : c - uint32_t(n - 1) * stride;
+  return a;
 }
 
-// One Jacobi update of cell c (darcy_row); cells at and above layer k_top are Dirichlet: p_top.
-TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
-                                          Real dt_f, int32_t k_top, Real p_top) {
+// The two faces of cell c along a lateral axis (x or y) in its row: cell size h, a_axis = 1/h^2,
+// background gradient `grad` along it. Inner faces and periodic wraps: a_f = harmonic-mean k
+// a_axis, and a_f G d (d = -h, +h: the background difference to the neighbour) goes into b; a
+// fixed-pressure side: 2 k_c a_axis into diag and a_f (p_top + G d/2) into b; a no-flow side:
+// nothing. Returns the upper face's coefficient (the one the cell stores; 0 without a neighbour).
+TILLSIM_HD inline Real darcy_lateral_row(uint32_t c, int32_t pos, int32_t n, uint32_t stride, int32_t periodic,
+                                         int32_t side_bc, Real h, Real a_axis, Real grad, const Real* k, Real p_top,
+                                         Real& diag, Real& b) {
+  const AxisNeighbours nb = axis_neighbours(c, pos, n, stride, periodic);
+  const Real kc = k[c];
+  const bool fixed = side_bc == int32_t(FluidSideBC::kFixedPressure);
+  if (nb.has_lo) {
+    const Real a = harmonic_mean(kc, k[nb.lo]) * a_axis;
+    diag += a, b += a * (grad * (-h));
+  } else if (fixed) {
+    const Real a = Real(2) * kc * a_axis;
+    diag += a, b += a * (p_top + grad * (Real(-0.5) * h));
+  }
+  Real a_hi = 0;
+  if (nb.has_hi) {
+    a_hi = harmonic_mean(kc, k[nb.hi]) * a_axis;
+    diag += a_hi, b += a_hi * (grad * h);
+  } else if (fixed) {
+    const Real a = Real(2) * kc * a_axis;
+    diag += a, b += a * (p_top + grad * (Real(0.5) * h));
+  }
+  return a_hi;
+}
+
+// Once per fluid step, for cell c, after the porosity of every cell is known: the source term
+// (fluid_cell_source), p_old = p (time level n, also the warm start), and the row of the
+// backward-Euler system
+//   (C + sum_f a_f) p_c = C p_old_c - src_c + sum_f a_f v_f,   C = beta_f phi eta / dt_f,
+// with a_f = k_f / h^2 (k_f the harmonic mean of the two cells' k) and v_f the neighbour's excess
+// pressure plus the background difference G.(x_nb - x_c) (so that a_f (v_f - p_c) is the
+// total-pressure difference). Bottom and no-flow sides: a_f = 0; fixed-pressure sides: a_f =
+// 2 k_c/h^2 with the face value p_top(t) + G.(x_face - x_c); periodic axes wrap; the layer above
+// always exists (k < k_top <= nz - 1). Stored for the sweeps (which then need no division and no
+// permeability): ax/ay/az = the coefficient of the cell's upper face along each axis,
+// b = C p_old - src + the boundary and background terms, inv_diag = 1/(C + sum_f a_f).
+// Cells at and above layer k_top are Dirichlet: p = p_top, zero coefficients. Returns the row's
+// Jacobi ratio sum_f a_f / (C + sum_f a_f) (0 for Dirichlet cells), the Chebyshev bound's term.
+// Reads k and phi of the neighbours, writes only cell c.
+TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                         Real dt_f, int32_t k_top, Real p_top) {
   int32_t i, j, k;
   fluid_ijk(c, g, i, j, k);
-  if (k >= k_top) return p_top;
-  const DarcyRow r = darcy_row(c, i, j, k, g, fp, f, dt_f, p_top);
-  return r.rhs / r.diag;
+  fluid_cell_source(c, g, fp, f);
+  f.p_old[c] = f.p[c];
+  if (k >= k_top) {
+    f.p[c] = p_top;
+    f.ax[c] = f.ay[c] = f.az[c] = Real(0);
+    f.b[c] = p_top, f.inv_diag[c] = Real(0);
+    return Real(0);
+  }
+  const Real C = fp.beta_f * f.phi[c] * fp.eta / dt_f;
+  Real diag = C;
+  Real b = C * f.p_old[c] - f.src[c];
+  const Real ax = g.inv_h.x * g.inv_h.x, ay = g.inv_h.y * g.inv_h.y, az = g.inv_h.z * g.inv_h.z;
+  const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
+  f.ax[c] = darcy_lateral_row(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ax, fp.grad_x, f.k, p_top, diag, b);
+  f.ay[c] = darcy_lateral_row(c, j, g.ny, sy, g.periodic_y, fp.side_bc_y, g.h.y, ay, fp.grad_y, f.k, p_top, diag, b);
+  // z faces: no-flow bottom; the layer above always exists.
+  if (k > 0) diag += harmonic_mean(f.k[c], f.k[c - sz]) * az;
+  const Real a_up = harmonic_mean(f.k[c], f.k[c + sz]) * az;
+  diag += a_up;
+  f.az[c] = a_up;
+  f.b[c] = b;
+  f.inv_diag[c] = Real(1) / diag;
+  return (diag - C) / diag;
+}
+
+// One Jacobi update of cell c from the stored row (darcy_prepare_cell) and the neighbours'
+// pressures in f.p: p_c = inv_diag (b + sum_f a_f p_f). A lower face's coefficient is the upper
+// face of the neighbour below (harmonic_mean is symmetric, so it has the bits the row used).
+// Cells at and above layer k_top are Dirichlet: p_top.
+TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidView& f, int32_t k_top,
+                                          Real p_top) {
+  const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
+  if (c >= uint32_t(k_top) * sz) return p_top;
+  int32_t i, j, k;
+  fluid_ijk(c, g, i, j, k);
+  Real s = f.b[c];
+  const AxisNeighbours x = axis_neighbours(c, i, g.nx, 1, g.periodic_x);
+  if (x.has_lo) s += f.ax[x.lo] * f.p[x.lo];
+  if (x.has_hi) s += f.ax[c] * f.p[x.hi];
+  const AxisNeighbours y = axis_neighbours(c, j, g.ny, sy, g.periodic_y);
+  if (y.has_lo) s += f.ay[y.lo] * f.p[y.lo];
+  if (y.has_hi) s += f.ay[c] * f.p[y.hi];
+  if (k > 0) s += f.az[c - sz] * f.p[c - sz];
+  s += f.az[c] * f.p[c + sz];
+  return s * f.inv_diag[c];
 }
 
 // Chebyshev acceleration (Golub & Varga 1961) of the Jacobi iteration p <- J p + b. J = D^-1 N
 // is similar to the symmetric D^-1/2 N D^-1/2 (the system is symmetric with a positive diagonal),
 // so its eigenvalues are real, in [-rho, rho]. rho is bounded by J's row-sum norm:
-// max_c sum_f a_f / (C + sum_f a_f) < 1 (darcy_jacobi_ratio, reduced with max; an overestimate
+// max_c sum_f a_f / (C + sum_f a_f) < 1 (darcy_prepare_cell's result, reduced with max; an overestimate
 // only slows the convergence, an underestimate could diverge). Sweep m (from 1) writes
 //   p_{m} = omega_m (J p_{m-1} + b - p_{m-2}) + p_{m-2},
 // omega_1 = 1 (a plain Jacobi sweep), omega_2 = 1/(1 - rho^2/2), omega_{m+1} = 1/(1 - rho^2 omega_m/4).
 // p_{m-2} at cell c is read only by cell c: the sweep overwrites it in place (the Jacobi target).
-TILLSIM_HD inline Real darcy_jacobi_ratio(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
-                                         Real dt_f, int32_t k_top, Real p_top) {
-  int32_t i, j, k;
-  fluid_ijk(c, g, i, j, k);
-  if (k >= k_top) return 0;
-  const DarcyRow r = darcy_row(c, i, j, k, g, fp, f, dt_f, p_top);
-  return (r.diag - r.C) / r.diag;
-}
 TILLSIM_HD inline Real chebyshev_update(Real jacobi, Real p_before_last, Real omega, int32_t m) {
   return m <= 1 ? jacobi : omega * (jacobi - p_before_last) + p_before_last;
 }
