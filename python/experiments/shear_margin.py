@@ -35,7 +35,6 @@ import numpy as np  # noqa: E402
 
 import tillsim.analysis as an  # noqa: E402
 import tillsim.format as tf  # noqa: E402
-from tillsim import plots  # noqa: E402
 from tillsim.builder import FLAG_DRIVEN, FLAG_FIXED, Simulation  # noqa: E402
 from tillsim.run import last_snapshot, run, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
@@ -213,18 +212,39 @@ def main(argv=None):
     ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
+                    help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
+                         "plots: figures and summary from the snapshots already in WORKDIR/output")
     args = ap.parse_args(argv)
     c = config(args.small, n=args.grains, t_shear=args.t_shear)
     os.makedirs(args.workdir, exist_ok=True)
     os.chdir(args.workdir)
-    ex = executor(args)
-    t0 = time.time()
-    consolidated = prepare(c, ex, args.fresh)
-    t1 = time.time()
-    shear_name = c["name"] + "-shear"
-    ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid))
-    t2 = time.time()
     figs = os.path.join("output", "figures")
+    os.makedirs(figs, exist_ok=True)
+    shear_name = c["name"] + "-shear"
+    times_path = os.path.join(figs, c["name"] + "-wall_time.json")
+    if args.stage != "plots":
+        ex = executor(args)
+        t0 = time.time()
+        consolidated = prepare(c, ex, args.fresh)
+        t1 = time.time()
+        ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid))
+        t2 = time.time()
+        with open(times_path, "w") as f:
+            json.dump(dict(wall_time_prepare_s=round(t1 - t0, 1), wall_time_shear_s=round(t2 - t1, 1),
+                           backend=args.backend), f)
+        if args.stage == "run":
+            print("shear_margin: simulations done; figures with --stage plots")
+            return []
+    with open(times_path) as f:
+        times = json.load(f)
+    consolidated = last_snapshot(c["name"] + "-consolidate")
+    return figures(c, shear_name, consolidated, times, args.mean_fraction, figs)
+
+
+def figures(c, shear_name, consolidated, times, mean_fraction, figs):
+    """The plots and the summary table of a finished run (matplotlib from here on)."""
+    from tillsim import plots
     shear = Series(shear_name)
     out = []
     H = an.layer_height(shear.last())
@@ -237,11 +257,10 @@ def main(argv=None):
                                os.path.join(figs, c["name"] + "-porosity_time"))
     out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
                                      bins=12, y_range=fast_range(c))
-    summ = summarise(c, shear, args.mean_fraction)
+    summ = summarise(c, shear, mean_fraction)
     crit_snaps = list(shear[len(shear) - summ["mean_over_snapshots"]:])
-    summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), wall_time_prepare_s=round(t1 - t0, 1),
-                wall_time_shear_s=round(t2 - t1, 1), backend=args.backend, t_shear_s=c["t_shear"],
-                shear_strain=V_SH * c["t_shear"] / an.layer_height(shear.last()),
+    summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), **times, t_shear_s=float(shear.last()["time/t"]),
+                shear_strain=V_SH * float(shear.last()["time/t"]) / an.layer_height(shear.last()),
                 friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
                 friction_base_mean=float(np.nanmean([an.friction(x, width=c["fast_width"], layer="fixed")
                                                      for x in crit_snaps])),
