@@ -24,11 +24,25 @@ __global__ void fluid_begin_kernel(FluidGrid g, FluidParams fp, const DeviceScal
   *fs = s;
 }
 
+// One warp per fluid cell (kPorosityLanes == 32): lane l sums part l, lane 0 adds the parts in
+// lane order (the CPU's order in fluid_cell_porosity) and stores the cell.
+static_assert(kPorosityLanes == 32, "the porosity kernel gives each fluid cell one warp");
 __global__ void fluid_porosity_kernel(GrainView v, CellGrid cg, FluidGrid g, FluidParams fp, FluidView f, Real dt_f,
                                       int32_t first) {
-  const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
-  if (c >= f.n_cells) return;
-  fluid_cell_porosity(c, v, cg, g, fp, f, dt_f, first);
+  const uint32_t c = (blockIdx.x * blockDim.x + threadIdx.x) / 32u;
+  const int32_t lane = int32_t(threadIdx.x & 31u);
+  if (c >= f.n_cells) return;  // whole warps: c is the same for the 32 lanes
+  const PorosityPart mine = fluid_cell_porosity_part(c, lane, v, cg, g);
+  PorosityPart sum;
+  for (int32_t l = 0; l < 32; ++l) {
+    PorosityPart p;
+    p.vs = __shfl_sync(0xffffffffu, mine.vs, l);
+    p.mv.x = __shfl_sync(0xffffffffu, mine.mv.x, l);
+    p.mv.y = __shfl_sync(0xffffffffu, mine.mv.y, l);
+    p.mv.z = __shfl_sync(0xffffffffu, mine.mv.z, l);
+    sum = porosity_part_add(sum, p);
+  }
+  if (lane == 0) fluid_cell_porosity_store(c, sum, g, fp, f, dt_f, first);
 }
 
 // Each thread reads and writes only its own cell of p: no ordering between cells is needed (the
@@ -189,7 +203,9 @@ void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceS
 void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGrid& g, const FluidParams& fp,
                            const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream) {
   if (f.n_cells == 0) return;
-  fluid_porosity_kernel<<<fluid_blocks(f.n_cells), kFluidBlock, 0, stream>>>(v, cg, g, fp, f, dt_f, first);
+  const uint64_t threads = uint64_t(f.n_cells) * 32u;
+  fluid_porosity_kernel<<<uint32_t((threads + kFluidBlock - 1) / kFluidBlock), kFluidBlock, 0, stream>>>(v, cg, g, fp,
+                                                                                                       f, dt_f, first);
   TILLSIM_CUDA_CHECK_LAUNCH("fluid_porosity_kernel");
 }
 

@@ -130,12 +130,24 @@ TILLSIM_HD inline int32_t wrap_index(int32_t i, int32_t n) {
   return i < 0 ? i + n : i;
 }
 
-// Grain -> grid for fluid cell c (a gather over the grains of the nearby contact cells, in cell-list
-// order): solid volume by trilinear weights, porosity clamped to [phi_min, phi_max], dphi/dt from
-// the porosity of the previous fluid step (0 when `first`), volume-weighted mean grain velocity,
-// Kozeny-Carman permeability. Writes phi, dphi_dt, vx, vy, vz, k of cell c.
-TILLSIM_HD inline void fluid_cell_porosity(uint32_t c, const GrainView& g, const CellGrid& cg, const FluidGrid& fg,
-                                           const FluidParams& fp, const FluidView& f, Real dt_f, int32_t first) {
+// Grain -> grid for fluid cell c: a gather over the grains of the nearby contact cells, split into
+// kPorosityLanes parts so that a GPU can give one fluid cell a warp (the grid has few cells, each
+// with ~100 contact cells to visit). Part `lane` sums the rows (z, y) of contact cells lane,
+// lane + kPorosityLanes, ...; each row's cells along x and their grains in cell-list order. The
+// parts are added in lane order (fluid_cell_porosity on the CPU, a fixed shuffle sequence on the
+// GPU), so both backends get the same bits.
+constexpr int32_t kPorosityLanes = 32;
+struct PorosityPart {
+  Real vs = 0;         // solid volume, trilinear weights, m^3
+  Vec3 mv{0, 0, 0};    // volume-weighted grain velocity sum, m^4/s
+};
+TILLSIM_HD inline PorosityPart porosity_part_add(PorosityPart a, const PorosityPart& b) {
+  a.vs += b.vs;
+  a.mv += b.mv;
+  return a;
+}
+TILLSIM_HD inline PorosityPart fluid_cell_porosity_part(uint32_t c, int32_t lane, const GrainView& g,
+                                                        const CellGrid& cg, const FluidGrid& fg) {
   int32_t i, j, k;
   fluid_ijk(c, fg, i, j, k);
   const Vec3 ctr = fluid_centre(i, j, k, fg);
@@ -145,40 +157,54 @@ TILLSIM_HD inline void fluid_cell_porosity(uint32_t c, const GrainView& g, const
   const bool lo_x = !fg.periodic_x && i == 0, hi_x = !fg.periodic_x && i == fg.nx - 1;
   const bool lo_y = !fg.periodic_y && j == 0, hi_y = !fg.periodic_y && j == fg.ny - 1;
   const bool lo_z = k == 0, hi_z = k == fg.nz - 1;
-  Real vs = 0;
-  Vec3 mv{0, 0, 0};
-  for (int32_t a = 0; a < rz.count; ++a) {
-    const int32_t iz = rz.start + a;
-    for (int32_t b = 0; b < ry.count; ++b) {
-      const int32_t iy = cg.periodic_y ? wrap_index(ry.start + b, cg.ny) : ry.start + b;
-      for (int32_t e = 0; e < rx.count; ++e) {
-        const int32_t ix = cg.periodic_x ? wrap_index(rx.start + e, cg.nx) : rx.start + e;
-        const uint32_t cell = cell_index(ix, iy, iz, cg);
-        const uint32_t end = g.cell_end[cell];
-        for (uint32_t t = g.cell_start[cell]; t < end; ++t) {
-          const Real ux = min_image(g.x[t] - ctr.x, fg.length.x, fg.periodic_x) * fg.inv_h.x;
-          const Real uy = min_image(g.y[t] - ctr.y, fg.length.y, fg.periodic_y) * fg.inv_h.y;
-          const Real uz = (g.z[t] - ctr.z) * fg.inv_h.z;
-          const Real w = hat_weight(ux, lo_x, hi_x) * hat_weight(uy, lo_y, hi_y) * hat_weight(uz, lo_z, hi_z);
-          if (w == Real(0)) continue;
-          const Real r = g.r[t];
-          const Real wv = w * (Real(4) / Real(3) * kPi * r * r * r);
-          vs += wv;
-          mv += wv * Vec3{g.vx[t], g.vy[t], g.vz[t]};
-        }
+  PorosityPart part;
+  const int32_t rows = rz.count * ry.count;
+  for (int32_t q = lane; q < rows; q += kPorosityLanes) {
+    const int32_t iz = rz.start + q / ry.count;
+    const int32_t iy = cg.periodic_y ? wrap_index(ry.start + q % ry.count, cg.ny) : ry.start + q % ry.count;
+    for (int32_t e = 0; e < rx.count; ++e) {
+      const int32_t ix = cg.periodic_x ? wrap_index(rx.start + e, cg.nx) : rx.start + e;
+      const uint32_t cell = cell_index(ix, iy, iz, cg);
+      const uint32_t end = g.cell_end[cell];
+      for (uint32_t t = g.cell_start[cell]; t < end; ++t) {
+        const Real ux = min_image(g.x[t] - ctr.x, fg.length.x, fg.periodic_x) * fg.inv_h.x;
+        const Real uy = min_image(g.y[t] - ctr.y, fg.length.y, fg.periodic_y) * fg.inv_h.y;
+        const Real uz = (g.z[t] - ctr.z) * fg.inv_h.z;
+        const Real w = hat_weight(ux, lo_x, hi_x) * hat_weight(uy, lo_y, hi_y) * hat_weight(uz, lo_z, hi_z);
+        if (w == Real(0)) continue;
+        const Real r = g.r[t];
+        const Real wv = w * (Real(4) / Real(3) * kPi * r * r * r);
+        part.vs += wv;
+        part.mv += wv * Vec3{g.vx[t], g.vy[t], g.vz[t]};
       }
     }
   }
+  return part;
+}
+
+// From the summed parts of cell c: porosity clamped to [phi_min, phi_max], dphi/dt from the
+// porosity of the previous fluid step (0 when `first`), volume-weighted mean grain velocity,
+// Kozeny-Carman permeability. Writes phi, dphi_dt, vx, vy, vz, k of cell c.
+TILLSIM_HD inline void fluid_cell_porosity_store(uint32_t c, const PorosityPart& sum, const FluidGrid& fg,
+                                                 const FluidParams& fp, const FluidView& f, Real dt_f, int32_t first) {
   const Real v_cell = fg.h.x * fg.h.y * fg.h.z;
-  Real phi = Real(1) - vs / v_cell;
+  Real phi = Real(1) - sum.vs / v_cell;
   phi = phi < fp.phi_min ? fp.phi_min : (phi > fp.phi_max ? fp.phi_max : phi);
   f.dphi_dt[c] = first ? Real(0) : (phi - f.phi[c]) / dt_f;
   f.phi[c] = phi;
   f.k[c] = kozeny_carman(phi, fp.k_c);
-  const Real inv = vs > Real(0) ? Real(1) / vs : Real(0);
-  f.vx[c] = mv.x * inv;
-  f.vy[c] = mv.y * inv;
-  f.vz[c] = mv.z * inv;
+  const Real inv = sum.vs > Real(0) ? Real(1) / sum.vs : Real(0);
+  f.vx[c] = sum.mv.x * inv;
+  f.vy[c] = sum.mv.y * inv;
+  f.vz[c] = sum.mv.z * inv;
+}
+
+// The whole grain -> grid step of cell c on one thread (the CPU; the reference order).
+TILLSIM_HD inline void fluid_cell_porosity(uint32_t c, const GrainView& g, const CellGrid& cg, const FluidGrid& fg,
+                                           const FluidParams& fp, const FluidView& f, Real dt_f, int32_t first) {
+  PorosityPart sum;
+  for (int32_t lane = 0; lane < kPorosityLanes; ++lane) sum = porosity_part_add(sum, fluid_cell_porosity_part(c, lane, g, cg, fg));
+  fluid_cell_porosity_store(c, sum, fg, fp, f, dt_f, first);
 }
 
 // Neighbour offsets (-1/0, 0/+1) and scale of a difference along one axis at index q: centred,
