@@ -200,6 +200,10 @@ RunSummary run_simulation(const RunOptions& opt) {
         sum.signal = g_signal.load();
       }
       const auto now = std::chrono::steady_clock::now();
+      if (opt.max_wall_s > 0 && !stop && std::chrono::duration<double>(now - t0).count() >= opt.max_wall_s) {
+        stop = true;  // a batch job's time limit: end with a snapshot to continue from
+        sum.stop_reason = "wall limit";
+      }
       if (!opt.quiet && std::chrono::duration<double>(now - last_print).count() >= opt.progress_interval_s) {
         last_print = now;
         const double wall = std::chrono::duration<double>(now - t0).count();

@@ -32,6 +32,9 @@ int main(int argc, char** argv) {
   cmd_run->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd_run->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd_run->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
+  cmd_run->add_option("--max-wall", run.max_wall_s,
+                      "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
+      ->check(CLI::PositiveNumber);
 
   std::string info_file;
   auto* cmd_info = app.add_subcommand("info", "print what a file holds and the derived numbers");
@@ -73,6 +76,11 @@ int main(int argc, char** argv) {
       // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
       const RunSummary sum = run_simulation(run);
       if (sum.signal) return 128 + sum.signal;
+      if (sum.stop_reason == "wall limit") {
+        std::cerr << "tillsim: stopped at the wall-clock limit (--max-wall); continue with: tillsim run "
+                  << sum.last_file << "\n";
+        return kExitWallLimit;
+      }
     } else if (cmd_info->parsed()) {
       print_info(read_state(info_file), info_file, std::cout);
     } else if (cmd_vtk->parsed()) {

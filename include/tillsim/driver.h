@@ -18,14 +18,19 @@ struct RunOptions {
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
   bool vtk = false;                  // also write VTK frames and .pvd series beside each snapshot
   bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
+  double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
 };
+
+// Exit status of `tillsim run` for a run stopped at --max-wall: incomplete, continue it from its
+// last snapshot (EX_TEMPFAIL of sysexits.h: "try again later").
+constexpr int kExitWallLimit = 75;
 
 struct RunSummary {
   int64_t steps = 0;
   double wall_s = 0;
   double grain_steps_per_s = 0;
   std::string last_file;
-  std::string stop_reason;  // "t_end", "strain rate", "signal"
+  std::string stop_reason;  // "t_end", "strain rate", "signal", "wall limit"
   int signal = 0;           // SIGINT/SIGTERM that ended the run, 0 if none
 };
 

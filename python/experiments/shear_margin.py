@@ -212,6 +212,8 @@ def main(argv=None):
     ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--shear-max-wall", type=float, default=None,
+                    help="stop the shear stage after this many wall-clock seconds (its snapshots so far are kept)")
     ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
@@ -228,7 +230,7 @@ def main(argv=None):
         t0 = time.time()
         consolidated = prepare(c, ex, args.fresh)
         t1 = time.time()
-        ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid))
+        ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid), max_wall=args.shear_max_wall)
         t2 = time.time()
         with open(times_path, "w") as f:
             json.dump(dict(wall_time_prepare_s=round(t1 - t0, 1), wall_time_shear_s=round(t2 - t1, 1),

@@ -152,3 +152,30 @@ def test_sigterm_ends_the_run_with_a_final_snapshot(tmp_path):
     info = subprocess.run([BIN, "info", final], env=ENV, capture_output=True, text=True)
     assert info.returncode == 0, info.stderr
     assert not glob.glob(os.path.join(out, "*.tmp"))
+
+
+def test_max_wall_stops_with_a_snapshot_that_continues(tmp_path):
+    """--max-wall (a batch job's time limit): exit 75, a final snapshot before t_end, status
+    'finished (wall limit)', and the run continues from that snapshot."""
+    from tillsim.run import EXIT_WALL_LIMIT, run
+    inp = make_input(tmp_path, name="wall", t_end_snapshots=100000)
+    out = str(tmp_path / "out")
+    t0 = time.monotonic()
+    p = subprocess.run([BIN, "run", inp, "--backend", "cpu", "--quiet", "--output-dir", out, "--max-wall", "1.0"],
+                       env=ENV, capture_output=True, text=True, timeout=60)
+    wall = time.monotonic() - t0
+    assert p.returncode == EXIT_WALL_LIMIT == 75, p.stderr
+    assert "--max-wall" in p.stderr and "continue with" in p.stderr
+    assert 1.0 <= wall < 20.0
+    st = read_status(os.path.join(out, "wall.status"))
+    assert st["state"] == "finished (wall limit)"
+    final = snapshots(out)[-1]
+    assert st["last_file"] == final
+    s = tf.read(final, mmap=False)
+    step = int(s["time/step"])
+    assert step == int(st["step"]) > 0 and float(s["time/t"]) < float(s["time/t_end"])
+    # The Python wrapper returns normally when it asked for the limit, and the run goes on.
+    paths = run(final, backend="cpu", tillsim=BIN, output_dir=out, quiet=True, threads=1, max_wall=0.5)
+    assert int(tf.read(paths[-1], mmap=False)["time/step"]) > step
+    with pytest.raises(ValueError, match="max_wall"):
+        run(final, backend="cpu", tillsim=BIN, output_dir=out, max_wall=0)

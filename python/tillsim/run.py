@@ -88,13 +88,18 @@ def _message(tail, out):
     return " | ".join(pick)
 
 
+EXIT_WALL_LIMIT = 75  # tillsim run stopped at --max-wall (incomplete: continue from the last snapshot)
+
+
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None):
+        threads=None, extra_args=(), cwd=None, max_wall=None):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
     threads: OpenMP threads of the CPU backend (OMP_NUM_THREADS; default: the environment's; 1 is
     much faster than 2 on a busy 2-core machine).
+    max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
+    a run returns normally, incomplete (continue it with continue_run).
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
@@ -116,6 +121,11 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
         cmd.append("--quiet")
     if vtk:
         cmd.append("--vtk")
+    if max_wall is not None:
+        w = float(max_wall)
+        if not w > 0:
+            raise ValueError(f"max_wall must be > 0 seconds, not {max_wall!r}")
+        cmd += ["--max-wall", repr(w)]
     cmd += list(extra_args)
     env = None
     if threads is not None:
@@ -123,7 +133,7 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
         env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     rc, out, tail = _stream(cmd, quiet, cwd, env)
-    if rc != 0:
+    if rc != 0 and not (rc == EXIT_WALL_LIMIT and max_wall is not None):
         raise RunError(cmd, rc, _message(tail, out))
     name = _name_of(input_path)
     return snapshot_paths(name, os.fspath(output_dir) if cwd is None else os.path.join(cwd, os.fspath(output_dir)))
