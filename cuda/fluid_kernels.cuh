@@ -14,7 +14,7 @@ namespace tillsim::gpu {
 struct FluidScalars {
   Real p_top;          // p_top(t) of this fluid step, Pa
   Real residual;       // scaled residual of the last checked sweep
-  Real rho2;           // Chebyshev: square of the bound of J's spectrum (launch_chebyshev_bound)
+  Real rho2;           // Chebyshev: square of the bound of J's spectrum (launch_chebyshev_begin)
   Real omega[2];       // Chebyshev: omega_m of sweep m in omega[m & 1] (sweep m writes the next)
   int32_t k_top;       // first Dirichlet cell layer
   int32_t done;        // 1 once a checked sweep met the tolerance: later sweeps return at once
