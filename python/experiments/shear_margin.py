@@ -208,6 +208,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=None, help="OpenMP threads of the CPU backend")
     ap.add_argument("--grains", type=int, default=None)
     ap.add_argument("--t-shear", type=float, default=None, help="length of the shear stage (s)")
+    ap.add_argument("--t-settle", type=float, default=None, help="length of the settling stage (s)")
+    ap.add_argument("--t-consolidate", type=float, default=None,
+                    help="longest consolidation (s; it stops earlier when the strain rate vanishes)")
     ap.add_argument("--fresh", action="store_true", help="settle and consolidate again even if done")
     ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
@@ -218,7 +221,8 @@ def main(argv=None):
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
     args = ap.parse_args(argv)
-    c = config(args.small, n=args.grains, t_shear=args.t_shear)
+    c = config(args.small, n=args.grains, t_shear=args.t_shear, t_settle=args.t_settle,
+               t_consolidate=args.t_consolidate)
     os.makedirs(args.workdir, exist_ok=True)
     os.chdir(args.workdir)
     figs = os.path.join("output", "figures")
