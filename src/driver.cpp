@@ -200,7 +200,9 @@ RunSummary run_simulation(const RunOptions& opt) {
         sum.signal = g_signal.load();
       }
       const auto now = std::chrono::steady_clock::now();
-      if (opt.max_wall_s > 0 && !stop && std::chrono::duration<double>(now - t0).count() >= opt.max_wall_s) {
+      // (A chunk that reached t_end finished the run: not a wall-limit stop.)
+      if (opt.max_wall_s > 0 && !stop && t < double(s.time.t_end) - 0.5 * dt &&
+          std::chrono::duration<double>(now - t0).count() >= opt.max_wall_s) {
         stop = true;  // a batch job's time limit: end with a snapshot to continue from
         sum.stop_reason = "wall limit";
       }

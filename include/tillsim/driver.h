@@ -19,6 +19,7 @@ struct RunOptions {
   bool vtk = false;                  // also write VTK frames and .pvd series beside each snapshot
   bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
   double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
+                                     // since stepping began (checked every 200 steps)
 };
 
 // Exit status of `tillsim run` for a run stopped at --max-wall: incomplete, continue it from its

@@ -99,7 +99,8 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     threads: OpenMP threads of the CPU backend (OMP_NUM_THREADS; default: the environment's; 1 is
     much faster than 2 on a busy 2-core machine).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
-    a run returns normally, incomplete (continue it with continue_run).
+    a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
+    and continue it with ``run(last_snapshot(name), ...)``.
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
