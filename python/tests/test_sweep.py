@@ -57,6 +57,21 @@ def test_inputs_manifest_and_slurm_script(tmp_path):
                        text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[-1] == "run input/sw-003.bin --backend cuda --output-dir output"
+    # resubmitted: a task with snapshots continues from its newest one (numeric order)
+    os.makedirs("output", exist_ok=True)
+    for k in (9, 10, 2):
+        open(f"output/sw-003.output{k:05d}.bin", "w").close()
+    r = subprocess.run(["bash", "-c", body], env=dict(os.environ, SLURM_ARRAY_TASK_ID="3"), capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "run output/sw-003.output00010.bin --backend cuda --output-dir output"
+    r = subprocess.run(["bash", "-c", body], env=dict(os.environ, SLURM_ARRAY_TASK_ID="2"), capture_output=True,
+                       text=True)
+    assert r.stdout.splitlines()[-1] == "run input/sw-002.bin --backend cuda --output-dir output"
+    text2 = open(sw.write_slurm("w.sbatch", max_wall=3300, resume=False)).read()
+    assert text2.splitlines()[-1].endswith("--output-dir output --max-wall 3300.0") and "names=(" not in text2
+    with pytest.raises(ValueError, match="^max_wall"):
+        sw.write_slurm("d.sbatch", max_wall=0)
     assert "--array=0-5\n" in open(sw.write_slurm("b.sbatch")).read()
     with pytest.raises(ValueError, match="^max_parallel"):
         sw.write_slurm("c.sbatch", max_parallel=0)

@@ -8,6 +8,7 @@
     sw.run_local(backend="cpu")               # one after another
     sw.write_slurm("grad.sbatch", max_parallel=4, time="04:00:00", partition="gpu", gres="gpu:1")
     # sbatch grad.sbatch  -> --array=0-5%4, one input per task, logs slurm/grad-%A_%a.out
+    # (sbatch it again: unfinished tasks continue from their newest snapshots)
 
 The manifest (NAME.sweep.json) lists each task's index, input file, simulation name and parameters.
 """
@@ -113,12 +114,17 @@ class Sweep:
 
     def write_slurm(self, path, max_parallel=None, tillsim="tillsim", backend="auto", output_dir="output",
                     log_dir="slurm", time=None, partition=None, gres=None, cpus_per_task=None, mem=None,
-                    account=None, extra_sbatch=(), setup=()):
+                    account=None, extra_sbatch=(), setup=(), resume=True, max_wall=None):
         """A SLURM job-array script: task $SLURM_ARRAY_TASK_ID runs input number ID; logs
         LOG_DIR/NAME-%A_%a.out (%A: the array job id, %a: the task).  max_parallel adds %M (at most M
         tasks at a time).  setup: shell lines run before (module load ..., cd ...).  Paths are relative
         to the folder sbatch is called from (log_dir is created here, as SLURM needs it before the
-        job starts).  Returns path."""
+        job starts).
+        resume (default): a task whose simulation already has snapshots in output_dir continues from
+        the newest one, so submitting the script again carries unfinished runs on past a job's time
+        limit (a finished task returns at once).  max_wall: seconds after which each task stops with
+        a snapshot (``tillsim run --max-wall``; exit status 75), e.g. a few minutes below ``time``.
+        Returns path."""
         self._need_inputs()
         n = len(self.inputs)
         if max_parallel is not None and (isinstance(max_parallel, bool) or not isinstance(max_parallel, int)
@@ -126,6 +132,8 @@ class Sweep:
             raise ValueError(f"max_parallel must be a positive integer, not {max_parallel!r}")
         if backend not in ("auto", "cpu", "cuda"):
             raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+        if max_wall is not None and (isinstance(max_wall, bool) or not float(max_wall) > 0):
+            raise ValueError(f"max_wall must be > 0 seconds, not {max_wall!r}")
         array = f"0-{n - 1}" + (f"%{max_parallel}" if max_parallel else "")
         lines = ["#!/bin/bash", f"#SBATCH --job-name={self.name}", f"#SBATCH --array={array}",
                  f"#SBATCH --output={log_dir}/{self.name}-%A_%a.out",
@@ -144,9 +152,19 @@ class Sweep:
         lines.append("inputs=(")
         lines += [f"  {shlex.quote(p)}" for p in self.inputs]
         lines.append(")")
-        lines += ['input="${inputs[$SLURM_ARRAY_TASK_ID]}"',
-                  'echo "tillsim sweep task $SLURM_ARRAY_TASK_ID: $input"',
-                  f'exec {shlex.quote(tillsim)} run "$input" --backend {backend} --output-dir {shlex.quote(output_dir)}']
+        lines.append('input="${inputs[$SLURM_ARRAY_TASK_ID]}"')
+        if resume:
+            lines.append("names=(")
+            lines += [f"  {self.task_name(i)}" for i in range(n)]
+            lines.append(")")
+            lines += ["# a resubmitted task continues from its newest snapshot",
+                      f'last=$(ls -1 {shlex.quote(output_dir)}/"${{names[$SLURM_ARRAY_TASK_ID]}}".output*.bin 2>/dev/null '
+                      '| sort -V | tail -n 1 || true)',
+                      'if [ -n "$last" ]; then input="$last"; fi']
+        wall = f" --max-wall {float(max_wall)!r}" if max_wall is not None else ""
+        lines += ['echo "tillsim sweep task $SLURM_ARRAY_TASK_ID: $input"',
+                  f'exec {shlex.quote(tillsim)} run "$input" --backend {backend} --output-dir {shlex.quote(output_dir)}'
+                  + wall]
         d = os.path.dirname(os.fspath(path))
         if d:
             os.makedirs(d, exist_ok=True)
