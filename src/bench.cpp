@@ -38,9 +38,10 @@ void add_fluid(State& s, double cell_d, int32_t every, const std::string& solver
   f.beta_f = Real(4.5e-10);
   f.k_c = Real(3.5e-13);
   f.n_dem = every;
-  if (solver != fluid_solver_name(FluidSolver::kJacobi) && solver != fluid_solver_name(FluidSolver::kChebyshev))
+  const bool jacobi = solver == fluid_solver_name(FluidSolver::kJacobi);
+  if (!jacobi && solver != fluid_solver_name(FluidSolver::kChebyshev))
     throw InputError("bench --fluid-solver '" + solver + "': use chebyshev or jacobi");
-  f.solver = int32_t(solver == fluid_solver_name(FluidSolver::kJacobi) ? FluidSolver::kJacobi : FluidSolver::kChebyshev);
+  f.solver = int32_t(jacobi ? FluidSolver::kJacobi : FluidSolver::kChebyshev);
 }
 
 State bench_packing(uint64_t n_target, int32_t max_contacts) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "run_support.h"
 #include "test_support.h"
 #include "tillsim/driver.h"
 #include "tillsim/format.h"
@@ -100,15 +101,7 @@ State loaded_column(double rate, double hold) {
 }
 
 RunSummary run_column(const State& s, const std::string& tag) {
-  const auto dir = test::fresh_dir("stop_" + tag);
-  const std::string in = (dir / "column.bin").string();
-  write_state(s, in);
-  RunOptions opt;
-  opt.input = in;
-  opt.backend = "cpu";
-  opt.output_dir = (dir / "out").string();
-  opt.quiet = true;
-  return run_simulation(opt);
+  return run_simulation(test::cpu_run_options(s, test::fresh_dir("stop_" + tag)));
 }
 
 TEST(StopCriterion, UndampedWallRunStopsOnTheWindowMean) {

@@ -8,6 +8,7 @@
 #include <limits>
 #include <memory>
 
+#include "run_support.h"
 #include "test_support.h"
 #include "tillsim/driver.h"
 #include "tillsim/error.h"
@@ -151,13 +152,7 @@ TEST(Watchdog, TimeStepTenTimesTooLargeStopsTheRun) {
   s.params.dt = 10 * max_stable_time_step(s);
   s.time.t_end = 4000 * s.params.dt;
   s.time.file_dt = 200 * s.params.dt;
-  const std::string in = (dir / "wd.bin").string();
-  write_state(s, in);
-  RunOptions opt;
-  opt.input = in;
-  opt.backend = "cpu";
-  opt.output_dir = (dir / "out").string();
-  opt.quiet = true;
+  RunOptions opt = test::cpu_run_options(s, dir);
   opt.force = true;
   std::string msg;
   try {

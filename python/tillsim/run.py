@@ -91,6 +91,15 @@ def _message(tail, out):
 EXIT_WALL_LIMIT = 75  # tillsim run stopped at --max-wall (incomplete: continue from the last snapshot)
 
 
+def max_wall_args(max_wall):
+    """``--max-wall S`` for the program (none for None); ValueError unless S > 0 seconds."""
+    if max_wall is None:
+        return []
+    if isinstance(max_wall, bool) or not float(max_wall) > 0:
+        raise ValueError(f"max_wall must be > 0 seconds, not {max_wall!r}")
+    return ["--max-wall", repr(float(max_wall))]
+
+
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
         threads=None, extra_args=(), cwd=None, max_wall=None):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
@@ -122,11 +131,7 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
         cmd.append("--quiet")
     if vtk:
         cmd.append("--vtk")
-    if max_wall is not None:
-        w = float(max_wall)
-        if not w > 0:
-            raise ValueError(f"max_wall must be > 0 seconds, not {max_wall!r}")
-        cmd += ["--max-wall", repr(w)]
+    cmd += max_wall_args(max_wall)
     cmd += list(extra_args)
     env = None
     if threads is not None:

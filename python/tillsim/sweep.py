@@ -21,7 +21,7 @@ import shlex
 import numpy as np
 
 from . import format as _fmt
-from .run import run
+from .run import max_wall_args, run
 
 __all__ = ["Sweep", "combinations"]
 
@@ -132,8 +132,7 @@ class Sweep:
             raise ValueError(f"max_parallel must be a positive integer, not {max_parallel!r}")
         if backend not in ("auto", "cpu", "cuda"):
             raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
-        if max_wall is not None and (isinstance(max_wall, bool) or not float(max_wall) > 0):
-            raise ValueError(f"max_wall must be > 0 seconds, not {max_wall!r}")
+        wall = "".join(" " + a for a in max_wall_args(max_wall))
         array = f"0-{n - 1}" + (f"%{max_parallel}" if max_parallel else "")
         lines = ["#!/bin/bash", f"#SBATCH --job-name={self.name}", f"#SBATCH --array={array}",
                  f"#SBATCH --output={log_dir}/{self.name}-%A_%a.out",
@@ -161,7 +160,6 @@ class Sweep:
                       f'last=$(ls -1 {shlex.quote(output_dir)}/"${{names[$SLURM_ARRAY_TASK_ID]}}".output*.bin 2>/dev/null '
                       '| sort -V | tail -n 1 || true)',
                       'if [ -n "$last" ]; then input="$last"; fi']
-        wall = f" --max-wall {float(max_wall)!r}" if max_wall is not None else ""
         lines += ['echo "tillsim sweep task $SLURM_ARRAY_TASK_ID: $input"',
                   f'exec {shlex.quote(tillsim)} run "$input" --backend {backend} --output-dir {shlex.quote(output_dir)}'
                   + wall]
