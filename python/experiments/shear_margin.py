@@ -217,6 +217,9 @@ def main(argv=None):
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--shear-max-wall", type=float, default=None,
                     help="stop the shear stage after this many wall-clock seconds (its snapshots so far are kept)")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the shear stage from its newest snapshot when there is one (a run in chunks, "
+                         "e.g. with --shear-max-wall); the wall times add up")
     ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
@@ -234,11 +237,20 @@ def main(argv=None):
         t0 = time.time()
         consolidated = prepare(c, ex, args.fresh)
         t1 = time.time()
-        ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid), max_wall=args.shear_max_wall)
+        earlier = {}
+        if args.resume and snapshot_paths(shear_name):
+            ex(last_snapshot(shear_name), t_end=c["t_shear"], max_wall=args.shear_max_wall)
+            if os.path.exists(times_path):
+                with open(times_path) as f:
+                    earlier = json.load(f)
+        else:
+            ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid),
+               max_wall=args.shear_max_wall)
         t2 = time.time()
         with open(times_path, "w") as f:
-            json.dump(dict(wall_time_prepare_s=round(t1 - t0, 1), wall_time_shear_s=round(t2 - t1, 1),
-                           backend=args.backend), f)
+            json.dump(dict(wall_time_prepare_s=round(earlier.get("wall_time_prepare_s", 0.0) + t1 - t0, 1),
+                           wall_time_shear_s=round(earlier.get("wall_time_shear_s", 0.0) + t2 - t1, 1),
+                           shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=args.backend), f)
         if args.stage == "run":
             print("shear_margin: simulations done; figures with --stage plots")
             return []

@@ -35,6 +35,31 @@ def test_shear_margin_small(workdir):
     assert 0 <= summ["porosity_contrast"] < 0.5
 
 
+def test_shear_margin_resume(workdir):
+    """--resume continues the shear stage from its newest snapshot (a run in chunks); wall times add up."""
+    d, exe = workdir
+    import shear_margin
+    from tillsim.run import snapshot_paths
+    import tillsim.format as tf
+    out_dir = str(d / "output")
+    if not snapshot_paths("shear_margin_small-shear", out_dir):
+        pytest.skip("needs the shear stage of test_shear_margin_small")
+    before = snapshot_paths("shear_margin_small-shear", out_dir)
+    t_before = float(tf.read(before[-1])["time/t"])
+    times = d / "output" / "figures" / "shear_margin_small-wall_time.json"
+    w_before = json.load(open(times))
+    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+                       "--workdir", str(d), "--stage", "run", "--resume", "--t-shear", str(t_before + 0.1)])
+    after = snapshot_paths("shear_margin_small-shear", out_dir)
+    assert after[:len(before)] == before and len(after) == len(before) + 2  # file_dt 0.05 s
+    last = tf.read(after[-1])
+    t, dt = float(last["time/t"]), float(last["time/t"]) / int(last["time/step"])  # the run ends within a step
+    assert t_before + 0.1 <= t < t_before + 0.1 + 1.01 * dt
+    w = json.load(open(times))
+    assert w["shear_chunks"] == w_before.get("shear_chunks", 1) + 1
+    assert w["wall_time_shear_s"] > w_before["wall_time_shear_s"]
+
+
 def test_pressure_gradient_small(workdir):
     d, exe = workdir  # reuses the consolidated packing of test_shear_margin_small when it ran first
     import pressure_gradient
