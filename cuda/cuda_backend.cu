@@ -91,13 +91,14 @@ class CudaBackend final : public Backend {
   static size_t bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   void allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   GrainView view(int set);
-  HistoryView history_of(int set) {
-    return {h_partner_[set].data(), h_d_[set][0].data(), h_d_[set][1].data(), h_d_[set][2].data()};
-  }
   DeviceScalars* scalars() { return scalars_.data(); }
-  // Sort, move the grains into the other set, gather contacts there (reading the old history
-  // through the sort order, writing the new one in the new order), sum the wall force.
+  // Sort, move the grains into the other set, gather contacts there (each grain updates its
+  // history column in place), sum the wall force.
   void sort_and_contacts(const SimParams& p);
+  // Every kHistoryCompactSteps steps: the history columns back in slot order (stream-ordered,
+  // between steps or graphs; no host synchronisation).
+  void compact_history_after(int64_t steps);
+  int64_t since_compact_ = 0;
   void check_overflow();
   // --- contact gather choice (TILLSIM_CUDA_GATHER = auto | thread | warp | lanes16 | lanes8) ---
   static int gather_request_from_env();  // lanes per grain; 0 = thread, -1 = auto
@@ -114,12 +115,14 @@ class CudaBackend final : public Backend {
   int32_t max_contacts_ = 0;
   int cur_ = 0;  // which moved set holds the current slot order
   DeviceBuffer<Real> moved_[2][kMovedReal];
-  DeviceBuffer<uint32_t> flags_[2], id_[2];
+  DeviceBuffer<uint32_t> flags_[2], id_[2], h_row_[2];
   DeviceBuffer<Real> stay_[kStayReal];
   DeviceBuffer<uint32_t> n_contacts_;
-  // Contact history, one table per set: set cur_ holds the history of the current slot order.
-  DeviceBuffer<uint32_t> h_partner_[2];
-  DeviceBuffer<Real> h_d_[2][3];
+  // Contact history: one table, max_contacts rows of n entries, updated in place; slot s of set
+  // cur_ owns column h_row_[cur_][s] (HistoryColumn). compact_scratch_: one row, for compaction.
+  DeviceBuffer<uint32_t> h_partner_;
+  DeviceBuffer<Real> h_d_[3];
+  DeviceBuffer<Real> compact_scratch_;
   CellSorter sorter_;
   Reducer reducer_;
   DeviceBuffer<DeviceScalars> scalars_;
@@ -171,14 +174,21 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   sorter_.reorder(view(cur_), view(1 - cur_), stream_);
   mark(kStageGather);
   if (gather_lanes_ > 0)
-    launch_gather_lanes(gather_lanes_, view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
+    launch_gather_lanes(gather_lanes_, view(1 - cur_), grid_, p, scalars(), stream_);
   else
-    launch_gather(view(1 - cur_), history_of(cur_), sorter_.order(), grid_, p, scalars(), stream_);
+    launch_gather(view(1 - cur_), grid_, p, scalars(), stream_);
   cur_ = 1 - cur_;
   mark(kStageWallSum);
   // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
   reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
   mark(kStageFluidGrid);
+}
+
+void CudaBackend::compact_history_after(int64_t steps) {
+  since_compact_ += steps;
+  if (since_compact_ < kHistoryCompactSteps) return;
+  launch_compact_history(view(cur_), max_contacts_, compact_scratch_.data(), stream_);
+  since_compact_ = 0;
 }
 
 cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
@@ -223,16 +233,18 @@ GrainView CudaBackend::view(int set) {
   v.flags = flags_[set].data();
   v.id = id_[set].data();
   v.n_contacts = n_contacts_.data();
-  v.h_partner = h_partner_[set].data();
-  v.h_dx = h_d_[set][0].data(), v.h_dy = h_d_[set][1].data(), v.h_dz = h_d_[set][2].data();
+  v.h_row = h_row_[set].data();
+  v.h_partner = h_partner_.data();
+  v.h_dx = h_d_[0].data(), v.h_dy = h_d_[1].data(), v.h_dz = h_d_[2].data();
   v.cell_start = sorter_.cell_start();
   v.cell_end = sorter_.cell_end();
   return v;
 }
 
 size_t CudaBackend::bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
-  const size_t per_grain = 2 * (kMovedReal * sizeof(Real) + 2 * sizeof(uint32_t)) + kStayReal * sizeof(Real) +
-                           sizeof(uint32_t) + 2 * size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
+  const size_t per_grain = 2 * (kMovedReal * sizeof(Real) + 3 * sizeof(uint32_t)) + kStayReal * sizeof(Real) +
+                           sizeof(uint32_t) + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real)) +
+                           sizeof(Real);
   return per_grain * n + CellSorter::bytes_for(n, n_cells) + Reducer::bytes_for(n) + sizeof(DeviceScalars) + 64;
 }
 
@@ -242,12 +254,11 @@ uint64_t CudaBackend::device_bytes() const {
     for (const auto& a : set) b += a.bytes();
   for (const auto& a : flags_) b += a.bytes();
   for (const auto& a : id_) b += a.bytes();
+  for (const auto& a : h_row_) b += a.bytes();
   for (const auto& a : stay_) b += a.bytes();
   b += n_contacts_.bytes();
-  for (int set = 0; set < 2; ++set) {
-    b += h_partner_[set].bytes();
-    for (int c = 0; c < 3; ++c) b += h_d_[set][c].bytes();
-  }
+  b += h_partner_.bytes() + compact_scratch_.bytes();
+  for (const auto& a : h_d_) b += a.bytes();
   return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes() + fluid_.bytes();
 }
 
@@ -277,14 +288,14 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
     for (int b = 0; b < 2; ++b) {
       flags_[b].allocate(n);
       id_[b].allocate(n);
+      h_row_[b].allocate(n);
     }
     for (auto& a : stay_) a.allocate(n);
     n_contacts_.allocate(n);
     const size_t slots = size_t(n) * size_t(max_contacts);
-    for (int set = 0; set < 2; ++set) {
-      h_partner_[set].allocate(slots);
-      for (int c = 0; c < 3; ++c) h_d_[set][c].allocate(slots);
-    }
+    h_partner_.allocate(slots);
+    for (auto& a : h_d_) a.allocate(slots);
+    compact_scratch_.allocate(n);
     sorter_.resize(n, n_cells);
     reducer_.resize(n);
     scalars_.allocate(1);
@@ -316,12 +327,14 @@ void CudaBackend::upload(const State& s) {
   for (int f = 0; f < kStayReal; ++f) stay_[f].copy_from_host(hs[f], n_, stream_);
   flags_[0].copy_from_host(h.flags, n_, stream_);
   id_[0].copy_from_host(h.id, n_, stream_);
+  h_row_[0].copy_from_host(h.h_row, n_, stream_);
   n_contacts_.copy_from_host(h.n_contacts, n_, stream_);
   const size_t slots = size_t(n_) * size_t(max_contacts_);
-  h_partner_[0].copy_from_host(h.h_partner, slots, stream_);
-  h_d_[0][0].copy_from_host(h.h_dx, slots, stream_);
-  h_d_[0][1].copy_from_host(h.h_dy, slots, stream_);
-  h_d_[0][2].copy_from_host(h.h_dz, slots, stream_);
+  h_partner_.copy_from_host(h.h_partner, slots, stream_);
+  h_d_[0].copy_from_host(h.h_dx, slots, stream_);
+  h_d_[1].copy_from_host(h.h_dy, slots, stream_);
+  h_d_[2].copy_from_host(h.h_dz, slots, stream_);
+  since_compact_ = 0;
 
   DeviceScalars sc{};
   sc.top = params_.top;
@@ -389,14 +402,20 @@ void CudaBackend::advance(int64_t steps) {
   if (steps <= 0) return;
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   launch_step(false);
+  compact_history_after(1);
   int64_t left = steps - 1;
   // fluid (issue 4): its data-dependent Jacobi loop reads the device once per fluid step, so
   // steps with the fluid on are launched directly, never from a graph (fluid_stage.cuh).
   if (use_graphs_ && !stage_events_ && !fluid_.enabled())
     for (int g = 0; g < kGraphSizes; ++g)
-      for (; left >= kGraphSteps[g]; left -= kGraphSteps[g])
+      for (; left >= kGraphSteps[g]; left -= kGraphSteps[g]) {
         TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(g), stream_));
-  for (; left > 0; --left) launch_step(true);
+        compact_history_after(kGraphSteps[g]);
+      }
+  for (; left > 0; --left) {
+    launch_step(true);
+    compact_history_after(1);
+  }
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
@@ -465,12 +484,13 @@ void CudaBackend::download(State& s) {
   for (int f = 0; f < kStayReal; ++f) stay_[f].copy_to_host(hs[f], n_, stream_);
   flags_[cur_].copy_to_host(h.flags, n_, stream_);
   id_[cur_].copy_to_host(h.id, n_, stream_);
+  h_row_[cur_].copy_to_host(h.h_row, n_, stream_);
   n_contacts_.copy_to_host(h.n_contacts, n_, stream_);
   const size_t slots = size_t(n_) * size_t(max_contacts_);
-  h_partner_[cur_].copy_to_host(h.h_partner, slots, stream_);
-  h_d_[cur_][0].copy_to_host(h.h_dx, slots, stream_);
-  h_d_[cur_][1].copy_to_host(h.h_dy, slots, stream_);
-  h_d_[cur_][2].copy_to_host(h.h_dz, slots, stream_);
+  h_partner_.copy_to_host(h.h_partner, slots, stream_);
+  h_d_[0].copy_to_host(h.h_dx, slots, stream_);
+  h_d_[1].copy_to_host(h.h_dy, slots, stream_);
+  h_d_[2].copy_to_host(h.h_dz, slots, stream_);
   DeviceScalars sc{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
@@ -524,7 +544,7 @@ std::string CudaBackend::profile(int64_t steps) {
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
   static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (counting or CUB radix)",
-                                       "reorder grains, cell bounds", "contact gather (+ history via order)",
+                                       "reorder grains, cell bounds", "contact gather (history in place)",
                                        "wall force sum (CUB)", "fluid: porosity gather",
                                        "fluid: rows, solve, read-back, grad p", "fluid: force per grain"};
   double total = 0;

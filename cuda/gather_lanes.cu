@@ -1,13 +1,15 @@
 // Multi-lane contact gather. A group of L lanes (one warp or a part of it) handles one grain:
 //  1. lane c loads cell c of the 27 neighbour cells (neighbour_cell order); a shuffle scan of
 //     the cell sizes flattens the candidate partners into one list in the serial gather's order
-//     (cells in order, slots ascending), followed by the kMaxWalls planes; the lanes also load
-//     the grain's old history partners into shared memory;
+//     (cells in order, slots ascending), followed by the kMaxWalls planes; the lanes also copy
+//     the grain's history column (the step before's rows) into shared memory, since the new rows
+//     overwrite it in place;
 //  2. rounds of L candidates: each lane tests one (pair_touching / wall_touching, cheap); a
 //     ballot and a popc prefix append the touching ones, in candidate order, to a queue;
 //  3. whenever L contacts are queued (and at the end), lane k evaluates queued contact k
 //     (evaluate_pair / evaluate_wall: the physics of the serial gather) and writes its history
-//     at rank count + k; then every lane adds the L results in queue order via shuffles.
+//     at rank count + k of the grain's column; then every lane adds the L results in queue order
+//     via shuffles.
 // The sums thus run over the same terms in the same order as gather_contacts: bit-identical
 // forces, torques, wall force and history, and the expensive contact law runs on packed lanes.
 #include "contact_overflow.cuh"
@@ -24,18 +26,22 @@ constexpr int kLanesBlock = 128;
 #define TILLSIM_GATHER_LANES_MIN_BLOCKS 4
 #endif
 
-// Words of shared memory per grain: cell first slots (27), exclusive prefix of the cell sizes
-// (28), the contact queue (2 L), the old history partners (max_contacts).
+// Shared memory per grain: the old history displacements (3 max_contacts Reals), then the words:
+// cell first slots (27), exclusive prefix of the cell sizes (28), the contact queue (2 L), the old
+// history partners (max_contacts); rounded to 16 bytes.
 __host__ __device__ constexpr int group_words(int lanes, int32_t max_contacts) {
   return 2 * kNeighbourCells + 1 + 2 * lanes + max_contacts;
 }
+__host__ __device__ constexpr size_t group_bytes(int lanes, int32_t max_contacts) {
+  return (3 * size_t(max_contacts) * sizeof(Real) + size_t(group_words(lanes, max_contacts)) * 4 + 15) / 16 * 16;
+}
 
 template <int L>
-__global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) gather_lanes_kernel(GrainView v, HistoryView old, const uint32_t* order,
-                                                                   CellGrid grid, SimParams p, DeviceScalars* sc) {
+__global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) gather_lanes_kernel(GrainView v, CellGrid grid, SimParams p,
+                                                                                                    DeviceScalars* sc) {
   static_assert(L == 8 || L == 16 || L == 32, "lane groups are 8, 16 or 32 lanes of one warp");
   constexpr int kGroups = kLanesBlock / L;
-  extern __shared__ uint32_t lanes_smem[];
+  extern __shared__ __align__(16) unsigned char lanes_smem[];
   const int lane = int(threadIdx.x) % L;
   const int group = int(threadIdx.x) / L;
   const uint32_t s = blockIdx.x * uint32_t(kGroups) + uint32_t(group);
@@ -44,12 +50,13 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
   const unsigned gmask = L == 32 ? 0xFFFFFFFFu : ((1u << L) - 1u) << gbase;
   const uint32_t n = v.n;
   const int32_t maxc = p.max_contacts;
-  uint32_t* first = lanes_smem + size_t(group) * size_t(group_words(L, maxc));
+  Real* oldd = reinterpret_cast<Real*>(lanes_smem + size_t(group) * group_bytes(L, maxc));
+  uint32_t* first = reinterpret_cast<uint32_t*>(oldd + 3 * maxc);
   uint32_t* prefix = first + kNeighbourCells;
   uint32_t* queue = prefix + kNeighbourCells + 1;
   uint32_t* oldp = queue + 2 * L;
 
-  const uint32_t from = order[s];  // slot of this grain before the sort: its old history
+  const uint32_t col = v.h_row[s];  // this grain's history column
   const Vec3 xi{v.x[s], v.y[s], v.z[s]};
   const Vec3 vi{v.vx[s], v.vy[s], v.vz[s]};
   const Vec3 wi{v.wx[s], v.wy[s], v.wz[s]};
@@ -80,28 +87,35 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
     n_pairs += __shfl_sync(gmask, inc, L - 1, L);
   }
   if (lane == 0) prefix[kNeighbourCells] = n_pairs;
-  for (int32_t k = lane; k < maxc; k += L) oldp[k] = old.partner[uint64_t(k) * n + from];
+  for (int32_t k = lane; k < maxc; k += L) {
+    const uint64_t e = uint64_t(k) * n + col;
+    const uint32_t q = v.h_partner[e];
+    oldp[k] = q;
+    if (q != kNoPartner) oldd[3 * k] = v.h_dx[e], oldd[3 * k + 1] = v.h_dy[e], oldd[3 * k + 2] = v.h_dz[e];
+  }
   __syncwarp(gmask);
+  int32_t n_old = 0;  // the step before's rows: up to the first kNoPartner (HistoryColumn)
+  while (n_old < maxc && oldp[n_old] != kNoPartner) ++n_old;
 
-  // find_history over the partners in shared memory (same scan, same result).
-  auto old_history = [&](uint32_t partner) -> Vec3 {
-    for (int32_t k = 0; k < maxc; ++k) {
-      const uint32_t q = oldp[k];
-      if (q == kNoPartner) break;
-      if (q == partner) {
-        const uint64_t e = uint64_t(k) * n + from;
-        return {old.dx[e], old.dy[e], old.dz[e]};
+  // The old row of a partner, from the copy in shared memory (HistoryColumn::take's result).
+  auto old_history = [&](uint32_t partner, bool* found) -> Vec3 {
+    for (int32_t k = 0; k < n_old; ++k)
+      if (oldp[k] == partner) {
+        *found = true;
+        return {oldd[3 * k], oldd[3 * k + 1], oldd[3 * k + 2]};
       }
-    }
+    *found = false;
     return {0, 0, 0};
   };
 
   uint32_t count = 0;  // contacts summed so far (may exceed max_contacts: overflow)
+  uint32_t unmatched = 0;  // contacts with no old row (HistoryColumn::n_unmatched)
   Vec3 force{0, 0, 0}, torque{0, 0, 0};
   Real wall_fz = 0;
   // 3. Evaluate the first m queued contacts (lane k: contact k), then sum them in queue order.
   auto evaluate_queue = [&](uint32_t m) {
     ContactOutcome o{};
+    bool found = true;
     if (uint32_t(lane) < m) {
       const uint32_t code = queue[lane];
       uint32_t partner = code;
@@ -114,22 +128,23 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
         partner = v.id[t];
         const Vec3 vj{v.vx[t], v.vy[t], v.vz[t]};
         const Vec3 wj{v.wx[t], v.wy[t], v.wz[t]};
-        o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, old_history(partner), p);
+        o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, old_history(partner, &found), p);
       } else {
         const Plane& pl = sc->walls.plane[code - kWallPartnerBase];
         Real delta = 0;
         (void)wall_touching(pl, xi, ri, &delta);
-        o = evaluate_wall(pl, delta, ri, vi, wi, old_history(code), p);
+        o = evaluate_wall(pl, delta, ri, vi, wi, old_history(code, &found), p);
       }
       const uint32_t rank = count + uint32_t(lane);
       if (rank < uint32_t(maxc)) {
-        const uint64_t e = uint64_t(rank) * n + s;
+        const uint64_t e = uint64_t(rank) * n + col;
         v.h_partner[e] = partner;
         v.h_dx[e] = o.delta_t.x;
         v.h_dy[e] = o.delta_t.y;
         v.h_dz[e] = o.delta_t.z;
       }
     }
+    unmatched += uint32_t(__popc(__ballot_sync(gmask, !found) & gmask));
     for (uint32_t q = 0; q < m; ++q) {
       const int src = int(q);
       force.x += __shfl_sync(gmask, o.force.x, src, L);
@@ -186,26 +201,25 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
   if (queued > 0) evaluate_queue(queued);
 
   if (lane == 0) {
-    if (count < uint32_t(maxc)) v.h_partner[uint64_t(count) * n + s] = kNoPartner;
+    if (count < uint32_t(maxc)) v.h_partner[uint64_t(count) * n + col] = kNoPartner;
     v.fx[s] = force.x;
     v.fy[s] = force.y;
     v.fz[s] = force.z;
     v.tx[s] = torque.x;
     v.ty[s] = torque.y;
     v.tz[s] = torque.z;
-    v.n_contacts[s] = count;
+    v.n_contacts[s] = contact_count_or_overflow(count, uint32_t(n_old) + unmatched, maxc);
     v.wall_fz[s] = wall_fz;
-    record_contact_overflow(sc, v.id[s], count, maxc);
+    record_contact_overflow(sc, v.id[s], v.n_contacts[s], maxc);
   }
 }
 
 template <int L>
-void launch(const GrainView& v, const HistoryView& old, const uint32_t* order, const CellGrid& grid,
-            const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
+void launch(const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
   constexpr uint32_t kGroups = kLanesBlock / L;
   const unsigned blocks = (v.n + kGroups - 1) / kGroups;
   gather_lanes_kernel<L><<<blocks, kLanesBlock, gather_lanes_shared_bytes(L, p.max_contacts), stream>>>(
-      v, old, order, grid, p, sc);
+      v, grid, p, sc);
   TILLSIM_CUDA_CHECK_LAUNCH("gather_lanes_kernel");
 }
 
@@ -214,16 +228,16 @@ void launch(const GrainView& v, const HistoryView& old, const uint32_t* order, c
 bool gather_lanes_supported(int lanes) { return lanes == 8 || lanes == 16 || lanes == 32; }
 
 size_t gather_lanes_shared_bytes(int lanes, int32_t max_contacts) {
-  return size_t(kLanesBlock / lanes) * size_t(group_words(lanes, max_contacts)) * sizeof(uint32_t);
+  return size_t(kLanesBlock / lanes) * group_bytes(lanes, max_contacts);
 }
 
-void launch_gather_lanes(int lanes, const GrainView& v, const HistoryView& old, const uint32_t* order,
-                         const CellGrid& grid, const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
+void launch_gather_lanes(int lanes, const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc,
+                         cudaStream_t stream) {
   if (v.n == 0) return;
   switch (lanes) {
-    case 8: launch<8>(v, old, order, grid, p, sc, stream); break;
-    case 16: launch<16>(v, old, order, grid, p, sc, stream); break;
-    default: launch<32>(v, old, order, grid, p, sc, stream); break;
+    case 8: launch<8>(v, grid, p, sc, stream); break;
+    case 16: launch<16>(v, grid, p, sc, stream); break;
+    default: launch<32>(v, grid, p, sc, stream); break;
   }
 }
 

@@ -17,8 +17,8 @@ bool gather_lanes_supported(int lanes);
 size_t gather_lanes_shared_bytes(int lanes, int32_t max_contacts);
 
 // Same contract and results, bit for bit, as launch_gather: forces, torques, wall force, contact
-// counts, the new history in the same slot order, the overflow record.
-void launch_gather_lanes(int lanes, const GrainView& v, const HistoryView& old, const uint32_t* order,
-                         const CellGrid& grid, const SimParams& p, DeviceScalars* sc, cudaStream_t stream);
+// counts, the new history in each grain's column, the overflow record.
+void launch_gather_lanes(int lanes, const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc,
+                         cudaStream_t stream);
 
 }  // namespace tillsim::gpu

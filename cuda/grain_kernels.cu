@@ -1,3 +1,5 @@
+#include <type_traits>
+
 #include "contact_overflow.cuh"
 #include "cuda_check.cuh"
 #include "grain_kernels.cuh"
@@ -34,20 +36,24 @@ __global__ void kick_drift_keys_kernel(GrainView v, SimParams p, CellGrid grid, 
   slots[s] = s;
 }
 
-// The history table of slot s seen at the slot the grain had before the sort: find_history reads
-// entry k of slot s at k * n + s, so the base pointers are offset by order[s] - s. The history
-// thereby moves with its grain without a copy.
-__device__ inline HistoryView history_before_sort(const HistoryView& old, uint32_t s, uint32_t from) {
-  const ptrdiff_t d = ptrdiff_t(from) - ptrdiff_t(s);
-  return {old.partner + d, old.dx + d, old.dy + d, old.dz + d};
-}
-
-__global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS) gather_kernel(GrainView v, HistoryView old, const uint32_t* order,
-                                                        CellGrid grid, SimParams p, DeviceScalars* sc) {
+__global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS) gather_kernel(GrainView v, CellGrid grid, SimParams p,
+                                                                                    DeviceScalars* sc) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   if (s >= v.n) return;
-  gather_contacts(s, v, history_before_sort(old, s, order[s]), grid, p, sc->walls);
+  gather_contacts(s, v, grid, p, sc->walls);
   record_contact_overflow(sc, v.id[s], v.n_contacts[s], p.max_contacts);
+}
+
+// One row of the history table, gathered into slot order: out[s] = row[h_row[s]].
+template <typename T>
+__global__ void gather_row_kernel(const T* row, const uint32_t* h_row, uint32_t n, T* out) {
+  const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
+  if (s < n) out[s] = row[h_row[s]];
+}
+
+__global__ void identity_kernel(uint32_t* h_row, uint32_t n) {
+  const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
+  if (s < n) h_row[s] = s;
 }
 
 __global__ void finish_kick_kernel(GrainView v, SimParams p) {
@@ -91,11 +97,32 @@ void launch_kick_drift_keys(const GrainView& v, const SimParams& p, const CellGr
   TILLSIM_CUDA_CHECK_LAUNCH("kick_drift_keys_kernel");
 }
 
-void launch_gather(const GrainView& v, const HistoryView& old, const uint32_t* order, const CellGrid& grid,
-                   const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
+void launch_gather(const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc,
+                   cudaStream_t stream) {
   if (v.n == 0) return;
-  gather_kernel<<<blocks_for(v.n), kBlock, 0, stream>>>(v, old, order, grid, p, sc);
+  gather_kernel<<<blocks_for(v.n), kBlock, 0, stream>>>(v, grid, p, sc);
   TILLSIM_CUDA_CHECK_LAUNCH("gather_kernel");
+}
+
+void launch_compact_history(const GrainView& v, int32_t max_contacts, Real* scratch, cudaStream_t stream) {
+  const uint32_t n = v.n;
+  if (n == 0) return;
+  auto row = [&](auto* table, int32_t k) {
+    using T = std::remove_pointer_t<decltype(table)>;
+    T* r = table + uint64_t(k) * n;
+    T* tmp = reinterpret_cast<T*>(scratch);  // sizeof(T) <= sizeof(Real)
+    gather_row_kernel<T><<<blocks_for(n), kBlock, 0, stream>>>(r, v.h_row, n, tmp);
+    TILLSIM_CUDA_CHECK_LAUNCH("gather_row_kernel");
+    TILLSIM_CUDA_CHECK(cudaMemcpyAsync(r, tmp, sizeof(T) * n, cudaMemcpyDeviceToDevice, stream));
+  };
+  for (int32_t k = 0; k < max_contacts; ++k) {
+    row(v.h_partner, k);
+    row(v.h_dx, k);
+    row(v.h_dy, k);
+    row(v.h_dz, k);
+  }
+  identity_kernel<<<blocks_for(n), kBlock, 0, stream>>>(v.h_row, n);
+  TILLSIM_CUDA_CHECK_LAUNCH("identity_kernel");
 }
 
 void launch_finish_kick(const GrainView& v, const SimParams& p, cudaStream_t stream) {

@@ -38,6 +38,7 @@ __global__ void reorder_kernel(GrainView src, GrainView dst, const uint32_t* ord
   dst.az[s] = src.az[o];
   dst.flags[s] = src.flags[o];
   dst.id[s] = src.id[o];
+  dst.h_row[s] = src.h_row[o];  // the history column follows its grain
   if (!keys) return;  // counting sort: the bounds are its scan
   // Cell bounds: slot s starts its cell when the previous slot is in another cell.
   const uint32_t c = uint32_t(keys[s] >> id_bits);

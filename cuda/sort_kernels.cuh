@@ -1,7 +1,7 @@
 // The cell sort: (cell, id) keys -> CUB radix sort -> gather of every moved grain array into the
 // new slot order -> cell start/end. Slots are ordered by (cell, id), a function of the state
-// alone, as in the CPU backend. The contact history follows its grain through order(): the
-// contact stage reads the old table at the old slot and writes the new table in the new order.
+// alone, as in the CPU backend. The contact history stays in place: each grain's column index
+// (h_row) moves with it.
 #pragma once
 #include <cuda_runtime.h>
 
@@ -30,9 +30,9 @@ class CellSorter {
   // Radix sort (TILLSIM_CUDA_SORT=radix): CUB radix sort of the key bits in use.
   void sort(cudaStream_t stream);
   // Then write slot s of `dst` from slot order[s] of `src` (moved fields: position, radius,
-  // velocities, angles, flags, id) and fill the cell bounds. Forces, torques and contact counts
-  // are not moved: the contact stage that follows rewrites them. The history is not moved either:
-  // the contact stage reads slot s's old history at slot order[s] of the old table.
+  // velocities, angles, flags, id, history column) and fill the cell bounds. Forces, torques and
+  // contact counts are not moved: the contact stage that follows rewrites them. The history table
+  // is not moved either: slot s finds its column at h_row[s].
   void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
   // order[s]: the slot (before the sort) of the grain now in slot s. Valid after sort().
   const uint32_t* order() const { return order_; }

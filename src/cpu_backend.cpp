@@ -32,6 +32,7 @@ void CpuBackend::upload(const State& s) {
   t_ = s.time.t;
   step_ = s.time.step;
   g_.load(s);
+  since_compact_ = 0;
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   grid_ = make_cell_grid(params_, r_max);
@@ -314,10 +315,11 @@ void CpuBackend::sort_and_bin() {
   // Grains rarely change cell between steps: skip the gather when the order is unchanged.
   bool identity = true;
   for (uint32_t k = 0; k < n && identity; ++k) identity = order_[k] == k;
-  if (identity)
-    g_.keep_order();
-  else
-    g_.reorder(order_);
+  if (!identity) g_.reorder(order_);
+  if (++since_compact_ >= kHistoryCompactSteps) {  // the history columns back in slot order
+    g_.compact_history();
+    since_compact_ = 0;
+  }
 }
 
 void CpuBackend::compute_contacts(Real dt) {
@@ -325,12 +327,11 @@ void CpuBackend::compute_contacts(Real dt) {
   p.dt = dt;
   const WallSet walls = make_walls(p);
   const GrainView v = g_.view();
-  const HistoryView prev = g_.previous_history();
   const CellGrid grid = grid_;
   uint32_t max_seen = 0;
 #pragma omp parallel for schedule(static) reduction(max : max_seen)
   for (int64_t s = 0; s < int64_t(v.n); ++s) {
-    gather_contacts(uint32_t(s), v, prev, grid, p, walls);
+    gather_contacts(uint32_t(s), v, grid, p, walls);
     max_seen = std::max(max_seen, v.n_contacts[s]);
   }
   max_seen_ = max_seen;

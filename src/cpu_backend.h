@@ -35,6 +35,7 @@ class CpuBackend final : public Backend {
   Real t_ = 0;
   int64_t step_ = 0;
   uint32_t max_seen_ = 0;
+  int64_t since_compact_ = 0;  // sorts since the history was last compacted
   std::vector<uint32_t> cell_of_, order_, cursor_;
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).

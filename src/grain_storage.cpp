@@ -11,13 +11,11 @@ void GrainStorage::resize(uint32_t n, int32_t max_contacts) {
   flags_.assign(n, 0);
   id_.assign(n, 0);
   n_contacts_.assign(n, 0);
+  h_row_.resize(n);
+  for (uint32_t s = 0; s < n; ++s) h_row_[s] = s;
   const size_t slots = size_t(n) * size_t(max_contacts);
   h_partner_.assign(slots, kNoPartner);
-  prev_partner_.assign(slots, kNoPartner);
-  for (int c = 0; c < 3; ++c) {
-    h_d_[c].assign(slots, Real(0));
-    prev_d_[c].assign(slots, Real(0));
-  }
+  for (int c = 0; c < 3; ++c) h_d_[c].assign(slots, Real(0));
 }
 
 GrainView GrainStorage::view() {
@@ -35,15 +33,12 @@ GrainView GrainStorage::view() {
   v.flags = flags_.data();
   v.id = id_.data();
   v.n_contacts = n_contacts_.data();
+  v.h_row = h_row_.data();
   v.h_partner = h_partner_.data();
   v.h_dx = h_d_[0].data(), v.h_dy = h_d_[1].data(), v.h_dz = h_d_[2].data();
   v.cell_start = cell_start.data();
   v.cell_end = cell_end.data();
   return v;
-}
-
-HistoryView GrainStorage::previous_history() const {
-  return {prev_partner_.data(), prev_d_[0].data(), prev_d_[1].data(), prev_d_[2].data()};
 }
 
 void GrainStorage::load(const State& s) {
@@ -56,7 +51,7 @@ void GrainStorage::load(const State& s) {
     if (src[f]) real_[f] = *src[f];
   flags_ = g.flags;
   n_contacts_ = g.n_contacts;
-  for (uint32_t i = 0; i < n_; ++i) id_[i] = i;
+  for (uint32_t i = 0; i < n_; ++i) id_[i] = i;  // (and h_row_[i] = i from resize)
   const ContactHistory& h = s.history;
   for (uint32_t i = 0; i < n_; ++i) {
     const uint64_t b = h.offset[i], e = h.offset[i + 1];
@@ -89,9 +84,9 @@ void GrainStorage::store(State& s) const {
   ContactHistory& h = s.history;
   h.clear_for(n_);
   for (uint32_t i = 0; i < n_; ++i) {
-    const uint32_t sl = slot_of[i];
+    const uint32_t col = h_row_[slot_of[i]];
     for (int32_t k = 0; k < max_contacts_; ++k) {
-      const size_t e = size_t(k) * n_ + sl;
+      const size_t e = size_t(k) * n_ + col;
       if (h_partner_[e] == kNoPartner) break;
       h.partner.push_back(h_partner_[e]);
       h.dx.push_back(h_d_[0][e]);
@@ -109,23 +104,26 @@ void GrainStorage::reorder(const std::vector<uint32_t>& order) {
     a.swap(tmp);
   }
   std::vector<uint32_t> tmpu(n_);
-  for (auto* a : {&flags_, &id_, &n_contacts_}) {
+  for (auto* a : {&flags_, &id_, &n_contacts_, &h_row_}) {
     for (uint32_t s = 0; s < n_; ++s) tmpu[s] = (*a)[order[s]];
     a->swap(tmpu);
   }
-  const size_t n = n_;
-  for (int32_t k = 0; k < max_contacts_; ++k) {
-    const size_t b = size_t(k) * n;
-    for (uint32_t s = 0; s < n_; ++s) {
-      prev_partner_[b + s] = h_partner_[b + order[s]];
-      for (int c = 0; c < 3; ++c) prev_d_[c][b + s] = h_d_[c][b + order[s]];
-    }
-  }
 }
 
-void GrainStorage::keep_order() {
-  prev_partner_.swap(h_partner_);
-  for (int c = 0; c < 3; ++c) prev_d_[c].swap(h_d_[c]);
+void GrainStorage::compact_history() {
+  const size_t n = n_;
+  std::vector<Real> tmp(n_);
+  std::vector<uint32_t> tmpu(n_);
+  for (int32_t k = 0; k < max_contacts_; ++k) {
+    const size_t b = size_t(k) * n;
+    for (uint32_t s = 0; s < n_; ++s) tmpu[s] = h_partner_[b + h_row_[s]];
+    std::copy(tmpu.begin(), tmpu.end(), h_partner_.begin() + b);
+    for (int c = 0; c < 3; ++c) {
+      for (uint32_t s = 0; s < n_; ++s) tmp[s] = h_d_[c][b + h_row_[s]];
+      std::copy(tmp.begin(), tmp.end(), h_d_[c].begin() + b);
+    }
+  }
+  for (uint32_t s = 0; s < n_; ++s) h_row_[s] = s;
 }
 
 }  // namespace tillsim

@@ -14,17 +14,16 @@ class GrainStorage {
   int32_t max_contacts() const { return max_contacts_; }
 
   GrainView view();
-  HistoryView previous_history() const;
 
   // Fill from a state (id order, slot == id) and write back into a state in id order.
   void load(const State& s);
   void store(State& s) const;
 
-  // Reorder every per-grain array and the history so that slot s holds what was in slot
-  // order[s]. The history moves into the "previous" buffer, ready for the contact stage.
+  // Reorder every per-grain array so that slot s holds what was in slot order[s]. The history
+  // stays where it is: its column index h_row moves with the grain.
   void reorder(const std::vector<uint32_t>& order);
-  // Make the current history the previous one without moving grains.
-  void keep_order();
+  // Move history column h_row[s] to column s for every slot (locality; results do not change).
+  void compact_history();
 
   std::vector<uint32_t> cell_start, cell_end;
 
@@ -34,9 +33,9 @@ class GrainStorage {
   // Index of each per-grain Real array; one vector per field keeps the SoA layout.
   enum { X, Y, Z, R, VX, VY, VZ, WX, WY, WZ, AX, AY, AZ, FX, FY, FZ, TX, TY, TZ, WALLFZ, kRealFields };
   std::vector<Real> real_[kRealFields];
-  std::vector<uint32_t> flags_, id_, n_contacts_;
-  std::vector<uint32_t> h_partner_, prev_partner_;
-  std::vector<Real> h_d_[3], prev_d_[3];
+  std::vector<uint32_t> flags_, id_, n_contacts_, h_row_;
+  std::vector<uint32_t> h_partner_;
+  std::vector<Real> h_d_[3];
 };
 
 }  // namespace tillsim

@@ -13,14 +13,15 @@ namespace tillsim {
 
 namespace {
 
-// Per grain: 20 Real fields and 3 u32 (GrainStorage), the sort's 3 u32 arrays and the reorder
-// scratch of the fields (a second copy), the per-grain fluid force (3 Real); per history slot a
-// partner (u32) and delta_t (3 Real), current and previous, plus the reorder copy of both.
+// Per grain: 20 Real fields and 4 u32 (GrainStorage), the sort's 3 u32 arrays and the reorder
+// scratch of the fields (a second copy), the per-grain fluid force (3 Real), the compaction
+// scratch (1 Real); per history slot a partner (u32) and delta_t (3 Real), one table (updated
+// in place).
 uint64_t per_grain_bytes(int32_t max_contacts) {
   const uint64_t R = sizeof(Real);
-  const uint64_t fields = 20 * R + 3 * 4;
+  const uint64_t fields = 20 * R + 4 * 4;
   const uint64_t slot = 4 + 3 * R;
-  return 2 * fields + 3 * 4 + 3 * R + 3 * uint64_t(std::max(max_contacts, 1)) * slot;
+  return 2 * fields + 3 * 4 + 4 * R + uint64_t(std::max(max_contacts, 1)) * slot;
 }
 
 std::string gib(uint64_t b) {

@@ -35,6 +35,7 @@ function(tillsim_add_test name)
 endfunction()
 
 tillsim_add_test(test_contact_law)
+tillsim_add_test(test_history_column)
 tillsim_add_test(test_cell_grid)
 tillsim_add_test(test_collision)
 tillsim_add_test(test_resting_grain)

@@ -136,6 +136,25 @@ inline State restart_equals_uninterrupted(const std::string& backend, int64_t n 
   return ref;
 }
 
+// The history table's layout (columns moved by re-sorts, compacted every kHistoryCompactSteps
+// steps) never changes results: an uninterrupted run through several compactions equals the same
+// run in chunks of an odd length, each chunk from a download (which resets the layout).
+inline void history_layout_invisible(const std::string& backend) {
+  const State s = test::settling_packing(9);
+  const int64_t chunk = 700, chunks = 4;  // 2800 steps: 2 compactions uninterrupted, none in a chunk
+  auto full = make_backend(backend);
+  const State ref = test::run(*full, s, chunk * chunks);
+  State cur = s;
+  for (int64_t k = 0; k < chunks; ++k) {
+    auto b = make_backend(backend);
+    cur = test::run(*b, cur, chunk);
+  }
+  expect_states_equal(ref, cur);
+  uint64_t rows = 0;
+  for (uint32_t p : ref.history.partner) rows += is_wall_partner(p) ? 0 : 1;
+  EXPECT_GT(rows, ref.grains.size()) << "the packing has settled into contact: the history is in use";
+}
+
 // Independent minimum image (branches, not round()).
 inline Real brute_image(Real d, Real L, int periodic) {
   if (!periodic) return d;

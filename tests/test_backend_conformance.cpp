@@ -31,6 +31,8 @@ TEST_P(Conformance, SameInputSameBits) { conformance::deterministic(backend()); 
 
 TEST_P(Conformance, RestartEqualsUninterruptedRun) { conformance::restart_equals_uninterrupted(backend()); }
 
+TEST_P(Conformance, HistoryLayoutDoesNotChangeResults) { conformance::history_layout_invisible(backend()); }
+
 TEST_P(Conformance, ContactsMatchBruteForceSearch) {
   for (uint64_t seed : {1u, 2u, 3u}) conformance::contacts_match_brute_force(backend(), seed);
 }

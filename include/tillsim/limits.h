@@ -8,8 +8,8 @@
 
 namespace tillsim {
 
-// Bytes the CPU backend allocates for n grains with max_contacts history slots each (current and
-// previous history, sort scratch), the contact cell grid and a fluid grid of fluid_cells cells.
+// Bytes the CPU backend allocates for n grains with max_contacts history slots each (one history
+// table, sort scratch), the contact cell grid and a fluid grid of fluid_cells cells.
 uint64_t cpu_backend_bytes(uint64_t n_grains, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells);
 
 // Memory this process may still allocate, bytes: TILLSIM_MEMORY_LIMIT (bytes, for tests and batch

@@ -9,35 +9,82 @@
 
 namespace tillsim {
 
-// Look up the tangential displacement stored for (slot s, partner) in the previous history.
-TILLSIM_HD inline Vec3 find_history(uint32_t s, uint32_t partner, uint32_t n, int32_t max_contacts,
-                                    const HistoryView& h) {
-  for (int32_t k = 0; k < max_contacts; ++k) {
-    const uint64_t e = uint64_t(k) * n + s;
-    const uint32_t p = h.partner[e];
-    if (p == kNoPartner) break;
-    if (p == partner) return {h.dx[e], h.dy[e], h.dz[e]};
+// The contact history of one grain, updated in place by that grain's own gather: column h of
+// the table (entry k at k * n + h, GrainView::h_row gives h). On entry the column holds the
+// step before's rows up to the first kNoPartner; on exit this step's rows in gather order (the
+// order the sums use), so the result is the same as reading an old table and writing a new one,
+// with one table instead of two. While the gather runs, entries [written, old_end) hold the old
+// rows not matched yet: take() finds a partner's row there and moves the row at `written` into
+// its place, which frees entry `written` for put(). Every entry is read and written by this one
+// grain only, so the gathers of all grains may run at once.
+// Capacity: the old rows and the new contacts must fit max_contacts together, i.e. needed() =
+// (old rows) + (contacts with no old row) <= max_contacts; else the run stops with the contact
+// overflow error (at worst an old row is dropped first, in a step that errors anyway).
+struct HistoryColumn {
+  uint32_t* partner;
+  Real *dx, *dy, *dz;
+  uint32_t n;          // stride between entries: the grain count
+  uint32_t maxc;       // max_contacts
+  uint32_t written = 0;  // this step's contacts so far (may exceed maxc: only maxc are stored)
+  uint32_t old_end = 0;
+  uint32_t n_old = 0, n_unmatched = 0;
+
+  TILLSIM_HD HistoryColumn(const GrainView& g, uint32_t h, int32_t max_contacts)
+      : partner(g.h_partner + h), dx(g.h_dx + h), dy(g.h_dy + h), dz(g.h_dz + h), n(g.n),
+        maxc(uint32_t(max_contacts)) {
+    while (old_end < maxc && partner[e(old_end)] != kNoPartner) ++old_end;
+    n_old = old_end;
   }
-  return {0, 0, 0};
+  TILLSIM_HD uint64_t e(uint32_t k) const { return uint64_t(k) * n; }
+  TILLSIM_HD void move(uint32_t from, uint32_t to) {
+    partner[e(to)] = partner[e(from)];
+    dx[e(to)] = dx[e(from)];
+    dy[e(to)] = dy[e(from)];
+    dz[e(to)] = dz[e(from)];
+  }
+  // The step before's tangential displacement for `p` (zero for a new contact); entry `written`
+  // is free afterwards.
+  TILLSIM_HD Vec3 take(uint32_t p) {
+    for (uint32_t m = written; m < old_end; ++m) {
+      if (partner[e(m)] != p) continue;
+      const Vec3 d{dx[e(m)], dy[e(m)], dz[e(m)]};
+      if (m != written) move(written, m);
+      return d;
+    }
+    ++n_unmatched;
+    if (written < old_end) {  // entry `written` holds an unmatched old row: keep it at the end
+      if (old_end < maxc) move(written, old_end++);
+    } else if (written < maxc) {
+      old_end = written + 1;
+    }
+    return {0, 0, 0};
+  }
+  // This step's contact number `written` (stored while written < max_contacts).
+  TILLSIM_HD void put(uint32_t p, Vec3 d) {
+    if (written < maxc) {
+      partner[e(written)] = p;
+      dx[e(written)] = d.x;
+      dy[e(written)] = d.y;
+      dz[e(written)] = d.z;
+    }
+    ++written;
+  }
+  TILLSIM_HD void close() {
+    if (written < maxc) partner[e(written)] = kNoPartner;
+  }
+  TILLSIM_HD uint32_t needed() const { return n_old + n_unmatched; }
+};
+
+// What the gather stores as the grain's contact count: the contacts, or the history entries
+// needed when those exceed max_contacts (the overflow check compares it with max_contacts).
+TILLSIM_HD inline uint32_t contact_count_or_overflow(uint32_t contacts, uint32_t needed, int32_t max_contacts) {
+  return needed > uint32_t(max_contacts) ? (needed > contacts ? needed : contacts) : contacts;
 }
 
 struct GatherAccumulator {
   Vec3 force{0, 0, 0};
   Vec3 torque{0, 0, 0};
-  uint32_t count = 0;
 };
-
-TILLSIM_HD inline void store_history(uint32_t s, GatherAccumulator& acc, uint32_t partner, Vec3 d,
-                                     const GrainView& g, int32_t max_contacts) {
-  if (acc.count < uint32_t(max_contacts)) {
-    const uint64_t e = uint64_t(acc.count) * g.n + s;
-    g.h_partner[e] = partner;
-    g.h_dx[e] = d.x;
-    g.h_dy[e] = d.y;
-    g.h_dz[e] = d.z;
-  }
-  ++acc.count;
-}
 
 // The 27 neighbour cells of cell (cx, cy, cz) in the fixed search order c = 0..26
 // (c = 9 (oz + 1) + 3 (oy + 1) + (ox + 1): z outermost, x innermost). False when neighbour c lies
@@ -102,16 +149,16 @@ TILLSIM_HD inline ContactOutcome evaluate_wall(const Plane& pl, Real delta, Real
 }
 
 // Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz
-// and the new history of slot s. `prev` is the previous history, already in slot order.
+// and updates the history of slot s in place (its column h_row[s], HistoryColumn).
 // Order of the sums: the 27 cells in neighbour_cell order, slots ascending within a cell, then
 // the walls by index. The CUDA multi-lane gather (cuda/gather_lanes.cu) keeps this order.
-TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const HistoryView& prev, const CellGrid& grid,
-                                       const SimParams& p, const WallSet& walls) {
+TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const CellGrid& grid, const SimParams& p,
+                                       const WallSet& walls) {
   const Vec3 xi{g.x[s], g.y[s], g.z[s]};
   const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
   const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
   const Real ri = g.r[s];
-  const int32_t maxc = p.max_contacts;
+  HistoryColumn hist(g, g.h_row[s], p.max_contacts);
   GatherAccumulator acc;
   Real wall_fz = 0;
 
@@ -131,11 +178,11 @@ TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const His
       const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
       const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
       const uint32_t idj = g.id[t];
-      const Vec3 d_old = find_history(s, idj, g.n, maxc, prev);
+      const Vec3 d_old = hist.take(idj);
       const ContactOutcome o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, d_old, p);
       acc.force += o.force;
       acc.torque += o.torque;
-      store_history(s, acc, idj, o.delta_t, g, maxc);
+      hist.put(idj, o.delta_t);
     }
   }
 
@@ -144,22 +191,22 @@ TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const His
     Real delta;
     if (!wall_touching(pl, xi, ri, &delta)) continue;
     const uint32_t code = kWallPartnerBase + uint32_t(w);
-    const Vec3 d_old = find_history(s, code, g.n, maxc, prev);
+    const Vec3 d_old = hist.take(code);
     const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, d_old, p);
     acc.force += o.force;
     acc.torque += o.torque;
     if (w == kWallTop) wall_fz -= o.force.z;
-    store_history(s, acc, code, o.delta_t, g, maxc);
+    hist.put(code, o.delta_t);
   }
 
-  if (acc.count < uint32_t(maxc)) g.h_partner[uint64_t(acc.count) * g.n + s] = kNoPartner;
+  hist.close();
   g.fx[s] = acc.force.x;
   g.fy[s] = acc.force.y;
   g.fz[s] = acc.force.z;
   g.tx[s] = acc.torque.x;
   g.ty[s] = acc.torque.y;
   g.tz[s] = acc.torque.z;
-  g.n_contacts[s] = acc.count;
+  g.n_contacts[s] = contact_count_or_overflow(hist.written, hist.needed(), p.max_contacts);
   g.wall_fz[s] = wall_fz;
 }
 

@@ -17,8 +17,11 @@ struct GrainView {
   uint32_t* id;              // original id of the grain in this slot
   uint32_t* n_contacts;      // contacts found at the last contact stage (may exceed max_contacts)
   Real* wall_fz;             // z-force this grain exerts on the top wall, N
-  // Contact history, slot-major: entry k of slot s is at k * n + s. Unused entries after the
-  // last contact hold kNoPartner.
+  // Contact history, one table of max_contacts rows of n entries: the grain in slot s owns
+  // column h_row[s], its entry k at k * n + h_row[s] (HistoryColumn). The column moves with the
+  // grain at a re-sort through h_row (no copy); compact_history puts column s at slot s again
+  // now and then, for locality. Entries after the last contact hold kNoPartner.
+  uint32_t* h_row;
   uint32_t* h_partner;
   Real *h_dx, *h_dy, *h_dz;
   // Cell list: grains of cell c occupy slots [cell_start[c], cell_end[c]).
@@ -26,10 +29,9 @@ struct GrainView {
   const uint32_t* cell_end;
 };
 
-// The history table of the step before, read while the new one is written.
-struct HistoryView {
-  const uint32_t* partner;
-  const Real *dx, *dy, *dz;
-};
+// Steps between two compactions of the history table (columns back in slot order). The layout
+// never changes results (HistoryColumn); it only keeps a warp's history entries close together
+// after grains have changed cells. (An H100 compaction of 1e6 grains moves ~1.8 kB per grain.)
+constexpr int64_t kHistoryCompactSteps = 1024;
 
 }  // namespace tillsim
