@@ -34,11 +34,7 @@ uint64_t FluidStage::bytes() const {
 }
 
 void FluidStage::fill_status(BackendStatus& st) const {
-  st.fluid_steps = fluid_steps_;
-  st.fluid_unconverged_total = unconverged_total_;
-  st.fluid_unconverged_run = unconverged_run_;
-  st.fluid_iterations = iterations_;
-  st.fluid_residual = residual_;
+  log_.fill(st);
 }
 
 void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, const DeviceScalars* sc,
@@ -48,11 +44,8 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   n_grains_ = uint32_t(s.grains.size());
   step_ = s.time.step;
   pcur_ = 0;
-  fluid_steps_ = unconverged_total_ = 0;
-  iterations_ = 0;
-  residual_ = 0;
+  log_.reset(s.fluid.unconverged);
   batch_hint_ = 0;
-  unconverged_run_ = s.fluid.unconverged;
   on_ = params_.fluid.enabled != 0;
   if (!on_) {
     for (auto& a : cell_) a.release();
@@ -176,17 +169,7 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
   if (r.iterations & 1) pcur_ = 1 - pcur_;
   batch_hint_ = r.iterations;
-  ++fluid_steps_;
-  iterations_ = r.iterations;
-  residual_ = r.residual;
-  if (r.done) {
-    unconverged_run_ = 0;
-  } else {
-    ++unconverged_total_;
-    ++unconverged_run_;
-    if (unconverged_run_ >= fp.max_unconverged)
-      throw RunError(fluid_unconverged_message(unconverged_run_, step_, residual_, iterations_, fp));
-  }
+  log_.record(r.done, r.iterations, r.residual, step_, fp);
   gradients(stream);
 }
 
@@ -244,7 +227,7 @@ void FluidStage::download(State& s, const uint32_t* ids, cudaStream_t stream) {
     ff_[d].copy_to_host(ff[d].data(), n_grains_, stream);
   }
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
-  f.unconverged = unconverged_run_;
+  f.unconverged = log_.unconverged_run;
   f.grain_fx.assign(n_grains_, 0), f.grain_fy.assign(n_grains_, 0), f.grain_fz.assign(n_grains_, 0);
   for (uint32_t sl = 0; sl < n_grains_; ++sl) {
     const uint32_t i = ids[sl];

@@ -22,6 +22,7 @@
 #include "device_buffer.cuh"
 #include "fluid_kernels.cuh"
 #include "tillsim/backend.h"
+#include "tillsim/fluid_solve_log.h"
 #include "tillsim/state.h"
 
 namespace tillsim::gpu {
@@ -75,9 +76,7 @@ class FluidStage {
   DeviceBuffer<JacobiResidual> block_res_;
   DeviceBuffer<FluidScalars> scalars_;
   FluidScalars* host_scalars_ = nullptr;  // pinned read-back of scalars_
-  int64_t fluid_steps_ = 0, unconverged_total_ = 0;
-  int32_t unconverged_run_ = 0, iterations_ = 0;
-  Real residual_ = 0;
+  FluidSolveLog log_;  // sweeps, residual, unconverged counts (shared with the CPU backend)
   int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
   bool block_solve_ = false;  // small grid: launch_jacobi_solve_block (TILLSIM_CUDA_FLUID_SOLVE)
 };

@@ -49,10 +49,7 @@ void CpuBackend::upload(const State& s) {
 
   // Fluid grid: arrays from the file, or p = p_top(t) and the porosity of the grains at step 0.
   fluid_on_ = params_.fluid.enabled != 0;
-  fluid_steps_ = fluid_unconverged_total_ = 0;
-  fluid_iterations_ = 0;
-  fluid_residual_ = 0;
-  fluid_unconverged_run_ = s.fluid.unconverged;
+  fluid_log_.reset(s.fluid.unconverged);
   if (!fluid_on_) return;
   const FluidParams& fp = params_.fluid;
   fgrid_ = make_fluid_grid(params_);
@@ -196,17 +193,7 @@ void CpuBackend::fluid_solve() {
       }
     }
   }
-  ++fluid_steps_;
-  fluid_iterations_ = it;
-  fluid_residual_ = residual;
-  if (converged) {
-    fluid_unconverged_run_ = 0;
-  } else {
-    ++fluid_unconverged_total_;
-    ++fluid_unconverged_run_;
-    if (fluid_unconverged_run_ >= fp.max_unconverged)
-      throw RunError(fluid_unconverged_message(fluid_unconverged_run_, step_, residual, it, fp));
-  }
+  fluid_log_.record(converged, it, residual, step_, fp);
   fluid_gradients();
 }
 
@@ -237,7 +224,7 @@ void CpuBackend::download(State& s) {
     FluidState& f = s.fluid;
     f.p = fp_, f.phi = fphi_, f.dphi_dt = fdphi_, f.k = fk_;
     f.vx = fvx_, f.vy = fvy_, f.vz = fvz_;
-    f.unconverged = fluid_unconverged_run_;
+    f.unconverged = fluid_log_.unconverged_run;
     const GrainView v = g_.view();
     f.grain_fx.assign(v.n, 0), f.grain_fy.assign(v.n, 0), f.grain_fz.assign(v.n, 0);
     for (uint32_t sl = 0; sl < v.n; ++sl) {
@@ -270,11 +257,7 @@ BackendStatus CpuBackend::status() {
   st.t = t_;
   st.step = step_;
   st.max_contacts_seen = max_seen_;
-  st.fluid_steps = fluid_steps_;
-  st.fluid_unconverged_total = fluid_unconverged_total_;
-  st.fluid_unconverged_run = fluid_unconverged_run_;
-  st.fluid_iterations = fluid_iterations_;
-  st.fluid_residual = fluid_residual_;
+  fluid_log_.fill(st);
   return st;
 }
 

@@ -2,6 +2,7 @@
 #pragma once
 #include "grain_storage.h"
 #include "tillsim/backend.h"
+#include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
 
 namespace tillsim {
@@ -46,9 +47,7 @@ class CpuBackend final : public Backend {
   std::vector<Real> fp_, fp_next_, fp_old_, fphi_, fdphi_, fk_, fvx_, fvy_, fvz_, fsrc_, fgx_, fgy_, fgz_;
   std::vector<Real> fax_, fay_, faz_, fb_, finv_diag_;  // the rows of the current fluid step
   std::vector<Real> ffx_, ffy_, ffz_;
-  int64_t fluid_steps_ = 0, fluid_unconverged_total_ = 0;
-  int32_t fluid_unconverged_run_ = 0, fluid_iterations_ = 0;
-  Real fluid_residual_ = 0;
+  FluidSolveLog fluid_log_;
 };
 
 }  // namespace tillsim

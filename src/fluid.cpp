@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "tillsim/error.h"
+#include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
 #include "tillsim/timestep.h"
 
@@ -243,6 +244,33 @@ FluidDerivedFields fluid_derived_fields(const State& s) {
   // (the column-integrated transmissivity is sum_k q_xy h_z per column: left to the caller)
   for (uint32_t c = 0; c < nc; ++c) out.gx[c] += fp.grad_x, out.gy[c] += fp.grad_y;
   return out;
+}
+
+void FluidSolveLog::reset(int32_t unconverged_from_file) {
+  *this = FluidSolveLog{};
+  unconverged_run = unconverged_from_file;
+}
+
+void FluidSolveLog::record(bool converged, int32_t sweeps, Real scaled_residual, int64_t step, const FluidParams& fp) {
+  ++steps;
+  iterations = sweeps;
+  residual = scaled_residual;
+  if (converged) {
+    unconverged_run = 0;
+    return;
+  }
+  ++unconverged_total;
+  ++unconverged_run;
+  if (unconverged_run >= fp.max_unconverged)
+    throw RunError(fluid_unconverged_message(unconverged_run, step, residual, iterations, fp));
+}
+
+void FluidSolveLog::fill(BackendStatus& st) const {
+  st.fluid_steps = steps;
+  st.fluid_unconverged_total = unconverged_total;
+  st.fluid_unconverged_run = unconverged_run;
+  st.fluid_iterations = iterations;
+  st.fluid_residual = residual;
 }
 
 }  // namespace tillsim
