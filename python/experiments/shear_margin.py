@@ -140,6 +140,19 @@ def fluid_sections(s, c, gradient=(0.0, 0.0)):
     return sim._fluid_sections()
 
 
+def near_discontinuity(c, y):
+    """True within 0.6 d of a velocity discontinuity (periodic in y).  No grain there is DRIVEN:
+    two driven grains at different prescribed v_x less than a diameter apart in y would be pushed
+    through each other (only their z is free; the first full-size GPU run stopped on the watchdog
+    after 1.07 s of shear that way).  The top-layer grains of that band stay free, so the velocity
+    jumps across ~1.2 d of free grains and driven grains of different v_x never touch."""
+    dist = np.full(len(y), np.inf)
+    for yk in (c["y_d"], c["Ly"] - c["y_d"]):
+        dy = np.abs(y - yk) % c["Ly"]
+        dist = np.minimum(dist, np.minimum(dy, c["Ly"] - dy))
+    return dist < 0.6 * c["d"]
+
+
 def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     """The shear-stage input from the consolidated snapshot: DRIVEN top layer with the v_x(y)
     step, FIXED bottom layer, pore fluid (when builder.set_fluid exists), no damping, no stop."""
@@ -148,7 +161,7 @@ def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     x = s["grains/x"]
     z_top = float(s["walls/top/z"])
     flags = np.zeros(len(x), dtype=np.uint32)
-    flags[x[:, 2] > z_top - 1.5 * c["d"]] = FLAG_DRIVEN
+    flags[(x[:, 2] > z_top - 1.5 * c["d"]) & ~near_discontinuity(c, x[:, 1])] = FLAG_DRIVEN
     flags[x[:, 2] < float(s["domain/origin"][2]) + 1.2 * c["d"]] = FLAG_FIXED
     s["grains/flags"] = flags
     v = np.array(s["grains/velocity"])

@@ -35,6 +35,28 @@ def test_shear_margin_small(workdir):
     assert 0 <= summ["porosity_contrast"] < 0.5
 
 
+def test_shear_margin_driven_grains_never_meet(workdir):
+    """Driven grains of different prescribed v_x are more than a contact apart in y (periodic)."""
+    d, exe = workdir
+    import shear_margin
+    import numpy as np
+    import tillsim.format as tf
+    path = d / "input" / "shear_margin_small-shear.bin"
+    if not path.exists():
+        pytest.skip("needs the shear input of test_shear_margin_small")
+    s = tf.read(str(path))
+    c = shear_margin.config(True)
+    driven = (s["grains/flags"] & shear_margin.FLAG_DRIVEN) != 0
+    y, r = s["grains/x"][driven, 1], s["grains/radius"][driven]
+    vx = np.interp(y, s["profile/y"], s["profile/vx"])
+    assert driven.sum() > 20 and set(np.round(vx, 12)) == {0.0, round(shear_margin.V_SH, 12)}
+    fast, slow = vx > 0, vx == 0
+    dy = np.abs(y[fast][:, None] - y[slow][None, :])
+    dy = np.minimum(dy, c["Ly"] - dy)
+    assert np.all(dy > r[fast][:, None] + r[slow][None, :])
+    assert not shear_margin.near_discontinuity(c, y).any()
+
+
 def test_shear_margin_resume(workdir):
     """--resume continues the shear stage from its newest snapshot (a run in chunks); wall times add up."""
     d, exe = workdir
