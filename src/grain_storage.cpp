@@ -111,6 +111,9 @@ void GrainStorage::reorder(const std::vector<uint32_t>& order) {
 }
 
 void GrainStorage::compact_history() {
+  bool identity = true;  // (nothing to move when no grain changed its slot since the last time)
+  for (uint32_t s = 0; s < n_ && identity; ++s) identity = h_row_[s] == s;
+  if (identity) return;
   const size_t n = n_;
   std::vector<Real> tmp(n_);
   std::vector<uint32_t> tmpu(n_);

@@ -13,10 +13,10 @@ namespace tillsim {
 
 namespace {
 
-// Per grain: 20 Real fields and 4 u32 (GrainStorage), the sort's 3 u32 arrays and the reorder
-// scratch of the fields (a second copy), the per-grain fluid force (3 Real), the compaction
-// scratch (1 Real); per history slot a partner (u32) and delta_t (3 Real), one table (updated
-// in place).
+// Per grain: 20 Real fields and 4 u32 (GrainStorage), the sort's 3 u32 arrays, a bound on the
+// reorder and compaction scratch (counted as a second copy of the fields: they use one Real and
+// one u32 array), the per-grain fluid force (3 Real), 1 Real spare; per history slot a partner
+// (u32) and delta_t (3 Real), one table (updated in place).
 uint64_t per_grain_bytes(int32_t max_contacts) {
   const uint64_t R = sizeof(Real);
   const uint64_t fields = 20 * R + 4 * 4;

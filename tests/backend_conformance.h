@@ -138,7 +138,8 @@ inline State restart_equals_uninterrupted(const std::string& backend, int64_t n 
 
 // The history table's layout (columns moved by re-sorts, compacted every kHistoryCompactSteps
 // steps) never changes results: an uninterrupted run through several compactions equals the same
-// run in chunks of an odd length, each chunk from a download (which resets the layout).
+// run in chunks of an odd length, each chunk uploaded from the download of the one before (an
+// upload starts from the identity layout).
 inline void history_layout_invisible(const std::string& backend) {
   const State s = test::settling_packing(9);
   const int64_t chunk = 700, chunks = 4;  // 2800 steps: 2 compactions uninterrupted, none in a chunk

@@ -397,6 +397,8 @@ class Simulation:
         return self
 
     def set_max_contacts(self, n):
+        """History slots per grain (1..256): each step a grain's contacts of the step before and its
+        new ones must fit together, else the run stops with the contact overflow error."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 256:
             raise ValueError(f"n must be an integer in 1..256, not {n!r}")
         self.max_contacts = int(n)
