@@ -243,6 +243,7 @@ def main(argv=None):
     os.chdir(args.workdir)
     figs = os.path.join("output", "figures")
     os.makedirs(figs, exist_ok=True)
+    os.makedirs("input", exist_ok=True)  # (a work dir restored from snapshots alone has none)
     shear_name = c["name"] + "-shear"
     times_path = os.path.join(figs, c["name"] + "-wall_time.json")
     if args.stage != "plots":

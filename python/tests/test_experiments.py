@@ -57,6 +57,25 @@ def test_shear_margin_driven_grains_never_meet(workdir):
     assert not shear_margin.near_discontinuity(c, y).any()
 
 
+def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
+    """A work dir holding only the consolidated snapshot (as tools/gpu-shear-margin restores one
+    from .sm-state on a fresh machine) shears without settling again."""
+    d, exe = workdir
+    import shutil
+    import shear_margin
+    from tillsim.run import snapshot_paths
+    cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
+    if not cons:
+        pytest.skip("needs the consolidated packing of test_shear_margin_small")
+    w = tmp_path / "restored"
+    (w / "output").mkdir(parents=True)
+    shutil.copy(cons[-1], w / "output")
+    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+                       "--workdir", str(w), "--stage", "run", "--resume", "--t-shear", "0.05"])
+    assert len(snapshot_paths("shear_margin_small-shear", str(w / "output"))) == 2  # t = 0 and 0.05 s
+    assert not snapshot_paths("shear_margin_small-settle", str(w / "output"))
+
+
 def test_shear_margin_resume(workdir):
     """--resume continues the shear stage from its newest snapshot (a run in chunks); wall times add up."""
     d, exe = workdir
