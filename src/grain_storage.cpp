@@ -1,6 +1,7 @@
 #include "grain_storage.h"
 
 #include <algorithm>
+#include <cstddef>
 
 namespace tillsim {
 
@@ -114,18 +115,17 @@ void GrainStorage::compact_history() {
   bool identity = true;  // (nothing to move when no grain changed its slot since the last time)
   for (uint32_t s = 0; s < n_ && identity; ++s) identity = h_row_[s] == s;
   if (identity) return;
-  const size_t n = n_;
   std::vector<Real> tmp(n_);
   std::vector<uint32_t> tmpu(n_);
-  for (int32_t k = 0; k < max_contacts_; ++k) {
-    const size_t b = size_t(k) * n;
-    for (uint32_t s = 0; s < n_; ++s) tmpu[s] = h_partner_[b + h_row_[s]];
-    std::copy(tmpu.begin(), tmpu.end(), h_partner_.begin() + b);
-    for (int c = 0; c < 3; ++c) {
-      for (uint32_t s = 0; s < n_; ++s) tmp[s] = h_d_[c][b + h_row_[s]];
-      std::copy(tmp.begin(), tmp.end(), h_d_[c].begin() + b);
+  auto gather_rows = [&](auto& table, auto& scratch) {  // row k: entry s <- entry h_row[s]
+    for (int32_t k = 0; k < max_contacts_; ++k) {
+      const auto row = table.begin() + std::ptrdiff_t(k) * std::ptrdiff_t(n_);
+      for (uint32_t s = 0; s < n_; ++s) scratch[s] = row[h_row_[s]];
+      std::copy(scratch.begin(), scratch.end(), row);
     }
-  }
+  };
+  gather_rows(h_partner_, tmpu);
+  for (auto& d : h_d_) gather_rows(d, tmp);
   for (uint32_t s = 0; s < n_; ++s) h_row_[s] = s;
 }
 

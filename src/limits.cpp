@@ -13,15 +13,15 @@ namespace tillsim {
 
 namespace {
 
-// Per grain: 20 Real fields and 4 u32 (GrainStorage), the sort's 3 u32 arrays, a bound on the
-// reorder and compaction scratch (counted as a second copy of the fields: they use one Real and
-// one u32 array), the per-grain fluid force (3 Real), 1 Real spare; per history slot a partner
-// (u32) and delta_t (3 Real), one table (updated in place).
+// Per grain: 20 Real fields and 4 u32 (GrainStorage), counted twice (a bound that covers the
+// reorder and compaction scratch, one Real and one u32 array, and the driver's State), the sort's
+// 3 u32 arrays, the per-grain fluid force (3 Real); per history slot a partner (u32) and delta_t
+// (3 Real), one table (updated in place).
 uint64_t per_grain_bytes(int32_t max_contacts) {
   const uint64_t R = sizeof(Real);
   const uint64_t fields = 20 * R + 4 * 4;
   const uint64_t slot = 4 + 3 * R;
-  return 2 * fields + 3 * 4 + 4 * R + uint64_t(std::max(max_contacts, 1)) * slot;
+  return 2 * fields + 3 * 4 + 3 * R + uint64_t(std::max(max_contacts, 1)) * slot;
 }
 
 std::string gib(uint64_t b) {
