@@ -34,8 +34,6 @@ class CellSorter {
   // contact counts are not moved: the contact stage that follows rewrites them. The history table
   // is not moved either: slot s finds its column at h_row[s].
   void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
-  // order[s]: the slot (before the sort) of the grain now in slot s. Valid after sort().
-  const uint32_t* order() const { return order_; }
 
  private:
   uint32_t n_ = 0, n_cells_ = 0;
@@ -48,7 +46,7 @@ class CellSorter {
   DeviceBuffer<uint32_t> cells_;
   DeviceBuffer<unsigned char> temp_;
   unsigned long long* sorted_keys_ = nullptr;
-  uint32_t* order_ = nullptr;
+  uint32_t* order_ = nullptr;  // order_[s]: the slot (before the sort) of the grain now in slot s
 };
 
 }  // namespace tillsim::gpu

@@ -55,7 +55,7 @@ Vec3 new_displacement(uint32_t p, Vec3 old) { return {old.x + Real(p), old.y - R
 
 TEST(HistoryColumn, InPlaceUpdateEqualsTwoTables) {
   std::mt19937 rng(12345);
-  int cases = 0, with_old_and_new = 0;
+  int cases = 0, with_old_and_new = 0, overflows = 0;
   for (int trial = 0; trial < 4000; ++trial) {
     const uint32_t maxc = 1 + rng() % 8, n = 5, h = rng() % n;
     // Old rows: distinct partners from a small pool (grain ids and wall codes).
@@ -97,13 +97,12 @@ TEST(HistoryColumn, InPlaceUpdateEqualsTwoTables) {
       c.put(p, new_displacement(p, d0));
     }
     c.close();
-    EXPECT_EQ(c.written, now.size());
+    EXPECT_EQ(c.contacts, now.size());
+    EXPECT_EQ(c.needed(), needed) << "trial " << trial << ": exact in overflow steps too (as the lane gather)";
     if (needed > maxc) {  // an overflow: the run stops, the column is not used again
-      // (an old row dropped for room and then met again counts twice: still an overflow)
-      EXPECT_GE(c.needed(), needed) << "trial " << trial;
+      ++overflows;
       continue;
     }
-    EXPECT_EQ(c.needed(), needed) << "trial " << trial;
     ++cases;
     if (n_old > 0 && unmatched > 0) ++with_old_and_new;
     const std::vector<Row> got = t.rows(h);
@@ -121,7 +120,27 @@ TEST(HistoryColumn, InPlaceUpdateEqualsTwoTables) {
     }
   }
   EXPECT_GT(cases, 1000);
+  EXPECT_GT(overflows, 300);
   EXPECT_GT(with_old_and_new, 300);
+}
+
+TEST(HistoryColumn, FullColumnKeepsItsOldRows) {
+  // The review's case: old row [7], contacts 5 then 7, max_contacts 1. The new contact 5 finds
+  // the column full and is not stored; 7 is still matched: needed = 1 + 1 = 2 (the union).
+  Table t(1, 1);
+  t.set(0, {{7, {1, 2, 3}}});
+  const GrainView g = t.view();
+  HistoryColumn c(g, 0, 1);
+  const Vec3 d5 = c.take(5);
+  c.put(5, d5);
+  const Vec3 d7 = c.take(7);
+  c.put(7, d7);
+  c.close();
+  EXPECT_EQ(d5.x, 0);
+  EXPECT_EQ(d7.x, 1);
+  EXPECT_EQ(d7.z, 3);
+  EXPECT_EQ(c.contacts, 2u);
+  EXPECT_EQ(c.needed(), 2u);
 }
 
 TEST(HistoryColumn, OverflowCountsOldAndNewTogether) {
@@ -133,7 +152,7 @@ TEST(HistoryColumn, OverflowCountsOldAndNewTogether) {
   for (uint32_t p : {20u, 11u, 21u}) c.put(p, c.take(p));
   c.close();
   EXPECT_EQ(c.needed(), 4u);
-  EXPECT_EQ(contact_count_or_overflow(c.written, c.needed(), 3), 4u);
+  EXPECT_EQ(contact_count_or_overflow(c.contacts, c.needed(), 3), 4u);
   EXPECT_EQ(contact_count_or_overflow(3, 3, 3), 3u);
   EXPECT_EQ(contact_count_or_overflow(2, 3, 3), 2u) << "within capacity the contact count is stored";
 }

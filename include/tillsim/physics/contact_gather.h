@@ -19,15 +19,18 @@ namespace tillsim {
 // grain only, so the gathers of all grains may run at once.
 // Capacity: the old rows and the new contacts must fit max_contacts together, i.e. needed() =
 // (old rows) + (contacts with no old row) <= max_contacts; else the run stops with the contact
-// overflow error (at worst an old row is dropped first, in a step that errors anyway).
+// overflow error. When the column is full a new contact is not stored (no old row is dropped),
+// so needed() is exact in that step too and equals the lane gather's count.
 struct HistoryColumn {
   uint32_t* partner;
   Real *dx, *dy, *dz;
   uint32_t n;          // stride between entries: the grain count
   uint32_t maxc;       // max_contacts
-  uint32_t written = 0;  // this step's contacts so far (may exceed maxc: only maxc are stored)
+  uint32_t contacts = 0;  // this step's contacts so far (may exceed maxc)
+  uint32_t written = 0;   // of those, stored in entries [0, written)
   uint32_t old_end = 0;
   uint32_t n_old = 0, n_unmatched = 0;
+  bool store_next = true;  // whether put() stores (false when take() found the column full)
 
   TILLSIM_HD HistoryColumn(const GrainView& g, uint32_t h, int32_t max_contacts)
       : partner(g.h_partner + h), dx(g.h_dx + h), dy(g.h_dy + h), dz(g.h_dz + h), n(g.n),
@@ -43,8 +46,9 @@ struct HistoryColumn {
     dz[e(to)] = dz[e(from)];
   }
   // The step before's tangential displacement for `p` (zero for a new contact); entry `written`
-  // is free afterwards.
+  // is free afterwards, unless the column is full (an overflow step: put() then stores nothing).
   TILLSIM_HD Vec3 take(uint32_t p) {
+    store_next = true;
     for (uint32_t m = written; m < old_end; ++m) {
       if (partner[e(m)] != p) continue;
       const Vec3 d{dx[e(m)], dy[e(m)], dz[e(m)]};
@@ -53,20 +57,25 @@ struct HistoryColumn {
     }
     ++n_unmatched;
     if (written < old_end) {  // entry `written` holds an unmatched old row: keep it at the end
-      if (old_end < maxc) move(written, old_end++);
+      if (old_end < maxc)
+        move(written, old_end++);
+      else
+        store_next = false;
     } else if (written < maxc) {
       old_end = written + 1;
+    } else {
+      store_next = false;
     }
     return {0, 0, 0};
   }
-  // This step's contact number `written` (stored while written < max_contacts).
+  // This step's next contact, stored at entry `written` when take() left it free.
   TILLSIM_HD void put(uint32_t p, Vec3 d) {
-    if (written < maxc) {
-      partner[e(written)] = p;
-      dx[e(written)] = d.x;
-      dy[e(written)] = d.y;
-      dz[e(written)] = d.z;
-    }
+    ++contacts;
+    if (!store_next) return;
+    partner[e(written)] = p;
+    dx[e(written)] = d.x;
+    dy[e(written)] = d.y;
+    dz[e(written)] = d.z;
     ++written;
   }
   TILLSIM_HD void close() {
@@ -206,7 +215,7 @@ TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const Cel
   g.tx[s] = acc.torque.x;
   g.ty[s] = acc.torque.y;
   g.tz[s] = acc.torque.z;
-  g.n_contacts[s] = contact_count_or_overflow(hist.written, hist.needed(), p.max_contacts);
+  g.n_contacts[s] = contact_count_or_overflow(hist.contacts, hist.needed(), p.max_contacts);
   g.wall_fz[s] = wall_fz;
 }
 
