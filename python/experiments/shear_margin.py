@@ -284,7 +284,7 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs):
     out += plots.fig2_shear_margin(list(shear[len(shear) // 2:]), V_SH, os.path.join(figs, c["name"] + "-fig2"),
                                    bins=bins, y_discontinuity=[c["y_d"], c["Ly"] - c["y_d"]])
     out += plots.stress_strain(shear, V_SH, os.path.join(figs, c["name"] + "-stress_strain"),
-                               width=c["fast_width"], label="driven layer, over the fast band")
+                               width=c["fast_width"], label="driven layer, over the fast band", t0=0.0)
     out += plots.porosity_time({"consolidation": Series(c["name"] + "-consolidate"), "shear": shear},
                                os.path.join(figs, c["name"] + "-porosity_time"))
     out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
@@ -298,6 +298,14 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs):
                                                      for x in crit_snaps])),
                 bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
                 bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
+    if len(crit_snaps) >= 3:  # critical state: no drift of friction and porosity over the averaged window
+        tt = [float(x["time/t"]) for x in crit_snaps]
+        for key, fn in (("friction_driven", lambda x: an.friction(x, width=c["fast_width"])),
+                        ("bulk_porosity", an.bulk_porosity)):
+            tr = an.steady_trend(tt, [fn(x) for x in crit_snaps])
+            summ[key + "_trend"] = dict(change_over_window=tr.change, change_err=tr.change_err,
+                                        scatter=tr.scatter, steady=tr.steady)
+        summ["critical_state"] = all(summ[k + "_trend"]["steady"] for k in ("friction_driven", "bulk_porosity"))
     table = os.path.join(figs, c["name"] + "-summary.txt")
     with open(table, "w") as f:
         json.dump(summ, f, indent=1)

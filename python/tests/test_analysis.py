@@ -279,3 +279,25 @@ def test_shear_stress_at_the_fixed_base():
     assert an.shear_stress(s) == pytest.approx(0.8 * n / A)
     with pytest.raises(ValueError, match="^layer"):
         an.shear_stress(s, layer="top")
+
+
+def test_steady_trend_tells_a_drift_from_fluctuations():
+    rng = np.random.default_rng(7)
+    t = np.linspace(2.0, 6.0, 12)
+    noise = rng.normal(0.0, 0.05, t.size)
+    flat = an.steady_trend(t, 0.8 + noise)
+    assert flat.steady
+    assert flat.mean == pytest.approx(0.8, abs=0.05)
+    assert flat.scatter == pytest.approx(0.05, rel=0.6)
+    # a drift of 0.5 over the window, ten times the fluctuations: not steady, and the change is found
+    ramp = an.steady_trend(t, 0.8 + 0.125 * (t - 2.0) + noise)
+    assert not ramp.steady
+    assert ramp.change == pytest.approx(0.5, abs=4 * ramp.change_err)
+    # an exact line: the change is exact, its error zero
+    line = an.steady_trend([0.0, 1.0, 2.0, 3.0], [1.0, 1.5, 2.0, 2.5])
+    assert line.change == pytest.approx(1.5) and line.change_err == pytest.approx(0.0, abs=1e-12)
+    assert not line.steady
+    with pytest.raises(ValueError, match="3 finite points"):
+        an.steady_trend([1.0, 2.0], [0.1, 0.2])
+    with pytest.raises(ValueError, match="distinct times"):
+        an.steady_trend([1.0, 1.0, 1.0], [0.1, 0.2, 0.3])

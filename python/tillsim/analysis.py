@@ -12,7 +12,7 @@ permeability, pressure, ... per cell layer), pressure_gradient, darcy_flux, rela
 (q / phi), transmissivity and horizontal_discharge (per column), stability_ratio (seed eq. 6, per
 grain) and mobilised_fraction.
 Time series: velocity_ratio_map (grain v_x / V_sh by depth and time, the seed's Fig. 3),
-onset_of_mobilisation.
+onset_of_mobilisation, steady_trend (is a quantity steady, i.e. a critical state?).
 
 Units are SI.  Depth is measured down from the top of the layer (the top wall when there is one).
 """
@@ -31,6 +31,7 @@ __all__ = [
     "relative_fluid_velocity", "fluid_profile", "transmissivity", "horizontal_discharge", "stability_ratio",
     "mobilised_fraction", "free_grains", "velocity_ratio_map", "onset_of_mobilisation", "time_series",
     "interpolate_cells", "grain_map", "shear_zone_thickness", "mean_snapshot_quantity", "fluid_profile_yz",
+    "SteadyTrend", "steady_trend",
 ]
 
 _AX = {"x": 0, "y": 1, "z": 2}
@@ -589,6 +590,40 @@ def shear_zone_thickness(depth, ratio, level=0.1):
     if not np.isfinite(r0) or r0 == r1:
         return float(d[k])
     return float(d[k - 1] + (r0 - level) / (r0 - r1) * (d[k] - d[k - 1]))
+
+
+@dataclass
+class SteadyTrend:
+    """A least-squares line through a time series: ``change`` = slope x the series' time span (how
+    much the line moves over the window), ``change_err`` its standard error (from the residuals),
+    ``scatter`` the residuals' standard deviation, ``mean`` the series' mean.  ``steady`` when the
+    change is within two standard errors of zero, i.e. no drift the fluctuations do not explain."""
+    mean: float
+    change: float
+    change_err: float
+    scatter: float
+
+    @property
+    def steady(self):
+        return bool(abs(self.change) <= 2.0 * self.change_err)
+
+
+def steady_trend(t, values):
+    """Whether values(t) has stopped drifting (the critical state of a sheared packing: friction and
+    porosity fluctuate about constant means).  Needs at least 3 points with distinct times."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(values, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if t.size < 3 or np.ptp(t) <= 0:
+        raise ValueError("steady_trend: needs at least 3 finite points at distinct times")
+    tc = t - t.mean()
+    slope = float(np.sum(tc * (y - y.mean())) / np.sum(tc * tc))
+    res = y - y.mean() - slope * tc
+    scatter = float(np.sqrt(np.sum(res * res) / (t.size - 2)))
+    slope_err = scatter / math.sqrt(float(np.sum(tc * tc)))
+    span = float(np.ptp(t))
+    return SteadyTrend(mean=float(y.mean()), change=slope * span, change_err=slope_err * span, scatter=scatter)
 
 
 def mean_snapshot_quantity(snapshots, fn):

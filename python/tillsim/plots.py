@@ -149,13 +149,14 @@ def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
     return save(fig, path)
 
 
-def stress_strain(snapshots, v_sh, path, y_range=None, label=None, width=None):
-    """Shear stress and friction (tau / sigma_n') against the shear strain V_sh t / H: from the
-    DRIVEN layer and, when there are FIXED grains, at the base (analysis.shear_stress)."""
+def stress_strain(snapshots, v_sh, path, y_range=None, label=None, width=None, t0=None):
+    """Shear stress and friction (tau / sigma_n') against the shear strain V_sh (t - t0) / H: from
+    the DRIVEN layer and, when there are FIXED grains, at the base (analysis.shear_stress).  t0 (s):
+    when the shear began; default the first snapshot's time (pass it when early snapshots are gone)."""
     snaps = list(snapshots)
     t = np.array([float(s["time/t"]) for s in snaps])
     H = np.array([an.layer_height(s) for s in snaps])
-    gamma = v_sh * (t - t[0]) / H
+    gamma = v_sh * (t - (t[0] if t0 is None else float(t0))) / H
     tau = np.array([an.shear_stress(s, y_range, width) for s in snaps])
     has_base = any(np.any(np.asarray(s["grains/flags"]) & 1) for s in snaps[:1])
     base = np.array([an.shear_stress(s, y_range, width, layer="fixed") for s in snaps]) if has_base else None
