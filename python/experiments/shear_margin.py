@@ -12,7 +12,11 @@
    L_y/4 < y < 3 L_y/4 and at rest outside it (one-grain-diameter ramps in the profile table): two
    mirror-image velocity discontinuities in a y-periodic box, no side walls whose friction would
    load the fast part; the bottom layer is FIXED, the
-   wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s) runs on its grid, until t_shear.
+   wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s) runs on its grid, until t_shear or, with
+   --until-critical, until the critical state: the shear runs in chunks of `critical_check` s, and
+   after each chunk the friction of the driven layer and the bulk porosity of the last
+   `critical_window` s of snapshots (once the shear is `critical_after` s old) must show no drift
+   beyond two standard errors of their fluctuations (analysis.steady_trend).
 
 Writes WORKDIR/input/NAME-*.bin, WORKDIR/output/NAME-*.output*.bin and, in WORKDIR/output/figures/:
 NAME-fig2.{png,pdf} (the Fig. 2 analogue over the last `--mean-fraction` of the shear stage),
@@ -52,10 +56,12 @@ ETA = 2.08e-7    # Pa s, the seed's scaled fluid viscosity
 CONFIGS = {
     "full": dict(name="shear_margin", n=10000, r=0.01, rel_std=0.05, Lx=0.30, Ly=0.50, E=7e8, mu=0.5,
                  rho_s=2600.0, N=20e3, t_settle=1.5, t_consolidate=3.0, stop_rate=1e-3, stop_hold=0.1,
-                 t_shear=20.0, file_dt=0.05, shear_file_dt=0.25, cell=0.04, k_c=3.5e-13, n_dem=10, eta=ETA, beta_f=4.5e-10),
+                 t_shear=20.0, file_dt=0.05, shear_file_dt=0.25, cell=0.04, k_c=3.5e-13, n_dem=10, eta=ETA, beta_f=4.5e-10,
+                 critical_after=2.0, critical_window=2.5, critical_check=1.0),
     "small": dict(name="shear_margin_small", n=300, r=0.01, rel_std=0.05, Lx=0.10, Ly=0.16, E=2e6, mu=0.5,
                   rho_s=2600.0, N=10e3, t_settle=0.35, t_consolidate=0.4, stop_rate=6e-2, stop_hold=0.02,
-                  t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.04, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8),
+                  t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.04, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8,
+                  critical_after=0.1, critical_window=0.2, critical_check=0.1),
 }
 
 
@@ -182,6 +188,60 @@ def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     return path
 
 
+def critical_state(c, snapshots):
+    """The critical-state test over the snapshots of the last critical_window s (a dict: the trends of
+    friction and porosity, whether each is steady, and `critical`).  critical is False while the shear
+    is younger than critical_after + critical_window or fewer than 5 snapshots fall in the window."""
+    snaps = list(snapshots)
+    t = np.array([float(x["time/t"]) for x in snaps])
+    out = dict(t=float(t[-1]) if len(t) else 0.0, critical=False)
+    tol = 0.5 * c["shear_file_dt"]  # snapshots fall a step or so after their nominal times
+    window = [x for x, tk in zip(snaps, t) if tk >= t[-1] - c["critical_window"] - tol] if len(t) else []
+    if len(window) < 5 or t[-1] < c["critical_after"] + c["critical_window"] - tol:
+        return out
+    tw = [float(x["time/t"]) for x in window]
+    for key, fn in (("friction_driven", lambda x: an.friction(x, width=c["fast_width"])),
+                    ("bulk_porosity", an.bulk_porosity)):
+        tr = an.steady_trend(tw, [fn(x) for x in window])
+        out[key] = dict(mean=tr.mean, change_over_window=tr.change, change_err=tr.change_err,
+                        scatter=tr.scatter, steady=tr.steady)
+    out["critical"] = out["friction_driven"]["steady"] and out["bulk_porosity"]["steady"]
+    out["window_snapshots"] = len(window)
+    return out
+
+
+def shear_until_critical(c, ex, start, shear_name, max_wall=None):
+    """Shear from `start` (the input or a snapshot) in chunks of critical_check s until the critical
+    state, t_shear or the wall-clock limit (s, over all chunks).  Returns (why it stopped, the last
+    critical_state verdict)."""
+    deadline = None if max_wall is None else time.time() + float(max_wall)
+    path, t = start, float(tf.read(start)["time/t"])
+    verdict = {}
+    while True:
+        k = math.floor(t / c["critical_check"] + 1e-6) + 1
+        t_next = min(c["t_shear"], k * c["critical_check"])
+        left = None if deadline is None else deadline - time.time()
+        if left is not None and left <= 0:
+            return "wall limit", verdict
+        ex(path, t_end=t_next, max_wall=left)
+        path = last_snapshot(shear_name)
+        t = float(tf.read(path)["time/t"])
+        verdict = critical_state(c, Series(shear_name))
+        fr = verdict.get("friction_driven")
+        print(f"shear_margin: t = {t:.4g} s: " + (
+            f"friction {fr['mean']:.3f} (change {fr['change_over_window']:+.3f} +- {fr['change_err']:.3f}), "
+            f"porosity change {verdict['bulk_porosity']['change_over_window']:+.2e} "
+            f"+- {verdict['bulk_porosity']['change_err']:.1e}: "
+            + ("critical state" if verdict["critical"] else "not yet steady") if fr else "too early to test"),
+            flush=True)
+        if verdict["critical"]:
+            return "critical state", verdict
+        if t < t_next - 1e-9:
+            return "wall limit", verdict
+        if t >= c["t_shear"] - 1e-9:
+            return "t_shear", verdict
+
+
 def executor(args):
     def ex(path, **kw):
         print(f"+ tillsim run {path} --backend {args.backend}", flush=True)
@@ -233,6 +293,9 @@ def main(argv=None):
     ap.add_argument("--resume", action="store_true",
                     help="continue the shear stage from its newest snapshot when there is one (a run in chunks, "
                          "e.g. with --shear-max-wall); the wall times add up")
+    ap.add_argument("--until-critical", action="store_true",
+                    help="end the shear stage at the critical state (friction and porosity steady over the last "
+                         "critical_window s, tested every critical_check s), at the latest at t_shear")
     ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
@@ -253,18 +316,24 @@ def main(argv=None):
         t1 = time.time()
         earlier = {}
         if args.resume and snapshot_paths(shear_name):
-            ex(last_snapshot(shear_name), t_end=c["t_shear"], max_wall=args.shear_max_wall)
+            start = last_snapshot(shear_name)
             if os.path.exists(times_path):
                 with open(times_path) as f:
                     earlier = json.load(f)
         else:
-            ex(shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid),
-               max_wall=args.shear_max_wall)
+            start = shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid)
+        stop = {}
+        if args.until_critical:
+            why, verdict = shear_until_critical(c, ex, start, shear_name, args.shear_max_wall)
+            stop = dict(shear_stop=why, critical_state_test=verdict)
+            print(f"shear_margin: the shear stage ended on: {why}")
+        else:
+            ex(start, t_end=c["t_shear"], max_wall=args.shear_max_wall)
         t2 = time.time()
         with open(times_path, "w") as f:
             json.dump(dict(wall_time_prepare_s=round(earlier.get("wall_time_prepare_s", 0.0) + t1 - t0, 1),
                            wall_time_shear_s=round(earlier.get("wall_time_shear_s", 0.0) + t2 - t1, 1),
-                           shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=args.backend), f)
+                           shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=args.backend, **stop), f)
         if args.stage == "run":
             print("shear_margin: simulations done; figures with --stage plots")
             return []

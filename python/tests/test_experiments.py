@@ -4,6 +4,7 @@ import os
 import pathlib
 import sys
 
+import numpy as np
 import pytest
 
 EXP = pathlib.Path(__file__).resolve().parents[1] / "experiments"
@@ -99,6 +100,53 @@ def test_shear_margin_resume(workdir):
     w = json.load(open(times))
     assert w["shear_chunks"] == w_before.get("shear_chunks", 1) + 1
     assert w["wall_time_shear_s"] > w_before["wall_time_shear_s"]
+
+
+def test_shear_margin_until_critical(workdir, tmp_path):
+    """--until-critical shears in chunks of critical_check s (exact restarts: the same grains as the
+    one-piece run of test_shear_margin_small) and ends on the critical-state test or at t_shear."""
+    d, exe = workdir
+    import shutil
+    import numpy as np
+    import shear_margin
+    import tillsim.format as tf
+    from tillsim.run import snapshot_paths
+    one_piece = snapshot_paths("shear_margin_small-shear", str(d / "output"))
+    cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
+    if not one_piece or not cons:
+        pytest.skip("needs the run of test_shear_margin_small")
+    w = tmp_path / "critical"
+    (w / "output").mkdir(parents=True)
+    shutil.copy(cons[-1], w / "output")
+    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+                       "--workdir", str(w), "--stage", "run", "--until-critical"])
+    c = shear_margin.config(True)
+    chunked = snapshot_paths("shear_margin_small-shear", str(w / "output"))
+    a, b = tf.read(chunked[5]), tf.read(one_piece[5])  # t = 0.25 s, after the chunk ends at 0.1 and 0.2 s
+    assert float(a["time/t"]) == float(b["time/t"]) and int(a["time/step"]) == int(b["time/step"])
+    np.testing.assert_array_equal(a["grains/x"], b["grains/x"])
+    np.testing.assert_array_equal(a["grains/velocity"], b["grains/velocity"])
+    info = json.load(open(w / "output" / "figures" / "shear_margin_small-wall_time.json"))
+    verdict = info["critical_state_test"]
+    t_last = float(tf.read(chunked[-1])["time/t"])
+    assert verdict["t"] == t_last
+    assert verdict["window_snapshots"] == 5  # 0.2 s of snapshots 0.05 s apart, tested at 0.6 s at the latest
+    if info["shear_stop"] == "critical state":
+        assert verdict["critical"] and verdict["window_snapshots"] >= 5
+        assert verdict["friction_driven"]["steady"] and verdict["bulk_porosity"]["steady"]
+        assert c["critical_after"] + c["critical_window"] - 0.5 * c["shear_file_dt"] <= t_last < c["t_shear"]
+    else:
+        assert info["shear_stop"] == "t_shear" and t_last >= c["t_shear"] and not verdict["critical"]
+    # the verdict is the test's on the snapshots left behind
+    again = shear_margin.critical_state(c, [tf.read(p) for p in chunked])
+    assert again["critical"] == verdict["critical"]
+
+
+def test_critical_state_waits_for_a_full_window():
+    import shear_margin
+    c = shear_margin.config(True)
+    snaps = [{"time/t": np.float64(0.05 * k)} for k in range(4)]  # 0.15 s < after + window
+    assert shear_margin.critical_state(c, snaps) == {"t": 0.15000000000000002, "critical": False}
 
 
 def test_pressure_gradient_small(workdir):
