@@ -21,7 +21,8 @@
 Writes WORKDIR/input/NAME-*.bin, WORKDIR/output/NAME-*.output*.bin and, in WORKDIR/output/figures/:
 NAME-fig2.{png,pdf} (the Fig. 2 analogue over the last `--mean-fraction` of the shear stage),
 NAME-stress_strain, NAME-porosity_time, NAME-profiles (depth profiles in the fast part) and
-NAME-summary.txt (shear-zone thickness, porosity contrast, wall time).  NAME is shear_margin, or
+NAME-summary.txt (shear-zone thickness, porosity contrast, wall time), NAME-wall_time.json and
+NAME-shear_series.json (friction, normal stress and porosity of every shear snapshot ever seen).  NAME is shear_margin, or
 shear_margin_small with --small (a few hundred grains, short times, softer grains: a CPU test).
 """
 import argparse
@@ -242,6 +243,28 @@ def shear_until_critical(c, ex, start, shear_name, max_wall=None):
             return "t_shear", verdict
 
 
+def record_shear_series(c, shear_name, path):
+    """Per shear snapshot: t (s), shear strain V_sh t / H, friction of the driven layer and of the
+    base, effective normal stress (Pa), bulk porosity, written to `path` (json) and merged with the
+    rows already there, so the record survives snapshots that a chunked run leaves on another
+    machine (tools/gpu-shear-margin returns only the newest ones).  Returns the rows by time."""
+    rows = {}
+    if os.path.exists(path):
+        with open(path) as f:
+            rows = {round(r["t"], 9): r for r in json.load(f)}
+    for p in snapshot_paths(shear_name):
+        x = tf.read(p)
+        t = float(x["time/t"])
+        rows[round(t, 9)] = dict(t=t, strain=V_SH * t / an.layer_height(x),
+                                 friction_driven=float(an.friction(x, width=c["fast_width"])),
+                                 friction_base=float(an.friction(x, width=c["fast_width"], layer="fixed")),
+                                 normal_stress=float(an.normal_stress(x)), bulk_porosity=float(an.bulk_porosity(x)))
+    out = [rows[k] for k in sorted(rows)]
+    with open(path, "w") as f:
+        json.dump(out, f, indent=0)
+    return out
+
+
 def executor(args):
     def ex(path, **kw):
         print(f"+ tillsim run {path} --backend {args.backend}", flush=True)
@@ -309,6 +332,7 @@ def main(argv=None):
     os.makedirs("input", exist_ok=True)  # (a work dir restored from snapshots alone has none)
     shear_name = c["name"] + "-shear"
     times_path = os.path.join(figs, c["name"] + "-wall_time.json")
+    series_path = os.path.join(figs, c["name"] + "-shear_series.json")
     if args.stage != "plots":
         ex = executor(args)
         t0 = time.time()
@@ -334,12 +358,14 @@ def main(argv=None):
             json.dump(dict(wall_time_prepare_s=round(earlier.get("wall_time_prepare_s", 0.0) + t1 - t0, 1),
                            wall_time_shear_s=round(earlier.get("wall_time_shear_s", 0.0) + t2 - t1, 1),
                            shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=args.backend, **stop), f)
+        record_shear_series(c, shear_name, series_path)
         if args.stage == "run":
             print("shear_margin: simulations done; figures with --stage plots")
             return []
     with open(times_path) as f:
         times = json.load(f)
     consolidated = last_snapshot(c["name"] + "-consolidate")
+    record_shear_series(c, shear_name, series_path)
     return figures(c, shear_name, consolidated, times, args.mean_fraction, figs)
 
 

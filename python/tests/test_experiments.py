@@ -137,8 +137,16 @@ def test_shear_margin_until_critical(workdir, tmp_path):
         assert c["critical_after"] + c["critical_window"] - 0.5 * c["shear_file_dt"] <= t_last < c["t_shear"]
     else:
         assert info["shear_stop"] == "t_shear" and t_last >= c["t_shear"] and not verdict["critical"]
+    # the series record keeps rows of snapshots that are gone (a chunked run on another machine)
+    series = w / "output" / "figures" / "shear_margin_small-shear_series.json"
+    rows = json.load(open(series))
+    assert [r["t"] for r in rows] == [float(tf.read(p)["time/t"]) for p in chunked]
+    assert all(r["bulk_porosity"] > 0.3 and r["normal_stress"] > 0 for r in rows[1:])
+    os.remove(chunked[3])
+    shear_margin.record_shear_series(c, "shear_margin_small-shear", str(series))
+    assert json.load(open(series)) == rows
     # the verdict is the test's on the snapshots left behind
-    again = shear_margin.critical_state(c, [tf.read(p) for p in chunked])
+    again = shear_margin.critical_state(c, [tf.read(p) for p in chunked if os.path.exists(p)])
     assert again["critical"] == verdict["critical"]
 
 
