@@ -393,14 +393,9 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs):
                                                      for x in crit_snaps])),
                 bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
                 bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
-    if len(crit_snaps) >= 3:  # critical state: no drift of friction and porosity over the averaged window
-        tt = [float(x["time/t"]) for x in crit_snaps]
-        for key, fn in (("friction_driven", lambda x: an.friction(x, width=c["fast_width"])),
-                        ("bulk_porosity", an.bulk_porosity)):
-            tr = an.steady_trend(tt, [fn(x) for x in crit_snaps])
-            summ[key + "_trend"] = dict(change_over_window=tr.change, change_err=tr.change_err,
-                                        scatter=tr.scatter, steady=tr.steady)
-        summ["critical_state"] = all(summ[k + "_trend"]["steady"] for k in ("friction_driven", "bulk_porosity"))
+    # critical state: the --until-critical test over the last critical_window s of snapshots
+    summ["critical_state_test"] = critical_state(c, shear)
+    summ["critical_state"] = summ["critical_state_test"]["critical"]
     table = os.path.join(figs, c["name"] + "-summary.txt")
     with open(table, "w") as f:
         json.dump(summ, f, indent=1)
