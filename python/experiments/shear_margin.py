@@ -16,7 +16,8 @@
    --until-critical, until the critical state: the shear runs in chunks of `critical_check` s, and
    after each chunk the friction of the driven layer and the bulk porosity of the last
    `critical_window` s of snapshots (once the shear is `critical_after` s old) must show no drift
-   beyond two standard errors of their fluctuations (analysis.steady_trend).
+   beyond two standard errors of their fluctuations (analysis.steady_trend) and none beyond a
+   tolerance (10 % of the friction, 5e-4 in porosity over the window): critical_state().
 
 Writes WORKDIR/input/NAME-*.bin, WORKDIR/output/NAME-*.output*.bin and, in WORKDIR/output/figures/:
 NAME-fig2.{png,pdf} (the Fig. 2 analogue over the last `--mean-fraction` of the shear stage),
@@ -58,11 +59,13 @@ CONFIGS = {
     "full": dict(name="shear_margin", n=10000, r=0.01, rel_std=0.05, Lx=0.30, Ly=0.50, E=7e8, mu=0.5,
                  rho_s=2600.0, N=20e3, t_settle=1.5, t_consolidate=3.0, stop_rate=1e-3, stop_hold=0.1,
                  t_shear=20.0, file_dt=0.05, shear_file_dt=0.25, cell=0.04, k_c=3.5e-13, n_dem=10, eta=ETA, beta_f=4.5e-10,
-                 critical_after=2.0, critical_window=2.5, critical_check=1.0),
+                 critical_after=2.0, critical_window=2.5, critical_check=1.0, critical_drift_friction=0.1,
+                 critical_drift_porosity=5e-4),
     "small": dict(name="shear_margin_small", n=300, r=0.01, rel_std=0.05, Lx=0.10, Ly=0.16, E=2e6, mu=0.5,
                   rho_s=2600.0, N=10e3, t_settle=0.35, t_consolidate=0.4, stop_rate=6e-2, stop_hold=0.02,
                   t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.04, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8,
-                  critical_after=0.1, critical_window=0.2, critical_check=0.1),
+                  critical_after=0.1, critical_window=0.2, critical_check=0.1, critical_drift_friction=0.1,
+                  critical_drift_porosity=5e-4),
 }
 
 
@@ -189,36 +192,63 @@ def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     return path
 
 
-def critical_state(c, snapshots):
-    """The critical-state test over the snapshots of the last critical_window s (a dict: the trends of
-    friction and porosity, whether each is steady, and `critical`).  critical is False while the shear
-    is younger than critical_after + critical_window or fewer than 5 snapshots fall in the window."""
-    snaps = list(snapshots)
-    t = np.array([float(x["time/t"]) for x in snaps])
-    out = dict(t=float(t[-1]) if len(t) else 0.0, critical=False)
-    tol = 0.5 * c["shear_file_dt"]  # snapshots fall a step or so after their nominal times
-    window = [x for x, tk in zip(snaps, t) if tk >= t[-1] - c["critical_window"] - tol] if len(t) else []
-    if len(window) < 5 or t[-1] < c["critical_after"] + c["critical_window"] - tol:
+def critical_state(c, rows):
+    """The critical-state test on the shear record (rows of record_shear_series: t, friction_driven,
+    bulk_porosity) over its last critical_window s.  Each quantity is steady when its least-squares
+    line moves by no more than two standard errors over the window (no drift the fluctuations do
+    not explain) and by no more than a tolerance: critical_drift_friction of the mean friction,
+    critical_drift_porosity in porosity.  Returns a dict: the trends, whether each is steady, and
+    `critical`, which stays False while the shear is younger than critical_after +
+    critical_window, or the window holds fewer than 5 rows or spans less than it should."""
+    rows = sorted(rows, key=lambda r: r["t"])
+    out = dict(t=float(rows[-1]["t"]) if rows else 0.0, critical=False)
+    if not rows:
         return out
-    tw = [float(x["time/t"]) for x in window]
-    for key, fn in (("friction_driven", lambda x: an.friction(x, width=c["fast_width"])),
-                    ("bulk_porosity", an.bulk_porosity)):
-        tr = an.steady_trend(tw, [fn(x) for x in window])
-        out[key] = dict(mean=tr.mean, change_over_window=tr.change, change_err=tr.change_err,
-                        scatter=tr.scatter, steady=tr.steady)
-    out["critical"] = out["friction_driven"]["steady"] and out["bulk_porosity"]["steady"]
+    tol = 0.5 * c["shear_file_dt"]  # snapshots fall a step or so after their nominal times
+    t_last = out["t"]
+    window = [r for r in rows if r["t"] >= t_last - c["critical_window"] - tol]
+    span = window[-1]["t"] - window[0]["t"]
+    if len(window) < 5 or span < c["critical_window"] - 2 * tol or t_last < c["critical_after"] + c["critical_window"] - tol:
+        return out
+    limits = dict(friction_driven=lambda tr: abs(tr.change) <= c["critical_drift_friction"] * abs(tr.mean),
+                  bulk_porosity=lambda tr: abs(tr.change) <= c["critical_drift_porosity"])
+    for key, within in limits.items():
+        try:
+            tr = an.steady_trend([r["t"] for r in window], [r[key] for r in window])
+        except ValueError as e:  # e.g. NaN friction (no driven grains in the band): not steady
+            out[key] = dict(steady=False, error=str(e))
+            continue
+        out[key] = dict(mean=tr.mean, change_over_window=tr.change, change_err=tr.change_err, scatter=tr.scatter,
+                        no_significant_drift=tr.steady, drift_within_tolerance=within(tr),
+                        steady=tr.steady and within(tr))
+    out["critical"] = all(out[k]["steady"] for k in limits)
     out["window_snapshots"] = len(window)
+    out["window_s"] = span
     return out
 
 
-def shear_until_critical(c, ex, start, shear_name, max_wall=None):
+def _report(verdict):
+    fr, ph = verdict.get("friction_driven"), verdict.get("bulk_porosity")
+    if not fr or "mean" not in fr or not ph or "mean" not in ph:
+        return "too early to test" if not fr else "not testable: " + str((fr or ph).get("error"))
+    return (f"friction {fr['mean']:.3f} (change {fr['change_over_window']:+.3f} +- {fr['change_err']:.3f}), "
+            f"porosity change {ph['change_over_window']:+.2e} +- {ph['change_err']:.1e}: "
+            + ("critical state" if verdict["critical"] else "not yet steady"))
+
+
+def shear_until_critical(c, ex, start, shear_name, series_path, max_wall=None):
     """Shear from `start` (the input or a snapshot) in chunks of critical_check s until the critical
-    state, t_shear or the wall-clock limit (s, over all chunks).  Returns (why it stopped, the last
-    critical_state verdict)."""
+    state, t_shear or the wall-clock limit (s, over all chunks); the record at series_path grows
+    after each chunk.  Returns (why it stopped, the last critical_state verdict)."""
     deadline = None if max_wall is None else time.time() + float(max_wall)
     path, t = start, float(tf.read(start)["time/t"])
-    verdict = {}
+    t_tol = 1e-6 * c["t_shear"]
+    verdict = critical_state(c, record_shear_series(c, shear_name, series_path))
     while True:
+        if verdict["critical"]:  # (also a resumed run that had reached it: no further chunk)
+            return "critical state", verdict
+        if t >= c["t_shear"] - t_tol:
+            return "t_shear", verdict
         k = math.floor(t / c["critical_check"] + 1e-6) + 1
         t_next = min(c["t_shear"], k * c["critical_check"])
         left = None if deadline is None else deadline - time.time()
@@ -227,20 +257,10 @@ def shear_until_critical(c, ex, start, shear_name, max_wall=None):
         ex(path, t_end=t_next, max_wall=left)
         path = last_snapshot(shear_name)
         t = float(tf.read(path)["time/t"])
-        verdict = critical_state(c, Series(shear_name))
-        fr = verdict.get("friction_driven")
-        print(f"shear_margin: t = {t:.4g} s: " + (
-            f"friction {fr['mean']:.3f} (change {fr['change_over_window']:+.3f} +- {fr['change_err']:.3f}), "
-            f"porosity change {verdict['bulk_porosity']['change_over_window']:+.2e} "
-            f"+- {verdict['bulk_porosity']['change_err']:.1e}: "
-            + ("critical state" if verdict["critical"] else "not yet steady") if fr else "too early to test"),
-            flush=True)
-        if verdict["critical"]:
-            return "critical state", verdict
-        if t < t_next - 1e-9:
-            return "wall limit", verdict
-        if t >= c["t_shear"] - 1e-9:
-            return "t_shear", verdict
+        verdict = critical_state(c, record_shear_series(c, shear_name, series_path))
+        print(f"shear_margin: t = {t:.4g} s: {_report(verdict)}", flush=True)
+        if t < t_next - t_tol and not verdict["critical"]:
+            return "wall limit", verdict  # (tillsim exits non-zero on anything else: RunError)
 
 
 def record_shear_series(c, shear_name, path):
@@ -346,11 +366,15 @@ def main(argv=None):
                     earlier = json.load(f)
         else:
             start = shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid)
+            if os.path.exists(series_path):  # a new shear: the record of an earlier one goes
+                os.remove(series_path)
         stop = {}
         if args.until_critical:
-            why, verdict = shear_until_critical(c, ex, start, shear_name, args.shear_max_wall)
+            why, verdict = shear_until_critical(c, ex, start, shear_name, series_path, args.shear_max_wall)
             stop = dict(shear_stop=why, critical_state_test=verdict)
             print(f"shear_margin: the shear stage ended on: {why}")
+        elif float(tf.read(start)["time/t"]) >= c["t_shear"] * (1 - 1e-6):
+            print(f"shear_margin: the shear stage is already at t_shear = {c['t_shear']} s")
         else:
             ex(start, t_end=c["t_shear"], max_wall=args.shear_max_wall)
         t2 = time.time()
@@ -365,11 +389,11 @@ def main(argv=None):
     with open(times_path) as f:
         times = json.load(f)
     consolidated = last_snapshot(c["name"] + "-consolidate")
-    record_shear_series(c, shear_name, series_path)
-    return figures(c, shear_name, consolidated, times, args.mean_fraction, figs)
+    rows = record_shear_series(c, shear_name, series_path)
+    return figures(c, shear_name, consolidated, times, args.mean_fraction, figs, rows)
 
 
-def figures(c, shear_name, consolidated, times, mean_fraction, figs):
+def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     """The plots and the summary table of a finished run (matplotlib from here on)."""
     from tillsim import plots
     shear = Series(shear_name)
@@ -393,8 +417,8 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs):
                                                      for x in crit_snaps])),
                 bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
                 bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
-    # critical state: the --until-critical test over the last critical_window s of snapshots
-    summ["critical_state_test"] = critical_state(c, shear)
+    # critical state: the --until-critical test over the last critical_window s of the record
+    summ["critical_state_test"] = critical_state(c, rows)
     summ["critical_state"] = summ["critical_state_test"]["critical"]
     table = os.path.join(figs, c["name"] + "-summary.txt")
     with open(table, "w") as f:

@@ -145,16 +145,79 @@ def test_shear_margin_until_critical(workdir, tmp_path):
     os.remove(chunked[3])
     shear_margin.record_shear_series(c, "shear_margin_small-shear", str(series))
     assert json.load(open(series)) == rows
-    # the verdict is the test's on the snapshots left behind
-    again = shear_margin.critical_state(c, [tf.read(p) for p in chunked if os.path.exists(p)])
-    assert again["critical"] == verdict["critical"]
+    # the verdict is the test's on the record
+    assert shear_margin.critical_state(c, rows) == verdict
+    # resuming a finished shear runs nothing (tillsim refuses a t_end before the snapshot's time)
+    for extra in ([], ["--until-critical"]):
+        shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+                           "--workdir", str(w), "--stage", "run", "--resume"] + extra)
+        assert snapshot_paths("shear_margin_small-shear", str(w / "output")) == [p for p in chunked if os.path.exists(p)]
 
 
-def test_critical_state_waits_for_a_full_window():
+def test_shear_margin_stops_at_the_critical_state(workdir, tmp_path, monkeypatch):
+    """The chunk loop ends when the test says critical (here: a stand-in test, critical from 0.2 s),
+    and a resumed run that had reached it runs no further chunk."""
+    d, exe = workdir
+    import shutil
     import shear_margin
-    c = shear_margin.config(True)
-    snaps = [{"time/t": np.float64(0.05 * k)} for k in range(4)]  # 0.15 s < after + window
-    assert shear_margin.critical_state(c, snaps) == {"t": 0.15000000000000002, "critical": False}
+    from tillsim.run import snapshot_paths
+    cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
+    if not cons:
+        pytest.skip("needs the consolidated packing of test_shear_margin_small")
+    w = tmp_path / "stops"
+    (w / "output").mkdir(parents=True)
+    shutil.copy(cons[-1], w / "output")
+    calls = []
+    monkeypatch.setattr(shear_margin, "critical_state",
+                        lambda c, rows: calls.append(len(rows)) or dict(t=rows[-1]["t"] if rows else 0.0,
+                                                                         critical=bool(rows) and rows[-1]["t"] >= 0.2))
+    args = ["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe, "--workdir", str(w),
+            "--stage", "run", "--until-critical"]
+    shear_margin.main(args)
+    snaps = snapshot_paths("shear_margin_small-shear", str(w / "output"))
+    assert len(snaps) == 5  # t = 0 ... 0.2 s, files 0.05 s apart; chunks end at 0.1 and 0.2 s
+    info = json.load(open(w / "output" / "figures" / "shear_margin_small-wall_time.json"))
+    assert info["shear_stop"] == "critical state" and info["critical_state_test"]["critical"]
+    assert calls == [0, 3, 5]  # before the first chunk (no record yet), after each chunk
+    shear_margin.main(args + ["--resume"])
+    assert snapshot_paths("shear_margin_small-shear", str(w / "output")) == snaps
+
+
+def _rows(t, friction, porosity):
+    return [dict(t=float(a), friction_driven=float(b), bulk_porosity=float(p)) for a, b, p in zip(t, friction, porosity)]
+
+
+def test_critical_state_on_synthetic_records():
+    import shear_margin
+    c = shear_margin.config(False)  # window 2.5 s after 2 s, snapshots 0.25 s apart
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 24) * 0.25 + 1e-4  # to 5.75 s
+    noise = rng.normal(0, 0.03, t.size)
+    phi = 0.4136 + rng.normal(0, 1e-4, t.size)
+    v = shear_margin.critical_state(c, _rows(t, 0.84 + noise, phi))
+    assert v["critical"] and v["window_snapshots"] == 11 and v["window_s"] == pytest.approx(2.5)
+    # a friction drift of 0.2 over the window (24 % of the mean): not critical, though porosity is
+    ramp = 0.84 + 0.08 * (t - t[-1]) + noise
+    v = shear_margin.critical_state(c, _rows(t, ramp, phi))
+    assert not v["critical"] and not v["friction_driven"]["steady"] and v["bulk_porosity"]["steady"]
+    # a small but exact drift (within the noise-free error bars, beyond the 10 % tolerance): not critical
+    v = shear_margin.critical_state(c, _rows(t, 0.84 + 0.05 * t, phi))
+    assert not v["friction_driven"]["drift_within_tolerance"] and not v["critical"]
+    # porosity still dilating by 1e-3 over the window: not critical
+    v = shear_margin.critical_state(c, _rows(t, 0.84 + noise, phi + 4e-4 * t))
+    assert not v["bulk_porosity"]["steady"] and not v["critical"]
+    # too early (the last row before critical_after + critical_window), too few rows, too short a span
+    assert shear_margin.critical_state(c, _rows(t[:17], 0.84 + noise[:17], phi[:17]))["critical"] is False
+    sparse = [0, 10, 23]
+    assert shear_margin.critical_state(c, _rows(t[sparse], [0.8] * 3, [0.41] * 3)) == dict(t=t[23], critical=False)
+    restored = list(range(19, 24))  # 5 rows over 1 s only (a record that lost the older rows)
+    assert "window_s" not in shear_margin.critical_state(c, _rows(t[restored], noise[restored] + 0.84, phi[restored]))
+    # friction NaN in the window (no driven grains in the band): not critical, no exception
+    nan = 0.84 + noise
+    nan[-11:] = np.nan
+    v = shear_margin.critical_state(c, _rows(t, nan, phi))
+    assert not v["critical"] and "error" in v["friction_driven"]
+    assert shear_margin.critical_state(c, []) == dict(t=0.0, critical=False)
 
 
 def test_pressure_gradient_small(workdir):
