@@ -263,18 +263,22 @@ def shear_until_critical(c, ex, start, shear_name, series_path, max_wall=None):
             return "wall limit", verdict  # (tillsim exits non-zero on anything else: RunError)
 
 
-def record_shear_series(c, shear_name, path):
+def record_shear_series(c, shear_name, path, refresh=False):
     """Per shear snapshot: t (s), shear strain V_sh t / H, friction of the driven layer and of the
     base, effective normal stress (Pa), bulk porosity, written to `path` (json) and merged with the
     rows already there, so the record survives snapshots that a chunked run leaves on another
-    machine (tools/gpu-shear-margin returns only the newest ones).  Returns the rows by time."""
+    machine (tools/gpu-shear-margin returns only the newest ones).  Rows already recorded are not
+    computed again unless refresh.  Returns the rows by time."""
     rows = {}
     if os.path.exists(path):
         with open(path) as f:
             rows = {round(r["t"], 9): r for r in json.load(f)}
     for p in snapshot_paths(shear_name):
-        x = tf.read(p)
+        x = tf.read(p, verify=False)  # (CRCs: the analyses read the files again, verified)
         t = float(x["time/t"])
+        if round(t, 9) in rows and not refresh:  # known: each chunk adds its new snapshots only
+            continue
+        x = tf.read(p)
         rows[round(t, 9)] = dict(t=t, strain=V_SH * t / an.layer_height(x),
                                  friction_driven=float(an.friction(x, width=c["fast_width"])),
                                  friction_base=float(an.friction(x, width=c["fast_width"], layer="fixed")),
@@ -389,7 +393,7 @@ def main(argv=None):
     with open(times_path) as f:
         times = json.load(f)
     consolidated = last_snapshot(c["name"] + "-consolidate")
-    rows = record_shear_series(c, shear_name, series_path)
+    rows = record_shear_series(c, shear_name, series_path, refresh=True)
     return figures(c, shear_name, consolidated, times, args.mean_fraction, figs, rows)
 
 
