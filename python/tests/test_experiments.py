@@ -58,21 +58,32 @@ def test_shear_margin_driven_grains_never_meet(workdir):
     assert not shear_margin.near_discontinuity(c, y).any()
 
 
-def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
-    """A work dir holding only the consolidated snapshot (as tools/gpu-shear-margin restores one
-    from .sm-state on a fresh machine) shears without settling again."""
-    d, exe = workdir
+def restored_workdir(d, w):
+    """A work dir w holding only the consolidated packing of test_shear_margin_small's run in d (as
+    tools/gpu-shear-margin restores one from .sm-state on a fresh machine); skips without it."""
     import shutil
-    import shear_margin
     from tillsim.run import snapshot_paths
     cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
     if not cons:
         pytest.skip("needs the consolidated packing of test_shear_margin_small")
-    w = tmp_path / "restored"
     (w / "output").mkdir(parents=True)
     shutil.copy(cons[-1], w / "output")
-    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                       "--workdir", str(w), "--stage", "run", "--resume", "--t-shear", "0.05"])
+    return w
+
+
+def small_run_args(exe, w, *extra):
+    return ["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe, "--workdir", str(w),
+            "--stage", "run", *extra]
+
+
+def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
+    """A work dir holding only the consolidated snapshot (as tools/gpu-shear-margin restores one
+    from .sm-state on a fresh machine) shears without settling again."""
+    d, exe = workdir
+    import shear_margin
+    from tillsim.run import snapshot_paths
+    w = restored_workdir(d, tmp_path / "restored")
+    shear_margin.main(small_run_args(exe, w, "--resume", "--t-shear", "0.05"))
     assert len(snapshot_paths("shear_margin_small-shear", str(w / "output"))) == 2  # t = 0 and 0.05 s
     assert not snapshot_paths("shear_margin_small-settle", str(w / "output"))
 
@@ -106,20 +117,14 @@ def test_shear_margin_until_critical(workdir, tmp_path):
     """--until-critical shears in chunks of critical_check s (exact restarts: the same grains as the
     one-piece run of test_shear_margin_small) and ends on the critical-state test or at t_shear."""
     d, exe = workdir
-    import shutil
-    import numpy as np
     import shear_margin
     import tillsim.format as tf
     from tillsim.run import snapshot_paths
     one_piece = snapshot_paths("shear_margin_small-shear", str(d / "output"))
-    cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
-    if not one_piece or not cons:
+    if not one_piece:
         pytest.skip("needs the run of test_shear_margin_small")
-    w = tmp_path / "critical"
-    (w / "output").mkdir(parents=True)
-    shutil.copy(cons[-1], w / "output")
-    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                       "--workdir", str(w), "--stage", "run", "--until-critical"])
+    w = restored_workdir(d, tmp_path / "critical")
+    shear_margin.main(small_run_args(exe, w, "--until-critical"))
     c = shear_margin.config(True)
     chunked = snapshot_paths("shear_margin_small-shear", str(w / "output"))
     a, b = tf.read(chunked[5]), tf.read(one_piece[5])  # t = 0.25 s, after the chunk ends at 0.1 and 0.2 s
@@ -149,8 +154,7 @@ def test_shear_margin_until_critical(workdir, tmp_path):
     assert shear_margin.critical_state(c, rows) == verdict
     # resuming a finished shear runs nothing (tillsim refuses a t_end before the snapshot's time)
     for extra in ([], ["--until-critical"]):
-        shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                           "--workdir", str(w), "--stage", "run", "--resume"] + extra)
+        shear_margin.main(small_run_args(exe, w, "--resume", *extra))
         assert snapshot_paths("shear_margin_small-shear", str(w / "output")) == [p for p in chunked if os.path.exists(p)]
 
 
@@ -158,21 +162,14 @@ def test_shear_margin_stops_at_the_critical_state(workdir, tmp_path, monkeypatch
     """The chunk loop ends when the test says critical (here: a stand-in test, critical from 0.2 s),
     and a resumed run that had reached it runs no further chunk."""
     d, exe = workdir
-    import shutil
     import shear_margin
     from tillsim.run import snapshot_paths
-    cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
-    if not cons:
-        pytest.skip("needs the consolidated packing of test_shear_margin_small")
-    w = tmp_path / "stops"
-    (w / "output").mkdir(parents=True)
-    shutil.copy(cons[-1], w / "output")
+    w = restored_workdir(d, tmp_path / "stops")
     calls = []
     monkeypatch.setattr(shear_margin, "critical_state",
                         lambda c, rows: calls.append(len(rows)) or dict(t=rows[-1]["t"] if rows else 0.0,
                                                                          critical=bool(rows) and rows[-1]["t"] >= 0.2))
-    args = ["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe, "--workdir", str(w),
-            "--stage", "run", "--until-critical"]
+    args = small_run_args(exe, w, "--until-critical")
     shear_margin.main(args)
     snaps = snapshot_paths("shear_margin_small-shear", str(w / "output"))
     assert len(snaps) == 5  # t = 0 ... 0.2 s, files 0.05 s apart; chunks end at 0.1 and 0.2 s
