@@ -289,6 +289,21 @@ def record_shear_series(c, shear_name, path, refresh=False):
     return out
 
 
+def earlier_shear(shear_name, series_path, resume, fresh):
+    """A new (not resumed) shear stage would overwrite the snapshots of an earlier one, and leave
+    those past its own end to mix with it: refuse (SystemExit naming the fix) unless fresh, which
+    deletes them and their record."""
+    old = snapshot_paths(shear_name)
+    if resume or not old:
+        return
+    if not fresh:
+        raise SystemExit(f"shear_margin: {os.path.abspath('output')} holds {len(old)} snapshots of an earlier shear "
+                         f"stage ({shear_name}.output*.bin): continue it with --resume, or start again with --fresh "
+                         "(which deletes them)")
+    for p in old + ([series_path] if os.path.exists(series_path) else []):
+        os.remove(p)
+
+
 def executor(args):
     def ex(path, **kw):
         print(f"+ tillsim run {path} --backend {args.backend}", flush=True)
@@ -331,7 +346,8 @@ def main(argv=None):
     ap.add_argument("--t-settle", type=float, default=None, help="length of the settling stage (s)")
     ap.add_argument("--t-consolidate", type=float, default=None,
                     help="longest consolidation (s; it stops earlier when the strain rate vanishes)")
-    ap.add_argument("--fresh", action="store_true", help="settle and consolidate again even if done")
+    ap.add_argument("--fresh", action="store_true",
+                    help="settle and consolidate again even if done (and delete an earlier shear stage's snapshots)")
     ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
     ap.add_argument("--quiet", action="store_true")
@@ -358,6 +374,7 @@ def main(argv=None):
     times_path = os.path.join(figs, c["name"] + "-wall_time.json")
     series_path = os.path.join(figs, c["name"] + "-shear_series.json")
     if args.stage != "plots":
+        earlier_shear(shear_name, series_path, args.resume, args.fresh)
         ex = executor(args)
         t0 = time.time()
         consolidated = prepare(c, ex, args.fresh)

@@ -180,6 +180,25 @@ def test_shear_margin_stops_at_the_critical_state(workdir, tmp_path, monkeypatch
     assert snapshot_paths("shear_margin_small-shear", str(w / "output")) == snaps
 
 
+def test_a_new_shear_does_not_overwrite_an_earlier_one(tmp_path, monkeypatch):
+    import shear_margin
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "output" / "figures").mkdir(parents=True)
+    snaps = [tmp_path / "output" / f"x-shear.output{k:05d}.bin" for k in range(3)]
+    for p in snaps:
+        p.write_bytes(b"completed output")
+    series = tmp_path / "output" / "figures" / "x-shear_series.json"
+    series.write_text("[]")
+    with pytest.raises(SystemExit, match=r"3 snapshots of an earlier shear stage .*--resume.*--fresh"):
+        shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=False)
+    assert all(p.read_bytes() == b"completed output" for p in snaps) and series.exists()
+    shear_margin.earlier_shear("x-shear", str(series), resume=True, fresh=False)  # continuing it: fine
+    assert all(p.exists() for p in snaps)
+    shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=True)  # asked for: deleted
+    assert not any(p.exists() for p in snaps) and not series.exists()
+    shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=False)  # nothing there: fine
+
+
 def _rows(t, friction, porosity):
     return [dict(t=float(a), friction_driven=float(b), bulk_porosity=float(p)) for a, b, p in zip(t, friction, porosity)]
 
