@@ -88,7 +88,8 @@ def main(argv=None):
     ap.add_argument("--grains", type=int, default=None)
     ap.add_argument("--t-shear", type=float, default=None)
     ap.add_argument("--gradients", default=None, help="comma-separated |dp/dx| values in Pa/m")
-    ap.add_argument("--fresh", action="store_true")
+    ap.add_argument("--fresh", action="store_true",
+                    help="settle and consolidate again, and delete the snapshots of earlier gradient runs")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     c = sm.config(args.small, n=args.grains, t_shear=args.t_shear)
@@ -105,6 +106,8 @@ def main(argv=None):
     runs, walls = {}, {}
     for i, G in enumerate(grads):
         name = f"{base}-G{i}"
+        sm.earlier_shear(name, None, resume=False, fresh=args.fresh, prog="pressure_gradient",
+                         fix="start again with --fresh (which deletes them) or use another --workdir")
         t1 = time.time()
         ex(sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)))
         walls[G] = round(time.time() - t1, 1)

@@ -289,18 +289,18 @@ def record_shear_series(c, shear_name, path, refresh=False):
     return out
 
 
-def earlier_shear(shear_name, series_path, resume, fresh):
-    """A new (not resumed) shear stage would overwrite the snapshots of an earlier one, and leave
+def earlier_shear(shear_name, series_path, resume, fresh, prog="shear_margin",
+                  fix="continue it with --resume, or start again with --fresh (which deletes them)"):
+    """A new (not resumed) shear run would overwrite the snapshots of an earlier one, and leave
     those past its own end to mix with it: refuse (SystemExit naming the fix) unless fresh, which
-    deletes them and their record."""
+    deletes them and their record (series_path, may be None)."""
     old = snapshot_paths(shear_name)
     if resume or not old:
         return
     if not fresh:
-        raise SystemExit(f"shear_margin: {os.path.abspath('output')} holds {len(old)} snapshots of an earlier shear "
-                         f"stage ({shear_name}.output*.bin): continue it with --resume, or start again with --fresh "
-                         "(which deletes them)")
-    for p in old + ([series_path] if os.path.exists(series_path) else []):
+        raise SystemExit(f"{prog}: {os.path.abspath('output')} holds {len(old)} snapshots of an earlier shear "
+                         f"stage ({shear_name}.output*.bin): {fix}")
+    for p in old + ([series_path] if series_path and os.path.exists(series_path) else []):
         os.remove(p)
 
 

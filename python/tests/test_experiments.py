@@ -197,6 +197,12 @@ def test_a_new_shear_does_not_overwrite_an_earlier_one(tmp_path, monkeypatch):
     shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=True)  # asked for: deleted
     assert not any(p.exists() for p in snaps) and not series.exists()
     shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=False)  # nothing there: fine
+    snaps[0].write_bytes(b"completed output")
+    with pytest.raises(SystemExit, match=r"^pressure_gradient: .*1 snapshots.*another --workdir"):
+        shear_margin.earlier_shear("x-shear", None, False, False, prog="pressure_gradient",
+                                   fix="start again with --fresh (which deletes them) or use another --workdir")
+    shear_margin.earlier_shear("x-shear", None, resume=False, fresh=True)
+    assert not snaps[0].exists()
 
 
 def _rows(t, friction, porosity):
@@ -251,3 +257,8 @@ def test_pressure_gradient_small(workdir):
     assert rows[1]["mobilised_fraction_last"] > rows[0]["mobilised_fraction_last"]
     lines = open(d / "output" / "figures" / "pressure_gradient_small-table.txt").read().splitlines()
     assert lines[1].startswith("gradient_magnitude") and len(lines) == 4
+    # run again in the same work dir: refused, the completed runs are kept
+    with pytest.raises(SystemExit, match="earlier shear stage"):
+        pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+                                "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
+    assert json.load(open(d / "output" / "figures" / "pressure_gradient_small-table.json")) == rows
