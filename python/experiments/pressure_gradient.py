@@ -106,7 +106,7 @@ def main(argv=None):
     runs, walls = {}, {}
     for i, G in enumerate(grads):
         name = f"{base}-G{i}"
-        sm.earlier_shear(name, None, resume=False, fresh=args.fresh, prog="pressure_gradient",
+        sm.earlier_shear(name, resume=False, fresh=args.fresh, prog="pressure_gradient",
                          fix="start again with --fresh (which deletes them) or use another --workdir")
         t1 = time.time()
         ex(sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)))

@@ -227,10 +227,18 @@ def critical_state(c, rows):
     return out
 
 
+def at_t_shear(c, t):
+    """Whether shear time t (s) has reached t_shear (a run ends within a step after its t_end)."""
+    return t >= c["t_shear"] * (1 - 1e-6)
+
+
 def _report(verdict):
     fr, ph = verdict.get("friction_driven"), verdict.get("bulk_porosity")
-    if not fr or "mean" not in fr or not ph or "mean" not in ph:
-        return "too early to test" if not fr else "not testable: " + str((fr or ph).get("error"))
+    if not fr:
+        return "too early to test"
+    failed = [f"{k}: {v['error']}" for k, v in (("friction", fr), ("porosity", ph)) if "error" in v]
+    if failed:
+        return "not testable (" + "; ".join(failed) + ")"
     return (f"friction {fr['mean']:.3f} (change {fr['change_over_window']:+.3f} +- {fr['change_err']:.3f}), "
             f"porosity change {ph['change_over_window']:+.2e} +- {ph['change_err']:.1e}: "
             + ("critical state" if verdict["critical"] else "not yet steady"))
@@ -242,12 +250,11 @@ def shear_until_critical(c, ex, start, shear_name, series_path, max_wall=None):
     after each chunk.  Returns (why it stopped, the last critical_state verdict)."""
     deadline = None if max_wall is None else time.time() + float(max_wall)
     path, t = start, float(tf.read(start)["time/t"])
-    t_tol = 1e-6 * c["t_shear"]
     verdict = critical_state(c, record_shear_series(c, shear_name, series_path))
     while True:
         if verdict["critical"]:  # (also a resumed run that had reached it: no further chunk)
             return "critical state", verdict
-        if t >= c["t_shear"] - t_tol:
+        if at_t_shear(c, t):
             return "t_shear", verdict
         k = math.floor(t / c["critical_check"] + 1e-6) + 1
         t_next = min(c["t_shear"], k * c["critical_check"])
@@ -259,16 +266,16 @@ def shear_until_critical(c, ex, start, shear_name, series_path, max_wall=None):
         t = float(tf.read(path)["time/t"])
         verdict = critical_state(c, record_shear_series(c, shear_name, series_path))
         print(f"shear_margin: t = {t:.4g} s: {_report(verdict)}", flush=True)
-        if t < t_next - t_tol and not verdict["critical"]:
+        if t < t_next and not verdict["critical"]:  # (a chunk ends within a step after t_end)
             return "wall limit", verdict  # (tillsim exits non-zero on anything else: RunError)
 
 
-def record_shear_series(c, shear_name, path, refresh=False):
+def record_shear_series(c, shear_name, path):
     """Per shear snapshot: t (s), shear strain V_sh t / H, friction of the driven layer and of the
     base, effective normal stress (Pa), bulk porosity, written to `path` (json) and merged with the
     rows already there, so the record survives snapshots that a chunked run leaves on another
     machine (tools/gpu-shear-margin returns only the newest ones).  Rows already recorded are not
-    computed again unless refresh.  Returns the rows by time."""
+    computed again (a new shear stage deletes the record).  Returns the rows by time."""
     rows = {}
     if os.path.exists(path):
         with open(path) as f:
@@ -276,7 +283,7 @@ def record_shear_series(c, shear_name, path, refresh=False):
     for p in snapshot_paths(shear_name):
         x = tf.read(p, verify=False)  # (CRCs: the analyses read the files again, verified)
         t = float(x["time/t"])
-        if round(t, 9) in rows and not refresh:  # known: each chunk adds its new snapshots only
+        if round(t, 9) in rows:  # known: each chunk adds its new snapshots only
             continue
         x = tf.read(p)
         rows[round(t, 9)] = dict(t=t, strain=V_SH * t / an.layer_height(x),
@@ -289,18 +296,18 @@ def record_shear_series(c, shear_name, path, refresh=False):
     return out
 
 
-def earlier_shear(shear_name, series_path, resume, fresh, prog="shear_margin",
+def earlier_shear(shear_name, resume, fresh, prog="shear_margin",
                   fix="continue it with --resume, or start again with --fresh (which deletes them)"):
     """A new (not resumed) shear run would overwrite the snapshots of an earlier one, and leave
     those past its own end to mix with it: refuse (SystemExit naming the fix) unless fresh, which
-    deletes them and their record (series_path, may be None)."""
+    deletes them."""
     old = snapshot_paths(shear_name)
     if resume or not old:
         return
     if not fresh:
         raise SystemExit(f"{prog}: {os.path.abspath('output')} holds {len(old)} snapshots of an earlier shear "
                          f"stage ({shear_name}.output*.bin): {fix}")
-    for p in old + ([series_path] if series_path and os.path.exists(series_path) else []):
+    for p in old:
         os.remove(p)
 
 
@@ -374,7 +381,7 @@ def main(argv=None):
     times_path = os.path.join(figs, c["name"] + "-wall_time.json")
     series_path = os.path.join(figs, c["name"] + "-shear_series.json")
     if args.stage != "plots":
-        earlier_shear(shear_name, series_path, args.resume, args.fresh)
+        earlier_shear(shear_name, args.resume, args.fresh)
         ex = executor(args)
         t0 = time.time()
         consolidated = prepare(c, ex, args.fresh)
@@ -394,7 +401,7 @@ def main(argv=None):
             why, verdict = shear_until_critical(c, ex, start, shear_name, series_path, args.shear_max_wall)
             stop = dict(shear_stop=why, critical_state_test=verdict)
             print(f"shear_margin: the shear stage ended on: {why}")
-        elif float(tf.read(start)["time/t"]) >= c["t_shear"] * (1 - 1e-6):
+        elif at_t_shear(c, float(tf.read(start)["time/t"])):
             print(f"shear_margin: the shear stage is already at t_shear = {c['t_shear']} s")
         else:
             ex(start, t_end=c["t_shear"], max_wall=args.shear_max_wall)
@@ -410,7 +417,7 @@ def main(argv=None):
     with open(times_path) as f:
         times = json.load(f)
     consolidated = last_snapshot(c["name"] + "-consolidate")
-    rows = record_shear_series(c, shear_name, series_path, refresh=True)
+    rows = record_shear_series(c, shear_name, series_path)
     return figures(c, shear_name, consolidated, times, args.mean_fraction, figs, rows)
 
 

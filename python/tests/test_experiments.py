@@ -183,26 +183,37 @@ def test_shear_margin_stops_at_the_critical_state(workdir, tmp_path, monkeypatch
 def test_a_new_shear_does_not_overwrite_an_earlier_one(tmp_path, monkeypatch):
     import shear_margin
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "output" / "figures").mkdir(parents=True)
+    (tmp_path / "output").mkdir()
     snaps = [tmp_path / "output" / f"x-shear.output{k:05d}.bin" for k in range(3)]
     for p in snaps:
         p.write_bytes(b"completed output")
-    series = tmp_path / "output" / "figures" / "x-shear_series.json"
-    series.write_text("[]")
     with pytest.raises(SystemExit, match=r"3 snapshots of an earlier shear stage .*--resume.*--fresh"):
-        shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=False)
-    assert all(p.read_bytes() == b"completed output" for p in snaps) and series.exists()
-    shear_margin.earlier_shear("x-shear", str(series), resume=True, fresh=False)  # continuing it: fine
+        shear_margin.earlier_shear("x-shear", resume=False, fresh=False)
+    assert all(p.read_bytes() == b"completed output" for p in snaps)
+    shear_margin.earlier_shear("x-shear", resume=True, fresh=False)  # continuing it: fine
     assert all(p.exists() for p in snaps)
-    shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=True)  # asked for: deleted
-    assert not any(p.exists() for p in snaps) and not series.exists()
-    shear_margin.earlier_shear("x-shear", str(series), resume=False, fresh=False)  # nothing there: fine
+    shear_margin.earlier_shear("x-shear", resume=False, fresh=True)  # asked for: deleted
+    assert not any(p.exists() for p in snaps)
+    shear_margin.earlier_shear("x-shear", resume=False, fresh=False)  # nothing there: fine
     snaps[0].write_bytes(b"completed output")
     with pytest.raises(SystemExit, match=r"^pressure_gradient: .*1 snapshots.*another --workdir"):
-        shear_margin.earlier_shear("x-shear", None, False, False, prog="pressure_gradient",
+        shear_margin.earlier_shear("x-shear", False, False, prog="pressure_gradient",
                                    fix="start again with --fresh (which deletes them) or use another --workdir")
-    shear_margin.earlier_shear("x-shear", None, resume=False, fresh=True)
+    shear_margin.earlier_shear("x-shear", resume=False, fresh=True)
     assert not snaps[0].exists()
+
+
+def test_a_new_shear_starts_a_new_record(workdir, tmp_path):
+    """The shear-series record of an earlier shear stage does not survive into a new one."""
+    d, exe = workdir
+    import shear_margin
+    w = restored_workdir(d, tmp_path / "record")
+    series = w / "output" / "figures" / "shear_margin_small-shear_series.json"
+    series.parent.mkdir(parents=True)
+    series.write_text(json.dumps([dict(t=99.0, strain=1.0, friction_driven=0.5, friction_base=0.3,
+                                       normal_stress=1e4, bulk_porosity=0.4)]))
+    shear_margin.main(small_run_args(exe, w, "--t-shear", "0.05"))
+    assert [round(r["t"], 2) for r in json.load(open(series))] == [0.0, 0.05]
 
 
 def _rows(t, friction, porosity):
@@ -239,6 +250,8 @@ def test_critical_state_on_synthetic_records():
     nan[-11:] = np.nan
     v = shear_margin.critical_state(c, _rows(t, nan, phi))
     assert not v["critical"] and "error" in v["friction_driven"]
+    assert shear_margin._report(v).startswith("not testable (friction: ") and "porosity" not in shear_margin._report(v)
+    assert shear_margin._report(dict(t=0.0, critical=False)) == "too early to test"
     assert shear_margin.critical_state(c, []) == dict(t=0.0, critical=False)
 
 
