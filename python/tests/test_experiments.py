@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 EXP = pathlib.Path(__file__).resolve().parents[1] / "experiments"
+sys.path.insert(0, str(EXP))  # (the tests without the tillsim program import the scripts too)
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +16,6 @@ def workdir(tmp_path_factory):
     exe = os.environ.get("TILLSIM_BIN")
     if not exe or not os.path.exists(exe):
         pytest.skip("TILLSIM_BIN is not set (ctest sets it): the experiments need the tillsim program")
-    sys.path.insert(0, str(EXP))
     cwd = os.getcwd()
     d = tmp_path_factory.mktemp("experiments")
     yield d, exe
