@@ -101,6 +101,10 @@ def test_shear_margin_resume(workdir):
     t_before = float(tf.read(before[-1])["time/t"])
     times = d / "output" / "figures" / "shear_margin_small-wall_time.json"
     w_before = json.load(open(times))
+    # as if the earlier chunks had run on a GPU (a json of the old form, without the split by backend)
+    w_before = dict(w_before, backend="cuda", wall_time_shear_s=5.0)
+    w_before.pop("wall_time_shear_s_by_backend", None)
+    json.dump(w_before, open(times, "w"))
     shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
                        "--workdir", str(d), "--stage", "run", "--resume", "--t-shear", str(t_before + 0.1)])
     after = snapshot_paths("shear_margin_small-shear", out_dir)
@@ -111,6 +115,9 @@ def test_shear_margin_resume(workdir):
     w = json.load(open(times))
     assert w["shear_chunks"] == w_before.get("shear_chunks", 1) + 1
     assert w["wall_time_shear_s"] > w_before["wall_time_shear_s"]
+    by = w["wall_time_shear_s_by_backend"]  # the GPU's seconds stay apart from this CPU chunk's
+    assert set(by) == {"cuda", "cpu"} and by["cuda"] == 5.0 and by["cpu"] > 0
+    assert by["cuda"] + by["cpu"] == pytest.approx(w["wall_time_shear_s"], abs=0.11)
 
 
 def test_shear_margin_until_critical(workdir, tmp_path):
