@@ -119,7 +119,16 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiR
 
 using BlockSolveReduce = cub::BlockReduce<JacobiResidual, kBlockSolveThreads>;
 
-template <bool Cheb>
+// The arrays the sweeps read and write (p, p_next, b, ax, ay, az, inv_diag), in the order of
+// their shared-memory copies in the Shared variant.
+constexpr int kSharedSolveArrays = 7;
+
+// Shared: the kernel first copies those arrays into dynamic shared memory (kSharedSolveArrays x
+// n_cells Reals), sweeps there (the same darcy_jacobi_update / chebyshev_update on a FluidView whose
+// pointers are the copies: the same arithmetic, so the same bits) and writes p and p_next back at
+// the end, each to the global array it mirrors (the p/p_next swaps are mirrored too), so the
+// global state afterwards is the global variant's.
+template <bool Cheb, bool Shared>
 __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(FluidGrid g, FluidParams fp,
                                                                                 FluidView f, FluidScalars* fs,
                                                                                 const JacobiResidual* bound_in,
@@ -127,8 +136,20 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
   __shared__ typename BlockSolveReduce::TempStorage temp;
   __shared__ int32_t stop;
   __shared__ Real rho2_shared;
+  extern __shared__ __align__(16) unsigned char solve_smem[];
   const int32_t k_top = fs->k_top;
   const Real p_top = fs->p_top;
+  const uint32_t n = f.n_cells;
+  FluidView w = f;  // the arrays the sweeps use: f's, or their shared-memory copies
+  if (Shared) {
+    Real* sm = reinterpret_cast<Real*>(solve_smem);
+    Real* const from[kSharedSolveArrays] = {f.p, f.p_next, f.b, f.ax, f.ay, f.az, f.inv_diag};
+    for (int q = 0; q < kSharedSolveArrays; ++q)  // (p_next too: sweep 1's chebyshev_update reads it, unused)
+      for (uint32_t c = threadIdx.x; c < n; c += kBlockSolveThreads) sm[q * n + c] = from[q][c];
+    w.p = sm, w.p_next = sm + n, w.b = sm + 2 * n, w.ax = sm + 3 * n, w.ay = sm + 4 * n, w.az = sm + 5 * n;
+    w.inv_diag = sm + 6 * n;
+    // (the copies are visible to the block at the first __syncthreads below, before any sweep)
+  }
   Real rho2 = 0;
   if (Cheb) {
     // The Chebyshev bound from the prepare kernel's block maxima (as launch_chebyshev_begin).
@@ -139,18 +160,18 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
       rho2_shared = all.max_dp * all.max_dp;
       fs->rho2 = rho2_shared;
     }
-    __syncthreads();  // also orders this use of temp before the first check's
-    rho2 = rho2_shared;
   }
+  __syncthreads();  // the bound, and the shared copies, before the first sweep
+  if (Cheb) rho2 = rho2_shared;
   Real omega = 1;
-  Real* cur = f.p;
-  Real* nxt = f.p_next;
+  Real* cur = w.p;
+  Real* nxt = w.p_next;
   for (int32_t it = 1; it <= fp.max_iter; ++it) {
     const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
-    FluidView v = f;
+    FluidView v = w;
     v.p = cur, v.p_next = nxt;
     JacobiResidual r{};
-    for (uint32_t c = threadIdx.x; c < f.n_cells; c += kBlockSolveThreads) {
+    for (uint32_t c = threadIdx.x; c < n; c += kBlockSolveThreads) {
       Real pn = darcy_jacobi_update(c, g, v, k_top, p_top);
       if (Cheb) pn = chebyshev_update(pn, nxt[c], omega, it);
       if (check) r = jacobi_residual_combine(r, JacobiResidual{Real(fabs(pn - cur[c])), Real(fabs(pn))});
@@ -168,11 +189,23 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
         if (stop) fs->done = 1;
       }
       __syncthreads();
-      if (stop) return;
+      if (stop) break;
     }
     Real* t = cur;
     cur = nxt, nxt = t;
   }
+  if (Shared) {  // (every thread's last writes are behind the loop's last __syncthreads)
+    for (uint32_t c = threadIdx.x; c < n; c += kBlockSolveThreads) {
+      f.p[c] = w.p[c];
+      f.p_next[c] = w.p_next[c];
+    }
+  }
+}
+
+template <bool Cheb>
+void set_shared_solve_bytes(size_t bytes) {
+  TILLSIM_CUDA_CHECK(cudaFuncSetAttribute(jacobi_solve_block_kernel<Cheb, true>,
+                                          cudaFuncAttributeMaxDynamicSharedMemorySize, int(bytes)));
 }
 
 __global__ void fluid_gradient_kernel(FluidGrid g, FluidView f) {
@@ -250,14 +283,36 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_check_kernel");
 }
 
+size_t shared_solve_bytes(uint32_t n_cells) { return size_t(kSharedSolveArrays) * n_cells * sizeof(Real); }
+
+bool shared_solve_fits(uint32_t n_cells) {
+  int dev = 0, optin = 0;
+  TILLSIM_CUDA_CHECK(cudaGetDevice(&dev));
+  TILLSIM_CUDA_CHECK(cudaDeviceGetAttribute(&optin, cudaDevAttrMaxSharedMemoryPerBlockOptin, dev));
+  cudaFuncAttributes a{};
+  TILLSIM_CUDA_CHECK(cudaFuncGetAttributes(&a, jacobi_solve_block_kernel<true, true>));
+  return n_cells <= kBlockSolveMaxCells && a.sharedSizeBytes + shared_solve_bytes(n_cells) <= size_t(optin);
+}
+
+void prepare_shared_solve(uint32_t n_cells) {
+  set_shared_solve_bytes<true>(shared_solve_bytes(n_cells));
+  set_shared_solve_bytes<false>(shared_solve_bytes(n_cells));
+}
+
 void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs,
-                               const JacobiResidual* bound_in, cudaStream_t stream) {
+                               const JacobiResidual* bound_in, bool shared, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint32_t nb = fluid_blocks(f.n_cells);
-  if (fp.solver == int32_t(FluidSolver::kChebyshev))
-    jacobi_solve_block_kernel<true><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
+  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
+  const size_t sb = shared ? shared_solve_bytes(f.n_cells) : 0;
+  if (cheb && shared)
+    jacobi_solve_block_kernel<true, true><<<1, kBlockSolveThreads, sb, stream>>>(g, fp, f, fs, bound_in, nb);
+  else if (cheb)
+    jacobi_solve_block_kernel<true, false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
+  else if (shared)
+    jacobi_solve_block_kernel<false, true><<<1, kBlockSolveThreads, sb, stream>>>(g, fp, f, fs, bound_in, nb);
   else
-    jacobi_solve_block_kernel<false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
+    jacobi_solve_block_kernel<false, false><<<1, kBlockSolveThreads, 0, stream>>>(g, fp, f, fs, bound_in, nb);
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_solve_block_kernel");
 }
 

@@ -69,10 +69,15 @@ void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, Flui
 // kernels, with __syncthreads between sweeps instead of kernel boundaries — bit-identical results
 // and sweep counts, one launch instead of ~1.25 per sweep. Sets fs->residual, fs->iterations and
 // fs->done like the check kernel.
+// shared: the sweeps run on copies of p, p_next and the rows in shared memory (7 x n_cells Reals;
+// the same bits, no global traffic between sweeps): only where shared_solve_fits(n_cells), and
+// after prepare_shared_solve(n_cells) (it raises the kernel's dynamic shared-memory limit).
 constexpr uint32_t kBlockSolveThreads = 1024;
 constexpr uint32_t kBlockSolveMaxCells = 8192;
 void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const FluidView& f, FluidScalars* fs,
-                               const JacobiResidual* bound_in, cudaStream_t stream);
+                               const JacobiResidual* bound_in, bool shared, cudaStream_t stream);
+bool shared_solve_fits(uint32_t n_cells);  // on the current device (double: up to ~4000 cells on an H100)
+void prepare_shared_solve(uint32_t n_cells);
 
 // fluid_cell_gradient of every cell (grad p of f.p).
 void launch_fluid_gradient(const FluidGrid& g, const FluidView& f, cudaStream_t stream);

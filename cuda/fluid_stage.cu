@@ -57,16 +57,23 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   const FluidParams& fp = params_.fluid;
   grid_ = make_fluid_grid(params_);
   const size_t nc = grid_.n_cells();
-  // TILLSIM_CUDA_FLUID_SOLVE = auto (default) | block | sweeps: the one-block solve for small grids.
+  // TILLSIM_CUDA_FLUID_SOLVE = auto (default) | shared | block | sweeps: the one-block solve for
+  // small grids, with the grid in shared memory where it fits (auto: shared, else block, else sweeps).
   {
     const char* e = std::getenv("TILLSIM_CUDA_FLUID_SOLVE");
     const std::string m = e ? e : "auto";
-    if (m != "auto" && m != "block" && m != "sweeps")
-      throw RunError("TILLSIM_CUDA_FLUID_SOLVE='" + m + "': use auto, block or sweeps");
-    block_solve_ = m == "block" || (m == "auto" && nc <= kBlockSolveMaxCells);
+    if (m != "auto" && m != "shared" && m != "block" && m != "sweeps")
+      throw RunError("TILLSIM_CUDA_FLUID_SOLVE='" + m + "': use auto, shared, block or sweeps");
+    const bool fits = shared_solve_fits(uint32_t(nc));
+    block_solve_ = m == "block" || m == "shared" || (m == "auto" && nc <= kBlockSolveMaxCells);
+    shared_solve_ = m == "shared" || (m == "auto" && fits);
     if (m == "block" && nc > kBlockSolveMaxCells)
       throw RunError("TILLSIM_CUDA_FLUID_SOLVE=block: the fluid grid has " + std::to_string(nc) +
                      " cells, more than the one-block solve's " + std::to_string(kBlockSolveMaxCells));
+    if (m == "shared" && !fits)
+      throw RunError("TILLSIM_CUDA_FLUID_SOLVE=shared: the fluid grid's " + std::to_string(nc) +
+                     " cells do not fit one block's shared memory on this device: use block or sweeps");
+    if (shared_solve_) prepare_shared_solve(uint32_t(nc));
   }
   for (auto& a : cell_) a.allocate(nc);
   for (auto& a : ff_) a.allocate(n_grains_);
@@ -159,7 +166,7 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
   if (block_solve_) {
     // Small grid: the Chebyshev bound and every sweep of the step in one launch (bit-identical
     // to solve_in_batches).
-    launch_jacobi_solve_block(grid_, fp, view(), fs, block_res_.data(), stream);
+    launch_jacobi_solve_block(grid_, fp, view(), fs, block_res_.data(), shared_solve_, stream);
     r = read_scalars(stream);
   } else {
     if (fp.solver == int32_t(FluidSolver::kChebyshev))

@@ -78,7 +78,8 @@ class FluidStage {
   FluidScalars* host_scalars_ = nullptr;  // pinned read-back of scalars_
   FluidSolveLog log_;  // sweeps, residual, unconverged counts (shared with the CPU backend)
   int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
-  bool block_solve_ = false;  // small grid: launch_jacobi_solve_block (TILLSIM_CUDA_FLUID_SOLVE)
+  bool block_solve_ = false;   // small grid: launch_jacobi_solve_block (TILLSIM_CUDA_FLUID_SOLVE)
+  bool shared_solve_ = false;  // ... with the grid in shared memory
 };
 
 }  // namespace tillsim::gpu

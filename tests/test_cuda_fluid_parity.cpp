@@ -266,42 +266,44 @@ void expect_identical(const State& a, const State& b, const std::string& what) {
   EXPECT_EQ(a.time.step, b.time.step) << what;
 }
 
-// The one-block solve of small grids (TILLSIM_CUDA_FLUID_SOLVE=block, auto below 8192 cells) and
-// the batches of sweep/check kernels give the same bits and sweep counts, for both solvers.
+// The one-block solve of small grids (TILLSIM_CUDA_FLUID_SOLVE=shared or block; auto: shared
+// where the grid fits one block's shared memory, else block below 8192 cells) and the batches of
+// sweep/check kernels give the same bits and sweep counts, for both solvers.
 TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
   TILLSIM_REQUIRE_GPU();
   ThreadGather thread_gather;
   for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
     State s = coupled(2, false);
     s.params.fluid.solver = int32_t(solver);
-    State out[2];
-    BackendStatus st[2];
-    const char* mode[2] = {"block", "sweeps"};
-    for (int m = 0; m < 2; ++m) {
+    const char* mode[3] = {"sweeps", "block", "shared"};
+    State out[3];
+    BackendStatus st[3];
+    for (int m = 0; m < 3; ++m) {
       ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode[m]);
       auto g = gpu();
       out[m] = run(*g, s, 40);
       st[m] = g->status();
     }
     const std::string tag = fluid_solver_name(solver);
-    std::cout << "[solve paths " << tag << "] last sweeps block " << st[0].fluid_iterations << " sweeps "
-              << st[1].fluid_iterations << "\n";
-    expect_identical(out[0], out[1], tag + ": block vs sweeps");
-    EXPECT_EQ(st[0].fluid_iterations, st[1].fluid_iterations) << tag;
-    EXPECT_EQ(st[0].fluid_residual, st[1].fluid_residual) << tag;
-    EXPECT_EQ(st[0].fluid_steps, 20) << tag;
+    std::cout << "[solve paths " << tag << "] last sweeps: sweeps " << st[0].fluid_iterations << " block "
+              << st[1].fluid_iterations << " shared " << st[2].fluid_iterations << "\n";
+    for (int m = 1; m < 3; ++m) {
+      expect_identical(out[m], out[0], tag + ": " + mode[m] + " vs sweeps");
+      EXPECT_EQ(st[m].fluid_iterations, st[0].fluid_iterations) << tag << " " << mode[m];
+      EXPECT_EQ(st[m].fluid_residual, st[0].fluid_residual) << tag << " " << mode[m];
+      EXPECT_EQ(st[m].fluid_steps, 20) << tag << " " << mode[m];
+    }
   }
 }
 
-// A rigid frame of 16 x 16 x 20 = 5120 cells: several cells per thread in the one-block solve,
-// and 20 blocks in the sweep kernels (cross-block omega slots and check reduction). No
-// transcendental boundary values: CPU, block and sweeps agree bit for bit, sweep counts too.
-// Then unconverged steps with max_iter 7 and 1 (odd sweep counts: the result buffer flips).
-TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
-  TILLSIM_REQUIRE_GPU();
+namespace {
+// A rigid frame of nx x ny x nz cells; no transcendental boundary values: CPU and every GPU path in
+// `modes` agree bit for bit, sweep counts too. Then unconverged steps with max_iter 7 and 1 (odd
+// sweep counts: the result buffer flips).
+void frame_paths_equal_the_cpu(int nx, int ny, int nz, std::initializer_list<const char*> modes) {
   for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev})
     for (int32_t max_iter : {100000, 7, 1}) {
-      State s = fluid_test::porous_frame(16, 16, 20, 0.01, 0.3, 2e3);
+      State s = fluid_test::porous_frame(nx, ny, nz, 0.01, 0.3, 2e3);
       for (size_t c = 0; c < s.fluid.phi.size(); ++c) s.fluid.phi[c] = Real(0.25 + 0.02 * double((c * 7) % 9));
       FluidParams& f = s.params.fluid;
       f.p_top = Real(100);
@@ -311,12 +313,12 @@ TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
       f.max_iter = max_iter;
       f.max_unconverged = 1000;
       s.params.dt = Real(5.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
-      const std::string tag = std::string(fluid_solver_name(solver)) +
+      const std::string tag = std::to_string(nx * ny * nz) + " cells, " + fluid_solver_name(solver) +
                               ", max_iter " + std::to_string(max_iter);
       auto c = make_backend("cpu");
       const State oc = run(*c, s, 5);
       const BackendStatus sc = c->status();
-      for (const char* mode : {"block", "sweeps"}) {
+      for (const char* mode : modes) {
         ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode);
         auto g = gpu();
         const State og = run(*g, s, 5);
@@ -324,10 +326,40 @@ TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
         EXPECT_TRUE(same_bits(oc.fluid.p, og.fluid.p)) << tag << ", " << mode << ": pressure bits";
         EXPECT_EQ(sc.fluid_iterations, sg.fluid_iterations) << tag << ", " << mode;
         EXPECT_EQ(sc.fluid_unconverged_total, sg.fluid_unconverged_total) << tag << ", " << mode;
-        std::cout << "[large grid " << tag << ", " << mode << "] sweeps cpu " << sc.fluid_iterations << " gpu "
+        std::cout << "[frame " << tag << ", " << mode << "] sweeps cpu " << sc.fluid_iterations << " gpu "
                   << sg.fluid_iterations << ", unconverged " << sg.fluid_unconverged_total << "\n";
       }
     }
+}
+}  // namespace
+
+// 16 x 16 x 20 = 5120 cells: several cells per thread in the one-block solve, and 20 blocks in
+// the sweep kernels (cross-block omega slots and check reduction).
+TEST(CudaFluidSolvePaths, LargeGridBothPathsEqualTheCpuBitForBit) {
+  TILLSIM_REQUIRE_GPU();
+  frame_paths_equal_the_cpu(16, 16, 20, {"block", "sweeps", "auto"});
+}
+
+// 16 x 16 x 12 = 3072 cells (7 x 3072 Reals = 172 KB in double: fits an H100's 227 KB of shared
+// memory per block): three cells per thread, the sweeps on the shared-memory copies.
+TEST(CudaFluidSolvePaths, SharedMemorySolveEqualsTheCpuBitForBit) {
+  TILLSIM_REQUIRE_GPU();
+  frame_paths_equal_the_cpu(16, 16, 12, {"shared", "auto"});
+}
+
+// Forcing the shared-memory solve on a grid that does not fit is a clear error, not a bad launch.
+TEST(CudaFluidSolvePaths, SharedSolveOnATooLargeGridIsAnError) {
+  TILLSIM_REQUIRE_GPU();
+  State s = fluid_test::porous_frame(40, 40, 40, 0.01, 0.3, 2e3);  // 64,000 cells: 3.6 MB in double
+  ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", "shared");
+  auto g = gpu();
+  try {
+    g->upload(s);
+    FAIL() << "expected a RunError";
+  } catch (const RunError& e) {
+    EXPECT_NE(std::string(e.what()).find("TILLSIM_CUDA_FLUID_SOLVE=shared"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("64000 cells"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CudaFluidDeterminism, TwoGpuRunsWithTheFluidGiveIdenticalBits) {
