@@ -144,10 +144,12 @@ RunSummary run_simulation(const RunOptions& opt) {
   // at the first output time after the snapshot's time.
   if (s.time.step == 0 && s.time.file_index == 0) write_snapshot();
   while (double(s.time.file_index) * file_dt < double(s.time.t) + 0.5 * dt) ++s.time.file_index;
-  // Output times are the multiples of file_dt (s), whatever the file numbers: a snapshot off that
+  // Output times are the multiples k * file_dt (s), whatever the file numbers: a snapshot off that
   // grid (a wall-limit or signal stop, an end time between two outputs) takes the next number but
-  // must not move the schedule, or the run continued from it would skip one output time.
-  const auto next_output_time = [&](double t_now) { return std::ceil((t_now + 0.5 * dt) / file_dt) * file_dt; };
+  // must not move the schedule, or the run continued from it would skip one output time. k counts
+  // on from the first multiple after the start (not recomputed from t: with file_dt < 1.5 dt an
+  // output lands up to a step late, within half a step of the next multiple).
+  int64_t next_k = int64_t(std::ceil((double(s.time.t) + 0.5 * dt) / file_dt));
 
   g_signal.store(0);
   auto old_int = std::signal(SIGINT, on_signal);
@@ -164,7 +166,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   StrainRateWindow strain_window(double(s.stop.hold_time));  // a continued run refills its window
   while (true) {
     const double t_end = double(s.time.t_end);
-    const double t_next = std::min(next_output_time(t), t_end);
+    const double t_next = std::min(double(next_k) * file_dt, t_end);
     if (t >= t_end - 0.5 * dt) break;
     int64_t n = int64_t(std::ceil((t_next - t) / dt - 1e-6));
     if (n < 1) n = 1;
@@ -221,6 +223,7 @@ RunSummary run_simulation(const RunOptions& opt) {
     }
     const bool at_output = t >= t_next - 0.5 * dt;
     if (at_output || stop) write_snapshot();
+    if (t >= double(next_k) * file_dt - 0.5 * dt) ++next_k;
     if (stop) break;
   }
   if (s.time.step != step) write_snapshot();  // never end without the final state on disk
