@@ -408,8 +408,9 @@ def main(argv=None):
         t2 = time.time()
         # A shear continued on another machine adds its wall time to the total; the split by backend
         # keeps the GPU's seconds apart from the CPU's (a json without it was one backend's).
-        by = dict(earlier.get("wall_time_shear_s_by_backend")
-                  or ({earlier.get("backend", args.backend): earlier.get("wall_time_shear_s", 0.0)} if earlier else {}))
+        by = dict(earlier.get("wall_time_shear_s_by_backend", {}))
+        if earlier and not by:
+            by[earlier.get("backend", args.backend)] = earlier.get("wall_time_shear_s", 0.0)
         by[args.backend] = round(by.get(args.backend, 0.0) + t2 - t1, 1)
         with open(times_path, "w") as f:
             json.dump(dict(wall_time_prepare_s=round(earlier.get("wall_time_prepare_s", 0.0) + t1 - t0, 1),
