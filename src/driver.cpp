@@ -140,8 +140,9 @@ RunSummary run_simulation(const RunOptions& opt) {
 
   const double dt = double(s.params.dt);
   const double file_dt = double(s.time.file_dt);
-  // A fresh run writes its initial state as snapshot 0; a continued run resumes the numbering
-  // at the first output time after the snapshot's time.
+  // A fresh run writes its initial state as snapshot 0; a continued run numbers on from the
+  // snapshot's file_index, at least from the index of the first output time after its time (an
+  // input written with file_index 0 at t > 0). The numbers only name files; next_k is the schedule.
   if (s.time.step == 0 && s.time.file_index == 0) write_snapshot();
   while (double(s.time.file_index) * file_dt < double(s.time.t) + 0.5 * dt) ++s.time.file_index;
   // Output times are the multiples k * file_dt (s), whatever the file numbers: a snapshot off that
