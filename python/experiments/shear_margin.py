@@ -227,6 +227,19 @@ def critical_state(c, rows):
     return out
 
 
+def critical_state_history(c, rows):
+    """The critical-state test at every row of the record, as --until-critical would give it had it
+    checked after each snapshot (it checks every critical_check s): how often and when it passes.
+    A test that passes only now and then, on a record whose mean stays put, says the window is
+    shorter than the fluctuations' period (the 10,000-grain run: docs/results/README.md).
+    Returns dict(tested=windows long enough to test, passed=how many passed, passed_at=[t, ...])."""
+    rows = sorted(rows, key=lambda r: r["t"])
+    verdicts = [critical_state(c, rows[:i + 1]) for i in range(len(rows))]
+    tested = [v for v in verdicts if "friction_driven" in v]
+    return dict(tested=len(tested), passed=sum(bool(v["critical"]) for v in tested),
+                passed_at=[round(v["t"], 4) for v in tested if v["critical"]])
+
+
 def at_t_shear(c, t):
     """Whether shear time t (s) has reached t_shear (a run ends within a step after its t_end)."""
     return t >= c["t_shear"] * (1 - 1e-6)
@@ -435,7 +448,9 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     out = []
     H = an.layer_height(shear.last())
     bins = (max(4, int(c["Ly"] / c["d"])), max(4, int(H / c["d"])))  # ~5 grains per bin and snapshot
-    out += plots.fig2_shear_margin(list(shear[len(shear) // 2:]), V_SH, os.path.join(figs, c["name"] + "-fig2"),
+    summ = summarise(c, shear, mean_fraction)
+    crit_snaps = list(shear[len(shear) - summ["mean_over_snapshots"]:])  # Fig. 2 averages the summary's
+    out += plots.fig2_shear_margin(crit_snaps, V_SH, os.path.join(figs, c["name"] + "-fig2"),
                                    bins=bins, y_discontinuity=[c["y_d"], c["Ly"] - c["y_d"]])
     out += plots.stress_strain(shear, V_SH, os.path.join(figs, c["name"] + "-stress_strain"),
                                width=c["fast_width"], label="driven layer, over the fast band", t0=0.0)
@@ -443,8 +458,6 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
                                os.path.join(figs, c["name"] + "-porosity_time"))
     out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
                                      bins=12, y_range=fast_range(c))
-    summ = summarise(c, shear, mean_fraction)
-    crit_snaps = list(shear[len(shear) - summ["mean_over_snapshots"]:])
     summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), **times, t_shear_s=float(shear.last()["time/t"]),
                 shear_strain=V_SH * float(shear.last()["time/t"]) / an.layer_height(shear.last()),
                 friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
@@ -455,6 +468,7 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     # critical state: the --until-critical test over the last critical_window s of the record
     summ["critical_state_test"] = critical_state(c, rows)
     summ["critical_state"] = summ["critical_state_test"]["critical"]
+    summ["critical_state_windows"] = critical_state_history(c, rows)
     table = os.path.join(figs, c["name"] + "-summary.txt")
     with open(table, "w") as f:
         json.dump(summ, f, indent=1)

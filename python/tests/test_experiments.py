@@ -34,6 +34,8 @@ def test_shear_margin_small(workdir):
     assert summ["fluid"] is True and summ["grains"] == 300
     assert 0 < summ["shear_zone_thickness_m"] <= 0.2
     assert 0 <= summ["porosity_contrast"] < 0.5
+    h = summ["critical_state_windows"]
+    assert 0 <= h["passed"] <= h["tested"] and len(h["passed_at"]) == h["passed"]
 
 
 def test_shear_margin_driven_grains_never_meet(workdir):
@@ -260,6 +262,28 @@ def test_critical_state_on_synthetic_records():
     assert shear_margin._report(v).startswith("not testable (friction: ") and "porosity" not in shear_margin._report(v)
     assert shear_margin._report(dict(t=0.0, critical=False)) == "too early to test"
     assert shear_margin.critical_state(c, []) == dict(t=0.0, critical=False)
+
+
+def test_critical_state_history_is_the_test_at_every_row():
+    """The rolling test counts the windows the --until-critical test passes: all of them on a steady
+    record, none on a drifting one, only some on one whose mean swings slower than the window."""
+    import shear_margin
+    c = shear_margin.config(False)  # window 2.5 s after 2 s, snapshots 0.25 s apart
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 81) * 0.25 + 1e-4  # to 20 s; tested from 4.5 s on: 63 windows
+    phi = 0.4125 + rng.normal(0, 5e-5, t.size)
+    steady = shear_margin.critical_state_history(c, _rows(t, 0.9 + rng.normal(0, 0.01, t.size), phi))
+    # white noise: each quantity's 2-sigma drift test (9 degrees of freedom) fails ~8 % of windows
+    assert steady["tested"] == 63 and steady["passed"] >= 0.75 * 63
+    drifting = shear_margin.critical_state_history(c, _rows(t, 0.5 + 0.05 * t, phi))
+    assert drifting == dict(tested=63, passed=0, passed_at=[])
+    # friction swinging by +-0.1 with a 10-s period: steady only near the swing's turning points
+    swing = _rows(t, 0.9 + 0.1 * np.sin(2 * np.pi * t / 10) + rng.normal(0, 0.01, t.size), phi)
+    h = shear_margin.critical_state_history(c, swing)
+    assert 0 < h["passed"] < 0.5 * h["tested"] and h["tested"] == 63
+    assert h["passed_at"] == [round(r["t"], 4) for i, r in enumerate(swing)
+                              if shear_margin.critical_state(c, swing[:i + 1])["critical"]]
+    assert shear_margin.critical_state_history(c, []) == dict(tested=0, passed=0, passed_at=[])
 
 
 def test_pressure_gradient_small(workdir):
