@@ -38,13 +38,16 @@ std::string format_duration(double s) {
 }
 
 // Written to a temporary name and renamed, so a reader never sees a partial status file.
-void write_status(const std::string& path, const State& s, const std::string& last_file, const std::string& state) {
+// `backend`: the one that ran (cpu or cuda), so that `--backend auto` still says which.
+void write_status(const std::string& path, const State& s, const std::string& last_file, const std::string& state,
+                  const std::string& backend) {
   const std::string tmp = path + ".tmp";
   {
     std::ofstream f(tmp);
     const double pct = s.time.t_end > 0 ? 100.0 * double(s.time.t) / double(s.time.t_end) : 100.0;
     f << std::setprecision(10) << "time " << s.time.t << "\nt_end " << s.time.t_end << "\npercent " << pct
-      << "\nstep " << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\n";
+      << "\nstep " << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\nbackend " << backend
+      << "\n";
     f.close();  // flushes: a full disk shows here
     if (!f) {
       std::remove(tmp.c_str());
@@ -109,7 +112,7 @@ RunSummary run_simulation(const RunOptions& opt) {
     write_state(s, path);
     if (vtk) vtk->write(s, index);
     sum.last_file = path;
-    write_status(status_path, s, path, "running");
+    write_status(status_path, s, path, "running", backend->name());
   };
 
   // Watchdog, after every chunk and so before any snapshot: a diverged state is never written as
@@ -132,7 +135,8 @@ RunSummary run_simulation(const RunOptions& opt) {
     }
     msg += "; the last good snapshot is " + (sum.last_file.empty() ? opt.input : sum.last_file);
     try {
-      write_status(status_path, s, sum.last_file, "failed (watchdog at step " + std::to_string(wr.step) + ")");
+      write_status(status_path, s, sum.last_file, "failed (watchdog at step " + std::to_string(wr.step) + ")",
+                   backend->name());
     } catch (const std::exception&) {
     }
     throw RunError(msg);
@@ -235,7 +239,7 @@ RunSummary run_simulation(const RunOptions& opt) {
   sum.steps = step - step0;
   sum.wall_s = wall;
   sum.grain_steps_per_s = wall > 0 ? double(sum.steps) * double(s.grains.size()) / wall : 0;
-  write_status(status_path, s, sum.last_file, "finished (" + sum.stop_reason + ")");
+  write_status(status_path, s, sum.last_file, "finished (" + sum.stop_reason + ")", backend->name());
   if (!opt.quiet) {
     std::fprintf(stderr,
                  "tillsim: done (%s) at t = %.6g s: %lld steps in %.3f s wall, %.4g steps/s, %.4g grain-steps/s; "

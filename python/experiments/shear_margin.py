@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 import tillsim.analysis as an  # noqa: E402
 import tillsim.format as tf  # noqa: E402
 from tillsim.builder import FLAG_DRIVEN, FLAG_FIXED, Simulation  # noqa: E402
-from tillsim.run import last_snapshot, run, snapshot_paths  # noqa: E402
+from tillsim.run import last_snapshot, read_status, run, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
 V_SH = 1.114e-2  # m/s, the seed's shear velocity
@@ -424,12 +424,14 @@ def main(argv=None):
         by = dict(earlier.get("wall_time_shear_s_by_backend", {}))
         if earlier and not by:
             by[earlier.get("backend", args.backend)] = earlier.get("wall_time_shear_s", 0.0)
-        by[args.backend] = round(by.get(args.backend, 0.0) + t2 - t1, 1)
+        st = read_status(shear_name) or {}  # the backend that ran (--backend auto names no card)
+        used = st.get("backend", args.backend)
+        by[used] = round(by.get(used, 0.0) + t2 - t1, 1)
         with open(times_path, "w") as f:
             json.dump(dict(wall_time_prepare_s=round(earlier.get("wall_time_prepare_s", 0.0) + t1 - t0, 1),
                            wall_time_shear_s=round(earlier.get("wall_time_shear_s", 0.0) + t2 - t1, 1),
                            wall_time_shear_s_by_backend=by,
-                           shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=args.backend, **stop), f)
+                           shear_chunks=int(earlier.get("shear_chunks", 0)) + 1, backend=used, **stop), f)
         record_shear_series(c, shear_name, series_path)
         if args.stage == "run":
             print("shear_margin: simulations done; figures with --stage plots")

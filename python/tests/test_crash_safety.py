@@ -59,7 +59,7 @@ def same_state(a, b, ignore=("time/t_end",)):
 def read_status(path):
     with open(path) as f:
         lines = dict(line.split(" ", 1) for line in f.read().splitlines())
-    assert {"time", "t_end", "percent", "step", "last_file", "state"} <= set(lines), lines
+    assert {"time", "t_end", "percent", "step", "last_file", "state", "backend"} <= set(lines), lines
     return lines
 
 
@@ -168,7 +168,7 @@ def test_max_wall_stops_with_a_snapshot_that_continues(tmp_path):
     assert "--max-wall" in p.stderr and "continue with" in p.stderr
     assert 1.0 <= wall < 20.0
     st = read_status(os.path.join(out, "wall.status"))
-    assert st["state"] == "finished (wall limit)"
+    assert st["state"] == "finished (wall limit)" and st["backend"] == "cpu"
     final = snapshots(out)[-1]
     assert st["last_file"] == final
     s = tf.read(final, mmap=False)

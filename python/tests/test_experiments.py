@@ -94,7 +94,7 @@ def test_shear_margin_resume(workdir):
     """--resume continues the shear stage from its newest snapshot (a run in chunks); wall times add up."""
     d, exe = workdir
     import shear_margin
-    from tillsim.run import snapshot_paths
+    from tillsim.run import read_status, snapshot_paths
     import tillsim.format as tf
     out_dir = str(d / "output")
     if not snapshot_paths("shear_margin_small-shear", out_dir):
@@ -107,7 +107,8 @@ def test_shear_margin_resume(workdir):
     w_before = dict(w_before, backend="cuda", wall_time_shear_s=5.0)
     w_before.pop("wall_time_shear_s_by_backend", None)
     json.dump(w_before, open(times, "w"))
-    shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
+    # --backend auto: the seconds count under the backend that ran (the status file names it)
+    shear_margin.main(["--small", "--backend", "auto", "--threads", "1", "--quiet", "--tillsim", exe,
                        "--workdir", str(d), "--stage", "run", "--resume", "--t-shear", str(t_before + 0.1)])
     after = snapshot_paths("shear_margin_small-shear", out_dir)
     assert after[:len(before)] == before and len(after) == len(before) + 2  # file_dt 0.05 s
@@ -118,7 +119,10 @@ def test_shear_margin_resume(workdir):
     assert w["shear_chunks"] == w_before.get("shear_chunks", 1) + 1
     assert w["wall_time_shear_s"] > w_before["wall_time_shear_s"]
     by = w["wall_time_shear_s_by_backend"]  # the GPU's seconds stay apart from this CPU chunk's
-    assert set(by) == {"cuda", "cpu"} and by["cuda"] == 5.0 and by["cpu"] > 0
+    ran = read_status("shear_margin_small-shear", out_dir)["backend"]
+    assert ran in ("cpu", "cuda") and w["backend"] == ran
+    if ran == "cpu":  # (a machine with a GPU would add to the "cuda" seconds)
+        assert set(by) == {"cuda", "cpu"} and by["cuda"] == 5.0 and by["cpu"] > 0
     assert by["cuda"] + by["cpu"] == pytest.approx(w["wall_time_shear_s"], abs=0.11)
 
 

@@ -6,7 +6,7 @@ import pytest
 
 import tillsim.format as tf
 from tillsim.builder import Simulation
-from tillsim.run import RunError, continue_run, find_tillsim, last_snapshot, run, snapshot_paths
+from tillsim.run import RunError, continue_run, find_tillsim, last_snapshot, read_status, run, snapshot_paths
 
 
 def _exe():
@@ -58,6 +58,10 @@ def test_run_streams_progress_and_continues(tmp_path, capfd):
     assert float(tf.read(more[-1])["time/t"]) == pytest.approx(0.004, abs=2e-4)
     assert np.all(np.isfinite(tf.read(more[-1])["grains/x"]))
     assert capfd.readouterr().err == ""  # quiet
+    st = read_status("r")  # the status file of the last run: where it stands, which backend ran
+    assert st["state"] == "finished (t_end)" and st["backend"] == "cpu" and st["last_file"] == more[-1]
+    assert int(st["step"]) == int(tf.read(more[-1])["time/step"])
+    assert read_status("no-such-run") is None
 
 
 def test_simulation_run_writes_and_runs(tmp_path):

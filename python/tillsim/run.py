@@ -18,7 +18,8 @@ import shutil
 import subprocess
 import sys
 
-__all__ = ["RunError", "find_tillsim", "run", "continue_run", "last_snapshot", "snapshot_paths", "run_simulation"]
+__all__ = ["RunError", "find_tillsim", "run", "continue_run", "last_snapshot", "snapshot_paths", "read_status",
+           "run_simulation"]
 
 _ROOT = pathlib.Path(__file__).resolve().parents[2]
 _BUILD_DIRS = ("build", "build-ci", "build-release", "build-py", "build-fluid", "build-cuda")
@@ -168,6 +169,19 @@ def last_snapshot(name, output_dir="output"):
     if not paths:
         raise FileNotFoundError(f"name: no snapshots {name}.output*.bin in {output_dir}")
     return paths[-1]
+
+
+def read_status(name, output_dir="output"):
+    """output_dir/NAME.status as a dict of strings: time, t_end, percent, step, last_file, state
+    ("running", "finished (REASON)", "failed (...)") and backend (cpu or cuda: the one that ran,
+    also under --backend auto; absent in files of older versions).  None when there is no file."""
+    path = os.path.join(os.fspath(output_dir), name + ".status")
+    try:
+        with open(path) as f:
+            text = f.read()
+    except FileNotFoundError:
+        return None
+    return dict(line.split(" ", 1) for line in text.splitlines() if " " in line)
 
 
 def continue_run(name, t_end, backend="auto", tillsim=None, output_dir="output", quiet=False, **kw):
