@@ -354,6 +354,13 @@ def summarise(c, shear, mean_fraction):
                 depth_m=[round(float(v), 4) for v in depth], mean_over_snapshots=len(crit))
 
 
+def _positive(text):
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be a positive number of seconds")
+    return v
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--small", action="store_true", help="a few hundred grains, short times (CPU test)")
@@ -379,12 +386,16 @@ def main(argv=None):
     ap.add_argument("--until-critical", action="store_true",
                     help="end the shear stage at the critical state (friction and porosity steady over the last "
                          "critical_window s, tested every critical_check s), at the latest at t_shear")
+    ap.add_argument("--critical-window", type=_positive, default=None, metavar="S",
+                    help="length of the critical-state test's window in s of shear (full: 2.5, --small: 0.2); the "
+                         "full run's porosity swings with a period of ~10 s, so a window of 10 s or more tests the "
+                         "trend rather than the phase of a swing (docs/results/README.md)")
     ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); "
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
     args = ap.parse_args(argv)
     c = config(args.small, n=args.grains, t_shear=args.t_shear, t_settle=args.t_settle,
-               t_consolidate=args.t_consolidate)
+               t_consolidate=args.t_consolidate, critical_window=args.critical_window)
     os.makedirs(args.workdir, exist_ok=True)
     os.chdir(args.workdir)
     figs = os.path.join("output", "figures")

@@ -290,6 +290,22 @@ def test_critical_state_history_is_the_test_at_every_row():
     assert shear_margin.critical_state_history(c, []) == dict(tested=0, passed=0, passed_at=[])
 
 
+def test_critical_window_option(tmp_path, capsys):
+    """--critical-window sets the test's window (a longer one for slow fluctuations); nonsense is an
+    argparse error naming the option, before anything runs."""
+    import shear_margin
+    for bad in ("0", "-1", "nan"):
+        with pytest.raises(SystemExit):
+            shear_margin.main(["--critical-window", bad, "--workdir", str(tmp_path / "w"), "--stage", "plots"])
+        assert "--critical-window" in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()
+    c = shear_margin.config(False, critical_window=10.0)
+    assert c["critical_window"] == 10.0 and shear_margin.config(False)["critical_window"] == 2.5
+    t = np.arange(0, 81) * 0.25 + 1e-4
+    rows = _rows(t, 0.9 + 0.0 * t, 0.4125 + 0.0 * t)
+    assert shear_margin.critical_state(c, rows)["window_snapshots"] == 41  # 10-20 s
+
+
 def test_pressure_gradient_small(workdir):
     d, exe = workdir  # reuses the consolidated packing of test_shear_margin_small when it ran first
     import pressure_gradient
