@@ -57,8 +57,10 @@ def same_state(a, b, ignore=("time/t_end",)):
 
 
 def read_status(path):
-    with open(path) as f:
-        lines = dict(line.split(" ", 1) for line in f.read().splitlines())
+    """tillsim.run.read_status of output/NAME.status, with every line present (never half-written)."""
+    from tillsim.run import read_status as read
+    lines = read(os.path.basename(path)[:-len(".status")], os.path.dirname(path))
+    assert lines is not None, path
     assert {"time", "t_end", "percent", "step", "last_file", "state", "backend"} <= set(lines), lines
     return lines
 

@@ -123,7 +123,7 @@ def test_shear_margin_resume(workdir):
     assert ran in ("cpu", "cuda") and w["backend"] == ran
     if ran == "cpu":  # (a machine with a GPU would add to the "cuda" seconds)
         assert set(by) == {"cuda", "cpu"} and by["cuda"] == 5.0 and by["cpu"] > 0
-    assert by["cuda"] + by["cpu"] == pytest.approx(w["wall_time_shear_s"], abs=0.11)
+    assert sum(by.values()) == pytest.approx(w["wall_time_shear_s"], abs=0.11)
 
 
 def test_shear_margin_until_critical(workdir, tmp_path):
