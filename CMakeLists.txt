@@ -78,10 +78,7 @@ target_compile_options(tillsim_options INTERFACE
 
 include(cmake/reliability.cmake)  # TILLSIM_SANITIZE, TILLSIM_FUZZ (the asan preset)
 
-if(TILLSIM_HAVE_CUDA)
-  add_subdirectory(cuda)
-endif()
-add_subdirectory(src)
+add_subdirectory(src)  # the libraries, bottom to top (cuda/ is added from there, between its layers)
 
 if(TILLSIM_BUILD_TESTS)
   enable_testing()

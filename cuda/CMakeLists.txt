@@ -7,12 +7,11 @@ add_library(tillsim_cuda STATIC
   reduce.cu           # wall force sum, max contact count (CUB)
   fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
   fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
-  watchdog.cu         # the watchdog's device scan (issue 7)
+  watchdog.cu         # the watchdog's device scan
 )
 target_include_directories(tillsim_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(tillsim_cuda PUBLIC tillsim_options CUDA::cudart)
-# The backend stages its uploads through GrainStorage and uses the host helpers of tillsim_core
-# (cell grid, messages); the two static libraries depend on each other, which CMake resolves.
-target_link_libraries(tillsim_cuda PRIVATE tillsim_core)
+# Below it: the model (host staging in GrainStorage, the cell grid, messages) and the CPU backend
+# (the reference watchdog scan names the grain when the device scan finds a problem).
+target_link_libraries(tillsim_cuda PUBLIC tillsim_cpu CUDA::cudart)
 set_target_properties(tillsim_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF POSITION_INDEPENDENT_CODE ON)
 target_compile_options(tillsim_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -Xcompiler=-Wall>)

@@ -1,37 +1,69 @@
-add_library(tillsim_core STATIC
-  backend_common.cpp
-  bench.cpp
-  driver.cpp
-  stop_criterion.cpp
-  contact_load.cpp
-  fluid.cpp
+# The host libraries, bottom to top. Each layer links only the layers below it:
+#
+#   tillsim           the program (main.cpp): command line, signal handlers
+#   tillsim_run       run driver, info, bench, VTK output
+#   tillsim_backends  make_backend(): the CPU backend, or CUDA when compiled in and usable
+#   tillsim_cuda      the CUDA backend (cuda/, only with TILLSIM_CUDA)
+#   tillsim_cpu       the CPU backend, the reference watchdog scan
+#   tillsim_model     state, file format, validation, time step, fluid helpers, host grain staging
+#
+# The physics (include/tillsim/physics/) is header-only and shared by every layer.
+
+add_library(tillsim_model STATIC
+  state.cpp
   format.cpp
   validate.cpp
-  watchdog.cpp
-  limits.cpp
-  info.cpp
   timestep.cpp
-  cpu_backend.cpp
+  stop_criterion.cpp
+  limits.cpp
+  fluid.cpp
+  contact_load.cpp
+  cell_grid.cpp
   grain_storage.cpp
-  state.cpp
 )
-target_include_directories(tillsim_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(tillsim_core PUBLIC tillsim_options OpenMP::OpenMP_CXX ZLIB::ZLIB)
+target_include_directories(tillsim_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
+
+add_library(tillsim_cpu STATIC
+  cpu_backend.cpp
+  watchdog.cpp
+)
+target_link_libraries(tillsim_cpu PUBLIC tillsim_model OpenMP::OpenMP_CXX)
+
 if(TILLSIM_HAVE_CUDA)
-  target_link_libraries(tillsim_core PUBLIC tillsim_cuda)
-  target_compile_definitions(tillsim_core PUBLIC TILLSIM_HAVE_CUDA=1)
+  add_subdirectory(${PROJECT_SOURCE_DIR}/cuda ${PROJECT_BINARY_DIR}/cuda)
 endif()
 
-# VTK output: the VTK library is used only by vtk_writer.cpp (a host file, never seen by nvcc).
-target_sources(tillsim_core PRIVATE pvd_series.cpp vtk_series.cpp vtk_convert.cpp vtk_fluid.cpp)
-if(TILLSIM_HAVE_VTK)
-  target_sources(tillsim_core PRIVATE vtk_writer.cpp)
-  target_link_libraries(tillsim_core PRIVATE VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML)
-  vtk_module_autoinit(TARGETS tillsim_core MODULES VTK::CommonCore VTK::CommonDataModel VTK::IOXML)
-else()
-  target_sources(tillsim_core PRIVATE vtk_unavailable.cpp)
+add_library(tillsim_backends STATIC backend_factory.cpp)
+target_link_libraries(tillsim_backends PUBLIC tillsim_cpu)
+if(TILLSIM_HAVE_CUDA)
+  target_link_libraries(tillsim_backends PUBLIC tillsim_cuda)
+  target_compile_definitions(tillsim_backends PUBLIC TILLSIM_HAVE_CUDA=1)
 endif()
+
+add_library(tillsim_run STATIC
+  driver.cpp
+  info.cpp
+  bench.cpp
+  pvd_series.cpp
+  vtk_series.cpp
+  vtk_convert.cpp
+  vtk_fluid.cpp
+)
+target_link_libraries(tillsim_run PUBLIC tillsim_backends)
+# VTK is used only by vtk_writer.cpp (a host file, never seen by nvcc).
+if(TILLSIM_HAVE_VTK)
+  target_sources(tillsim_run PRIVATE vtk_writer.cpp)
+  target_link_libraries(tillsim_run PRIVATE VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML)
+  vtk_module_autoinit(TARGETS tillsim_run MODULES VTK::CommonCore VTK::CommonDataModel VTK::IOXML)
+else()
+  target_sources(tillsim_run PRIVATE vtk_unavailable.cpp)
+endif()
+
+# Everything below the program, for the tests and tools.
+add_library(tillsim_core INTERFACE)
+target_link_libraries(tillsim_core INTERFACE tillsim_run)
 
 add_executable(tillsim main.cpp)
-target_link_libraries(tillsim PRIVATE tillsim_core CLI11::CLI11)
+target_link_libraries(tillsim PRIVATE tillsim_run CLI11::CLI11)
 set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

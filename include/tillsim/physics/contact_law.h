@@ -10,9 +10,9 @@ TILLSIM_HD inline Real contact_stiffness(Real E, Real ri, Real rj) { return E * 
 
 // Rotate a tangential displacement into the plane normal to n, keeping its length
 // ("corrected for contact rotation", paper eq. 2). m.
-TILLSIM_HD inline Vec3 rotate_history(Vec3 dt_old, Vec3 n) {
-  const Real len_old = norm(dt_old);
-  Vec3 t = dt_old - dot(dt_old, n) * n;
+TILLSIM_HD inline Vec3 rotate_history(Vec3 delta_t_old, Vec3 n) {
+  const Real len_old = norm(delta_t_old);
+  Vec3 t = delta_t_old - dot(delta_t_old, n) * n;
   const Real len_new = norm(t);
   if (len_new > Real(0)) return (len_old / len_new) * t;
   return {0, 0, 0};
@@ -30,8 +30,8 @@ struct ContactOutcome {
 //  k        stiffness, N/m (normal and tangential)
 //  lever    distance from i's centre to the contact point, m
 //  vc       velocity of i's surface relative to the partner's at the contact, m/s
-//  dt_old   tangential displacement carried from the last step (zero for a new contact), m
-TILLSIM_HD inline ContactOutcome contact_law(Vec3 n, Real delta, Real k, Real lever, Vec3 vc, Vec3 dt_old,
+//  delta_t_old  tangential displacement carried from the last step (zero for a new contact), m
+TILLSIM_HD inline ContactOutcome contact_law(Vec3 n, Real delta, Real k, Real lever, Vec3 vc, Vec3 delta_t_old,
                                              const Material& mat, Real dt) {
   // Normal force; the optional viscous term can never make the contact attractive.
   const Real vn = dot(vc, n);
@@ -40,7 +40,7 @@ TILLSIM_HD inline ContactOutcome contact_law(Vec3 n, Real delta, Real k, Real le
 
   // Tangential history: rotate, then accumulate the tangential relative displacement.
   const Vec3 vt = vc - vn * n;
-  Vec3 d = rotate_history(dt_old, n) + dt * vt;
+  Vec3 d = rotate_history(delta_t_old, n) + dt * vt;
   Vec3 ft = -k * d;
   const Real ft_len = norm(ft);
   const Real ft_max = mat.mu * fn;

@@ -1,14 +1,10 @@
-// Backend-independent helpers: the cell grid, messages, and backend selection.
+// Backend-independent helpers: the contact cell grid and the contact-overflow message.
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
-#include "cpu_backend.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
-#if defined(TILLSIM_HAVE_CUDA)
-#include "cuda_backend.h"
-#endif
 
 namespace tillsim {
 
@@ -46,24 +42,6 @@ std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t 
     << max_contacts << " (the history holds this step's contacts and those of the step before together): raise "
     << "max_contacts in the input, or check for large overlaps (time step too large?)";
   return m.str();
-}
-
-std::unique_ptr<Backend> make_backend(const std::string& kind, int device) {
-  if (kind == "cpu") return std::make_unique<CpuBackend>();
-  if (kind == "cuda" || kind == "auto") {
-#if defined(TILLSIM_HAVE_CUDA)
-    std::string why;
-    if (cuda_backend_usable(device, &why)) return make_cuda_backend(device);
-    if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
-    return std::make_unique<CpuBackend>();
-#else
-    (void)device;
-    if (kind == "cuda")
-      throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
-    return std::make_unique<CpuBackend>();
-#endif
-  }
-  throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");
 }
 
 }  // namespace tillsim

@@ -1,0 +1,29 @@
+// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable.
+#include "cpu_backend.h"
+#include "tillsim/backend.h"
+#include "tillsim/error.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
+
+namespace tillsim {
+
+std::unique_ptr<Backend> make_backend(const std::string& kind, int device) {
+  if (kind == "cpu") return std::make_unique<CpuBackend>();
+  if (kind == "cuda" || kind == "auto") {
+#if defined(TILLSIM_HAVE_CUDA)
+    std::string why;
+    if (cuda_backend_usable(device, &why)) return make_cuda_backend(device);
+    if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
+    return std::make_unique<CpuBackend>();
+#else
+    (void)device;
+    if (kind == "cuda")
+      throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
+    return std::make_unique<CpuBackend>();
+#endif
+  }
+  throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");
+}
+
+}  // namespace tillsim
