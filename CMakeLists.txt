@@ -69,7 +69,7 @@ elseif(NOT TILLSIM_PRECISION STREQUAL "double")
 endif()
 # No floating-point contraction: a fused multiply-add rounds `a*b + c*d` differently from
 # `c*d + a*b`, which would break the exact antisymmetry of a contact's two history copies and
-# CPU-GPU agreement (PHYSICS.md).
+# CPU-GPU agreement (docs/physics.md).
 target_compile_options(tillsim_options INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
   $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>

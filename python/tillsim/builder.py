@@ -509,7 +509,7 @@ class Simulation:
 
     # ---- derived numbers and output -----------------------------------------------------------
     def critical_dt(self):
-        """sqrt(m_min / k_max) with k_max = E pi r_max (PHYSICS.md, 'Critical step')."""
+        """sqrt(m_min / k_max) with k_max = E pi r_max (docs/physics.md, 'Equations of motion')."""
         if not len(self.radius):
             raise ValueError("n: no grains yet (call add_random_grains)")
         m_min = 4.0 / 3.0 * math.pi * float(self.radius.min()) ** 3 * self.rho_s

@@ -5,7 +5,7 @@
 //
 // Grid: nx x ny x nz cells covering the domain box, cell-centred values, cell (i, j, k) at index
 // (k ny + j) nx + i, centre origin + (i + 1/2, j + 1/2, k + 1/2) h.
-// Equation (seed eq. 5 multiplied by beta_f phi eta; PHYSICS.md "Pore pressure"), for the excess
+// Equation (seed eq. 5 multiplied by beta_f phi eta; docs/physics.md "Pore pressure"), for the excess
 // pressure p with p_total = p + G.(x - origin):
 //   beta_f phi eta dp/dt = div(k grad p_total) - eta/(1-phi) (dphi/dt + vbar.grad phi)
 // (G constant, so dp_total/dt = dp/dt; div(k G) is non-zero where k varies along G.)
@@ -442,7 +442,7 @@ TILLSIM_HD inline Vec3 fluid_total_gradient_at(Vec3 x, const FluidGrid& g, const
 }
 
 // Grid -> grain: fluid force on the grain in slot s, f = -V grad p_total - rho_f V g (seepage plus
-// buoyancy; p is the excess pressure, PHYSICS.md "Fluid force on a grain"). N
+// buoyancy; p is the excess pressure, docs/physics.md "Fluid force on a grain"). N
 TILLSIM_HD inline Vec3 grain_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidParams& fp,
                                          const FluidView& f, Vec3 gravity) {
   const Real r = gv.r[s];
