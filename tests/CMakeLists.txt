@@ -24,15 +24,34 @@ include(GoogleTest)
 # cores they oversubscribe. Tests that need several threads set them themselves.
 set(TILLSIM_TEST_OMP_THREADS "1" CACHE STRING "OMP_NUM_THREADS of each test process")
 
-# tillsim_add_test(name): tests/name.cpp linked to the engine, cases registered with ctest.
-# PRE_TEST discovery lists the cases when ctest runs, so building never runs a test binary.
+# tillsim_add_test(name [LABEL label] [GPU_CASES filter]): tests/name.cpp linked to the engine,
+# cases registered with ctest. PRE_TEST discovery lists the cases when ctest runs, so building never
+# runs a test binary. LABEL labels every case of the binary; GPU_CASES (a --gtest_filter pattern)
+# picks the cases that run on the CUDA backend, which get the label "gpu-backend".
+# GPU labels: "gpu" for the binaries that test the CUDA backend only (they skip without a GPU),
+# "gpu-backend" for the CUDA cases of the suites that run every backend. `ctest -L gpu` (a regular
+# expression) runs both, `ctest -L '^gpu$'` the GPU-only binaries, `ctest -LE gpu` the CPU cases.
 function(tillsim_add_test name)
+  cmake_parse_arguments(arg "" "LABEL;GPU_CASES" "" ${ARGN})
   add_executable(${name} ${name}.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE tillsim_core GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=${TILLSIM_TEST_OMP_THREADS}")
+  set(env "OMP_NUM_THREADS=${TILLSIM_TEST_OMP_THREADS}")
+  if(arg_GPU_CASES)
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 TEST_FILTER "${arg_GPU_CASES}"
+                         PROPERTIES ENVIRONMENT "${env}" LABELS gpu-backend)
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 TEST_FILTER "-${arg_GPU_CASES}"
+                         PROPERTIES ENVIRONMENT "${env}")
+  elseif(arg_LABEL)
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                         PROPERTIES ENVIRONMENT "${env}" LABELS "${arg_LABEL}")
+  else()
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${env}")
+  endif()
 endfunction()
+
+# The CUDA-instantiated cases of the backend-parametrised suites (parameter "cuda" or "cuda:GATHER").
+set(TILLSIM_CUDA_CASES "*/cuda:*/cuda_*")
 
 tillsim_add_test(test_contact_law)
 tillsim_add_test(test_history_column)
@@ -41,7 +60,7 @@ tillsim_add_test(test_collision)
 tillsim_add_test(test_resting_grain)
 tillsim_add_test(test_top_wall)
 tillsim_add_test(test_restart)
-tillsim_add_test(test_backend_conformance)
+tillsim_add_test(test_backend_conformance GPU_CASES "${TILLSIM_CUDA_CASES}")
 tillsim_add_test(test_format)
 tillsim_add_test(test_stop_criterion)
 tillsim_add_test(test_snapshot_schedule)
@@ -51,9 +70,9 @@ tillsim_add_test(test_bench)
 # python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.
 add_executable(format_roundtrip_tool format_roundtrip_tool.cpp)
 target_link_libraries(format_roundtrip_tool PRIVATE tillsim_core)
-tillsim_add_test(test_cuda_parity)
-tillsim_add_test(test_cuda_fluid_parity)  # CPU-GPU parity of the fluid stage (skips without a GPU)
-tillsim_add_test(test_fluid)
+tillsim_add_test(test_cuda_parity LABEL gpu)  # CPU-GPU parity of the grain step (skips without a GPU)
+tillsim_add_test(test_cuda_fluid_parity LABEL gpu)  # CPU-GPU parity of the fluid stage (skips without a GPU)
+tillsim_add_test(test_fluid GPU_CASES "${TILLSIM_CUDA_CASES}")
 find_package(Eigen3 QUIET NO_MODULE)
 if(TARGET Eigen3::Eigen)  # host-side reference solve of the fluid system
   target_link_libraries(test_fluid PRIVATE Eigen3::Eigen)
@@ -69,12 +88,12 @@ if(TILLSIM_HAVE_VTK)
   target_link_libraries(vtk_bench_tool PRIVATE tillsim_core)
 endif()
 
-# Reliability (issue 7): the validation table runs the program itself; the watchdog and memory
-# limits; the fuzz regressions replayed by the ordinary build (tests/fuzz/).
+# Reliability: the validation table runs the program itself; the watchdog and memory limits; the
+# fuzz regressions replayed by the ordinary build (tests/fuzz/).
 tillsim_add_test(test_validation_table)
 target_compile_definitions(test_validation_table PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>")
 add_dependencies(test_validation_table tillsim)
-tillsim_add_test(test_watchdog)
+tillsim_add_test(test_watchdog GPU_CASES "Watchdog.EveryBackendFindsTheSameProblems")  # CPU and CUDA in one case
 tillsim_add_test(test_fuzz_regressions)
 target_compile_definitions(test_fuzz_regressions PRIVATE TILLSIM_FUZZ_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
 if(TILLSIM_FUZZ)

@@ -287,7 +287,7 @@ def record_shear_series(c, shear_name, path):
     """Per shear snapshot: t (s), shear strain V_sh t / H, friction of the driven layer and of the
     base, effective normal stress (Pa), bulk porosity, written to `path` (json) and merged with the
     rows already there, so the record survives snapshots that a chunked run leaves on another
-    machine (tools/gpu-shear-margin returns only the newest ones).  Rows already recorded are not
+    machine (when only the newest ones are copied back).  Rows already recorded are not
     computed again (a new shear stage deletes the record).  Returns the rows by time."""
     rows = {}
     if os.path.exists(path):

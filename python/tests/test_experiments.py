@@ -61,8 +61,8 @@ def test_shear_margin_driven_grains_never_meet(workdir):
 
 
 def restored_workdir(d, w):
-    """A work dir w holding only the consolidated packing of test_shear_margin_small's run in d (as
-    tools/gpu-shear-margin restores one from .sm-state on a fresh machine); skips without it."""
+    """A work dir w holding only the consolidated packing of test_shear_margin_small's run in d (as a run
+    continued on another machine starts from); skips without it."""
     import shutil
     from tillsim.run import snapshot_paths
     cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
@@ -79,8 +79,8 @@ def small_run_args(exe, w, *extra):
 
 
 def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
-    """A work dir holding only the consolidated snapshot (as tools/gpu-shear-margin restores one
-    from .sm-state on a fresh machine) shears without settling again."""
+    """A work dir holding only the consolidated snapshot (as a run continued on another
+    machine starts from) shears without settling again."""
     d, exe = workdir
     import shear_margin
     from tillsim.run import snapshot_paths
