@@ -17,9 +17,15 @@
 namespace tillsim {
 namespace {
 
+// Replays every input of TILLSIM_FUZZ_DIR/sub; returns how many there were (-1: no such folder).
 int replay(const std::string& sub, int* accepted) {
+  const std::filesystem::path dir = std::filesystem::path(TILLSIM_FUZZ_DIR) / sub;
+  if (!std::filesystem::is_directory(dir)) {
+    ADD_FAILURE() << dir << " is not a folder";
+    return -1;
+  }
   int n = 0;
-  for (const auto& e : std::filesystem::directory_iterator(std::string(TILLSIM_FUZZ_DIR) + "/" + sub)) {
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
     if (!e.is_regular_file() || e.path().filename().string()[0] == '.' || e.path().extension() == ".md") continue;
     const std::string p = e.path().string();
     SCOPED_TRACE(p);
@@ -38,15 +44,20 @@ int replay(const std::string& sub, int* accepted) {
   return n;
 }
 
+// The committed seed corpus (tests/fuzz/make_corpus.py writes it): two valid files and ten
+// damaged variants. An empty or missing corpus fails here instead of passing with nothing replayed.
 TEST(FuzzRegressions, SeedCorpus) {
   int ok = 0;
-  EXPECT_GE(replay("corpus", &ok), 8);
-  EXPECT_GE(ok, 2);  // the valid seeds
+  EXPECT_GE(replay("corpus", &ok), 12) << "the seed corpus is incomplete: run tests/fuzz/make_corpus.py";
+  EXPECT_EQ(ok, 2);  // valid_grains.bin and valid_fluid.bin
 }
 
+// Crash inputs kept after their fix; the folder holds at least its README, so a wrong
+// TILLSIM_FUZZ_DIR fails here. No input in it is fine: the fuzzer has found no crash yet.
 TEST(FuzzRegressions, EveryCrashFoundStaysFixed) {
   int ok = 0;
-  replay("regressions", &ok);
+  EXPECT_GE(replay("regressions", &ok), 0);
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(TILLSIM_FUZZ_DIR) / "regressions" / "README.md"));
 }
 
 }  // namespace

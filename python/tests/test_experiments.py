@@ -22,11 +22,19 @@ def workdir(tmp_path_factory):
     os.chdir(cwd)
 
 
-def test_shear_margin_small(workdir):
+@pytest.fixture(scope="module")
+def small_run(workdir):
+    """The whole --small shear-margin experiment (settle, consolidate, shear, plots) in the module's
+    work dir, run once for every test that reads its files: (work dir, tillsim, files it made)."""
     d, exe = workdir
     import shear_margin
     out = shear_margin.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
                              "--workdir", str(d)])
+    return d, exe, out
+
+
+def test_shear_margin_small(small_run):
+    d, exe, out = small_run
     names = {os.path.basename(p) for p in out}
     for stem in ("fig2", "stress_strain", "porosity_time", "profiles"):
         assert f"shear_margin_small-{stem}.png" in names and f"shear_margin_small-{stem}.pdf" in names
@@ -38,16 +46,13 @@ def test_shear_margin_small(workdir):
     assert 0 <= h["passed"] <= h["tested"] and len(h["passed_at"]) == h["passed"]
 
 
-def test_shear_margin_driven_grains_never_meet(workdir):
+def test_shear_margin_driven_grains_never_meet(small_run):
     """Driven grains of different prescribed v_x are more than a contact apart in y (periodic)."""
-    d, exe = workdir
+    d, exe, _ = small_run
     import shear_margin
     import numpy as np
     import tillsim.format as tf
-    path = d / "input" / "shear_margin_small-shear.bin"
-    if not path.exists():
-        pytest.skip("needs the shear input of test_shear_margin_small")
-    s = tf.read(str(path))
+    s = tf.read(str(d / "input" / "shear_margin_small-shear.bin"))
     c = shear_margin.config(True)
     driven = (s["grains/flags"] & shear_margin.FLAG_DRIVEN) != 0
     y, r = s["grains/x"][driven, 1], s["grains/radius"][driven]
@@ -61,13 +66,12 @@ def test_shear_margin_driven_grains_never_meet(workdir):
 
 
 def restored_workdir(d, w):
-    """A work dir w holding only the consolidated packing of test_shear_margin_small's run in d (as a run
-    continued on another machine starts from); skips without it."""
+    """A work dir w holding only the consolidated packing of the small run in d (as a run continued
+    on another machine starts from)."""
     import shutil
     from tillsim.run import snapshot_paths
     cons = snapshot_paths("shear_margin_small-consolidate", str(d / "output"))
-    if not cons:
-        pytest.skip("needs the consolidated packing of test_shear_margin_small")
+    assert cons, "the small run left no consolidated packing"
     (w / "output").mkdir(parents=True)
     shutil.copy(cons[-1], w / "output")
     return w
@@ -78,10 +82,10 @@ def small_run_args(exe, w, *extra):
             "--stage", "run", *extra]
 
 
-def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
+def test_shear_margin_from_a_restored_packing(small_run, tmp_path):
     """A work dir holding only the consolidated snapshot (as a run continued on another
     machine starts from) shears without settling again."""
-    d, exe = workdir
+    d, exe, _ = small_run
     import shear_margin
     from tillsim.run import snapshot_paths
     w = restored_workdir(d, tmp_path / "restored")
@@ -90,15 +94,17 @@ def test_shear_margin_from_a_restored_packing(workdir, tmp_path):
     assert not snapshot_paths("shear_margin_small-settle", str(w / "output"))
 
 
-def test_shear_margin_resume(workdir):
+def test_shear_margin_resume(small_run, tmp_path):
     """--resume continues the shear stage from its newest snapshot (a run in chunks); wall times add up."""
-    d, exe = workdir
+    import shutil
+    src, exe, _ = small_run
+    d = tmp_path / "resumed"  # a copy: the small run's files stay as the other tests expect them
+    shutil.copytree(src, d)
     import shear_margin
     from tillsim.run import read_status, snapshot_paths
     import tillsim.format as tf
     out_dir = str(d / "output")
-    if not snapshot_paths("shear_margin_small-shear", out_dir):
-        pytest.skip("needs the shear stage of test_shear_margin_small")
+    assert snapshot_paths("shear_margin_small-shear", out_dir)
     before = snapshot_paths("shear_margin_small-shear", out_dir)
     t_before = float(tf.read(before[-1])["time/t"])
     times = d / "output" / "figures" / "shear_margin_small-wall_time.json"
@@ -126,16 +132,15 @@ def test_shear_margin_resume(workdir):
     assert sum(by.values()) == pytest.approx(w["wall_time_shear_s"], abs=0.11)
 
 
-def test_shear_margin_until_critical(workdir, tmp_path):
+def test_shear_margin_until_critical(small_run, tmp_path):
     """--until-critical shears in chunks of critical_check s (exact restarts: the same grains as the
     one-piece run of test_shear_margin_small) and ends on the critical-state test or at t_shear."""
-    d, exe = workdir
+    d, exe, _ = small_run
     import shear_margin
     import tillsim.format as tf
     from tillsim.run import snapshot_paths
     one_piece = snapshot_paths("shear_margin_small-shear", str(d / "output"))
-    if not one_piece:
-        pytest.skip("needs the run of test_shear_margin_small")
+    assert len(one_piece) > 5
     w = restored_workdir(d, tmp_path / "critical")
     shear_margin.main(small_run_args(exe, w, "--until-critical"))
     c = shear_margin.config(True)
@@ -171,10 +176,10 @@ def test_shear_margin_until_critical(workdir, tmp_path):
         assert snapshot_paths("shear_margin_small-shear", str(w / "output")) == [p for p in chunked if os.path.exists(p)]
 
 
-def test_shear_margin_stops_at_the_critical_state(workdir, tmp_path, monkeypatch):
+def test_shear_margin_stops_at_the_critical_state(small_run, tmp_path, monkeypatch):
     """The chunk loop ends when the test says critical (here: a stand-in test, critical from 0.2 s),
     and a resumed run that had reached it runs no further chunk."""
-    d, exe = workdir
+    d, exe, _ = small_run
     import shear_margin
     from tillsim.run import snapshot_paths
     w = restored_workdir(d, tmp_path / "stops")
@@ -216,9 +221,9 @@ def test_a_new_shear_does_not_overwrite_an_earlier_one(tmp_path, monkeypatch):
     assert not snaps[0].exists()
 
 
-def test_a_new_shear_starts_a_new_record(workdir, tmp_path):
+def test_a_new_shear_starts_a_new_record(small_run, tmp_path):
     """The shear-series record of an earlier shear stage does not survive into a new one."""
-    d, exe = workdir
+    d, exe, _ = small_run
     import shear_margin
     w = restored_workdir(d, tmp_path / "record")
     series = w / "output" / "figures" / "shear_margin_small-shear_series.json"
@@ -306,8 +311,8 @@ def test_critical_window_option(tmp_path, capsys):
     assert shear_margin.critical_state(c, rows)["window_snapshots"] == 41  # 10-20 s
 
 
-def test_pressure_gradient_small(workdir):
-    d, exe = workdir  # reuses the consolidated packing of test_shear_margin_small when it ran first
+def test_pressure_gradient_small(small_run):
+    d, exe, _ = small_run  # shears the consolidated packing of the small shear-margin run
     import pressure_gradient
     out = pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
                                   "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
