@@ -1,4 +1,4 @@
-# Sanitizers and fuzzing (issue 7), both off by default; the `asan` preset turns both on with clang.
+# Sanitizers and fuzzing, both off by default; the `asan` preset turns both on with clang.
 #   TILLSIM_SANITIZE: AddressSanitizer + UndefinedBehaviorSanitizer on every tillsim target.
 #   TILLSIM_FUZZ: the libFuzzer harness tests/fuzz/fuzz_format and its bounded ctest run (needs a
 #                 compiler with -fsanitize=fuzzer, i.e. clang; refused with a message otherwise).

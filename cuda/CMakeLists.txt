@@ -7,7 +7,7 @@ add_library(tillsim_cuda STATIC
   reduce.cu           # wall force sum, max contact count (CUB)
   fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
   fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
-  watchdog.cu         # the watchdog's device scan (issue 7)
+  watchdog.cu         # the watchdog's device scan
 )
 target_include_directories(tillsim_cuda PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_cuda PUBLIC tillsim_options CUDA::cudart)

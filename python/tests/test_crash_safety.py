@@ -1,4 +1,4 @@
-"""Crash safety (issue 7): a run killed with SIGKILL at random moments always leaves its newest
+"""Crash safety: a run killed with SIGKILL at random moments always leaves its newest
 snapshot intact, and a restart from it reproduces the uninterrupted run's next snapshot bit for
 bit (CPU backend); SIGTERM ends a run cleanly with a final snapshot."""
 import glob

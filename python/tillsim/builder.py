@@ -9,8 +9,7 @@
     sim.set_time(t_end=0.5, file_dt=0.05)
     sim.write()                       # -> input/settle.bin
 
-Every setter checks its arguments and raises ValueError naming the parameter.  The fuller Python
-API is a later issue; this covers what the README example and the tests need.
+Every setter checks its arguments and raises ValueError naming the parameter.
 """
 
 import math

@@ -1,0 +1,81 @@
+"""The examples of README.md work as written: the Python blocks run, in order and in one namespace,
+in a scratch directory; in the shell blocks every `tillsim` command line uses a subcommand and
+options the program knows, every preset exists, and every script named is in the repository."""
+import json
+import os
+import pathlib
+import re
+import shlex
+import shutil
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+README = ROOT / "README.md"
+
+
+def blocks(lang):
+    return re.findall(r"^```" + lang + r"\n(.*?)^```", README.read_text(), re.M | re.S)
+
+
+def shell_commands():
+    """Each command of the shell blocks as a word list (comments dropped, `&&` chains split)."""
+    for code in blocks("sh"):
+        for line in code.splitlines():
+            for part in re.split(r"&&", line):
+                words = shlex.split(part, comments=True)
+                if words:
+                    yield words
+
+
+def test_readme_has_examples():
+    assert len(blocks("python")) >= 4 and len(list(shell_commands())) >= 8
+
+
+def test_readme_python_examples_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "python").symlink_to(ROOT / "python")  # the first block's sys.path.insert(0, "python")
+    ns = {}
+    for k, code in enumerate(blocks("python")):
+        # The reading example opens a snapshot of a finished run: a snapshot has the layout of the
+        # input it was run from, so the input written by the first example stands in for it.
+        for snap in re.findall(r'"(output/([A-Za-z0-9_.-]+)\.output\d+\.bin)"', code):
+            os.makedirs("output", exist_ok=True)
+            shutil.copy(f"input/{snap[1]}.bin", snap[0])
+        exec(compile(code, f"README.md, Python example {k + 1}", "exec"), ns)
+    assert os.path.exists("input/mybox.bin")
+    assert ns["s"]["grains/x"].shape == (1500, 3)
+    assert len(ns["sw"].tasks) == 6 and len(json.load(open("input/grad.sweep.json"))["tasks"]) == 6
+    assert os.path.exists("grad.sbatch")
+    ns["sim"].write("input/mybox-fluid.bin")  # the pore-water settings make a valid input too
+    assert "fluid/grid" in ns["tf"].read("input/mybox-fluid.bin")
+
+
+def test_readme_tillsim_command_lines_use_known_options():
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    lines = [w[1:] for w in shell_commands() if w[0].endswith("bin/tillsim")]
+    assert len(lines) >= 6
+    for args in lines:
+        r = subprocess.run([exe, args[0], "--help"], capture_output=True, text=True)
+        assert r.returncode == 0, (args, r.stderr)
+        for a in args[1:]:
+            if a.startswith("--"):
+                assert re.search(r"(^|\s)" + re.escape(a.split("=")[0]) + r"\b", r.stdout), (args, a)
+
+
+def test_readme_presets_and_scripts_exist():
+    presets = json.load(open(ROOT / "CMakePresets.json"))
+    names = {kind: {p["name"] for p in presets.get(kind + "Presets", [])} for kind in ("configure", "build", "test")}
+    used = 0
+    for w in shell_commands():
+        if w[0] in ("cmake", "ctest") and "--preset" in w:
+            kind = "test" if w[0] == "ctest" else ("build" if "--build" in w else "configure")
+            assert w[w.index("--preset") + 1] in names[kind], w
+            used += 1
+        for word in w:
+            if re.match(r"^(python|\.ci|tools)/", word):
+                assert (ROOT / word).exists(), word
+    assert used >= 3
