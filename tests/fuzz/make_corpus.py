@@ -56,9 +56,15 @@ s2["history/offset"] = np.array([0, 3, 3, 3, 3], dtype=np.uint64)
 s2["history/partner"] = np.array([7, 0, 0xFFFFFFF5], dtype=np.uint32)
 s2["history/delta_t"] = np.zeros((3, 3))
 tf.write(os.path.join(out, "history_bad.bin"), s2, check=False)
-s3 = dict(s)
-s3["material/E"] = np.float32(1e8)
-tf.write(os.path.join(out, "dtype_f32.bin"), s3, check=False)
+# material/E as f32: the writer converts known sections to their dtype, so write it under an unknown
+# name of the same length and rename it in the section header (the CRC covers the payload only).
+s3 = {k: v for k, v in s.items() if k != "material/E"}
+s3["material/e"] = np.float32(1e8)
+f32 = os.path.join(out, "dtype_f32.bin")
+tf.write(f32, s3, check=False)
+raw = open(f32, "rb").read()
+assert raw.count(b"material/e\0") == 1
+put("dtype_f32.bin", raw.replace(b"material/e\0", b"material/E\0"))
 s4 = dict(s)
 s4["grains/radius"] = np.array([-1.0, np.nan, 0.0, 1e308])
 tf.write(os.path.join(out, "radius_bad.bin"), s4, check=False)
