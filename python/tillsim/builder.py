@@ -9,8 +9,7 @@
     sim.set_time(t_end=0.5, file_dt=0.05)
     sim.write()                       # -> input/settle.bin
 
-Every setter checks its arguments and raises ValueError naming the parameter.  The fuller Python
-API is a later issue; this covers what the README example and the tests need.
+Every setter checks its arguments and raises ValueError naming the parameter.
 """
 
 import math
@@ -509,7 +508,7 @@ class Simulation:
 
     # ---- derived numbers and output -----------------------------------------------------------
     def critical_dt(self):
-        """sqrt(m_min / k_max) with k_max = E pi r_max (PHYSICS.md, 'Critical step')."""
+        """sqrt(m_min / k_max) with k_max = E pi r_max (docs/physics.md, 'Equations of motion')."""
         if not len(self.radius):
             raise ValueError("n: no grains yet (call add_random_grains)")
         m_min = 4.0 / 3.0 * math.pi * float(self.radius.min()) ** 3 * self.rho_s
