@@ -2,6 +2,14 @@ add_library(tillsim_core STATIC
   backend_common.cpp
   bench.cpp
   driver.cpp
+  run/output_schedule.cpp
+  run/progress.cpp
+  run/run.cpp
+  run/run_setup.cpp
+  run/snapshot_writer.cpp
+  run/status_file.cpp
+  run/stop_rules.cpp
+  run/watchdog_guard.cpp
   stop_criterion.cpp
   contact_load.cpp
   fluid.cpp

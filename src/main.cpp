@@ -1,5 +1,7 @@
 // The tillsim program: run | info | vtk | bench.
 #include <CLI/CLI.hpp>
+#include <atomic>
+#include <csignal>
 #include <iostream>
 
 #include "tillsim/driver.h"
@@ -11,6 +13,14 @@
 #include "tillsim/bench.h"
 #define TILLSIM_HAVE_BENCH 1
 #endif
+
+namespace {
+
+// The signal that asked the run to stop (0: none); the run reads it after every chunk of steps.
+std::atomic<int> g_stop_signal{0};
+extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace tillsim;
@@ -74,6 +84,9 @@ int main(int argc, char** argv) {
       if (run.vtk_ascii) run.vtk = true;
       // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
       // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
+      run.stop_signal = &g_stop_signal;
+      std::signal(SIGINT, on_stop_signal);
+      std::signal(SIGTERM, on_stop_signal);
       const RunSummary sum = run_simulation(run);
       if (sum.signal) return 128 + sum.signal;
       if (sum.stop_reason == "wall limit") {

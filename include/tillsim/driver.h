@@ -1,5 +1,6 @@
 // The run driver: time loop, output cadence, stop criteria, progress and status.
 #pragma once
+#include <atomic>
 #include <optional>
 #include <string>
 
@@ -20,6 +21,10 @@ struct RunOptions {
   bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
   double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
                                      // since stepping began (checked every 200 steps)
+  // Nonzero: a stop request, e.g. the SIGINT/SIGTERM the program caught (main.cpp installs the
+  // handlers); the run ends with a final snapshot and RunSummary::signal set to the value. Read
+  // after every chunk of 200 steps; null: no stop requests.
+  const std::atomic<int>* stop_signal = nullptr;
 };
 
 // Exit status of `tillsim run` for a run stopped at --max-wall: incomplete, continue it from its

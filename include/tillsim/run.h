@@ -1,0 +1,60 @@
+// A run of the simulation, made of its parts: the input read and checked, the backend, the
+// output schedule, the snapshot writer, the watchdog guard, the stop rules and the progress lines.
+// run_simulation (tillsim/driver.h) is Run(opt).execute().
+#pragma once
+#include <memory>
+#include <string>
+
+#include "tillsim/backend.h"
+#include "tillsim/driver.h"
+#include "tillsim/run/output_schedule.h"
+#include "tillsim/run/progress.h"
+#include "tillsim/run/snapshot_writer.h"
+#include "tillsim/run/status_file.h"
+#include "tillsim/run/stop_rules.h"
+#include "tillsim/run/watchdog_guard.h"
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+// The input of opt.input with the options applied (--t-end, the time step), checked; throws
+// InputError naming what is wrong.
+State load_run_input(const RunOptions& opt);
+
+// The backend asked for, or the CPU under auto when it cannot run the state's pore-pressure
+// stage; throws RunError when the one asked for cannot.
+std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s);
+
+class Run {
+ public:
+  // Reads and checks the input, chooses the backend and uploads the state to it; throws
+  // InputError or RunError before any output is written.
+  explicit Run(const RunOptions& opt);
+  ~Run();
+  Run(const Run&) = delete;
+  Run& operator=(const Run&) = delete;
+
+  // Steps to the end time or a stop rule, writing the snapshots on the schedule and a final one;
+  // throws RunError when the run fails (the watchdog, a step, the disk).
+  RunSummary execute();
+
+ private:
+  // Steps to time t_next (s) in chunks; the stop rule that ended it early, if any.
+  std::optional<StopRequest> advance_to(double t_next, StopRules& rules, ProgressLine& progress);
+  // One chunk of k steps, then the watchdog; updates t_ and step_.
+  BackendStatus advance_chunk(int64_t k);
+  void finish(RunClock::time_point t0, int64_t step0);
+
+  RunOptions opt_;
+  State s_;
+  std::unique_ptr<Backend> backend_;
+  std::unique_ptr<StatusFile> status_;
+  std::unique_ptr<SnapshotWriter> snapshots_;
+  std::unique_ptr<WatchdogGuard> watchdog_;
+  FluidSolveWarnings fluid_warnings_;
+  RunSummary sum_;
+  double t_ = 0;      // backend's time after the last chunk, s
+  int64_t step_ = 0;  // backend's step after the last chunk
+};
+
+}  // namespace tillsim

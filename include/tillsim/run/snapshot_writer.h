@@ -1,0 +1,36 @@
+// The snapshot writer of a run: the backend's state as the next NAME.outputNNNNN.bin, the VTK
+// frames beside it (--vtk) and the status file naming it.
+#pragma once
+#include <memory>
+#include <string>
+
+#include "tillsim/backend.h"
+#include "tillsim/run/status_file.h"
+#include "tillsim/state.h"
+
+namespace tillsim {
+
+class VtkRunWriter;
+struct RunOptions;
+
+class SnapshotWriter {
+ public:
+  // `s`: the run's host state as uploaded (its step and file_index tell a fresh run from a
+  // continued one, for the VTK series). The backend and status file must outlive the writer.
+  SnapshotWriter(Backend& backend, const StatusFile& status, const RunOptions& opt, const State& s);
+  ~SnapshotWriter();
+  // Downloads the backend's state into `s` and writes it as snapshot s.time.file_index (which it
+  // counts on: the file records the index of the next snapshot to write).
+  void write(State& s);
+  // The newest snapshot written, empty before the first.
+  const std::string& last_file() const { return last_file_; }
+
+ private:
+  Backend& backend_;
+  const StatusFile& status_;
+  std::string output_dir_;
+  std::unique_ptr<VtkRunWriter> vtk_;
+  std::string last_file_;
+};
+
+}  // namespace tillsim

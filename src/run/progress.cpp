@@ -1,0 +1,51 @@
+#include "tillsim/run/progress.h"
+
+#include <cmath>
+#include <cstdio>
+#include <iomanip>
+#include <sstream>
+
+#include "tillsim/driver.h"
+
+namespace tillsim {
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  const long t = long(s + 0.5);
+  std::ostringstream m;
+  m << t / 3600 << ':' << std::setw(2) << std::setfill('0') << (t / 60) % 60 << ':' << std::setw(2) << t % 60;
+  return m.str();
+}
+
+ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0)
+    : quiet_(quiet), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
+
+void ProgressLine::update(RunClock::time_point now, double t, double t_end, double dt, int64_t step) {
+  if (quiet_ || std::chrono::duration<double>(now - last_).count() < interval_s_) return;
+  last_ = now;
+  const double wall = std::chrono::duration<double>(now - t0_).count();
+  const double sps = double(step - step0_) / wall;
+  const double eta = (t_end - t) / dt / sps;
+  std::fprintf(stderr, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s\n", t, 100.0 * t / t_end, sps,
+               format_duration(eta).c_str());
+}
+
+void FluidSolveWarnings::update(const BackendStatus& st) {
+  if (st.fluid_unconverged_total <= reported_) return;
+  std::fprintf(stderr,
+               "tillsim: warning: fluid pressure solve did not converge at step %lld (scaled residual %.3g "
+               "after %d sweeps; %lld unconverged fluid steps so far, %d in a row)\n",
+               static_cast<long long>(st.step), double(st.fluid_residual), st.fluid_iterations,
+               static_cast<long long>(st.fluid_unconverged_total), st.fluid_unconverged_run);
+  reported_ = st.fluid_unconverged_total;
+}
+
+void print_run_done(const RunSummary& sum, double t) {
+  std::fprintf(stderr,
+               "tillsim: done (%s) at t = %.6g s: %lld steps in %.3f s wall, %.4g steps/s, %.4g grain-steps/s; "
+               "last file %s\n",
+               sum.stop_reason.c_str(), t, static_cast<long long>(sum.steps), sum.wall_s,
+               double(sum.steps) / sum.wall_s, sum.grain_steps_per_s, sum.last_file.c_str());
+}
+
+}  // namespace tillsim
