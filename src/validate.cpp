@@ -12,6 +12,7 @@
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/physics/neighbour_walk.h"
 
 namespace tillsim {
 
@@ -119,23 +120,10 @@ void check_initial_overlaps(const State& s, const Checker& c) {
     std::vector<uint32_t> cur(start.begin(), start.end() - 1);
     for (size_t i = 0; i < n; ++i) order[cur[cell[i]]++] = uint32_t(i);
   }
-  // Distinct neighbour indices along an axis (fewer than 3 cells: all of them).
-  auto neighbours = [&](int64_t ci, int a, int64_t* out) {
-    int m = 0;
-    if (nc[a] <= 3) {
-      for (int64_t k = 0; k < nc[a]; ++k) out[m++] = k;
-      return m;
-    }
-    for (int64_t dd = -1; dd <= 1; ++dd) {
-      int64_t k = ci + dd;
-      if (k < 0 || k >= nc[a]) {
-        if (!per[a]) continue;
-        k = (k + nc[a]) % nc[a];
-      }
-      out[m++] = k;
-    }
-    return m;
-  };
+  // The walk uses the counts and periodic flags only (the cells here are this check's own).
+  CellGrid grid;
+  grid.nx = int32_t(nc[0]), grid.ny = int32_t(nc[1]), grid.nz = int32_t(nc[2]);
+  grid.periodic_x = per[0], grid.periodic_y = per[1];
   auto image = [&](Real dx, int a) {
     if (!per[a]) return double(dx);
     double v = double(dx);
@@ -147,28 +135,22 @@ void check_initial_overlaps(const State& s, const Checker& c) {
   size_t wi = 0, wj = 0, above = 0;
   const std::vector<Real>* pos[3] = {&g.x, &g.y, &g.z};
   for (size_t i = 0; i < n; ++i) {
-    int64_t ci[3], nb[3][3];
-    int m[3];
-    for (int a = 0; a < 3; ++a) {
-      ci[a] = coord((*pos[a])[i], a);
-      m[a] = neighbours(ci[a], a, nb[a]);
-    }
-    for (int kz = 0; kz < m[2]; ++kz)
-      for (int ky = 0; ky < m[1]; ++ky)
-        for (int kx = 0; kx < m[0]; ++kx) {
-          const size_t q = size_t((nb[2][kz] * nc[1] + nb[1][ky]) * nc[0] + nb[0][kx]);
-          for (uint32_t t = start[q]; t < start[q + 1]; ++t) {
-            const size_t j = order[t];
-            if (j <= i) continue;  // each pair once
-            const double dx = image(g.x[i] - g.x[j], 0), dy = image(g.y[i] - g.y[j], 1), dz = double(g.z[i] - g.z[j]);
-            const double rs = double(g.radius[i]) + double(g.radius[j]);
-            const double d2 = dx * dx + dy * dy + dz * dz;
-            if (d2 >= rs * rs) continue;
-            const double ratio = (rs - std::sqrt(d2)) / double(std::min(g.radius[i], g.radius[j]));
-            if (ratio > double(kMaxInitialOverlap)) ++above;
-            if (ratio > worst) worst = ratio, wi = i, wj = j;
-          }
-        }
+    int32_t ci[3];
+    for (int a = 0; a < 3; ++a) ci[a] = int32_t(coord((*pos[a])[i], a));
+    for_each_neighbour(grid, ci[0], ci[1], ci[2], [&](int32_t ix, int32_t iy, int32_t iz) {
+      const size_t q = size_t((int64_t(iz) * nc[1] + iy) * nc[0] + ix);
+      for (uint32_t t = start[q]; t < start[q + 1]; ++t) {
+        const size_t j = order[t];
+        if (j <= i) continue;  // each pair once
+        const double dx = image(g.x[i] - g.x[j], 0), dy = image(g.y[i] - g.y[j], 1), dz = double(g.z[i] - g.z[j]);
+        const double rs = double(g.radius[i]) + double(g.radius[j]);
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 >= rs * rs) continue;
+        const double ratio = (rs - std::sqrt(d2)) / double(std::min(g.radius[i], g.radius[j]));
+        if (ratio > double(kMaxInitialOverlap)) ++above;
+        if (ratio > worst) worst = ratio, wi = i, wj = j;
+      }
+    });
   }
   if (worst > double(kMaxInitialOverlap))
     c.fail("grains/x", "grains " + std::to_string(wi) + " and " + std::to_string(wj) + " overlap by " +

@@ -6,6 +6,7 @@
 #include "tillsim/physics/contact_law.h"
 #include "tillsim/physics/walls.h"
 #include "tillsim/physics/grain_view.h"
+#include "tillsim/physics/neighbour_walk.h"
 
 namespace tillsim {
 
@@ -94,29 +95,6 @@ struct GatherAccumulator {
   Vec3 force{0, 0, 0};
   Vec3 torque{0, 0, 0};
 };
-
-// The 27 neighbour cells of cell (cx, cy, cz) in the fixed search order c = 0..26
-// (c = 9 (oz + 1) + 3 (oy + 1) + (ox + 1): z outermost, x innermost). False when neighbour c lies
-// outside a non-periodic face; else its index in *cell. Every gather (per grain, multi-lane)
-// visits cells in this order, which fixes the order of each grain's force sum.
-TILLSIM_HD inline bool neighbour_cell(int32_t c, int32_t cx, int32_t cy, int32_t cz, const CellGrid& grid,
-                                      uint32_t* cell) {
-  const int32_t iz = cz + c / 9 - 1;
-  if (iz < 0 || iz >= grid.nz) return false;
-  int32_t iy = cy + (c / 3) % 3 - 1;
-  if (iy < 0 || iy >= grid.ny) {
-    if (!grid.periodic_y) return false;
-    iy = (iy + grid.ny) % grid.ny;
-  }
-  int32_t ix = cx + c % 3 - 1;
-  if (ix < 0 || ix >= grid.nx) {
-    if (!grid.periodic_x) return false;
-    ix = (ix + grid.nx) % grid.nx;
-  }
-  *cell = cell_index(ix, iy, iz, grid);
-  return true;
-}
-constexpr int32_t kNeighbourCells = 27;
 
 // Separation d (minimum image, from partner j to grain i) and its square; true when the two
 // grains overlap. (A NaN distance counts as overlapping, so that a diverged state shows.)

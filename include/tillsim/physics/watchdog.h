@@ -3,6 +3,7 @@
 // these; the driver turns the first problem into a one-line RunError (tillsim/watchdog.h).
 #pragma once
 #include "tillsim/physics/contact_gather.h"
+#include "tillsim/physics/neighbour_walk.h"
 
 namespace tillsim {
 
@@ -52,9 +53,8 @@ TILLSIM_HD inline Real watchdog_overlap(uint32_t s, const GrainView& g, const Ce
   const int32_t cx = cell_coord(xi.x, grid.origin.x, grid.inv_size.x, grid.nx);
   const int32_t cy = cell_coord(xi.y, grid.origin.y, grid.inv_size.y, grid.ny);
   const int32_t cz = cell_coord(xi.z, grid.origin.z, grid.inv_size.z, grid.nz);
-  for (int32_t nc = 0; nc < kNeighbourCells; ++nc) {
-    uint32_t c = 0;
-    if (!neighbour_cell(nc, cx, cy, cz, grid, &c)) continue;
+  for_each_neighbour(grid, cx, cy, cz, [&](int32_t ix, int32_t iy, int32_t iz) {
+    const uint32_t c = cell_index(ix, iy, iz, grid);
     for (uint32_t t = g.cell_start[c]; t < g.cell_end[c]; ++t) {
       if (t == s) continue;
       Vec3 d;
@@ -64,7 +64,7 @@ TILLSIM_HD inline Real watchdog_overlap(uint32_t s, const GrainView& g, const Ce
       const Real ratio = (ri + rj - sqrt(dist2)) / (ri < rj ? ri : rj);
       if (ratio > worst) worst = ratio, *partner = g.id[t];
     }
-  }
+  });
   for (int32_t w = 0; w < kMaxWalls; ++w) {
     Real delta;
     if (!wall_touching(walls.plane[w], xi, ri, &delta)) continue;
