@@ -13,6 +13,7 @@
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/physics/neighbour_walk.h"
+#include "tillsim/physics/walls.h"
 
 namespace tillsim {
 
@@ -165,12 +166,12 @@ void check_initial_overlaps(const State& s, const Checker& c) {
       bool on;
       Real delta;
       const char* name;
-    } walls[] = {{s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), "bottom wall"},
-                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (s.params.top.z - g.z[i]), "top wall"},
-                 {!per[0], r - (g.x[i] - o[0]), "x-min side wall"},
-                 {!per[0], r - (o[0] + L[0] - g.x[i]), "x-max side wall"},
-                 {!per[1], r - (g.y[i] - o[1]), "y-min side wall"},
-                 {!per[1], r - (o[1] + L[1] - g.y[i]), "y-max side wall"}};
+    } walls[] = {{s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), wall_name(kWallBottom)},
+                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (s.params.top.z - g.z[i]), wall_name(kWallTop)},
+                 {!per[0], r - (g.x[i] - o[0]), wall_name(kWallXMin)},
+                 {!per[0], r - (o[0] + L[0] - g.x[i]), wall_name(kWallXMax)},
+                 {!per[1], r - (g.y[i] - o[1]), wall_name(kWallYMin)},
+                 {!per[1], r - (o[1] + L[1] - g.y[i]), wall_name(kWallYMax)}};
     for (const W& w : walls)
       if (w.on && w.delta > r_min_wall_ratio * r)
         c.fail("grains/x", "grain " + std::to_string(i) + " overlaps the " + w.name + " by " + pct(double(w.delta / r)) +

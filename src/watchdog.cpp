@@ -20,12 +20,6 @@ void fill_grain(WatchdogReport& r, const GrainView& v, uint32_t s) {
   r.radius = v.r[s];
 }
 
-std::string wall_name(uint32_t code) {
-  static const char* names[kMaxWalls] = {"bottom wall", "top wall", "x-min wall", "x-max wall", "y-min wall", "y-max wall"};
-  const uint32_t w = code - kWallPartnerBase;
-  return w < uint32_t(kMaxWalls) ? names[w] : "wall";
-}
-
 }  // namespace
 
 WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& lim) {
@@ -137,7 +131,9 @@ std::string watchdog_message(const WatchdogReport& r, const SimParams& p) {
       break;
     case kWatchOverlap:
       m << "watchdog: " << grain() << " overlaps "
-        << (is_wall_partner(r.partner) ? "the " + wall_name(r.partner) : "grain " + std::to_string(r.partner)) << " by "
+        << (is_wall_partner(r.partner) ? std::string("the ") + wall_name(int32_t(r.partner - kWallPartnerBase))
+                                       : "grain " + std::to_string(r.partner))
+        << " by "
         << r.value << " of the smaller radius (limit " << r.limit << ")" << at << r.t
         << " s): likely causes: a material stiffness E too low for the load (E = " << p.material.E
         << " Pa), a time step too large (dt = " << p.dt << " s), or initial overlaps";

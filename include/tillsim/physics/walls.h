@@ -29,6 +29,19 @@ TILLSIM_HD inline WallSet make_walls(const SimParams& p) {
   return w;
 }
 
+// The name of wall w (WallIndex) in messages (host only).
+inline const char* wall_name(int32_t w) {
+  switch (w) {
+    case kWallBottom: return "bottom wall";
+    case kWallTop: return "top wall";
+    case kWallXMin: return "x-min side wall";
+    case kWallXMax: return "x-max side wall";
+    case kWallYMin: return "y-min side wall";
+    case kWallYMax: return "y-max side wall";
+    default: return "wall";
+  }
+}
+
 // Normal stress on the top wall at time t (sigma_0 + A sin 2 pi f t), Pa.
 TILLSIM_HD inline Real top_wall_stress(const TopWall& w, Real t) {
   return w.sigma0 + w.sigma_amp * sin(Real(2) * kPi * w.sigma_freq * t);
