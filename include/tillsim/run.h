@@ -3,6 +3,7 @@
 // run_simulation (tillsim/driver.h) is Run(opt).execute().
 #pragma once
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "tillsim/backend.h"

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <utility>
 
 #include "tillsim/error.h"
 

@@ -1,6 +1,7 @@
 #include "tillsim/run/watchdog_guard.h"
 
 #include <filesystem>
+#include <utility>
 
 #include "tillsim/error.h"
 #include "tillsim/format.h"
