@@ -43,6 +43,14 @@ endif()
 
 add_library(tillsim_run STATIC
   driver.cpp
+  run/output_schedule.cpp
+  run/progress.cpp
+  run/run.cpp
+  run/run_setup.cpp
+  run/snapshot_writer.cpp
+  run/status_file.cpp
+  run/stop_rules.cpp
+  run/watchdog_guard.cpp
   info.cpp
   bench.cpp
   pvd_series.cpp
