@@ -72,27 +72,30 @@ __global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const Jaco
   __shared__ typename ResidualReduce::TempStorage temp;
   const JacobiResidual all = ResidualReduce(temp).Reduce(r, CombineResidual{});
   if (threadIdx.x == 0) {
-    fs->rho2 = all.max_dp * all.max_dp;  // max is exact: the CPU's value bit for bit
-    fs->omega[1] = Real(1);              // omega_1: sweep 1 is a plain Jacobi sweep
+    fs->rho2 = JacobiSchedule::chebyshev_rho2(all);  // max is exact: the CPU's value bit for bit
+    fs->omega[1] = JacobiSchedule::first_omega();
   }
 }
 
+// The sweep's part of the schedule (update, next_omega) with sched.chebyshev = Cheb, a
+// compile-time constant; the host picks the checked sweeps and the check kernel stops.
 template <bool Check, bool Cheb>
 __global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidView f, FluidScalars* fs,
                                                                    int32_t it, JacobiResidual* block_out) {
   if (fs->done) return;  // the same value for every thread: whole blocks leave together
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
+  JacobiSchedule sched;
+  sched.chebyshev = Cheb;
   JacobiResidual r{};
-  Real omega = 1;
+  Real omega = JacobiSchedule::first_omega();
   if (Cheb) {
     omega = fs->omega[it & 1];
     // The other slot is read by the next sweep only (a later kernel): no race with this one's reads.
-    if (blockIdx.x == 0 && threadIdx.x == 0) fs->omega[(it + 1) & 1] = chebyshev_next_omega(it, fs->rho2, omega);
+    if (blockIdx.x == 0 && threadIdx.x == 0) fs->omega[(it + 1) & 1] = sched.next_omega(it, fs->rho2, omega);
   }
   if (c < f.n_cells) {
-    Real pn = darcy_jacobi_update(c, g, f, fs->k_top, fs->p_top);
-    if (Cheb) pn = chebyshev_update(pn, f.p_next[c], omega, it);
-    if (Check) r = JacobiResidual{Real(fabs(pn - f.p[c])), Real(fabs(pn))};
+    const Real pn = sched.update(darcy_jacobi_update(c, g, f, fs->k_top, fs->p_top), f.p_next[c], omega, it);
+    if (Check) r = jacobi_cell_residual(pn, f.p[c]);
     f.p_next[c] = pn;
   }
   if (Check) {
@@ -103,7 +106,7 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, 
 }
 
 __global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiResidual* block_in, uint32_t n_blocks,
-                                                                   FluidScalars* fs, Real tolerance, int32_t it) {
+                                                                   FluidScalars* fs, JacobiSchedule sched, int32_t it) {
   if (fs->done) return;
   JacobiResidual r{};
   for (uint32_t b = threadIdx.x; b < n_blocks; b += blockDim.x) r = jacobi_residual_combine(r, block_in[b]);
@@ -113,7 +116,7 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiR
     const Real residual = jacobi_scaled_residual(all);
     fs->residual = residual;
     fs->iterations = it;
-    if (residual <= tolerance) fs->done = 1;
+    if (sched.converged(residual)) fs->done = 1;
   }
 }
 
@@ -157,27 +160,28 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
     for (uint32_t q = threadIdx.x; q < n_bound; q += kBlockSolveThreads) b = jacobi_residual_combine(b, bound_in[q]);
     const JacobiResidual all = BlockSolveReduce(temp).Reduce(b, CombineResidual{});
     if (threadIdx.x == 0) {
-      rho2_shared = all.max_dp * all.max_dp;
+      rho2_shared = JacobiSchedule::chebyshev_rho2(all);
       fs->rho2 = rho2_shared;
     }
   }
   __syncthreads();  // the bound, and the shared copies, before the first sweep
   if (Cheb) rho2 = rho2_shared;
-  Real omega = 1;
+  JacobiSchedule sched = JacobiSchedule::of(fp);
+  sched.chebyshev = Cheb;  // (fp.solver's value, as a compile-time constant)
+  Real omega = JacobiSchedule::first_omega();
   Real* cur = w.p;
   Real* nxt = w.p_next;
-  for (int32_t it = 1; it <= fp.max_iter; ++it) {
-    const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
+  for (int32_t it = 1; it <= sched.max_iter; ++it) {
+    const bool check = sched.is_check(it);
     FluidView v = w;
     v.p = cur, v.p_next = nxt;
     JacobiResidual r{};
     for (uint32_t c = threadIdx.x; c < n; c += kBlockSolveThreads) {
-      Real pn = darcy_jacobi_update(c, g, v, k_top, p_top);
-      if (Cheb) pn = chebyshev_update(pn, nxt[c], omega, it);
-      if (check) r = jacobi_residual_combine(r, JacobiResidual{Real(fabs(pn - cur[c])), Real(fabs(pn))});
+      const Real pn = sched.update(darcy_jacobi_update(c, g, v, k_top, p_top), nxt[c], omega, it);
+      if (check) r = jacobi_residual_combine(r, jacobi_cell_residual(pn, cur[c]));
       nxt[c] = pn;
     }
-    if (Cheb) omega = chebyshev_next_omega(it, rho2, omega);
+    omega = sched.next_omega(it, rho2, omega);
     __syncthreads();  // this sweep's writes are visible to the whole block before the next reads them
     if (check) {
       const JacobiResidual all = BlockSolveReduce(temp).Reduce(r, CombineResidual{});
@@ -185,7 +189,7 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
         const Real residual = jacobi_scaled_residual(all);
         fs->residual = residual;
         fs->iterations = it;
-        stop = residual <= fp.tolerance ? 1 : 0;
+        stop = sched.converged(residual) ? 1 : 0;
         if (stop) fs->done = 1;
       }
       __syncthreads();
@@ -265,7 +269,7 @@ void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidV
                          int32_t it, JacobiResidual* block_out, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint32_t blocks = fluid_blocks(f.n_cells);
-  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
+  const bool cheb = JacobiSchedule::of(fp).chebyshev;
   if (check && cheb)
     jacobi_sweep_kernel<true, true><<<blocks, kFluidBlock, 0, stream>>>(g, f, fs, it, block_out);
   else if (check)
@@ -277,9 +281,9 @@ void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidV
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_sweep_kernel");
 }
 
-void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,
-                         int32_t it, cudaStream_t stream) {
-  jacobi_check_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs, tolerance, it);
+void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
+                         const JacobiSchedule& sched, int32_t it, cudaStream_t stream) {
+  jacobi_check_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs, sched, it);
   TILLSIM_CUDA_CHECK_LAUNCH("jacobi_check_kernel");
 }
 
@@ -303,7 +307,7 @@ void launch_jacobi_solve_block(const FluidGrid& g, const FluidParams& fp, const 
                                const JacobiResidual* bound_in, bool shared, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint32_t nb = fluid_blocks(f.n_cells);
-  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
+  const bool cheb = JacobiSchedule::of(fp).chebyshev;
   const size_t sb = shared ? shared_solve_bytes(f.n_cells) : 0;
   if (cheb && shared)
     jacobi_solve_block_kernel<true, true><<<1, kBlockSolveThreads, sb, stream>>>(g, fp, f, fs, bound_in, nb);

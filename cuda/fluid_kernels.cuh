@@ -58,9 +58,9 @@ void launch_jacobi_sweep(const FluidGrid& g, const FluidParams& fp, const FluidV
                          int32_t it, JacobiResidual* block_out, cudaStream_t stream);
 
 // After a checked sweep `it`: combine the n_blocks block results (one block, fixed order), set
-// fs->residual, fs->iterations = it and fs->done when residual <= tolerance. Skipped when fs->done.
-void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, Real tolerance,
-                         int32_t it, cudaStream_t stream);
+// fs->residual, fs->iterations = it and fs->done when sched.converged(residual). Skipped when fs->done.
+void launch_jacobi_check(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
+                         const JacobiSchedule& sched, int32_t it, cudaStream_t stream);
 
 // Grids of at most kBlockSolveMaxCells cells: the whole solve of a fluid step in one kernel of one
 // block (launch_jacobi_solve_block), after launch_fluid_prepare: the Chebyshev bound from the

@@ -169,12 +169,12 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
     launch_jacobi_solve_block(grid_, fp, view(), fs, block_res_.data(), shared_solve_, stream);
     r = read_scalars(stream);
   } else {
-    if (fp.solver == int32_t(FluidSolver::kChebyshev))
+    if (JacobiSchedule::of(fp).chebyshev)
       launch_chebyshev_begin(block_res_.data(), fluid_blocks(grid_.n_cells()), fs, stream);
     r = solve_in_batches(stream);
   }
   // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
-  if (r.iterations & 1) pcur_ = 1 - pcur_;
+  if (JacobiSchedule::result_buffer(r.iterations) != 0) pcur_ = 1 - pcur_;
   batch_hint_ = r.iterations;
   log_.record(r.done, r.iterations, r.residual, step_, fp);
   gradients(stream);
@@ -184,7 +184,8 @@ FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
   const FluidParams& fp = params_.fluid;
   FluidScalars* fs = scalars_.data();
   const uint32_t nb = fluid_blocks(grid_.n_cells());
-  const int64_t max_iter = fp.max_iter;
+  const JacobiSchedule sched = JacobiSchedule::of(fp);
+  const int64_t max_iter = sched.max_iter;
   const int64_t every = kJacobiCheckEvery;
   auto round_up = [&](int64_t n) { return (n + every - 1) / every * every; };
   // Batches end on checked sweeps. The first is as long as the last step's iteration; if that is
@@ -197,11 +198,11 @@ FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
     const int64_t end = std::min(max_iter, round_up(it + batch));
     for (; it < end;) {
       ++it;
-      const bool check = it % every == 0 || it == max_iter;
+      const bool check = sched.is_check(int32_t(it));
       FluidView f = view();
-      if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
+      if (JacobiSchedule::read_buffer(int32_t(it)) != 0) std::swap(f.p, f.p_next);
       launch_jacobi_sweep(grid_, fp, f, fs, check, int32_t(it), block_res_.data(), stream);
-      if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
+      if (check) launch_jacobi_check(block_res_.data(), nb, fs, sched, int32_t(it), stream);
     }
     r = read_scalars(stream);
     if (r.done) break;

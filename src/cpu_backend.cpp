@@ -147,8 +147,9 @@ void CpuBackend::fluid_solve() {
   const Real dt_f = Real(fp.n_dem) * params_.dt;
   const int32_t k_top = fluid_top_layer(fg, params_.top);
   const Real pt = fluid_p_top(fp, t_);
-  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
-  Real rho2 = 0, omega = 1;  // Chebyshev: rho^2 of the bound of J's spectrum, omega_m of sweep m
+  const JacobiSchedule sched = JacobiSchedule::of(fp);
+  // Chebyshev: rho^2 of the bound of J's spectrum, omega of the next sweep.
+  Real rho2 = 0, omega = JacobiSchedule::first_omega();
   {
     // Source, p_old, the rows of this step and the Dirichlet layers (darcy_prepare_cell); the max
     // of the rows' Jacobi ratios bounds J's spectrum (the device reduces it the same way).
@@ -157,37 +158,36 @@ void CpuBackend::fluid_solve() {
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
       rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
-    rho2 = rho.max_dp * rho.max_dp;
+    rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
   bool converged = false;
   Real residual = 0;
   int32_t it = 0;
-  while (it < fp.max_iter) {
+  while (it < sched.max_iter) {
     ++it;
-    const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
+    const bool check = sched.is_check(it);
     const FluidView f = fluid_view();
     JacobiResidual res{};
     // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
     auto update = [&](int64_t c) {
-      const Real pj = darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt);
-      return cheb ? chebyshev_update(pj, f.p_next[c], omega, it) : pj;
+      return sched.update(darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt), f.p_next[c], omega, it);
     };
     if (check) {
 #pragma omp parallel for schedule(static) reduction(jmax : res) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
         const Real pn = update(c);
         f.p_next[c] = pn;
-        res = jacobi_residual_combine(res, JacobiResidual{Real(std::fabs(pn - f.p[c])), Real(std::fabs(pn))});
+        res = jacobi_residual_combine(res, jacobi_cell_residual(pn, f.p[c]));
       }
     } else {
 #pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
     }
-    if (cheb) omega = chebyshev_next_omega(it, rho2, omega);
-    fp_.swap(fp_next_);
+    omega = sched.next_omega(it, rho2, omega);
+    fp_.swap(fp_next_);  // (the buffers alternate as JacobiSchedule::read_buffer)
     if (check) {
       residual = jacobi_scaled_residual(res);
-      if (residual <= fp.tolerance) {
+      if (sched.converged(residual)) {
         converged = true;
         break;
       }

@@ -11,10 +11,12 @@
 // (G constant, so dp_total/dt = dp/dt; div(k G) is non-zero where k varies along G.)
 // Backward Euler over the fluid step dt_f = n_dem dt, faces with the harmonic mean of the two
 // cells' k, assembled once per fluid step (darcy_prepare_cell) and solved by Jacobi sweeps
-// (darcy_jacobi_update), optionally Chebyshev-accelerated.
+// (darcy_jacobi_update), optionally Chebyshev-accelerated, on the schedule of
+// physics/jacobi_schedule.h.
 #pragma once
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/physics/grain_view.h"
+#include "tillsim/physics/jacobi_schedule.h"
 
 namespace tillsim {
 
@@ -352,44 +354,6 @@ TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const
   if (k > 0) s += f.az[c - sz] * f.p[c - sz];
   s += f.az[c] * f.p[c + sz];
   return s * f.inv_diag[c];
-}
-
-// Chebyshev acceleration (Golub & Varga 1961) of the Jacobi iteration p <- J p + b. J = D^-1 N
-// is similar to the symmetric D^-1/2 N D^-1/2 (the system is symmetric with a positive diagonal),
-// so its eigenvalues are real, in [-rho, rho]. rho is bounded by J's row-sum norm:
-// max_c sum_f a_f / (C + sum_f a_f) < 1 (darcy_prepare_cell's result, reduced with max; an overestimate
-// only slows the convergence, an underestimate could diverge). Sweep m (from 1) writes
-//   p_{m} = omega_m (J p_{m-1} + b - p_{m-2}) + p_{m-2},
-// omega_1 = 1 (a plain Jacobi sweep), omega_2 = 1/(1 - rho^2/2), omega_{m+1} = 1/(1 - rho^2 omega_m/4).
-// p_{m-2} at cell c is read only by cell c: the sweep overwrites it in place (the Jacobi target).
-TILLSIM_HD inline Real chebyshev_update(Real jacobi, Real p_before_last, Real omega, int32_t m) {
-  return m <= 1 ? jacobi : omega * (jacobi - p_before_last) + p_before_last;
-}
-TILLSIM_HD inline Real chebyshev_next_omega(int32_t m, Real rho2, Real omega_m) {
-  return m <= 1 ? Real(1) / (Real(1) - Real(0.5) * rho2) : Real(1) / (Real(1) - Real(0.25) * rho2 * omega_m);
-}
-
-// The Jacobi residual is reduced (on the device that holds the field) after every
-// kJacobiCheckEvery-th sweep and after the last allowed one; both backends use the same cadence,
-// so they take the same number of sweeps.
-constexpr int32_t kJacobiCheckEvery = 4;
-
-// Per-sweep residual contribution of one cell (reduced with max over cells): |p_new - p_old|, and
-// |p_new| for the scale. Converged when max|dp| <= tolerance * max(max|p|, 1 Pa).
-struct JacobiResidual {
-  Real max_dp = 0;
-  Real max_p = 0;
-};
-// max that keeps a NaN on either side: a diverged field never looks converged (NaN <= tol is
-// false), and a reduction's result does not depend on its order (std::max and a > b ? a : b drop
-// or keep a NaN depending on which side it is on).
-TILLSIM_HD inline Real max_keep_nan(Real a, Real b) { return (a > b || a != a) ? a : b; }
-TILLSIM_HD inline JacobiResidual jacobi_residual_combine(JacobiResidual a, JacobiResidual b) {
-  return {max_keep_nan(a.max_dp, b.max_dp), max_keep_nan(a.max_p, b.max_p)};
-}
-TILLSIM_HD inline Real jacobi_scaled_residual(JacobiResidual r) {
-  const Real scale = r.max_p > Real(1) ? r.max_p : Real(1);
-  return r.max_dp / scale;
 }
 
 // grad p (excess) at the centre of cell c, after the solve: f.gx/gy/gz.
