@@ -85,28 +85,15 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
     host_scalars_ = static_cast<FluidScalars*>(h);
   }
 
-  // Host staging exactly as CpuBackend::upload: arrays of the file, or the defaults.
-  auto from = [&](const std::vector<Real>& src, Real def) {
-    return src.size() == nc ? src : std::vector<Real>(nc, def);
-  };
-  std::vector<Real> p = from(s.fluid.p, fluid_p_top(fp, s.time.t));
-  std::vector<Real> phi = from(s.fluid.phi, fp.phi_max), dphi = from(s.fluid.dphi_dt, 0), k = from(s.fluid.k, 0);
-  std::vector<Real> vx = from(s.fluid.vx, 0), vy = from(s.fluid.vy, 0), vz = from(s.fluid.vz, 0);
-  if (fp.fixed_porosity) {
-    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
-    for (size_t c = 0; c < nc; ++c) k[c] = kozeny_carman(phi[c], fp.k_c);
-    std::fill(dphi.begin(), dphi.end(), Real(0));
-    std::fill(vx.begin(), vx.end(), Real(0));
-    std::fill(vy.begin(), vy.end(), Real(0));
-    std::fill(vz.begin(), vz.end(), Real(0));
-  }
-  cell_[kP0].copy_from_host(p.data(), nc, stream);
-  cell_[kPhi].copy_from_host(phi.data(), nc, stream);
-  cell_[kDphi].copy_from_host(dphi.data(), nc, stream);
-  cell_[kK].copy_from_host(k.data(), nc, stream);
-  cell_[kVX].copy_from_host(vx.data(), nc, stream);
-  cell_[kVY].copy_from_host(vy.data(), nc, stream);
-  cell_[kVZ].copy_from_host(vz.data(), nc, stream);
+  // The same host arrays as CpuBackend::upload.
+  const FluidArrays staged = stage_fluid_arrays(s, grid_);
+  cell_[kP0].copy_from_host(staged.p.data(), nc, stream);
+  cell_[kPhi].copy_from_host(staged.phi.data(), nc, stream);
+  cell_[kDphi].copy_from_host(staged.dphi_dt.data(), nc, stream);
+  cell_[kK].copy_from_host(staged.k.data(), nc, stream);
+  cell_[kVX].copy_from_host(staged.vx.data(), nc, stream);
+  cell_[kVY].copy_from_host(staged.vy.data(), nc, stream);
+  cell_[kVZ].copy_from_host(staged.vz.data(), nc, stream);
   for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ), int(kAX), int(kAY), int(kAZ),
                 int(kB), int(kInvDiag)})
     if (nc) TILLSIM_CUDA_CHECK(cudaMemsetAsync(cell_[a].data(), 0, nc * sizeof(Real), stream));

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <sstream>
+#include <utility>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
@@ -54,19 +55,9 @@ void CpuBackend::upload(const State& s) {
   const FluidParams& fp = params_.fluid;
   fgrid_ = make_fluid_grid(params_);
   const size_t nc = fgrid_.n_cells();
-  auto from = [&](const std::vector<Real>& src, std::vector<Real>& dst, Real def) {
-    if (src.size() == nc)
-      dst = src;
-    else
-      dst.assign(nc, def);
-  };
-  from(s.fluid.p, fp_, fluid_p_top(fp, t_));
-  from(s.fluid.phi, fphi_, fp.phi_max);
-  from(s.fluid.dphi_dt, fdphi_, 0);
-  from(s.fluid.k, fk_, 0);
-  from(s.fluid.vx, fvx_, 0);
-  from(s.fluid.vy, fvy_, 0);
-  from(s.fluid.vz, fvz_, 0);
+  FluidArrays staged = stage_fluid_arrays(s, fgrid_);
+  fp_ = std::move(staged.p), fphi_ = std::move(staged.phi), fdphi_ = std::move(staged.dphi_dt);
+  fk_ = std::move(staged.k), fvx_ = std::move(staged.vx), fvy_ = std::move(staged.vy), fvz_ = std::move(staged.vz);
   for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_, &fax_, &fay_, &faz_, &fb_, &finv_diag_})
     a->assign(nc, 0);
   const uint32_t n = g_.size();
@@ -79,14 +70,6 @@ void CpuBackend::upload(const State& s) {
   grain(s.fluid.grain_fx, ffx_);
   grain(s.fluid.grain_fy, ffy_);
   grain(s.fluid.grain_fz, ffz_);
-  if (fp.fixed_porosity) {
-    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
-    for (size_t c = 0; c < nc; ++c) fk_[c] = kozeny_carman(fphi_[c], fp.k_c);
-    std::fill(fdphi_.begin(), fdphi_.end(), Real(0));
-    std::fill(fvx_.begin(), fvx_.end(), Real(0));
-    std::fill(fvy_.begin(), fvy_.end(), Real(0));
-    std::fill(fvz_.begin(), fvz_.end(), Real(0));
-  }
   if (step_ == 0) {
     // Dirichlet layers take p_top(t) now; the porosity of the initial packing (no dphi/dt yet);
     // the fluid force joins F(0).

@@ -246,6 +246,30 @@ FluidDerivedFields fluid_derived_fields(const State& s) {
   return out;
 }
 
+FluidArrays stage_fluid_arrays(const State& s, const FluidGrid& g) {
+  const FluidParams& fp = s.params.fluid;
+  const size_t nc = g.n_cells();
+  auto from = [&](const std::vector<Real>& src, Real def) {
+    return src.size() == nc ? src : std::vector<Real>(nc, def);
+  };
+  FluidArrays a;
+  a.p = from(s.fluid.p, fluid_p_top(fp, s.time.t));
+  a.phi = from(s.fluid.phi, fp.phi_max);
+  a.dphi_dt = from(s.fluid.dphi_dt, 0);
+  a.k = from(s.fluid.k, 0);
+  a.vx = from(s.fluid.vx, 0);
+  a.vy = from(s.fluid.vy, 0);
+  a.vz = from(s.fluid.vz, 0);
+  if (fp.fixed_porosity) {
+    for (size_t c = 0; c < nc; ++c) a.k[c] = kozeny_carman(a.phi[c], fp.k_c);
+    std::fill(a.dphi_dt.begin(), a.dphi_dt.end(), Real(0));
+    std::fill(a.vx.begin(), a.vx.end(), Real(0));
+    std::fill(a.vy.begin(), a.vy.end(), Real(0));
+    std::fill(a.vz.begin(), a.vz.end(), Real(0));
+  }
+  return a;
+}
+
 void FluidSolveLog::reset(int32_t unconverged_from_file) {
   *this = FluidSolveLog{};
   unconverged_run = unconverged_from_file;

@@ -9,6 +9,8 @@
 
 namespace tillsim {
 
+struct FluidGrid;  // tillsim/physics/fluid.h
+
 // One-line InputError for an unusable fluid setup (grid, material, solver settings, arrays),
 // naming the file and the section. Called by validate_state when params.fluid.enabled.
 void validate_fluid(const State& s, const std::string& where);
@@ -48,5 +50,14 @@ struct FluidDerivedFields {
   std::vector<Real> stability;   // per grain: eq. 6 ratio |grad_xy p_total| V / (mu |f_z,contact|)
 };
 FluidDerivedFields fluid_derived_fields(const State& s);
+
+// The cell arrays a backend's fluid stage starts from (grid g of s.params, g.n_cells() each):
+// those of the file where present, else p = p_top(t) (Pa), phi = phi_max and 0 for the others;
+// with fluid/fixed_porosity (a rigid porous frame) k from phi, and no porosity change or grain
+// velocity. Both backends upload exactly these, so they start from the same bits.
+struct FluidArrays {
+  std::vector<Real> p, phi, dphi_dt, k, vx, vy, vz;
+};
+FluidArrays stage_fluid_arrays(const State& s, const FluidGrid& g);
 
 }  // namespace tillsim
