@@ -9,7 +9,10 @@
 //  3. whenever L contacts are queued (and at the end), lane k evaluates queued contact k
 //     (evaluate_pair / evaluate_wall: the physics of the serial gather) and writes its history
 //     at rank count + k of the grain's column; then every lane adds the L results in queue order
-//     via shuffles.
+//     via shuffles;
+//  4. lane 0 ends the column's rows and stores the grain's sums and contact count.
+// The history rules (old rows up to the first kNoPartner, the lookup, the rows that fit, the
+// entries needed) are BasicHistoryColumn's, over the shared copy of the column.
 // The sums thus run over the same terms in the same order as gather_contacts: bit-identical
 // forces, torques, wall force and history, and the expensive contact law runs on packed lanes.
 #include "contact_overflow.cuh"
@@ -36,6 +39,237 @@ __host__ __device__ constexpr size_t group_bytes(int lanes, int32_t max_contacts
   return (3 * size_t(max_contacts) * sizeof(Real) + size_t(group_words(lanes, max_contacts)) * 4 + 15) / 16 * 16;
 }
 
+// The lanes of one group: lane index in the group, the group's first lane in the warp, its mask.
+template <int L>
+struct LaneGroup {
+  int lane;
+  int gbase;
+  unsigned gmask;
+};
+
+// One group's part of the block's shared memory (group_bytes).
+struct GroupShared {
+  uint32_t* first;       // first slot of each neighbour cell
+  uint32_t* prefix;      // candidate index of each cell's first slot, then the candidate count
+  uint32_t* queue;       // touching candidates not evaluated yet (2 L)
+  PackedColumnRows old;  // copy of the grain's history column: the step before's rows
+};
+template <int L>
+__device__ __forceinline__ GroupShared group_shared(unsigned char* smem, int group, int32_t maxc) {
+  Real* oldd = reinterpret_cast<Real*>(smem + size_t(group) * group_bytes(L, maxc));
+  GroupShared sh;
+  sh.first = reinterpret_cast<uint32_t*>(oldd + 3 * maxc);
+  sh.prefix = sh.first + kNeighbourCells;
+  sh.queue = sh.prefix + kNeighbourCells + 1;
+  sh.old = PackedColumnRows{sh.queue + 2 * L, oldd};
+  return sh;
+}
+
+// What every stage of a group's gather reads: the kernel's arguments, the group, its grain.
+template <int L>
+struct LaneContext {
+  const GrainView& v;
+  const CellGrid& grid;
+  const SimParams& p;
+  DeviceScalars* sc;
+  LaneGroup<L> grp;
+  GroupShared sh;
+  TableColumnRows table;  // the grain's history column, where this step's rows go
+  uint32_t s;             // the grain's slot
+  Vec3 xi, vi, wi;
+  Real ri;
+  int32_t cx, cy, cz;  // its cell
+};
+
+// The history of the grain: the old rows in the shared copy (looked up, never moved), this
+// step's contact count and the unmatched count (the same in every lane of the group).
+using LaneColumn = BasicHistoryColumn<PackedColumnRows>;
+
+// The running sums of the grain, in queue order (the same in every lane of the group).
+struct LaneSums {
+  Vec3 force{0, 0, 0}, torque{0, 0, 0};
+  Real wall_fz = 0;
+};
+
+// 1. Lane c loads neighbour cell c: each cell's first slot and the exclusive prefix of the cell
+// sizes (candidate index of its first slot). Returns the candidate pair count.
+template <int L>
+__device__ __forceinline__ uint32_t load_cells(const LaneContext<L>& x) {
+  const int lane = x.grp.lane;
+  uint32_t n_pairs = 0;
+  for (int c0 = 0; c0 < kNeighbourCells; c0 += L) {
+    const int c = c0 + lane;
+    uint32_t start = 0, size = 0, cell = 0;
+    if (c < kNeighbourCells && neighbour_cell(c, x.cx, x.cy, x.cz, x.grid, &cell)) {
+      start = x.v.cell_start[cell];
+      const uint32_t end = x.v.cell_end[cell];
+      size = end > start ? end - start : 0;
+    }
+    uint32_t inc = size;
+    for (int o = 1; o < L; o <<= 1) {
+      const uint32_t y = __shfl_up_sync(x.grp.gmask, inc, o, L);
+      if (lane >= o) inc += y;
+    }
+    if (c < kNeighbourCells) {
+      x.sh.first[c] = start;
+      x.sh.prefix[c] = n_pairs + inc - size;
+    }
+    n_pairs += __shfl_sync(x.grp.gmask, inc, L - 1, L);
+  }
+  if (lane == 0) x.sh.prefix[kNeighbourCells] = n_pairs;
+  return n_pairs;
+}
+
+// 1. The lanes copy the grain's history column into shared memory, since this step's rows
+// overwrite it in place.
+template <int L>
+__device__ __forceinline__ void copy_history(const LaneContext<L>& x) {
+  for (int32_t k = x.grp.lane; k < x.p.max_contacts; k += L) x.sh.old.copy_from(x.table, uint32_t(k));
+}
+
+// 2. Whether candidate j (a pair in serial order, then the walls by index) touches the grain;
+// *code: the slot of the partner, or kWallPartnerBase + the wall.
+template <int L>
+__device__ __forceinline__ bool test_candidate(const LaneContext<L>& x, uint32_t j, uint32_t n_pairs,
+                                               uint32_t n_candidates, uint32_t* code) {
+  bool touch = false;
+  if (j < n_pairs) {
+    int lo = 0, hi = kNeighbourCells;  // the cell c with prefix[c] <= j < prefix[c + 1]
+    while (hi - lo > 1) {
+      const int mid = (lo + hi) >> 1;
+      if (x.sh.prefix[mid] <= j) lo = mid; else hi = mid;
+    }
+    const uint32_t t = x.sh.first[lo] + (j - x.sh.prefix[lo]);
+    Vec3 d;
+    Real dist2;
+    touch = t != x.s && pair_touching(x.xi, x.ri, Vec3{x.v.x[t], x.v.y[t], x.v.z[t]}, x.v.r[t], x.grid, &d, &dist2);
+    *code = t;
+  } else if (j < n_candidates) {
+    const uint32_t w = j - n_pairs;
+    Real delta;
+    touch = wall_touching(x.sc->walls.plane[w], x.xi, x.ri, &delta);
+    *code = kWallPartnerBase + w;
+  }
+  return touch;
+}
+
+// 3. Lane k < m evaluates queued contact k (evaluate_pair / evaluate_wall: the physics of the
+// serial gather) with its old row, and writes this step's row at its rank in the grain's column.
+// *found: whether it had an old row (true for idle lanes).
+template <int L>
+__device__ __forceinline__ ContactOutcome evaluate_lane(const LaneContext<L>& x, const LaneColumn& hist, uint32_t m,
+                                                        bool* found) {
+  ContactOutcome o{};
+  *found = true;
+  if (uint32_t(x.grp.lane) < m) {
+    const uint32_t code = x.sh.queue[x.grp.lane];
+    uint32_t partner = code;
+    if (code < kWallPartnerBase) {
+      const uint32_t t = code;
+      Vec3 d;
+      Real dist2;
+      const Real rj = x.v.r[t];
+      (void)pair_touching(x.xi, x.ri, Vec3{x.v.x[t], x.v.y[t], x.v.z[t]}, rj, x.grid, &d, &dist2);
+      partner = x.v.id[t];
+      const Vec3 vj{x.v.vx[t], x.v.vy[t], x.v.vz[t]};
+      const Vec3 wj{x.v.wx[t], x.v.wy[t], x.v.wz[t]};
+      o = evaluate_pair(d, dist2, x.ri, rj, x.vi, x.wi, vj, wj, hist.lookup(partner, found), x.p);
+    } else {
+      const Plane& pl = x.sc->walls.plane[code - kWallPartnerBase];
+      Real delta = 0;
+      (void)wall_touching(pl, x.xi, x.ri, &delta);
+      o = evaluate_wall(pl, delta, x.ri, x.vi, x.wi, hist.lookup(code, found), x.p);
+    }
+    hist.store_rank(x.table, hist.contacts + uint32_t(x.grp.lane), partner, o.delta_t);
+  }
+  return o;
+}
+
+// 3. Every lane adds the m results in queue order via shuffles.
+template <int L>
+__device__ __forceinline__ void sum_queue(const LaneContext<L>& x, const ContactOutcome& o, uint32_t m,
+                                          LaneSums& sums) {
+  const unsigned gmask = x.grp.gmask;
+  for (uint32_t q = 0; q < m; ++q) {
+    const int src = int(q);
+    sums.force.x += __shfl_sync(gmask, o.force.x, src, L);
+    sums.force.y += __shfl_sync(gmask, o.force.y, src, L);
+    const Real fz = __shfl_sync(gmask, o.force.z, src, L);
+    sums.force.z += fz;
+    sums.torque.x += __shfl_sync(gmask, o.torque.x, src, L);
+    sums.torque.y += __shfl_sync(gmask, o.torque.y, src, L);
+    sums.torque.z += __shfl_sync(gmask, o.torque.z, src, L);
+    if (x.sh.queue[q] == kWallPartnerBase + uint32_t(kWallTop)) sums.wall_fz -= fz;
+  }
+}
+
+// 3. Evaluate the first m queued contacts (lane k: contact k), then sum them in queue order.
+template <int L>
+__device__ __forceinline__ void evaluate_queue(const LaneContext<L>& x, LaneColumn& hist, LaneSums& sums,
+                                               uint32_t m) {
+  bool found = true;
+  const ContactOutcome o = evaluate_lane(x, hist, m, &found);
+  hist.n_unmatched += uint32_t(__popc(__ballot_sync(x.grp.gmask, !found) & x.grp.gmask));
+  sum_queue(x, o, m, sums);
+  hist.contacts += m;
+}
+
+// 3. After the first L queued contacts are evaluated: the `rest` (< L) after them move to the
+// front of the queue.
+template <int L>
+__device__ __forceinline__ void shift_queue(const LaneContext<L>& x, uint32_t rest) {
+  const int lane = x.grp.lane;
+  uint32_t keep = 0;
+  if (uint32_t(lane) < rest) keep = x.sh.queue[L + lane];
+  __syncwarp(x.grp.gmask);
+  if (uint32_t(lane) < rest) x.sh.queue[lane] = keep;
+  __syncwarp(x.grp.gmask);
+}
+
+// 2. Candidates in rounds of L: each lane tests one; a ballot and a popc prefix append the
+// touching ones, in candidate order, to the queue; every L queued contacts are evaluated (3.),
+// and the rest at the end.
+template <int L>
+__device__ __forceinline__ void walk_candidates(const LaneContext<L>& x, uint32_t n_pairs, LaneColumn& hist,
+                                                LaneSums& sums) {
+  const int lane = x.grp.lane;
+  const uint32_t n_candidates = n_pairs + uint32_t(kMaxWalls);
+  uint32_t queued = 0;
+  for (uint32_t b = 0; b < n_candidates; b += L) {
+    uint32_t code = 0;
+    const bool touch = test_candidate(x, b + uint32_t(lane), n_pairs, n_candidates, &code);
+    const unsigned hits = __ballot_sync(x.grp.gmask, touch) >> x.grp.gbase;
+    if (touch) x.sh.queue[queued + uint32_t(__popc(hits & ((1u << lane) - 1u)))] = code;
+    queued += uint32_t(__popc(hits));
+    __syncwarp(x.grp.gmask);
+    if (queued >= uint32_t(L)) {
+      evaluate_queue(x, hist, sums, L);
+      const uint32_t rest = queued - uint32_t(L);  // < L
+      shift_queue(x, rest);
+      queued = rest;
+    }
+  }
+  if (queued > 0) evaluate_queue(x, hist, sums, queued);
+}
+
+// 4. Lane 0: the end of the new rows, the sums, the contact count and the overflow record.
+template <int L>
+__device__ __forceinline__ void write_grain(const LaneContext<L>& x, const LaneColumn& hist, const LaneSums& sums) {
+  if (x.grp.lane != 0) return;
+  const GrainView& v = x.v;
+  const uint32_t s = x.s;
+  hist.end_rows(x.table, hist.contacts);
+  v.fx[s] = sums.force.x;
+  v.fy[s] = sums.force.y;
+  v.fz[s] = sums.force.z;
+  v.tx[s] = sums.torque.x;
+  v.ty[s] = sums.torque.y;
+  v.tz[s] = sums.torque.z;
+  v.n_contacts[s] = contact_count_or_overflow(hist.contacts, hist.needed(), x.p.max_contacts);
+  v.wall_fz[s] = sums.wall_fz;
+  record_contact_overflow(x.sc, v.id[s], v.n_contacts[s], x.p.max_contacts);
+}
+
 template <int L>
 __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) gather_lanes_kernel(GrainView v, CellGrid grid, SimParams p,
                                                                                                     DeviceScalars* sc) {
@@ -47,16 +281,9 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
   const uint32_t s = blockIdx.x * uint32_t(kGroups) + uint32_t(group);
   if (s >= v.n) return;  // the whole group leaves together
   const int gbase = int(threadIdx.x % 32u) - lane;
-  const unsigned gmask = L == 32 ? 0xFFFFFFFFu : ((1u << L) - 1u) << gbase;
-  const uint32_t n = v.n;
-  const int32_t maxc = p.max_contacts;
-  Real* oldd = reinterpret_cast<Real*>(lanes_smem + size_t(group) * group_bytes(L, maxc));
-  uint32_t* first = reinterpret_cast<uint32_t*>(oldd + 3 * maxc);
-  uint32_t* prefix = first + kNeighbourCells;
-  uint32_t* queue = prefix + kNeighbourCells + 1;
-  uint32_t* oldp = queue + 2 * L;
-
-  const uint32_t col = v.h_row[s];  // this grain's history column
+  const LaneGroup<L> grp{lane, gbase, L == 32 ? 0xFFFFFFFFu : ((1u << L) - 1u) << gbase};
+  const GroupShared sh = group_shared<L>(lanes_smem, group, p.max_contacts);
+  const TableColumnRows table(v, v.h_row[s]);  // this grain's history column
   const Vec3 xi{v.x[s], v.y[s], v.z[s]};
   const Vec3 vi{v.vx[s], v.vy[s], v.vz[s]};
   const Vec3 wi{v.wx[s], v.wy[s], v.wz[s]};
@@ -64,154 +291,15 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
   const int32_t cx = cell_coord(xi.x, grid.origin.x, grid.inv_size.x, grid.nx);
   const int32_t cy = cell_coord(xi.y, grid.origin.y, grid.inv_size.y, grid.ny);
   const int32_t cz = cell_coord(xi.z, grid.origin.z, grid.inv_size.z, grid.nz);
+  const LaneContext<L> x{v, grid, p, sc, grp, sh, table, s, xi, vi, wi, ri, cx, cy, cz};
 
-  // 1. Cells and their exclusive prefix (candidate index of each cell's first slot).
-  uint32_t n_pairs = 0;
-  for (int c0 = 0; c0 < kNeighbourCells; c0 += L) {
-    const int c = c0 + lane;
-    uint32_t start = 0, size = 0, cell = 0;
-    if (c < kNeighbourCells && neighbour_cell(c, cx, cy, cz, grid, &cell)) {
-      start = v.cell_start[cell];
-      const uint32_t end = v.cell_end[cell];
-      size = end > start ? end - start : 0;
-    }
-    uint32_t inc = size;
-    for (int o = 1; o < L; o <<= 1) {
-      const uint32_t y = __shfl_up_sync(gmask, inc, o, L);
-      if (lane >= o) inc += y;
-    }
-    if (c < kNeighbourCells) {
-      first[c] = start;
-      prefix[c] = n_pairs + inc - size;
-    }
-    n_pairs += __shfl_sync(gmask, inc, L - 1, L);
-  }
-  if (lane == 0) prefix[kNeighbourCells] = n_pairs;
-  for (int32_t k = lane; k < maxc; k += L) {
-    const uint64_t e = uint64_t(k) * n + col;
-    const uint32_t q = v.h_partner[e];
-    oldp[k] = q;
-    if (q != kNoPartner) oldd[3 * k] = v.h_dx[e], oldd[3 * k + 1] = v.h_dy[e], oldd[3 * k + 2] = v.h_dz[e];
-  }
-  __syncwarp(gmask);
-  int32_t n_old = 0;  // the step before's rows: up to the first kNoPartner (HistoryColumn)
-  while (n_old < maxc && oldp[n_old] != kNoPartner) ++n_old;
-
-  // The old row of a partner, from the copy in shared memory (HistoryColumn::take's result).
-  auto old_history = [&](uint32_t partner, bool* found) -> Vec3 {
-    for (int32_t k = 0; k < n_old; ++k)
-      if (oldp[k] == partner) {
-        *found = true;
-        return {oldd[3 * k], oldd[3 * k + 1], oldd[3 * k + 2]};
-      }
-    *found = false;
-    return {0, 0, 0};
-  };
-
-  uint32_t count = 0;  // contacts summed so far (may exceed max_contacts: overflow)
-  uint32_t unmatched = 0;  // contacts with no old row (HistoryColumn::n_unmatched)
-  Vec3 force{0, 0, 0}, torque{0, 0, 0};
-  Real wall_fz = 0;
-  // 3. Evaluate the first m queued contacts (lane k: contact k), then sum them in queue order.
-  auto evaluate_queue = [&](uint32_t m) {
-    ContactOutcome o{};
-    bool found = true;
-    if (uint32_t(lane) < m) {
-      const uint32_t code = queue[lane];
-      uint32_t partner = code;
-      if (code < kWallPartnerBase) {
-        const uint32_t t = code;
-        Vec3 d;
-        Real dist2;
-        const Real rj = v.r[t];
-        (void)pair_touching(xi, ri, Vec3{v.x[t], v.y[t], v.z[t]}, rj, grid, &d, &dist2);
-        partner = v.id[t];
-        const Vec3 vj{v.vx[t], v.vy[t], v.vz[t]};
-        const Vec3 wj{v.wx[t], v.wy[t], v.wz[t]};
-        o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, old_history(partner, &found), p);
-      } else {
-        const Plane& pl = sc->walls.plane[code - kWallPartnerBase];
-        Real delta = 0;
-        (void)wall_touching(pl, xi, ri, &delta);
-        o = evaluate_wall(pl, delta, ri, vi, wi, old_history(code, &found), p);
-      }
-      const uint32_t rank = count + uint32_t(lane);
-      if (rank < uint32_t(maxc)) {
-        const uint64_t e = uint64_t(rank) * n + col;
-        v.h_partner[e] = partner;
-        v.h_dx[e] = o.delta_t.x;
-        v.h_dy[e] = o.delta_t.y;
-        v.h_dz[e] = o.delta_t.z;
-      }
-    }
-    unmatched += uint32_t(__popc(__ballot_sync(gmask, !found) & gmask));
-    for (uint32_t q = 0; q < m; ++q) {
-      const int src = int(q);
-      force.x += __shfl_sync(gmask, o.force.x, src, L);
-      force.y += __shfl_sync(gmask, o.force.y, src, L);
-      const Real fz = __shfl_sync(gmask, o.force.z, src, L);
-      force.z += fz;
-      torque.x += __shfl_sync(gmask, o.torque.x, src, L);
-      torque.y += __shfl_sync(gmask, o.torque.y, src, L);
-      torque.z += __shfl_sync(gmask, o.torque.z, src, L);
-      if (queue[q] == kWallPartnerBase + uint32_t(kWallTop)) wall_fz -= fz;
-    }
-    count += m;
-  };
-
-  // 2. Candidates in rounds of L: pairs in serial order, then the walls by index.
-  const uint32_t n_candidates = n_pairs + uint32_t(kMaxWalls);
-  uint32_t queued = 0;
-  for (uint32_t b = 0; b < n_candidates; b += L) {
-    const uint32_t j = b + uint32_t(lane);
-    uint32_t code = 0;
-    bool touch = false;
-    if (j < n_pairs) {
-      int lo = 0, hi = kNeighbourCells;  // the cell c with prefix[c] <= j < prefix[c + 1]
-      while (hi - lo > 1) {
-        const int mid = (lo + hi) >> 1;
-        if (prefix[mid] <= j) lo = mid; else hi = mid;
-      }
-      const uint32_t t = first[lo] + (j - prefix[lo]);
-      Vec3 d;
-      Real dist2;
-      touch = t != s && pair_touching(xi, ri, Vec3{v.x[t], v.y[t], v.z[t]}, v.r[t], grid, &d, &dist2);
-      code = t;
-    } else if (j < n_candidates) {
-      const uint32_t w = j - n_pairs;
-      Real delta;
-      touch = wall_touching(sc->walls.plane[w], xi, ri, &delta);
-      code = kWallPartnerBase + w;
-    }
-    const unsigned hits = __ballot_sync(gmask, touch) >> gbase;
-    if (touch) queue[queued + uint32_t(__popc(hits & ((1u << lane) - 1u)))] = code;
-    queued += uint32_t(__popc(hits));
-    __syncwarp(gmask);
-    if (queued >= uint32_t(L)) {
-      evaluate_queue(L);
-      const uint32_t rest = queued - uint32_t(L);  // < L: move it to the front
-      uint32_t keep = 0;
-      if (uint32_t(lane) < rest) keep = queue[L + lane];
-      __syncwarp(gmask);
-      if (uint32_t(lane) < rest) queue[lane] = keep;
-      __syncwarp(gmask);
-      queued = rest;
-    }
-  }
-  if (queued > 0) evaluate_queue(queued);
-
-  if (lane == 0) {
-    if (count < uint32_t(maxc)) v.h_partner[uint64_t(count) * n + col] = kNoPartner;
-    v.fx[s] = force.x;
-    v.fy[s] = force.y;
-    v.fz[s] = force.z;
-    v.tx[s] = torque.x;
-    v.ty[s] = torque.y;
-    v.tz[s] = torque.z;
-    v.n_contacts[s] = contact_count_or_overflow(count, uint32_t(n_old) + unmatched, maxc);
-    v.wall_fz[s] = wall_fz;
-    record_contact_overflow(sc, v.id[s], v.n_contacts[s], maxc);
-  }
+  const uint32_t n_pairs = load_cells(x);
+  copy_history(x);
+  __syncwarp(grp.gmask);
+  LaneColumn hist(sh.old, p.max_contacts);  // the step before's rows: up to the first kNoPartner
+  LaneSums sums;
+  walk_candidates(x, n_pairs, hist, sums);
+  write_grain(x, hist, sums);
 }
 
 template <int L>

@@ -1,4 +1,4 @@
-// HistoryColumn (physics/contact_gather.h): the in-place update of one grain's history column
+// HistoryColumn (physics/history_column.h): the in-place update of one grain's history column
 // gives exactly what reading an old table and writing a new one gives, and needed() counts the
 // union of old rows and new contacts. Random old rows and contact sequences against a reference.
 #include <gtest/gtest.h>

@@ -6,89 +6,9 @@
 #include "tillsim/physics/contact_law.h"
 #include "tillsim/physics/walls.h"
 #include "tillsim/physics/grain_view.h"
+#include "tillsim/physics/history_column.h"
 
 namespace tillsim {
-
-// The contact history of one grain, updated in place by that grain's own gather: column h of
-// the table (entry k at k * n + h, GrainView::h_row gives h). On entry the column holds the
-// step before's rows up to the first kNoPartner; on exit this step's rows in gather order (the
-// order the sums use), so the result is the same as reading an old table and writing a new one,
-// with one table instead of two. While the gather runs, entries [written, old_end) hold the old
-// rows not matched yet: take() finds a partner's row there and moves the row at `written` into
-// its place, which frees entry `written` for put(). Every entry is read and written by this one
-// grain only, so the gathers of all grains may run at once.
-// Capacity: the old rows and the new contacts must fit max_contacts together, i.e. needed() =
-// (old rows) + (contacts with no old row) <= max_contacts; else the run stops with the contact
-// overflow error. When the column is full a new contact is not stored (no old row is dropped),
-// so needed() is exact in that step too and equals the lane gather's count.
-struct HistoryColumn {
-  uint32_t* partner;
-  Real *dx, *dy, *dz;
-  uint32_t n;          // stride between entries: the grain count
-  uint32_t maxc;       // max_contacts
-  uint32_t contacts = 0;  // this step's contacts so far (may exceed maxc)
-  uint32_t written = 0;   // of those, stored in entries [0, written)
-  uint32_t old_end = 0;
-  uint32_t n_old = 0, n_unmatched = 0;
-  bool store_next = true;  // whether put() stores (false when take() found the column full)
-
-  TILLSIM_HD HistoryColumn(const GrainView& g, uint32_t h, int32_t max_contacts)
-      : partner(g.h_partner + h), dx(g.h_dx + h), dy(g.h_dy + h), dz(g.h_dz + h), n(g.n),
-        maxc(uint32_t(max_contacts)) {
-    while (old_end < maxc && partner[e(old_end)] != kNoPartner) ++old_end;
-    n_old = old_end;
-  }
-  TILLSIM_HD uint64_t e(uint32_t k) const { return uint64_t(k) * n; }
-  TILLSIM_HD void move(uint32_t from, uint32_t to) {
-    partner[e(to)] = partner[e(from)];
-    dx[e(to)] = dx[e(from)];
-    dy[e(to)] = dy[e(from)];
-    dz[e(to)] = dz[e(from)];
-  }
-  // The step before's tangential displacement for `p` (zero for a new contact); entry `written`
-  // is free afterwards, unless the column is full (an overflow step: put() then stores nothing).
-  TILLSIM_HD Vec3 take(uint32_t p) {
-    store_next = true;
-    for (uint32_t m = written; m < old_end; ++m) {
-      if (partner[e(m)] != p) continue;
-      const Vec3 d{dx[e(m)], dy[e(m)], dz[e(m)]};
-      if (m != written) move(written, m);
-      return d;
-    }
-    ++n_unmatched;
-    if (written < old_end) {  // entry `written` holds an unmatched old row: keep it at the end
-      if (old_end < maxc)
-        move(written, old_end++);
-      else
-        store_next = false;
-    } else if (written < maxc) {
-      old_end = written + 1;
-    } else {
-      store_next = false;
-    }
-    return {0, 0, 0};
-  }
-  // This step's next contact, stored at entry `written` when take() left it free.
-  TILLSIM_HD void put(uint32_t p, Vec3 d) {
-    ++contacts;
-    if (!store_next) return;
-    partner[e(written)] = p;
-    dx[e(written)] = d.x;
-    dy[e(written)] = d.y;
-    dz[e(written)] = d.z;
-    ++written;
-  }
-  TILLSIM_HD void close() {
-    if (written < maxc) partner[e(written)] = kNoPartner;
-  }
-  TILLSIM_HD uint32_t needed() const { return n_old + n_unmatched; }
-};
-
-// What the gather stores as the grain's contact count: the contacts, or the history entries
-// needed when those exceed max_contacts (the overflow check compares it with max_contacts).
-TILLSIM_HD inline uint32_t contact_count_or_overflow(uint32_t contacts, uint32_t needed, int32_t max_contacts) {
-  return needed > uint32_t(max_contacts) ? (needed > contacts ? needed : contacts) : contacts;
-}
 
 struct GatherAccumulator {
   Vec3 force{0, 0, 0};
