@@ -11,10 +11,10 @@
 //     at rank count + k of the grain's column; then every lane adds the L results in queue order
 //     via shuffles;
 //  4. lane 0 ends the column's rows and stores the grain's sums and contact count.
-// The history rules (old rows up to the first kNoPartner, the lookup, the rows that fit, the
-// entries needed) are BasicHistoryColumn's, over the shared copy of the column.
 // The sums thus run over the same terms in the same order as gather_contacts: bit-identical
 // forces, torques, wall force and history, and the expensive contact law runs on packed lanes.
+// The history rules (old rows up to the first kNoPartner, the lookup, the rows that fit, the
+// entries needed) are BasicHistoryColumn's (history_column.h), over the shared copy.
 #include "contact_overflow.cuh"
 #include "cuda_check.cuh"
 #include "gather_lanes.cuh"
