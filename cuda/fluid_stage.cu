@@ -85,28 +85,15 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
     host_scalars_ = static_cast<FluidScalars*>(h);
   }
 
-  // Host staging exactly as CpuBackend::upload: arrays of the file, or the defaults.
-  auto from = [&](const std::vector<Real>& src, Real def) {
-    return src.size() == nc ? src : std::vector<Real>(nc, def);
-  };
-  std::vector<Real> p = from(s.fluid.p, fluid_p_top(fp, s.time.t));
-  std::vector<Real> phi = from(s.fluid.phi, fp.phi_max), dphi = from(s.fluid.dphi_dt, 0), k = from(s.fluid.k, 0);
-  std::vector<Real> vx = from(s.fluid.vx, 0), vy = from(s.fluid.vy, 0), vz = from(s.fluid.vz, 0);
-  if (fp.fixed_porosity) {
-    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
-    for (size_t c = 0; c < nc; ++c) k[c] = kozeny_carman(phi[c], fp.k_c);
-    std::fill(dphi.begin(), dphi.end(), Real(0));
-    std::fill(vx.begin(), vx.end(), Real(0));
-    std::fill(vy.begin(), vy.end(), Real(0));
-    std::fill(vz.begin(), vz.end(), Real(0));
-  }
-  cell_[kP0].copy_from_host(p.data(), nc, stream);
-  cell_[kPhi].copy_from_host(phi.data(), nc, stream);
-  cell_[kDphi].copy_from_host(dphi.data(), nc, stream);
-  cell_[kK].copy_from_host(k.data(), nc, stream);
-  cell_[kVX].copy_from_host(vx.data(), nc, stream);
-  cell_[kVY].copy_from_host(vy.data(), nc, stream);
-  cell_[kVZ].copy_from_host(vz.data(), nc, stream);
+  // The same host arrays as CpuBackend::upload.
+  const FluidArrays staged = stage_fluid_arrays(s, grid_);
+  cell_[kP0].copy_from_host(staged.p.data(), nc, stream);
+  cell_[kPhi].copy_from_host(staged.phi.data(), nc, stream);
+  cell_[kDphi].copy_from_host(staged.dphi_dt.data(), nc, stream);
+  cell_[kK].copy_from_host(staged.k.data(), nc, stream);
+  cell_[kVX].copy_from_host(staged.vx.data(), nc, stream);
+  cell_[kVY].copy_from_host(staged.vy.data(), nc, stream);
+  cell_[kVZ].copy_from_host(staged.vz.data(), nc, stream);
   for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ), int(kAX), int(kAY), int(kAZ),
                 int(kB), int(kInvDiag)})
     if (nc) TILLSIM_CUDA_CHECK(cudaMemsetAsync(cell_[a].data(), 0, nc * sizeof(Real), stream));
@@ -169,12 +156,12 @@ void FluidStage::solve(const DeviceScalars* sc, cudaStream_t stream) {
     launch_jacobi_solve_block(grid_, fp, view(), fs, block_res_.data(), shared_solve_, stream);
     r = read_scalars(stream);
   } else {
-    if (fp.solver == int32_t(FluidSolver::kChebyshev))
+    if (JacobiSchedule::of(fp).chebyshev)
       launch_chebyshev_begin(block_res_.data(), fluid_blocks(grid_.n_cells()), fs, stream);
     r = solve_in_batches(stream);
   }
   // Sweeps run: r.iterations (the converged check, else max_iter, whose sweep is always checked).
-  if (r.iterations & 1) pcur_ = 1 - pcur_;
+  if (JacobiSchedule::result_buffer(r.iterations) != 0) pcur_ = 1 - pcur_;
   batch_hint_ = r.iterations;
   log_.record(r.done, r.iterations, r.residual, step_, fp);
   gradients(stream);
@@ -184,7 +171,8 @@ FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
   const FluidParams& fp = params_.fluid;
   FluidScalars* fs = scalars_.data();
   const uint32_t nb = fluid_blocks(grid_.n_cells());
-  const int64_t max_iter = fp.max_iter;
+  const JacobiSchedule sched = JacobiSchedule::of(fp);
+  const int64_t max_iter = sched.max_iter;
   const int64_t every = kJacobiCheckEvery;
   auto round_up = [&](int64_t n) { return (n + every - 1) / every * every; };
   // Batches end on checked sweeps. The first is as long as the last step's iteration; if that is
@@ -197,11 +185,11 @@ FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
     const int64_t end = std::min(max_iter, round_up(it + batch));
     for (; it < end;) {
       ++it;
-      const bool check = it % every == 0 || it == max_iter;
+      const bool check = sched.is_check(int32_t(it));
       FluidView f = view();
-      if (((it - 1) & 1) != 0) std::swap(f.p, f.p_next);  // sweep it reads the result of sweep it - 1
+      if (JacobiSchedule::read_buffer(int32_t(it)) != 0) std::swap(f.p, f.p_next);
       launch_jacobi_sweep(grid_, fp, f, fs, check, int32_t(it), block_res_.data(), stream);
-      if (check) launch_jacobi_check(block_res_.data(), nb, fs, fp.tolerance, int32_t(it), stream);
+      if (check) launch_jacobi_check(block_res_.data(), nb, fs, sched, int32_t(it), stream);
     }
     r = read_scalars(stream);
     if (r.done) break;

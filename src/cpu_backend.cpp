@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <sstream>
+#include <utility>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
@@ -54,19 +55,9 @@ void CpuBackend::upload(const State& s) {
   const FluidParams& fp = params_.fluid;
   fgrid_ = make_fluid_grid(params_);
   const size_t nc = fgrid_.n_cells();
-  auto from = [&](const std::vector<Real>& src, std::vector<Real>& dst, Real def) {
-    if (src.size() == nc)
-      dst = src;
-    else
-      dst.assign(nc, def);
-  };
-  from(s.fluid.p, fp_, fluid_p_top(fp, t_));
-  from(s.fluid.phi, fphi_, fp.phi_max);
-  from(s.fluid.dphi_dt, fdphi_, 0);
-  from(s.fluid.k, fk_, 0);
-  from(s.fluid.vx, fvx_, 0);
-  from(s.fluid.vy, fvy_, 0);
-  from(s.fluid.vz, fvz_, 0);
+  FluidArrays staged = stage_fluid_arrays(s, fgrid_);
+  fp_ = std::move(staged.p), fphi_ = std::move(staged.phi), fdphi_ = std::move(staged.dphi_dt);
+  fk_ = std::move(staged.k), fvx_ = std::move(staged.vx), fvy_ = std::move(staged.vy), fvz_ = std::move(staged.vz);
   for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_, &fax_, &fay_, &faz_, &fb_, &finv_diag_})
     a->assign(nc, 0);
   const uint32_t n = g_.size();
@@ -79,14 +70,6 @@ void CpuBackend::upload(const State& s) {
   grain(s.fluid.grain_fx, ffx_);
   grain(s.fluid.grain_fy, ffy_);
   grain(s.fluid.grain_fz, ffz_);
-  if (fp.fixed_porosity) {
-    // A rigid porous frame: phi as given, k from it, no porosity change, no grain velocity.
-    for (size_t c = 0; c < nc; ++c) fk_[c] = kozeny_carman(fphi_[c], fp.k_c);
-    std::fill(fdphi_.begin(), fdphi_.end(), Real(0));
-    std::fill(fvx_.begin(), fvx_.end(), Real(0));
-    std::fill(fvy_.begin(), fvy_.end(), Real(0));
-    std::fill(fvz_.begin(), fvz_.end(), Real(0));
-  }
   if (step_ == 0) {
     // Dirichlet layers take p_top(t) now; the porosity of the initial packing (no dphi/dt yet);
     // the fluid force joins F(0).
@@ -147,8 +130,9 @@ void CpuBackend::fluid_solve() {
   const Real dt_f = Real(fp.n_dem) * params_.dt;
   const int32_t k_top = fluid_top_layer(fg, params_.top);
   const Real pt = fluid_p_top(fp, t_);
-  const bool cheb = fp.solver == int32_t(FluidSolver::kChebyshev);
-  Real rho2 = 0, omega = 1;  // Chebyshev: rho^2 of the bound of J's spectrum, omega_m of sweep m
+  const JacobiSchedule sched = JacobiSchedule::of(fp);
+  // Chebyshev: rho^2 of the bound of J's spectrum, omega of the next sweep.
+  Real rho2 = 0, omega = JacobiSchedule::first_omega();
   {
     // Source, p_old, the rows of this step and the Dirichlet layers (darcy_prepare_cell); the max
     // of the rows' Jacobi ratios bounds J's spectrum (the device reduces it the same way).
@@ -157,37 +141,36 @@ void CpuBackend::fluid_solve() {
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
       rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
-    rho2 = rho.max_dp * rho.max_dp;
+    rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
   bool converged = false;
   Real residual = 0;
   int32_t it = 0;
-  while (it < fp.max_iter) {
+  while (it < sched.max_iter) {
     ++it;
-    const bool check = it % kJacobiCheckEvery == 0 || it == fp.max_iter;
+    const bool check = sched.is_check(it);
     const FluidView f = fluid_view();
     JacobiResidual res{};
     // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
     auto update = [&](int64_t c) {
-      const Real pj = darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt);
-      return cheb ? chebyshev_update(pj, f.p_next[c], omega, it) : pj;
+      return sched.update(darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt), f.p_next[c], omega, it);
     };
     if (check) {
 #pragma omp parallel for schedule(static) reduction(jmax : res) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
         const Real pn = update(c);
         f.p_next[c] = pn;
-        res = jacobi_residual_combine(res, JacobiResidual{Real(std::fabs(pn - f.p[c])), Real(std::fabs(pn))});
+        res = jacobi_residual_combine(res, jacobi_cell_residual(pn, f.p[c]));
       }
     } else {
 #pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
     }
-    if (cheb) omega = chebyshev_next_omega(it, rho2, omega);
-    fp_.swap(fp_next_);
+    omega = sched.next_omega(it, rho2, omega);
+    fp_.swap(fp_next_);  // (the buffers alternate as JacobiSchedule::read_buffer)
     if (check) {
       residual = jacobi_scaled_residual(res);
-      if (residual <= fp.tolerance) {
+      if (sched.converged(residual)) {
         converged = true;
         break;
       }
