@@ -37,9 +37,17 @@ std::string card_description(int device) {
   return m.str();
 }
 
-// Per-grain arrays that the cell sort moves (double-buffered) and those it does not.
-enum MovedReal { kX, kY, kZ, kR, kVX, kVY, kVZ, kWX, kWY, kWZ, kAX, kAY, kAZ, kMovedReal };
-enum StayReal { kFX, kFY, kFZ, kTX, kTY, kTZ, kWallFz, kStayReal };
+// The device arrays of every field of the table (grain_fields.h), named as in GrainView: two
+// buffers of a field the cell sort moves (it gathers set cur_ into set 1 - cur_), one otherwise.
+struct DeviceGrains {
+#define TILLSIM_GRAIN_DEVICE_BUFFER(m, v, T, unit, sec, comp, file, sort, ...) \
+  DeviceBuffer<T> v[grain_buffer_sets(GrainSort::sort)];
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_BUFFER)
+#undef TILLSIM_GRAIN_DEVICE_BUFFER
+};
+
+// The buffer of a field that holds moved set `set`.
+constexpr int buffer_of(GrainSort sort, int set) { return sort == GrainSort::Moved ? set : 0; }
 
 class CudaBackend final : public Backend {
  public:
@@ -114,12 +122,9 @@ class CudaBackend final : public Backend {
   uint32_t n_ = 0;
   int32_t max_contacts_ = 0;
   int cur_ = 0;  // which moved set holds the current slot order
-  DeviceBuffer<Real> moved_[2][kMovedReal];
-  DeviceBuffer<uint32_t> flags_[2], id_[2], h_row_[2];
-  DeviceBuffer<Real> stay_[kStayReal];
-  DeviceBuffer<uint32_t> n_contacts_;
+  DeviceGrains g_;
   // Contact history: one table, max_contacts rows of n entries, updated in place; slot s of set
-  // cur_ owns column h_row_[cur_][s] (HistoryColumn). compact_scratch_: one row, for compaction.
+  // cur_ owns column g_.h_row[cur_][s] (HistoryColumn). compact_scratch_: one row, for compaction.
   DeviceBuffer<uint32_t> h_partner_;
   DeviceBuffer<Real> h_d_[3];
   DeviceBuffer<Real> compact_scratch_;
@@ -180,7 +185,7 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   cur_ = 1 - cur_;
   mark(kStageWallSum);
   // Sum in a fixed tree order (deterministic for a given grain count) straight into the wall.
-  reducer_.sum(stay_[kWallFz].data(), &scalars()->top.force, stream_);
+  reducer_.sum(g_.wall_fz[0].data(), &scalars()->top.force, stream_);
   mark(kStageFluidGrid);
 }
 
@@ -222,18 +227,10 @@ cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
 GrainView CudaBackend::view(int set) {
   GrainView v;
   v.n = n_;
-  DeviceBuffer<Real>* m = moved_[set];
-  v.x = m[kX].data(), v.y = m[kY].data(), v.z = m[kZ].data(), v.r = m[kR].data();
-  v.vx = m[kVX].data(), v.vy = m[kVY].data(), v.vz = m[kVZ].data();
-  v.wx = m[kWX].data(), v.wy = m[kWY].data(), v.wz = m[kWZ].data();
-  v.ax = m[kAX].data(), v.ay = m[kAY].data(), v.az = m[kAZ].data();
-  v.fx = stay_[kFX].data(), v.fy = stay_[kFY].data(), v.fz = stay_[kFZ].data();
-  v.tx = stay_[kTX].data(), v.ty = stay_[kTY].data(), v.tz = stay_[kTZ].data();
-  v.wall_fz = stay_[kWallFz].data();
-  v.flags = flags_[set].data();
-  v.id = id_[set].data();
-  v.n_contacts = n_contacts_.data();
-  v.h_row = h_row_[set].data();
+#define TILLSIM_GRAIN_DEVICE_POINT(m, vm, T, unit, sec, comp, file, sort, ...) \
+  v.vm = g_.vm[buffer_of(GrainSort::sort, set)].data();
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_POINT)
+#undef TILLSIM_GRAIN_DEVICE_POINT
   v.h_partner = h_partner_.data();
   v.h_dx = h_d_[0].data(), v.h_dy = h_d_[1].data(), v.h_dz = h_d_[2].data();
   v.cell_start = sorter_.cell_start();
@@ -242,21 +239,16 @@ GrainView CudaBackend::view(int set) {
 }
 
 size_t CudaBackend::bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
-  const size_t per_grain = 2 * (kMovedReal * sizeof(Real) + 3 * sizeof(uint32_t)) + kStayReal * sizeof(Real) +
-                           sizeof(uint32_t) + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real)) +
-                           sizeof(Real);
+  size_t per_grain = size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real)) + sizeof(Real);  // history, scratch
+  for (const GrainFieldInfo& f : kGrainFields) per_grain += size_t(grain_buffer_sets(f.sort)) * f.bytes;
   return per_grain * n + CellSorter::bytes_for(n, n_cells) + Reducer::bytes_for(n) + sizeof(DeviceScalars) + 64;
 }
 
 uint64_t CudaBackend::device_bytes() const {
   uint64_t b = 0;
-  for (const auto& set : moved_)
-    for (const auto& a : set) b += a.bytes();
-  for (const auto& a : flags_) b += a.bytes();
-  for (const auto& a : id_) b += a.bytes();
-  for (const auto& a : h_row_) b += a.bytes();
-  for (const auto& a : stay_) b += a.bytes();
-  b += n_contacts_.bytes();
+#define TILLSIM_GRAIN_DEVICE_BYTES(m, v, ...) for (const auto& a : g_.v) b += a.bytes();
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_BYTES)
+#undef TILLSIM_GRAIN_DEVICE_BYTES
   b += h_partner_.bytes() + compact_scratch_.bytes();
   for (const auto& a : h_d_) b += a.bytes();
   return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes() + fluid_.bytes();
@@ -283,15 +275,9 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
   };
   if (need > free_b + held) fail(need);
   try {
-    for (auto& set : moved_)
-      for (auto& a : set) a.allocate(n);
-    for (int b = 0; b < 2; ++b) {
-      flags_[b].allocate(n);
-      id_[b].allocate(n);
-      h_row_[b].allocate(n);
-    }
-    for (auto& a : stay_) a.allocate(n);
-    n_contacts_.allocate(n);
+#define TILLSIM_GRAIN_DEVICE_ALLOCATE(m, v, ...) for (auto& a : g_.v) a.allocate(n);
+    TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_ALLOCATE)
+#undef TILLSIM_GRAIN_DEVICE_ALLOCATE
     const size_t slots = size_t(n) * size_t(max_contacts);
     h_partner_.allocate(slots);
     for (auto& a : h_d_) a.allocate(slots);
@@ -321,14 +307,9 @@ void CudaBackend::upload(const State& s) {
   host_.load(s);
   cur_ = 0;
   const GrainView h = host_.view();
-  const Real* hm[kMovedReal] = {h.x, h.y, h.z, h.r, h.vx, h.vy, h.vz, h.wx, h.wy, h.wz, h.ax, h.ay, h.az};
-  for (int f = 0; f < kMovedReal; ++f) moved_[0][f].copy_from_host(hm[f], n_, stream_);
-  const Real* hs[kStayReal] = {h.fx, h.fy, h.fz, h.tx, h.ty, h.tz, h.wall_fz};
-  for (int f = 0; f < kStayReal; ++f) stay_[f].copy_from_host(hs[f], n_, stream_);
-  flags_[0].copy_from_host(h.flags, n_, stream_);
-  id_[0].copy_from_host(h.id, n_, stream_);
-  h_row_[0].copy_from_host(h.h_row, n_, stream_);
-  n_contacts_.copy_from_host(h.n_contacts, n_, stream_);
+#define TILLSIM_GRAIN_UPLOAD(m, v, ...) g_.v[0].copy_from_host(h.v, n_, stream_);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_UPLOAD)
+#undef TILLSIM_GRAIN_UPLOAD
   const size_t slots = size_t(n_) * size_t(max_contacts_);
   h_partner_.copy_from_host(h.h_partner, slots, stream_);
   h_d_[0].copy_from_host(h.h_dx, slots, stream_);
@@ -460,7 +441,7 @@ WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim)
 
 BackendStatus CudaBackend::status() {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
-  reducer_.max(n_contacts_.data(), max_out_.data(), stream_);
+  reducer_.max(g_.n_contacts[0].data(), max_out_.data(), stream_);
   DeviceScalars sc{};
   uint32_t max_seen = 0;
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
@@ -478,14 +459,10 @@ BackendStatus CudaBackend::status() {
 void CudaBackend::download(State& s) {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   const GrainView h = host_.view();
-  Real* hm[kMovedReal] = {h.x, h.y, h.z, h.r, h.vx, h.vy, h.vz, h.wx, h.wy, h.wz, h.ax, h.ay, h.az};
-  for (int f = 0; f < kMovedReal; ++f) moved_[cur_][f].copy_to_host(hm[f], n_, stream_);
-  Real* hs[kStayReal] = {h.fx, h.fy, h.fz, h.tx, h.ty, h.tz, h.wall_fz};
-  for (int f = 0; f < kStayReal; ++f) stay_[f].copy_to_host(hs[f], n_, stream_);
-  flags_[cur_].copy_to_host(h.flags, n_, stream_);
-  id_[cur_].copy_to_host(h.id, n_, stream_);
-  h_row_[cur_].copy_to_host(h.h_row, n_, stream_);
-  n_contacts_.copy_to_host(h.n_contacts, n_, stream_);
+#define TILLSIM_GRAIN_DOWNLOAD(m, v, T, unit, sec, comp, file, sort, ...) \
+  g_.v[buffer_of(GrainSort::sort, cur_)].copy_to_host(h.v, n_, stream_);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DOWNLOAD)
+#undef TILLSIM_GRAIN_DOWNLOAD
   const size_t slots = size_t(n_) * size_t(max_contacts_);
   h_partner_.copy_to_host(h.h_partner, slots, stream_);
   h_d_[0].copy_to_host(h.h_dx, slots, stream_);

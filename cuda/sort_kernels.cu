@@ -23,22 +23,12 @@ __global__ void reorder_kernel(GrainView src, GrainView dst, const uint32_t* ord
   const uint32_t n = src.n;
   if (s >= n) return;
   const uint32_t o = order[s];
-  dst.x[s] = src.x[o];
-  dst.y[s] = src.y[o];
-  dst.z[s] = src.z[o];
-  dst.r[s] = src.r[o];
-  dst.vx[s] = src.vx[o];
-  dst.vy[s] = src.vy[o];
-  dst.vz[s] = src.vz[o];
-  dst.wx[s] = src.wx[o];
-  dst.wy[s] = src.wy[o];
-  dst.wz[s] = src.wz[o];
-  dst.ax[s] = src.ax[o];
-  dst.ay[s] = src.ay[o];
-  dst.az[s] = src.az[o];
-  dst.flags[s] = src.flags[o];
-  dst.id[s] = src.id[o];
-  dst.h_row[s] = src.h_row[o];  // the history column follows its grain
+  // Every Moved field of the table, in table order: straight-line loads and stores (the sort
+  // resolves at compile time). The history column h_row follows its grain.
+#define TILLSIM_GRAIN_REORDER(m, v, T, unit, sec, comp, file, sort, ...) \
+  if constexpr (GrainSort::sort == GrainSort::Moved) dst.v[s] = src.v[o];
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_REORDER)
+#undef TILLSIM_GRAIN_REORDER
   if (!keys) return;  // counting sort: the bounds are its scan
   // Cell bounds: slot s starts its cell when the previous slot is in another cell.
   const uint32_t c = uint32_t(keys[s] >> id_bits);

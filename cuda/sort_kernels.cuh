@@ -29,8 +29,8 @@ class CellSorter {
   // then sort each cell's few grains by id, which makes the order independent of the atomics.
   // Radix sort (TILLSIM_CUDA_SORT=radix): CUB radix sort of the key bits in use.
   void sort(cudaStream_t stream);
-  // Then write slot s of `dst` from slot order[s] of `src` (moved fields: position, radius,
-  // velocities, angles, flags, id, history column) and fill the cell bounds. Forces, torques and
+  // Then write slot s of `dst` from slot order[s] of `src` (the Moved fields of grain_fields.h:
+  // position, radius, velocities, angles, flags, id, history column) and fill the cell bounds. Forces, torques and
   // contact counts are not moved: the contact stage that follows rewrites them. The history table
   // is not moved either: slot s finds its column at h_row[s].
   void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);

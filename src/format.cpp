@@ -15,6 +15,7 @@
 #include <memory>
 #include <set>
 #include <sstream>
+#include <type_traits>
 
 #include "tillsim/error.h"
 #include "tillsim/validate.h"
@@ -176,6 +177,39 @@ void require_size(const char* what, size_t got, size_t want) {
   if (got != want)
     throw RunError(std::string("write_state: internal error: ") + what + " has " + std::to_string(got) +
                    " entries, expected " + std::to_string(want));
+}
+
+// The file type of a grain column: Real is stored as float64, integers as they are.
+template <class T>
+using Stored = std::conditional_t<std::is_same_v<T, Real>, double, T>;
+template <class T>
+DType stored_dtype() {
+  return std::is_same_v<T, uint32_t> ? DType::kU32 : DType::kF64;
+}
+
+// Entries per row of a grain section: 1 for a 1-D section (n), else its component count (n,3).
+size_t grain_row_width(const GrainFieldInfo& f) {
+  const int cols = grain_section_columns(size_t(&f - kGrainFields));
+  return cols > 0 ? size_t(cols) : 1;
+}
+
+// The grain/ sections, in table order (grain_fields.h); a section opens at its first component.
+void append_grain_sections(const GrainArrays& g, std::vector<Section>& out) {
+  const size_t n = g.size();
+  for_each_grain_field(g, [&](const GrainFieldInfo& f, const auto& a) {
+    using T = typename std::decay_t<decltype(a)>::value_type;
+    const size_t width = grain_row_width(f), c = f.comp > 0 ? size_t(f.comp) : 0;
+    if (f.comp <= 0) {
+      const std::vector<Stored<T>> zeros(n * width);
+      out.push_back(f.comp < 0 ? make_section(f.section, stored_dtype<T>(), {n}, zeros.data(), n)
+                               : make_section(f.section, stored_dtype<T>(), {n, width}, zeros.data(), n * width));
+    }
+    unsigned char* d = out.back().data.data();
+    for (size_t i = 0; i < n; ++i) {
+      const Stored<T> v = Stored<T>(a[i]);
+      std::memcpy(d + (i * width + c) * sizeof v, &v, sizeof v);
+    }
+  });
 }
 
 // fluid/ sections, written when the fluid is enabled; cell fields only when present.
@@ -358,6 +392,32 @@ class Decoder {
   std::map<std::string, const Section*> by_name_;
 };
 
+// The grain/ sections into g (resized to n, zero-filled), in table order: each section is found,
+// its dtype, shape and row count checked at its first component. Absent optional ones stay zero.
+void decode_grains(const Decoder& dec, GrainArrays& g, uint64_t n, const std::string& per_grain) {
+  const Section* cur = nullptr;
+  for_each_grain_field(g, [&](const GrainFieldInfo& f, auto& a) {
+    using T = typename std::decay_t<decltype(a)>::value_type;
+    const size_t width = grain_row_width(f), c = f.comp > 0 ? size_t(f.comp) : 0;
+    if (f.comp <= 0) {
+      cur = dec.find(f.section, f.file == GrainFile::Required);
+      if (!cur) return;
+      if (f.comp < 0)
+        dec.expect(*cur, stored_dtype<T>(), {-1});
+      else
+        dec.expect(*cur, stored_dtype<T>(), {-1, int64_t(width)});
+      dec.count_must_be(*cur, cur->shape[0], n, per_grain);
+    }
+    if (!cur) return;
+    const unsigned char* d = cur->data.data();
+    for (uint64_t i = 0; i < n; ++i) {
+      Stored<T> v;
+      std::memcpy(&v, d + (size_t(i) * width + c) * sizeof v, sizeof v);
+      a[i] = T(v);
+    }
+  });
+}
+
 // The optional fluid/ sections (docs/format.md "Pore-pressure grid"). Absent: fluid disabled.
 void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
   FluidParams& f = st.params.fluid;
@@ -517,26 +577,7 @@ State decode_state(const std::string& path, const std::vector<Section>& sections
                       " that grain ids (u32) allow");
   g.resize(size_t(n));
   const std::string per_grain = "'grains/x' has " + std::to_string(n) + " rows (one per grain)";
-  dec.rows3("grains/x", n, g.x, g.y, g.z, true, per_grain);
-  {
-    const Section* s = dec.find("grains/radius", true);
-    dec.expect(*s, DType::kF64, {-1});
-    dec.count_must_be(*s, s->shape[0], n, per_grain);
-    dec.reals(*s, g.radius.data());
-  }
-  dec.rows3("grains/velocity", n, g.vx, g.vy, g.vz, false, per_grain);
-  dec.rows3("grains/angular_velocity", n, g.wx, g.wy, g.wz, false, per_grain);
-  dec.rows3("grains/angular_position", n, g.ax, g.ay, g.az, false, per_grain);
-  dec.rows3("grains/force", n, g.fx, g.fy, g.fz, false, per_grain);
-  dec.rows3("grains/torque", n, g.tx, g.ty, g.tz, false, per_grain);
-  for (auto [name, vec] : {std::pair<const char*, std::vector<uint32_t>*>{"grains/flags", &g.flags},
-                           {"grains/n_contacts", &g.n_contacts}}) {
-    if (const Section* s = dec.find(name, false)) {
-      dec.expect(*s, DType::kU32, {-1});
-      dec.count_must_be(*s, s->shape[0], n, per_grain);
-      dec.ints(*s, *vec);
-    }
-  }
+  decode_grains(dec, g, n, per_grain);
 
   // contact history
   ContactHistory& h = st.history;
@@ -755,15 +796,9 @@ std::vector<Section> state_to_sections(const State& st) {
   const GrainArrays& g = st.grains;
   const ContactHistory& h = st.history;
   const size_t n = g.size();
-  for (auto [what, v] : {std::pair<const char*, const std::vector<Real>*>{"grains.y", &g.y}, {"grains.z", &g.z},
-                         {"grains.radius", &g.radius}, {"grains.vx", &g.vx}, {"grains.vy", &g.vy},
-                         {"grains.vz", &g.vz}, {"grains.wx", &g.wx}, {"grains.wy", &g.wy}, {"grains.wz", &g.wz},
-                         {"grains.ax", &g.ax}, {"grains.ay", &g.ay}, {"grains.az", &g.az}, {"grains.fx", &g.fx},
-                         {"grains.fy", &g.fy}, {"grains.fz", &g.fz}, {"grains.tx", &g.tx}, {"grains.ty", &g.ty},
-                         {"grains.tz", &g.tz}})
-    require_size(what, v->size(), n);
-  require_size("grains.flags", g.flags.size(), n);
-  require_size("grains.n_contacts", g.n_contacts.size(), n);
+  for_each_grain_field(g, [n](const GrainFieldInfo& f, const auto& a) {
+    require_size((std::string("grains.") + f.member).c_str(), a.size(), n);
+  });
   require_size("history.offset", h.offset.size(), n + 1);
   const size_t m = h.partner.size();
   require_size("history.dx", h.dx.size(), m);
@@ -808,15 +843,7 @@ std::vector<Section> state_to_sections(const State& st) {
   out.push_back(f64_scalar("stop/rate", st.stop.rate));
   out.push_back(f64_scalar("stop/hold_time", st.stop.hold_time));
   out.push_back(f64_scalar("stop/below_since", st.stop.below_since));
-  out.push_back(f64_rows3("grains/x", g.x, g.y, g.z));
-  out.push_back(f64_array("grains/radius", g.radius.data(), n));
-  out.push_back(f64_rows3("grains/velocity", g.vx, g.vy, g.vz));
-  out.push_back(f64_rows3("grains/angular_velocity", g.wx, g.wy, g.wz));
-  out.push_back(f64_rows3("grains/angular_position", g.ax, g.ay, g.az));
-  out.push_back(f64_rows3("grains/force", g.fx, g.fy, g.fz));
-  out.push_back(f64_rows3("grains/torque", g.tx, g.ty, g.tz));
-  out.push_back(make_section("grains/flags", DType::kU32, {n}, g.flags.data(), n));
-  out.push_back(make_section("grains/n_contacts", DType::kU32, {n}, g.n_contacts.data(), n));
+  append_grain_sections(g, out);
   out.push_back(make_section("history/offset", DType::kU64, {n + 1}, h.offset.data(), n + 1));
   out.push_back(make_section("history/partner", DType::kU32, {m}, h.partner.data(), m));
   out.push_back(f64_rows3("history/delta_t", h.dx, h.dy, h.dz));

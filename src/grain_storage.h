@@ -30,10 +30,13 @@ class GrainStorage {
  private:
   uint32_t n_ = 0;
   int32_t max_contacts_ = 0;
-  // Index of each per-grain Real array; one vector per field keeps the SoA layout.
-  enum { X, Y, Z, R, VX, VY, VZ, WX, WY, WZ, AX, AY, AZ, FX, FY, FZ, TX, TY, TZ, WALLFZ, kRealFields };
-  std::vector<Real> real_[kRealFields];
-  std::vector<uint32_t> flags_, id_, n_contacts_, h_row_;
+  // One vector per field of the table (grain_fields.h), named as in GrainView: the SoA layout.
+  struct Columns {
+#define TILLSIM_GRAIN_COLUMN(m, v, T, ...) std::vector<T> v;
+    TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_COLUMN)
+#undef TILLSIM_GRAIN_COLUMN
+  };
+  Columns c_;
   std::vector<uint32_t> h_partner_;
   std::vector<Real> h_d_[3];
 };

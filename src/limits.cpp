@@ -8,18 +8,20 @@
 #include <string>
 
 #include "tillsim/error.h"
+#include "tillsim/grain_fields.h"
 
 namespace tillsim {
 
 namespace {
 
-// Per grain: 20 Real fields and 4 u32 (GrainStorage), counted twice (a bound that covers the
-// reorder and compaction scratch, one Real and one u32 array, and the driver's State), the sort's
-// 3 u32 arrays, the per-grain fluid force (3 Real); per history slot a partner (u32) and delta_t
-// (3 Real), one table (updated in place).
+// Per grain: every field of the table (grain_fields.h; GrainStorage), counted twice (a bound that
+// covers the reorder and compaction scratch, one Real and one u32 array, and the driver's State),
+// the sort's 3 u32 arrays, the per-grain fluid force (3 Real); per history slot a partner (u32) and
+// delta_t (3 Real), one table (updated in place).
 uint64_t per_grain_bytes(int32_t max_contacts) {
   const uint64_t R = sizeof(Real);
-  const uint64_t fields = 20 * R + 4 * 4;
+  uint64_t fields = 0;
+  for (const GrainFieldInfo& f : kGrainFields) fields += f.bytes;
   const uint64_t slot = 4 + 3 * R;
   return 2 * fields + 3 * 4 + 3 * R + uint64_t(std::max(max_contacts, 1)) * slot;
 }

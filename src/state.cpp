@@ -1,12 +1,11 @@
 #include "tillsim/state.h"
 
+#include <type_traits>
+
 namespace tillsim {
 
 void GrainArrays::resize(size_t n) {
-  for (auto* a : {&x, &y, &z, &radius, &vx, &vy, &vz, &wx, &wy, &wz, &ax, &ay, &az, &fx, &fy, &fz, &tx, &ty, &tz})
-    a->resize(n, Real(0));
-  flags.resize(n, 0);
-  n_contacts.resize(n, 0);
+  for_each_grain_field(*this, [n](const GrainFieldInfo&, auto& a) { a.resize(n, typename std::decay_t<decltype(a)>::value_type(0)); });
 }
 
 }  // namespace tillsim

@@ -4,19 +4,16 @@
 #include <string>
 #include <vector>
 
+#include "tillsim/grain_fields.h"
 #include "tillsim/params.h"
 
 namespace tillsim {
 
 struct GrainArrays {
-  std::vector<Real> x, y, z, radius;    // m
-  std::vector<Real> vx, vy, vz;         // m/s
-  std::vector<Real> wx, wy, wz;         // angular velocity, rad/s
-  std::vector<Real> ax, ay, az;         // angular position, rad (for visualisation only)
-  std::vector<Real> fx, fy, fz;         // total force at the last step, N (needed by the integrator)
-  std::vector<Real> tx, ty, tz;         // total torque at the last step, N m
-  std::vector<uint32_t> flags;          // GrainFlag bits
-  std::vector<uint32_t> n_contacts;     // contacts at the last step (grain and wall)
+  // One std::vector<T> per state field of the table (grain_fields.h: unit, file section, ...).
+#define TILLSIM_GRAIN_MEMBER(m, v, T, ...) std::vector<T> m;
+  TILLSIM_GRAIN_STATE_FIELDS(TILLSIM_GRAIN_MEMBER)
+#undef TILLSIM_GRAIN_MEMBER
 
   size_t size() const { return x.size(); }
   void resize(size_t n);

@@ -1,27 +1,23 @@
 // Raw pointers to the grain arrays of a backend, in the backend's (cell-sorted) order.
 // The same struct is filled with host pointers by the CPU backend and device pointers by CUDA.
 #pragma once
+#include "tillsim/grain_fields.h"
 #include "tillsim/physics/cell_grid.h"
 
 namespace tillsim {
 
 struct GrainView {
   uint32_t n = 0;            // grains
-  Real *x, *y, *z, *r;       // position (m), radius (m)
-  Real *vx, *vy, *vz;        // velocity, m/s
-  Real *wx, *wy, *wz;        // angular velocity, rad/s
-  Real *ax, *ay, *az;        // angular position, rad
-  Real *fx, *fy, *fz;        // force, N
-  Real *tx, *ty, *tz;        // torque, N m
-  uint32_t* flags;           // GrainFlag bits
-  uint32_t* id;              // original id of the grain in this slot
-  uint32_t* n_contacts;      // contacts found at the last contact stage (may exceed max_contacts)
-  Real* wall_fz;             // z-force this grain exerts on the top wall, N
+  // One pointer per field of the table (grain_fields.h gives units and meaning), e.g. x, r
+  // (radius), fx, flags, n_contacts (may exceed max_contacts), id (original id of the grain in
+  // this slot), wall_fz (z-force this grain exerts on the top wall, N), h_row (see below).
+#define TILLSIM_GRAIN_VIEW_MEMBER(m, v, T, ...) T* v;
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_VIEW_MEMBER)
+#undef TILLSIM_GRAIN_VIEW_MEMBER
   // Contact history, one table of max_contacts rows of n entries: the grain in slot s owns
   // column h_row[s], its entry k at k * n + h_row[s] (HistoryColumn). The column moves with the
   // grain at a re-sort through h_row (no copy); compact_history puts column s at slot s again
   // now and then, for locality. Entries after the last contact hold kNoPartner.
-  uint32_t* h_row;
   uint32_t* h_partner;
   Real *h_dx, *h_dy, *h_dz;
   // Cell list: grains of cell c occupy slots [cell_start[c], cell_end[c]).
