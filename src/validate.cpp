@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "tillsim/error.h"
@@ -56,14 +57,6 @@ class Checker {
   void size(const std::string& sec, size_t got, size_t want, const std::string& why) const {
     if (got != want)
       fail(sec, "has " + std::to_string(got) + " entries, expected " + std::to_string(want) + " (" + why + ")");
-  }
-  // Per-grain 3-vectors must be finite.
-  void rows_finite(const std::string& sec, const std::vector<Real>& a, const std::vector<Real>& b,
-                   const std::vector<Real>& c, const char* what, const char* unit) const {
-    for (size_t i = 0; i < a.size(); ++i)
-      if (!std::isfinite(a[i]) || !std::isfinite(b[i]) || !std::isfinite(c[i]))
-        fail(sec, "grain " + std::to_string(i) + " has " + what + " (" + num(a[i]) + ", " + num(b[i]) +
-                      ", " + num(c[i]) + ") " + unit + " (must be finite)");
   }
 
  private:
@@ -197,29 +190,15 @@ void check_initial_overlaps(const State& s, const Checker& c) {
   }
 }
 
-}  // namespace
-
-bool valid_simulation_name(const std::string& name) {
-  if (name.empty() || name.size() > kMaxNameLength || name == "." || name == "..") return false;
-  for (char c : name) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
-                    c == '_' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
-
-void validate_state(const State& s, const std::string& where) {
-  const Checker c(where);
-  const SimParams& p = s.params;
-  const TimeState& t = s.time;
-
-  // meta
+void check_meta(const State& s, const Checker& c) {
   if (!valid_simulation_name(s.name))
     c.fail("meta/name", "name '" + s.name + "' is not usable (1.." + std::to_string(kMaxNameLength) +
                             " characters from A-Z a-z 0-9 . _ -, not '.' or '..')");
+}
 
-  // time
+void check_time(const State& s, const Checker& c) {
+  const SimParams& p = s.params;
+  const TimeState& t = s.time;
   if (!std::isfinite(t.t) || t.t < 0) c.fail("time/t", "time " + num(t.t) + " s (must be finite and >= 0)");
   if (!std::isfinite(t.t_end)) c.fail("time/t_end", "value " + num(t.t_end) + " is not finite");
   // A run stops at the first step at or past t_end, so its final snapshot may lie up to one step
@@ -243,14 +222,14 @@ void validate_state(const State& s, const std::string& where) {
     c.fail("time/t_end", "reaching t_end = " + num(t.t_end) + " s with dt = " + num(p.dt) +
                              " s takes more than 9e15 steps (the 64-bit step counter and the clock would lose "
                              "precision): use an earlier t_end");
+}
 
-  // material
+void check_material_domain(const SimParams& p, const Checker& c) {
   c.positive("material/E", p.material.E, "Pa");
   c.non_negative("material/mu", p.material.mu, "");
   c.positive("material/rho_s", p.material.rho_s, "kg/m^3");
   c.non_negative("material/gamma_n", p.material.gamma_n, "N s/m");
 
-  // domain, gravity
   const Domain& d = p.domain;
   c.vec_finite("domain/origin", d.origin);
   const Real L[3] = {d.length.x, d.length.y, d.length.z};
@@ -261,8 +240,9 @@ void validate_state(const State& s, const std::string& where) {
   c.flag01("domain/periodic", d.periodic_x);
   c.flag01("domain/periodic", d.periodic_y);
   c.vec_finite("gravity", p.gravity);
+}
 
-  // walls
+void check_walls(const SimParams& p, const Checker& c) {
   c.flag01("walls/bottom", p.bottom_wall);
   const TopWall& w = p.top;
   if (w.mode < int32_t(TopWallMode::kNone) || w.mode > int32_t(TopWallMode::kVelocity))
@@ -277,12 +257,14 @@ void validate_state(const State& s, const std::string& where) {
   c.finite("walls/top/velocity", w.velocity);
   if (w.mode == int32_t(TopWallMode::kStress) && !(w.mass > 0))
     c.fail("walls/top/mass", "mass " + num(w.mass) + " kg with a stress-controlled top wall (must be > 0)");
-  if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > d.origin.z))
+  if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > p.domain.origin.z))
     c.fail("walls/top/z", "top wall at z = " + num(w.z) + " m is not above the domain bottom z = " +
-                              num(d.origin.z) + " m");
+                              num(p.domain.origin.z) + " m");
+}
 
-  // velocity profile
+void check_profile(const SimParams& p, const Checker& c) {
   const VelocityProfile& pr = p.profile;
+  const Domain& d = p.domain;
   if (pr.n < 0 || pr.n > kMaxProfilePoints)
     c.fail("profile/y", "has " + std::to_string(pr.n) + " points (at most " + std::to_string(kMaxProfilePoints) + ")");
   for (int k = 0; k < pr.n; ++k) {
@@ -297,50 +279,69 @@ void validate_state(const State& s, const std::string& where) {
       c.fail("profile/y", "y is not strictly increasing: point " + std::to_string(k) + " has y = " + num(pr.y[k]) +
                               " m after " + num(pr.y[k - 1]) + " m");
   }
+}
 
-  // stop criterion
-  c.flag01("stop/enabled", s.stop.enabled);
-  c.non_negative("stop/rate", s.stop.rate, "1/s");
-  c.non_negative("stop/hold_time", s.stop.hold_time, "s");
-  c.finite("stop/below_since", s.stop.below_since);
+void check_stop(const StopCriterion& st, const Checker& c) {
+  c.flag01("stop/enabled", st.enabled);
+  c.non_negative("stop/rate", st.rate, "1/s");
+  c.non_negative("stop/hold_time", st.hold_time, "s");
+  c.finite("stop/below_since", st.below_since);
+}
 
-  // grains: counts
-  const GrainArrays& g = s.grains;
+// Every field of the table has one entry per grain (grains/x defines the count).
+void check_grain_counts(const GrainArrays& g, const Checker& c) {
   const size_t n = g.x.size();
   const std::string per = "one per grain, " + std::to_string(n) + " grains";
   if (n == 0) c.fail("grains/x", "the file holds no grains (at least one is needed)");
   if (n >= size_t(kMaxGrains))
     c.fail("grains/x", "too many grains (" + std::to_string(n) + "): grain ids are 32-bit, at most " +
                            std::to_string(kMaxGrains - 1) + " grains; split the domain into several runs");
-  c.size("grains/x", g.y.size(), n, per);
-  c.size("grains/x", g.z.size(), n, per);
-  c.size("grains/radius", g.radius.size(), n, per);
-  for (auto [sec, v] : {std::pair<const char*, const std::vector<Real>*>{"grains/velocity", &g.vx},
-                        {"grains/velocity", &g.vy}, {"grains/velocity", &g.vz},
-                        {"grains/angular_velocity", &g.wx}, {"grains/angular_velocity", &g.wy},
-                        {"grains/angular_velocity", &g.wz}, {"grains/angular_position", &g.ax},
-                        {"grains/angular_position", &g.ay}, {"grains/angular_position", &g.az},
-                        {"grains/force", &g.fx}, {"grains/force", &g.fy}, {"grains/force", &g.fz},
-                        {"grains/torque", &g.tx}, {"grains/torque", &g.ty}, {"grains/torque", &g.tz}})
-    c.size(sec, v->size(), n, per);
-  c.size("grains/flags", g.flags.size(), n, per);
-  c.size("grains/n_contacts", g.n_contacts.size(), n, per);
+  for_each_grain_field(g, [&](const GrainFieldInfo& f, const auto& a) {
+    if (static_cast<const void*>(&a) != static_cast<const void*>(&g.x)) c.size(f.section, a.size(), n, per);
+  });
+}
 
-  // grains: values
-  for (size_t i = 0; i < n; ++i)
-    if (!std::isfinite(g.radius[i]) || !(g.radius[i] > 0))
-      c.fail("grains/radius", "grain " + std::to_string(i) + " has radius " + num(g.radius[i]) +
-                                  " m (must be finite and > 0)");
-  c.rows_finite("grains/x", g.x, g.y, g.z, "position", "m");
-  c.rows_finite("grains/velocity", g.vx, g.vy, g.vz, "velocity", "m/s");
-  c.rows_finite("grains/angular_velocity", g.wx, g.wy, g.wz, "angular velocity", "rad/s");
-  c.rows_finite("grains/angular_position", g.ax, g.ay, g.az, "angular position", "rad");
-  c.rows_finite("grains/force", g.fx, g.fy, g.fz, "force", "N");
-  c.rows_finite("grains/torque", g.tx, g.ty, g.tz, "torque", "N m");
-  const Real o[3] = {d.origin.x, d.origin.y, d.origin.z};
+// The table's value rules: Positive fields first (the radius), then each section of Finite
+// fields as a whole ("grain 3 has velocity (a, b, c) m/s (must be finite)").
+void check_grain_values(const GrainArrays& g, const Checker& c) {
+  struct Group {
+    const GrainFieldInfo* f;
+    const std::vector<Real>* col[3];
+    int n;
+  };
+  std::vector<Group> finite;
+  for_each_grain_field(g, [&](const GrainFieldInfo& f, const auto& a) {
+    if constexpr (std::is_same_v<typename std::decay_t<decltype(a)>::value_type, Real>) {
+      if (f.check == GrainCheck::Positive)
+        for (size_t i = 0; i < a.size(); ++i)
+          if (!std::isfinite(a[i]) || !(a[i] > 0))
+            c.fail(f.section, "grain " + std::to_string(i) + " has " + f.quantity + " " + num(a[i]) + " " + f.unit +
+                                  " (must be finite and > 0)");
+      if (f.check != GrainCheck::Finite) return;
+      if (f.comp <= 0) finite.push_back(Group{&f, {nullptr, nullptr, nullptr}, 0});
+      finite.back().col[finite.back().n++] = &a;
+    }
+  });
+  for (const Group& q : finite)
+    for (size_t i = 0; i < q.col[0]->size(); ++i) {
+      bool ok = true;
+      for (int k = 0; k < q.n; ++k) ok = ok && std::isfinite((*q.col[k])[i]);
+      if (ok) continue;
+      std::string v = q.f->comp < 0 ? "" : "(";
+      for (int k = 0; k < q.n; ++k) v += (k ? ", " : "") + num((*q.col[k])[i]);
+      c.fail(q.f->section, "grain " + std::to_string(i) + " has " + q.f->quantity + " " + v +
+                                 (q.f->comp < 0 ? " " : ") ") + q.f->unit + " (must be finite)");
+    }
+}
+
+// Positions inside the domain (periodic axes half-open) and known flag bits.
+void check_grain_places(const State& s, const Checker& c) {
+  const GrainArrays& g = s.grains;
+  const Domain& d = s.params.domain;
+  const Real o[3] = {d.origin.x, d.origin.y, d.origin.z}, L[3] = {d.length.x, d.length.y, d.length.z};
   const bool periodic[3] = {d.periodic_x != 0, d.periodic_y != 0, false};
   const std::vector<Real>* pos[3] = {&g.x, &g.y, &g.z};
-  for (size_t i = 0; i < n; ++i) {
+  for (size_t i = 0; i < g.size(); ++i) {
     for (int a = 0; a < 3; ++a) {
       const Real v = (*pos[a])[i], lo = o[a], hi = o[a] + L[a];
       const bool inside = periodic[a] ? (v >= lo && v < hi) : (v >= lo && v <= hi);
@@ -353,21 +354,21 @@ void validate_state(const State& s, const std::string& where) {
       c.fail("grains/flags", "grain " + std::to_string(i) + " has unknown flag bits " + std::to_string(g.flags[i]) +
                                  " (known: 1 FIXED, 2 DRIVEN)");
   }
+}
 
-  {
-    Real r_max = 0;
-    for (Real r : g.radius) r_max = std::max(r_max, r);
-    const uint64_t cells = contact_cells(d, r_max);
-    if (cells > uint64_t(UINT32_MAX))
-      c.fail("domain/length", "the contact cell grid (cells of 2 r_max = " + num(2 * r_max) + " m) would have " +
-                                  std::to_string(cells) +
-                                  " cells, more than 32-bit cell indices allow: use a smaller domain or larger grains");
-  }
-  if (t.step == 0) check_initial_overlaps(s, c);
+void check_cell_grid(const State& s, const Checker& c) {
+  Real r_max = 0;
+  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const uint64_t cells = contact_cells(s.params.domain, r_max);
+  if (cells > uint64_t(UINT32_MAX))
+    c.fail("domain/length", "the contact cell grid (cells of 2 r_max = " + num(2 * r_max) + " m) would have " +
+                                std::to_string(cells) +
+                                " cells, more than 32-bit cell indices allow: use a smaller domain or larger grains");
+}
 
-  // contact history
+void check_history(const State& s, const Checker& c) {
   const ContactHistory& h = s.history;
-  const size_t m = h.partner.size();
+  const size_t n = s.grains.size(), m = h.partner.size();
   c.size("history/offset", h.offset.size(), n + 1, "number of grains + 1");
   c.size("history/delta_t", h.dx.size(), m, "one per entry of history/partner");
   c.size("history/delta_t", h.dy.size(), m, "one per entry of history/partner");
@@ -381,9 +382,10 @@ void validate_state(const State& s, const std::string& where) {
     if (e > m)
       c.fail("history/offset", "grain " + std::to_string(i) + " ends at offset " + std::to_string(e) +
                                    ", beyond the " + std::to_string(m) + " entries of history/partner");
-    if (e - b > uint64_t(p.max_contacts))
+    if (e - b > uint64_t(s.params.max_contacts))
       c.fail("history/offset", "grain " + std::to_string(i) + " has " + std::to_string(e - b) +
-                                   " history entries, more than params/max_contacts = " + std::to_string(p.max_contacts));
+                                   " history entries, more than params/max_contacts = " +
+                                   std::to_string(s.params.max_contacts));
     for (uint64_t k = b; k < e; ++k) {
       const uint32_t q = h.partner[k];
       const bool grain = q < n && q != i;
@@ -401,9 +403,36 @@ void validate_state(const State& s, const std::string& where) {
   if (h.offset[n] != m)
     c.fail("history/offset", "last offset is " + std::to_string(h.offset[n]) + ", but history/partner has " +
                                  std::to_string(m) + " entries (they must be equal)");
+}
 
-  // pore-pressure grid (params.fluid)
-  validate_fluid(s, where);
+}  // namespace
+
+bool valid_simulation_name(const std::string& name) {
+  if (name.empty() || name.size() > kMaxNameLength || name == "." || name == "..") return false;
+  for (char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+// One check per part of the state, in the order of docs/format.md; the first problem is reported.
+void validate_state(const State& s, const std::string& where) {
+  const Checker c(where);
+  check_meta(s, c);
+  check_time(s, c);
+  check_material_domain(s.params, c);
+  check_walls(s.params, c);
+  check_profile(s.params, c);
+  check_stop(s.stop, c);
+  check_grain_counts(s.grains, c);
+  check_grain_values(s.grains, c);
+  check_grain_places(s, c);
+  check_cell_grid(s, c);
+  if (s.time.step == 0) check_initial_overlaps(s, c);
+  check_history(s, c);
+  validate_fluid(s, where);  // pore-pressure grid (params.fluid)
 }
 
 }  // namespace tillsim
