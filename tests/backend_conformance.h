@@ -16,6 +16,7 @@
 #define TILLSIM_TEST_HAVE_FORMAT 1
 #endif
 
+#include "state_compare.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 
@@ -33,35 +34,8 @@ inline std::unique_ptr<Backend> try_backend(const std::string& name, std::string
   }
 }
 
-// Every grain field, the history and the top wall, bit for bit.
-inline void expect_states_equal(const State& a, const State& b) {
-  const GrainArrays &ga = a.grains, &gb = b.grains;
-  ASSERT_EQ(ga.size(), gb.size());
-  std::vector<Real> GrainArrays::*const fields[] = {
-      &GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,  &GrainArrays::radius, &GrainArrays::vx,
-      &GrainArrays::vy, &GrainArrays::vz, &GrainArrays::wx, &GrainArrays::wy,     &GrainArrays::wz,
-      &GrainArrays::ax, &GrainArrays::ay, &GrainArrays::az, &GrainArrays::fx,     &GrainArrays::fy,
-      &GrainArrays::fz, &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
-  const char* names[] = {"x",  "y",  "z",  "radius", "vx", "vy", "vz", "wx", "wy", "wz",
-                         "ax", "ay", "az", "fx",     "fy", "fz", "tx", "ty", "tz"};
-  int shown = 0;
-  for (size_t f = 0; f < sizeof(fields) / sizeof(fields[0]); ++f)
-    for (size_t i = 0; i < ga.size(); ++i)
-      if ((ga.*fields[f])[i] != (gb.*fields[f])[i] && shown++ < 10)
-        ADD_FAILURE() << names[f] << "[" << i << "]: " << (ga.*fields[f])[i] << " != " << (gb.*fields[f])[i];
-  EXPECT_EQ(ga.flags, gb.flags);
-  EXPECT_EQ(ga.n_contacts, gb.n_contacts);
-  EXPECT_EQ(a.history.offset, b.history.offset);
-  EXPECT_EQ(a.history.partner, b.history.partner);
-  EXPECT_EQ(a.history.dx, b.history.dx);
-  EXPECT_EQ(a.history.dy, b.history.dy);
-  EXPECT_EQ(a.history.dz, b.history.dz);
-  EXPECT_EQ(a.params.top.z, b.params.top.z);
-  EXPECT_EQ(a.params.top.vz, b.params.top.vz);
-  EXPECT_EQ(a.params.top.force, b.params.top.force);
-  EXPECT_EQ(a.time.t, b.time.t);
-  EXPECT_EQ(a.time.step, b.time.step);
-}
+// Every run part of two states, bit for bit (state_compare.h).
+using test::expect_states_equal;
 
 // One grain on the bottom plane, damped, settles: the wall's normal force equals m g.
 inline void resting_grain(const std::string& backend) {

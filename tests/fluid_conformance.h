@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "state_compare.h"
 #include "test_support.h"
 #include "tillsim/contact_load.h"
 #include "tillsim/error.h"
@@ -295,15 +296,10 @@ inline void coupled_restart(const std::string& backend) {
   auto b = make_backend(backend);
   const State full = test::run(*b, s, 60);
   const State again = test::run(*b, s, 60);
-  EXPECT_EQ(full.fluid.p, again.fluid.p);
+  test::expect_states_equal(full, again, "the same run twice");
   const State half = test::run(*b, s, 31);  // not a multiple of n_dem
   const State cont = test::run(*b, half, 29);
-  EXPECT_EQ(full.grains.x, cont.grains.x);
-  EXPECT_EQ(full.grains.fz, cont.grains.fz);
-  EXPECT_EQ(full.fluid.p, cont.fluid.p);
-  EXPECT_EQ(full.fluid.phi, cont.fluid.phi);
-  EXPECT_EQ(full.fluid.dphi_dt, cont.fluid.dphi_dt);
-  EXPECT_EQ(full.fluid.grain_fz, cont.fluid.grain_fz);
+  test::expect_states_equal(full, cont, "60 steps vs 31 + 29");
   // The fluid did something: porosity changes, pressures differ from p_top.
   double dmax = 0;
   for (Real v : full.fluid.dphi_dt) dmax = std::max(dmax, std::fabs(double(v)));

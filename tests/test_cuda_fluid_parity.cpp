@@ -16,6 +16,7 @@
 #include "cuda_gather_env.h"
 #include "fluid_conformance.h"
 #include "gpu_test_support.h"
+#include "state_compare.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -242,29 +243,8 @@ TEST(CudaFluidParity, NonConvergenceCountsAndMessageMatchTheCpu) {
   }
 }
 
-template <class T>
-bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
-  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
-}
-
-void expect_identical(const State& a, const State& b, const std::string& what) {
-  const std::vector<Real> GrainArrays::*grain[] = {&GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,
-                                                   &GrainArrays::vx, &GrainArrays::vy, &GrainArrays::vz,
-                                                   &GrainArrays::wx, &GrainArrays::wy, &GrainArrays::wz,
-                                                   &GrainArrays::fx, &GrainArrays::fy, &GrainArrays::fz,
-                                                   &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
-  for (size_t f = 0; f < sizeof(grain) / sizeof(grain[0]); ++f)
-    EXPECT_TRUE(same_bits(a.grains.*grain[f], b.grains.*grain[f])) << what << ": grain field " << f;
-  const std::vector<Real> FluidState::*fluid[] = {&FluidState::p,        &FluidState::phi,      &FluidState::dphi_dt,
-                                                  &FluidState::k,        &FluidState::vx,       &FluidState::vy,
-                                                  &FluidState::vz,       &FluidState::grain_fx, &FluidState::grain_fy,
-                                                  &FluidState::grain_fz};
-  for (size_t f = 0; f < sizeof(fluid) / sizeof(fluid[0]); ++f)
-    EXPECT_TRUE(same_bits(a.fluid.*fluid[f], b.fluid.*fluid[f])) << what << ": fluid field " << f;
-  EXPECT_EQ(a.fluid.unconverged, b.fluid.unconverged) << what;
-  EXPECT_EQ(0, std::memcmp(&a.params.top, &b.params.top, sizeof(TopWall))) << what << ": top wall";
-  EXPECT_EQ(a.time.step, b.time.step) << what;
-}
+// Two GPU states, bit for bit, fluid included (state_compare.h).
+void expect_identical(const State& a, const State& b, const std::string& what) { expect_states_equal(a, b, what); }
 
 // The one-block solve of small grids (TILLSIM_CUDA_FLUID_SOLVE=shared or block; auto: shared
 // where the grid fits one block's shared memory, else block below 8192 cells) and the batches of

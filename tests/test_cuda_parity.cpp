@@ -17,6 +17,7 @@
 
 #include "cuda_gather_env.h"
 #include "gpu_test_support.h"
+#include "state_compare.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -31,30 +32,15 @@ namespace {
 // layer on the bottom plane, a DRIVEN top layer under a stress-controlled top wall, random
 // velocities; x periodic, y periodic or bounded by side walls.
 State parity_packing(uint64_t seed, bool periodic_y, int nx = 10, int ny = 10, int nz = 8) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  const Real r0 = Real(0.01);
-  const Real spacing = Real(1.99) * r0;
-  State s = empty_state({0, 0, 0}, {nx * spacing, ny * spacing, (nz + 2) * spacing}, true);
-  s.params.domain.periodic_y = periodic_y ? 1 : 0;
-  s.params.material.E = Real(1e6);
-  s.params.material.mu = Real(0.4);
-  s.params.gravity = {0, 0, Real(-9.81)};
-  s.params.bottom_wall = 1;
-  s.params.max_contacts = 24;
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i) {
-        const Real r = r0 * Real(0.9 + 0.1 * u(rng));
-        const Vec3 x{(i + Real(0.5) + Real(0.05) * Real(u(rng))) * spacing,
-                     (j + Real(0.5) + Real(0.05) * Real(u(rng))) * spacing, r0 + k * spacing};
-        const Vec3 v{Real(0.05 * u(rng)), Real(0.05 * u(rng)), Real(0.05 * u(rng))};
-        const Vec3 w{Real(2 * u(rng)), Real(2 * u(rng)), Real(2 * u(rng))};
-        const uint32_t flags = k == 0 ? kFlagFixed : (k == nz - 1 ? kFlagDriven : kFlagFree);
-        add_grain(s, x, r, v, flags, w);
-      }
-  load_packing_top(s, r0, spacing);
-  return s;
+  LatticePacking o;
+  o.nx = nx, o.ny = ny, o.nz = nz;
+  o.spacing = 1.99;
+  o.radius0 = 0.9, o.radius_span = 0.1;
+  o.jitter = 0.05;
+  o.layer_step = 1;
+  o.fixed_bottom = true;
+  o.periodic_y = periodic_y;
+  return lattice_packing(seed, o);
 }
 
 std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
@@ -191,31 +177,8 @@ TEST_P(ByGather, BulkStatisticsAgreeAfter1000Steps) {
   EXPECT_EQ(c.time.step, g.time.step);
 }
 
-template <class T>
-bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
-  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
-}
-
-void expect_identical(const State& a, const State& b, const char* what) {
-  const GrainArrays &p = a.grains, &q = b.grains;
-  const std::vector<Real> GrainArrays::*fields[] = {
-      &GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,  &GrainArrays::radius, &GrainArrays::vx,
-      &GrainArrays::vy, &GrainArrays::vz, &GrainArrays::wx, &GrainArrays::wy,     &GrainArrays::wz,
-      &GrainArrays::ax, &GrainArrays::ay, &GrainArrays::az, &GrainArrays::fx,     &GrainArrays::fy,
-      &GrainArrays::fz, &GrainArrays::tx, &GrainArrays::ty, &GrainArrays::tz};
-  for (size_t f = 0; f < sizeof(fields) / sizeof(fields[0]); ++f)
-    EXPECT_TRUE(same_bits(p.*fields[f], q.*fields[f])) << what << ": grain field " << f;
-  EXPECT_TRUE(same_bits(p.flags, q.flags)) << what;
-  EXPECT_TRUE(same_bits(p.n_contacts, q.n_contacts)) << what;
-  EXPECT_TRUE(same_bits(a.history.offset, b.history.offset)) << what;
-  EXPECT_TRUE(same_bits(a.history.partner, b.history.partner)) << what;
-  EXPECT_TRUE(same_bits(a.history.dx, b.history.dx)) << what;
-  EXPECT_TRUE(same_bits(a.history.dy, b.history.dy)) << what;
-  EXPECT_TRUE(same_bits(a.history.dz, b.history.dz)) << what;
-  EXPECT_EQ(0, std::memcmp(&a.params.top, &b.params.top, sizeof(TopWall))) << what << ": top wall";
-  EXPECT_EQ(0, std::memcmp(&a.time.t, &b.time.t, sizeof(Real))) << what << ": time";
-  EXPECT_EQ(a.time.step, b.time.step) << what;
-}
+// Two GPU states, bit for bit (state_compare.h).
+void expect_identical(const State& a, const State& b, const char* what) { expect_states_equal(a, b, what); }
 
 TEST_P(ByGather, TwoGpuRunsGiveIdenticalBits) {
   TILLSIM_REQUIRE_GPU();

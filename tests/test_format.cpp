@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "state_compare.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/validate.h"
@@ -140,66 +141,8 @@ State random_state(size_t n, uint64_t seed) {
   return s;
 }
 
-template <class T>
-bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
-  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
-}
-template <class T>
-bool same_bits(const T& a, const T& b) {
-  return std::memcmp(&a, &b, sizeof(T)) == 0;
-}
-
-void expect_same_state(const State& a, const State& b) {
-  EXPECT_EQ(a.name, b.name);
-  EXPECT_EQ(a.seed, b.seed);
-  const SimParams &p = a.params, &q = b.params;
-  EXPECT_TRUE(same_bits(p.material.E, q.material.E));
-  EXPECT_TRUE(same_bits(p.material.mu, q.material.mu));
-  EXPECT_TRUE(same_bits(p.material.rho_s, q.material.rho_s));
-  EXPECT_TRUE(same_bits(p.material.gamma_n, q.material.gamma_n));
-  EXPECT_TRUE(same_bits(p.domain.origin, q.domain.origin));
-  EXPECT_TRUE(same_bits(p.domain.length, q.domain.length));
-  EXPECT_EQ(p.domain.periodic_x, q.domain.periodic_x);
-  EXPECT_EQ(p.domain.periodic_y, q.domain.periodic_y);
-  EXPECT_TRUE(same_bits(p.gravity, q.gravity));
-  EXPECT_EQ(p.bottom_wall, q.bottom_wall);
-  EXPECT_EQ(p.top.mode, q.top.mode);
-  for (auto m : {&TopWall::z, &TopWall::vz, &TopWall::mass, &TopWall::force, &TopWall::sigma0, &TopWall::sigma_amp,
-                 &TopWall::sigma_freq, &TopWall::velocity})
-    EXPECT_TRUE(same_bits(p.top.*m, q.top.*m));
-  EXPECT_EQ(p.profile.n, q.profile.n);
-  for (int k = 0; k < p.profile.n && k < q.profile.n; ++k) {
-    EXPECT_TRUE(same_bits(p.profile.y[k], q.profile.y[k]));
-    EXPECT_TRUE(same_bits(p.profile.vx[k], q.profile.vx[k]));
-  }
-  EXPECT_EQ(p.max_contacts, q.max_contacts);
-  EXPECT_TRUE(same_bits(p.dt, q.dt));
-  EXPECT_TRUE(same_bits(a.time.t, b.time.t));
-  EXPECT_TRUE(same_bits(a.time.t_end, b.time.t_end));
-  EXPECT_TRUE(same_bits(a.time.file_dt, b.time.file_dt));
-  EXPECT_EQ(a.time.step, b.time.step);
-  EXPECT_EQ(a.time.file_index, b.time.file_index);
-  EXPECT_TRUE(same_bits(a.time.dt_eps, b.time.dt_eps));
-  EXPECT_EQ(a.stop.enabled, b.stop.enabled);
-  EXPECT_TRUE(same_bits(a.stop.rate, b.stop.rate));
-  EXPECT_TRUE(same_bits(a.stop.hold_time, b.stop.hold_time));
-  EXPECT_TRUE(same_bits(a.stop.below_since, b.stop.below_since));
-  const GrainArrays &g = a.grains, &h = b.grains;
-  const std::vector<Real> GrainArrays::*fields[] = {
-      &GrainArrays::x,  &GrainArrays::y,  &GrainArrays::z,  &GrainArrays::radius, &GrainArrays::vx, &GrainArrays::vy,
-      &GrainArrays::vz, &GrainArrays::wx, &GrainArrays::wy, &GrainArrays::wz,     &GrainArrays::ax, &GrainArrays::ay,
-      &GrainArrays::az, &GrainArrays::fx, &GrainArrays::fy, &GrainArrays::fz,     &GrainArrays::tx, &GrainArrays::ty,
-      &GrainArrays::tz};
-  int f = 0;
-  for (auto m : fields) EXPECT_TRUE(same_bits(g.*m, h.*m)) << "grain field #" << f++;
-  EXPECT_TRUE(same_bits(g.flags, h.flags));
-  EXPECT_TRUE(same_bits(g.n_contacts, h.n_contacts));
-  EXPECT_TRUE(same_bits(a.history.offset, b.history.offset));
-  EXPECT_TRUE(same_bits(a.history.partner, b.history.partner));
-  EXPECT_TRUE(same_bits(a.history.dx, b.history.dx));
-  EXPECT_TRUE(same_bits(a.history.dy, b.history.dy));
-  EXPECT_TRUE(same_bits(a.history.dz, b.history.dz));
-}
+// Everything a file holds, bit for bit (state_compare.h).
+void expect_same_state(const State& a, const State& b) { test::expect_states_equal(a, b, "", test::kAllParts); }
 
 // Runs f, expects an InputError whose one-line message starts with "where: " and contains every
 // piece of `want`.

@@ -46,7 +46,7 @@ TEST(Restart, ChainOfShortRunsEqualsOneRun) {
   State chained = s;
   for (int64_t n : {1, 1, 7, 41, 100}) chained = test::run_cpu(chained, n);
   ASSERT_EQ(chained.time.step, 150);
-  conformance::expect_states_equal(ref, chained);
+  test::expect_states_equal(ref, chained);
 }
 
 TEST(Restart, HistoryMatters) {
@@ -73,7 +73,7 @@ TEST(Restart, ThreadCountDoesNotChangeBits) {
   omp_set_num_threads(3);
   const State three = test::run_cpu(s, 200);
   omp_set_num_threads(saved);
-  conformance::expect_states_equal(one, three);
+  test::expect_states_equal(one, three);
 }
 #endif
 
