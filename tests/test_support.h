@@ -150,15 +150,28 @@ inline void load_packing_top(State& s, Real r0, Real spacing) {
   s.params.dt = Real(0.07) * time_scale(s);
 }
 
-// A settling polydisperse packing: periodic x/y, bottom plane, stress-controlled top wall resting
-// on the top layer, the top layer DRIVEN by a step-like v_x(y) profile, random initial velocities
-// and slight initial overlaps, so that contacts form, slip and end during a short run.
-inline State settling_packing(uint64_t seed, int nx = 6, int ny = 6, int nz = 5) {
+// A jittered lattice of nx x ny x nz polydisperse grains (radius r0 * (radius0 + radius_span * u),
+// u uniform in [-1, 1]) on the bottom plane, with random velocities and angular velocities and a
+// stress-controlled top wall resting on the top layer, which is DRIVEN by a step-like v_x(y)
+// profile; x periodic, y periodic or bounded by side walls.
+struct LatticePacking {
+  int nx = 6, ny = 6, nz = 5;
+  double spacing = 2;        // lattice step, r0
+  double radius0 = 1, radius_span = 0.02;
+  double jitter = 0.03;      // horizontal jitter, lattice steps
+  double layer_step = 0.99;  // vertical step between layers, lattice steps (< 1: initial overlaps)
+  bool fixed_bottom = false; // the bottom layer FIXED
+  bool periodic_y = true;
+};
+
+inline State lattice_packing(uint64_t seed, const LatticePacking& o) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   const Real r0 = Real(0.01);
-  const Real spacing = Real(2) * r0;
+  const Real spacing = Real(o.spacing) * r0;
+  const int nx = o.nx, ny = o.ny, nz = o.nz;
   State s = empty_state({0, 0, 0}, {nx * spacing, ny * spacing, (nz + 2) * spacing}, true);
+  s.params.domain.periodic_y = o.periodic_y ? 1 : 0;
   s.params.material.E = Real(1e6);
   s.params.material.mu = Real(0.4);
   s.params.gravity = {0, 0, Real(-9.81)};
@@ -167,15 +180,25 @@ inline State settling_packing(uint64_t seed, int nx = 6, int ny = 6, int nz = 5)
   for (int k = 0; k < nz; ++k)
     for (int j = 0; j < ny; ++j)
       for (int i = 0; i < nx; ++i) {
-        const Real r = r0 * Real(1 + 0.02 * u(rng));
-        const Vec3 x{(i + Real(0.5) + Real(0.03) * Real(u(rng))) * spacing,
-                     (j + Real(0.5) + Real(0.03) * Real(u(rng))) * spacing, r0 + k * spacing * Real(0.99)};
+        const Real r = r0 * Real(o.radius0 + o.radius_span * u(rng));
+        const Vec3 x{(i + Real(0.5) + Real(o.jitter) * Real(u(rng))) * spacing,
+                     (j + Real(0.5) + Real(o.jitter) * Real(u(rng))) * spacing,
+                     r0 + k * spacing * Real(o.layer_step)};
         const Vec3 v{Real(0.05 * u(rng)), Real(0.05 * u(rng)), Real(0.05 * u(rng))};
         const Vec3 w{Real(2 * u(rng)), Real(2 * u(rng)), Real(2 * u(rng))};
-        add_grain(s, x, r, v, k == nz - 1 ? kFlagDriven : kFlagFree, w);
+        const uint32_t flags = k == 0 && o.fixed_bottom ? kFlagFixed : (k == nz - 1 ? kFlagDriven : kFlagFree);
+        add_grain(s, x, r, v, flags, w);
       }
   load_packing_top(s, r0, spacing);
   return s;
+}
+
+// A settling packing with slight initial overlaps, so that contacts form, slip and end during a
+// short run (periodic x/y, nothing FIXED).
+inline State settling_packing(uint64_t seed, int nx = 6, int ny = 6, int nz = 5) {
+  LatticePacking o;
+  o.nx = nx, o.ny = ny, o.nz = nz;
+  return lattice_packing(seed, o);
 }
 
 }  // namespace tillsim::test
