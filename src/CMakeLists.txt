@@ -13,6 +13,7 @@ add_library(tillsim_core STATIC
   timestep.cpp
   cpu_backend.cpp
   grain_storage.cpp
+  schema.cpp
   state.cpp
 )
 target_include_directories(tillsim_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

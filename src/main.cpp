@@ -1,4 +1,4 @@
-// The tillsim program: run | info | vtk | bench.
+// The tillsim program: run | info | vtk | schema | bench.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
@@ -6,6 +6,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/info.h"
+#include "tillsim/schema.h"
 #include "tillsim/vtk_writer.h"
 #if __has_include("tillsim/bench.h")
 #include "tillsim/bench.h"
@@ -52,6 +53,10 @@ int main(int argc, char** argv) {
   cmd_vtk->add_flag("--vtk-ascii", vtk_conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");
   cmd_vtk->add_flag("--quiet", vtk_conv.quiet, "no line per file");
 
+  bool schema_json = false;
+  auto* cmd_schema = app.add_subcommand("schema", "print the per-grain fields and the file sections this build stores");
+  cmd_schema->add_flag("--json", schema_json, "as JSON (the only form)")->required();
+
 #if defined(TILLSIM_HAVE_BENCH)
   BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "time steps of a dense in-memory packing");
@@ -85,6 +90,8 @@ int main(int argc, char** argv) {
       print_info(read_state(info_file), info_file, std::cout);
     } else if (cmd_vtk->parsed()) {
       convert_snapshots_to_vtk(vtk_files, vtk_conv);
+    } else if (cmd_schema->parsed()) {
+      print_schema_json(std::cout);
     }
 #if defined(TILLSIM_HAVE_BENCH)
     else if (cmd_bench->parsed()) {
