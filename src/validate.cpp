@@ -73,10 +73,10 @@ uint64_t contact_cells(const Domain& d, Real r_max) {
   return n;
 }
 
-// Initial overlaps (a fresh input, step 0): the worst grain pair and grain-wall overlap relative
-// to the smaller radius, found with a cell grid (O(N)); above kMaxInitialOverlap the run would
-// start with a violent, unphysical repulsion.
-void check_initial_overlaps(const State& s, const Checker& c) {
+// Initial overlaps (a fresh input, step 0): the worst grain pair overlap relative to the smaller
+// radius, found with a cell grid (O(N)); above kMaxInitialOverlap the run would start with a
+// violent, unphysical repulsion.
+void check_initial_pair_overlaps(const State& s, const Checker& c) {
   const GrainArrays& g = s.grains;
   const Domain& d = s.params.domain;
   const size_t n = g.size();
@@ -168,9 +168,16 @@ void check_initial_overlaps(const State& s, const Checker& c) {
                            pct(worst) + " of the smaller radius at the start (the worst of " +
                            std::to_string(above) + " pairs above the bound of " +
                            pct(double(kMaxInitialOverlap)) + "): move the grains apart or shrink them (a looser initial packing)");
-  // Grain-wall overlaps of the walls active at the start.
+}
+
+// Grain-wall overlaps of the walls active at a fresh start, relative to the grain's radius.
+void check_initial_wall_overlaps(const State& s, const Checker& c) {
+  const GrainArrays& g = s.grains;
+  const Domain& d = s.params.domain;
+  const Real L[3] = {d.length.x, d.length.y, d.length.z}, o[3] = {d.origin.x, d.origin.y, d.origin.z};
+  const bool per[3] = {d.periodic_x != 0, d.periodic_y != 0, false};
   const Real r_min_wall_ratio = kMaxInitialOverlap;
-  for (size_t i = 0; i < n; ++i) {
+  for (size_t i = 0; i < g.size(); ++i) {
     const Real r = g.radius[i];
     struct W {
       bool on;
@@ -430,7 +437,10 @@ void validate_state(const State& s, const std::string& where) {
   check_grain_values(s.grains, c);
   check_grain_places(s, c);
   check_cell_grid(s, c);
-  if (s.time.step == 0) check_initial_overlaps(s, c);
+  if (s.time.step == 0) {
+    check_initial_pair_overlaps(s, c);
+    check_initial_wall_overlaps(s, c);
+  }
   check_history(s, c);
   validate_fluid(s, where);  // pore-pressure grid (params.fluid)
 }
