@@ -20,6 +20,7 @@ add_library(tillsim_model STATIC
   contact_load.cpp
   cell_grid.cpp
   grain_storage.cpp
+  schema.cpp
 )
 target_include_directories(tillsim_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
