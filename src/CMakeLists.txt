@@ -1,5 +1,6 @@
 add_library(tillsim_core STATIC
   backend_common.cpp
+  backend_options.cpp
   bench.cpp
   driver.cpp
   stop_criterion.cpp

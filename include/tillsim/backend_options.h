@@ -1,0 +1,48 @@
+// Typed choices of a backend, given to make_backend (as OpenMM passes platform properties to a
+// Context): which CUDA device and kernels to use, and the host memory the CPU backend may take.
+// Every choice of the CUDA backend gives the same bits; they exist for timing and testing.
+// The CLI exposes them as `tillsim run` / `tillsim bench` flags (src/backend_flags.cpp).
+#pragma once
+#include <cstdint>
+#include <string>
+
+namespace tillsim {
+
+struct BackendOptions {
+  // Contact gather of the CUDA backend: Auto picks lanes8 for small systems and one thread per
+  // grain for large ones (CudaBackend::choose_gather_lanes); Thread, or N lanes per grain.
+  enum class Gather { Auto, Thread, Warp, Lanes16, Lanes8 };
+  // Jacobi solve of the CUDA fluid stage: Auto = Shared where the grid fits one block's shared
+  // memory, else Block for small grids, else Sweeps (batches of sweep/check kernels).
+  enum class FluidSolve { Auto, Shared, Block, Sweeps };
+  // Watchdog scan of the CUDA backend: on the device (two words come back), or Host: the
+  // reference scan of a full download.
+  enum class WatchdogScan { Device, Host };
+
+  int device = 0;  // CUDA device index
+  Gather gather = Gather::Auto;
+  FluidSolve fluid_solve = FluidSolve::Auto;
+  bool graphs = true;  // CUDA graphs for dry steps; false launches every kernel directly
+  WatchdogScan watchdog_scan = WatchdogScan::Device;
+  // Host memory the CPU backend may allocate, bytes; 0: MemAvailable of /proc/meminfo.
+  uint64_t memory_limit_bytes = 0;
+};
+
+// Names as the CLI spells them ("auto", "thread", "warp", "lanes16", "lanes8"; "auto", "shared",
+// "block", "sweeps"; "device", "host").
+std::string to_string(BackendOptions::Gather g);
+std::string to_string(BackendOptions::FluidSolve f);
+std::string to_string(BackendOptions::WatchdogScan w);
+
+// The accepted names, comma separated ("auto, thread, warp, lanes16, lanes8").
+std::string gather_names();
+std::string fluid_solve_names();
+std::string watchdog_scan_names();
+
+// Parse a name; throws InputError naming the flag and the accepted values, e.g.
+// "--gather 'lane8': use one of auto, thread, warp, lanes16, lanes8".
+BackendOptions::Gather parse_gather(const std::string& name);
+BackendOptions::FluidSolve parse_fluid_solve(const std::string& name);
+BackendOptions::WatchdogScan parse_watchdog_scan(const std::string& name);
+
+}  // namespace tillsim

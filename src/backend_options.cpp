@@ -1,0 +1,63 @@
+// Names of the backend options, both ways, from one table per option.
+#include "tillsim/backend_options.h"
+
+#include <utility>
+
+#include "tillsim/error.h"
+
+namespace tillsim {
+
+namespace {
+
+using Gather = BackendOptions::Gather;
+using FluidSolve = BackendOptions::FluidSolve;
+using WatchdogScan = BackendOptions::WatchdogScan;
+
+template <class E, size_t N>
+using Table = std::pair<E, const char*>[N];
+
+const Table<Gather, 5> kGathers = {{Gather::Auto, "auto"},
+                                   {Gather::Thread, "thread"},
+                                   {Gather::Warp, "warp"},
+                                   {Gather::Lanes16, "lanes16"},
+                                   {Gather::Lanes8, "lanes8"}};
+const Table<FluidSolve, 4> kFluidSolves = {
+    {FluidSolve::Auto, "auto"}, {FluidSolve::Shared, "shared"}, {FluidSolve::Block, "block"}, {FluidSolve::Sweeps, "sweeps"}};
+const Table<WatchdogScan, 2> kWatchdogScans = {{WatchdogScan::Device, "device"}, {WatchdogScan::Host, "host"}};
+
+template <class E, size_t N>
+std::string name_of(const Table<E, N>& t, E e) {
+  for (const auto& [value, name] : t)
+    if (value == e) return name;
+  return "?";
+}
+
+template <class E, size_t N>
+std::string names_of(const Table<E, N>& t) {
+  std::string s;
+  for (const auto& entry : t) s += (s.empty() ? "" : ", ") + std::string(entry.second);
+  return s;
+}
+
+template <class E, size_t N>
+E parse(const Table<E, N>& t, const std::string& name, const char* flag) {
+  for (const auto& [value, n] : t)
+    if (name == n) return value;
+  throw InputError(std::string(flag) + " '" + name + "': use one of " + names_of(t));
+}
+
+}  // namespace
+
+std::string to_string(Gather g) { return name_of(kGathers, g); }
+std::string to_string(FluidSolve f) { return name_of(kFluidSolves, f); }
+std::string to_string(WatchdogScan w) { return name_of(kWatchdogScans, w); }
+
+std::string gather_names() { return names_of(kGathers); }
+std::string fluid_solve_names() { return names_of(kFluidSolves); }
+std::string watchdog_scan_names() { return names_of(kWatchdogScans); }
+
+Gather parse_gather(const std::string& name) { return parse(kGathers, name, "--gather"); }
+FluidSolve parse_fluid_solve(const std::string& name) { return parse(kFluidSolves, name, "--fluid-solve"); }
+WatchdogScan parse_watchdog_scan(const std::string& name) { return parse(kWatchdogScans, name, "--watchdog-scan"); }
+
+}  // namespace tillsim
