@@ -43,14 +43,16 @@ enum StayReal { kFX, kFY, kFZ, kTX, kTY, kTZ, kWallFz, kStayReal };
 
 class CudaBackend final : public Backend {
  public:
-  explicit CudaBackend(int device) : device_(device) {
+  // options.graphs false launches every kernel directly (for timing comparisons).
+  explicit CudaBackend(const BackendOptions& options)
+      : device_(options.device),
+        gather_request_(gather_lanes_requested(options.gather)),
+        use_graphs_(options.graphs),
+        host_watchdog_(options.watchdog_scan == BackendOptions::WatchdogScan::Host),
+        fluid_(options.fluid_solve) {
     TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
     TILLSIM_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
     description_ = card_description(device_);
-    // TILLSIM_CUDA_GRAPHS=0 launches every kernel directly (for timing comparisons).
-    const char* g = std::getenv("TILLSIM_CUDA_GRAPHS");
-    use_graphs_ = !(g && std::string(g) == "0");
-    gather_request_ = gather_request_from_env();
   }
   ~CudaBackend() override {
     cudaSetDevice(device_);
@@ -66,9 +68,9 @@ class CudaBackend final : public Backend {
   void advance(int64_t steps) override;
   BackendStatus status() override;
   void set_params(const SimParams& p) override;
-  // fluid (issue 4): cuda/fluid_stage.cuh (test_cuda_fluid_parity passed on an H100).
+  // The pore-pressure stage: cuda/fluid_stage.cuh.
   bool supports_fluid() const override { return true; }
-  WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // issue 7, device scan
+  WatchdogReport check(const SimParams& p, const WatchdogLimits& lim) override;  // a device scan (or the host's)
 
   uint64_t device_bytes() const;
   // The contact gather of the uploaded state: "thread" (one thread per grain) or "laneN" (N lanes
@@ -100,13 +102,13 @@ class CudaBackend final : public Backend {
   void compact_history_after(int64_t steps);
   int64_t since_compact_ = 0;
   void check_overflow();
-  // --- contact gather choice (TILLSIM_CUDA_GATHER = auto | thread | warp | lanes16 | lanes8) ---
-  static int gather_request_from_env();  // lanes per grain; 0 = thread, -1 = auto
+  // --- contact gather choice (BackendOptions::gather) ---
+  static int gather_lanes_requested(BackendOptions::Gather g);  // lanes per grain; 0 = thread, -1 = auto
   int choose_gather_lanes() const;
-  int gather_request_ = -1;
-  int gather_lanes_ = 0;  // of the uploaded state; 0: one thread per grain
 
   int device_;
+  int gather_request_ = -1;
+  int gather_lanes_ = 0;  // of the uploaded state; 0: one thread per grain
   cudaStream_t stream_ = nullptr;
   std::string description_;
   SimParams params_{};
@@ -136,8 +138,9 @@ class CudaBackend final : public Backend {
   static constexpr int64_t kGraphSteps[kGraphSizes] = {64, 8};  // even: the moved set returns to where it started
   cudaGraphExec_t graphs_[kGraphSizes][2] = {{nullptr, nullptr}, {nullptr, nullptr}};
   bool use_graphs_ = true;
+  bool host_watchdog_ = false;  // check(): the host scan of a download instead of the device scan
   cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
-  FluidStage fluid_;  // fluid (issue 4): the pore-pressure grid and its stage
+  FluidStage fluid_;  // the pore-pressure grid and its stage
 };
 
 void CudaBackend::reset_graphs() {
@@ -359,15 +362,15 @@ void CudaBackend::upload(const State& s) {
 }
 
 // --- contact gather choice ---
-int CudaBackend::gather_request_from_env() {
-  const char* e = std::getenv("TILLSIM_CUDA_GATHER");
-  const std::string g = e ? e : "";
-  if (g.empty() || g == "auto") return -1;
-  if (g == "thread") return 0;
-  if (g == "warp") return 32;
-  if (g == "lanes16") return 16;
-  if (g == "lanes8") return 8;
-  throw RunError("TILLSIM_CUDA_GATHER='" + g + "': use auto, thread, warp, lanes16 or lanes8");
+int CudaBackend::gather_lanes_requested(BackendOptions::Gather g) {
+  switch (g) {
+    case BackendOptions::Gather::Thread: return 0;
+    case BackendOptions::Gather::Warp: return 32;
+    case BackendOptions::Gather::Lanes16: return 16;
+    case BackendOptions::Gather::Lanes8: return 8;
+    case BackendOptions::Gather::Auto: break;
+  }
+  return -1;
 }
 
 // Auto: 8 lanes per grain while the n * 8 lanes fit in one wave of the GPU's resident threads
@@ -386,7 +389,7 @@ int CudaBackend::choose_gather_lanes() const {
 std::string CudaBackend::gather_name() const {
   std::string name = gather_lanes_ > 0 ? "lanes" + std::to_string(gather_lanes_) : "thread";
   if (gather_lanes_ == 32) name = "warp";
-  return name + (gather_request_ < 0 ? " (auto)" : " (TILLSIM_CUDA_GATHER)");
+  return name + (gather_request_ < 0 ? " (auto)" : " (--gather)");
 }
 
 void CudaBackend::check_overflow() {
@@ -421,15 +424,12 @@ void CudaBackend::advance(int64_t steps) {
   check_overflow();
 }
 
-// Watchdog (issue 7): a device scan reduced to two words; only when it finds a problem does the
+// Watchdog: a device scan reduced to two words; only when it finds a problem does the
 // state travel, for the host reference scan to name the grain and the partner.
 WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim) {
-  // TILLSIM_CUDA_WATCHDOG=host: the host scan of a download (the reference; a download every
-  // watchdog chunk of 200 steps) instead of the device scan (test_watchdog passed on an H100).
-  {
-    const char* e = std::getenv("TILLSIM_CUDA_WATCHDOG");
-    if (e && std::string(e) == "host") return Backend::check(p, lim);
-  }
+  // WatchdogScan::Host: the host scan of a download (the reference; a download every watchdog
+  // chunk of 200 steps) instead of the device scan.
+  if (host_watchdog_) return Backend::check(p, lim);
   const BackendStatus st = status();
   SimParams now = params_;
   now.top = st.top;
@@ -594,10 +594,10 @@ bool cuda_backend_usable(int device, std::string* why) {
   return true;
 }
 
-std::unique_ptr<Backend> make_cuda_backend(int device) {
+std::unique_ptr<Backend> make_cuda_backend(const BackendOptions& options) {
   std::string why;
-  if (!cuda_backend_usable(device, &why)) throw RunError("CUDA backend unavailable: " + why);
-  return std::make_unique<gpu::CudaBackend>(device);
+  if (!cuda_backend_usable(options.device, &why)) throw RunError("CUDA backend unavailable: " + why);
+  return std::make_unique<gpu::CudaBackend>(options);
 }
 
 std::string cuda_profile_steps(Backend& b, int64_t steps) {

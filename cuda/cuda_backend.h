@@ -12,14 +12,15 @@ namespace tillsim {
 // ("no CUDA device", compute capability below 7.5, no kernels for the card in this build).
 bool cuda_backend_usable(int device, std::string* why);
 
-// The CUDA backend on device `device`. Throws RunError when it cannot be created.
-std::unique_ptr<Backend> make_cuda_backend(int device);
+// The CUDA backend on device options.device with the kernels `options` choose. Throws RunError
+// when it cannot be created.
+std::unique_ptr<Backend> make_cuda_backend(const BackendOptions& options);
 
 // Bytes of device memory held by `b` when it is a CUDA backend with an uploaded state, else 0.
 uint64_t cuda_device_bytes(const Backend& b);
 
 // The contact gather a CUDA backend runs for its uploaded state ("thread", "lanes8", "lanes16",
-// "warp", with "(auto)" or "(TILLSIM_CUDA_GATHER)"); "" for other backends.
+// "warp", with "(auto)" or "(--gather)" for a forced choice); "" for other backends.
 std::string cuda_gather_name(const Backend& b);
 
 // When `b` is a CUDA backend: run `steps` more steps with CUDA events between the stages and

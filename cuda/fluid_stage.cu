@@ -1,5 +1,4 @@
 #include <algorithm>
-#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -37,6 +36,23 @@ void FluidStage::fill_status(BackendStatus& st) const {
   log_.fill(st);
 }
 
+// The one-block solve for small grids, with the grid in shared memory where it fits (Auto: shared,
+// else block, else sweeps).
+void FluidStage::choose_solve(size_t nc) {
+  using FluidSolve = BackendOptions::FluidSolve;
+  const bool fits = shared_solve_fits(uint32_t(nc));
+  const bool small = nc <= kBlockSolveMaxCells;
+  block_solve_ = solve_ == FluidSolve::Block || solve_ == FluidSolve::Shared || (solve_ == FluidSolve::Auto && small);
+  shared_solve_ = solve_ == FluidSolve::Shared || (solve_ == FluidSolve::Auto && fits);
+  if (solve_ == FluidSolve::Block && !small)
+    throw RunError("--fluid-solve block: the fluid grid has " + std::to_string(nc) +
+                   " cells, more than the one-block solve's " + std::to_string(kBlockSolveMaxCells));
+  if (solve_ == FluidSolve::Shared && !fits)
+    throw RunError("--fluid-solve shared: the fluid grid's " + std::to_string(nc) +
+                   " cells do not fit one block's shared memory on this device: use block or sweeps");
+  if (shared_solve_) prepare_shared_solve(uint32_t(nc));
+}
+
 void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, const DeviceScalars* sc,
                         cudaStream_t stream) {
   params_ = s.params;
@@ -57,24 +73,7 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   const FluidParams& fp = params_.fluid;
   grid_ = make_fluid_grid(params_);
   const size_t nc = grid_.n_cells();
-  // TILLSIM_CUDA_FLUID_SOLVE = auto (default) | shared | block | sweeps: the one-block solve for
-  // small grids, with the grid in shared memory where it fits (auto: shared, else block, else sweeps).
-  {
-    const char* e = std::getenv("TILLSIM_CUDA_FLUID_SOLVE");
-    const std::string m = e ? e : "auto";
-    if (m != "auto" && m != "shared" && m != "block" && m != "sweeps")
-      throw RunError("TILLSIM_CUDA_FLUID_SOLVE='" + m + "': use auto, shared, block or sweeps");
-    const bool fits = shared_solve_fits(uint32_t(nc));
-    block_solve_ = m == "block" || m == "shared" || (m == "auto" && nc <= kBlockSolveMaxCells);
-    shared_solve_ = m == "shared" || (m == "auto" && fits);
-    if (m == "block" && nc > kBlockSolveMaxCells)
-      throw RunError("TILLSIM_CUDA_FLUID_SOLVE=block: the fluid grid has " + std::to_string(nc) +
-                     " cells, more than the one-block solve's " + std::to_string(kBlockSolveMaxCells));
-    if (m == "shared" && !fits)
-      throw RunError("TILLSIM_CUDA_FLUID_SOLVE=shared: the fluid grid's " + std::to_string(nc) +
-                     " cells do not fit one block's shared memory on this device: use block or sweeps");
-    if (shared_solve_) prepare_shared_solve(uint32_t(nc));
-  }
+  choose_solve(nc);
   for (auto& a : cell_) a.allocate(nc);
   for (auto& a : ff_) a.allocate(n_grains_);
   block_res_.allocate(fluid_blocks(uint32_t(nc)));

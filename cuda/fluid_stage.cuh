@@ -13,7 +13,7 @@
 //   host sync; an unconverged batch doubles. Then the gradient. Every step: the fluid force per grain.
 // Non-convergence is counted on the host exactly as the CPU backend counts it (same RunError).
 // Grids of up to kBlockSolveMaxCells cells run all sweeps of a step in one one-block kernel instead
-// (same bits and sweep counts; TILLSIM_CUDA_FLUID_SOLVE=sweeps forces the batches).
+// (same bits and sweep counts; BackendOptions::FluidSolve::Sweeps forces the batches).
 // The data-dependent sweep count does not fit a fixed CUDA graph: the backend runs steps with the
 // fluid on outside graphs (see CudaBackend::advance).
 #pragma once
@@ -22,6 +22,7 @@
 #include "device_buffer.cuh"
 #include "fluid_kernels.cuh"
 #include "tillsim/backend.h"
+#include "tillsim/backend_options.h"
 #include "tillsim/fluid_solve_log.h"
 #include "tillsim/state.h"
 
@@ -29,7 +30,8 @@ namespace tillsim::gpu {
 
 class FluidStage {
  public:
-  FluidStage() = default;
+  // solve: which Jacobi solve the fluid steps run (checked against the grid at upload).
+  explicit FluidStage(BackendOptions::FluidSolve solve = BackendOptions::FluidSolve::Auto) : solve_(solve) {}
   ~FluidStage();
   FluidStage(const FluidStage&) = delete;
   FluidStage& operator=(const FluidStage&) = delete;
@@ -61,9 +63,13 @@ class FluidStage {
   // The sweep/check kernels in batches, one host read of the scalars per batch.
   FluidScalars solve_in_batches(cudaStream_t stream);
   FluidScalars read_scalars(cudaStream_t stream);  // waits for the stream
+  // Sets block_solve_ / shared_solve_ from solve_ for a grid of nc cells; RunError when a forced
+  // solve cannot run it.
+  void choose_solve(size_t nc);
   void forces(const GrainView& v, cudaStream_t stream);
   void gradients(cudaStream_t stream) { launch_fluid_gradient(grid_, view(), stream); }
 
+  BackendOptions::FluidSolve solve_ = BackendOptions::FluidSolve::Auto;
   bool on_ = false;
   SimParams params_{};
   CellGrid cgrid_{};
@@ -78,7 +84,7 @@ class FluidStage {
   FluidScalars* host_scalars_ = nullptr;  // pinned read-back of scalars_
   FluidSolveLog log_;  // sweeps, residual, unconverged counts (shared with the CPU backend)
   int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
-  bool block_solve_ = false;   // small grid: launch_jacobi_solve_block (TILLSIM_CUDA_FLUID_SOLVE)
+  bool block_solve_ = false;   // small grid: launch_jacobi_solve_block (solve_)
   bool shared_solve_ = false;  // ... with the grid in shared memory
 };
 

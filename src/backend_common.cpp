@@ -48,19 +48,18 @@ std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t 
   return m.str();
 }
 
-std::unique_ptr<Backend> make_backend(const std::string& kind, int device) {
-  if (kind == "cpu") return std::make_unique<CpuBackend>();
+std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
+  if (kind == "cpu") return std::make_unique<CpuBackend>(options.memory_limit_bytes);
   if (kind == "cuda" || kind == "auto") {
 #if defined(TILLSIM_HAVE_CUDA)
     std::string why;
-    if (cuda_backend_usable(device, &why)) return make_cuda_backend(device);
+    if (cuda_backend_usable(options.device, &why)) return make_cuda_backend(options);
     if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
-    return std::make_unique<CpuBackend>();
+    return std::make_unique<CpuBackend>(options.memory_limit_bytes);
 #else
-    (void)device;
     if (kind == "cuda")
       throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
-    return std::make_unique<CpuBackend>();
+    return std::make_unique<CpuBackend>(options.memory_limit_bytes);
 #endif
   }
   throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");

@@ -95,7 +95,7 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   State s = bench_packing(opt.grains, opt.max_contacts);
   if (opt.fluid) add_fluid(s, opt.fluid_cell, opt.fluid_every, opt.fluid_solver);
   const uint64_t n = s.grains.size();
-  auto backend = make_backend(opt.backend, opt.device);
+  auto backend = make_backend(opt.backend, opt.backend_options);
   if (s.params.fluid.enabled && !backend->supports_fluid())
     throw RunError("bench --fluid: the " + backend->name() + " backend has no pore-pressure stage: use --backend cpu");
   out << "tillsim bench: " << backend->description() << "\n";

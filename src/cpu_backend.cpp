@@ -27,7 +27,7 @@ std::string CpuBackend::description() const {
 }
 
 void CpuBackend::upload(const State& s) {
-  check_cpu_memory(s, available_host_memory());  // before allocating (RunError with the grains that fit)
+  check_cpu_memory(s, available_host_memory(memory_limit_bytes_));  // before allocating (RunError with the grains that fit)
   params_ = s.params;
   t_ = s.time.t;
   step_ = s.time.step;

@@ -9,6 +9,8 @@ namespace tillsim {
 
 class CpuBackend final : public Backend {
  public:
+  // memory_limit_bytes: host memory upload() may allocate (0: MemAvailable of /proc/meminfo).
+  explicit CpuBackend(uint64_t memory_limit_bytes = 0) : memory_limit_bytes_(memory_limit_bytes) {}
   std::string name() const override { return "cpu"; }
   std::string description() const override;
   void upload(const State& s) override;
@@ -30,6 +32,7 @@ class CpuBackend final : public Backend {
   void fluid_forces();                   // f += -V grad p_total - rho_f V g per grain
 
  private:
+  uint64_t memory_limit_bytes_ = 0;
   SimParams params_{};
   CellGrid grid_{};
   GrainStorage g_;

@@ -76,13 +76,13 @@ RunSummary run_simulation(const RunOptions& opt) {
   validate_state(s, opt.input);
 
   if (opt.vtk) require_vtk();  // refuse before running, not at the first snapshot
-  std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
+  std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.backend_options);
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
     // Both backends have one; a future backend without it falls back to the CPU under auto.
     if (opt.backend != "auto")
       throw RunError("the " + backend->name() + " backend has no pore-pressure stage (fluid/enabled = 1): "
                      "use --backend cpu");
-    backend = make_backend("cpu");
+    backend = make_backend("cpu", opt.backend_options);
   }
   if (s.params.fluid.enabled) {
     const std::string w = fluid_stiffness_warning(s);

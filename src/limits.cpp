@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -38,12 +37,8 @@ uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_ce
          13 * sizeof(Real) * fluid_cells;
 }
 
-uint64_t available_host_memory() {
-  if (const char* e = std::getenv("TILLSIM_MEMORY_LIMIT")) {
-    char* end = nullptr;
-    const unsigned long long v = std::strtoull(e, &end, 10);
-    if (end != e && v > 0) return uint64_t(v);
-  }
+uint64_t available_host_memory(uint64_t limit) {
+  if (limit > 0) return limit;
   std::ifstream f("/proc/meminfo");
   std::string key;
   uint64_t kb = 0;

@@ -46,6 +46,7 @@ tillsim_add_test(test_format)
 tillsim_add_test(test_stop_criterion)
 tillsim_add_test(test_snapshot_schedule)
 tillsim_add_test(test_bench)
+tillsim_add_test(test_backend_options)
 
 # format_roundtrip_tool IN OUT (read_state + write_state) for the C++ <-> Python round trip;
 # python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.

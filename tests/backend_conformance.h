@@ -1,6 +1,7 @@
-// Shared test bodies run once per backend (OpenMM style): each takes a backend name and checks a
-// property every backend must have. test_backend_conformance.cpp instantiates them for "cpu" and
-// "cuda"; the CPU suites call some of them directly.
+// Shared test bodies run once per backend (OpenMM style): each takes a backend spec
+// (backend_spec.h: "cpu", "cuda" or "cuda:GATHER") and checks a property every backend must have.
+// test_backend_conformance.cpp instantiates them for "cpu" and the CUDA gathers; the CPU suites
+// call some of them directly.
 #pragma once
 #include <gtest/gtest.h>
 
@@ -16,6 +17,7 @@
 #define TILLSIM_TEST_HAVE_FORMAT 1
 #endif
 
+#include "backend_spec.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 
@@ -26,7 +28,7 @@ using test::add_grain;
 // The backend, or nullptr when it cannot be made here (not compiled in, no device).
 inline std::unique_ptr<Backend> try_backend(const std::string& name, std::string* why = nullptr) {
   try {
-    return make_backend(name);
+    return test::make_backend_of(name);
   } catch (const std::exception& e) {
     if (why) *why = e.what();
     return nullptr;
@@ -76,7 +78,7 @@ inline void resting_grain(const std::string& backend) {
   const Real k = contact_stiffness(s.params.material.E, r, r);
   s.params.material.gamma_n = std::sqrt(k * m);  // damping ratio 1/2
   s.params.dt = Real(0.07) * test::time_scale(s);
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   const State e = test::run(*b, s, 3000);
   const Real mg = m * 9.81;
   EXPECT_NEAR(e.grains.fz[0], mg, 1e-6 * mg);
@@ -95,8 +97,8 @@ inline void resting_grain(const std::string& backend) {
 // Same input twice on fresh backends: identical bits.
 inline void deterministic(const std::string& backend) {
   const State s = test::settling_packing(11);
-  auto b1 = make_backend(backend);
-  auto b2 = make_backend(backend);
+  auto b1 = test::make_backend_of(backend);
+  auto b2 = test::make_backend_of(backend);
   const State e1 = test::run(*b1, s, 300);
   const State e2 = test::run(*b2, s, 300);
   expect_states_equal(e1, e2);
@@ -109,14 +111,14 @@ inline void deterministic(const std::string& backend) {
 // and (when the format exists) through a file. Returns the state at 2N for further checks.
 inline State restart_equals_uninterrupted(const std::string& backend, int64_t n = 200) {
   const State s = test::settling_packing(5);
-  auto full = make_backend(backend);
+  auto full = test::make_backend_of(backend);
   const State ref = test::run(*full, s, 2 * n);
 
-  auto first = make_backend(backend);
+  auto first = test::make_backend_of(backend);
   State mid = test::run(*first, s, n);
   EXPECT_EQ(mid.time.step, n);
   first.reset();
-  auto second = make_backend(backend);
+  auto second = test::make_backend_of(backend);
   const State restarted = test::run(*second, mid, n);
   {
     SCOPED_TRACE("restart through the State");
@@ -129,7 +131,7 @@ inline State restart_equals_uninterrupted(const std::string& backend, int64_t n 
     write_state(mid, path);
     const State from_file = read_state(path);
     std::remove(path.c_str());
-    auto third = make_backend(backend);
+    auto third = test::make_backend_of(backend);
     expect_states_equal(ref, test::run(*third, from_file, n));
   }
 #endif
@@ -143,11 +145,11 @@ inline State restart_equals_uninterrupted(const std::string& backend, int64_t n 
 inline void history_layout_invisible(const std::string& backend) {
   const State s = test::settling_packing(9);
   const int64_t chunk = 700, chunks = 4;  // 2800 steps: 2 compactions uninterrupted, none in a chunk
-  auto full = make_backend(backend);
+  auto full = test::make_backend_of(backend);
   const State ref = test::run(*full, s, chunk * chunks);
   State cur = s;
   for (int64_t k = 0; k < chunks; ++k) {
-    auto b = make_backend(backend);
+    auto b = test::make_backend_of(backend);
     cur = test::run(*b, cur, chunk);
   }
   expect_states_equal(ref, cur);
@@ -276,7 +278,7 @@ inline void expect_history_antisymmetric(const State& s) {
 inline void contacts_match_brute_force(const std::string& backend, uint64_t seed) {
   const bool px = seed % 3 != 1, py = seed % 3 != 2;  // both periodic, or one axis bounded by walls
   const State s0 = random_packing(seed, 300, px, py);
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   b->upload(s0);
   State s = s0;
   b->download(s);
@@ -356,7 +358,7 @@ inline void stress_wall_settles(const std::string& backend) {
   s.params.top.mass = 4 * m;
   // About ten times the packing's weight: the load, not gravity, sets the contact forces.
   s.params.top.sigma0 = 10 * m * 9.81 * s.grains.size() / area;
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   b->upload(s);
   b->advance(20000);
   const BackendStatus st = b->status();
@@ -386,7 +388,7 @@ inline void driven_and_fixed(const std::string& backend) {
   s.params.top.mass = 0.05;
   s.params.top.sigma0 = 100;
   const int64_t steps = 400;
-  const State e = test::run(*make_backend(backend), s, steps);
+  const State e = test::run(*test::make_backend_of(backend), s, steps);
   const Real t = e.time.t;
   size_t vertical = 0;
   for (size_t i = 0; i < layer; ++i) {
@@ -469,7 +471,7 @@ inline void collision_conserves_momenta(const std::string& backend) {
     const Collision c = make_collision(0.6, 2e-4, mu, 60, {10, -20, 30});
     const Vec3 p0 = test::linear_momentum(c.s);
     const Vec3 l0 = test::angular_momentum(c.s);
-    auto b = make_backend(backend);
+    auto b = test::make_backend_of(backend);
     b->upload(c.s);
     State s = c.s;
     const Real p_scale = test::mass_of(s, 0) * 0.5 * 2;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "backend_spec.h"
 #include "test_support.h"
 #include "tillsim/contact_load.h"
 #include "tillsim/error.h"
@@ -71,7 +72,7 @@ inline void terzaghi_consolidation(const std::string& backend, FluidSolver solve
   const double T_end = 0.5;
   const int64_t steps_total = 2000;
   s.params.dt = Real(T_end * H * H / D / double(steps_total));
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   b->upload(s);
   int64_t done = 0;
   for (double T : {0.05, 0.1, 0.2, 0.5}) {
@@ -123,7 +124,7 @@ inline void steady_gradient(const std::string& backend, bool periodic) {
   std::uniform_real_distribution<double> up(-0.01, 0.01);
   for (auto& p : s.fluid.p) p = periodic ? f.p_top : f.p_top * Real(1 + up(rng));
   s.params.dt = Real(h * h / double(diffusivity(s, Real(0.25))));  // the least diffusive layer
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   const State out = test::run(*b, s, periodic ? 20 : 100);
   EXPECT_EQ(b->status().fluid_unconverged_total, 0);
   double worst = 0;
@@ -158,7 +159,7 @@ inline void lattice_porosity(const std::string& backend) {
   f.nx = f.ny = f.nz = n / 2;
   f.k_c = Real(1e-10);
   s.params.dt = Real(1e-5);
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   b->upload(s);
   State out = s;
   b->download(out);
@@ -206,7 +207,7 @@ inline void seepage_force(const std::string& backend) {
     test::add_grain(s, v3(x, y, z), Real(0.001) * Real(1 + 0.1 * i), {0, 0, 0}, kFlagFixed);
   }
   s.params.dt = Real(1e-4);
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   const State out = test::run(*b, s, 3);
   for (size_t i = 0; i < out.grains.size(); ++i) {
     const double r = double(out.grains.radius[i]);
@@ -230,7 +231,7 @@ inline void nonconvergence_stops(const std::string& backend) {
   s.params.fluid.max_unconverged = 3;
   const double D = double(diffusivity(s, Real(0.3)));
   s.params.dt = Real(0.5 * 1e-4 / D);
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   b->upload(s);
   b->advance(2);
   BackendStatus st = b->status();
@@ -259,7 +260,7 @@ inline void nan_field_not_converged(const std::string& backend) {
     s.params.fluid.max_unconverged = 100;
     s.fluid.p[17] = Real(NAN);
     s.params.dt = Real(0.5 * 1e-4 / double(diffusivity(s, Real(0.3))));
-    auto b = make_backend(backend);
+    auto b = test::make_backend_of(backend);
     b->upload(s);
     b->advance(1);
     const BackendStatus st = b->status();
@@ -292,7 +293,7 @@ inline State coupled_packing() {
 
 inline void coupled_restart(const std::string& backend) {
   const State s = coupled_packing();
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   const State full = test::run(*b, s, 60);
   const State again = test::run(*b, s, 60);
   EXPECT_EQ(full.fluid.p, again.fluid.p);
@@ -344,7 +345,7 @@ inline void mobilisation_threshold(const std::string& backend) {
     s.params.dt = Real(0.05) * test::time_scale(s);
     return s;
   };
-  auto b = make_backend(backend);
+  auto b = test::make_backend_of(backend);
   State s = test::run(*b, setup(), 4000);  // settle: the normal oscillation decays (gamma_n)
   const double V = 4.0 / 3.0 * M_PI * r * r * r, mu = 0.4;
   const double n_top = std::fabs(double(s.params.top.force)) / 4;

@@ -3,27 +3,25 @@
 #include <memory>
 
 #include "backend_conformance.h"
-#include "cuda_gather_env.h"
+#include "backend_spec.h"
 
 namespace tillsim {
 namespace {
 
-// Parameter: a backend name, or "cuda:GATHER" for the CUDA backend with a chosen contact gather.
+// Parameter: a backend name, or "cuda:GATHER" for the CUDA backend with a chosen contact gather
+// (backend_spec.h); each body makes its backends from it.
 class Conformance : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
-    gather_ = std::make_unique<test::ScopedCudaGather>(test::gather_of(GetParam()));
     std::string why;
     if (!conformance::try_backend(backend(), &why)) GTEST_SKIP() << backend() << " backend unavailable: " << why;
   }
-  void TearDown() override { gather_.reset(); }
-  std::string backend() const { return test::backend_of(GetParam()); }
-
- private:
-  std::unique_ptr<test::ScopedCudaGather> gather_;
+  const std::string& backend() const { return GetParam(); }
 };
 
-TEST_P(Conformance, NameMatches) { EXPECT_EQ(make_backend(backend())->name(), backend()); }
+TEST_P(Conformance, NameMatches) {
+  EXPECT_EQ(test::make_backend_of(backend())->name(), test::backend_of(backend()));
+}
 
 TEST_P(Conformance, RestingGrainCarriesItsWeight) { conformance::resting_grain(backend()); }
 
@@ -53,7 +51,7 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
   test::add_grain(s, test::v3(0.1 - 1.9 * r, 0.1, 0.1), r);
   test::add_grain(s, test::v3(0.1, 0.1 + 1.9 * r, 0.1), r);
   s.params.dt = 0.07 * test::time_scale(s);
-  auto b = make_backend(backend());
+  auto b = test::make_backend_of(backend());
   try {
     b->upload(s);
     b->advance(1);

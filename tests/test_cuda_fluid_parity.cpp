@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "cuda_gather_env.h"
+#include "backend_spec.h"
 #include "fluid_conformance.h"
 #include "gpu_test_support.h"
 #include "test_support.h"
@@ -28,11 +28,16 @@ namespace {
 
 // The one-grain-per-thread contact gather sums a grain's contacts in the CPU's order; parity to
 // round-off is asked of it (other gathers are covered by test_cuda_parity).
-struct ThreadGather : ScopedCudaGather {
-  ThreadGather() : ScopedCudaGather("thread") {}
-};
+BackendOptions thread_gather() { return gather_options("thread"); }
 
-std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
+// The CUDA backend on device 0 (default options: the automatic choices).
+std::unique_ptr<Backend> gpu(const BackendOptions& o = {}) { return make_backend("cuda", o); }
+
+// `base` with the fluid solve `mode` (a --fluid-solve name) forced.
+BackendOptions with_fluid_solve(BackendOptions base, const std::string& mode) {
+  base.fluid_solve = parse_fluid_solve(mode);
+  return base;
+}
 
 double max_abs(const std::vector<Real>& a) {
   double m = 0;
@@ -91,12 +96,13 @@ struct Pair {
   BackendStatus st_cpu, st_gpu;
 };
 
+// The CPU and the GPU (thread gather) from the same state.
 Pair run_both(const State& s, int64_t steps) {
   Pair r;
   auto c = make_backend("cpu");
   r.cpu = run(*c, s, steps);
   r.st_cpu = c->status();
-  auto g = gpu();
+  auto g = gpu(thread_gather());
   r.gpu = run(*g, s, steps);
   r.st_gpu = g->status();
   return r;
@@ -130,7 +136,6 @@ State coupled(int32_t n_dem, bool smooth) {
 
 TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
   TILLSIM_REQUIRE_GPU();
-  ThreadGather thread_gather;
   for (int32_t n_dem : {1, 3}) for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
     State s = coupled(n_dem, true);
     s.params.fluid.solver = int32_t(solver);
@@ -147,7 +152,6 @@ TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
 
 TEST(CudaFluidParity, CoupledPackingAfterManySteps) {
   TILLSIM_REQUIRE_GPU();
-  ThreadGather thread_gather;
   {
     // No transcendental boundary values: only the wall-force sum (serial on the CPU, a CUB tree on
     // the GPU) rounds differently, and 60 coupled steps of contact dynamics amplify that little.
@@ -266,12 +270,11 @@ void expect_identical(const State& a, const State& b, const std::string& what) {
   EXPECT_EQ(a.time.step, b.time.step) << what;
 }
 
-// The one-block solve of small grids (TILLSIM_CUDA_FLUID_SOLVE=shared or block; auto: shared
+// The one-block solve of small grids (--fluid-solve shared or block; auto: shared
 // where the grid fits one block's shared memory, else block below 8192 cells) and the batches of
 // sweep/check kernels give the same bits and sweep counts, for both solvers.
 TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
   TILLSIM_REQUIRE_GPU();
-  ThreadGather thread_gather;
   for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
     State s = coupled(2, false);
     s.params.fluid.solver = int32_t(solver);
@@ -279,8 +282,7 @@ TEST(CudaFluidSolvePaths, OneBlockSolveEqualsSweepKernels) {
     State out[3];
     BackendStatus st[3];
     for (int m = 0; m < 3; ++m) {
-      ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode[m]);
-      auto g = gpu();
+      auto g = gpu(with_fluid_solve(thread_gather(), mode[m]));
       out[m] = run(*g, s, 40);
       st[m] = g->status();
     }
@@ -319,8 +321,7 @@ void frame_paths_equal_the_cpu(int nx, int ny, int nz, std::initializer_list<con
       const State oc = run(*c, s, 5);
       const BackendStatus sc = c->status();
       for (const char* mode : modes) {
-        ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", mode);
-        auto g = gpu();
+        auto g = gpu(with_fluid_solve({}, mode));
         const State og = run(*g, s, 5);
         const BackendStatus sg = g->status();
         EXPECT_TRUE(same_bits(oc.fluid.p, og.fluid.p)) << tag << ", " << mode << ": pressure bits";
@@ -351,13 +352,12 @@ TEST(CudaFluidSolvePaths, SharedMemorySolveEqualsTheCpuBitForBit) {
 TEST(CudaFluidSolvePaths, SharedSolveOnATooLargeGridIsAnError) {
   TILLSIM_REQUIRE_GPU();
   State s = fluid_test::porous_frame(40, 40, 40, 0.01, 0.3, 2e3);  // 64,000 cells: 3.6 MB in double
-  ScopedEnv path("TILLSIM_CUDA_FLUID_SOLVE", "shared");
-  auto g = gpu();
+  auto g = gpu(with_fluid_solve({}, "shared"));
   try {
     g->upload(s);
     FAIL() << "expected a RunError";
   } catch (const RunError& e) {
-    EXPECT_NE(std::string(e.what()).find("TILLSIM_CUDA_FLUID_SOLVE=shared"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--fluid-solve shared"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("64000 cells"), std::string::npos) << e.what();
   }
 }

@@ -15,7 +15,7 @@
 #include <tuple>
 #include <vector>
 
-#include "cuda_gather_env.h"
+#include "backend_spec.h"
 #include "gpu_test_support.h"
 #include "test_support.h"
 #include "tillsim/error.h"
@@ -57,7 +57,8 @@ State parity_packing(uint64_t seed, bool periodic_y, int nx = 10, int ny = 10, i
   return s;
 }
 
-std::unique_ptr<Backend> gpu() { return make_backend("cuda", 0); }
+// The CUDA backend on device 0 with the contact gather `gather` ("" = the auto choice).
+std::unique_ptr<Backend> gpu(const std::string& gather = "") { return make_backend("cuda", gather_options(gather)); }
 
 double max_abs(const std::vector<Real>& a) {
   double m = 0;
@@ -103,11 +104,7 @@ void expect_round_off_equal(const State& c, const State& g, const char* when) {
 // Parameter: (periodic y, gather).
 class OneStepParity : public ::testing::TestWithParam<std::tuple<bool, std::string>> {
  protected:
-  void SetUp() override { gather_ = std::make_unique<ScopedCudaGather>(std::get<1>(GetParam())); }
-  void TearDown() override { gather_.reset(); }
-
- private:
-  std::unique_ptr<ScopedCudaGather> gather_;
+  std::unique_ptr<Backend> gpu() const { return test::gpu(std::get<1>(GetParam())); }
 };
 
 TEST_P(OneStepParity, ForcesTorquesPositionsAgreeToRoundOff) {
@@ -127,14 +124,10 @@ INSTANTIATE_TEST_SUITE_P(BoundariesAndGathers, OneStepParity,
                                   std::get<1>(i.param);
                          });
 
-// The suites below run once per gather (parameter: TILLSIM_CUDA_GATHER's value).
+// The suites below run once per gather (parameter: the --gather name); gpu() makes backends with it.
 class ByGather : public ::testing::TestWithParam<std::string> {
  protected:
-  void SetUp() override { gather_ = std::make_unique<ScopedCudaGather>(GetParam()); }
-  void TearDown() override { gather_.reset(); }
-
- private:
-  std::unique_ptr<ScopedCudaGather> gather_;
+  std::unique_ptr<Backend> gpu() const { return test::gpu(GetParam()); }
 };
 
 struct BulkStats {
@@ -303,10 +296,9 @@ INSTANTIATE_TEST_SUITE_P(Gathers, ByGather, ::testing::ValuesIn(kCudaGathers),
                          [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
 
 #if defined(TILLSIM_HAVE_CUDA)
-// The gather a backend runs for an uploaded state, forced through TILLSIM_CUDA_GATHER.
+// The gather a backend runs for an uploaded state, forced through BackendOptions::gather.
 std::string gather_run(const State& s, const std::string& gather, int64_t steps, State* out) {
-  ScopedCudaGather env(gather);
-  auto b = gpu();
+  auto b = gpu(gather);
   *out = run(*b, s, steps);
   return cuda_gather_name(*b);
 }
@@ -345,7 +337,9 @@ TEST(CudaParity, MissingDeviceIsAClearError) {
   std::string why;
   EXPECT_FALSE(cuda_backend_usable(1000, &why));
   EXPECT_FALSE(why.empty());
-  EXPECT_THROW(make_backend("cuda", 1000), RunError);
+  BackendOptions missing;
+  missing.device = 1000;
+  EXPECT_THROW(make_backend("cuda", missing), RunError);
 #else
   GTEST_SKIP() << "this build has no CUDA backend";
 #endif

@@ -3,10 +3,10 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <utility>
 
 #include "run_support.h"
 #include "test_support.h"
@@ -103,16 +103,20 @@ TEST(Watchdog, TopWallLeavingTheDomain) {
   EXPECT_TRUE(has(watchdog_message(r, s.params), "top wall"));
 }
 
-// Every backend compiled in (CUDA when a device is usable) finds the same problems as the CPU.
+// Every backend compiled in (CUDA when a device is usable, with its device scan and with the host
+// scan) finds the same problems as the CPU.
 TEST(Watchdog, EveryBackendFindsTheSameProblems) {
-  for (const char* kind : {"cpu", "cuda"}) {
+  BackendOptions host_scan;
+  host_scan.watchdog_scan = BackendOptions::WatchdogScan::Host;
+  const std::pair<const char*, BackendOptions> kinds[] = {{"cpu", {}}, {"cuda", {}}, {"cuda", host_scan}};
+  for (const auto& [kind, options] : kinds) {
     std::unique_ptr<Backend> b;
     try {
-      b = make_backend(kind);
+      b = make_backend(kind, options);
     } catch (const RunError&) {
       continue;  // not compiled in, or no device
     }
-    SCOPED_TRACE(kind);
+    SCOPED_TRACE(std::string(kind) + ", watchdog scan " + to_string(options.watchdog_scan));
     State s = test::settling_packing(4);
     b->upload(s);
     b->advance(300);
@@ -206,11 +210,30 @@ TEST(Limits, MemoryNeededIsCheckedBeforeAllocating) {
     EXPECT_LE(cpu_backend_bytes(fit, s.params.max_contacts, cells, 0), avail);
     EXPECT_GT(cpu_backend_bytes(fit + 1, s.params.max_contacts, cells, 0), avail);
   }
-  // Through the backend, before anything is allocated.
-  ::setenv("TILLSIM_MEMORY_LIMIT", "4096", 1);
-  EXPECT_THROW(make_backend("cpu")->upload(s), RunError);
-  ::unsetenv("TILLSIM_MEMORY_LIMIT");
+  // Through the backend, before anything is allocated: BackendOptions::memory_limit_bytes.
+  BackendOptions tight;
+  tight.memory_limit_bytes = 4096;
+  EXPECT_THROW(make_backend("cpu", tight)->upload(s), RunError);
   EXPECT_NO_THROW(make_backend("cpu")->upload(s));
+}
+
+// `tillsim run --memory-limit` (RunOptions::backend_options) reaches the CPU backend's check.
+TEST(Limits, RunMemoryLimitReachesTheCheck) {
+  const auto dir = test::fresh_dir("wd_mem");
+  State s = test::settling_packing(4);
+  for (Real& r : s.grains.radius) r *= Real(0.9);  // a valid fresh input, as above
+  s.name = "mem";
+  s.time.t_end = 400 * s.params.dt;
+  s.time.file_dt = 200 * s.params.dt;
+  RunOptions opt = test::cpu_run_options(s, dir);
+  opt.backend_options.memory_limit_bytes = 4096;
+  try {
+    run_simulation(opt);
+    FAIL() << "a run in 4096 bytes was accepted";
+  } catch (const RunError& e) {
+    EXPECT_TRUE(has(e.what(), "not enough memory")) << e.what();
+    EXPECT_TRUE(has(e.what(), "only 3.81e-06 GiB")) << e.what();  // 4096 bytes
+  }
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <memory>
 #include <string>
 
+#include "tillsim/backend_options.h"
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/state.h"
 #include "tillsim/watchdog.h"
@@ -56,9 +57,10 @@ class Backend {
   virtual void set_params(const SimParams& p) = 0;
 };
 
-// "cpu", "cuda" or "auto" (CUDA when compiled in and a usable device exists, else CPU).
-// Throws RunError with the reason when the requested backend is unavailable.
-std::unique_ptr<Backend> make_backend(const std::string& kind, int device = 0);
+// "cpu", "cuda" or "auto" (CUDA when compiled in and a usable device, options.device, exists,
+// else CPU), made with `options` (each backend takes the parts it has). Throws RunError with the
+// reason when the requested backend is unavailable.
+std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options = {});
 
 // Cell grid for the contact search: cells at least 2 * r_max wide. Throws InputError when a
 // periodic axis is shorter than three cells.

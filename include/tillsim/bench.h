@@ -4,6 +4,8 @@
 #include <ostream>
 #include <string>
 
+#include "tillsim/backend_options.h"
+
 namespace tillsim {
 
 struct BenchOptions {
@@ -11,7 +13,7 @@ struct BenchOptions {
   int64_t steps = 200;        // timed steps
   int64_t warmup = 20;        // untimed steps before
   std::string backend = "auto";
-  int device = 0;
+  BackendOptions backend_options;  // CUDA device and kernels, host memory limit
   int32_t max_contacts = 16;  // history slots per grain (about 6 grain + wall contacts each)
   // Pore-pressure grid (issue 4's "fluid option"): 0 = dry. Cells of fluid_cell grain diameters
   // (the seed's case: about 2), the fluid step every fluid_every grain steps, and the seed's

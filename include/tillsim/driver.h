@@ -3,6 +3,7 @@
 #include <optional>
 #include <string>
 
+#include "tillsim/backend_options.h"
 #include "tillsim/state.h"
 
 namespace tillsim {
@@ -10,7 +11,7 @@ namespace tillsim {
 struct RunOptions {
   std::string input;                 // input/NAME.bin or output/NAME.outputNNNNN.bin
   std::string backend = "auto";      // cpu | cuda | auto
-  int device = 0;                    // CUDA device index
+  BackendOptions backend_options;    // CUDA device and kernels, host memory limit
   std::string output_dir = "output";
   bool quiet = false;                // no progress lines
   bool force = false;                // accept a dt above the stability bound

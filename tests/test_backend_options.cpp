@@ -1,0 +1,81 @@
+// The names of the backend options (the CLI flags' values): every value prints and parses back,
+// and a bad name is an InputError naming the flag and every accepted value.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "tillsim/backend.h"
+#include "tillsim/backend_options.h"
+#include "tillsim/error.h"
+
+namespace tillsim {
+namespace {
+
+using Gather = BackendOptions::Gather;
+using FluidSolve = BackendOptions::FluidSolve;
+using WatchdogScan = BackendOptions::WatchdogScan;
+
+bool has(const std::string& m, const std::string& s) { return m.find(s) != std::string::npos; }
+
+TEST(BackendOptions, DefaultsAreTheAutomaticChoices) {
+  const BackendOptions o;
+  EXPECT_EQ(o.device, 0);
+  EXPECT_EQ(o.gather, Gather::Auto);
+  EXPECT_EQ(o.fluid_solve, FluidSolve::Auto);
+  EXPECT_TRUE(o.graphs);
+  EXPECT_EQ(o.watchdog_scan, WatchdogScan::Device);
+  EXPECT_EQ(o.memory_limit_bytes, 0u);
+}
+
+TEST(BackendOptions, EveryNameParsesBackToItsValue) {
+  for (Gather g : {Gather::Auto, Gather::Thread, Gather::Warp, Gather::Lanes16, Gather::Lanes8})
+    EXPECT_EQ(parse_gather(to_string(g)), g) << to_string(g);
+  for (FluidSolve f : {FluidSolve::Auto, FluidSolve::Shared, FluidSolve::Block, FluidSolve::Sweeps})
+    EXPECT_EQ(parse_fluid_solve(to_string(f)), f) << to_string(f);
+  for (WatchdogScan w : {WatchdogScan::Device, WatchdogScan::Host})
+    EXPECT_EQ(parse_watchdog_scan(to_string(w)), w) << to_string(w);
+  EXPECT_EQ(to_string(Gather::Lanes8), "lanes8");
+  EXPECT_EQ(to_string(FluidSolve::Sweeps), "sweeps");
+  EXPECT_EQ(to_string(WatchdogScan::Host), "host");
+}
+
+// The message of parsing `name` with `parse`, "" when it parsed.
+template <class Parse>
+std::string error_of(Parse parse, const std::string& name) {
+  try {
+    parse(name);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(BackendOptions, BadNameNamesTheFlagAndTheAcceptedValues) {
+  const std::string g = error_of(parse_gather, "lane8");
+  EXPECT_TRUE(has(g, "--gather 'lane8'")) << g;
+  EXPECT_TRUE(has(g, "auto, thread, warp, lanes16, lanes8")) << g;
+  const std::string f = error_of(parse_fluid_solve, "Shared");  // names are case-sensitive
+  EXPECT_TRUE(has(f, "--fluid-solve 'Shared'")) << f;
+  EXPECT_TRUE(has(f, "auto, shared, block, sweeps")) << f;
+  const std::string w = error_of(parse_watchdog_scan, "");
+  EXPECT_TRUE(has(w, "--watchdog-scan ''")) << w;
+  EXPECT_TRUE(has(w, "device, host")) << w;
+  EXPECT_EQ(gather_names(), "auto, thread, warp, lanes16, lanes8");
+  EXPECT_EQ(fluid_solve_names(), "auto, shared, block, sweeps");
+  EXPECT_EQ(watchdog_scan_names(), "device, host");
+}
+
+// make_backend keeps its short form, and the CPU backend takes options meant for the CUDA one.
+TEST(BackendOptions, MakeBackendTakesOptions) {
+  EXPECT_EQ(make_backend("cpu")->name(), "cpu");
+  BackendOptions o;
+  o.gather = Gather::Warp;
+  o.fluid_solve = FluidSolve::Sweeps;
+  o.graphs = false;
+  o.watchdog_scan = WatchdogScan::Host;
+  EXPECT_EQ(make_backend("cpu", o)->name(), "cpu");
+  EXPECT_THROW(make_backend("gpu", o), InputError);
+}
+
+}  // namespace
+}  // namespace tillsim
