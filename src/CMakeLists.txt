@@ -33,6 +33,6 @@ else()
   target_sources(tillsim_core PRIVATE vtk_unavailable.cpp)
 endif()
 
-add_executable(tillsim main.cpp)
+add_executable(tillsim main.cpp backend_flags.cpp)
 target_link_libraries(tillsim PRIVATE tillsim_core CLI11::CLI11)
 set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "backend_flags.h"
 #include "tillsim/driver.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
@@ -16,6 +17,7 @@ int main(int argc, char** argv) {
   using namespace tillsim;
   CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
   app.require_subcommand(1);
+  app.option_defaults()->always_capture_default();  // --help shows every option's default
 
   RunOptions run;
   double t_end = -1;
@@ -25,16 +27,18 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   cmd_run->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  cmd_run->add_option("--device", run.device, "CUDA device index");
+  add_backend_flags(*cmd_run, run.backend_options);
   cmd_run->add_option("--output-dir", run.output_dir, "where snapshots and the status file go");
-  cmd_run->add_option("--t-end", t_end, "new end time in s (continue a run beyond its old end)");
+  cmd_run->add_option("--t-end", t_end, "new end time in s (continue a run beyond its old end)")
+      ->default_str("the file's");
   cmd_run->add_flag("--quiet", run.quiet, "no progress lines");
   cmd_run->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd_run->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd_run->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
   cmd_run->add_option("--max-wall", run.max_wall_s,
                       "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::PositiveNumber)
+      ->default_str("none");
 
   std::string info_file;
   auto* cmd_info = app.add_subcommand("info", "print what a file holds and the derived numbers");
@@ -46,8 +50,8 @@ int main(int argc, char** argv) {
   cmd_vtk->add_option("files", vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go (default: beside each snapshot)");
-  cmd_vtk->add_option("--jobs", vtk_conv.jobs, "snapshots converted at once (default: all CPU cores)")
+  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go")->default_str("beside each snapshot");
+  cmd_vtk->add_option("--jobs", vtk_conv.jobs, "snapshots converted at once (0: all CPU cores)")
       ->check(CLI::NonNegativeNumber);
   cmd_vtk->add_flag("--vtk-ascii", vtk_conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");
   cmd_vtk->add_flag("--quiet", vtk_conv.quiet, "no line per file");
@@ -59,11 +63,11 @@ int main(int argc, char** argv) {
   cmd_bench->add_option("--steps", bench.steps, "timed steps");
   cmd_bench->add_option("--warmup", bench.warmup, "untimed steps first");
   cmd_bench->add_option("--backend", bench.backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  cmd_bench->add_option("--device", bench.device, "CUDA device index");
+  add_backend_flags(*cmd_bench, bench.backend_options);
   cmd_bench->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
-  cmd_bench->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters (default 2)");
-  cmd_bench->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps (default 1)");
-  cmd_bench->add_option("--fluid-solver", bench.fluid_solver, "chebyshev (default) or jacobi")
+  cmd_bench->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters");
+  cmd_bench->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps");
+  cmd_bench->add_option("--fluid-solver", bench.fluid_solver, "chebyshev or jacobi")
       ->check(CLI::IsMember({"chebyshev", "jacobi"}));
 #endif
 

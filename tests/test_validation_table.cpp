@@ -250,6 +250,31 @@ TEST_P(ValidationTable, RefusedWithOneLine) {
 INSTANTIATE_TEST_SUITE_P(Rules, ValidationTable, ::testing::ValuesIn(rules()),
                          [](const ::testing::TestParamInfo<Rule>& i) { return std::string(i.param.name); });
 
+// The backend flags of `tillsim run`: a bad name is a usage error naming the flag and the accepted
+// values; --memory-limit reaches the CPU backend's memory check; the CPU backend accepts (and
+// ignores) the CUDA backend's choices.
+TEST(ValidationTableBase, BackendFlags) {
+  const auto file = work_dir() / "flags.bin";
+  write_state(valid_state(), file.string());
+  const std::string run = "run '" + file.string() + "' --backend cpu --quiet --output-dir '" +
+                          (work_dir() / "out_flags").string() + "' ";
+  const Outcome bad = run_program(run + "--gather lane8", "flags_bad_gather");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.err.find("--gather 'lane8': use one of auto, thread, warp, lanes16, lanes8"), std::string::npos)
+      << bad.err;
+  const Outcome solve = run_program(run + "--fluid-solve fast", "flags_bad_solve");
+  EXPECT_NE(solve.code, 0);
+  EXPECT_NE(solve.err.find("--fluid-solve 'fast': use one of auto, shared, block, sweeps"), std::string::npos)
+      << solve.err;
+  const Outcome tight = run_program(run + "--memory-limit 4096", "flags_memory");
+  EXPECT_EQ(tight.code, 3) << tight.err;
+  EXPECT_NE(tight.err.find("not enough memory"), std::string::npos) << tight.err;
+  const Outcome all = run_program(run + "--gather warp --fluid-solve sweeps --no-graphs --watchdog-scan host "
+                                        "--memory-limit 1000000000 --device 0",
+                                  "flags_all");
+  EXPECT_EQ(all.code, 0) << all.err;
+}
+
 TEST(ValidationTableBase, EveryRuleHasAUniqueName) {
   std::set<std::string> names;
   for (const Rule& r : rules()) EXPECT_TRUE(names.insert(r.name).second) << r.name;

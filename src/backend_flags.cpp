@@ -1,0 +1,54 @@
+#include "backend_flags.h"
+
+#include <string>
+
+#include "tillsim/error.h"
+
+namespace tillsim {
+
+namespace {
+
+// An option whose value a parse_* function turns into an enum; its InputError becomes a CLI11
+// usage error (exit code 105 with the message, as for any other bad flag).
+template <class E, class Parse>
+void add_named(CLI::App& cmd, const std::string& flag, E& target, Parse parse, const std::string& help,
+               const std::string& names) {
+  cmd.add_option_function<std::string>(
+         flag,
+         [&target, parse](const std::string& v) {
+           try {
+             target = parse(v);
+           } catch (const InputError& e) {
+             throw CLI::ValidationError(e.what());
+           }
+         },
+         help + " (" + names + ")")
+      ->default_str(to_string(target))
+      ->type_name("NAME");
+}
+
+}  // namespace
+
+void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
+  cmd.add_option("--device", o.device, "CUDA device index")->capture_default_str();
+  add_named(cmd, "--gather", o.gather, parse_gather,
+            "contact gather of the CUDA backend, all with the same bits: auto by grain count, one thread "
+            "per grain, or N lanes per grain",
+            gather_names());
+  add_named(cmd, "--fluid-solve", o.fluid_solve, parse_fluid_solve,
+            "Jacobi solve of the CUDA fluid stage, all with the same bits: auto, the one-block solve with the "
+            "grid in shared memory or in global memory, or batches of sweep kernels",
+            fluid_solve_names());
+  cmd.add_flag_callback(
+      "--no-graphs", [&o] { o.graphs = false; },
+      "CUDA backend: launch every kernel directly instead of replaying CUDA graphs (default: graphs)");
+  add_named(cmd, "--watchdog-scan", o.watchdog_scan, parse_watchdog_scan,
+            "where the CUDA backend's watchdog scans: on the device, or on the host after a download",
+            watchdog_scan_names());
+  cmd.add_option("--memory-limit", o.memory_limit_bytes,
+                 "host memory the CPU backend may allocate, bytes (0: MemAvailable of /proc/meminfo)")
+      ->capture_default_str()
+      ->type_name("BYTES");
+}
+
+}  // namespace tillsim
