@@ -543,7 +543,7 @@ std::string CudaBackend::profile(int64_t steps) {
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
-  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (counting or CUB radix)",
+  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (count, scan, scatter)",
                                        "reorder grains, cell bounds", "contact gather (history in place)",
                                        "wall force sum (CUB)", "fluid: porosity gather",
                                        "fluid: rows, solve, read-back, grad p", "fluid: force per grain"};

@@ -1,5 +1,6 @@
-// The cell sort: (cell, id) keys -> CUB radix sort -> gather of every moved grain array into the
-// new slot order -> cell start/end. Slots are ordered by (cell, id), a function of the state
+// The cell sort: (cell, id) keys -> counting sort by cell (count, scan, scatter, then each cell's
+// grains by id) -> gather of every moved grain array into the new slot order; the scan gives the
+// cell bounds. Slots are ordered by (cell, id), a function of the state
 // alone, as in the CPU backend. The contact history stays in place: each grain's column index
 // (h_row) moves with it.
 #pragma once
@@ -23,30 +24,25 @@ class CellSorter {
   unsigned long long* keys() { return keys_[0].data(); }
   uint32_t* slots() { return slots_[0].data(); }
   const uint32_t* cell_start() const { return cells_.data(); }
-  const uint32_t* cell_end() const { return cells_.data() + (counting_ ? 1 : n_cells_ + 1); }
+  const uint32_t* cell_end() const { return cells_.data() + 1; }  // end of cell c = start of c + 1
 
-  // Order the grains by key. Counting sort (default): count grains per cell, scan, scatter,
-  // then sort each cell's few grains by id, which makes the order independent of the atomics.
-  // Radix sort (TILLSIM_CUDA_SORT=radix): CUB radix sort of the key bits in use.
+  // Order the grains by key: count grains per cell, scan, scatter, then sort each cell's few
+  // grains by id, which makes the order independent of the atomics.
   void sort(cudaStream_t stream);
   // Then write slot s of `dst` from slot order[s] of `src` (moved fields: position, radius,
-  // velocities, angles, flags, id, history column) and fill the cell bounds. Forces, torques and
+  // velocities, angles, flags, id, history column); the sort's scan holds the cell bounds. Forces, torques and
   // contact counts are not moved: the contact stage that follows rewrites them. The history table
   // is not moved either: slot s finds its column at h_row[s].
   void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
 
  private:
   uint32_t n_ = 0, n_cells_ = 0;
-  int32_t id_bits_ = 1, key_bits_ = 2;
+  int32_t id_bits_ = 1;
   DeviceBuffer<unsigned long long> keys_[2];
   DeviceBuffer<uint32_t> slots_[2];
-  bool counting_ = true;
-  // Radix: start[n_cells + 1], end[n_cells + 1]. Counting: start[n_cells + 1] (end = start + 1),
-  // then the per-cell counts[n_cells + 1].
+  // start[n_cells + 1] (end = start + 1), then the per-cell counts[n_cells + 1].
   DeviceBuffer<uint32_t> cells_;
-  DeviceBuffer<unsigned char> temp_;
-  unsigned long long* sorted_keys_ = nullptr;
-  uint32_t* order_ = nullptr;  // order_[s]: the slot (before the sort) of the grain now in slot s
+  DeviceBuffer<unsigned char> temp_;  // the scan's
 };
 
 }  // namespace tillsim::gpu
