@@ -324,6 +324,18 @@ TEST(CudaParity, AllGathersGiveIdenticalBits) {
 #endif
 }
 
+// Steps replayed from CUDA graphs and steps launched one kernel at a time (--no-graphs) give the
+// same bits: 300 steps cover both graph sizes (64 and 8) and the single steps after them.
+TEST(CudaParity, GraphsOnAndOffGiveIdenticalBits) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = parity_packing(53, true);
+  BackendOptions direct;
+  direct.graphs = false;
+  const State with_graphs = run(*gpu(), s, 300);
+  const State without = run(*make_backend("cuda", direct), s, 300);
+  expect_identical(with_graphs, without, "graphs vs --no-graphs");
+}
+
 TEST(CudaParity, DescriptionNamesTheCard) {
   TILLSIM_REQUIRE_GPU();
   auto b = gpu();
