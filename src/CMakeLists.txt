@@ -21,6 +21,7 @@ add_library(tillsim_model STATIC
   cell_grid.cpp
   grain_storage.cpp
   schema.cpp
+  backend_options.cpp
 )
 target_include_directories(tillsim_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
@@ -73,6 +74,6 @@ endif()
 add_library(tillsim_core INTERFACE)
 target_link_libraries(tillsim_core INTERFACE tillsim_run)
 
-add_executable(tillsim main.cpp)
+add_executable(tillsim main.cpp backend_flags.cpp)
 target_link_libraries(tillsim PRIVATE tillsim_run CLI11::CLI11)
 set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

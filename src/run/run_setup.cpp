@@ -22,13 +22,13 @@ State load_run_input(const RunOptions& opt) {
 }
 
 std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s) {
-  std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.device);
+  std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.backend_options);
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
     // Both backends have one; a future backend without it falls back to the CPU under auto.
     if (opt.backend != "auto")
       throw RunError("the " + backend->name() + " backend has no pore-pressure stage (fluid/enabled = 1): "
                      "use --backend cpu");
-    backend = make_backend("cpu");
+    backend = make_backend("cpu", opt.backend_options);
   }
   return backend;
 }
