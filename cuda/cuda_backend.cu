@@ -32,8 +32,8 @@ std::string card_description(int device) {
   char mem[64];
   std::snprintf(mem, sizeof mem, "%.1f GiB", double(p.totalGlobalMem) / double(1ull << 30));
   std::ostringstream m;
-  m << "CUDA device " << device << ": " << p.name << ", " << mem << ", compute capability " << p.major << "."
-    << p.minor << ", " << p.multiProcessorCount << " SMs";
+  m << "CUDA device " << device << ": " << p.name << ", " << mem << ", compute capability " << p.major << "." << p.minor
+    << ", " << p.multiProcessorCount << " SMs";
   return m.str();
 }
 
@@ -90,8 +90,14 @@ class CudaBackend final : public Backend {
  private:
   // Stage boundaries of one step, for profile(); null outside profiling.
   enum Stage {
-    kStageIntegrate, kStageSort, kStageReorder, kStageGather, kStageWallSum,
-    kStageFluidGrid, kStageFluidSolve, kStageFluidForces,  // zero without the fluid
+    kStageIntegrate,
+    kStageSort,
+    kStageReorder,
+    kStageGather,
+    kStageWallSum,
+    kStageFluidGrid,
+    kStageFluidSolve,
+    kStageFluidForces,  // zero without the fluid
     kStages
   };
   void mark(int stage);
@@ -126,7 +132,7 @@ class CudaBackend final : public Backend {
   int cur_ = 0;  // which moved set holds the current slot order
   DeviceGrains g_;
   // Contact history: one table, max_contacts rows of n entries, updated in place; slot s of set
-  // cur_ owns column g_.h_row[cur_][s] (HistoryColumn). compact_scratch_: one row, for compaction.
+  // cur_ owns column g_.h_col[cur_][s] (HistoryColumn). compact_scratch_: one row, for compaction.
   DeviceBuffer<uint32_t> h_partner_;
   DeviceBuffer<Real> h_d_[3];
   DeviceBuffer<Real> compact_scratch_;
@@ -135,7 +141,7 @@ class CudaBackend final : public Backend {
   DeviceBuffer<DeviceScalars> scalars_;
   DeviceBuffer<uint32_t> max_out_;
   DeviceBuffer<WatchdogWords> watch_;  // check(): the two reduced words
-  GrainStorage host_;  // staging area in id order for upload/download
+  GrainStorage host_;                  // staging area in id order for upload/download
   // advance() replays joined steps as CUDA graphs of kGraphSteps[0], then kGraphSteps[1] steps
   // (launch latency dominates small systems); one graph per size and starting moved set, rebuilt
   // after upload() and set_params().
@@ -143,9 +149,9 @@ class CudaBackend final : public Backend {
   static constexpr int64_t kGraphSteps[kGraphSizes] = {64, 8};  // even: the moved set returns to where it started
   cudaGraphExec_t graphs_[kGraphSizes][2] = {{nullptr, nullptr}, {nullptr, nullptr}};
   bool use_graphs_ = true;
-  bool host_watchdog_ = false;  // check(): the host scan of a download instead of the device scan
+  bool host_watchdog_ = false;           // check(): the host scan of a download instead of the device scan
   cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
-  FluidStage fluid_;  // the pore-pressure grid and its stage
+  FluidStage fluid_;                     // the pore-pressure grid and its stage
 };
 
 void CudaBackend::reset_graphs() {
@@ -249,7 +255,8 @@ size_t CudaBackend::bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells
 
 uint64_t CudaBackend::device_bytes() const {
   uint64_t b = 0;
-#define TILLSIM_GRAIN_DEVICE_BYTES(m, v, ...) for (const auto& a : g_.v) b += a.bytes();
+#define TILLSIM_GRAIN_DEVICE_BYTES(m, v, ...) \
+  for (const auto& a : g_.v) b += a.bytes();
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_BYTES)
 #undef TILLSIM_GRAIN_DEVICE_BYTES
   b += h_partner_.bytes() + compact_scratch_.bytes();
@@ -267,7 +274,10 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
     uint32_t lo = 0, hi = n;
     while (lo < hi) {  // largest grain count whose buffers fit in what is free
       const uint32_t mid = lo + (hi - lo + 1) / 2;
-      if (bytes_for(mid, max_contacts, n_cells) <= free_b + held) lo = mid; else hi = mid - 1;
+      if (bytes_for(mid, max_contacts, n_cells) <= free_b + held)
+        lo = mid;
+      else
+        hi = mid - 1;
     }
     std::ostringstream m;
     m << "out of device memory: " << n << " grains with max_contacts = " << max_contacts << " need " << need
@@ -278,7 +288,8 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
   };
   if (need > free_b + held) fail(need);
   try {
-#define TILLSIM_GRAIN_DEVICE_ALLOCATE(m, v, ...) for (auto& a : g_.v) a.allocate(n);
+#define TILLSIM_GRAIN_DEVICE_ALLOCATE(m, v, ...) \
+  for (auto& a : g_.v) a.allocate(n);
     TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_DEVICE_ALLOCATE)
 #undef TILLSIM_GRAIN_DEVICE_ALLOCATE
     const size_t slots = size_t(n) * size_t(max_contacts);
@@ -338,18 +349,23 @@ void CudaBackend::upload(const State& s) {
     check_overflow();
   }
   // Otherwise forces, torques, wall force and history come from the file (exact restart).
-  fluid_.upload(s, grid_, view(cur_), scalars(), stream_);  // fluid (issue 4)
+  fluid_.upload(s, grid_, view(cur_), scalars(), stream_);
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
 }
 
 // --- contact gather choice ---
 int CudaBackend::gather_lanes_requested(BackendOptions::Gather g) {
   switch (g) {
-    case BackendOptions::Gather::Thread: return 0;
-    case BackendOptions::Gather::Warp: return 32;
-    case BackendOptions::Gather::Lanes16: return 16;
-    case BackendOptions::Gather::Lanes8: return 8;
-    case BackendOptions::Gather::Auto: break;
+    case BackendOptions::Gather::Thread:
+      return 0;
+    case BackendOptions::Gather::Warp:
+      return 32;
+    case BackendOptions::Gather::Lanes16:
+      return 16;
+    case BackendOptions::Gather::Lanes8:
+      return 8;
+    case BackendOptions::Gather::Auto:
+      break;
   }
   return -1;
 }
@@ -388,7 +404,7 @@ void CudaBackend::advance(int64_t steps) {
   launch_step(false);
   compact_history_after(1);
   int64_t left = steps - 1;
-  // fluid (issue 4): its data-dependent Jacobi loop reads the device once per fluid step, so
+  // The fluid stage's data-dependent Jacobi loop reads the device once per fluid step, so
   // steps with the fluid on are launched directly, never from a graph (fluid_stage.cuh).
   if (use_graphs_ && !stage_events_ && !fluid_.enabled())
     for (int g = 0; g < kGraphSizes; ++g)
@@ -428,7 +444,8 @@ WatchdogReport CudaBackend::check(const SimParams& p, const WatchdogLimits& lim)
   WatchdogReport r;
   r.step = st.step;
   r.t = st.t;
-  if (w.first == ~0ull && !(worst > lim.overlap_fraction) && watchdog_top_wall(st.top, now.domain) == kWatchOk) return r;
+  if (w.first == ~0ull && !(worst > lim.overlap_fraction) && watchdog_top_wall(st.top, now.domain) == kWatchOk)
+    return r;
   r = Backend::check(p, lim);
   if (r.ok()) {  // (the host scan saw nothing: report what the device saw)
     r.code = w.first != ~0ull ? uint32_t(w.first >> 32) : (worst > lim.overlap_fraction ? kWatchOverlap : kWatchWall);
@@ -452,7 +469,7 @@ BackendStatus CudaBackend::status() {
   st.t = sc.t;
   st.step = sc.step;
   st.max_contacts_seen = max_seen;
-  fluid_.fill_status(st);  // fluid (issue 4)
+  fluid_.fill_status(st);
   return st;
 }
 
@@ -471,7 +488,7 @@ void CudaBackend::download(State& s) {
   DeviceScalars sc{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&sc, scalars(), sizeof sc, cudaMemcpyDeviceToHost, stream_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
-  fluid_.download(s, h.id, stream_);  // fluid (issue 4): h.id holds the ids of the current slots
+  fluid_.download(s, h.id, stream_);  // h.id holds the ids of the current slots
   host_.store(s);
   s.params.top = sc.top;
   s.time.t = sc.t;
@@ -485,7 +502,7 @@ void CudaBackend::set_params(const SimParams& p) {
   TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
   reset_graphs();
   params_ = p;
-  fluid_.set_params(p);  // fluid (issue 4)
+  fluid_.set_params(p);
   if (!scalars_.data()) return;
   // The top wall (its mode and state) comes with the parameters, as in the CPU backend.
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&scalars()->top, &params_.top, sizeof(TopWall), cudaMemcpyHostToDevice, stream_));
@@ -520,10 +537,14 @@ std::string CudaBackend::profile(int64_t steps) {
   launch_top_wall(scalars(), params_, true, false, stream_);
   launch_finish_kick(view(cur_), params_, stream_);
   check_overflow();
-  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)", "cell sort (count, scan, scatter)",
-                                       "reorder grains, cell bounds", "contact gather (history in place)",
-                                       "wall force sum (CUB)", "fluid: porosity gather",
-                                       "fluid: rows, solve, read-back, grad p", "fluid: force per grain"};
+  static const char* names[kStages] = {"integrate (top wall, kick, drift, keys)",
+                                       "cell sort (count, scan, scatter)",
+                                       "reorder grains, cell bounds",
+                                       "contact gather (history in place)",
+                                       "wall force sum (CUB)",
+                                       "fluid: porosity gather",
+                                       "fluid: rows, solve, read-back, grad p",
+                                       "fluid: force per grain"};
   double total = 0;
   for (double v : ms) total += v;
   std::ostringstream m;
@@ -553,10 +574,11 @@ bool cuda_backend_usable(int device, std::string* why) {
   if (e != cudaSuccess) return no(std::string("no CUDA device (") + cudaGetErrorString(e) + ")");
   if (count == 0) return no("no CUDA device");
   if (device < 0 || device >= count)
-    return no("CUDA device " + std::to_string(device) + " does not exist (" + std::to_string(count) +
-              " device" + (count == 1 ? "" : "s") + " visible)");
+    return no("CUDA device " + std::to_string(device) + " does not exist (" + std::to_string(count) + " device" +
+              (count == 1 ? "" : "s") + " visible)");
   cudaDeviceProp p{};
-  if (cudaGetDeviceProperties(&p, device) != cudaSuccess) return no("cannot query CUDA device " + std::to_string(device));
+  if (cudaGetDeviceProperties(&p, device) != cudaSuccess)
+    return no("cannot query CUDA device " + std::to_string(device));
   if (p.major * 10 + p.minor < 75)
     return no("CUDA device " + std::to_string(device) + " (" + p.name + ") has compute capability " +
               std::to_string(p.major) + "." + std::to_string(p.minor) + "; tillsim needs 7.5 or newer");

@@ -38,18 +38,17 @@ inline const char* cuda_error_advice(cudaError_t e) {
 
 }  // namespace tillsim::gpu
 
-#define TILLSIM_CUDA_CHECK(call)                                                       \
-  do {                                                                                 \
-    const cudaError_t tillsim_err_ = (call);                                           \
-    if (tillsim_err_ != cudaSuccess)                                                   \
-      ::tillsim::gpu::throw_cuda_error(tillsim_err_, #call, __FILE__, __LINE__);       \
+#define TILLSIM_CUDA_CHECK(call)                                                                                \
+  do {                                                                                                          \
+    const cudaError_t tillsim_err_ = (call);                                                                    \
+    if (tillsim_err_ != cudaSuccess) ::tillsim::gpu::throw_cuda_error(tillsim_err_, #call, __FILE__, __LINE__); \
   } while (0)
 
 // After a kernel launch: reports a bad launch configuration at once (asynchronous faults surface
 // at the next synchronising call, which is checked too).
-#define TILLSIM_CUDA_CHECK_LAUNCH(kernel_name)                                         \
-  do {                                                                                 \
-    const cudaError_t tillsim_err_ = cudaGetLastError();                               \
-    if (tillsim_err_ != cudaSuccess)                                                   \
+#define TILLSIM_CUDA_CHECK_LAUNCH(kernel_name)                                                      \
+  do {                                                                                              \
+    const cudaError_t tillsim_err_ = cudaGetLastError();                                            \
+    if (tillsim_err_ != cudaSuccess)                                                                \
       ::tillsim::gpu::throw_cuda_error(tillsim_err_, "launch of " kernel_name, __FILE__, __LINE__); \
   } while (0)

@@ -15,10 +15,10 @@ struct OverflowRecord {
 constexpr unsigned long long kNoOverflow = ~0ull;
 
 struct DeviceScalars {
-  TopWall top;     // top wall state (force: grain force of the last contact stage)
-  WallSet walls;   // planes the next contact stage uses
-  Real t;          // simulated time, s
-  int64_t step;    // steps since t = 0
+  TopWall top;    // top wall state (force: grain force of the last contact stage)
+  WallSet walls;  // planes the next contact stage uses
+  Real t;         // simulated time, s
+  int64_t step;   // steps since t = 0
   OverflowRecord overflow;
 };
 

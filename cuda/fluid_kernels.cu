@@ -47,9 +47,8 @@ __global__ void fluid_porosity_kernel(GrainView v, CellGrid cg, FluidGrid g, Flu
 
 // Each thread reads and writes only its own cell of p: no ordering between cells is needed (the
 // rows read k and phi of the neighbours, written by the porosity kernel before).
-__global__ void __launch_bounds__(kFluidBlock) fluid_prepare_kernel(FluidGrid g, FluidParams fp, FluidView f,
-                                                                    Real dt_f, const FluidScalars* fs,
-                                                                    JacobiResidual* block_out) {
+__global__ void __launch_bounds__(kFluidBlock) fluid_prepare_kernel(FluidGrid g, FluidParams fp, FluidView f, Real dt_f,
+                                                                    const FluidScalars* fs, JacobiResidual* block_out) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiResidual r{};
   if (c < f.n_cells) r.max_dp = darcy_prepare_cell(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
@@ -65,8 +64,8 @@ __global__ void fluid_dirichlet_kernel(FluidGrid g, FluidView f, const FluidScal
   if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
 }
 
-__global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const JacobiResidual* block_in,
-                                                                      uint32_t n_blocks, FluidScalars* fs) {
+__global__ void __launch_bounds__(kFluidBlock)
+    chebyshev_begin_kernel(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs) {
   JacobiResidual r{};
   for (uint32_t b = threadIdx.x; b < n_blocks; b += blockDim.x) r = jacobi_residual_combine(r, block_in[b]);
   __shared__ typename ResidualReduce::TempStorage temp;
@@ -80,8 +79,8 @@ __global__ void __launch_bounds__(kFluidBlock) chebyshev_begin_kernel(const Jaco
 // The sweep's part of the schedule (update, next_omega) with sched.chebyshev = Cheb, a
 // compile-time constant; the host picks the checked sweeps and the check kernel stops.
 template <bool Check, bool Cheb>
-__global__ void __launch_bounds__(kFluidBlock) jacobi_sweep_kernel(FluidGrid g, FluidView f, FluidScalars* fs,
-                                                                   int32_t it, JacobiResidual* block_out) {
+__global__ void __launch_bounds__(kFluidBlock)
+    jacobi_sweep_kernel(FluidGrid g, FluidView f, FluidScalars* fs, int32_t it, JacobiResidual* block_out) {
   if (fs->done) return;  // the same value for every thread: whole blocks leave together
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiSchedule sched;
@@ -122,7 +121,7 @@ __global__ void __launch_bounds__(kFluidBlock) jacobi_check_kernel(const JacobiR
 
 using BlockSolveReduce = cub::BlockReduce<JacobiResidual, kBlockSolveThreads>;
 
-// The arrays the sweeps read and write (p, p_next, b, ax, ay, az, inv_diag), in the order of
+// The arrays the sweeps read and write (p, p_next, b, face_x, face_y, face_z, inv_diag), in the order of
 // their shared-memory copies in the Shared variant.
 constexpr int kSharedSolveArrays = 7;
 
@@ -132,10 +131,9 @@ constexpr int kSharedSolveArrays = 7;
 // the end, each to the global array it mirrors (the p/p_next swaps are mirrored too), so the
 // global state afterwards is the global variant's.
 template <bool Cheb, bool Shared>
-__global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(FluidGrid g, FluidParams fp,
-                                                                                FluidView f, FluidScalars* fs,
-                                                                                const JacobiResidual* bound_in,
-                                                                                uint32_t n_bound) {
+__global__ void __launch_bounds__(kBlockSolveThreads)
+    jacobi_solve_block_kernel(FluidGrid g, FluidParams fp, FluidView f, FluidScalars* fs,
+                              const JacobiResidual* bound_in, uint32_t n_bound) {
   __shared__ typename BlockSolveReduce::TempStorage temp;
   __shared__ int32_t stop;
   __shared__ Real rho2_shared;
@@ -146,10 +144,10 @@ __global__ void __launch_bounds__(kBlockSolveThreads) jacobi_solve_block_kernel(
   FluidView w = f;  // the arrays the sweeps use: f's, or their shared-memory copies
   if (Shared) {
     Real* sm = reinterpret_cast<Real*>(solve_smem);
-    Real* const from[kSharedSolveArrays] = {f.p, f.p_next, f.b, f.ax, f.ay, f.az, f.inv_diag};
+    Real* const from[kSharedSolveArrays] = {f.p, f.p_next, f.b, f.face_x, f.face_y, f.face_z, f.inv_diag};
     for (int q = 0; q < kSharedSolveArrays; ++q)  // (p_next too: sweep 1's chebyshev_update reads it, unused)
       for (uint32_t c = threadIdx.x; c < n; c += kBlockSolveThreads) sm[q * n + c] = from[q][c];
-    w.p = sm, w.p_next = sm + n, w.b = sm + 2 * n, w.ax = sm + 3 * n, w.ay = sm + 4 * n, w.az = sm + 5 * n;
+    w.p = sm, w.p_next = sm + n, w.b = sm + 2 * n, w.face_x = sm + 3 * n, w.face_y = sm + 4 * n, w.face_z = sm + 5 * n;
     w.inv_diag = sm + 6 * n;
     // (the copies are visible to the block at the first __syncthreads below, before any sweep)
   }
@@ -241,8 +239,8 @@ void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGr
                            const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream) {
   if (f.n_cells == 0) return;
   const uint64_t threads = uint64_t(f.n_cells) * 32u;
-  fluid_porosity_kernel<<<uint32_t((threads + kFluidBlock - 1) / kFluidBlock), kFluidBlock, 0, stream>>>(v, cg, g, fp,
-                                                                                                       f, dt_f, first);
+  fluid_porosity_kernel<<<uint32_t((threads + kFluidBlock - 1) / kFluidBlock), kFluidBlock, 0, stream>>>(
+      v, cg, g, fp, f, dt_f, first);
   TILLSIM_CUDA_CHECK_LAUNCH("fluid_porosity_kernel");
 }
 
@@ -259,8 +257,7 @@ void launch_fluid_dirichlet(const FluidGrid& g, const FluidView& f, const FluidS
   TILLSIM_CUDA_CHECK_LAUNCH("fluid_dirichlet_kernel");
 }
 
-void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
-                            cudaStream_t stream) {
+void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, cudaStream_t stream) {
   chebyshev_begin_kernel<<<1, kFluidBlock, 0, stream>>>(block_in, n_blocks, fs);
   TILLSIM_CUDA_CHECK_LAUNCH("chebyshev_begin_kernel");
 }

@@ -47,8 +47,7 @@ void launch_fluid_dirichlet(const FluidGrid& g, const FluidView& f, const FluidS
 
 // Chebyshev (fluid/solver = 1), after launch_fluid_prepare: fs->rho2 = (max of the n_blocks block
 // maxima)^2 and fs->omega[1] = 1 (omega_1).
-void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs,
-                            cudaStream_t stream);
+void launch_chebyshev_begin(const JacobiResidual* block_in, uint32_t n_blocks, FluidScalars* fs, cudaStream_t stream);
 
 // Sweep `it` (from 1) f.p -> f.p_next, skipped when fs->done: darcy_jacobi_update, and with
 // fp.solver = Chebyshev the extrapolation chebyshev_update with f.p_next's old value and

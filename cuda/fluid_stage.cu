@@ -20,7 +20,7 @@ FluidView FluidStage::view() const {
   f.vx = cell_[kVX].data(), f.vy = cell_[kVY].data(), f.vz = cell_[kVZ].data();
   f.src = cell_[kSrc].data();
   f.gx = cell_[kGX].data(), f.gy = cell_[kGY].data(), f.gz = cell_[kGZ].data();
-  f.ax = cell_[kAX].data(), f.ay = cell_[kAY].data(), f.az = cell_[kAZ].data();
+  f.face_x = cell_[kFaceX].data(), f.face_y = cell_[kFaceY].data(), f.face_z = cell_[kFaceZ].data();
   f.b = cell_[kB].data(), f.inv_diag = cell_[kInvDiag].data();
   return f;
 }
@@ -32,9 +32,7 @@ uint64_t FluidStage::bytes() const {
   return b;
 }
 
-void FluidStage::fill_status(BackendStatus& st) const {
-  log_.fill(st);
-}
+void FluidStage::fill_status(BackendStatus& st) const { log_.fill(st); }
 
 // The one-block solve for small grids, with the grid in shared memory where it fits (Auto: shared,
 // else block, else sweeps).
@@ -93,7 +91,7 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
   cell_[kVX].copy_from_host(staged.vx.data(), nc, stream);
   cell_[kVY].copy_from_host(staged.vy.data(), nc, stream);
   cell_[kVZ].copy_from_host(staged.vz.data(), nc, stream);
-  for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ), int(kAX), int(kAY), int(kAZ),
+  for (int a : {int(kP1), int(kPOld), int(kSrc), int(kGX), int(kGY), int(kGZ), int(kFaceX), int(kFaceY), int(kFaceZ),
                 int(kB), int(kInvDiag)})
     if (nc) TILLSIM_CUDA_CHECK(cudaMemsetAsync(cell_[a].data(), 0, nc * sizeof(Real), stream));
   // Per-grain fluid force: slot == id after the upload of the grains (id order).
@@ -110,8 +108,7 @@ void FluidStage::upload(const State& s, const CellGrid& cg, const GrainView& v, 
     // the fluid force joins F(0).
     launch_fluid_begin(grid_, fp, sc, scalars_.data(), Real(0), stream);
     launch_fluid_dirichlet(grid_, view(), scalars_.data(), stream);
-    if (!fp.fixed_porosity)
-      launch_fluid_porosity(v, cgrid_, grid_, fp, view(), Real(fp.n_dem) * params_.dt, 1, stream);
+    if (!fp.fixed_porosity) launch_fluid_porosity(v, cgrid_, grid_, fp, view(), Real(fp.n_dem) * params_.dt, 1, stream);
     gradients(stream);
     forces(v, stream);
   } else {
@@ -199,8 +196,8 @@ FluidScalars FluidStage::solve_in_batches(cudaStream_t stream) {
 }
 
 FluidScalars FluidStage::read_scalars(cudaStream_t stream) {
-  TILLSIM_CUDA_CHECK(cudaMemcpyAsync(host_scalars_, scalars_.data(), sizeof(FluidScalars), cudaMemcpyDeviceToHost,
-                                     stream));
+  TILLSIM_CUDA_CHECK(
+      cudaMemcpyAsync(host_scalars_, scalars_.data(), sizeof(FluidScalars), cudaMemcpyDeviceToHost, stream));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream));
   return *host_scalars_;
 }

@@ -54,8 +54,24 @@ class FluidStage {
 
  private:
   enum CellArray {
-    kP0, kP1, kPOld, kPhi, kDphi, kK, kVX, kVY, kVZ, kSrc, kGX, kGY, kGZ,
-    kAX, kAY, kAZ, kB, kInvDiag,  // the rows of the current fluid step (darcy_prepare_cell)
+    kP0,
+    kP1,
+    kPOld,
+    kPhi,
+    kDphi,
+    kK,
+    kVX,
+    kVY,
+    kVZ,
+    kSrc,
+    kGX,
+    kGY,
+    kGZ,
+    kFaceX,
+    kFaceY,
+    kFaceZ,
+    kB,
+    kInvDiag,  // the rows of the current fluid step (darcy_prepare_cell)
     kCellArrays
   };
   FluidView view() const;  // p = current pressure buffer, p_next = the other
@@ -75,17 +91,17 @@ class FluidStage {
   CellGrid cgrid_{};
   FluidGrid grid_{};
   uint32_t n_grains_ = 0;
-  int pcur_ = 0;         // which of kP0/kP1 holds p
-  int64_t step_ = 0;     // host mirror of the device step count (advance runs exactly n steps)
+  int pcur_ = 0;      // which of kP0/kP1 holds p
+  int64_t step_ = 0;  // host mirror of the device step count (advance runs exactly n steps)
   DeviceBuffer<Real> cell_[kCellArrays];
   DeviceBuffer<Real> ff_[3];  // fluid force per grain, slot order
   DeviceBuffer<JacobiResidual> block_res_;
   DeviceBuffer<FluidScalars> scalars_;
   FluidScalars* host_scalars_ = nullptr;  // pinned read-back of scalars_
-  FluidSolveLog log_;  // sweeps, residual, unconverged counts (shared with the CPU backend)
-  int32_t batch_hint_ = 0;  // sweeps of the last fluid step (first batch of the next)
-  bool block_solve_ = false;   // small grid: launch_jacobi_solve_block (solve_)
-  bool shared_solve_ = false;  // ... with the grid in shared memory
+  FluidSolveLog log_;                     // sweeps, residual, unconverged counts (shared with the CPU backend)
+  int32_t batch_hint_ = 0;                // sweeps of the last fluid step (first batch of the next)
+  bool block_solve_ = false;              // small grid: launch_jacobi_solve_block (solve_)
+  bool shared_solve_ = false;             // ... with the grid in shared memory
 };
 
 }  // namespace tillsim::gpu

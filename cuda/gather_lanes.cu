@@ -137,7 +137,10 @@ __device__ __forceinline__ bool test_candidate(const LaneContext<L>& x, uint32_t
     int lo = 0, hi = kNeighbourCells;  // the cell c with prefix[c] <= j < prefix[c + 1]
     while (hi - lo > 1) {
       const int mid = (lo + hi) >> 1;
-      if (x.sh.prefix[mid] <= j) lo = mid; else hi = mid;
+      if (x.sh.prefix[mid] <= j)
+        lo = mid;
+      else
+        hi = mid;
     }
     const uint32_t t = x.sh.first[lo] + (j - x.sh.prefix[lo]);
     Vec3 d;
@@ -205,8 +208,7 @@ __device__ __forceinline__ void sum_queue(const LaneContext<L>& x, const Contact
 
 // 3. Evaluate the first m queued contacts (lane k: contact k), then sum them in queue order.
 template <int L>
-__device__ __forceinline__ void evaluate_queue(const LaneContext<L>& x, LaneColumn& hist, LaneSums& sums,
-                                               uint32_t m) {
+__device__ __forceinline__ void evaluate_queue(const LaneContext<L>& x, LaneColumn& hist, LaneSums& sums, uint32_t m) {
   bool found = true;
   const ContactOutcome o = evaluate_lane(x, hist, m, &found);
   hist.n_unmatched += uint32_t(__popc(__ballot_sync(x.grp.gmask, !found) & x.grp.gmask));
@@ -271,8 +273,8 @@ __device__ __forceinline__ void write_grain(const LaneContext<L>& x, const LaneC
 }
 
 template <int L>
-__global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) gather_lanes_kernel(GrainView v, CellGrid grid, SimParams p,
-                                                                                                    DeviceScalars* sc) {
+__global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS)
+    gather_lanes_kernel(GrainView v, CellGrid grid, SimParams p, DeviceScalars* sc) {
   static_assert(L == 8 || L == 16 || L == 32, "lane groups are 8, 16 or 32 lanes of one warp");
   constexpr int kGroups = kLanesBlock / L;
   extern __shared__ __align__(16) unsigned char lanes_smem[];
@@ -283,7 +285,7 @@ __global__ void __launch_bounds__(kLanesBlock, TILLSIM_GATHER_LANES_MIN_BLOCKS) 
   const int gbase = int(threadIdx.x % 32u) - lane;
   const LaneGroup<L> grp{lane, gbase, L == 32 ? 0xFFFFFFFFu : ((1u << L) - 1u) << gbase};
   const GroupShared sh = group_shared<L>(lanes_smem, group, p.max_contacts);
-  const TableColumnRows table(v, v.h_row[s]);  // this grain's history column
+  const TableColumnRows table(v, v.h_col[s]);  // this grain's history column
   const Vec3 xi{v.x[s], v.y[s], v.z[s]};
   const Vec3 vi{v.vx[s], v.vy[s], v.vz[s]};
   const Vec3 wi{v.wx[s], v.wy[s], v.wz[s]};
@@ -306,8 +308,7 @@ template <int L>
 void launch(const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc, cudaStream_t stream) {
   constexpr uint32_t kGroups = kLanesBlock / L;
   const unsigned blocks = (v.n + kGroups - 1) / kGroups;
-  gather_lanes_kernel<L><<<blocks, kLanesBlock, gather_lanes_shared_bytes(L, p.max_contacts), stream>>>(
-      v, grid, p, sc);
+  gather_lanes_kernel<L><<<blocks, kLanesBlock, gather_lanes_shared_bytes(L, p.max_contacts), stream>>>(v, grid, p, sc);
   TILLSIM_CUDA_CHECK_LAUNCH("gather_lanes_kernel");
 }
 
@@ -323,9 +324,15 @@ void launch_gather_lanes(int lanes, const GrainView& v, const CellGrid& grid, co
                          cudaStream_t stream) {
   if (v.n == 0) return;
   switch (lanes) {
-    case 8: launch<8>(v, grid, p, sc, stream); break;
-    case 16: launch<16>(v, grid, p, sc, stream); break;
-    default: launch<32>(v, grid, p, sc, stream); break;
+    case 8:
+      launch<8>(v, grid, p, sc, stream);
+      break;
+    case 16:
+      launch<16>(v, grid, p, sc, stream);
+      break;
+    default:
+      launch<32>(v, grid, p, sc, stream);
+      break;
   }
 }
 

@@ -36,24 +36,24 @@ __global__ void kick_drift_keys_kernel(GrainView v, SimParams p, CellGrid grid, 
   slots[s] = s;
 }
 
-__global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS) gather_kernel(GrainView v, CellGrid grid, SimParams p,
-                                                                                    DeviceScalars* sc) {
+__global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS)
+    gather_kernel(GrainView v, CellGrid grid, SimParams p, DeviceScalars* sc) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   if (s >= v.n) return;
   gather_contacts(s, v, grid, p, sc->walls);
   record_contact_overflow(sc, v.id[s], v.n_contacts[s], p.max_contacts);
 }
 
-// One row of the history table, gathered into slot order: out[s] = row[h_row[s]].
+// One row of the history table, gathered into slot order: out[s] = row[h_col[s]].
 template <typename T>
-__global__ void gather_row_kernel(const T* row, const uint32_t* h_row, uint32_t n, T* out) {
+__global__ void gather_row_kernel(const T* row, const uint32_t* h_col, uint32_t n, T* out) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
-  if (s < n) out[s] = row[h_row[s]];
+  if (s < n) out[s] = row[h_col[s]];
 }
 
-__global__ void identity_kernel(uint32_t* h_row, uint32_t n) {
+__global__ void identity_kernel(uint32_t* h_col, uint32_t n) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
-  if (s < n) h_row[s] = s;
+  if (s < n) h_col[s] = s;
 }
 
 __global__ void finish_kick_kernel(GrainView v, SimParams p) {
@@ -111,7 +111,7 @@ void launch_compact_history(const GrainView& v, int32_t max_contacts, Real* scra
     using T = std::remove_pointer_t<decltype(table)>;
     T* r = table + uint64_t(k) * n;
     T* tmp = reinterpret_cast<T*>(scratch);  // sizeof(T) <= sizeof(Real)
-    gather_row_kernel<T><<<blocks_for(n), kBlock, 0, stream>>>(r, v.h_row, n, tmp);
+    gather_row_kernel<T><<<blocks_for(n), kBlock, 0, stream>>>(r, v.h_col, n, tmp);
     TILLSIM_CUDA_CHECK_LAUNCH("gather_row_kernel");
     TILLSIM_CUDA_CHECK(cudaMemcpyAsync(r, tmp, sizeof(T) * n, cudaMemcpyDeviceToDevice, stream));
   };
@@ -121,7 +121,7 @@ void launch_compact_history(const GrainView& v, int32_t max_contacts, Real* scra
     row(v.h_dy, k);
     row(v.h_dz, k);
   }
-  identity_kernel<<<blocks_for(n), kBlock, 0, stream>>>(v.h_row, n);
+  identity_kernel<<<blocks_for(n), kBlock, 0, stream>>>(v.h_col, n);
   TILLSIM_CUDA_CHECK_LAUNCH("identity_kernel");
 }
 

@@ -19,11 +19,11 @@ void launch_kick_drift_keys(const GrainView& v, const SimParams& p, const CellGr
 
 // Contact forces of every grain (dt = p.dt; 0 when priming), with the planes in sc->walls;
 // records the first max_contacts overflow in sc->overflow. Each grain updates its own history
-// column (v.h_row) in place (HistoryColumn).
+// column (v.h_col) in place (HistoryColumn).
 void launch_gather(const GrainView& v, const CellGrid& grid, const SimParams& p, DeviceScalars* sc,
                    cudaStream_t stream);
 
-// Move history column v.h_row[s] to column s for every slot and reset h_row to the identity, one
+// Move history column v.h_col[s] to column s for every slot and reset h_col to the identity, one
 // row of n entries at a time through `scratch` (n Reals): locality only, results do not change.
 void launch_compact_history(const GrainView& v, int32_t max_contacts, Real* scratch, cudaStream_t stream);
 

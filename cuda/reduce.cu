@@ -6,8 +6,8 @@ namespace tillsim::gpu {
 
 size_t Reducer::bytes_for(uint32_t n) {
   size_t a = 0, b = 0;
-  TILLSIM_CUDA_CHECK(cub::DeviceReduce::Sum(nullptr, a, static_cast<const Real*>(nullptr), static_cast<Real*>(nullptr),
-                                            int(n)));
+  TILLSIM_CUDA_CHECK(
+      cub::DeviceReduce::Sum(nullptr, a, static_cast<const Real*>(nullptr), static_cast<Real*>(nullptr), int(n)));
   TILLSIM_CUDA_CHECK(cub::DeviceReduce::Max(nullptr, b, static_cast<const uint32_t*>(nullptr),
                                             static_cast<uint32_t*>(nullptr), int(n)));
   return a > b ? a : b;

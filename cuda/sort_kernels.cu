@@ -19,7 +19,7 @@ __global__ void reorder_kernel(GrainView src, GrainView dst, const uint32_t* ord
   if (s >= n) return;
   const uint32_t o = order[s];
   // Every Moved field of the table, in table order: straight-line loads and stores (the sort
-  // resolves at compile time). The history column h_row follows its grain.
+  // resolves at compile time). The history column h_col follows its grain.
 #define TILLSIM_GRAIN_REORDER(m, v, T, unit, sec, comp, file, sort, ...) \
   if constexpr (GrainSort::sort == GrainSort::Moved) dst.v[s] = src.v[o];
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_REORDER)
@@ -45,8 +45,7 @@ __global__ void scatter_kernel(const unsigned long long* keys, uint32_t n, int32
 }
 
 // One thread per cell: insertion sort of its (few) grains by id, then the slot order.
-__global__ void sort_cells_kernel(const uint32_t* start, uint32_t n_cells, unsigned long long* items,
-                                  uint32_t* order) {
+__global__ void sort_cells_kernel(const uint32_t* start, uint32_t n_cells, unsigned long long* items, uint32_t* order) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   if (c >= n_cells) return;
   const uint32_t b = start[c], e = start[c + 1];
@@ -70,13 +69,12 @@ size_t sort_temp_bytes(uint32_t n_cells) {
 }  // namespace
 
 size_t CellSorter::bytes_for(uint32_t n, uint32_t n_cells) {
-  return size_t(n) * 2 * (sizeof(unsigned long long) + sizeof(uint32_t)) +
-         size_t(n_cells + 1) * 2 * sizeof(uint32_t) + sort_temp_bytes(n_cells);
+  return size_t(n) * 2 * (sizeof(unsigned long long) + sizeof(uint32_t)) + size_t(n_cells + 1) * 2 * sizeof(uint32_t) +
+         sort_temp_bytes(n_cells);
 }
 
 size_t CellSorter::bytes() const {
-  return keys_[0].bytes() + keys_[1].bytes() + slots_[0].bytes() + slots_[1].bytes() + cells_.bytes() +
-         temp_.bytes();
+  return keys_[0].bytes() + keys_[1].bytes() + slots_[0].bytes() + slots_[1].bytes() + cells_.bytes() + temp_.bytes();
 }
 
 void CellSorter::resize(uint32_t n, uint32_t n_cells) {

@@ -2,7 +2,7 @@
 // grains by id) -> gather of every moved grain array into the new slot order; the scan gives the
 // cell bounds. Slots are ordered by (cell, id), a function of the state
 // alone, as in the CPU backend. The contact history stays in place: each grain's column index
-// (h_row) moves with it.
+// (h_col) moves with it.
 #pragma once
 #include <cuda_runtime.h>
 
@@ -32,7 +32,7 @@ class CellSorter {
   // Then write slot s of `dst` from slot order[s] of `src` (the Moved fields of grain_fields.h: position, radius,
   // velocities, angles, flags, id, history column); the sort's scan holds the cell bounds. Forces, torques and
   // contact counts are not moved: the contact stage that follows rewrites them. The history table
-  // is not moved either: slot s finds its column at h_row[s].
+  // is not moved either: slot s finds its column at h_col[s].
   void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
 
  private:

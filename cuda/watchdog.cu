@@ -28,8 +28,8 @@ __global__ void watchdog_kernel(GrainView v, SimParams p, CellGrid grid, Watchdo
 
 }  // namespace
 
-WatchdogWords run_watchdog_scan(const GrainView& v, const SimParams& p, const CellGrid& grid,
-                                const WatchdogLimits& lim, WatchdogWords* out, cudaStream_t stream) {
+WatchdogWords run_watchdog_scan(const GrainView& v, const SimParams& p, const CellGrid& grid, const WatchdogLimits& lim,
+                                WatchdogWords* out, cudaStream_t stream) {
   const WatchdogWords init;
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(out, &init, sizeof init, cudaMemcpyHostToDevice, stream));
   if (v.n > 0) {

@@ -1,4 +1,4 @@
-// The watchdog's device scan (issue 7): one pass over the grains calling the TILLSIM_HD checks of
+// The watchdog's device scan: one pass over the grains calling the TILLSIM_HD checks of
 // tillsim/physics/watchdog.h, reduced on the device to two words (order-free min/max atomics, so
 // the answer is deterministic); only they travel to the host.
 #pragma once
@@ -15,7 +15,7 @@ struct WatchdogWords {
 
 // out: a device WatchdogWords (reset here). Grains, cell bounds and walls of the current state.
 // Returns the words on the host (synchronises `stream`).
-WatchdogWords run_watchdog_scan(const GrainView& v, const SimParams& p, const CellGrid& grid,
-                                const WatchdogLimits& lim, WatchdogWords* out, cudaStream_t stream);
+WatchdogWords run_watchdog_scan(const GrainView& v, const SimParams& p, const CellGrid& grid, const WatchdogLimits& lim,
+                                WatchdogWords* out, cudaStream_t stream);
 
 }  // namespace tillsim::gpu

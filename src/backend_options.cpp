@@ -21,8 +21,10 @@ const Table<Gather, 5> kGathers = {{Gather::Auto, "auto"},
                                    {Gather::Warp, "warp"},
                                    {Gather::Lanes16, "lanes16"},
                                    {Gather::Lanes8, "lanes8"}};
-const Table<FluidSolve, 4> kFluidSolves = {
-    {FluidSolve::Auto, "auto"}, {FluidSolve::Shared, "shared"}, {FluidSolve::Block, "block"}, {FluidSolve::Sweeps, "sweeps"}};
+const Table<FluidSolve, 4> kFluidSolves = {{FluidSolve::Auto, "auto"},
+                                           {FluidSolve::Shared, "shared"},
+                                           {FluidSolve::Block, "block"},
+                                           {FluidSolve::Sweeps, "sweeps"}};
 const Table<WatchdogScan, 2> kWatchdogScans = {{WatchdogScan::Device, "device"}, {WatchdogScan::Host, "host"}};
 
 template <class E, size_t N>

@@ -128,8 +128,9 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
 #endif
   const FluidParams& f = s.params.fluid;
   if (f.enabled) {
-    std::snprintf(line, sizeof line, "  fluid grid    %d x %d x %d cells, every %d steps, %s; last solve %d sweeps, residual %.3g\n",
-                  f.nx, f.ny, f.nz, f.n_dem, opt.fluid_solver.c_str(), st.fluid_iterations, double(st.fluid_residual));
+    std::snprintf(line, sizeof line,
+                  "  fluid grid    %d x %d x %d cells, every %d steps, %s; last solve %d sweeps, residual %.3g\n", f.nx,
+                  f.ny, f.nz, f.n_dem, opt.fluid_solver.c_str(), st.fluid_iterations, double(st.fluid_residual));
     out << line;
   } else {
     out << "  fluid grid    - (dry)\n";
@@ -150,7 +151,8 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   const std::string stages = cuda_profile_steps(*backend, std::min<int64_t>(opt.steps, 50));
   if (!stages.empty()) out << "  per stage (mean of " << std::min<int64_t>(opt.steps, 50) << " steps):\n" << stages;
 #endif
-  std::snprintf(line, sizeof line, "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
+  std::snprintf(line, sizeof line,
+                "BENCH %s %s grains=%llu steps=%lld us_per_step=%.2f grain_steps_per_s=%.4g "
                 "bytes_per_grain=%.0f gather=%s fluid=%s sweeps=%d\n",
                 backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
                 (long long)opt.steps, us_per_step, grain_steps, bytes ? double(bytes) / double(n) : 0.0,

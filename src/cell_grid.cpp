@@ -38,8 +38,9 @@ CellGrid make_cell_grid(const SimParams& p, Real r_max) {
 
 std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t max_contacts, int64_t step) {
   std::ostringstream m;
-  m << "grain " << grain_id << " has " << count << " contacts at step " << step << ", more than max_contacts = "
-    << max_contacts << " (the history holds this step's contacts and those of the step before together): raise "
+  m << "grain " << grain_id << " has " << count << " contacts at step " << step
+    << ", more than max_contacts = " << max_contacts
+    << " (the history holds this step's contacts and those of the step before together): raise "
     << "max_contacts in the input, or check for large overlaps (time step too large?)";
   return m.str();
 }

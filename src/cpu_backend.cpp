@@ -28,7 +28,8 @@ std::string CpuBackend::description() const {
 }
 
 void CpuBackend::upload(const State& s) {
-  check_cpu_memory(s, available_host_memory(memory_limit_bytes_));  // before allocating (RunError with the grains that fit)
+  check_cpu_memory(
+      s, available_host_memory(memory_limit_bytes_));  // before allocating (RunError with the grains that fit)
   params_ = s.params;
   t_ = s.time.t;
   step_ = s.time.step;
@@ -56,9 +57,11 @@ void CpuBackend::upload(const State& s) {
   fgrid_ = make_fluid_grid(params_);
   const size_t nc = fgrid_.n_cells();
   FluidArrays staged = stage_fluid_arrays(s, fgrid_);
-  fp_ = std::move(staged.p), fphi_ = std::move(staged.phi), fdphi_ = std::move(staged.dphi_dt);
-  fk_ = std::move(staged.k), fvx_ = std::move(staged.vx), fvy_ = std::move(staged.vy), fvz_ = std::move(staged.vz);
-  for (auto* a : {&fp_next_, &fp_old_, &fsrc_, &fgx_, &fgy_, &fgz_, &fax_, &fay_, &faz_, &fb_, &finv_diag_})
+  cell_p_ = std::move(staged.p), cell_phi_ = std::move(staged.phi), cell_dphi_ = std::move(staged.dphi_dt);
+  cell_k_ = std::move(staged.k), cell_vx_ = std::move(staged.vx), cell_vy_ = std::move(staged.vy),
+  cell_vz_ = std::move(staged.vz);
+  for (auto* a : {&cell_p_next_, &cell_p_old_, &cell_src_, &cell_gx_, &cell_gy_, &cell_gz_, &cell_face_x_,
+                  &cell_face_y_, &cell_face_z_, &cell_b_, &cell_inv_diag_})
     a->assign(nc, 0);
   const uint32_t n = g_.size();
   auto grain = [&](const std::vector<Real>& src, std::vector<Real>& dst) {
@@ -75,7 +78,7 @@ void CpuBackend::upload(const State& s) {
     // the fluid force joins F(0).
     const int32_t k_top = fluid_top_layer(fgrid_, params_.top);
     const Real pt = fluid_p_top(fp, t_);
-    for (size_t c = size_t(k_top) * size_t(fgrid_.nx) * size_t(fgrid_.ny); c < nc; ++c) fp_[c] = pt;
+    for (size_t c = size_t(k_top) * size_t(fgrid_.nx) * size_t(fgrid_.ny); c < nc; ++c) cell_p_[c] = pt;
     if (!fp.fixed_porosity) fluid_grain_to_grid(true);
     fluid_gradients();
     fluid_forces();
@@ -87,19 +90,21 @@ void CpuBackend::upload(const State& s) {
 // Fluid loops over few cells are cheaper on one thread than a parallel region (the Jacobi loop
 // opens one per sweep).
 // The residual's max-reduction keeps NaNs (jacobi_residual_combine), as the CUDA one does.
-#pragma omp declare reduction(jmax : JacobiResidual : omp_out = jacobi_residual_combine(omp_out, omp_in)) \
+#pragma omp declare reduction(jmax:JacobiResidual                                   \
+                              : omp_out = jacobi_residual_combine(omp_out, omp_in)) \
     initializer(omp_priv = JacobiResidual{})
 constexpr uint32_t kFluidParallelCells = 4096;
 
 FluidView CpuBackend::fluid_view() {
   FluidView f;
   f.n_cells = fgrid_.n_cells();
-  f.p = fp_.data(), f.p_next = fp_next_.data(), f.p_old = fp_old_.data();
-  f.phi = fphi_.data(), f.dphi_dt = fdphi_.data(), f.k = fk_.data();
-  f.vx = fvx_.data(), f.vy = fvy_.data(), f.vz = fvz_.data();
-  f.src = fsrc_.data();
-  f.gx = fgx_.data(), f.gy = fgy_.data(), f.gz = fgz_.data();
-  f.ax = fax_.data(), f.ay = fay_.data(), f.az = faz_.data(), f.b = fb_.data(), f.inv_diag = finv_diag_.data();
+  f.p = cell_p_.data(), f.p_next = cell_p_next_.data(), f.p_old = cell_p_old_.data();
+  f.phi = cell_phi_.data(), f.dphi_dt = cell_dphi_.data(), f.k = cell_k_.data();
+  f.vx = cell_vx_.data(), f.vy = cell_vy_.data(), f.vz = cell_vz_.data();
+  f.src = cell_src_.data();
+  f.gx = cell_gx_.data(), f.gy = cell_gy_.data(), f.gz = cell_gz_.data();
+  f.face_x = cell_face_x_.data(), f.face_y = cell_face_y_.data(), f.face_z = cell_face_z_.data(), f.b = cell_b_.data(),
+  f.inv_diag = cell_inv_diag_.data();
   return f;
 }
 
@@ -140,7 +145,8 @@ void CpuBackend::fluid_solve() {
     JacobiResidual rho{};  // max_dp holds the bound
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
+      rho =
+          jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
     rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
   bool converged = false;
@@ -167,7 +173,7 @@ void CpuBackend::fluid_solve() {
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
     }
     omega = sched.next_omega(it, rho2, omega);
-    fp_.swap(fp_next_);  // (the buffers alternate as JacobiSchedule::read_buffer)
+    cell_p_.swap(cell_p_next_);  // (the buffers alternate as JacobiSchedule::read_buffer)
     if (check) {
       residual = jacobi_scaled_residual(res);
       if (sched.converged(residual)) {
@@ -205,8 +211,8 @@ void CpuBackend::download(State& s) {
   s.time.step = step_;
   if (fluid_on_) {
     FluidState& f = s.fluid;
-    f.p = fp_, f.phi = fphi_, f.dphi_dt = fdphi_, f.k = fk_;
-    f.vx = fvx_, f.vy = fvy_, f.vz = fvz_;
+    f.p = cell_p_, f.phi = cell_phi_, f.dphi_dt = cell_dphi_, f.k = cell_k_;
+    f.vx = cell_vx_, f.vy = cell_vy_, f.vz = cell_vz_;
     f.unconverged = fluid_log_.unconverged_run;
     const GrainView v = g_.view();
     f.grain_fx.assign(v.n, 0), f.grain_fy.assign(v.n, 0), f.grain_fz.assign(v.n, 0);
@@ -229,8 +235,9 @@ void CpuBackend::set_params(const SimParams& p) {
   const FluidParams& fb = p.fluid;
   const bool same_fluid_grid = fa.enabled == fb.enabled && fa.nx == fb.nx && fa.ny == fb.ny && fa.nz == fb.nz;
   if (p.max_contacts != params_.max_contacts || !same_domain || !same_fluid_grid)
-    throw RunError("set_params cannot change max_contacts, the domain or the fluid grid of an uploaded state: upload "
-                   "the state again");
+    throw RunError(
+        "set_params cannot change max_contacts, the domain or the fluid grid of an uploaded state: upload "
+        "the state again");
   params_ = p;
 }
 

@@ -47,8 +47,10 @@ class CpuBackend final : public Backend {
   void fluid_gradients();
   bool fluid_on_ = false;
   FluidGrid fgrid_{};
-  std::vector<Real> fp_, fp_next_, fp_old_, fphi_, fdphi_, fk_, fvx_, fvy_, fvz_, fsrc_, fgx_, fgy_, fgz_;
-  std::vector<Real> fax_, fay_, faz_, fb_, finv_diag_;  // the rows of the current fluid step
+  std::vector<Real> cell_p_, cell_p_next_, cell_p_old_, cell_phi_, cell_dphi_, cell_k_, cell_vx_, cell_vy_, cell_vz_,
+      cell_src_, cell_gx_, cell_gy_, cell_gz_;
+  std::vector<Real> cell_face_x_, cell_face_y_, cell_face_z_, cell_b_,
+      cell_inv_diag_;  // the rows of the current fluid step
   std::vector<Real> ffx_, ffy_, ffz_;
   FluidSolveLog fluid_log_;
 };

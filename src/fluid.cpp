@@ -46,7 +46,8 @@ void cell_field(const std::string& where, const char* sec, const std::vector<Rea
   if (a.size() != nc)
     fail(where, sec, "has " + std::to_string(a.size()) + " cells, but fluid/grid has " + std::to_string(nc));
   for (size_t c = 0; c < a.size(); ++c)
-    if (!std::isfinite(a[c])) fail(where, sec, "cell " + std::to_string(c) + " has value " + num(a[c]) + " (must be finite)");
+    if (!std::isfinite(a[c]))
+      fail(where, sec, "cell " + std::to_string(c) + " has value " + num(a[c]) + " (must be finite)");
 }
 
 // Mean porosity to base the derived numbers on: the field when present, else the packing.
@@ -86,25 +87,25 @@ void validate_fluid(const State& s, const std::string& where) {
   for (int a = 0; a < 3; ++a) {
     const char axis = "xyz"[a];
     if (n[a] < 3)
-      fail(where, "fluid/grid", std::to_string(n[a]) + " cells along " + axis +
-                                    " (the fluid grid needs at least 3 cells per axis)");
+      fail(where, "fluid/grid",
+           std::to_string(n[a]) + " cells along " + axis + " (the fluid grid needs at least 3 cells per axis)");
     const Real h = L[a] / Real(n[a]);
     if (h < Real(2) * r_max)
-      fail(where, "fluid/grid", std::to_string(n[a]) + " cells along " + axis + " are " + num(h) +
-                                    " m wide, smaller than the largest grain diameter " + num(Real(2) * r_max) +
-                                    " m (use at most " + std::to_string(int64_t(std::floor(L[a] / (2 * r_max)))) +
-                                    " cells along " + axis + ")");
+      fail(where, "fluid/grid",
+           std::to_string(n[a]) + " cells along " + axis + " are " + num(h) +
+               " m wide, smaller than the largest grain diameter " + num(Real(2) * r_max) + " m (use at most " +
+               std::to_string(int64_t(std::floor(L[a] / (2 * r_max)))) + " cells along " + axis + ")");
   }
-  if (double(f.nx) * double(f.ny) * double(f.nz) > 2.0e8)
-    fail(where, "fluid/grid", "more than 2e8 cells");
+  if (double(f.nx) * double(f.ny) * double(f.nz) > 2.0e8) fail(where, "fluid/grid", "more than 2e8 cells");
   positive(where, "fluid/eta", f.eta, "Pa s");
   positive(where, "fluid/beta_f", f.beta_f, "1/Pa");
   positive(where, "fluid/k_c", f.k_c, "m^2");
   if (!std::isfinite(f.rho_f) || f.rho_f < 0)
     fail(where, "fluid/rho_f", "value " + num(f.rho_f) + " kg/m^3 (must be finite and >= 0)");
   if (!(f.phi_min > 0) || !(f.phi_max < 1) || !(f.phi_min < f.phi_max))
-    fail(where, "fluid/phi_min", "porosity clamp [" + num(f.phi_min) + ", " + num(f.phi_max) +
-                                     "] (must satisfy 0 < phi_min < phi_max < 1; see fluid/phi_max)");
+    fail(where, "fluid/phi_min",
+         "porosity clamp [" + num(f.phi_min) + ", " + num(f.phi_max) +
+             "] (must satisfy 0 < phi_min < phi_max < 1; see fluid/phi_max)");
   finite(where, "fluid/p_top", f.p_top);
   finite(where, "fluid/p_top_amp", f.p_top_amp);
   finite(where, "fluid/p_top_freq", f.p_top_freq);
@@ -118,8 +119,10 @@ void validate_fluid(const State& s, const std::string& where) {
   flag01(where, "fluid/side_bc", f.side_bc_y);
   flag01(where, "fluid/fixed_porosity", f.fixed_porosity);
   if (f.solver != int32_t(FluidSolver::kJacobi) && f.solver != int32_t(FluidSolver::kChebyshev))
-    fail(where, "fluid/solver", "value " + std::to_string(f.solver) + " (use 0 for Jacobi or 1 for Chebyshev-accelerated Jacobi)");
-  if (s.fluid.unconverged < 0) fail(where, "fluid/unconverged", "value " + std::to_string(s.fluid.unconverged) + " (must be >= 0)");
+    fail(where, "fluid/solver",
+         "value " + std::to_string(f.solver) + " (use 0 for Jacobi or 1 for Chebyshev-accelerated Jacobi)");
+  if (s.fluid.unconverged < 0)
+    fail(where, "fluid/unconverged", "value " + std::to_string(s.fluid.unconverged) + " (must be >= 0)");
 
   const size_t nc = size_t(f.nx) * size_t(f.ny) * size_t(f.nz);
   const FluidState& fs = s.fluid;
@@ -132,13 +135,14 @@ void validate_fluid(const State& s, const std::string& where) {
   cell_field(where, "fluid/velocity", fs.vz, nc);
   for (size_t c = 0; c < fs.phi.size(); ++c)
     if (!(fs.phi[c] >= f.phi_min && fs.phi[c] <= f.phi_max))
-      fail(where, "fluid/porosity", "cell " + std::to_string(c) + " has porosity " + num(fs.phi[c]) +
-                                        " outside [phi_min, phi_max] = [" + num(f.phi_min) + ", " + num(f.phi_max) + "]");
+      fail(where, "fluid/porosity",
+           "cell " + std::to_string(c) + " has porosity " + num(fs.phi[c]) + " outside [phi_min, phi_max] = [" +
+               num(f.phi_min) + ", " + num(f.phi_max) + "]");
   const size_t ng = s.grains.size();
   for (const std::vector<Real>* a : {&fs.grain_fx, &fs.grain_fy, &fs.grain_fz})
     if (!a->empty() && a->size() != ng)
-      fail(where, "fluid/grain_force", "has " + std::to_string(a->size()) + " rows, but there are " +
-                                           std::to_string(ng) + " grains");
+      fail(where, "fluid/grain_force",
+           "has " + std::to_string(a->size()) + " rows, but there are " + std::to_string(ng) + " grains");
   if (f.fixed_porosity && fs.phi.empty())
     fail(where, "fluid/porosity", "is missing, but fluid/fixed_porosity = 1 holds the porosity as given");
   if (s.time.step > 0 && (fs.p.empty() || fs.phi.empty()))
@@ -167,11 +171,14 @@ FluidNumbers fluid_numbers(const State& s) {
   const Real rx = n.diffusivity * n.dt_fluid * g.inv_h.x * g.inv_h.x;
   const Real ry = n.diffusivity * n.dt_fluid * g.inv_h.y * g.inv_h.y;
   const Real rz = n.diffusivity * n.dt_fluid * g.inv_h.z * g.inv_h.z;
-  const Real cx = (!g.periodic_x && f.side_bc_x == int32_t(FluidSideBC::kFixedPressure)) ? std::cos(kPi / Real(g.nx + 1)) : 1;
-  const Real cy = (!g.periodic_y && f.side_bc_y == int32_t(FluidSideBC::kFixedPressure)) ? std::cos(kPi / Real(g.ny + 1)) : 1;
+  const Real cx =
+      (!g.periodic_x && f.side_bc_x == int32_t(FluidSideBC::kFixedPressure)) ? std::cos(kPi / Real(g.nx + 1)) : 1;
+  const Real cy =
+      (!g.periodic_y && f.side_bc_y == int32_t(FluidSideBC::kFixedPressure)) ? std::cos(kPi / Real(g.ny + 1)) : 1;
   const Real cz = std::cos(kPi / Real(2 * std::max(1, n.top_layer) + 1));
   n.jacobi_rho = (2 * rx * cx + 2 * ry * cy + 2 * rz * cz) / (1 + 2 * rx + 2 * ry + 2 * rz);
-  n.jacobi_sweeps = n.jacobi_rho > 0 && n.jacobi_rho < 1 ? Real(std::log(double(f.tolerance)) / std::log(double(n.jacobi_rho))) : 1;
+  n.jacobi_sweeps =
+      n.jacobi_rho > 0 && n.jacobi_rho < 1 ? Real(std::log(double(f.tolerance)) / std::log(double(n.jacobi_rho))) : 1;
   n.chebyshev_rho = (2 * rx + 2 * ry + 2 * rz) / (1 + 2 * rx + 2 * ry + 2 * rz);
   n.chebyshev_factor = n.chebyshev_rho / (1 + std::sqrt(1 - n.chebyshev_rho * n.chebyshev_rho));
   n.chebyshev_sweeps = n.chebyshev_factor > 0 && n.chebyshev_factor < 1
@@ -189,8 +196,8 @@ std::string fluid_stiffness_warning(const State& s) {
   m.precision(3);
   if (n.sweeps > Real(f.max_iter) || n.stiffness > Real(1e3)) {
     m << "warning: the fluid solve is stiff: D dt_f/h^2 = " << n.stiffness << " (D = " << n.diffusivity
-      << " m^2/s, dt_f = " << n.dt_fluid << " s, h = " << n.h_min << " m), Jacobi factor " << n.jacobi_rho
-      << ", about " << n.sweeps << " sweeps per fluid step (max_iter " << f.max_iter
+      << " m^2/s, dt_f = " << n.dt_fluid << " s, h = " << n.h_min << " m), Jacobi factor " << n.jacobi_rho << ", about "
+      << n.sweeps << " sweeps per fluid step (max_iter " << f.max_iter
       << "): reduce n_dem or dt, coarsen the grid, or raise fluid/eta or fluid/beta_f";
   }
   return m.str();
@@ -199,9 +206,10 @@ std::string fluid_stiffness_warning(const State& s) {
 std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual, int32_t iterations,
                                       const FluidParams& f) {
   std::ostringstream m;
-  m << "fluid pressure solve did not converge for " << count << " consecutive fluid steps (fluid/max_unconverged = "
-    << f.max_unconverged << "): at step " << step << " the scaled residual is " << residual << " after "
-    << iterations << " Jacobi sweeps (fluid/tolerance " << f.tolerance << ", fluid/max_iter " << f.max_iter
+  m << "fluid pressure solve did not converge for " << count
+    << " consecutive fluid steps (fluid/max_unconverged = " << f.max_unconverged << "): at step " << step
+    << " the scaled residual is " << residual << " after " << iterations << " Jacobi sweeps (fluid/tolerance "
+    << f.tolerance << ", fluid/max_iter " << f.max_iter
     << "); raise fluid/max_iter, reduce n_dem or dt, or coarsen the fluid grid";
   return m.str();
 }
@@ -230,8 +238,7 @@ FluidDerivedFields fluid_derived_fields(const State& s) {
   // Eq. 6 per grain: |grad_xy p_total| V / (mu f_z), f_z the vertical contact load (the vertical
   // compressive force, contact_load.h): mu f_z is the frictional resistance of the contacts.
   const GrainArrays& gr = s.grains;
-  const std::vector<Real> load =
-      s.fluid.grain_load.size() == gr.size() ? s.fluid.grain_load : vertical_contact_load(s);
+  const std::vector<Real> load = s.fluid.grain_load.size() == gr.size() ? s.fluid.grain_load : vertical_contact_load(s);
   out.stability.resize(gr.size());
   for (size_t i = 0; i < gr.size(); ++i) {
     const Vec3 grad = fluid_total_gradient_at(Vec3{gr.x[i], gr.y[i], gr.z[i]}, g, fp, f);

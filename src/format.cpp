@@ -28,26 +28,40 @@ namespace tillsim {
 
 size_t dtype_size(DType t) {
   switch (t) {
-    case DType::kF64: return 8;
-    case DType::kF32: return 4;
-    case DType::kI32: return 4;
-    case DType::kU32: return 4;
-    case DType::kI64: return 8;
-    case DType::kU64: return 8;
-    case DType::kU8: return 1;
+    case DType::kF64:
+      return 8;
+    case DType::kF32:
+      return 4;
+    case DType::kI32:
+      return 4;
+    case DType::kU32:
+      return 4;
+    case DType::kI64:
+      return 8;
+    case DType::kU64:
+      return 8;
+    case DType::kU8:
+      return 1;
   }
   return 0;
 }
 
 const char* dtype_name(DType t) {
   switch (t) {
-    case DType::kF64: return "f64";
-    case DType::kF32: return "f32";
-    case DType::kI32: return "i32";
-    case DType::kU32: return "u32";
-    case DType::kI64: return "i64";
-    case DType::kU64: return "u64";
-    case DType::kU8: return "u8";
+    case DType::kF64:
+      return "f64";
+    case DType::kF32:
+      return "f32";
+    case DType::kI32:
+      return "i32";
+    case DType::kU32:
+      return "u32";
+    case DType::kI64:
+      return "i64";
+    case DType::kU64:
+      return "u64";
+    case DType::kU8:
+      return "u8";
   }
   return "?";
 }
@@ -303,14 +317,16 @@ class Decoder {
     want += "]";
     if (shape.size() == 0) want = std::string(dtype_name(t)) + " scalar (shape [])";
     if (!ok)
-      section_error(path_, s.name, std::string("has dtype ") + dtype_name(s.dtype) + " and shape " +
-                                       shape_str(s.ndim, s.shape) + ", expected " + want);
+      section_error(path_, s.name,
+                    std::string("has dtype ") + dtype_name(s.dtype) + " and shape " + shape_str(s.ndim, s.shape) +
+                        ", expected " + want);
   }
 
   void count_must_be(const Section& s, uint64_t got, uint64_t want, const std::string& why) const {
     if (got != want)
-      section_error(path_, s.name, "has " + std::to_string(got) + " entries/rows, but " + why + " (expected " +
-                                       std::to_string(want) + ")");
+      section_error(
+          path_, s.name,
+          "has " + std::to_string(got) + " entries/rows, but " + why + " (expected " + std::to_string(want) + ")");
   }
 
   template <class T>
@@ -615,7 +631,8 @@ std::vector<Section> read_sections(const std::string& path) {
   File f(std::fopen(path.c_str(), "rb"));
   if (!f) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
   struct stat sb;
-  if (fstat(fileno(f.get()), &sb) != 0) input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
+  if (fstat(fileno(f.get()), &sb) != 0)
+    input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
   if (!S_ISREG(sb.st_mode)) input_error(path, "not a regular file");
   const uint64_t size = uint64_t(sb.st_size);
   uint64_t pos = 0;
@@ -626,7 +643,8 @@ std::vector<Section> read_sections(const std::string& path) {
       const size_t chunk = nbytes > (uint64_t(1) << 30) ? (size_t(1) << 30) : size_t(nbytes);
       const size_t got = std::fread(d, 1, chunk, f.get());
       if (got != chunk) {
-        if (std::ferror(f.get())) input_error(path, "read error while reading " + what + " (" + std::strerror(errno) + ")");
+        if (std::ferror(f.get()))
+          input_error(path, "read error while reading " + what + " (" + std::strerror(errno) + ")");
         input_error(path, "truncated: the file ended while reading " + what);
       }
       d += got;
@@ -646,7 +664,8 @@ std::vector<Section> read_sections(const std::string& path) {
   const uint32_t version = get_u32(hdr + 8);
   const uint32_t n_sections = get_u32(hdr + 12);
   if (version < kFormatMinVersion || version > kFormatVersion)
-    input_error(path, "unsupported format version " + std::to_string(version) + " (this build of tillsim reads version " +
+    input_error(path, "unsupported format version " + std::to_string(version) +
+                          " (this build of tillsim reads version " +
                           (kFormatMinVersion == kFormatVersion
                                ? std::to_string(kFormatVersion)
                                : std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion)) +
@@ -670,7 +689,8 @@ std::vector<Section> read_sections(const std::string& path) {
     for (size_t i = len; name_ok && i < kSectionNameBytes; ++i) name_ok = sh[i] == 0;
     std::string name(reinterpret_cast<const char*>(sh), len);
     name_ok = name_ok && valid_section_name(name);
-    if (!name_ok) input_error(path, which + " has an invalid name (expected 1..47 printable ASCII characters, NUL-padded)");
+    if (!name_ok)
+      input_error(path, which + " has an invalid name (expected 1..47 printable ASCII characters, NUL-padded)");
     if (!seen.insert(name).second) section_error(path, name, "appears twice");
 
     Section s;
@@ -680,17 +700,20 @@ std::vector<Section> read_sections(const std::string& path) {
     const uint32_t crc = get_u32(sh + 52);
     for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
     const uint64_t nbytes = get_u64(sh + 88);
-    if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
+    if (!valid_dtype(code))
+      section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
     s.dtype = DType(code);
     if (s.ndim > kMaxSectionDims)
-      section_error(path, name, "has ndim " + std::to_string(s.ndim) + " (at most " + std::to_string(kMaxSectionDims) + ")");
+      section_error(path, name,
+                    "has ndim " + std::to_string(s.ndim) + " (at most " + std::to_string(kMaxSectionDims) + ")");
     uint64_t count = 1;
     bool overflow = false;
     for (int d = 0; d < kMaxSectionDims; ++d) {
       if (d >= s.ndim) {
         if (s.shape[d] != 0)
-          section_error(path, name, "shape entry " + std::to_string(d) + " is " + std::to_string(s.shape[d]) +
-                                        " but ndim is " + std::to_string(s.ndim) + " (unused entries must be 0)");
+          section_error(path, name,
+                        "shape entry " + std::to_string(d) + " is " + std::to_string(s.shape[d]) + " but ndim is " +
+                            std::to_string(s.ndim) + " (unused entries must be 0)");
         continue;
       }
       if (s.shape[d] != 0 && count > std::numeric_limits<uint64_t>::max() / s.shape[d]) overflow = true;
@@ -698,8 +721,9 @@ std::vector<Section> read_sections(const std::string& path) {
     }
     const uint64_t isz = dtype_size(s.dtype);
     if (overflow || count > std::numeric_limits<uint64_t>::max() / isz || count * isz != nbytes)
-      section_error(path, name, "byte length " + std::to_string(nbytes) + " does not match dtype " + dtype_name(s.dtype) +
-                                    " and shape " + shape_str(s.ndim, s.shape));
+      section_error(path, name,
+                    "byte length " + std::to_string(nbytes) + " does not match dtype " + dtype_name(s.dtype) +
+                        " and shape " + shape_str(s.ndim, s.shape));
     const uint64_t pad = (8 - nbytes % 8) % 8;
     if (size - pos < nbytes || size - pos - nbytes < pad)
       input_error(path, "truncated: section '" + name + "' needs " + std::to_string(nbytes) + " payload bytes (+" +
@@ -711,8 +735,9 @@ std::vector<Section> read_sections(const std::string& path) {
     read_exact(padbuf, pad, "the padding of section '" + name + "'");
     const uint32_t got = crc_of(s.data.data(), s.data.size());
     if (got != crc)
-      section_error(path, name, "checksum mismatch (stored CRC32 " + hex32(crc) + ", computed " + hex32(got) +
-                                    "): the file is damaged");
+      section_error(
+          path, name,
+          "checksum mismatch (stored CRC32 " + hex32(crc) + ", computed " + hex32(got) + "): the file is damaged");
     prev = name;
     out.push_back(std::move(s));
   }
@@ -729,7 +754,8 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
     if (!valid_dtype(uint8_t(s.dtype)) || s.ndim > kMaxSectionDims || s.count() * dtype_size(s.dtype) != s.data.size())
       throw RunError(path + ": cannot write: section '" + s.name + "' has inconsistent dtype/shape/data");
   }
-  if (sections.size() > std::numeric_limits<uint32_t>::max()) throw RunError(path + ": cannot write: too many sections");
+  if (sections.size() > std::numeric_limits<uint32_t>::max())
+    throw RunError(path + ": cannot write: too many sections");
 
   const std::string tmp = path + ".tmp";
   std::FILE* raw = std::fopen(tmp.c_str(), "wb");
@@ -771,7 +797,8 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
   if (std::fclose(done) != 0) {
     const int err = errno;
     std::remove(tmp.c_str());
-    throw RunError(path + ": cannot write: close failed (" + std::strerror(err) + "); no file was written under this name");
+    throw RunError(path + ": cannot write: close failed (" + std::strerror(err) +
+                   "); no file was written under this name");
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const int err = errno;

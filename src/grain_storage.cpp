@@ -12,7 +12,7 @@ void GrainStorage::resize(uint32_t n, int32_t max_contacts) {
 #define TILLSIM_GRAIN_ZERO(m, v, T, ...) c_.v.assign(n, T(0));
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_ZERO)
 #undef TILLSIM_GRAIN_ZERO
-  for (uint32_t s = 0; s < n; ++s) c_.h_row[s] = s;
+  for (uint32_t s = 0; s < n; ++s) c_.h_col[s] = s;
   const size_t slots = size_t(n) * size_t(max_contacts);
   h_partner_.assign(slots, kNoPartner);
   for (int c = 0; c < 3; ++c) h_d_[c].assign(slots, Real(0));
@@ -37,7 +37,7 @@ void GrainStorage::load(const State& s) {
 #define TILLSIM_GRAIN_LOAD(m, v, ...) c_.v = g.m;
   TILLSIM_GRAIN_STATE_FIELDS(TILLSIM_GRAIN_LOAD)
 #undef TILLSIM_GRAIN_LOAD
-  for (uint32_t i = 0; i < n_; ++i) c_.id[i] = i;  // (and h_row[i] = i from resize)
+  for (uint32_t i = 0; i < n_; ++i) c_.id[i] = i;  // (and h_col[i] = i from resize)
   const ContactHistory& h = s.history;
   for (uint32_t i = 0; i < n_; ++i) {
     const uint64_t b = h.offset[i], e = h.offset[i + 1];
@@ -66,7 +66,7 @@ void GrainStorage::store(State& s) const {
   ContactHistory& h = s.history;
   h.clear_for(n_);
   for (uint32_t i = 0; i < n_; ++i) {
-    const uint32_t col = c_.h_row[slot_of[i]];
+    const uint32_t col = c_.h_col[slot_of[i]];
     for (int32_t k = 0; k < max_contacts_; ++k) {
       const size_t e = size_t(k) * n_ + col;
       if (h_partner_[e] == kNoPartner) break;
@@ -93,20 +93,20 @@ void GrainStorage::reorder(const std::vector<uint32_t>& order) {
 
 void GrainStorage::compact_history() {
   bool identity = true;  // (nothing to move when no grain changed its slot since the last time)
-  for (uint32_t s = 0; s < n_ && identity; ++s) identity = c_.h_row[s] == s;
+  for (uint32_t s = 0; s < n_ && identity; ++s) identity = c_.h_col[s] == s;
   if (identity) return;
   std::vector<Real> tmp(n_);
   std::vector<uint32_t> tmpu(n_);
-  auto gather_rows = [&](auto& table, auto& scratch) {  // row k: entry s <- entry h_row[s]
+  auto gather_rows = [&](auto& table, auto& scratch) {  // row k: entry s <- entry h_col[s]
     for (int32_t k = 0; k < max_contacts_; ++k) {
       const auto row = table.begin() + std::ptrdiff_t(k) * std::ptrdiff_t(n_);
-      for (uint32_t s = 0; s < n_; ++s) scratch[s] = row[c_.h_row[s]];
+      for (uint32_t s = 0; s < n_; ++s) scratch[s] = row[c_.h_col[s]];
       std::copy(scratch.begin(), scratch.end(), row);
     }
   };
   gather_rows(h_partner_, tmpu);
   for (auto& d : h_d_) gather_rows(d, tmp);
-  for (uint32_t s = 0; s < n_; ++s) c_.h_row[s] = s;
+  for (uint32_t s = 0; s < n_; ++s) c_.h_col[s] = s;
 }
 
 }  // namespace tillsim

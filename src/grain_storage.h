@@ -20,9 +20,9 @@ class GrainStorage {
   void store(State& s) const;
 
   // Reorder every per-grain array so that slot s holds what was in slot order[s]. The history
-  // stays where it is: its column index h_row moves with the grain.
+  // stays where it is: its column index h_col moves with the grain.
   void reorder(const std::vector<uint32_t>& order);
-  // Move history column h_row[s] to column s for every slot (locality; results do not change).
+  // Move history column h_col[s] to column s for every slot (locality; results do not change).
   void compact_history();
 
   std::vector<uint32_t> cell_start, cell_end;

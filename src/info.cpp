@@ -64,10 +64,11 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   }
   const Domain& dm = p.domain;
   out << "domain         origin (" << dm.origin.x << ", " << dm.origin.y << ", " << dm.origin.z << ") m, size ("
-      << dm.length.x << ", " << dm.length.y << ", " << dm.length.z << ") m, periodic x " << (dm.periodic_x ? "yes" : "no")
-      << ", y " << (dm.periodic_y ? "yes" : "no") << "\n";
+      << dm.length.x << ", " << dm.length.y << ", " << dm.length.z << ") m, periodic x "
+      << (dm.periodic_x ? "yes" : "no") << ", y " << (dm.periodic_y ? "yes" : "no") << "\n";
   static const char* modes[] = {"none", "fixed", "stress", "velocity"};
-  out << "bottom wall    " << (p.bottom_wall ? "plane at z = " + std::to_string(double(dm.origin.z)) + " m" : "none") << "\n";
+  out << "bottom wall    " << (p.bottom_wall ? "plane at z = " + std::to_string(double(dm.origin.z)) + " m" : "none")
+      << "\n";
   out << "top wall       " << modes[std::clamp(p.top.mode, 0, 3)] << ", z = " << p.top.z << " m, vz = " << p.top.vz
       << " m/s";
   if (p.top.mode == int32_t(TopWallMode::kStress))
@@ -88,8 +89,9 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << ", critical sqrt(m_min/k_max) = " << d.critical_dt << " s, automatic " << d.auto_dt << " s (eps "
       << s.time.dt_eps << ")\n";
   out << "steps to end   " << d.steps_to_end << "\n";
-  if (s.stop.enabled) out << "stop           mean |volumetric strain rate| over the last " << s.stop.hold_time
-                          << " s < " << s.stop.rate << " 1/s\n";
+  if (s.stop.enabled)
+    out << "stop           mean |volumetric strain rate| over the last " << s.stop.hold_time << " s < " << s.stop.rate
+        << " 1/s\n";
   out << "contacts       max " << p.max_contacts << " per grain, mean coordination number " << d.mean_coordination
       << "\n";
   out << "porosity       " << d.porosity << " (packing height " << d.packing_height << " m)\n";
@@ -111,12 +113,12 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << " t) Pa, imposed gradient (" << f.grad_x << ", " << f.grad_y << ") Pa/m\n";
   const bool cheb = f.solver == int32_t(FluidSolver::kChebyshev);
   out << "fluid solver   " << (cheb ? "Chebyshev-accelerated Jacobi" : "Jacobi") << " every " << f.n_dem
-      << " steps (dt_f = " << fn.dt_fluid << " s), tolerance "
-      << f.tolerance << ", max_iter " << f.max_iter << ", stop after " << f.max_unconverged
-      << " unconverged steps in a row\n";
-  out << "fluid derived  phi ~ " << fn.phi << ", k = " << fn.k << " m^2, hydraulic diffusivity D = k/(beta_f phi eta) = "
-      << fn.diffusivity << " m^2/s, explicit stable step h^2/(6D) = " << fn.explicit_dt << " s, D dt_f/h^2 = "
-      << fn.stiffness << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << fn.jacobi_sweeps
+      << " steps (dt_f = " << fn.dt_fluid << " s), tolerance " << f.tolerance << ", max_iter " << f.max_iter
+      << ", stop after " << f.max_unconverged << " unconverged steps in a row\n";
+  out << "fluid derived  phi ~ " << fn.phi << ", k = " << fn.k
+      << " m^2, hydraulic diffusivity D = k/(beta_f phi eta) = " << fn.diffusivity
+      << " m^2/s, explicit stable step h^2/(6D) = " << fn.explicit_dt << " s, D dt_f/h^2 = " << fn.stiffness
+      << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << fn.jacobi_sweeps
       << " sweeps per step), Chebyshev factor ~ " << fn.chebyshev_factor << " (~" << fn.chebyshev_sweeps
       << " sweeps)\n";
   const std::string warn = fluid_stiffness_warning(s);

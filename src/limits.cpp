@@ -60,15 +60,17 @@ void check_cpu_memory(const State& s, uint64_t available) {
   for (Real L : {s.params.domain.length.x, s.params.domain.length.y, s.params.domain.length.z})
     cells *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
   const FluidParams& f = s.params.fluid;
-  const uint64_t fcells = f.enabled ? uint64_t(std::max(f.nx, 0)) * uint64_t(std::max(f.ny, 0)) * uint64_t(std::max(f.nz, 0)) : 0;
+  const uint64_t fcells =
+      f.enabled ? uint64_t(std::max(f.nx, 0)) * uint64_t(std::max(f.ny, 0)) * uint64_t(std::max(f.nz, 0)) : 0;
   const uint64_t need = cpu_backend_bytes(n, s.params.max_contacts, cells, fcells);
   if (need <= available) return;
   const uint64_t fixed = cpu_backend_bytes(0, s.params.max_contacts, cells, fcells);
   const uint64_t fit = available > fixed ? (available - fixed) / per_grain_bytes(s.params.max_contacts) : 0;
   std::ostringstream m;
   m << "not enough memory: the CPU backend needs " << gib(need) << " for " << n << " grains (max_contacts "
-    << s.params.max_contacts << ", " << cells << " contact cells" << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "")
-    << "), but only " << gib(available) << " are available: at most " << fit
+    << s.params.max_contacts << ", " << cells << " contact cells"
+    << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << "), but only " << gib(available)
+    << " are available: at most " << fit
     << " grains fit; use fewer grains, a smaller max_contacts, or a machine with more memory";
   throw RunError(m.str());
 }

@@ -46,8 +46,9 @@ int main(int argc, char** argv) {
   cmd_run->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd_run->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd_run->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
-  cmd_run->add_option("--max-wall", run.max_wall_s,
-                      "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
+  cmd_run
+      ->add_option("--max-wall", run.max_wall_s,
+                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)
       ->default_str("none");
 
@@ -61,7 +62,8 @@ int main(int argc, char** argv) {
   cmd_vtk->add_option("files", vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go")->default_str("beside each snapshot");
+  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go")
+      ->default_str("beside each snapshot");
   cmd_vtk->add_option("--jobs", vtk_conv.jobs, "snapshots converted at once (0: all CPU cores)")
       ->check(CLI::NonNegativeNumber);
   cmd_vtk->add_flag("--vtk-ascii", vtk_conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");

@@ -17,11 +17,20 @@ std::string xml_escape(const std::string& s) {
   std::string o;
   for (char c : s) {
     switch (c) {
-      case '&': o += "&amp;"; break;
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
+      case '&':
+        o += "&amp;";
+        break;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
     }
   }
   return o;
@@ -34,7 +43,8 @@ std::string xml_unescape(const std::string& s) {
       o += s[i];
       continue;
     }
-    static const std::pair<const char*, char> ents[] = {{"&amp;", '&'}, {"&lt;", '<'}, {"&gt;", '>'}, {"&quot;", '"'}, {"&apos;", '\''}};
+    static const std::pair<const char*, char> ents[] = {
+        {"&amp;", '&'}, {"&lt;", '<'}, {"&gt;", '>'}, {"&quot;", '"'}, {"&apos;", '\''}};
     bool done = false;
     for (const auto& [e, c] : ents) {
       const size_t n = std::char_traits<char>::length(e);
@@ -54,7 +64,8 @@ std::string xml_unescape(const std::string& s) {
 bool attribute(const std::string& tag, const std::string& name, std::string& value) {
   size_t pos = 0;
   while ((pos = tag.find(name, pos)) != std::string::npos) {
-    const bool starts = pos > 0 && (tag[pos - 1] == ' ' || tag[pos - 1] == '\t' || tag[pos - 1] == '\n' || tag[pos - 1] == '\r');
+    const bool starts =
+        pos > 0 && (tag[pos - 1] == ' ' || tag[pos - 1] == '\t' || tag[pos - 1] == '\n' || tag[pos - 1] == '\r');
     size_t q = pos + name.size();
     while (q < tag.size() && (tag[q] == ' ' || tag[q] == '\t')) ++q;
     if (starts && q < tag.size() && tag[q] == '=') {
@@ -110,8 +121,8 @@ void PvdSeries::write() const {
        "  <Collection>\n";
   x << std::setprecision(17);
   for (const PvdEntry& e : entries())
-    x << "    <DataSet timestep=\"" << e.time << "\" group=\"\" part=\"" << e.part << "\" file=\""
-      << xml_escape(e.file) << "\"/>\n";
+    x << "    <DataSet timestep=\"" << e.time << "\" group=\"\" part=\"" << e.part << "\" file=\"" << xml_escape(e.file)
+      << "\"/>\n";
   x << "  </Collection>\n</VTKFile>\n";
   const std::string data = x.str();
 

@@ -30,11 +30,12 @@ void print_grain_fields(std::ostream& out) {
   out << "  \"grain_fields\": [\n";
   for (size_t k = 0; k < kGrainFieldCount; ++k) {
     const GrainFieldInfo& f = kGrainFields[k];
-    out << "    {\"member\": " << quoted(f.member) << ", \"view\": " << quoted(f.view) << ", \"dtype\": "
-        << quoted(f.dtype) << ", \"unit\": " << quoted(f.unit) << ", \"section\": " << quoted(f.section)
-        << ", \"component\": " << f.comp << ", \"file\": " << quoted(file_name(f.file)) << ", \"sort\": "
-        << quoted(sort_name(f.sort)) << ", \"check\": " << quoted(check_name(f.check))
-        << ", \"quantity\": " << quoted(f.quantity) << "}" << (k + 1 < kGrainFieldCount ? "," : "") << "\n";
+    out << "    {\"member\": " << quoted(f.member) << ", \"view\": " << quoted(f.view)
+        << ", \"dtype\": " << quoted(f.dtype) << ", \"unit\": " << quoted(f.unit)
+        << ", \"section\": " << quoted(f.section) << ", \"component\": " << f.comp
+        << ", \"file\": " << quoted(file_name(f.file)) << ", \"sort\": " << quoted(sort_name(f.sort))
+        << ", \"check\": " << quoted(check_name(f.check)) << ", \"quantity\": " << quoted(f.quantity) << "}"
+        << (k + 1 < kGrainFieldCount ? "," : "") << "\n";
   }
   out << "  ],\n";
 }
@@ -50,8 +51,8 @@ void print_grain_sections(std::ostream& out) {
     std::string members;
     for (int c = 0; c < (cols ? cols : 1); ++c) members += (c ? ", " : "") + quoted(kGrainFields[k + size_t(c)].member);
     out << sep << "    {\"name\": " << quoted(f.section) << ", \"dtype\": " << quoted(f.dtype) << ", \"shape\": [\"N\""
-        << (cols ? ", " + std::to_string(cols) : std::string()) << "], \"required\": "
-        << (f.file == GrainFile::Required ? "true" : "false") << ", \"unit\": " << quoted(f.unit)
+        << (cols ? ", " + std::to_string(cols) : std::string())
+        << "], \"required\": " << (f.file == GrainFile::Required ? "true" : "false") << ", \"unit\": " << quoted(f.unit)
         << ", \"components\": [" << members << "]}";
     sep = ",\n";
   }
@@ -70,8 +71,8 @@ State state_with_every_section() {
   s.params.fluid.enabled = 1;
   s.params.fluid.nx = s.params.fluid.ny = s.params.fluid.nz = 1;
   FluidState& f = s.fluid;
-  for (auto* a : {&f.p, &f.phi, &f.dphi_dt, &f.k, &f.vx, &f.vy, &f.vz, &f.grain_fx, &f.grain_fy, &f.grain_fz,
-                  &f.grain_load})
+  for (auto* a :
+       {&f.p, &f.phi, &f.dphi_dt, &f.k, &f.vx, &f.vy, &f.vz, &f.grain_fx, &f.grain_fy, &f.grain_fz, &f.grain_load})
     a->assign(1, Real(0));
   return s;
 }

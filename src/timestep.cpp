@@ -40,9 +40,9 @@ void choose_time_step(State& s, bool force, const std::string& where) {
   }
   if (s.params.dt > Real(0.2) * tc && !force) {
     std::ostringstream m;
-    m << where << ": section 'params/dt': dt = " << s.params.dt << " s is above the stability bound 0.2*sqrt(m_min/k_max) = "
-      << Real(0.2) * tc << " s; use a smaller dt, 0 for the automatic step (" << s.time.dt_eps * tc
-      << " s), or --force";
+    m << where << ": section 'params/dt': dt = " << s.params.dt
+      << " s is above the stability bound 0.2*sqrt(m_min/k_max) = " << Real(0.2) * tc
+      << " s; use a smaller dt, 0 for the automatic step (" << s.time.dt_eps * tc << " s), or --force";
     throw InputError(m.str());
   }
 }

@@ -65,13 +65,13 @@ class Checker {
   std::string where_;
 };
 
-
 // Contact cells per axis as the backends build them (make_cell_grid: at least 2 r_max wide, at
 // most 2048 per axis); their product must fit the 32-bit cell indices.
 uint64_t contact_cells(const Domain& d, Real r_max) {
   const double width = std::max(2.0 * double(r_max), 1e-300);
   uint64_t n = 1;
-  for (Real L : {d.length.x, d.length.y, d.length.z}) n *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
+  for (Real L : {d.length.x, d.length.y, d.length.z})
+    n *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
   return n;
 }
 
@@ -147,10 +147,10 @@ void check_initial_pair_overlaps(const State& s, const Checker& c) {
     });
   }
   if (worst > double(kMaxInitialOverlap))
-    c.fail("grains/x", "grains " + std::to_string(wi) + " and " + std::to_string(wj) + " overlap by " +
-                           pct(worst) + " of the smaller radius at the start (the worst of " +
-                           std::to_string(above) + " pairs above the bound of " +
-                           pct(double(kMaxInitialOverlap)) + "): move the grains apart or shrink them (a looser initial packing)");
+    c.fail("grains/x", "grains " + std::to_string(wi) + " and " + std::to_string(wj) + " overlap by " + pct(worst) +
+                           " of the smaller radius at the start (the worst of " + std::to_string(above) +
+                           " pairs above the bound of " + pct(double(kMaxInitialOverlap)) +
+                           "): move the grains apart or shrink them (a looser initial packing)");
 }
 
 // Grain-wall overlaps of the walls active at a fresh start, relative to the grain's radius.
@@ -174,9 +174,9 @@ void check_initial_wall_overlaps(const State& s, const Checker& c) {
                  {!per[1], r - (o[1] + L[1] - g.y[i]), wall_name(kWallYMax)}};
     for (const W& w : walls)
       if (w.on && w.delta > r_min_wall_ratio * r)
-        c.fail("grains/x", "grain " + std::to_string(i) + " overlaps the " + w.name + " by " + pct(double(w.delta / r)) +
-                               " of its radius at the start (bound " + pct(double(kMaxInitialOverlap)) +
-                               "): move it away from the wall or shrink it");
+        c.fail("grains/x", "grain " + std::to_string(i) + " overlaps the " + w.name + " by " +
+                               pct(double(w.delta / r)) + " of its radius at the start (bound " +
+                               pct(double(kMaxInitialOverlap)) + "): move it away from the wall or shrink it");
   }
 }
 
@@ -225,8 +225,8 @@ void check_material_domain(const SimParams& p, const Checker& c) {
   const Real L[3] = {d.length.x, d.length.y, d.length.z};
   for (int a = 0; a < 3; ++a)
     if (!std::isfinite(L[a]) || !(L[a] > 0))
-      c.fail("domain/length", std::string("length along ") + "xyz"[a] + " is " + num(L[a]) +
-                                  " m (must be finite and > 0)");
+      c.fail("domain/length",
+             std::string("length along ") + "xyz"[a] + " is " + num(L[a]) + " m (must be finite and > 0)");
   c.flag01("domain/periodic", d.periodic_x);
   c.flag01("domain/periodic", d.periodic_y);
   c.vec_finite("gravity", p.gravity);
@@ -248,8 +248,8 @@ void check_walls(const SimParams& p, const Checker& c) {
   if (w.mode == int32_t(TopWallMode::kStress) && !(w.mass > 0))
     c.fail("walls/top/mass", "mass " + num(w.mass) + " kg with a stress-controlled top wall (must be > 0)");
   if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > p.domain.origin.z))
-    c.fail("walls/top/z", "top wall at z = " + num(w.z) + " m is not above the domain bottom z = " +
-                              num(p.domain.origin.z) + " m");
+    c.fail("walls/top/z",
+           "top wall at z = " + num(w.z) + " m is not above the domain bottom z = " + num(p.domain.origin.z) + " m");
 }
 
 void check_profile(const SimParams& p, const Checker& c) {
@@ -258,7 +258,8 @@ void check_profile(const SimParams& p, const Checker& c) {
   if (pr.n < 0 || pr.n > kMaxProfilePoints)
     c.fail("profile/y", "has " + std::to_string(pr.n) + " points (at most " + std::to_string(kMaxProfilePoints) + ")");
   for (int k = 0; k < pr.n; ++k) {
-    if (!std::isfinite(pr.y[k])) c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(pr.y[k]) + " m (must be finite)");
+    if (!std::isfinite(pr.y[k]))
+      c.fail("profile/y", "point " + std::to_string(k) + " has y = " + num(pr.y[k]) + " m (must be finite)");
     if (!std::isfinite(pr.vx[k]))
       c.fail("profile/vx", "point " + std::to_string(k) + " has vx = " + num(pr.vx[k]) + " m/s (must be finite)");
     if (pr.y[k] < d.origin.y || pr.y[k] > d.origin.y + d.length.y)
@@ -320,7 +321,7 @@ void check_grain_values(const GrainArrays& g, const Checker& c) {
       std::string v = q.f->comp < 0 ? "" : "(";
       for (int k = 0; k < q.n; ++k) v += (k ? ", " : "") + num((*q.col[k])[i]);
       c.fail(q.f->section, "grain " + std::to_string(i) + " has " + q.f->quantity + " " + v +
-                                 (q.f->comp < 0 ? " " : ") ") + q.f->unit + " (must be finite)");
+                               (q.f->comp < 0 ? " " : ") ") + q.f->unit + " (must be finite)");
     }
 }
 
@@ -370,12 +371,12 @@ void check_history(const State& s, const Checker& c) {
       c.fail("history/offset", "offsets are not monotone: grain " + std::to_string(i) + " has offsets " +
                                    std::to_string(b) + " .. " + std::to_string(e));
     if (e > m)
-      c.fail("history/offset", "grain " + std::to_string(i) + " ends at offset " + std::to_string(e) +
-                                   ", beyond the " + std::to_string(m) + " entries of history/partner");
+      c.fail("history/offset", "grain " + std::to_string(i) + " ends at offset " + std::to_string(e) + ", beyond the " +
+                                   std::to_string(m) + " entries of history/partner");
     if (e - b > uint64_t(s.params.max_contacts))
-      c.fail("history/offset", "grain " + std::to_string(i) + " has " + std::to_string(e - b) +
-                                   " history entries, more than params/max_contacts = " +
-                                   std::to_string(s.params.max_contacts));
+      c.fail("history/offset",
+             "grain " + std::to_string(i) + " has " + std::to_string(e - b) +
+                 " history entries, more than params/max_contacts = " + std::to_string(s.params.max_contacts));
     for (uint64_t k = b; k < e; ++k) {
       const uint32_t q = h.partner[k];
       const bool grain = q < n && q != i;
@@ -386,8 +387,7 @@ void check_history(const State& s, const Checker& c) {
                                       " or a wall code " + std::to_string(kWallPartnerBase) + "+0.." +
                                       std::to_string(kMaxWalls - 1) + ")");
       if (!std::isfinite(h.dx[k]) || !std::isfinite(h.dy[k]) || !std::isfinite(h.dz[k]))
-        c.fail("history/delta_t", "entry " + std::to_string(k) + " of grain " + std::to_string(i) +
-                                      " is not finite");
+        c.fail("history/delta_t", "entry " + std::to_string(k) + " of grain " + std::to_string(i) + " is not finite");
     }
   }
   if (h.offset[n] != m)
@@ -400,8 +400,8 @@ void check_history(const State& s, const Checker& c) {
 bool valid_simulation_name(const std::string& name) {
   if (name.empty() || name.size() > kMaxNameLength || name == "." || name == "..") return false;
   for (char c : name) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
-                    c == '_' || c == '-';
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
     if (!ok) return false;
   }
   return true;

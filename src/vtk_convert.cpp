@@ -23,8 +23,7 @@ int64_t snapshot_index(const std::string& path, const State& s) {
   if (std::regex_search(base, m, re)) {
     try {
       return std::stoll(m[1].str());
-    } catch (const std::exception&) {
-    }
+    } catch (const std::exception&) {}
   }
   return std::max<int64_t>(0, s.time.file_index - 1);
 }

@@ -21,7 +21,8 @@ std::vector<double> interleave(const std::vector<Real>& x, const std::vector<Rea
   std::vector<double> o;
   if (x.size() != y.size() || x.size() != z.size()) return o;
   o.resize(3 * x.size());
-  for (size_t i = 0; i < x.size(); ++i) o[3 * i] = double(x[i]), o[3 * i + 1] = double(y[i]), o[3 * i + 2] = double(z[i]);
+  for (size_t i = 0; i < x.size(); ++i)
+    o[3 * i] = double(x[i]), o[3 * i + 1] = double(y[i]), o[3 * i + 2] = double(z[i]);
   return o;
 }
 
@@ -53,7 +54,8 @@ bool make_fluid_frame(const State& s, FluidFrame& out) {
 
   const GrainArrays& gr = s.grains;
   const size_t n = gr.size();
-  if (s.fluid.grain_fx.size() == n) out.grain_fluid_force = interleave(s.fluid.grain_fx, s.fluid.grain_fy, s.fluid.grain_fz);
+  if (s.fluid.grain_fx.size() == n)
+    out.grain_fluid_force = interleave(s.fluid.grain_fx, s.fluid.grain_fy, s.fluid.grain_fz);
   if (d.stability.size() == n) out.grain_stability_ratio = to_double(d.stability);
   out.grain_pressure.resize(n);
   for (size_t i = 0; i < n; ++i) {

@@ -269,7 +269,7 @@ void write_walls_vtp(const State& s, const std::string& path, const VtkOptions& 
   auto stress = vtkSmartPointer<vtkDoubleArray>::New();
   stress->SetName("normal_stress");  // the top wall's prescribed stress (stress mode), Pa; 0 elsewhere
   auto force = vtkSmartPointer<vtkDoubleArray>::New();
-  force->SetName("grain_force_z");   // z-force of the grains on the top wall, N; 0 elsewhere
+  force->SetName("grain_force_z");  // z-force of the grains on the top wall, N; 0 elsewhere
 
   for (int k = 0; k < kMaxWalls; ++k) {
     const Plane& pl = ws.plane[k];
@@ -312,9 +312,9 @@ void write_walls_vtp(const State& s, const std::string& path, const VtkOptions& 
   poly->SetPoints(points);
   poly->SetPolys(polys);
   vtkCellData* cd = poly->GetCellData();
-  for (vtkDataArray* a : {static_cast<vtkDataArray*>(index), static_cast<vtkDataArray*>(normal),
-                          static_cast<vtkDataArray*>(velocity), static_cast<vtkDataArray*>(stress),
-                          static_cast<vtkDataArray*>(force)})
+  for (vtkDataArray* a :
+       {static_cast<vtkDataArray*>(index), static_cast<vtkDataArray*>(normal), static_cast<vtkDataArray*>(velocity),
+        static_cast<vtkDataArray*>(stress), static_cast<vtkDataArray*>(force)})
     cd->AddArray(a);
   add_time(poly, double(s.time.t));
 

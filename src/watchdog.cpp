@@ -133,8 +133,7 @@ std::string watchdog_message(const WatchdogReport& r, const SimParams& p) {
       m << "watchdog: " << grain() << " overlaps "
         << (is_wall_partner(r.partner) ? std::string("the ") + wall_name(int32_t(r.partner - kWallPartnerBase))
                                        : "grain " + std::to_string(r.partner))
-        << " by "
-        << r.value << " of the smaller radius (limit " << r.limit << ")" << at << r.t
+        << " by " << r.value << " of the smaller radius (limit " << r.limit << ")" << at << r.t
         << " s): likely causes: a material stiffness E too low for the load (E = " << p.material.E
         << " Pa), a time step too large (dt = " << p.dt << " s), or initial overlaps";
       break;

@@ -172,7 +172,8 @@ inline void lattice_porosity(const std::string& backend) {
       const size_t q = size_t(k) * 16 + size_t(c);
       EXPECT_NEAR(double(out.fluid.phi[q]), expect, test::roundoff(1e-12)) << "cell " << q;
       const double phi = double(out.fluid.phi[q]);
-      EXPECT_NEAR(double(out.fluid.k[q]), 1e-10 * phi * phi * phi / ((1 - phi) * (1 - phi)), test::roundoff(1e-12) * 1e-10);
+      EXPECT_NEAR(double(out.fluid.k[q]), 1e-10 * phi * phi * phi / ((1 - phi) * (1 - phi)),
+                  test::roundoff(1e-12) * 1e-10);
     }
   for (size_t q = 0; q < out.fluid.phi.size(); ++q) {
     EXPECT_NEAR(double(out.fluid.vx[q]), double(vel.x), test::roundoff(1e-14)) << q;
@@ -203,7 +204,7 @@ inline void seepage_force(const std::string& backend) {
   s.grains.resize(0);
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> ux(0, 0.1), uy(0, 0.08), uz(0.0, 0.12);
-  for (int i = 0; i < 12; ++i) {  // sparse: no two touch (r = 1 mm)
+  for (int i = 0; i < 12; ++i) {                         // sparse: no two touch (r = 1 mm)
     const double z = uz(rng), y = uy(rng), x = ux(rng);  // a fixed order (see test::v3_draw)
     test::add_grain(s, v3(x, y, z), Real(0.001) * Real(1 + 0.1 * i), {0, 0, 0}, kFlagFixed);
   }
@@ -329,8 +330,7 @@ inline void mobilisation_threshold(const std::string& backend) {
     s.params.bottom_wall = 1;
     s.params.top.mode = int32_t(TopWallMode::kFixed);
     s.params.top.z = Real(2 * r - 6e-5);  // ~3e-5 m overlap at each plane: N ~ 1 N, ~10 grain weights
-    for (int i = 0; i < 4; ++i)
-      test::add_grain(s, v3((i + 0.5) * h, (i % 3 + 0.5) * h, r - 3e-5), Real(r));
+    for (int i = 0; i < 4; ++i) test::add_grain(s, v3((i + 0.5) * h, (i % 3 + 0.5) * h, r - 3e-5), Real(r));
     FluidParams& f = s.params.fluid;
     f.enabled = 1;
     f.nx = 4, f.ny = 3, f.nz = 3;
@@ -355,7 +355,7 @@ inline void mobilisation_threshold(const std::string& backend) {
   for (const double ratio : {0.97, 1.03}) {
     b->upload(s);
     SimParams p = s.params;
-    for (int k = 1; k <= 50; ++k) {  // ramp to ratio * G* in 50 steps of 0.02 G* ratio
+    for (int k = 1; k <= 50; ++k) {                     // ramp to ratio * G* in 50 steps of 0.02 G* ratio
       p.fluid.grad_x = Real(-ratio * g_star * k / 50);  // -G: the seepage force -V G points along +x
       b->set_params(p);
       b->advance(40);

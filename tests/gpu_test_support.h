@@ -25,8 +25,8 @@ constexpr double kRoundOff = sizeof(Real) == 8 ? 1e-12 : 2e-4;
 
 }  // namespace tillsim::test
 
-#define TILLSIM_REQUIRE_GPU()                                                          \
-  do {                                                                                 \
-    std::string why_;                                                                  \
+#define TILLSIM_REQUIRE_GPU()                                                           \
+  do {                                                                                  \
+    std::string why_;                                                                   \
     if (!::tillsim::test::gpu_usable(&why_)) GTEST_SKIP() << "no usable GPU: " << why_; \
   } while (0)

@@ -16,12 +16,12 @@ namespace tillsim::test {
 
 // Parts of a state that expect_states_equal compares (bits of a mask).
 enum StatePart : unsigned {
-  kGrainsPart = 1,    // every grain field of the table
-  kHistoryPart = 2,   // the tangential contact history
-  kTopWallPart = 4,   // the top wall's mode and state (params.top)
-  kClockPart = 8,     // time.t and time.step
-  kFluidPart = 16,    // every fluid array (empty without the fluid) and the unconverged count
-  kSetupPart = 32,    // name, seed, the other parameters, time settings, stop criterion
+  kGrainsPart = 1,   // every grain field of the table
+  kHistoryPart = 2,  // the tangential contact history
+  kTopWallPart = 4,  // the top wall's mode and state (params.top)
+  kClockPart = 8,    // time.t and time.step
+  kFluidPart = 16,   // every fluid array (empty without the fluid) and the unconverged count
+  kSetupPart = 32,   // name, seed, the other parameters, time settings, stop criterion
 };
 // What a run changes: the parts a backend or a restart must reproduce exactly.
 constexpr unsigned kRunParts = kGrainsPart | kHistoryPart | kTopWallPart | kClockPart | kFluidPart;
@@ -69,10 +69,10 @@ inline void expect_top_wall_equal(const TopWall& p, const TopWall& q, const std:
 }
 
 inline void expect_fluid_equal(const FluidState& a, const FluidState& b, const std::string& what) {
-  const std::vector<Real> FluidState::*fields[] = {
-      &FluidState::p,  &FluidState::phi,      &FluidState::dphi_dt,  &FluidState::k,        &FluidState::vx,
-      &FluidState::vy, &FluidState::vz,       &FluidState::grain_fx, &FluidState::grain_fy, &FluidState::grain_fz,
-      &FluidState::grain_load};
+  const std::vector<Real> FluidState::*fields[] = {&FluidState::p,        &FluidState::phi,       &FluidState::dphi_dt,
+                                                   &FluidState::k,        &FluidState::vx,        &FluidState::vy,
+                                                   &FluidState::vz,       &FluidState::grain_fx,  &FluidState::grain_fy,
+                                                   &FluidState::grain_fz, &FluidState::grain_load};
   for (size_t f = 0; f < sizeof(fields) / sizeof(fields[0]); ++f)
     EXPECT_TRUE(same_bits(a.*fields[f], b.*fields[f])) << what << ": fluid field " << f;
   EXPECT_EQ(a.unconverged, b.unconverged) << what << ": unconverged fluid steps";

@@ -19,9 +19,7 @@ class Conformance : public ::testing::TestWithParam<std::string> {
   const std::string& backend() const { return GetParam(); }
 };
 
-TEST_P(Conformance, NameMatches) {
-  EXPECT_EQ(test::make_backend_of(backend())->name(), test::backend_of(backend()));
-}
+TEST_P(Conformance, NameMatches) { EXPECT_EQ(test::make_backend_of(backend())->name(), test::backend_of(backend())); }
 
 TEST_P(Conformance, RestingGrainCarriesItsWeight) { conformance::resting_grain(backend()); }
 

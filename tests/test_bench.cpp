@@ -28,8 +28,9 @@ BenchOptions small() {
 TEST(Bench, DryRunPrintsItsFiguresAndAboutSixContactsPerGrain) {
   const std::string t = bench_output(small());
   std::smatch m;
-  ASSERT_TRUE(std::regex_search(t, m, std::regex("BENCH cpu (double|float) grains=(\\d+) steps=5 us_per_step=([0-9.]+) "
-                                                 "grain_steps_per_s=([0-9.e+]+) .* fluid=no sweeps=0")))
+  ASSERT_TRUE(std::regex_search(t, m,
+                                std::regex("BENCH cpu (double|float) grains=(\\d+) steps=5 us_per_step=([0-9.]+) "
+                                           "grain_steps_per_s=([0-9.e+]+) .* fluid=no sweeps=0")))
       << t;
   EXPECT_EQ(std::stoi(m[2]), 512);  // 8 x 8 x 8: the lattice the request rounds to
   EXPECT_GT(std::stod(m[3]), 0.0);

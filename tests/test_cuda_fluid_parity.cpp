@@ -1,4 +1,4 @@
-// CPU-GPU parity of the pore-pressure stage (issue 4), run on a real GPU (every case skips
+// CPU-GPU parity of the pore-pressure stage, run on a real GPU (every case skips
 // without one): pressure, porosity fields and fluid forces after upload, one and many coupled
 // steps; the same Jacobi sweep counts and the same non-convergence error; bitwise reproducible GPU
 // runs with the fluid on. The verification cases themselves (Terzaghi, steady state, lattice
@@ -73,7 +73,8 @@ void expect_fluid_close(const State& c, const State& g, double tol, const std::s
   const double e_k = group_error({&a.k}, {&b.k});
   const double e_v = group_error({&a.vx, &a.vy, &a.vz}, {&b.vx, &b.vy, &b.vz});
   const double e_ff = group_error({&a.grain_fx, &a.grain_fy, &a.grain_fz}, {&b.grain_fx, &b.grain_fy, &b.grain_fz});
-  const double e_f = group_error({&c.grains.fx, &c.grains.fy, &c.grains.fz}, {&g.grains.fx, &g.grains.fy, &g.grains.fz});
+  const double e_f =
+      group_error({&c.grains.fx, &c.grains.fy, &c.grains.fz}, {&g.grains.fx, &g.grains.fy, &g.grains.fz});
   const double e_x = group_error({&c.grains.x, &c.grains.y, &c.grains.z}, {&g.grains.x, &g.grains.y, &g.grains.z});
   const bool bits = a.p == b.p && a.phi == b.phi && a.grain_fz == b.grain_fz && c.grains.fz == g.grains.fz;
   std::cout << "[fluid parity " << when << "] relative max error: p " << e_p << ", phi " << e_phi << ", dphi/dt "
@@ -137,18 +138,19 @@ State coupled(int32_t n_dem, bool smooth) {
 
 TEST(CudaFluidParity, CoupledPackingAfterUploadAndOneStep) {
   TILLSIM_REQUIRE_GPU();
-  for (int32_t n_dem : {1, 3}) for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
-    State s = coupled(n_dem, true);
-    s.params.fluid.solver = int32_t(solver);
-    const std::string tag = "n_dem " + std::to_string(n_dem) + ", " + fluid_solver_name(solver);
-    const Pair up = run_both(s, 0);  // priming at step 0: porosity of the packing, forces F(0)
-    expect_fluid_close(up.cpu, up.gpu, kRoundOff, tag + ", after upload");
-    const Pair one = run_both(s, n_dem);  // one grain step (n_dem 1) or one full fluid period
-    expect_fluid_close(one.cpu, one.gpu, kRoundOff, tag + ", after one fluid step");
-    expect_same_solver_history(one, tag + ", one fluid step", true);
-    EXPECT_EQ(one.st_gpu.fluid_steps, 1) << tag;
-    EXPECT_GT(one.st_gpu.fluid_iterations, 0) << tag;
-  }
+  for (int32_t n_dem : {1, 3})
+    for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+      State s = coupled(n_dem, true);
+      s.params.fluid.solver = int32_t(solver);
+      const std::string tag = "n_dem " + std::to_string(n_dem) + ", " + fluid_solver_name(solver);
+      const Pair up = run_both(s, 0);  // priming at step 0: porosity of the packing, forces F(0)
+      expect_fluid_close(up.cpu, up.gpu, kRoundOff, tag + ", after upload");
+      const Pair one = run_both(s, n_dem);  // one grain step (n_dem 1) or one full fluid period
+      expect_fluid_close(one.cpu, one.gpu, kRoundOff, tag + ", after one fluid step");
+      expect_same_solver_history(one, tag + ", one fluid step", true);
+      EXPECT_EQ(one.st_gpu.fluid_steps, 1) << tag;
+      EXPECT_GT(one.st_gpu.fluid_iterations, 0) << tag;
+    }
 }
 
 TEST(CudaFluidParity, CoupledPackingAfterManySteps) {
@@ -208,9 +210,8 @@ TEST_P(CudaFluidSolverParity, RigidFrameManyStepsAndSweepCounts) {
   EXPECT_EQ(c->status().fluid_unconverged_total, g->status().fluid_unconverged_total);
 }
 INSTANTIATE_TEST_SUITE_P(Solvers, CudaFluidSolverParity,
-                         ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev), [](const auto& param_info) {
-                           return std::string(fluid_solver_name(param_info.param));
-                         });
+                         ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),
+                         [](const auto& param_info) { return std::string(fluid_solver_name(param_info.param)); });
 
 // max_iter too small: the same counts after each advance and the same RunError text.
 TEST(CudaFluidParity, NonConvergenceCountsAndMessageMatchTheCpu) {
@@ -295,8 +296,8 @@ void frame_paths_equal_the_cpu(int nx, int ny, int nz, std::initializer_list<con
       f.max_iter = max_iter;
       f.max_unconverged = 1000;
       s.params.dt = Real(5.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
-      const std::string tag = std::to_string(nx * ny * nz) + " cells, " + fluid_solver_name(solver) +
-                              ", max_iter " + std::to_string(max_iter);
+      const std::string tag = std::to_string(nx * ny * nz) + " cells, " + fluid_solver_name(solver) + ", max_iter " +
+                              std::to_string(max_iter);
       auto c = make_backend("cpu");
       const State oc = run(*c, s, 5);
       const BackendStatus sc = c->status();

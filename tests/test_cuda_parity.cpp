@@ -27,7 +27,6 @@
 namespace tillsim::test {
 namespace {
 
-
 // A random polydisperse packing (radii r0 * [0.8, 1.0]) on a jittered lattice: a FIXED bottom
 // layer on the bottom plane, a DRIVEN top layer under a stress-controlled top wall, random
 // velocities; x periodic, y periodic or bounded by side walls.

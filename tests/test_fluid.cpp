@@ -44,7 +44,9 @@ TEST_P(Fluid, SeepageForceAndBuoyancy) { fluid_test::seepage_force(GetParam()); 
 TEST_P(Fluid, NonConvergenceReportedThenStops) { fluid_test::nonconvergence_stops(GetParam()); }
 TEST_P(Fluid, NaNFieldIsNeverConverged) { fluid_test::nan_field_not_converged(GetParam()); }
 TEST_P(Fluid, CoupledRestartEqualsUninterruptedRun) { fluid_test::coupled_restart(GetParam()); }
-TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) { fluid_test::mobilisation_threshold(GetParam()); }
+TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) {
+  fluid_test::mobilisation_threshold(GetParam());
+}
 
 INSTANTIATE_TEST_SUITE_P(Backends, Fluid, ::testing::Values(std::string("cpu"), std::string("cuda")),
                          [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
@@ -79,7 +81,8 @@ TEST(FluidPhysics, InterpolationIsTheTransposeOfTheWeights) {
         Real iw = 0;
         if (i == i0) iw += Real(1) - w;
         if (i == i1) iw += w;
-        EXPECT_NEAR(double(hw), double(iw), test::roundoff(1e-12)) << "x " << x << " cell " << i << " periodic " << periodic;
+        EXPECT_NEAR(double(hw), double(iw), test::roundoff(1e-12))
+            << "x " << x << " cell " << i << " periodic " << periodic;
       }
     }
 }
@@ -215,9 +218,7 @@ TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
   }
 }
 INSTANTIATE_TEST_SUITE_P(Solvers, FluidSolverP, ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),
-                         [](const auto& param_info) {
-                           return std::string(fluid_solver_name(param_info.param));
-                         });
+                         [](const auto& param_info) { return std::string(fluid_solver_name(param_info.param)); });
 
 // Chebyshev takes far fewer sweeps than Jacobi on a stiff step (D dt/h^2 = 20), to the same answer.
 TEST(FluidSolver, ChebyshevNeedsFarFewerSweepsThanJacobi) {

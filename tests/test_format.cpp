@@ -29,7 +29,8 @@ std::string temp_path(const std::string& leaf) {
   std::string dir = ::testing::TempDir();
   if (dir.empty() || dir.back() != '/') dir += '/';
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  return dir + "tillsim_fmt_" + std::to_string(::getpid()) + "_" + info->test_suite_name() + "_" + info->name() + "_" + leaf;
+  return dir + "tillsim_fmt_" + std::to_string(::getpid()) + "_" + info->test_suite_name() + "_" + info->name() + "_" +
+         leaf;
 }
 
 std::vector<unsigned char> slurp(const std::string& path) {
@@ -119,8 +120,8 @@ State random_state(size_t n, uint64_t seed) {
     g.y[i] = o.y + L.y * Real(u(rng));
     g.z[i] = o.z + L.z * Real(u(rng));
     g.radius[i] = Real(0.005 + 0.01 * u(rng));
-    for (auto* a : {&g.vx, &g.vy, &g.vz, &g.wx, &g.wy, &g.wz, &g.ax, &g.ay, &g.az, &g.fx, &g.fy, &g.fz, &g.tx,
-                    &g.ty, &g.tz})
+    for (auto* a :
+         {&g.vx, &g.vy, &g.vz, &g.wx, &g.wy, &g.wz, &g.ax, &g.ay, &g.az, &g.fx, &g.fy, &g.fz, &g.tx, &g.ty, &g.tz})
       (*a)[i] = any();
     g.flags[i] = uint32_t(rng() % 4);
     g.n_contacts[i] = uint32_t(rng() % 30);
@@ -403,9 +404,7 @@ TEST_F(FormatDamage, UnknownDtypeCode) {
   expect_read_error(path, {"section 'material/E'", "dtype code 99"});
 }
 
-TEST_F(FormatDamage, MissingFile) {
-  expect_read_error(path + ".nope", {"cannot open"});
-}
+TEST_F(FormatDamage, MissingFile) { expect_read_error(path + ".nope", {"cannot open"}); }
 
 // --------------------------------------------------------------------------------------------
 // Inconsistent counts, dtype and shape mismatches (decoder)

@@ -23,7 +23,11 @@ struct Table {
   std::vector<uint32_t> partner;
   std::vector<Real> dx, dy, dz;
   Table(uint32_t n_, uint32_t maxc_)
-      : n(n_), maxc(maxc_), partner(size_t(n_) * maxc_, 0xABCDu), dx(partner.size(), -7), dy(partner.size(), -7),
+      : n(n_),
+        maxc(maxc_),
+        partner(size_t(n_) * maxc_, 0xABCDu),
+        dx(partner.size(), -7),
+        dy(partner.size(), -7),
         dz(partner.size(), -7) {}
   GrainView view() {
     GrainView g{};

@@ -19,7 +19,8 @@ CellGrid grid_of(int32_t nx, int32_t ny, int32_t nz, int32_t px, int32_t py) {
 
 std::vector<uint32_t> walk(const CellGrid& g, int32_t cx, int32_t cy, int32_t cz) {
   std::vector<uint32_t> cells;
-  for_each_neighbour(g, cx, cy, cz, [&](int32_t ix, int32_t iy, int32_t iz) { cells.push_back(cell_index(ix, iy, iz, g)); });
+  for_each_neighbour(g, cx, cy, cz,
+                     [&](int32_t ix, int32_t iy, int32_t iz) { cells.push_back(cell_index(ix, iy, iz, g)); });
   return cells;
 }
 

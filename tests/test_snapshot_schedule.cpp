@@ -28,7 +28,8 @@ State falling_grains() {  // eight grains falling onto the bottom plane
   s.params.bottom_wall = 1;
   for (int k = 0; k < 2; ++k)
     for (int j = 0; j < 2; ++j)
-      for (int i = 0; i < 2; ++i) test::add_grain(s, test::v3((4 * i + 2) * r, (4 * j + 2) * r, (3 * k + 1.5) * r), Real(r));
+      for (int i = 0; i < 2; ++i)
+        test::add_grain(s, test::v3((4 * i + 2) * r, (4 * j + 2) * r, (3 * k + 1.5) * r), Real(r));
   s.params.dt = Real(0.07) * test::time_scale(s);
   s.name = "sched";
   return s;

@@ -84,7 +84,8 @@ State loaded_column(double rate, double hold) {
   s.params.bottom_wall = 1;
   for (int k = 0; k < 4; ++k)
     for (int j = 0; j < 4; ++j)
-      for (int i = 0; i < 4; ++i) test::add_grain(s, test::v3((2 * i + 1) * r, (2 * j + 1) * r, (2 * k + 1) * r), Real(r));
+      for (int i = 0; i < 4; ++i)
+        test::add_grain(s, test::v3((2 * i + 1) * r, (2 * j + 1) * r, (2 * k + 1) * r), Real(r));
   const double m = double(test::mass_of(s, 0));
   s.params.top.mode = int32_t(TopWallMode::kStress);
   s.params.top.z = Real(8 * r);

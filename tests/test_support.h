@@ -156,11 +156,11 @@ inline void load_packing_top(State& s, Real r0, Real spacing) {
 // profile; x periodic, y periodic or bounded by side walls.
 struct LatticePacking {
   int nx = 6, ny = 6, nz = 5;
-  double spacing = 2;        // lattice step, r0
+  double spacing = 2;  // lattice step, r0
   double radius0 = 1, radius_span = 0.02;
-  double jitter = 0.03;      // horizontal jitter, lattice steps
-  double layer_step = 0.99;  // vertical step between layers, lattice steps (< 1: initial overlaps)
-  bool fixed_bottom = false; // the bottom layer FIXED
+  double jitter = 0.03;       // horizontal jitter, lattice steps
+  double layer_step = 0.99;   // vertical step between layers, lattice steps (< 1: initial overlaps)
+  bool fixed_bottom = false;  // the bottom layer FIXED
   bool periodic_y = true;
 };
 
@@ -182,8 +182,7 @@ inline State lattice_packing(uint64_t seed, const LatticePacking& o) {
       for (int i = 0; i < nx; ++i) {
         const Real r = r0 * Real(o.radius0 + o.radius_span * u(rng));
         const Vec3 x{(i + Real(0.5) + Real(o.jitter) * Real(u(rng))) * spacing,
-                     (j + Real(0.5) + Real(o.jitter) * Real(u(rng))) * spacing,
-                     r0 + k * spacing * Real(o.layer_step)};
+                     (j + Real(0.5) + Real(o.jitter) * Real(u(rng))) * spacing, r0 + k * spacing * Real(o.layer_step)};
         const Vec3 v{Real(0.05 * u(rng)), Real(0.05 * u(rng)), Real(0.05 * u(rng))};
         const Vec3 w{Real(2 * u(rng)), Real(2 * u(rng)), Real(2 * u(rng))};
         const uint32_t flags = k == 0 && o.fixed_bottom ? kFlagFixed : (k == nz - 1 ? kFlagDriven : kFlagFree);

@@ -90,7 +90,8 @@ std::vector<Rule> rules() {
       {"StepNegative", "time/step", "must be >= 0", [](S s) { s.time.step = -3; }},
       {"FileIndexNegative", "time/file_index", "must be >= 0", [](S s) { s.time.file_index = -1; }},
       {"DtNegative", "params/dt", "0 means automatic", [](S s) { s.params.dt = -1e-6; }},
-      {"DtLongerThanFileDt", "params/dt", "longer than the snapshot interval", [](S s) { s.time.file_dt = s.params.dt / 2; }},
+      {"DtLongerThanFileDt", "params/dt", "longer than the snapshot interval",
+       [](S s) { s.time.file_dt = s.params.dt / 2; }},
       {"TooManySteps", "time/t_end", "more than 9e15 steps", [](S s) { s.time.t_end = Real(1e30); }},
       {"MaxContactsZero", "params/max_contacts", "must be 1..256", [](S s) { s.params.max_contacts = 0; }},
       {"MaxContactsHuge", "params/max_contacts", "must be 1..256", [](S s) { s.params.max_contacts = 300; }},
@@ -113,7 +114,8 @@ std::vector<Rule> rules() {
       {"TopWallZNaN", "walls/top/z", "is not finite", [](S s) { s.params.top.z = kNaN; }},
       {"TopWallVelocityInf", "walls/top/vz", "is not finite", [](S s) { s.params.top.vz = kInf; }},
       {"TopWallMassZero", "walls/top/mass", "must be > 0", [](S s) { s.params.top.mass = 0; }},
-      {"TopWallBelowBottom", "walls/top/z", "is not above the domain bottom", [](S s) { s.params.top.z = Real(-0.01); }},
+      {"TopWallBelowBottom", "walls/top/z", "is not above the domain bottom",
+       [](S s) { s.params.top.z = Real(-0.01); }},
       {"TopWallStressNaN", "walls/top/sigma0", "is not finite", [](S s) { s.params.top.sigma0 = kNaN; }},
       {"ProfileYNaN", "profile/y", "must be finite", [](S s) { s.params.profile.y[1] = kNaN; }},
       {"ProfileVxInf", "profile/vx", "must be finite", [](S s) { s.params.profile.vx[0] = kInf; }},
@@ -138,26 +140,33 @@ std::vector<Rule> rules() {
       {"InitialOverlapWorstPair", "grains/x", "grains 0 and 1 overlap by 20% of the smaller radius",
        [](S s) {
          s.grains.x[1] = s.grains.x[0] + Real(0.018);  // 0.002 m = 20% of r
-         s.grains.x[2] = s.grains.x[0] + Real(0.05);    // (and no new overlap with grain 2)
+         s.grains.x[2] = s.grains.x[0] + Real(0.05);   // (and no new overlap with grain 2)
        }},
-      {"InitialOverlapWithWall", "grains/x", "grain 6 overlaps the bottom wall", [](S s) { s.grains.z[6] = Real(0.009); }},
+      {"InitialOverlapWithWall", "grains/x", "grain 6 overlaps the bottom wall",
+       [](S s) { s.grains.z[6] = Real(0.009); }},
       {"HistoryOffsetsNotMonotone", "history/offset", "not monotone",
        [](S s) { s.history.offset[1] = 3, s.history.offset[2] = 2, s.history.partner[2] = 5; }},
-      {"HistoryTooManyPerGrain", "history/offset", "more than params/max_contacts", [](S s) { s.params.max_contacts = 1; }},
-      {"HistoryPartnerOutOfRange", "history/partner", "must be another grain id", [](S s) { s.history.partner[0] = 99; }},
+      {"HistoryTooManyPerGrain", "history/offset", "more than params/max_contacts",
+       [](S s) { s.params.max_contacts = 1; }},
+      {"HistoryPartnerOutOfRange", "history/partner", "must be another grain id",
+       [](S s) { s.history.partner[0] = 99; }},
       {"HistoryPartnerItself", "history/partner", "must be another grain id", [](S s) { s.history.partner[0] = 0; }},
       {"HistoryDeltaNaN", "history/delta_t", "is not finite", [](S s) { s.history.dy[2] = kNaN; }},
-      {"DtAboveStabilityBound", "params/dt", "stability bound", [](S s) { s.params.dt = Real(0.5) * test::time_scale(s); },
+      {"DtAboveStabilityBound", "params/dt", "stability bound",
+       [](S s) { s.params.dt = Real(0.5) * test::time_scale(s); }, true},
+      {"DtEpsAboveStabilityBound", "time/dt_eps", "dt_eps <= 0.2", [](S s) { s.params.dt = 0, s.time.dt_eps = 0.5; },
        true},
-      {"DtEpsAboveStabilityBound", "time/dt_eps", "dt_eps <= 0.2", [](S s) { s.params.dt = 0, s.time.dt_eps = 0.5; }, true},
-      {"FluidEnabledNotBoolean", "fluid/enabled", "must be 0 or 1", [](S s) { enable_fluid(s), s.params.fluid.enabled = 2; }},
+      {"FluidEnabledNotBoolean", "fluid/enabled", "must be 0 or 1",
+       [](S s) { enable_fluid(s), s.params.fluid.enabled = 2; }},
       {"FluidGridTooFewCells", "fluid/grid", "at least 3 cells", [](S s) { enable_fluid(s), s.params.fluid.ny = 2; }},
       {"FluidCellsSmallerThanGrains", "fluid/grid", "smaller than the largest grain diameter",
        [](S s) { enable_fluid(s), s.params.fluid.nz = 40; }},
-      {"FluidViscosityZero", "fluid/eta", "must be finite and > 0", [](S s) { enable_fluid(s), s.params.fluid.eta = 0; }},
+      {"FluidViscosityZero", "fluid/eta", "must be finite and > 0",
+       [](S s) { enable_fluid(s), s.params.fluid.eta = 0; }},
       {"FluidPorosityClamp", "fluid/phi_min", "0 < phi_min < phi_max < 1",
        [](S s) { enable_fluid(s), s.params.fluid.phi_min = Real(0.95); }},
-      {"FluidSideBcUnknown", "fluid/side_bc", "must be 0 or 1", [](S s) { enable_fluid(s), s.params.fluid.side_bc_x = 2; }},
+      {"FluidSideBcUnknown", "fluid/side_bc", "must be 0 or 1",
+       [](S s) { enable_fluid(s), s.params.fluid.side_bc_x = 2; }},
       {"FluidNDemZero", "fluid/n_dem", "must be >= 1", [](S s) { enable_fluid(s), s.params.fluid.n_dem = 0; }},
   };
 }
@@ -212,9 +221,9 @@ TEST(ValidationTableBase, ValidStateIsAcceptedEverywhere) {
   State fl = s;
   enable_fluid(fl);
   EXPECT_NO_THROW(validate_state(fl, "base+fluid"));
-  const Outcome run = run_program("run '" + file.string() + "' --backend cpu --quiet --output-dir '" +
-                                      (work_dir() / "out_base").string() + "'",
-                                  "base_run");
+  const Outcome run = run_program(
+      "run '" + file.string() + "' --backend cpu --quiet --output-dir '" + (work_dir() / "out_base").string() + "'",
+      "base_run");
   EXPECT_EQ(run.code, 0) << run.err;
 }
 
@@ -256,8 +265,8 @@ INSTANTIATE_TEST_SUITE_P(Rules, ValidationTable, ::testing::ValuesIn(rules()),
 TEST(ValidationTableBase, BackendFlags) {
   const auto file = work_dir() / "flags.bin";
   write_state(valid_state(), file.string());
-  const std::string run = "run '" + file.string() + "' --backend cpu --quiet --output-dir '" +
-                          (work_dir() / "out_flags").string() + "' ";
+  const std::string run =
+      "run '" + file.string() + "' --backend cpu --quiet --output-dir '" + (work_dir() / "out_flags").string() + "' ";
   const Outcome bad = run_program(run + "--gather lane8", "flags_bad_gather");
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.err.find("--gather 'lane8': use one of auto, thread, warp, lanes16, lanes8"), std::string::npos)
@@ -269,8 +278,9 @@ TEST(ValidationTableBase, BackendFlags) {
   const Outcome tight = run_program(run + "--memory-limit 4096", "flags_memory");
   EXPECT_EQ(tight.code, 3) << tight.err;
   EXPECT_NE(tight.err.find("not enough memory"), std::string::npos) << tight.err;
-  const Outcome all = run_program(run + "--gather warp --fluid-solve sweeps --no-graphs --watchdog-scan host "
-                                        "--memory-limit 1000000000 --device 0",
+  const Outcome all = run_program(run +
+                                      "--gather warp --fluid-solve sweeps --no-graphs --watchdog-scan host "
+                                      "--memory-limit 1000000000 --device 0",
                                   "flags_all");
   EXPECT_EQ(all.code, 0) << all.err;
 }

@@ -36,8 +36,8 @@ namespace {
 // A fresh folder per test (ctest runs test cases as parallel processes).
 std::string test_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path d = fs::path(::testing::TempDir()) / ("tillsim_vtk_" + std::string(info->test_suite_name()) + "_" +
-                                                       info->name());
+  const fs::path d =
+      fs::path(::testing::TempDir()) / ("tillsim_vtk_" + std::string(info->test_suite_name()) + "_" + info->name());
   fs::remove_all(d);
   fs::create_directories(d);
   return d.string();
@@ -145,7 +145,8 @@ void expect_grains_match(const State& s, const std::string& path, bool dbl) {
     ASSERT_EQ(fixed->GetTuple1(i), (g.flags[i] & kFlagFixed) ? 1.0 : 0.0);
     ASSERT_EQ(driven->GetTuple1(i), (g.flags[i] & kFlagDriven) ? 1.0 : 0.0);
     for (int k = 0; k < 4; ++k)
-      for (int c = 0; c < 3; ++c) ASSERT_EQ(va[k]->GetComponent(i, c), stored((*comp[k][c])[size_t(i)], dbl)) << vec[k].first;
+      for (int c = 0; c < 3; ++c)
+        ASSERT_EQ(va[k]->GetComponent(i, c), stored((*comp[k][c])[size_t(i)], dbl)) << vec[k].first;
   }
   vtkDataArray* t = ug->GetFieldData()->GetArray("TimeValue");
   ASSERT_NE(t, nullptr);
@@ -473,7 +474,8 @@ TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
   EXPECT_EQ(org[1], double(o.y));
   EXPECT_EQ(org[2], double(o.z));
   vtkCellData* cd = img->GetCellData();
-  for (const char* name : {"pressure", "porosity", "permeability", "dphi_dt"}) ASSERT_TRUE(array(cd, name, 24, 1)) << name;
+  for (const char* name : {"pressure", "porosity", "permeability", "dphi_dt"})
+    ASSERT_TRUE(array(cd, name, 24, 1)) << name;
   for (const char* name : {"darcy_flux", "relative_fluid_velocity"}) ASSERT_TRUE(array(cd, name, 24, 3)) << name;
   for (vtkIdType c = 0; c < 24; ++c) {
     EXPECT_EQ(cd->GetArray("pressure")->GetTuple1(c), double(s.fluid.p[size_t(c)]));

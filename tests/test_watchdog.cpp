@@ -1,5 +1,5 @@
 // The run watchdog (NaN, grains too fast, overlaps, the top wall leaving the domain) and the
-// memory limits (issue 7).
+// memory limits.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -52,8 +52,7 @@ TEST(Watchdog, InjectedNaNVelocityIsNamed) {
   // contact count; the driver then asks the watchdog, which still names the cause.
   try {
     b->advance(7);
-  } catch (const RunError&) {
-  }
+  } catch (const RunError&) {}
   r = b->check(s.params, {});
   ASSERT_EQ(r.code, kWatchNonFinite);
   EXPECT_GE(r.step, 1);

@@ -72,10 +72,14 @@ int main(int argc, char** argv) {
   std::string from, dir = "vtk_bench";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--from" && i + 1 < argc) from = argv[++i];
-    else if (a == "--dir" && i + 1 < argc) dir = argv[++i];
-    else if (a.rfind("N=", 0) == 0) n = size_t(std::atof(a.c_str() + 2));
-    else levels.push_back(std::atoi(a.c_str()));
+    if (a == "--from" && i + 1 < argc)
+      from = argv[++i];
+    else if (a == "--dir" && i + 1 < argc)
+      dir = argv[++i];
+    else if (a.rfind("N=", 0) == 0)
+      n = size_t(std::atof(a.c_str() + 2));
+    else
+      levels.push_back(std::atoi(a.c_str()));
   }
   if (levels.empty()) levels = {0, kVtkDefaultCompressionLevel};
   const bool dbl = std::getenv("VTK_BENCH_DOUBLE") != nullptr;
@@ -102,8 +106,8 @@ int main(int argc, char** argv) {
     }
     const double bytes = double(std::filesystem::file_size(path));
     if (level == 0) raw = bytes;
-    std::printf("%s %s level %d: %.3f s wall, %.3f s thread CPU, %.1f MB%s\n", dbl ? "Float64" : "Float32", o.zlib_rle ? "Z_RLE" : "default strategy", level,
-                best, best_cpu, bytes / 1e6,
+    std::printf("%s %s level %d: %.3f s wall, %.3f s thread CPU, %.1f MB%s\n", dbl ? "Float64" : "Float32",
+                o.zlib_rle ? "Z_RLE" : "default strategy", level, best, best_cpu, bytes / 1e6,
                 raw > 0 ? (" (" + std::to_string(bytes / raw) + " of uncompressed)").c_str() : "");
   }
   return 0;

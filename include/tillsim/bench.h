@@ -14,13 +14,13 @@ struct BenchOptions {
   int64_t warmup = 20;        // untimed steps before
   std::string backend = "auto";
   BackendOptions backend_options;  // CUDA device and kernels, host memory limit
-  int32_t max_contacts = 16;  // history slots per grain (about 6 grain + wall contacts each)
-  // Pore-pressure grid (issue 4's "fluid option"): 0 = dry. Cells of fluid_cell grain diameters
+  int32_t max_contacts = 16;       // history slots per grain (about 6 grain + wall contacts each)
+  // Pore-pressure grid: 0 = dry. Cells of fluid_cell grain diameters
   // (the seed's case: about 2), the fluid step every fluid_every grain steps, and the seed's
   // scaled fluid (eta 2.08e-7 Pa s, water's beta_f, k_c 3.5e-13 m^2).
   int fluid = 0;
-  double fluid_cell = 2.0;     // fluid cell edge, grain diameters
-  int32_t fluid_every = 1;     // n_dem
+  double fluid_cell = 2.0;                 // fluid cell edge, grain diameters
+  int32_t fluid_every = 1;                 // n_dem
   std::string fluid_solver = "chebyshev";  // or "jacobi"
 };
 

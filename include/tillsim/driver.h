@@ -10,9 +10,9 @@
 namespace tillsim {
 
 struct RunOptions {
-  std::string input;                 // input/NAME.bin or output/NAME.outputNNNNN.bin
-  std::string backend = "auto";      // cpu | cuda | auto
-  BackendOptions backend_options;    // CUDA device and kernels, host memory limit
+  std::string input;               // input/NAME.bin or output/NAME.outputNNNNN.bin
+  std::string backend = "auto";    // cpu | cuda | auto
+  BackendOptions backend_options;  // CUDA device and kernels, host memory limit
   std::string output_dir = "output";
   bool quiet = false;                // no progress lines
   bool force = false;                // accept a dt above the stability bound

@@ -29,8 +29,8 @@ struct FluidNumbers {
   // Chebyshev (fluid/solver = 1): the bound rho_hat of J's spectrum it uses (the row-sum norm, at
   // phi), its per-sweep factor r = rho_hat / (1 + sqrt(1 - rho_hat^2)), and ln(tol)/ln(r).
   Real chebyshev_rho = 0, chebyshev_factor = 0, chebyshev_sweeps = 0;
-  Real sweeps = 0;         // of the chosen solver
-  int32_t top_layer = 0;   // first Dirichlet cell layer
+  Real sweeps = 0;        // of the chosen solver
+  int32_t top_layer = 0;  // first Dirichlet cell layer
 };
 FluidNumbers fluid_numbers(const State& s);
 

@@ -16,11 +16,11 @@
 namespace tillsim {
 
 constexpr char kFormatMagic[8] = {'T', 'I', 'L', 'L', 'S', 'I', 'M', '\0'};
-constexpr uint32_t kFormatVersion = 1;         // the version this build writes
-constexpr uint32_t kFormatMinVersion = 1;      // oldest version this build reads
-constexpr size_t kFileHeaderBytes = 24;        // magic[8], u32 version, u32 n_sections, u64 reserved
-constexpr size_t kSectionHeaderBytes = 96;     // see docs/format.md
-constexpr size_t kSectionNameBytes = 48;       // NUL-padded ASCII, at most 47 characters
+constexpr uint32_t kFormatVersion = 1;      // the version this build writes
+constexpr uint32_t kFormatMinVersion = 1;   // oldest version this build reads
+constexpr size_t kFileHeaderBytes = 24;     // magic[8], u32 version, u32 n_sections, u64 reserved
+constexpr size_t kSectionHeaderBytes = 96;  // see docs/format.md
+constexpr size_t kSectionNameBytes = 48;    // NUL-padded ASCII, at most 47 characters
 constexpr int kMaxSectionDims = 4;
 
 // Element type codes of a section (stored as one byte). 0 is never valid.

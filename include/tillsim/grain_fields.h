@@ -24,6 +24,7 @@
 
 #include "tillsim/real.h"
 
+// clang-format off
 // Fields of the state (GrainArrays, files).
 #define TILLSIM_GRAIN_STATE_FIELDS(X)                                                                        \
   X(x, x, Real, "m", "grains/x", 0, Required, Moved, Finite, "position")                                     \
@@ -52,9 +53,10 @@
 #define TILLSIM_GRAIN_BACKEND_FIELDS(X)                                                                      \
   X(id, id, uint32_t, "", "", -1, NotStored, Moved, Any, "original id of the grain in this slot")            \
   X(wall_fz, wall_fz, Real, "N", "", -1, NotStored, Stay, Any, "z-force on the top wall")                    \
-  X(h_row, h_row, uint32_t, "", "", -1, NotStored, Moved, Any, "history column of the grain in this slot")
+  X(h_col, h_col, uint32_t, "", "", -1, NotStored, Moved, Any, "history column of the grain in this slot")
 
 #define TILLSIM_GRAIN_FIELDS(X) TILLSIM_GRAIN_STATE_FIELDS(X) TILLSIM_GRAIN_BACKEND_FIELDS(X)
+// clang-format on
 
 namespace tillsim {
 
@@ -69,9 +71,13 @@ constexpr int grain_buffer_sets(GrainSort s) { return s == GrainSort::Moved ? 2 
 template <class T>
 constexpr const char* grain_file_dtype();
 template <>
-constexpr const char* grain_file_dtype<Real>() { return "f64"; }
+constexpr const char* grain_file_dtype<Real>() {
+  return "f64";
+}
 template <>
-constexpr const char* grain_file_dtype<uint32_t>() { return "u32"; }
+constexpr const char* grain_file_dtype<uint32_t>() {
+  return "u32";
+}
 
 struct GrainFieldInfo {
   const char* member;
@@ -87,9 +93,10 @@ struct GrainFieldInfo {
   const char* quantity;
 };
 
-#define TILLSIM_GRAIN_FIELD_INFO(m, v, T, unit, sec, comp, file, sort, check, what)                            \
-  GrainFieldInfo{#m, #v, grain_file_dtype<T>(), sizeof(T), unit, sec, comp, GrainFile::file, GrainSort::sort, \
-                 GrainCheck::check, what},
+#define TILLSIM_GRAIN_FIELD_INFO(m, v, T, unit, sec, comp, file, sort, check, what)    \
+  GrainFieldInfo{#m,  #v,   grain_file_dtype<T>(), sizeof(T),       unit,              \
+                 sec, comp, GrainFile::file,       GrainSort::sort, GrainCheck::check, \
+                 what},
 inline constexpr GrainFieldInfo kGrainFields[] = {TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_FIELD_INFO)};
 #undef TILLSIM_GRAIN_FIELD_INFO
 inline constexpr size_t kGrainFieldCount = sizeof(kGrainFields) / sizeof(kGrainFields[0]);

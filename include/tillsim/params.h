@@ -41,14 +41,14 @@ constexpr int kMaxWalls = 6;
 
 struct TopWall {
   int32_t mode = int32_t(TopWallMode::kNone);
-  Real z = 0;        // position, m
-  Real vz = 0;       // velocity, m/s
-  Real mass = 1;     // kg (stress mode integrates m_w a_w = F_grains - sigma(t) Lx Ly)
-  Real force = 0;    // z-force the grains exert on the wall at the last step, N (restart state)
-  Real sigma0 = 0;   // normal stress, Pa
-  Real sigma_amp = 0;  // A of sigma0 + A sin(2 pi f t), Pa
-  Real sigma_freq = 0; // f, Hz
-  Real velocity = 0;   // prescribed velocity in velocity mode, m/s
+  Real z = 0;           // position, m
+  Real vz = 0;          // velocity, m/s
+  Real mass = 1;        // kg (stress mode integrates m_w a_w = F_grains - sigma(t) Lx Ly)
+  Real force = 0;       // z-force the grains exert on the wall at the last step, N (restart state)
+  Real sigma0 = 0;      // normal stress, Pa
+  Real sigma_amp = 0;   // A of sigma0 + A sin(2 pi f t), Pa
+  Real sigma_freq = 0;  // f, Hz
+  Real velocity = 0;    // prescribed velocity in velocity mode, m/s
 };
 
 // Piecewise-linear v_x(y) table for DRIVEN grains; constant beyond the end points.
@@ -67,9 +67,9 @@ struct SimParams {
   int32_t bottom_wall = 1;          // 1: fixed frictional plane at z = origin.z
   TopWall top;
   VelocityProfile profile;
-  int32_t max_contacts = 24;        // history slots per grain
-  Real dt = 0;                      // s
-  FluidParams fluid;                // pore-pressure grid (off unless fluid.enabled)
+  int32_t max_contacts = 24;  // history slots per grain
+  Real dt = 0;                // s
+  FluidParams fluid;          // pore-pressure grid (off unless fluid.enabled)
 };
 
 }  // namespace tillsim

@@ -8,8 +8,8 @@
 namespace tillsim {
 
 struct PvdEntry {
-  double time = 0;    // simulated time, s (the `timestep` attribute)
-  std::string file;   // path relative to the .pvd's folder
+  double time = 0;   // simulated time, s (the `timestep` attribute)
+  std::string file;  // path relative to the .pvd's folder
   int part = 0;
 };
 

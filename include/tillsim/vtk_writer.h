@@ -22,7 +22,7 @@ namespace tillsim {
 constexpr int kVtkDefaultCompressionLevel = 1;
 
 struct VtkOptions {
-  bool ascii = false;                                // ASCII data arrays (debugging)
+  bool ascii = false;                                   // ASCII data arrays (debugging)
   int compression_level = kVtkDefaultCompressionLevel;  // zlib 1..9; 0: uncompressed appended binary
   // Grain arrays (and points) as Float64 instead of Float32. Float32 (7 significant digits) is plenty
   // for viewing and halves the files; the .bin snapshot keeps the exact state.
@@ -44,15 +44,15 @@ void require_vtk();
 // Cell arrays have nx*ny*nz entries, x fastest, then y, then z; vector arrays 3 per cell (x, y, z).
 // Empty arrays are not written.
 struct FluidFrame {
-  int nx = 0, ny = 0, nz = 0;          // cells per axis
-  Vec3 origin{0, 0, 0};                // lower corner of cell (0, 0, 0), m
-  Vec3 spacing{1, 1, 1};               // cell size, m
-  std::vector<double> pressure;        // Pa
-  std::vector<double> porosity;        // -
-  std::vector<double> permeability;    // m^2
-  std::vector<double> dphi_dt;         // 1/s
-  std::vector<double> darcy_flux;                // m/s, 3 per cell
-  std::vector<double> relative_fluid_velocity;   // m/s, 3 per cell
+  int nx = 0, ny = 0, nz = 0;                   // cells per axis
+  Vec3 origin{0, 0, 0};                         // lower corner of cell (0, 0, 0), m
+  Vec3 spacing{1, 1, 1};                        // cell size, m
+  std::vector<double> pressure;                 // Pa
+  std::vector<double> porosity;                 // -
+  std::vector<double> permeability;             // m^2
+  std::vector<double> dphi_dt;                  // 1/s
+  std::vector<double> darcy_flux;               // m/s, 3 per cell
+  std::vector<double> relative_fluid_velocity;  // m/s, 3 per cell
   // Per grain, id order (3 per grain for vectors); written into the grains' .vtu when not empty.
   std::vector<double> grain_fluid_force;      // N
   std::vector<double> grain_pressure;         // Pa

@@ -10,14 +10,14 @@
 namespace tillsim {
 
 struct WatchdogReport {
-  uint32_t code = kWatchOk;   // WatchdogCode
-  int64_t step = 0;           // step of the scan
-  Real t = 0;                 // s
+  uint32_t code = kWatchOk;       // WatchdogCode
+  int64_t step = 0;               // step of the scan
+  Real t = 0;                     // s
   uint32_t grain = kNoPartner;    // grain id (kNoPartner for a wall problem)
   uint32_t partner = kNoPartner;  // overlap partner: grain id or kWallPartnerBase + wall index
-  Real value = 0;             // |v| dt / r, overlap / min r, or the wall's z
-  Real limit = 0;             // the bound it broke
-  Vec3 x{0, 0, 0}, v{0, 0, 0};  // position and velocity of the grain, m, m/s
+  Real value = 0;                 // |v| dt / r, overlap / min r, or the wall's z
+  Real limit = 0;                 // the bound it broke
+  Vec3 x{0, 0, 0}, v{0, 0, 0};    // position and velocity of the grain, m, m/s
   Real radius = 0;
   bool ok() const { return code == kWatchOk; }
 };

@@ -26,7 +26,8 @@ std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s) {
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
     // Both backends have one; a future backend without it falls back to the CPU under auto.
     if (opt.backend != "auto")
-      throw RunError("the " + backend->name() + " backend has no pore-pressure stage (fluid/enabled = 1): "
+      throw RunError("the " + backend->name() +
+                     " backend has no pore-pressure stage (fluid/enabled = 1): "
                      "use --backend cpu");
     backend = make_backend("cpu", opt.backend_options);
   }

@@ -18,9 +18,8 @@ void StatusFile::write(const State& s, const std::string& last_file, const std::
   {
     std::ofstream f(tmp);
     const double pct = s.time.t_end > 0 ? 100.0 * double(s.time.t) / double(s.time.t_end) : 100.0;
-    f << std::setprecision(10) << "time " << s.time.t << "\nt_end " << s.time.t_end << "\npercent " << pct
-      << "\nstep " << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\nbackend " << backend_
-      << "\n";
+    f << std::setprecision(10) << "time " << s.time.t << "\nt_end " << s.time.t_end << "\npercent " << pct << "\nstep "
+      << s.time.step << "\nlast_file " << last_file << "\nstate " << state << "\nbackend " << backend_ << "\n";
     f.close();  // flushes: a full disk shows here
     if (!f) {
       std::remove(tmp.c_str());

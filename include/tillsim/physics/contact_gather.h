@@ -18,8 +18,7 @@ struct GatherAccumulator {
 
 // Separation d (minimum image, from partner j to grain i) and its square; true when the two
 // grains overlap. (A NaN distance counts as overlapping, so that a diverged state shows.)
-TILLSIM_HD inline bool pair_touching(Vec3 xi, Real ri, Vec3 xj, Real rj, const CellGrid& grid, Vec3* d,
-                                     Real* dist2) {
+TILLSIM_HD inline bool pair_touching(Vec3 xi, Real ri, Vec3 xj, Real rj, const CellGrid& grid, Vec3* d, Real* dist2) {
   *d = min_image(Vec3{xi.x - xj.x, xi.y - xj.y, xi.z - xj.z}, grid);
   *dist2 = dot(*d, *d);
   const Real rsum = ri + rj;
@@ -28,15 +27,15 @@ TILLSIM_HD inline bool pair_touching(Vec3 xi, Real ri, Vec3 xj, Real rj, const C
 
 // Contact of grain i (radius ri, velocity vi, angular velocity wi) with grain j at separation d
 // (dist2 = |d|^2, from pair_touching), with the tangential history d_old of the step before.
-TILLSIM_HD inline ContactOutcome evaluate_pair(Vec3 d, Real dist2, Real ri, Real rj, Vec3 vi, Vec3 wi, Vec3 vj,
-                                               Vec3 wj, Vec3 d_old, const SimParams& p) {
+TILLSIM_HD inline ContactOutcome evaluate_pair(Vec3 d, Real dist2, Real ri, Real rj, Vec3 vi, Vec3 wi, Vec3 vj, Vec3 wj,
+                                               Vec3 d_old, const SimParams& p) {
   const Real rsum = ri + rj;
   const Real dist = sqrt(dist2);
   const Vec3 n = (Real(1) / dist) * d;
   const Real delta = rsum - dist;
   const Vec3 vc = vi - vj - cross(ri * wi + rj * wj, n);
-  return contact_law(n, delta, contact_stiffness(p.material.E, ri, rj), ri - Real(0.5) * delta, vc, d_old,
-                     p.material, p.dt);
+  return contact_law(n, delta, contact_stiffness(p.material.E, ri, rj), ri - Real(0.5) * delta, vc, d_old, p.material,
+                     p.dt);
 }
 
 // Overlap *delta (m) of grain i with plane pl; true when the plane is active and they touch.
@@ -56,7 +55,7 @@ TILLSIM_HD inline ContactOutcome evaluate_wall(const Plane& pl, Real delta, Real
 }
 
 // Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz
-// and updates the history of slot s in place (its column h_row[s], HistoryColumn).
+// and updates the history of slot s in place (its column h_col[s], HistoryColumn).
 // Order of the sums: the 27 cells in neighbour_cell order, slots ascending within a cell, then
 // the walls by index. The CUDA multi-lane gather (cuda/gather_lanes.cu) keeps this order.
 TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const CellGrid& grid, const SimParams& p,
@@ -65,7 +64,7 @@ TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const Cel
   const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
   const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
   const Real ri = g.r[s];
-  HistoryColumn hist(g, g.h_row[s], p.max_contacts);
+  HistoryColumn hist(g, g.h_col[s], p.max_contacts);
   GatherAccumulator acc;
   Real wall_fz = 0;
 

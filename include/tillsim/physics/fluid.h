@@ -23,9 +23,9 @@ namespace tillsim {
 struct FluidGrid {
   int32_t nx = 0, ny = 0, nz = 0;
   Vec3 origin{0, 0, 0};
-  Vec3 h{1, 1, 1};      // cell size, m
-  Vec3 inv_h{1, 1, 1};  // 1/h, 1/m
-  Vec3 length{1, 1, 1}; // domain lengths (minimum image), m
+  Vec3 h{1, 1, 1};       // cell size, m
+  Vec3 inv_h{1, 1, 1};   // 1/h, 1/m
+  Vec3 length{1, 1, 1};  // domain lengths (minimum image), m
   int32_t periodic_x = 0, periodic_y = 0;
   TILLSIM_HD uint32_t n_cells() const { return uint32_t(nx) * uint32_t(ny) * uint32_t(nz); }
 };
@@ -45,19 +45,19 @@ TILLSIM_HD inline FluidGrid make_fluid_grid(const SimParams& p) {
 // Pointers to the per-cell arrays of a backend (host or device), n_cells entries each.
 struct FluidView {
   uint32_t n_cells = 0;
-  Real* p;          // excess pressure: current Jacobi iterate, and the result of a fluid step, Pa
-  Real* p_next;     // Jacobi target (the backend swaps p and p_next after each sweep)
-  Real* p_old;      // pressure at the start of the fluid step (time level n), Pa
-  Real* phi;        // porosity of the last grain -> grid step
-  Real* dphi_dt;    // 1/s
-  Real* k;          // permeability, m^2
+  Real* p;             // excess pressure: current Jacobi iterate, and the result of a fluid step, Pa
+  Real* p_next;        // Jacobi target (the backend swaps p and p_next after each sweep)
+  Real* p_old;         // pressure at the start of the fluid step (time level n), Pa
+  Real* phi;           // porosity of the last grain -> grid step
+  Real* dphi_dt;       // 1/s
+  Real* k;             // permeability, m^2
   Real *vx, *vy, *vz;  // mean grain velocity, m/s
-  Real* src;        // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa/m^2 (fluid_cell_source)
+  Real* src;           // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa/m^2 (fluid_cell_source)
   Real *gx, *gy, *gz;  // grad p (excess) at cell centres, Pa/m (fluid_cell_gradient)
   // The row of each cell for this fluid step's sweeps (darcy_prepare_cell):
-  Real *ax, *ay, *az;  // coefficient k_f/h^2 of the cell's upper face along x, y, z, 1/(Pa s)
-  Real* b;             // right-hand side without the neighbours' pressures, Pa/(Pa s)
-  Real* inv_diag;      // 1 / diagonal, Pa s
+  Real *face_x, *face_y, *face_z;  // coefficient k_f/h^2 of the cell's upper face along x, y, z, 1/(Pa s)
+  Real* b;                         // right-hand side without the neighbours' pressures, Pa/(Pa s)
+  Real* inv_diag;                  // 1 / diagonal, Pa s
 };
 
 TILLSIM_HD inline uint32_t fluid_index(int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
@@ -140,8 +140,8 @@ TILLSIM_HD inline int32_t wrap_index(int32_t i, int32_t n) {
 // GPU), so both backends get the same bits.
 constexpr int32_t kPorosityLanes = 32;
 struct PorosityPart {
-  Real vs = 0;         // solid volume, trilinear weights, m^3
-  Vec3 mv{0, 0, 0};    // volume-weighted grain velocity sum, m^4/s
+  Real vs = 0;       // solid volume, trilinear weights, m^3
+  Vec3 mv{0, 0, 0};  // volume-weighted grain velocity sum, m^4/s
 };
 TILLSIM_HD inline PorosityPart porosity_part_add(PorosityPart a, const PorosityPart& b) {
   a.vs += b.vs;
@@ -205,7 +205,8 @@ TILLSIM_HD inline void fluid_cell_porosity_store(uint32_t c, const PorosityPart&
 TILLSIM_HD inline void fluid_cell_porosity(uint32_t c, const GrainView& g, const CellGrid& cg, const FluidGrid& fg,
                                            const FluidParams& fp, const FluidView& f, Real dt_f, int32_t first) {
   PorosityPart sum;
-  for (int32_t lane = 0; lane < kPorosityLanes; ++lane) sum = porosity_part_add(sum, fluid_cell_porosity_part(c, lane, g, cg, fg));
+  for (int32_t lane = 0; lane < kPorosityLanes; ++lane)
+    sum = porosity_part_add(sum, fluid_cell_porosity_part(c, lane, g, cg, fg));
   fluid_cell_porosity_store(c, sum, fg, fp, f, dt_f, first);
 }
 
@@ -233,7 +234,8 @@ TILLSIM_HD inline Real axis_difference(const Real* a, uint32_t c, int32_t q, int
 TILLSIM_HD inline Vec3 cell_gradient(const Real* a, uint32_t c, int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
   const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
   return {axis_difference(a, c, i, g.nx, g.periodic_x, g.inv_h.x, 1),
-          axis_difference(a, c, j, g.ny, g.periodic_y, g.inv_h.y, sy), axis_difference(a, c, k, g.nz, 0, g.inv_h.z, sz)};
+          axis_difference(a, c, j, g.ny, g.periodic_y, g.inv_h.y, sy),
+          axis_difference(a, c, k, g.nz, 0, g.inv_h.z, sz)};
 }
 
 // Source term of cell c, once per fluid step after the porosity of every cell is known:
@@ -253,7 +255,8 @@ struct AxisNeighbours {
   uint32_t lo, hi;
   bool has_lo, has_hi;
 };
-TILLSIM_HD inline AxisNeighbours axis_neighbours(uint32_t c, int32_t pos, int32_t n, uint32_t stride, int32_t periodic) {
+TILLSIM_HD inline AxisNeighbours axis_neighbours(uint32_t c, int32_t pos, int32_t n, uint32_t stride,
+                                                 int32_t periodic) {
   AxisNeighbours a;
   a.has_lo = pos > 0 || periodic;
   a.has_hi = pos < n - 1 || periodic;
@@ -300,35 +303,38 @@ TILLSIM_HD inline Real darcy_lateral_row(uint32_t c, int32_t pos, int32_t n, uin
 // total-pressure difference). Bottom and no-flow sides: a_f = 0; fixed-pressure sides: a_f =
 // 2 k_c/h^2 with the face value p_top(t) + G.(x_face - x_c); periodic axes wrap; the layer above
 // always exists (k < k_top <= nz - 1). Stored for the sweeps (which then need no division and no
-// permeability): ax/ay/az = the coefficient of the cell's upper face along each axis,
+// permeability): face_x/face_y/face_z = the coefficient of the cell's upper face along each axis,
 // b = C p_old - src + the boundary and background terms, inv_diag = 1/(C + sum_f a_f).
 // Cells at and above layer k_top are Dirichlet: p = p_top, zero coefficients. Returns the row's
 // Jacobi ratio sum_f a_f / (C + sum_f a_f) (0 for Dirichlet cells), the Chebyshev bound's term.
 // Reads k and phi of the neighbours, writes only cell c.
 TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
-                                         Real dt_f, int32_t k_top, Real p_top) {
+                                          Real dt_f, int32_t k_top, Real p_top) {
   int32_t i, j, k;
   fluid_ijk(c, g, i, j, k);
   fluid_cell_source(c, g, fp, f);
   f.p_old[c] = f.p[c];
   if (k >= k_top) {
     f.p[c] = p_top;
-    f.ax[c] = f.ay[c] = f.az[c] = Real(0);
+    f.face_x[c] = f.face_y[c] = f.face_z[c] = Real(0);
     f.b[c] = p_top, f.inv_diag[c] = Real(0);
     return Real(0);
   }
   const Real C = fp.beta_f * f.phi[c] * fp.eta / dt_f;
   Real diag = C;
   Real b = C * f.p_old[c] - f.src[c];
-  const Real ax = g.inv_h.x * g.inv_h.x, ay = g.inv_h.y * g.inv_h.y, az = g.inv_h.z * g.inv_h.z;
+  // 1/h^2 along each axis, 1/m^2
+  const Real ihx2 = g.inv_h.x * g.inv_h.x, ihy2 = g.inv_h.y * g.inv_h.y, ihz2 = g.inv_h.z * g.inv_h.z;
   const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
-  f.ax[c] = darcy_lateral_row(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ax, fp.grad_x, f.k, p_top, diag, b);
-  f.ay[c] = darcy_lateral_row(c, j, g.ny, sy, g.periodic_y, fp.side_bc_y, g.h.y, ay, fp.grad_y, f.k, p_top, diag, b);
+  f.face_x[c] =
+      darcy_lateral_row(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ihx2, fp.grad_x, f.k, p_top, diag, b);
+  f.face_y[c] =
+      darcy_lateral_row(c, j, g.ny, sy, g.periodic_y, fp.side_bc_y, g.h.y, ihy2, fp.grad_y, f.k, p_top, diag, b);
   // z faces: no-flow bottom; the layer above always exists.
-  if (k > 0) diag += harmonic_mean(f.k[c], f.k[c - sz]) * az;
-  const Real a_up = harmonic_mean(f.k[c], f.k[c + sz]) * az;
+  if (k > 0) diag += harmonic_mean(f.k[c], f.k[c - sz]) * ihz2;
+  const Real a_up = harmonic_mean(f.k[c], f.k[c + sz]) * ihz2;
   diag += a_up;
-  f.az[c] = a_up;
+  f.face_z[c] = a_up;
   f.b[c] = b;
   f.inv_diag[c] = Real(1) / diag;
   return (diag - C) / diag;
@@ -339,20 +345,20 @@ TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const 
 // face of the neighbour below (harmonic_mean is symmetric, so it has the bits the row used).
 // Cells at and above layer k_top are Dirichlet: p_top.
 TILLSIM_HD inline Real darcy_jacobi_update(uint32_t c, const FluidGrid& g, const FluidView& f, int32_t k_top,
-                                          Real p_top) {
+                                           Real p_top) {
   const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
   if (c >= uint32_t(k_top) * sz) return p_top;
   int32_t i, j, k;
   fluid_ijk(c, g, i, j, k);
   Real s = f.b[c];
   const AxisNeighbours x = axis_neighbours(c, i, g.nx, 1, g.periodic_x);
-  if (x.has_lo) s += f.ax[x.lo] * f.p[x.lo];
-  if (x.has_hi) s += f.ax[c] * f.p[x.hi];
+  if (x.has_lo) s += f.face_x[x.lo] * f.p[x.lo];
+  if (x.has_hi) s += f.face_x[c] * f.p[x.hi];
   const AxisNeighbours y = axis_neighbours(c, j, g.ny, sy, g.periodic_y);
-  if (y.has_lo) s += f.ay[y.lo] * f.p[y.lo];
-  if (y.has_hi) s += f.ay[c] * f.p[y.hi];
-  if (k > 0) s += f.az[c - sz] * f.p[c - sz];
-  s += f.az[c] * f.p[c + sz];
+  if (y.has_lo) s += f.face_y[y.lo] * f.p[y.lo];
+  if (y.has_hi) s += f.face_y[c] * f.p[y.hi];
+  if (k > 0) s += f.face_z[c - sz] * f.p[c - sz];
+  s += f.face_z[c] * f.p[c + sz];
   return s * f.inv_diag[c];
 }
 

@@ -7,16 +7,16 @@
 namespace tillsim {
 
 struct GrainView {
-  uint32_t n = 0;            // grains
+  uint32_t n = 0;  // grains
   // One pointer per field of the table (grain_fields.h gives units and meaning), e.g. x, r
   // (radius), fx, flags, n_contacts (may exceed max_contacts), id (original id of the grain in
-  // this slot), wall_fz (z-force this grain exerts on the top wall, N), h_row (see below).
+  // this slot), wall_fz (z-force this grain exerts on the top wall, N), h_col (see below).
 #define TILLSIM_GRAIN_VIEW_MEMBER(m, v, T, ...) T* v;
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_VIEW_MEMBER)
 #undef TILLSIM_GRAIN_VIEW_MEMBER
   // Contact history, one table of max_contacts rows of n entries: the grain in slot s owns
-  // column h_row[s], its entry k at k * n + h_row[s] (HistoryColumn). The column moves with the
-  // grain at a re-sort through h_row (no copy); compact_history puts column s at slot s again
+  // column h_col[s], its entry k at k * n + h_col[s] (HistoryColumn). The column moves with the
+  // grain at a re-sort through h_col (no copy); compact_history puts column s at slot s again
   // now and then, for locality. Entries after the last contact hold kNoPartner.
   uint32_t* h_partner;
   Real *h_dx, *h_dy, *h_dz;

@@ -8,7 +8,7 @@
 
 namespace tillsim {
 
-// Column h of the table: entry k at k * n + h of the h_* arrays (GrainView::h_row gives h).
+// Column h of the table: entry k at k * n + h of the h_* arrays (GrainView::h_col gives h).
 struct TableColumnRows {
   uint32_t* partner;
   Real *dx, *dy, *dz;

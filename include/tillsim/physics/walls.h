@@ -32,13 +32,20 @@ TILLSIM_HD inline WallSet make_walls(const SimParams& p) {
 // The name of wall w (WallIndex) in messages (host only).
 inline const char* wall_name(int32_t w) {
   switch (w) {
-    case kWallBottom: return "bottom wall";
-    case kWallTop: return "top wall";
-    case kWallXMin: return "x-min side wall";
-    case kWallXMax: return "x-max side wall";
-    case kWallYMin: return "y-min side wall";
-    case kWallYMax: return "y-max side wall";
-    default: return "wall";
+    case kWallBottom:
+      return "bottom wall";
+    case kWallTop:
+      return "top wall";
+    case kWallXMin:
+      return "x-min side wall";
+    case kWallXMax:
+      return "x-max side wall";
+    case kWallYMin:
+      return "y-min side wall";
+    case kWallYMax:
+      return "y-max side wall";
+    default:
+      return "wall";
   }
 }
 

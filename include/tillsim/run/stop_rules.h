@@ -30,9 +30,9 @@ class StopRules {
   std::optional<StopRequest> after_chunk(State& s, const BackendStatus& st, std::chrono::steady_clock::time_point now);
 
  private:
-  double dt_;                              // s
-  double max_wall_s_;                      // > 0: the wall-clock limit, s
-  const std::atomic<int>* stop_signal_;    // nonzero: a signal asked the run to stop
+  double dt_;                            // s
+  double max_wall_s_;                    // > 0: the wall-clock limit, s
+  const std::atomic<int>* stop_signal_;  // nonzero: a signal asked the run to stop
   std::chrono::steady_clock::time_point t0_;
   StrainRateWindow strain_window_;
 };
