@@ -505,27 +505,24 @@ void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
               "'grains/x' has " + std::to_string(n_grains) + " rows (one per grain)");
 }
 
-State decode_state(const std::string& path, const std::vector<Section>& sections) {
-  Decoder dec(path, sections);
-  State st;
-  SimParams& p = st.params;
-
-  // meta
+// meta/ and time/: the run's name and seed, and where it stands in time (s).
+void decode_meta_and_time(const Decoder& dec, State& st) {
   if (const Section* s = dec.find("meta/name", false)) {
     dec.expect(*s, DType::kU8, {-1});
     st.name.assign(reinterpret_cast<const char*>(s->data.data()), s->data.size());
   }
   dec.u64("meta/seed", st.seed, false);
 
-  // time
   dec.f64("time/t", st.time.t, false);
   dec.f64("time/t_end", st.time.t_end, true);
   dec.f64("time/file_dt", st.time.file_dt, true);
   dec.i64("time/step", st.time.step, false);
   dec.i64("time/file_index", st.time.file_index, false);
   dec.f64("time/dt_eps", st.time.dt_eps, false);
+}
 
-  // params, material, domain
+// params/, material/, domain/ and gravity: the step, the grain material and the box.
+void decode_params(const Decoder& dec, SimParams& p) {
   dec.f64("params/dt", p.dt, false);
   dec.i32("params/max_contacts", p.max_contacts, false);
   dec.f64("material/E", p.material.E, true);
@@ -542,8 +539,10 @@ State decode_state(const std::string& path, const std::vector<Section>& sections
     p.domain.periodic_y = v[1];
   }
   dec.vec3("gravity", p.gravity, false);
+}
 
-  // walls
+// walls/: the bottom wall and the top wall's mode and load.
+void decode_walls(const Decoder& dec, SimParams& p) {
   dec.i32("walls/bottom", p.bottom_wall, false);
   dec.i32("walls/top/mode", p.top.mode, false);
   dec.f64("walls/top/z", p.top.z, false);
@@ -554,70 +553,88 @@ State decode_state(const std::string& path, const std::vector<Section>& sections
   dec.f64("walls/top/sigma_amp", p.top.sigma_amp, false);
   dec.f64("walls/top/sigma_freq", p.top.sigma_freq, false);
   dec.f64("walls/top/velocity", p.top.velocity, false);
+}
 
-  // velocity profile
-  {
-    const Section* sy = dec.find("profile/y", false);
-    const Section* sv = dec.find("profile/vx", false);
-    if (sy && !sv) input_error(path, "section 'profile/y' is present but 'profile/vx' is missing");
-    if (sv && !sy) input_error(path, "section 'profile/vx' is present but 'profile/y' is missing");
-    p.profile.n = 0;
-    if (sy) {
-      dec.expect(*sy, DType::kF64, {-1});
-      dec.expect(*sv, DType::kF64, {-1});
-      dec.count_must_be(*sv, sv->shape[0], sy->shape[0], "'profile/y' has " + std::to_string(sy->shape[0]));
-      if (sy->shape[0] > uint64_t(kMaxProfilePoints))
-        section_error(path, "profile/y",
-                      "has " + std::to_string(sy->shape[0]) + " points, more than the " +
-                          std::to_string(kMaxProfilePoints) + " supported (kMaxProfilePoints)");
-      p.profile.n = int32_t(sy->shape[0]);
-      dec.reals(*sy, p.profile.y);
-      dec.reals(*sv, p.profile.vx);
-    }
-  }
+// profile/y and profile/vx: the imposed velocity profile, both or neither, of equal length.
+void decode_profile(const Decoder& dec, SimParams& p) {
+  const std::string& path = dec.path();
+  const Section* sy = dec.find("profile/y", false);
+  const Section* sv = dec.find("profile/vx", false);
+  if (sy && !sv) input_error(path, "section 'profile/y' is present but 'profile/vx' is missing");
+  if (sv && !sy) input_error(path, "section 'profile/vx' is present but 'profile/y' is missing");
+  p.profile.n = 0;
+  if (!sy) return;
+  dec.expect(*sy, DType::kF64, {-1});
+  dec.expect(*sv, DType::kF64, {-1});
+  dec.count_must_be(*sv, sv->shape[0], sy->shape[0], "'profile/y' has " + std::to_string(sy->shape[0]));
+  if (sy->shape[0] > uint64_t(kMaxProfilePoints))
+    section_error(path, "profile/y",
+                  "has " + std::to_string(sy->shape[0]) + " points, more than the " +
+                      std::to_string(kMaxProfilePoints) + " supported (kMaxProfilePoints)");
+  p.profile.n = int32_t(sy->shape[0]);
+  dec.reals(*sy, p.profile.y);
+  dec.reals(*sv, p.profile.vx);
+}
 
-  // stop criterion
-  dec.i32("stop/enabled", st.stop.enabled, false);
-  dec.f64("stop/rate", st.stop.rate, false);
-  dec.f64("stop/hold_time", st.stop.hold_time, false);
-  dec.f64("stop/below_since", st.stop.below_since, false);
+// stop/: the consolidation stop criterion.
+void decode_stop(const Decoder& dec, StopCriterion& stop) {
+  dec.i32("stop/enabled", stop.enabled, false);
+  dec.f64("stop/rate", stop.rate, false);
+  dec.f64("stop/hold_time", stop.hold_time, false);
+  dec.f64("stop/below_since", stop.below_since, false);
+}
 
-  // grains
-  GrainArrays& g = st.grains;
+// The grain count: the rows of grains/x, which every per-grain section must match.
+uint64_t decode_grain_count(const Decoder& dec) {
   const Section* sx = dec.find("grains/x", true);
   dec.expect(*sx, DType::kF64, {-1, 3});
   const uint64_t n = sx->shape[0];
   if (n > uint64_t(kWallPartnerBase))
-    section_error(path, "grains/x",
+    section_error(dec.path(), "grains/x",
                   "holds " + std::to_string(n) + " grains, more than the " + std::to_string(kWallPartnerBase) +
                       " that grain ids (u32) allow");
-  g.resize(size_t(n));
-  const std::string per_grain = "'grains/x' has " + std::to_string(n) + " rows (one per grain)";
-  decode_grains(dec, g, n, per_grain);
+  return n;
+}
 
-  // contact history
-  ContactHistory& h = st.history;
+// history/: the contact history in CSR form (n + 1 offsets, one partner and one delta_t row per
+// contact); all three sections or none. h is cleared for n grains first.
+void decode_history(const Decoder& dec, ContactHistory& h, uint64_t n, const std::string& per_grain) {
+  const std::string& path = dec.path();
   h.clear_for(size_t(n));
-  {
-    const Section* so = dec.find("history/offset", false);
-    const Section* sp = dec.find("history/partner", false);
-    const Section* sd = dec.find("history/delta_t", false);
-    if (!so && (sp || sd))
-      input_error(path, std::string("section '") + (sp ? "history/partner" : "history/delta_t") +
-                            "' is present but 'history/offset' is missing");
-    if (so) {
-      dec.expect(*so, DType::kU64, {-1});
-      dec.count_must_be(*so, so->shape[0], n + 1, per_grain + ", and the offsets need one more");
-      if (!sp) input_error(path, "section 'history/offset' is present but 'history/partner' is missing");
-      if (!sd) input_error(path, "section 'history/offset' is present but 'history/delta_t' is missing");
-      dec.expect(*sp, DType::kU32, {-1});
-      const uint64_t m = sp->shape[0];
-      dec.ints(*so, h.offset);
-      dec.ints(*sp, h.partner);
-      dec.rows3("history/delta_t", m, h.dx, h.dy, h.dz, true,
-                "'history/partner' has " + std::to_string(m) + " entries (one per contact)");
-    }
-  }
+  const Section* so = dec.find("history/offset", false);
+  const Section* sp = dec.find("history/partner", false);
+  const Section* sd = dec.find("history/delta_t", false);
+  if (!so && (sp || sd))
+    input_error(path, std::string("section '") + (sp ? "history/partner" : "history/delta_t") +
+                          "' is present but 'history/offset' is missing");
+  if (!so) return;
+  dec.expect(*so, DType::kU64, {-1});
+  dec.count_must_be(*so, so->shape[0], n + 1, per_grain + ", and the offsets need one more");
+  if (!sp) input_error(path, "section 'history/offset' is present but 'history/partner' is missing");
+  if (!sd) input_error(path, "section 'history/offset' is present but 'history/delta_t' is missing");
+  dec.expect(*sp, DType::kU32, {-1});
+  const uint64_t m = sp->shape[0];
+  dec.ints(*so, h.offset);
+  dec.ints(*sp, h.partner);
+  dec.rows3("history/delta_t", m, h.dx, h.dy, h.dz, true,
+            "'history/partner' has " + std::to_string(m) + " entries (one per contact)");
+}
+
+// The sections into a State. The checks run in this order, and the first failing one is the error
+// reported, so the order is part of the behaviour (the tests compare which error comes first).
+State decode_state(const std::string& path, const std::vector<Section>& sections) {
+  Decoder dec(path, sections);
+  State st;
+  decode_meta_and_time(dec, st);
+  decode_params(dec, st.params);
+  decode_walls(dec, st.params);
+  decode_profile(dec, st.params);
+  decode_stop(dec, st.stop);
+  const uint64_t n = decode_grain_count(dec);
+  st.grains.resize(size_t(n));
+  const std::string per_grain = "'grains/x' has " + std::to_string(n) + " rows (one per grain)";
+  decode_grains(dec, st.grains, n, per_grain);
+  decode_history(dec, st.history, n, per_grain);
   decode_fluid(dec, st, n);
   return st;
 }
