@@ -639,127 +639,168 @@ State decode_state(const std::string& path, const std::vector<Section>& sections
   return st;
 }
 
-}  // namespace
-
 // ---------------------------------------------------------------------------------------------
-// Section I/O
+// Section reader: the file front to back, keeping the offset for the error messages.
 
-std::vector<Section> read_sections(const std::string& path) {
-  File f(std::fopen(path.c_str(), "rb"));
-  if (!f) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
-  struct stat sb;
-  if (fstat(fileno(f.get()), &sb) != 0)
-    input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
-  if (!S_ISREG(sb.st_mode)) input_error(path, "not a regular file");
-  const uint64_t size = uint64_t(sb.st_size);
-  uint64_t pos = 0;
+struct FileReader {
+  const std::string& path;
+  std::FILE* f;
+  uint64_t size;     // of the file, bytes
+  uint64_t pos = 0;  // bytes read so far
 
-  auto read_exact = [&](void* dst, uint64_t nbytes, const std::string& what) {
+  uint64_t left() const { return size - pos; }
+
+  // Reads nbytes, in chunks of at most 1 GiB; what names the part for the error when the file
+  // ends early or the read fails.
+  void read_exact(void* dst, uint64_t nbytes, const std::string& what) {
     unsigned char* d = static_cast<unsigned char*>(dst);
     while (nbytes > 0) {
       const size_t chunk = nbytes > (uint64_t(1) << 30) ? (size_t(1) << 30) : size_t(nbytes);
-      const size_t got = std::fread(d, 1, chunk, f.get());
+      const size_t got = std::fread(d, 1, chunk, f);
       if (got != chunk) {
-        if (std::ferror(f.get()))
-          input_error(path, "read error while reading " + what + " (" + std::strerror(errno) + ")");
+        if (std::ferror(f)) input_error(path, "read error while reading " + what + " (" + std::strerror(errno) + ")");
         input_error(path, "truncated: the file ended while reading " + what);
       }
       d += got;
       nbytes -= got;
       pos += got;
     }
-  };
+  }
+};
 
+// Opens path for reading; size gets its length in bytes. A directory or device is an input error.
+File open_regular_file(const std::string& path, uint64_t& size) {
+  File f(std::fopen(path.c_str(), "rb"));
+  if (!f) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
+  struct stat sb;
+  if (fstat(fileno(f.get()), &sb) != 0)
+    input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
+  if (!S_ISREG(sb.st_mode)) input_error(path, "not a regular file");
+  size = uint64_t(sb.st_size);
+  return f;
+}
+
+// The file header: magic bytes, a version this build reads, and the section count it returns.
+// The magic is checked before the length, so a short file of another kind is "not a tillsim file".
+uint32_t read_file_header(FileReader& r) {
   unsigned char hdr[kFileHeaderBytes];
-  const size_t head = size_t(std::min<uint64_t>(size, kFileHeaderBytes));
-  read_exact(hdr, head, "the file header");
+  const size_t head = size_t(std::min<uint64_t>(r.size, kFileHeaderBytes));
+  r.read_exact(hdr, head, "the file header");
   if (head < 8 || std::memcmp(hdr, kFormatMagic, 8) != 0)
-    input_error(path, "not a tillsim file (it does not start with the magic bytes \"TILLSIM\\0\")");
+    input_error(r.path, "not a tillsim file (it does not start with the magic bytes \"TILLSIM\\0\")");
   if (head < kFileHeaderBytes)
-    input_error(path, "truncated: the file ends inside its " + std::to_string(kFileHeaderBytes) + "-byte header (" +
-                          std::to_string(size) + " bytes)");
+    input_error(r.path, "truncated: the file ends inside its " + std::to_string(kFileHeaderBytes) + "-byte header (" +
+                            std::to_string(r.size) + " bytes)");
   const uint32_t version = get_u32(hdr + 8);
   const uint32_t n_sections = get_u32(hdr + 12);
   if (version < kFormatMinVersion || version > kFormatVersion)
-    input_error(path, "unsupported format version " + std::to_string(version) +
-                          " (this build of tillsim reads version " +
-                          (kFormatMinVersion == kFormatVersion
-                               ? std::to_string(kFormatVersion)
-                               : std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion)) +
-                          ")");
+    input_error(r.path, "unsupported format version " + std::to_string(version) +
+                            " (this build of tillsim reads version " +
+                            (kFormatMinVersion == kFormatVersion
+                                 ? std::to_string(kFormatVersion)
+                                 : std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion)) +
+                            ")");
+  return n_sections;
+}
+
+// The name field of a section header: NUL-padded ASCII, at least one NUL, zeros after it.
+std::string section_header_name(const unsigned char* sh, const std::string& path, const std::string& which) {
+  size_t len = 0;
+  while (len < kSectionNameBytes && sh[len] != 0) ++len;
+  bool name_ok = len > 0 && len < kSectionNameBytes;
+  for (size_t i = len; name_ok && i < kSectionNameBytes; ++i) name_ok = sh[i] == 0;
+  std::string name(reinterpret_cast<const char*>(sh), len);
+  name_ok = name_ok && valid_section_name(name);
+  if (!name_ok)
+    input_error(path, which + " has an invalid name (expected 1..47 printable ASCII characters, NUL-padded)");
+  return name;
+}
+
+// dtype, ndim and shape of a section header into s (named already); returns the payload length
+// in bytes after checking it against dtype and shape, overflow included.
+uint64_t section_header_layout(const unsigned char* sh, const std::string& path, Section& s) {
+  const std::string& name = s.name;
+  const uint8_t code = sh[48];
+  s.ndim = sh[49];
+  for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
+  const uint64_t nbytes = get_u64(sh + 88);
+  if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
+  s.dtype = DType(code);
+  if (s.ndim > kMaxSectionDims)
+    section_error(path, name,
+                  "has ndim " + std::to_string(s.ndim) + " (at most " + std::to_string(kMaxSectionDims) + ")");
+  uint64_t count = 1;
+  bool overflow = false;
+  for (int d = 0; d < kMaxSectionDims; ++d) {
+    if (d >= s.ndim) {
+      if (s.shape[d] != 0)
+        section_error(path, name,
+                      "shape entry " + std::to_string(d) + " is " + std::to_string(s.shape[d]) + " but ndim is " +
+                          std::to_string(s.ndim) + " (unused entries must be 0)");
+      continue;
+    }
+    if (s.shape[d] != 0 && count > std::numeric_limits<uint64_t>::max() / s.shape[d]) overflow = true;
+    count *= s.shape[d];
+  }
+  const uint64_t isz = dtype_size(s.dtype);
+  if (overflow || count > std::numeric_limits<uint64_t>::max() / isz || count * isz != nbytes)
+    section_error(path, name,
+                  "byte length " + std::to_string(nbytes) + " does not match dtype " + dtype_name(s.dtype) +
+                      " and shape " + shape_str(s.ndim, s.shape));
+  return nbytes;
+}
+
+// The payload of s (nbytes), its zero padding to 8 bytes, and the CRC32 check against crc. The
+// length is checked against the file size before anything is allocated.
+void read_section_payload(FileReader& r, Section& s, uint64_t nbytes, uint32_t crc) {
+  const std::string& name = s.name;
+  const uint64_t pad = (8 - nbytes % 8) % 8;
+  if (r.left() < nbytes || r.left() - nbytes < pad)
+    input_error(r.path, "truncated: section '" + name + "' needs " + std::to_string(nbytes) + " payload bytes (+" +
+                            std::to_string(pad) + " padding) at offset " + std::to_string(r.pos) +
+                            ", but the file has only " + std::to_string(r.size) + " bytes");
+  s.data.resize(size_t(nbytes));
+  r.read_exact(s.data.data(), nbytes, "the payload of section '" + name + "'");
+  unsigned char padbuf[8];
+  r.read_exact(padbuf, pad, "the padding of section '" + name + "'");
+  const uint32_t got = crc_of(s.data.data(), s.data.size());
+  if (got != crc)
+    section_error(
+        r.path, name,
+        "checksum mismatch (stored CRC32 " + hex32(crc) + ", computed " + hex32(got) + "): the file is damaged");
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Section I/O
+
+std::vector<Section> read_sections(const std::string& path) {
+  uint64_t size = 0;
+  const File f = open_regular_file(path, size);
+  FileReader r{path, f.get(), size};
+  const uint32_t n_sections = read_file_header(r);
 
   std::vector<Section> out;
   std::set<std::string> seen;
   std::string prev;
   for (uint32_t k = 0; k < n_sections; ++k) {
     const std::string which = "section " + std::to_string(k + 1) + " of " + std::to_string(n_sections);
-    if (size - pos < kSectionHeaderBytes)
+    if (r.left() < kSectionHeaderBytes)
       input_error(path, "truncated: the file ends inside the header of " + which +
                             (k ? " (after section '" + prev + "')" : std::string(" (the first section)")));
     unsigned char sh[kSectionHeaderBytes];
-    read_exact(sh, kSectionHeaderBytes, "the header of " + which);
-
-    // Name: NUL-padded ASCII, at least one NUL, zeros after it.
-    size_t len = 0;
-    while (len < kSectionNameBytes && sh[len] != 0) ++len;
-    bool name_ok = len > 0 && len < kSectionNameBytes;
-    for (size_t i = len; name_ok && i < kSectionNameBytes; ++i) name_ok = sh[i] == 0;
-    std::string name(reinterpret_cast<const char*>(sh), len);
-    name_ok = name_ok && valid_section_name(name);
-    if (!name_ok)
-      input_error(path, which + " has an invalid name (expected 1..47 printable ASCII characters, NUL-padded)");
-    if (!seen.insert(name).second) section_error(path, name, "appears twice");
-
+    r.read_exact(sh, kSectionHeaderBytes, "the header of " + which);
     Section s;
-    s.name = name;
-    const uint8_t code = sh[48];
-    s.ndim = sh[49];
-    const uint32_t crc = get_u32(sh + 52);
-    for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
-    const uint64_t nbytes = get_u64(sh + 88);
-    if (!valid_dtype(code))
-      section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
-    s.dtype = DType(code);
-    if (s.ndim > kMaxSectionDims)
-      section_error(path, name,
-                    "has ndim " + std::to_string(s.ndim) + " (at most " + std::to_string(kMaxSectionDims) + ")");
-    uint64_t count = 1;
-    bool overflow = false;
-    for (int d = 0; d < kMaxSectionDims; ++d) {
-      if (d >= s.ndim) {
-        if (s.shape[d] != 0)
-          section_error(path, name,
-                        "shape entry " + std::to_string(d) + " is " + std::to_string(s.shape[d]) + " but ndim is " +
-                            std::to_string(s.ndim) + " (unused entries must be 0)");
-        continue;
-      }
-      if (s.shape[d] != 0 && count > std::numeric_limits<uint64_t>::max() / s.shape[d]) overflow = true;
-      count *= s.shape[d];
-    }
-    const uint64_t isz = dtype_size(s.dtype);
-    if (overflow || count > std::numeric_limits<uint64_t>::max() / isz || count * isz != nbytes)
-      section_error(path, name,
-                    "byte length " + std::to_string(nbytes) + " does not match dtype " + dtype_name(s.dtype) +
-                        " and shape " + shape_str(s.ndim, s.shape));
-    const uint64_t pad = (8 - nbytes % 8) % 8;
-    if (size - pos < nbytes || size - pos - nbytes < pad)
-      input_error(path, "truncated: section '" + name + "' needs " + std::to_string(nbytes) + " payload bytes (+" +
-                            std::to_string(pad) + " padding) at offset " + std::to_string(pos) +
-                            ", but the file has only " + std::to_string(size) + " bytes");
-    s.data.resize(size_t(nbytes));
-    read_exact(s.data.data(), nbytes, "the payload of section '" + name + "'");
-    unsigned char padbuf[8];
-    read_exact(padbuf, pad, "the padding of section '" + name + "'");
-    const uint32_t got = crc_of(s.data.data(), s.data.size());
-    if (got != crc)
-      section_error(
-          path, name,
-          "checksum mismatch (stored CRC32 " + hex32(crc) + ", computed " + hex32(got) + "): the file is damaged");
-    prev = name;
+    s.name = section_header_name(sh, path, which);
+    if (!seen.insert(s.name).second) section_error(path, s.name, "appears twice");
+    const uint64_t nbytes = section_header_layout(sh, path, s);
+    read_section_payload(r, s, nbytes, get_u32(sh + 52));
+    prev = s.name;
     out.push_back(std::move(s));
   }
-  if (pos != size)
-    input_error(path, std::to_string(size - pos) + " unexpected bytes after the last of the " +
+  if (r.pos != size)
+    input_error(path, std::to_string(size - r.pos) + " unexpected bytes after the last of the " +
                           std::to_string(n_sections) + " sections (damaged header or appended data)");
   return out;
 }
