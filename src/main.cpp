@@ -18,105 +18,145 @@
 
 namespace {
 
+using namespace tillsim;
+
 // The signal that asked the run to stop (0: none); the run reads it after every chunk of steps.
 std::atomic<int> g_stop_signal{0};
 extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
 
-}  // namespace
+// The subcommands and the values their options fill. CLI11 keeps pointers to these members, so
+// one Commands lives in main for the whole parse and run.
+struct Commands {
+  CLI::App* run = nullptr;
+  RunOptions run_options;
+  double t_end = -1;  // s; < 0: the file's end time
 
-int main(int argc, char** argv) {
-  using namespace tillsim;
-  CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
-  app.require_subcommand(1);
-  app.option_defaults()->always_capture_default();  // --help shows every option's default
+  CLI::App* info = nullptr;
+  std::string info_file;
 
-  RunOptions run;
-  double t_end = -1;
-  auto* cmd_run = app.add_subcommand("run", "run a simulation from an input file or continue from a snapshot");
-  cmd_run->add_option("file", run.input, "input/NAME.bin, or output/NAME.outputNNNNN.bin to continue")
+  CLI::App* vtk = nullptr;
+  std::vector<std::string> vtk_files;
+  VtkConvertOptions vtk_options;
+
+  CLI::App* schema = nullptr;
+  bool schema_json = false;
+
+#if defined(TILLSIM_HAVE_BENCH)
+  CLI::App* bench = nullptr;
+  BenchOptions bench_options;
+#endif
+};
+
+void add_run_command(CLI::App& app, Commands& c) {
+  RunOptions& run = c.run_options;
+  auto* cmd = app.add_subcommand("run", "run a simulation from an input file or continue from a snapshot");
+  cmd->add_option("file", run.input, "input/NAME.bin, or output/NAME.outputNNNNN.bin to continue")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd_run->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
+  cmd->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  add_backend_flags(*cmd_run, run.backend_options);
-  cmd_run->add_option("--output-dir", run.output_dir, "where snapshots and the status file go");
-  cmd_run->add_option("--t-end", t_end, "new end time in s (continue a run beyond its old end)")
+  add_backend_flags(*cmd, run.backend_options);
+  cmd->add_option("--output-dir", run.output_dir, "where snapshots and the status file go");
+  cmd->add_option("--t-end", c.t_end, "new end time in s (continue a run beyond its old end)")
       ->default_str("the file's");
-  cmd_run->add_flag("--quiet", run.quiet, "no progress lines");
-  cmd_run->add_flag("--force", run.force, "accept a time step above the stability bound");
-  cmd_run->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
-  cmd_run->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
-  cmd_run
-      ->add_option("--max-wall", run.max_wall_s,
-                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
+  cmd->add_flag("--quiet", run.quiet, "no progress lines");
+  cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
+  cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
+  cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
+  cmd->add_option("--max-wall", run.max_wall_s,
+                  "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)
       ->default_str("none");
+  c.run = cmd;
+}
 
-  std::string info_file;
-  auto* cmd_info = app.add_subcommand("info", "print what a file holds and the derived numbers");
-  cmd_info->add_option("file", info_file, "a tillsim .bin file")->required()->check(CLI::ExistingFile);
+void add_info_command(CLI::App& app, Commands& c) {
+  auto* cmd = app.add_subcommand("info", "print what a file holds and the derived numbers");
+  cmd->add_option("file", c.info_file, "a tillsim .bin file")->required()->check(CLI::ExistingFile);
+  c.info = cmd;
+}
 
-  std::vector<std::string> vtk_files;
-  VtkConvertOptions vtk_conv;
-  auto* cmd_vtk = app.add_subcommand("vtk", "convert snapshots to VTK files for ParaView (.vtu, .vtp, .pvd)");
-  cmd_vtk->add_option("files", vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
+void add_vtk_command(CLI::App& app, Commands& c) {
+  VtkConvertOptions& conv = c.vtk_options;
+  auto* cmd = app.add_subcommand("vtk", "convert snapshots to VTK files for ParaView (.vtu, .vtp, .pvd)");
+  cmd->add_option("files", c.vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd_vtk->add_option("--output-dir", vtk_conv.output_dir, "where the VTK files go")
-      ->default_str("beside each snapshot");
-  cmd_vtk->add_option("--jobs", vtk_conv.jobs, "snapshots converted at once (0: all CPU cores)")
-      ->check(CLI::NonNegativeNumber);
-  cmd_vtk->add_flag("--vtk-ascii", vtk_conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");
-  cmd_vtk->add_flag("--quiet", vtk_conv.quiet, "no line per file");
+  cmd->add_option("--output-dir", conv.output_dir, "where the VTK files go")->default_str("beside each snapshot");
+  cmd->add_option("--jobs", conv.jobs, "snapshots converted at once (0: all CPU cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--vtk-ascii", conv.vtk.ascii, "ASCII data instead of compressed binary (debugging)");
+  cmd->add_flag("--quiet", conv.quiet, "no line per file");
+  c.vtk = cmd;
+}
 
-  bool schema_json = false;
-  auto* cmd_schema = app.add_subcommand("schema", "print the per-grain fields and the file sections this build stores");
-  cmd_schema->add_flag("--json", schema_json, "as JSON (the only form)")->required();
+void add_schema_command(CLI::App& app, Commands& c) {
+  auto* cmd = app.add_subcommand("schema", "print the per-grain fields and the file sections this build stores");
+  cmd->add_flag("--json", c.schema_json, "as JSON (the only form)")->required();
+  c.schema = cmd;
+}
 
 #if defined(TILLSIM_HAVE_BENCH)
-  BenchOptions bench;
-  auto* cmd_bench = app.add_subcommand("bench", "time steps of a dense in-memory packing");
-  cmd_bench->add_option("--grains", bench.grains, "number of grains");
-  cmd_bench->add_option("--steps", bench.steps, "timed steps");
-  cmd_bench->add_option("--warmup", bench.warmup, "untimed steps first");
-  cmd_bench->add_option("--backend", bench.backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  add_backend_flags(*cmd_bench, bench.backend_options);
-  cmd_bench->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
-  cmd_bench->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters");
-  cmd_bench->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps");
-  cmd_bench->add_option("--fluid-solver", bench.fluid_solver, "chebyshev or jacobi")
+void add_bench_command(CLI::App& app, Commands& c) {
+  BenchOptions& bench = c.bench_options;
+  auto* cmd = app.add_subcommand("bench", "time steps of a dense in-memory packing");
+  cmd->add_option("--grains", bench.grains, "number of grains");
+  cmd->add_option("--steps", bench.steps, "timed steps");
+  cmd->add_option("--warmup", bench.warmup, "untimed steps first");
+  cmd->add_option("--backend", bench.backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
+  add_backend_flags(*cmd, bench.backend_options);
+  cmd->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
+  cmd->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters");
+  cmd->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps");
+  cmd->add_option("--fluid-solver", bench.fluid_solver, "chebyshev or jacobi")
       ->check(CLI::IsMember({"chebyshev", "jacobi"}));
+  c.bench = cmd;
+}
 #endif
 
-  CLI11_PARSE(app, argc, argv);
-  try {
-    if (cmd_run->parsed()) {
-      if (t_end >= 0) run.t_end = t_end;
-      if (run.vtk_ascii) run.vtk = true;
-      // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
-      // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
-      run.stop_signal = &g_stop_signal;
-      std::signal(SIGINT, on_stop_signal);
-      std::signal(SIGTERM, on_stop_signal);
-      const RunSummary sum = run_simulation(run);
-      if (sum.signal) return 128 + sum.signal;
-      if (sum.stop_reason == "wall limit") {
-        std::cerr << "tillsim: stopped at the wall-clock limit (--max-wall); continue with: tillsim run "
-                  << sum.last_file << "\n";
-        return kExitWallLimit;
-      }
-    } else if (cmd_info->parsed()) {
-      print_info(read_state(info_file), info_file, std::cout);
-    } else if (cmd_vtk->parsed()) {
-      convert_snapshots_to_vtk(vtk_files, vtk_conv);
-    } else if (cmd_schema->parsed()) {
-      print_schema_json(std::cout);
-    }
+// `tillsim run`: 0 when the run reached its end or a stop rule, 128 + signal when a signal
+// stopped it, kExitWallLimit at the --max-wall limit.
+int execute_run(Commands& c) {
+  RunOptions& run = c.run_options;
+  if (c.t_end >= 0) run.t_end = c.t_end;
+  if (run.vtk_ascii) run.vtk = true;
+  // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
+  // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
+  run.stop_signal = &g_stop_signal;
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  const RunSummary sum = run_simulation(run);
+  if (sum.signal) return 128 + sum.signal;
+  if (sum.stop_reason == "wall limit") {
+    std::cerr << "tillsim: stopped at the wall-clock limit (--max-wall); continue with: tillsim run " << sum.last_file
+              << "\n";
+    return kExitWallLimit;
+  }
+  return 0;
+}
+
+// Runs the parsed subcommand; its exit status.
+int execute(Commands& c) {
+  if (c.run->parsed()) return execute_run(c);
+  if (c.info->parsed()) {
+    print_info(read_state(c.info_file), c.info_file, std::cout);
+  } else if (c.vtk->parsed()) {
+    convert_snapshots_to_vtk(c.vtk_files, c.vtk_options);
+  } else if (c.schema->parsed()) {
+    print_schema_json(std::cout);
+  }
 #if defined(TILLSIM_HAVE_BENCH)
-    else if (cmd_bench->parsed()) {
-      return run_bench(bench, std::cout);
-    }
+  else if (c.bench->parsed()) {
+    return run_bench(c.bench_options, std::cout);
+  }
 #endif
+  return 0;
+}
+
+// execute() with the errors turned into exit statuses: 2 for bad input, 3 for a failed run,
+// 1 for anything else (a bug).
+int execute_reporting_errors(Commands& c) {
+  try {
+    return execute(c);
   } catch (const InputError& e) {
     std::cerr << "tillsim: error: " << e.what() << "\n";
     return 2;
@@ -127,5 +167,24 @@ int main(int argc, char** argv) {
     std::cerr << "tillsim: internal error: " << e.what() << "\n";
     return 1;
   }
-  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
+  app.require_subcommand(1);
+  app.option_defaults()->always_capture_default();  // --help shows every option's default
+
+  Commands commands;
+  add_run_command(app, commands);
+  add_info_command(app, commands);
+  add_vtk_command(app, commands);
+  add_schema_command(app, commands);
+#if defined(TILLSIM_HAVE_BENCH)
+  add_bench_command(app, commands);
+#endif
+
+  CLI11_PARSE(app, argc, argv);
+  return execute_reporting_errors(commands);
 }
