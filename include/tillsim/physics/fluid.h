@@ -52,12 +52,13 @@ struct FluidView {
   Real* dphi_dt;       // 1/s
   Real* k;             // permeability, m^2
   Real *vx, *vy, *vz;  // mean grain velocity, m/s
-  Real* src;           // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa/m^2 (fluid_cell_source)
+  Real* src;           // eta/(1-phi) (dphi/dt + vbar.grad phi), Pa (fluid_cell_source)
   Real *gx, *gy, *gz;  // grad p (excess) at cell centres, Pa/m (fluid_cell_gradient)
-  // The row of each cell for this fluid step's sweeps (darcy_prepare_cell):
-  Real *face_x, *face_y, *face_z;  // coefficient k_f/h^2 of the cell's upper face along x, y, z, 1/(Pa s)
-  Real* b;                         // right-hand side without the neighbours' pressures, Pa/(Pa s)
-  Real* inv_diag;                  // 1 / diagonal, Pa s
+  // The row of each cell for this fluid step's sweeps (darcy_prepare_cell), scaled so that every
+  // term of diag p = b + sum_f face_f p_f is a pressure (Pa):
+  Real *face_x, *face_y, *face_z;  // coefficient k_f/h^2 of the cell's upper face along x, y, z, -
+  Real* b;                         // right-hand side without the neighbours' pressures, Pa
+  Real* inv_diag;                  // 1 / diagonal, -
 };
 
 TILLSIM_HD inline uint32_t fluid_index(int32_t i, int32_t j, int32_t k, const FluidGrid& g) {
