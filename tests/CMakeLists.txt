@@ -36,17 +36,16 @@ function(tillsim_add_test name)
   add_executable(${name} ${name}.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE tillsim_core GTest::gtest_main)
-  set(env "OMP_NUM_THREADS=${TILLSIM_TEST_OMP_THREADS}")
-  if(arg_GPU_CASES)
-    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 TEST_FILTER "${arg_GPU_CASES}"
-                         PROPERTIES ENVIRONMENT "${env}" LABELS gpu-backend)
-    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 TEST_FILTER "-${arg_GPU_CASES}"
-                         PROPERTIES ENVIRONMENT "${env}")
-  elseif(arg_LABEL)
-    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                         PROPERTIES ENVIRONMENT "${env}" LABELS "${arg_LABEL}")
+  set(discover ${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
+  set(props ENVIRONMENT "OMP_NUM_THREADS=${TILLSIM_TEST_OMP_THREADS}")
+  if(arg_GPU_CASES)  # the CUDA cases labelled, the others not
+    gtest_discover_tests(${discover} TEST_FILTER "${arg_GPU_CASES}" PROPERTIES ${props} LABELS gpu-backend)
+    gtest_discover_tests(${discover} TEST_FILTER "-${arg_GPU_CASES}" PROPERTIES ${props})
   else()
-    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${env}")
+    if(arg_LABEL)
+      list(APPEND props LABELS "${arg_LABEL}")
+    endif()
+    gtest_discover_tests(${discover} PROPERTIES ${props})
   endif()
 endfunction()
 
