@@ -18,8 +18,8 @@ import shutil
 import subprocess
 import sys
 
-__all__ = ["RunError", "find_tillsim", "run", "continue_run", "last_snapshot", "snapshot_paths", "read_status",
-           "run_simulation"]
+__all__ = ["RunError", "find_tillsim", "run", "run_command", "continue_run", "last_snapshot", "snapshot_paths",
+           "read_status", "run_simulation"]
 
 _ROOT = pathlib.Path(__file__).resolve().parents[2]
 _BUILD_DIRS = ("build", "build-ci", "build-release", "build-py", "build-fluid", "build-cuda")
@@ -101,8 +101,36 @@ def max_wall_args(max_wall):
     return ["--max-wall", repr(float(max_wall))]
 
 
+# Extra arguments of a ``tillsim run`` that continues a simulation from its newest snapshot (its
+# earlier outputs exist).  None: the program continues from whichever snapshot it is given.
+CONTINUE_ARGS = ()
+
+
+def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None, quiet=False, vtk=False,
+                max_wall=None, extra_args=(), continuing=False):
+    """The argument list of one ``tillsim run``: the one place it is built (``run``, ``continue_run``,
+    ``Sweep.run_local`` and the sweep's SLURM script).  continuing: input_path is a snapshot of a
+    simulation whose earlier outputs are in output_dir.  ValueError on a bad backend, t_end or max_wall."""
+    if backend not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+    cmd = [os.fspath(exe), "run", os.fspath(input_path), "--backend", backend, "--output-dir", os.fspath(output_dir)]
+    if t_end is not None:
+        t = float(t_end)
+        if not t > 0:
+            raise ValueError(f"t_end must be > 0, not {t_end!r}")
+        cmd += ["--t-end", repr(t)]
+    if quiet:
+        cmd.append("--quiet")
+    if vtk:
+        cmd.append("--vtk")
+    cmd += max_wall_args(max_wall)
+    if continuing:
+        cmd += list(CONTINUE_ARGS)
+    return cmd + list(extra_args)
+
+
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None, max_wall=None):
+        threads=None, extra_args=(), cwd=None, max_wall=None, continuing=False):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
@@ -111,6 +139,8 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
     and continue it with ``run(last_snapshot(name), ...)``.
+    continuing: input_path is a snapshot whose simulation has earlier outputs in output_dir
+    (``continue_run`` and sweeps set it).
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
@@ -122,18 +152,7 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     base = cwd or os.getcwd()
     if not os.path.isfile(os.path.join(base, input_path)):
         raise FileNotFoundError(f"input_path: {input_path} does not exist")
-    cmd = [exe, "run", input_path, "--backend", backend, "--output-dir", os.fspath(output_dir)]
-    if t_end is not None:
-        t = float(t_end)
-        if not t > 0:
-            raise ValueError(f"t_end must be > 0, not {t_end!r}")
-        cmd += ["--t-end", repr(t)]
-    if quiet:
-        cmd.append("--quiet")
-    if vtk:
-        cmd.append("--vtk")
-    cmd += max_wall_args(max_wall)
-    cmd += list(extra_args)
+    cmd = run_command(exe, input_path, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args, continuing)
     env = None
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
@@ -187,7 +206,7 @@ def read_status(name, output_dir="output"):
 def continue_run(name, t_end, backend="auto", tillsim=None, output_dir="output", quiet=False, **kw):
     """Continue simulation NAME from its last snapshot up to the new end time t_end (s)."""
     return run(last_snapshot(name, output_dir), backend=backend, tillsim=tillsim, output_dir=output_dir,
-               t_end=t_end, quiet=quiet, **kw)
+               t_end=t_end, quiet=quiet, continuing=True, **kw)
 
 
 def run_simulation(sim, backend="auto", path=None, **kw):
