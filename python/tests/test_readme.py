@@ -35,6 +35,9 @@ def test_readme_has_examples():
 
 def test_readme_python_examples_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    if not os.path.isfile(os.environ.get("TILLSIM_BIN", "")):  # the sweep's script names the program
+        (tmp_path / "tillsim").write_text("#!/bin/sh\n")
+        monkeypatch.setenv("TILLSIM_BIN", str(tmp_path / "tillsim"))
     (tmp_path / "python").symlink_to(ROOT / "python")  # the first block's sys.path.insert(0, "python")
     ns = {}
     for k, code in enumerate(blocks("python")):

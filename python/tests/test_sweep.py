@@ -245,9 +245,9 @@ def test_sweep_checks(tmp_path):
         sw2.write_inputs(str(tmp_path / "in"))
 
 
-def make_long(name, mu, N):  # ~440 steps: three 200-step chunks when every chunk hits --max-wall
+def make_long(name, mu, N):  # 442 steps: three chunks (200, 200, 42) when every chunk hits --max-wall
     sim = make(name, mu, N)
-    sim.set_time(t_end=0.0006, file_dt=0.0003)
+    sim.set_time(t_end=0.0006, file_dt=0.0006)
     return sim
 
 

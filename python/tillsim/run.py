@@ -7,7 +7,7 @@
 ``run`` raises ``RunError`` (a ``RuntimeError``) carrying the program's exit code and its last
 message when the program fails (exit code 2: bad input, 3: the run failed).  The program is found
 from the ``tillsim`` argument, else the environment variable ``TILLSIM_BIN``, else the build
-folders of the repository (``build/bin``, ``build-ci/bin``, ...), else ``tillsim`` on the PATH.
+folders of the repository (``build/bin``, ``build-ci/bin``, ``build-cpu/bin``, ...), else ``tillsim`` on the PATH.
 """
 
 import glob
@@ -22,7 +22,8 @@ __all__ = ["RunError", "find_tillsim", "run", "run_command", "continue_run", "la
            "read_status", "run_simulation"]
 
 _ROOT = pathlib.Path(__file__).resolve().parents[2]
-_BUILD_DIRS = ("build", "build-ci", "build-release", "build-py", "build-fluid", "build-cuda")
+_BUILD_DIRS = ("build", "build-ci", "build-cpu", "build-gpu", "build-release", "build-py", "build-fluid",
+               "build-cuda")
 _SNAP_RE = re.compile(r"\.output(\d+)\.bin$")
 
 

@@ -1,0 +1,95 @@
+"""A sweep on a real SLURM: a private slurmctld + slurmd + munged on localhost (tools/slurm-localhost).
+Skipped, with the reason, where those daemons cannot be started (not installed, not root, ...)."""
+import os
+import pathlib
+import shutil
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+import tillsim.format as tf
+from tillsim.sweep import Sweep
+
+from test_sweep import make_long
+
+HELPER = pathlib.Path(__file__).resolve().parents[2] / "tools" / "slurm-localhost"
+NEEDED = ("munged", "mungekey", "slurmctld", "slurmd", "sbatch", "squeue", "sacct", "scontrol", "sinfo")
+
+
+@pytest.fixture
+def slurm(tmp_path_factory):
+    """The environment for SLURM's commands (SLURM_CONF) of a single-node SLURM on localhost."""
+    missing = [p for p in NEEDED if not shutil.which(p) and not os.path.exists(f"/usr/sbin/{p}")]
+    if missing:
+        pytest.skip(f"no SLURM on this machine ({', '.join(missing)} missing: apt-get install slurm-wlm munge)")
+    if os.geteuid() != 0:
+        pytest.skip("a localhost SLURM needs root (slurmd)")
+    d = tmp_path_factory.mktemp("slurm")
+    try:
+        r = subprocess.run([str(HELPER), "start", str(d)], capture_output=True, text=True, timeout=90)
+        why = r.stderr.strip() if r.returncode else ""
+    except subprocess.TimeoutExpired:
+        why = "tools/slurm-localhost start took over 90 s"
+    if why:
+        subprocess.run([str(HELPER), "stop", str(d)], capture_output=True, timeout=60)
+        pytest.skip(f"the SLURM daemons could not be started on localhost: {why}")
+    try:
+        yield dict(os.environ, SLURM_CONF=str(d / "slurm.conf"))
+    finally:
+        subprocess.run([str(HELPER), "stop", str(d)], capture_output=True, timeout=60)
+
+
+def _wait(job, env, timeout_s=180):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        q = subprocess.run(["squeue", "-h", "-j", job, "-o", "%i %T"], capture_output=True, text=True, env=env)
+        if q.returncode == 0 and not q.stdout.strip():
+            return
+        time.sleep(1)
+    subprocess.run(["scancel", job], env=env)
+    pytest.fail(f"the array job {job} did not end within {timeout_s} s: {q.stdout.strip()}")
+
+
+def test_sweep_finishes_itself_on_slurm(slurm, tmp_path, monkeypatch):
+    """Every 200-step chunk stops on --max-wall, so each task needs two continuations: the array
+    requeues its tasks until all are finished, with the state of an uninterrupted run, and SLURM
+    records no failure."""
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    monkeypatch.chdir(tmp_path)
+    grid = {"mu": [0.3, 0.5], "N": [1e3]}
+    sw = Sweep("sl", make_long, grid)
+    sw.write_inputs("input")
+    script = sw.write_slurm("sl.sbatch", backend="cpu", max_wall=1e-6, cpus_per_task=1)
+    r = subprocess.run(["sbatch", "--parsable", script], capture_output=True, text=True, env=slurm)
+    assert r.returncode == 0, r.stderr
+    job = r.stdout.strip().split(";")[0]
+    _wait(job, slurm)
+    logs = "".join(p.read_text() for p in sorted(tmp_path.glob("slurm/*.out")))
+    rows = sw.status()
+    assert [r["state"] for r in rows] == ["finished", "finished"], logs
+    assert all(r["attempts"] >= 3 for r in rows), [r["attempts"] for r in rows]  # >= 2 continuations each
+    ref = Sweep("sl", make_long, grid)
+    ref.write_inputs("input")
+    want = ref.run_local(backend="cpu", quiet=True, threads=1, output_dir="ref")
+    for row in rows:
+        final, expect = tf.read(row["last_file"]), tf.read(want[row["index"]][-1])
+        assert sorted(final) == sorted(expect)
+        for key in expect:  # bit for bit (the snapshot numbers differ: each stop adds one)
+            if key != "time/file_index":
+                assert np.array_equal(final[key], expect[key]), key
+    # SLURM: each task COMPLETED after its requeues; no record FAILED
+    show = subprocess.run(["scontrol", "-o", "show", "job", job], capture_output=True, text=True, env=slurm).stdout
+    tasks = [dict(w.split("=", 1) for w in line.split() if "=" in w) for line in show.splitlines()]
+    assert sorted(t["ArrayTaskId"] for t in tasks) == ["0", "1"], show
+    for t in tasks:
+        assert t["JobState"] == "COMPLETED" and t["ExitCode"] == "0:0" and int(t["Restarts"]) >= 2, t
+    acct = subprocess.run(["sacct", "-c", "-n", "-P", "-o", "jobid,state,exitcode"], capture_output=True, text=True,
+                          env=slurm).stdout.split()
+    states = [a.split("|")[1] for a in acct]
+    assert len(states) >= 6 and "FAILED" not in states and states.count("COMPLETED") == 2, acct
+    assert subprocess.run(["squeue", "-h"], capture_output=True, text=True, env=slurm).stdout.strip() == ""
+    print(f"\nslurm job {job}: attempts per task {[r['attempts'] for r in rows]}; sacct -c states {states}")
