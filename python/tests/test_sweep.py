@@ -10,6 +10,7 @@ import pytest
 
 import tillsim.format as tf
 from tillsim.builder import Simulation
+from tillsim.run import RunError
 from tillsim.sweep import Sweep, combinations
 
 PYDIR = str(pathlib.Path(__file__).resolve().parents[1])
@@ -68,6 +69,20 @@ def test_inputs_manifest_and_slurm_script(tmp_path):
         sw.write_slurm("c.sbatch", max_parallel=0)
     with pytest.raises(ValueError, match="^retries"):
         sw.write_slurm("c.sbatch", retries=-1)
+
+
+def test_continuation_arguments_come_from_one_place(tmp_path, monkeypatch):
+    """run.CONTINUE_ARGS reaches every continuation (the script's, continue_run's) and no fresh start."""
+    import tillsim.run as tr
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(tr, "CONTINUE_ARGS", ("--continue",))
+    sw = Sweep("ct", make, {"mu": [0.3], "N": [1e4]})
+    sw.write_inputs("input")
+    lines = open(sw.write_slurm("ct.sbatch", tillsim="tillsim")).read().splitlines()
+    assert '  cmd=(tillsim run "$input" --backend auto --output-dir output --continue)' in lines
+    assert '  cmd=(tillsim run "$input" --backend auto --output-dir output)' in lines
+    assert tr.run_command("t", "o/x.output00001.bin", continuing=True)[-1] == "--continue"
+    assert "--continue" not in tr.run_command("t", "input/x.bin", max_wall=5)
 
 
 def test_slurm_script_tillsim_path_is_absolute(tmp_path, monkeypatch):
@@ -262,6 +277,13 @@ def test_run_local(tmp_path):
     assert sorted(res) == [0, 1]
     for i in (0, 1):
         assert res[i] and res[i][-1].endswith(f"loc-{i:03d}.output00002.bin")
+    # a task whose input the program refuses (exit 2) shows as failed; keep_going runs the others
+    bad = Sweep("bad", make, {"mu": [0.3, 0.5], "N": [1e3]})
+    bad.write_inputs("input")
+    open("input/bad-000.bin", "wb").write(b"not a tillsim file")
+    res = bad.run_local(backend="cpu", quiet=True, threads=1, keep_going=True)
+    assert isinstance(res[0], RunError) and res[0].returncode == 2 and res[1][-1].endswith("bad-001.output00002.bin")
+    assert [(r["state"], r["detail"]) for r in bad.status()] == [("failed", "exit 2"), ("finished", "t_end")]
 
 
 def test_run_local_continues_after_wall_limit(tmp_path):

@@ -155,11 +155,14 @@ class Sweep:
         kw: run()'s other options (quiet, threads, t_end, vtk, extra_args).  Returns {index: snapshot
         paths or the RunError}; stops at the first failure unless keep_going."""
         self._need_inputs()
+        if backend not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+        exe = find_tillsim(tillsim)  # before any attempt is recorded
         self._use_output_dir(output_dir)
         results = {}
         for i in range(len(self.inputs)):
             try:
-                results[i] = self._run_task_local(i, backend, tillsim, output_dir, max_wall, kw)
+                results[i] = self._run_task_local(i, backend, exe, output_dir, max_wall, kw)
             except RuntimeError as e:
                 results[i] = e
                 if not keep_going:
@@ -173,14 +176,23 @@ class Sweep:
             if _state.is_finished(status):
                 return snapshot_paths(name, output_dir)
             snaps = snapshot_paths(name, output_dir)
+            start = snaps[-1] if snaps else self.inputs[i]
+            if not os.path.isfile(start):
+                raise FileNotFoundError(f"{start}: the input of task {i} does not exist; write_inputs() again")
             step_before = (status or {}).get("step")
             _state.record_start(name, output_dir)
             rc = 0
             try:
-                run(snaps[-1] if snaps else self.inputs[i], backend=backend, tillsim=tillsim, output_dir=output_dir,
-                    max_wall=max_wall, continuing=bool(snaps), **kw)
+                run(start, backend=backend, tillsim=tillsim, output_dir=output_dir, max_wall=max_wall,
+                    continuing=bool(snaps), **kw)
             except RunError as e:
                 rc = e.returncode
+                raise
+            except KeyboardInterrupt:
+                rc = 130  # the program was stopped with a snapshot (SIGTERM from run)
+                raise
+            except Exception:
+                rc = 1  # the program did not run (e.g. a bad option of run)
                 raise
             finally:
                 _state.record_exit(name, output_dir, rc, (read_status(name, output_dir) or {}).get("step"))
@@ -241,7 +253,7 @@ class Sweep:
             st = status or {}
             row = dict(index=i, name=name, **params, state=state, detail=detail, t=_num(st.get("time")),
                        t_end=_num(st.get("t_end")), step=_num(st.get("step"), int),
-                       last_file=st.get("last_file") or (snaps[-1] if snaps else ""),
+                       last_file=snaps[-1] if snaps else st.get("last_file", ""),
                        attempts=sum(1 for a in attempts if a.get("start")))
             rows.append(row)
         return rows
