@@ -64,10 +64,7 @@ def test_sweep_finishes_itself_on_slurm(slurm, tmp_path, monkeypatch):
     sw = Sweep("sl", make_long, grid)
     sw.write_inputs("input")
     script = sw.write_slurm("sl.sbatch", backend="cpu", max_wall=1e-6, cpus_per_task=1)
-    r = subprocess.run(["sbatch", "--parsable", script], capture_output=True, text=True, env=slurm)
-    assert r.returncode == 0, r.stderr
-    job = r.stdout.strip().split(";")[0]
-    _wait(job, slurm)
+    job = _submit(script, slurm)
     logs = "".join(p.read_text() for p in sorted(tmp_path.glob("slurm/*.out")))
     rows = sw.status()
     assert [r["state"] for r in rows] == ["finished", "finished"], logs
@@ -82,14 +79,42 @@ def test_sweep_finishes_itself_on_slurm(slurm, tmp_path, monkeypatch):
             if key != "time/file_index":
                 assert np.array_equal(final[key], expect[key]), key
     # SLURM: each task COMPLETED after its requeues; no record FAILED
-    show = subprocess.run(["scontrol", "-o", "show", "job", job], capture_output=True, text=True, env=slurm).stdout
-    tasks = [dict(w.split("=", 1) for w in line.split() if "=" in w) for line in show.splitlines()]
-    assert sorted(t["ArrayTaskId"] for t in tasks) == ["0", "1"], show
+    tasks = _tasks(job, slurm)
+    assert [t["ArrayTaskId"] for t in tasks] == ["0", "1"], tasks
     for t in tasks:
         assert t["JobState"] == "COMPLETED" and t["ExitCode"] == "0:0" and int(t["Restarts"]) >= 2, t
     acct = subprocess.run(["sacct", "-c", "-n", "-P", "-o", "jobid,state,exitcode"], capture_output=True, text=True,
                           env=slurm).stdout.split()
     states = [a.split("|")[1] for a in acct]
-    assert len(states) >= 6 and "FAILED" not in states and states.count("COMPLETED") == 2, acct
+    assert len(states) >= 6 and "FAILED" not in states and states.count("COMPLETED") == 2, acct  # 2 tasks
     assert subprocess.run(["squeue", "-h"], capture_output=True, text=True, env=slurm).stdout.strip() == ""
     print(f"\nslurm job {job}: attempts per task {[r['attempts'] for r in rows]}; sacct -c states {states}")
+    # submitted again: the finished tasks return at once, their status files untouched
+    before = {p: p.read_bytes() for p in sorted(tmp_path.glob("output/sl-*"))}
+    again = _submit(script, slurm)
+    assert [t["JobState"] for t in _tasks(again, slurm)] == ["COMPLETED", "COMPLETED"]
+    assert {p: p.read_bytes() for p in sorted(tmp_path.glob("output/sl-*"))} == before
+    # bad input (exit 2) ends FAILED at once, also with retries
+    bad = Sweep("bd", make_long, {"mu": [0.3], "N": [1e3]})
+    bad.write_inputs("input")
+    open("input/bd-000.bin", "wb").write(b"not a tillsim file")
+    failed = _submit(bad.write_slurm("bd.sbatch", backend="cpu", max_wall=1e-6, cpus_per_task=1, retries=2), slurm)
+    t = _tasks(failed, slurm)[0]
+    assert (t["JobState"], t["ExitCode"], t["Restarts"]) == ("FAILED", "2:0", "0"), t
+    assert bad.status()[0]["state"] == "failed" and bad.status()[0]["detail"] == "exit 2"
+
+
+def _submit(script, env):
+    """sbatch the script and wait for its array to end; the array job's id."""
+    r = subprocess.run(["sbatch", "--parsable", script], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    job = r.stdout.strip().split(";")[0]
+    _wait(job, env)
+    return job
+
+
+def _tasks(job, env):
+    """`scontrol show job` of each task of an array job as a dict, in task order."""
+    show = subprocess.run(["scontrol", "-o", "show", "job", job], capture_output=True, text=True, env=env).stdout
+    tasks = [dict(w.split("=", 1) for w in line.split() if "=" in w) for line in show.splitlines()]
+    return sorted(tasks, key=lambda t: int(t["ArrayTaskId"]))

@@ -78,7 +78,7 @@ case $rc in
       exit 3
     fi
     if requeue; then
-      say "stopped at the wall-clock limit at step $step_after; requeued to continue"
+      say "stopped at the wall-clock limit at step $step_after; requeued to continue (SLURM notes: CANCELLED DUE TO JOB REQUEUE)"
       exit 0
     fi
     say "stopped at the wall-clock limit, but scontrol requeue failed: submit this script again to continue" >&2
