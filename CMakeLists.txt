@@ -76,6 +76,7 @@ target_compile_options(tillsim_options INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
   $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)
 
+include(cmake/version.cmake)      # tillsim --version
 include(cmake/reliability.cmake)  # TILLSIM_SANITIZE, TILLSIM_FUZZ (the asan preset)
 
 add_subdirectory(src)  # the libraries, bottom to top (cuda/ is added from there, between its layers)

@@ -48,6 +48,7 @@ add_library(tillsim_run STATIC
   run/output_schedule.cpp
   run/progress.cpp
   run/run.cpp
+  run/run_log.cpp
   run/run_setup.cpp
   run/snapshot_writer.cpp
   run/status_file.cpp
@@ -76,4 +77,5 @@ target_link_libraries(tillsim_core INTERFACE tillsim_run)
 
 add_executable(tillsim main.cpp backend_flags.cpp)
 target_link_libraries(tillsim PRIVATE tillsim_run CLI11::CLI11)
+target_include_directories(tillsim PRIVATE ${PROJECT_BINARY_DIR}/generated)  # tillsim/version.h
 set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

@@ -9,17 +9,17 @@
 namespace tillsim {
 
 std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
-  if (kind == "cpu") return std::make_unique<CpuBackend>(options.memory_limit_bytes);
+  if (kind == "cpu") return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
   if (kind == "cuda" || kind == "auto") {
 #if defined(TILLSIM_HAVE_CUDA)
     std::string why;
     if (cuda_backend_usable(options.device, &why)) return make_cuda_backend(options);
     if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
-    return std::make_unique<CpuBackend>(options.memory_limit_bytes);
+    return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
 #else
     if (kind == "cuda")
       throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
-    return std::make_unique<CpuBackend>(options.memory_limit_bytes);
+    return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
 #endif
   }
   throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");

@@ -49,6 +49,9 @@ void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
                  "host memory the CPU backend may allocate, bytes (0: MemAvailable of /proc/meminfo)")
       ->capture_default_str()
       ->type_name("BYTES");
+  cmd.add_option("--threads", o.threads, "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
 }
 
 }  // namespace tillsim

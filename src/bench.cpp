@@ -98,7 +98,7 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   auto backend = make_backend(opt.backend, opt.backend_options);
   if (s.params.fluid.enabled && !backend->supports_fluid())
     throw RunError("bench --fluid: the " + backend->name() + " backend has no pore-pressure stage: use --backend cpu");
-  out << "tillsim bench: " << backend->description() << "\n";
+  out << "tillsim bench: backend " << backend->name() << " (" << backend->description() << ")\n";
   backend->upload(s);
   backend->advance(opt.warmup);
   // One untimed call of the timed length: CUDA builds the graphs that call replays here.

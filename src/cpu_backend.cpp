@@ -17,17 +17,35 @@
 
 namespace tillsim {
 
+OmpThreadScope::OmpThreadScope(int threads) {
+#if defined(_OPENMP)
+  if (threads <= 0) return;
+  saved_ = omp_get_max_threads();
+  omp_set_num_threads(threads);
+#else
+  (void)threads;
+#endif
+}
+
+OmpThreadScope::~OmpThreadScope() {
+#if defined(_OPENMP)
+  if (saved_ > 0) omp_set_num_threads(saved_);
+#endif
+}
+
 std::string CpuBackend::description() const {
+  const OmpThreadScope scope(threads_);
   std::ostringstream m;
   int threads = 1;
 #if defined(_OPENMP)
   threads = omp_get_max_threads();
 #endif
-  m << "CPU backend, " << threads << " OpenMP thread" << (threads == 1 ? "" : "s");
+  m << threads << " OpenMP thread" << (threads == 1 ? "" : "s");
   return m.str();
 }
 
 void CpuBackend::upload(const State& s) {
+  const OmpThreadScope scope(threads_);
   check_cpu_memory(
       s, available_host_memory(memory_limit_bytes_));  // before allocating (RunError with the grains that fit)
   params_ = s.params;
@@ -205,6 +223,7 @@ void CpuBackend::fluid_forces() {
 }
 
 void CpuBackend::download(State& s) {
+  const OmpThreadScope scope(threads_);
   g_.store(s);
   s.params.top = params_.top;
   s.time.t = t_;
@@ -329,6 +348,7 @@ void CpuBackend::integrate_second_half() {
 }
 
 void CpuBackend::advance(int64_t steps) {
+  const OmpThreadScope scope(threads_);
   for (int64_t k = 0; k < steps; ++k) {
     integrate_first_half();
     sort_and_bin();

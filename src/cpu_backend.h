@@ -7,10 +7,26 @@
 
 namespace tillsim {
 
+// The OpenMP thread count of the calling thread's parallel regions set to `threads` (0: left as
+// it is) while the scope lasts, so that a backend's choice does not leak into the rest of the
+// program.
+class OmpThreadScope {
+ public:
+  explicit OmpThreadScope(int threads);
+  ~OmpThreadScope();
+  OmpThreadScope(const OmpThreadScope&) = delete;
+  OmpThreadScope& operator=(const OmpThreadScope&) = delete;
+
+ private:
+  int saved_ = 0;  // the count before, 0 when unchanged
+};
+
 class CpuBackend final : public Backend {
  public:
-  // memory_limit_bytes: host memory upload() may allocate (0: MemAvailable of /proc/meminfo).
-  explicit CpuBackend(uint64_t memory_limit_bytes = 0) : memory_limit_bytes_(memory_limit_bytes) {}
+  // memory_limit_bytes: host memory upload() may allocate (0: MemAvailable of /proc/meminfo);
+  // threads: OpenMP threads of its loops (0: OpenMP's default).
+  explicit CpuBackend(uint64_t memory_limit_bytes = 0, int threads = 0)
+      : memory_limit_bytes_(memory_limit_bytes), threads_(threads) {}
   std::string name() const override { return "cpu"; }
   std::string description() const override;
   void upload(const State& s) override;
@@ -33,6 +49,7 @@ class CpuBackend final : public Backend {
 
  private:
   uint64_t memory_limit_bytes_ = 0;
+  int threads_ = 0;
   SimParams params_{};
   CellGrid grid_{};
   GrainStorage g_;

@@ -49,7 +49,7 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   const GrainArrays& g = s.grains;
   const SimParams& p = s.params;
   const DerivedNumbers d = derive_numbers(s);
-  out << std::setprecision(6);
+  out << std::setprecision(6);  // %g style (6 significant digits) for every number
   out << "file           " << path << "\n";
   out << "name           " << s.name << "   seed " << s.seed << "\n";
   size_t n_fixed = 0, n_driven = 0;
@@ -67,8 +67,11 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << dm.length.x << ", " << dm.length.y << ", " << dm.length.z << ") m, periodic x "
       << (dm.periodic_x ? "yes" : "no") << ", y " << (dm.periodic_y ? "yes" : "no") << "\n";
   static const char* modes[] = {"none", "fixed", "stress", "velocity"};
-  out << "bottom wall    " << (p.bottom_wall ? "plane at z = " + std::to_string(double(dm.origin.z)) + " m" : "none")
-      << "\n";
+  out << "bottom wall    ";
+  if (p.bottom_wall)
+    out << "plane at z = " << dm.origin.z << " m\n";
+  else
+    out << "none\n";
   out << "top wall       " << modes[std::clamp(p.top.mode, 0, 3)] << ", z = " << p.top.z << " m, vz = " << p.top.vz
       << " m/s";
   if (p.top.mode == int32_t(TopWallMode::kStress))
@@ -85,8 +88,12 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   out << "gravity        (" << p.gravity.x << ", " << p.gravity.y << ", " << p.gravity.z << ") m/s^2\n";
   out << "time           t = " << s.time.t << " s, t_end = " << s.time.t_end << " s, file_dt = " << s.time.file_dt
       << " s, step " << s.time.step << ", next file " << s.time.file_index << "\n";
-  out << "time step      dt = " << (p.dt > 0 ? std::to_string(double(p.dt)) + " s" : std::string("automatic"))
-      << ", critical sqrt(m_min/k_max) = " << d.critical_dt << " s, automatic " << d.auto_dt << " s (eps "
+  out << "time step      dt = ";
+  if (p.dt > 0)
+    out << p.dt << " s";
+  else
+    out << "automatic";
+  out << ", critical sqrt(m_min/k_max) = " << d.critical_dt << " s, automatic " << d.auto_dt << " s (eps "
       << s.time.dt_eps << ")\n";
   out << "steps to end   " << d.steps_to_end << "\n";
   if (s.stop.enabled)

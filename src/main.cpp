@@ -10,6 +10,7 @@
 #include "tillsim/format.h"
 #include "tillsim/info.h"
 #include "tillsim/schema.h"
+#include "tillsim/version.h"
 #include "tillsim/vtk_writer.h"
 #if __has_include("tillsim/bench.h")
 #include "tillsim/bench.h"
@@ -63,6 +64,10 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
+  cmd->add_option("--log-every", run.log_every,
+                  "steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (0: no log)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_str("at most ~500 rows");
   cmd->add_option("--max-wall", run.max_wall_s,
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)
@@ -80,6 +85,7 @@ void add_vtk_command(CLI::App& app, Commands& c) {
   VtkConvertOptions& conv = c.vtk_options;
   auto* cmd = app.add_subcommand("vtk", "convert snapshots to VTK files for ParaView (.vtu, .vtp, .pvd)");
   cmd->add_option("files", c.vtk_files, "output/NAME.outputNNNNN.bin snapshots (any subset)")
+      ->default_str("")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("--output-dir", conv.output_dir, "where the VTK files go")->default_str("beside each snapshot");
@@ -169,12 +175,19 @@ int execute_reporting_errors(Commands& c) {
   }
 }
 
+// "tillsim 0.1.0 (GIT DESCRIBE)", the part in brackets when the build knew it.
+std::string version_text() {
+  const std::string git = TILLSIM_GIT_DESCRIBE;
+  return std::string("tillsim ") + TILLSIM_VERSION + (git.empty() ? "" : " (" + git + ")");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();  // --help shows every option's default
+  app.set_version_flag("--version", version_text());
 
   Commands commands;
   add_run_command(app, commands);

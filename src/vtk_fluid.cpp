@@ -6,6 +6,7 @@
 // pressure of the grain's cell and the eq. 6 stability ratio. write_vtk_frame then writes
 // NAME.fluid.NNNNN.vti, its .pvd series and the grains' fluid arrays.
 #include <cmath>
+#include <limits>
 
 #include "tillsim/fluid.h"
 #include "tillsim/physics/fluid.h"
@@ -16,6 +17,16 @@ namespace tillsim {
 namespace {
 
 std::vector<double> to_double(const std::vector<Real>& v) { return std::vector<double>(v.begin(), v.end()); }
+
+// The eq. 6 ratio of a grain without vertical contact load is infinite (a free grain): NaN in
+// the files, since VTK's ASCII reader cannot read an infinity (the file then loads no points) and
+// an infinity spoils ParaView's colour ranges, which skip NaN (drawn in the NaN colour).
+std::vector<double> finite_or_nan(const std::vector<Real>& v) {
+  std::vector<double> o = to_double(v);
+  for (double& x : o)
+    if (std::isinf(x)) x = std::numeric_limits<double>::quiet_NaN();
+  return o;
+}
 
 std::vector<double> interleave(const std::vector<Real>& x, const std::vector<Real>& y, const std::vector<Real>& z) {
   std::vector<double> o;
@@ -56,7 +67,7 @@ bool make_fluid_frame(const State& s, FluidFrame& out) {
   const size_t n = gr.size();
   if (s.fluid.grain_fx.size() == n)
     out.grain_fluid_force = interleave(s.fluid.grain_fx, s.fluid.grain_fy, s.fluid.grain_fz);
-  if (d.stability.size() == n) out.grain_stability_ratio = to_double(d.stability);
+  if (d.stability.size() == n) out.grain_stability_ratio = finite_or_nan(d.stability);
   out.grain_pressure.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const int32_t ci = cell_of_axis(gr.x[i], g.origin.x, g.inv_h.x, g.nx);

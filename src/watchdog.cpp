@@ -23,6 +23,7 @@ void fill_grain(WatchdogReport& r, const GrainView& v, uint32_t s) {
 }  // namespace
 
 WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& lim) {
+  const OmpThreadScope scope(threads_);
   const GrainView v = g_.view();
   const SimParams p = params_;
   WatchdogReport r;

@@ -492,3 +492,45 @@ TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
     EXPECT_EQ(gp->GetTuple1(i), double(float(s.fluid.p[size_t(img->ComputeCellId(sub))]))) << i;
   }
 }
+
+// Grains without a vertical contact load have an infinite eq. 6 ratio; the files hold NaN there
+// (VTK's ASCII reader cannot read "inf", and infinities spoil ParaView's colour ranges), in both
+// encodings, and no infinity anywhere.
+TEST(VtkFluid, NoInfinitiesInAsciiOrBinaryFilesOfFreeGrains) {
+  const std::string dir = test_dir();
+  State s = random_state(12, 5);
+  FluidParams& fp = s.params.fluid;
+  fp.enabled = 1;
+  fp.nx = 2, fp.ny = 2, fp.nz = 3;
+  fp.grad_x = Real(-500);  // Pa/m: a horizontal gradient on every grain
+  const size_t nc = 12;
+  s.fluid.p.assign(nc, Real(0));
+  s.fluid.phi.assign(nc, Real(0.4));
+  s.fluid.k.assign(nc, Real(1e-12));
+  s.fluid.dphi_dt.assign(nc, Real(0));
+  s.fluid.grain_load.assign(s.grains.size(), Real(0));  // free grains: no contact load
+  for (bool ascii : {true, false}) {
+    VtkOptions o;
+    o.ascii = ascii;
+    const VtkFrame f = write_vtk_frame(s, dir, ascii ? 0 : 1, o);
+    for (const auto& [kind, path] : f.files) {
+      std::string text = slurp(path);
+      text = text.substr(0, text.find("<AppendedData"));  // the XML (ranges, ASCII data), not raw bytes
+      EXPECT_EQ(text.find("inf"), std::string::npos) << path;
+      EXPECT_EQ(text.find("Infinity"), std::string::npos) << path;
+    }
+    auto r = read_vtk<vtkXMLUnstructuredGridReader>(f.files[0].second);
+    vtkUnstructuredGrid* ug = r->GetOutput();
+    ASSERT_EQ(ug->GetNumberOfPoints(), vtkIdType(s.grains.size())) << (ascii ? "ascii" : "binary");
+    vtkDataArray* m = array(ug->GetPointData(), "stability_ratio", 12, 1);
+    ASSERT_TRUE(m);
+    for (vtkIdType i = 0; i < 12; ++i) EXPECT_TRUE(std::isnan(m->GetTuple1(i))) << i;
+    vtkPointData* pd = ug->GetPointData();
+    for (int a = 0; a < pd->GetNumberOfArrays(); ++a) {
+      vtkDataArray* arr = pd->GetArray(a);
+      for (vtkIdType i = 0; i < arr->GetNumberOfValues(); ++i)
+        ASSERT_FALSE(std::isinf(arr->GetComponent(i / arr->GetNumberOfComponents(), int(i % arr->GetNumberOfComponents()))))
+            << arr->GetName();
+    }
+  }
+}

@@ -1,5 +1,5 @@
 // Typed choices of a backend, given to make_backend (as OpenMM passes platform properties to a
-// Context): which CUDA device and kernels to use, and the host memory the CPU backend may take.
+// Context): which CUDA device and kernels to use, the host memory and threads the CPU backend may take.
 // Every choice of the CUDA backend gives the same bits; they exist for timing and testing.
 // The CLI exposes them as `tillsim run` / `tillsim bench` flags (src/backend_flags.cpp).
 #pragma once
@@ -26,6 +26,9 @@ struct BackendOptions {
   WatchdogScan watchdog_scan = WatchdogScan::Device;
   // Host memory the CPU backend may allocate, bytes; 0: MemAvailable of /proc/meminfo.
   uint64_t memory_limit_bytes = 0;
+  // OpenMP threads of the CPU backend's loops; 0: OpenMP's own choice (OMP_NUM_THREADS, else one
+  // per core).
+  int threads = 0;
 };
 
 // Names as the CLI spells them ("auto", "thread", "warp", "lanes16", "lanes8"; "auto", "shared",

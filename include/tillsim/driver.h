@@ -20,6 +20,9 @@ struct RunOptions {
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
   bool vtk = false;                  // also write VTK frames and .pvd series beside each snapshot
   bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
+  // Steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (tillsim/run/run_log.h); 0: no log;
+  // < 0: default_run_log_every (at most about 500 rows per run).
+  int64_t log_every = -1;
   double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
                                      // since stepping began (checked every 200 steps)
   // Nonzero: a stop request, e.g. the SIGINT/SIGTERM the program caught (main.cpp installs the

@@ -1,5 +1,6 @@
 // A run of the simulation, made of its parts: the input read and checked, the backend, the
-// output schedule, the snapshot writer, the watchdog guard, the stop rules and the progress lines.
+// output schedule, the snapshot writer, the watchdog guard, the run log, the stop rules and the
+// progress lines.
 // run_simulation (tillsim/driver.h) is Run(opt).execute().
 #pragma once
 #include <memory>
@@ -10,6 +11,7 @@
 #include "tillsim/driver.h"
 #include "tillsim/run/output_schedule.h"
 #include "tillsim/run/progress.h"
+#include "tillsim/run/run_log.h"
 #include "tillsim/run/snapshot_writer.h"
 #include "tillsim/run/status_file.h"
 #include "tillsim/run/stop_rules.h"
@@ -52,6 +54,7 @@ class Run {
   std::unique_ptr<StatusFile> status_;
   std::unique_ptr<SnapshotWriter> snapshots_;
   std::unique_ptr<WatchdogGuard> watchdog_;
+  std::unique_ptr<RunLog> log_;
   FluidSolveWarnings fluid_warnings_;
   RunSummary sum_;
   double t_ = 0;      // backend's time after the last chunk, s

@@ -56,7 +56,7 @@ struct FluidFrame {
   // Per grain, id order (3 per grain for vectors); written into the grains' .vtu when not empty.
   std::vector<double> grain_fluid_force;      // N
   std::vector<double> grain_pressure;         // Pa
-  std::vector<double> grain_stability_ratio;  // -
+  std::vector<double> grain_stability_ratio;  // -; NaN where infinite (no vertical contact load)
   size_t cells() const { return size_t(nx) * size_t(ny) * size_t(nz); }
 };
 

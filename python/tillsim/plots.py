@@ -5,6 +5,7 @@
     plots.fig3_velocity_ratio({dpdx: series, ...}, v_sh, y_range, path="figures/fig3")
     plots.stress_strain(series, v_sh, y_range, path="figures/stress_strain")
     plots.porosity_time({"consolidation": s1, "shear": s2}, path="figures/porosity_time")
+    plots.run_log(read_log("output/shear.log.tsv"), path="figures/shear_log")   # the run log
 
 Each function returns the list of files written (``path`` + ".png" and ".pdf").
 """
@@ -20,7 +21,8 @@ import numpy as np  # noqa: E402
 
 from . import analysis as an  # noqa: E402
 
-__all__ = ["save", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth"]
+__all__ = ["save", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth",
+           "run_log"]
 
 plt.rcParams.update({"text.usetex": False, "font.size": 9, "figure.dpi": 110})
 
@@ -190,6 +192,46 @@ def porosity_time(stages, path):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("bulk porosity")
     ax.legend()
+    return save(fig, path)
+
+
+def run_log(log, path):
+    """The run log (tillsim.series.read_log, or its path) against time: kinetic energy (translation
+    and rotation, log scale), the top wall's position and stress, porosity and coordination number
+    and, when the run had the fluid, the Jacobi sweeps of each logged pressure solve."""
+    if not isinstance(log, dict):
+        from .series import read_log
+        log = read_log(log)
+    t = log["t"]
+    fluid = bool(np.any(log["fluid_sweeps"] > 0))
+    n = 4 if fluid else 3
+    fig, axes = plt.subplots(n, 1, figsize=(5.5, 1.9 * n), sharex=True, constrained_layout=True)
+    ax = axes[0]
+    for name, label in (("ke_trans", "translation"), ("ke_rot", "rotation")):
+        e = np.where(log[name] > 0, log[name], np.nan)
+        if np.any(np.isfinite(e)):
+            ax.semilogy(t, e, label=label)
+    ax.set_ylabel("kinetic energy (J)")
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    if np.any(np.isfinite(log["wall_z"])):
+        ax.plot(t, log["wall_z"], color="C0")
+        ax.set_ylabel("top wall z (m)", color="C0")
+        ax2 = ax.twinx()
+        ax2.plot(t, log["wall_stress"] / 1e3, color="C1")
+        ax2.set_ylabel("wall stress (kPa)", color="C1")
+    else:
+        ax.text(0.5, 0.5, "no top wall", transform=ax.transAxes, ha="center", va="center")
+    ax = axes[2]
+    ax.plot(t, log["porosity"], color="C2")
+    ax.set_ylabel("porosity", color="C2")
+    ax2 = ax.twinx()
+    ax2.plot(t, log["coordination"], color="C3")
+    ax2.set_ylabel("coordination", color="C3")
+    if fluid:
+        axes[3].plot(t, log["fluid_sweeps"], ".", ms=2)
+        axes[3].set_ylabel("Jacobi sweeps")
+    axes[-1].set_xlabel("t (s)")
     return save(fig, path)
 
 

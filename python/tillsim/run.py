@@ -106,8 +106,8 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
-    threads: OpenMP threads of the CPU backend (OMP_NUM_THREADS; default: the environment's; 1 is
-    much faster than 2 on a busy 2-core machine).
+    threads: OpenMP threads of the CPU backend (``--threads``; default: OMP_NUM_THREADS, else one per
+    core; 1 is much faster than 2 on a busy 2-core machine).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
     and continue it with ``run(last_snapshot(name), ...)``.
@@ -134,12 +134,11 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
         cmd.append("--vtk")
     cmd += max_wall_args(max_wall)
     cmd += list(extra_args)
-    env = None
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
-        env = dict(os.environ, OMP_NUM_THREADS=str(threads))
-    rc, out, tail = _stream(cmd, quiet, cwd, env)
+        cmd += ["--threads", str(threads)]
+    rc, out, tail = _stream(cmd, quiet, cwd, None)
     if rc != 0 and not (rc == EXIT_WALL_LIMIT and max_wall is not None):
         raise RunError(cmd, rc, _message(tail, out))
     name = _name_of(input_path)

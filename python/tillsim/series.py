@@ -7,6 +7,10 @@
     s.at_time(2.5)                       # the snapshot nearest to t = 2.5 s
     for snap in s[::10]: ...             # slices give a Series again
 
+    from tillsim.series import read_log
+    log = read_log("output/shear.log.tsv")   # the run log: {column: numpy array}
+    log["t"], log["ke_trans"], log.units["wall_stress"]  # -> arrays, "Pa"
+
 Files are read with ``tillsim.format.read`` (memory-mapped); the most recently read snapshots
 are kept (``cache`` of them, default 4).
 """
@@ -19,7 +23,65 @@ import numpy as np
 from . import format as _fmt
 from .run import snapshot_paths
 
-__all__ = ["Series"]
+__all__ = ["Series", "RunLog", "read_log", "log_path"]
+
+
+def log_path(name, output_dir="output"):
+    """output_dir/NAME.log.tsv, the run log ``tillsim run`` writes."""
+    return os.path.join(os.fspath(output_dir), f"{name}.log.tsv")
+
+
+class RunLog(dict):
+    """The columns of a run log, {name: 1-d numpy array} (``step`` and ``fluid_sweeps`` as int64,
+    the others float64; NaN where the program had no value), in file order; ``units`` maps each
+    name to its unit ("s", "J", "-", ...), ``path`` is the file read."""
+
+    def __init__(self, columns, units, path):
+        super().__init__(columns)
+        self.units = dict(units)
+        self.path = path
+
+    @property
+    def rows(self):
+        """The number of rows (``len(log)`` counts the columns, as for any dict)."""
+        return len(next(iter(self.values()))) if self else 0
+
+    def __repr__(self):
+        return f"RunLog({self.path!r}, {self.rows} rows: {', '.join(self.keys())})"
+
+
+_INT_COLUMNS = ("step", "fluid_sweeps")
+
+
+def read_log(path):
+    """The run log ``output/NAME.log.tsv`` (a path, or a simulation name looked up in output/) as a
+    RunLog.  Its header line names the columns with their units in brackets (``t[s]``); rows are
+    tab-separated numbers (docs/outputs.md lists the columns).  A last row cut short by a crash is
+    ignored.  ValueError naming the file and line on anything else."""
+    path = os.fspath(path)
+    if not os.path.exists(path) and os.sep not in path and not path.endswith(".tsv"):
+        path = log_path(path)
+    with open(path, encoding="ascii") as f:
+        header = f.readline().rstrip("\n").split("\t")
+        rows = [line.rstrip("\n").split("\t") for line in f if line.strip()]
+    names, units = [], {}
+    for h in header:
+        name, bracket, unit = h.partition("[")
+        if not bracket or not unit.endswith("]") or not name:
+            raise ValueError(f"{path}: header column {h!r} is not NAME[UNIT]: not a tillsim run log")
+        names.append(name)
+        units[name] = unit[:-1]
+    if rows and len(rows[-1]) != len(names):
+        rows = rows[:-1]  # a row the program was writing when it stopped
+    for i, r in enumerate(rows):
+        if len(r) != len(names):
+            raise ValueError(f"{path}: line {i + 2} has {len(r)} fields, the header {len(names)}")
+    try:
+        table = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
+    except ValueError as e:
+        raise ValueError(f"{path}: a field is not a number ({e})") from None
+    cols = {n: (table[:, k].astype(np.int64) if n in _INT_COLUMNS else table[:, k]) for k, n in enumerate(names)}
+    return RunLog(cols, units, path)
 
 
 class Series:

@@ -26,8 +26,8 @@ void ProgressLine::update(RunClock::time_point now, double t, double t_end, doub
   const double wall = std::chrono::duration<double>(now - t0_).count();
   const double sps = double(step - step0_) / wall;
   const double eta = (t_end - t) / dt / sps;
-  std::fprintf(stderr, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s\n", t, 100.0 * t / t_end, sps,
-               format_duration(eta).c_str());
+  std::fprintf(stderr, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s%s%s\n", t, 100.0 * t / t_end, sps,
+               format_duration(eta).c_str(), detail_.empty() ? "" : "  ", detail_.c_str());
 }
 
 void FluidSolveWarnings::update(const BackendStatus& st) {

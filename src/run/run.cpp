@@ -13,7 +13,9 @@ namespace tillsim {
 
 namespace {
 
-constexpr int64_t kChunk = 200;  // steps between checks of the stop rules, the watchdog and the clock
+// Steps between checks of the stop rules, the watchdog and the clock (fewer where a chunk ends on
+// a run-log row).
+constexpr int64_t kChunk = 200;
 
 }  // namespace
 
@@ -26,12 +28,13 @@ Run::Run(const RunOptions& opt) : opt_(opt), s_(load_run_input(opt)) {
   }
   if (!opt_.quiet)
     std::cerr << "tillsim: " << s_.grains.size() << " grains, dt = " << s_.params.dt << " s, backend "
-              << backend_->description() << "\n";
+              << backend_->name() << " (" << backend_->description() << ")\n";
   backend_->upload(s_);
   std::filesystem::create_directories(opt_.output_dir);
   status_ = std::make_unique<StatusFile>(opt_.output_dir, s_.name, backend_->name());
   snapshots_ = std::make_unique<SnapshotWriter>(*backend_, *status_, opt_, s_);
   watchdog_ = std::make_unique<WatchdogGuard>(*backend_, *status_, opt_.output_dir, s_.name, opt_.input);
+  log_ = std::make_unique<RunLog>(opt_.output_dir, s_, opt_.log_every < 0 ? default_run_log_every(s_) : opt_.log_every);
 }
 
 Run::~Run() = default;
@@ -51,6 +54,7 @@ RunSummary Run::execute() {
   sum_.stop_reason = "t_end";
   t_ = double(s_.time.t);
   step_ = s_.time.step;
+  log_->write_if_due(*backend_, backend_->status(), t0);
   while (!rules.at_end(t_, double(s_.time.t_end))) {
     const double t_next = schedule.next_stop(double(s_.time.t_end));
     const std::optional<StopRequest> stop = advance_to(t_next, rules, progress);
@@ -72,11 +76,12 @@ std::optional<StopRequest> Run::advance_to(double t_next, StopRules& rules, Prog
   int64_t n = int64_t(std::ceil((t_next - t_) / dt - 1e-6));
   if (n < 1) n = 1;
   while (n > 0) {
-    const int64_t k = std::min(n, kChunk);
+    const int64_t k = std::min({n, kChunk, log_->steps_to_next_row(step_)});
     const BackendStatus st = advance_chunk(k);
     n -= k;
     fluid_warnings_.update(st);
     const auto now = RunClock::now();
+    if (log_->write_if_due(*backend_, st, now)) progress.set_detail(log_->progress_text());
     const std::optional<StopRequest> stop = rules.after_chunk(s_, st, now);
     progress.update(now, t_, double(s_.time.t_end), dt, step_);
     if (stop) return stop;
@@ -100,7 +105,9 @@ BackendStatus Run::advance_chunk(int64_t k) {
 }
 
 void Run::finish(RunClock::time_point t0, int64_t step0) {
-  const double wall = std::chrono::duration<double>(RunClock::now() - t0).count();
+  const auto now = RunClock::now();
+  log_->write_if_due(*backend_, backend_->status(), now, true);
+  const double wall = std::chrono::duration<double>(now - t0).count();
   sum_.last_file = snapshots_->last_file();
   sum_.steps = step_ - step0;
   sum_.wall_s = wall;

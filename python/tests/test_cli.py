@@ -1,0 +1,74 @@
+"""The command line: --version, --threads, the defaults in every subcommand's --help, the number
+formatting of `tillsim info` and the run's first line."""
+import os
+import re
+import subprocess
+
+import pytest
+
+from tillsim.builder import Simulation
+
+
+def _exe():
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    return exe
+
+
+def _tillsim(*args, env=None):
+    return subprocess.run([_exe(), *args], capture_output=True, text=True, env=env, timeout=120)
+
+
+def _sim(tmp_path, dt=None):
+    os.chdir(tmp_path)
+    sim = Simulation("cli")
+    sim.set_domain(length=(0.1, 0.1, 0.1))
+    sim.add_random_grains(6, radius_mean=0.01, seed=4)
+    sim.set_time(t_end=0.002, file_dt=0.001, dt=dt)
+    return sim.write()
+
+
+def test_version_names_the_project_version():
+    p = _tillsim("--version")
+    assert p.returncode == 0, p.stderr
+    assert re.fullmatch(r"tillsim \d+\.\d+\.\d+( \(\S+\))?\n", p.stdout), p.stdout
+
+
+SUBCOMMANDS = ("run", "info", "vtk", "schema", "bench")
+
+
+@pytest.mark.parametrize("sub", SUBCOMMANDS)
+def test_help_shows_the_default_of_every_option_with_a_value(sub):
+    p = _tillsim(sub, "--help")
+    assert p.returncode == 0, p.stderr
+    # "  --name TYPE[:CHECK]=DEFAULT" for options with a value; flags have no TYPE; REQUIRED ones no default
+    for line in p.stdout.splitlines():
+        m = re.match(r"\s+(--[\w-]+) ([A-Z]+)(\S*)", line)  # one space: the type, not the description
+        if not m or "REQUIRED" in (m.group(2), m.group(3)):
+            continue
+        assert "=" in m.group(3), f"tillsim {sub} --help: {m.group(1)} shows no default: {line.strip()}"
+    assert "=[]" not in p.stdout  # a required positional shows no empty default
+
+
+def test_threads_reach_the_cpu_backend(tmp_path):
+    path = _sim(tmp_path)
+    help_text = _tillsim("run", "--help").stdout
+    assert re.search(r"--threads INT\S*=0", help_text), help_text
+    env = dict(os.environ, OMP_NUM_THREADS="1")  # the option, not the environment, decides
+    p = _tillsim("run", path, "--backend", "cpu", "--threads", "3", "--log-every", "0", env=env)
+    assert p.returncode == 0, p.stderr
+    first = p.stderr.splitlines()[0]
+    assert "backend cpu (3 OpenMP threads)" in first, first
+    assert "CPU backend" not in first  # said once
+    bad = _tillsim("run", path, "--threads", "-1")
+    assert bad.returncode != 0 and "--threads" in bad.stderr
+
+
+def test_info_prints_numbers_in_general_format(tmp_path):
+    path = _sim(tmp_path, dt=1.3046e-06)
+    p = _tillsim("info", path)
+    assert p.returncode == 0, p.stderr
+    assert "dt = 1.3046e-06 s" in p.stdout, p.stdout
+    assert "plane at z = 0 m" in p.stdout, p.stdout
+    assert "0.000000" not in p.stdout, p.stdout  # no fixed-point %f anywhere
