@@ -56,14 +56,19 @@ _INT_COLUMNS = ("step", "fluid_sweeps")
 def read_log(path):
     """The run log ``output/NAME.log.tsv`` (a path, or a simulation name looked up in output/) as a
     RunLog.  Its header line names the columns with their units in brackets (``t[s]``); rows are
-    tab-separated numbers (docs/outputs.md lists the columns).  A last row cut short by a crash is
-    ignored.  ValueError naming the file and line on anything else."""
+    tab-separated numbers (docs/outputs.md lists the columns).  A last line without its newline (cut
+    short by a crash) is ignored.  ValueError naming the file and line on anything else."""
     path = os.fspath(path)
     if not os.path.exists(path) and os.sep not in path and not path.endswith(".tsv"):
         path = log_path(path)
     with open(path, encoding="ascii") as f:
-        header = f.readline().rstrip("\n").split("\t")
-        rows = [line.rstrip("\n").split("\t") for line in f if line.strip()]
+        lines = f.read().split("\n")
+    # The program writes whole lines; a last one without its newline was cut short by a crash.
+    lines = lines[:-1]
+    if not lines:
+        raise ValueError(f"{path}: empty: not a tillsim run log")
+    header = lines[0].split("\t")
+    rows = [line.split("\t") for line in lines[1:] if line.strip()]
     names, units = [], {}
     for h in header:
         name, bracket, unit = h.partition("[")
@@ -71,8 +76,6 @@ def read_log(path):
             raise ValueError(f"{path}: header column {h!r} is not NAME[UNIT]: not a tillsim run log")
         names.append(name)
         units[name] = unit[:-1]
-    if rows and len(rows[-1]) != len(names):
-        rows = rows[:-1]  # a row the program was writing when it stopped
     for i, r in enumerate(rows):
         if len(r) != len(names):
             raise ValueError(f"{path}: line {i + 2} has {len(r)} fields, the header {len(names)}")
