@@ -46,7 +46,12 @@ set(TILLSIM_HAVE_VTK OFF)
 if(VTK_FOUND)
   set(TILLSIM_HAVE_VTK ON)
 endif()
-message(STATUS "tillsim: VTK output ${TILLSIM_HAVE_VTK}")
+if(TILLSIM_HAVE_VTK)
+  message(STATUS "tillsim: VTK output ON")
+else()
+  message(STATUS "tillsim: VTK output OFF (VTK 9 not found or disabled): `tillsim vtk` and `run --vtk` will say "
+                 "so; apt-get install libvtk9-dev and reconfigure to have them")
+endif()
 # CLI11 (header-only): Debian's libcli11-dev; machines without it may carry the headers in
 # .third_party/CLI11/include (ignored by git).
 find_package(CLI11 CONFIG QUIET)

@@ -62,9 +62,9 @@ add_library(tillsim_run STATIC
   vtk_fluid.cpp
 )
 target_link_libraries(tillsim_run PUBLIC tillsim_backends)
-# VTK is used only by vtk_writer.cpp (a host file, never seen by nvcc).
+# VTK is used only by vtk_writer.cpp and pvd_xml.cpp (host files, never seen by nvcc).
 if(TILLSIM_HAVE_VTK)
-  target_sources(tillsim_run PRIVATE vtk_writer.cpp)
+  target_sources(tillsim_run PRIVATE vtk_writer.cpp pvd_xml.cpp)
   target_link_libraries(tillsim_run PRIVATE VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML)
   vtk_module_autoinit(TARGETS tillsim_run MODULES VTK::CommonCore VTK::CommonDataModel VTK::IOXML)
 else()

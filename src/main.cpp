@@ -175,10 +175,17 @@ int execute_reporting_errors(Commands& c) {
   }
 }
 
-// "tillsim 0.1.0 (GIT DESCRIBE)", the part in brackets when the build knew it.
+// "tillsim 0.1.0 (GIT DESCRIBE); VTK output on, CUDA backend off": the part in brackets when the
+// build knew it, and what the build can do.
 std::string version_text() {
   const std::string git = TILLSIM_GIT_DESCRIBE;
-  return std::string("tillsim ") + TILLSIM_VERSION + (git.empty() ? "" : " (" + git + ")");
+#if defined(TILLSIM_HAVE_CUDA)
+  const char* cuda = "on";
+#else
+  const char* cuda = "off";
+#endif
+  return std::string("tillsim ") + TILLSIM_VERSION + (git.empty() ? "" : " (" + git + ")") + "; VTK output " +
+         (vtk_available() ? "on" : "off") + ", CUDA backend " + cuda;
 }
 
 }  // namespace

@@ -371,6 +371,41 @@ TEST(VtkSeries, PvdAddReplaceSortAndReadBack) {
   EXPECT_EQ(t.entries().size(), 2u);
 }
 
+// Series written by other tools are XML like any other: comments, a '>' inside an attribute value,
+// character references; a file that is not well-formed XML is refused with its name.
+TEST(VtkSeries, PvdReadIsAnXmlParser) {
+  const std::string dir = test_dir();
+  const std::string path = dir + "/other.pvd";
+  {
+    std::ofstream f(path);
+    f << "<?xml version='1.0'?>\n<!-- made by hand: <DataSet file=\"ghost.vtu\"/> -->\n"
+         "<VTKFile type='Collection' version='1.0'>\n  <Collection>\n"
+         "    <DataSet part='0' file='a>b.vtu' timestep='0.5'/>\n"
+         "    <DataSet timestep=\"0.30000000000000004\" file=\"x&#38;y.vtu\"></DataSet>\n"
+         "  </Collection>\n</VTKFile>\n";
+  }
+  const auto e = PvdSeries::read(path);
+  ASSERT_EQ(e.size(), 2u);
+  EXPECT_EQ(e[0].file, "a>b.vtu");
+  EXPECT_EQ(e[0].time, 0.5);
+  EXPECT_EQ(e[1].file, "x&y.vtu");
+  EXPECT_EQ(e[1].time, 0.1 + 0.2);  // every bit of the double
+  PvdSeries s(dir + "/round.pvd");
+  s.add(0.1 + 0.2, "x&y.vtu");
+  s.write();
+  EXPECT_EQ(PvdSeries::read(dir + "/round.pvd")[0].time, 0.1 + 0.2);
+  {
+    std::ofstream f(dir + "/bad.pvd");
+    f << "<VTKFile type=\"Collection\"><Collection><DataSet file=\"a.vtu\"";
+  }
+  try {
+    PvdSeries::read(dir + "/bad.pvd");
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& err) {
+    EXPECT_NE(std::string(err.what()).find("bad.pvd"), std::string::npos) << err.what();
+  }
+}
+
 // A short run with --vtk: one frame per snapshot, series with the snapshots' times; a continued run
 // extends them; `tillsim vtk` on any subset rebuilds the same series from the snapshots.
 TEST(VtkRun, SeriesListEveryFrameWithTheSnapshotTimes) {

@@ -1,6 +1,7 @@
 // A ParaView time series (.pvd collection): one DataSet entry per frame, the simulated time as
-// its `timestep`. Needs no VTK; written atomically (temporary file + rename) so that a crashed
-// run still leaves a readable series.
+// its `timestep`. Its XML goes through VTK's XML library (src/pvd_xml.cpp; builds without VTK
+// refuse like the other VTK writers); written atomically (temporary file + rename) so that a
+// crashed run still leaves a readable series.
 #pragma once
 #include <string>
 #include <vector>
@@ -27,8 +28,8 @@ class PvdSeries {
   const std::string& path() const { return path_; }
   std::vector<PvdEntry> entries() const;  // sorted as written
 
-  // The DataSet entries of a .pvd (a simple parser for the files write() produces). Throws
-  // InputError naming the file when it cannot be read.
+  // The DataSet entries of a .pvd (any well-formed VTK Collection file). Throws InputError naming
+  // the file when it cannot be read or is not a collection.
   static std::vector<PvdEntry> read(const std::string& path);
 
  private:

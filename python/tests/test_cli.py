@@ -32,7 +32,8 @@ def _sim(tmp_path, dt=None):
 def test_version_names_the_project_version():
     p = _tillsim("--version")
     assert p.returncode == 0, p.stderr
-    assert re.fullmatch(r"tillsim \d+\.\d+\.\d+( \(\S+\))?\n", p.stdout), p.stdout
+    assert re.fullmatch(r"tillsim \d+\.\d+\.\d+( \(\S+\))?; VTK output (on|off), CUDA backend (on|off)\n",
+                        p.stdout), p.stdout
 
 
 SUBCOMMANDS = ("run", "info", "vtk", "schema", "bench")
