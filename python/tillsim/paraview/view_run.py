@@ -1,10 +1,15 @@
 """Show a tillsim run in ParaView: grains as spheres scaled by `radius`, coloured by the velocity
 magnitude, the walls as translucent quads and, when the run has a fluid grid, a slice of the pore
-pressure.  Reads the .pvd series that `tillsim run --vtk` or `tillsim vtk` write.
+pressure through the centre, facing the camera, with the grains in front of it clipped away.
+Reads the .pvd series that `tillsim run --vtk` or `tillsim vtk` write.
 
     pvpython python/tillsim/paraview/view_run.py output/NAME                       # interactive window
     pvbatch  python/tillsim/paraview/view_run.py output/NAME --screenshot run.png  # headless PNG
     pvbatch  python/tillsim/paraview/view_run.py output/NAME.grains.pvd --frame 0 --screenshot first.png
+    pvbatch  python/tillsim/paraview/view_run.py output/NAME --view x --screenshot across.png  # across y
+
+--view: x (the y-z plane: across the shear margin), y (the x-z plane, the default), z (from
+above) or iso; the geometry is tillsim/paraview/camera.py.
 
 In the ParaView GUI: View > Python Shell > Run Script, with the environment variable TILLSIM_RUN
 set to output/NAME (the script then only sets up the pipeline).
@@ -13,11 +18,21 @@ import argparse
 import os
 import sys
 
-try:
-    from paraview import simple as pv
-except ImportError:  # plain python: say how to run it
-    sys.exit("view_run.py needs ParaView's Python: run it with pvpython or pvbatch "
-             "(Debian: apt-get install paraview)")
+if not __package__:  # run as a script by pvpython: the tillsim package is two folders up
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+from tillsim.paraview import camera as cam  # noqa: E402
+
+pv = None  # paraview.simple, imported by main (this module imports without ParaView, for its tests)
+
+
+def _import_paraview():
+    global pv
+    try:
+        from paraview import simple
+    except ImportError:  # plain python: say how to run it
+        sys.exit("view_run.py needs ParaView's Python: run it with pvpython or pvbatch "
+                 "(Debian: apt-get install paraview)")
+    pv = simple
 
 
 def run_prefix(arg):
@@ -31,15 +46,30 @@ def run_prefix(arg):
     return arg
 
 
-def setup(prefix, view, slice_normal=(0.0, 1.0, 0.0)):
-    """Builds the pipeline in `view`; returns the grains reader (its TimestepValues are the times)
-    and the coloured displays (rescale them once the time is set)."""
+def setup(prefix, view, direction="y", slice_normal=None, clip=True):
+    """Builds the pipeline in `view` for the camera `direction` (camera.VIEWS); returns the grains
+    reader (its TimestepValues are the times) and the coloured displays (rescale them once the
+    time is set)."""
     grains_pvd = prefix + ".grains.pvd"
     if not os.path.exists(grains_pvd):
         raise SystemExit(f"{grains_pvd} not found: write it with `tillsim run ... --vtk` or "
                          f"`tillsim vtk {prefix}.output*.bin`")
     grains = pv.PVDReader(registrationName="grains", FileName=grains_pvd)
-    g = pv.Show(grains, view)
+    fluid_pvd = prefix + ".fluid.pvd"
+    fluid, plane = None, None
+    if os.path.exists(fluid_pvd):
+        fluid = pv.PVDReader(registrationName="fluid", FileName=fluid_pvd)
+        fluid.UpdatePipeline()
+        plane = cam.slice_plane(direction, fluid.GetDataInformation().GetBounds(), slice_normal)
+    shown = grains
+    if plane and clip:  # the grains between the slice and the camera would hide it
+        shown = pv.Clip(registrationName="grains behind the slice", Input=grains)
+        shown.ClipType = "Plane"
+        shown.ClipType.Origin = list(plane[0])
+        shown.ClipType.Normal = list(plane[1])
+        shown.Invert = 1       # keep (x - origin) . normal <= 0: the far side (camera.kept_by_clip)
+        shown.Crinkleclip = 1  # whole grains, not cut vertices
+    g = pv.Show(shown, view)
     g.SetRepresentationType("Point Gaussian")
     g.ShaderPreset = "Sphere"
     g.ScaleByArray = 1
@@ -66,20 +96,16 @@ def setup(prefix, view, slice_normal=(0.0, 1.0, 0.0)):
         w.DiffuseColor = [0.7, 0.7, 0.75]
         w.Opacity = 0.15
 
-    fluid_pvd = prefix + ".fluid.pvd"
-    if os.path.exists(fluid_pvd):
-        fluid = pv.PVDReader(registrationName="fluid", FileName=fluid_pvd)
-        fluid.UpdatePipeline()
-        b = fluid.GetDataInformation().GetBounds()
+    if fluid is not None:
         cut = pv.Slice(registrationName="pressure slice", Input=fluid)
         cut.SliceType = "Plane"
-        cut.SliceType.Origin = [(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2]
-        cut.SliceType.Normal = list(slice_normal)
+        cut.SliceType.Origin = list(plane[0])
+        cut.SliceType.Normal = list(plane[1])
         s = pv.Show(cut, view)
         pv.ColorBy(s, ("CELLS", "pressure"))
         s.RescaleTransferFunctionToDataRange(True, False)
         s.SetScalarBarVisibility(view, True)
-        s.Opacity = 0.8
+        s.Opacity = 1.0 if clip else 0.8  # opaque in front of the clipped grains
         pv.GetScalarBar(pv.GetColorTransferFunction("pressure"), view).Title = "p (Pa)"
         coloured.append(s)
 
@@ -94,17 +120,28 @@ def setup(prefix, view, slice_normal=(0.0, 1.0, 0.0)):
     return grains, coloured
 
 
-def main(argv=None):
+def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", nargs="?", default=os.environ.get("TILLSIM_RUN"),
                     help="output/NAME (or NAME.grains.pvd, or a snapshot of the run)")
     ap.add_argument("--screenshot", help="render headless into this PNG and exit")
     ap.add_argument("--frame", type=int, default=-1, help="frame to show (default: the last)")
     ap.add_argument("--size", type=int, nargs=2, default=(1600, 1000), metavar=("W", "H"))
-    ap.add_argument("--slice-normal", type=float, nargs=3, default=(0.0, 1.0, 0.0))
+    ap.add_argument("--view", choices=cam.VIEWS, default="y",
+                    help="camera direction: x (across the shear margin, y-z plane), y (x-z plane), z (from "
+                         "above), iso (default: y)")
+    ap.add_argument("--slice-normal", type=float, nargs=3, default=None,
+                    help="normal of the pressure slice (default: facing the camera)")
+    ap.add_argument("--no-clip", action="store_true", help="keep the grains in front of the pressure slice")
     a = ap.parse_args(argv)
     if not a.run:
         ap.error("give the run (output/NAME) or set TILLSIM_RUN")
+    return a
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    _import_paraview()
 
     try:
         pv.LoadPalette("WhiteBackground")  # dark text and axes on white
@@ -113,7 +150,7 @@ def main(argv=None):
     view = pv.GetActiveViewOrCreate("RenderView")
     view.ViewSize = list(a.size)
     view.OrientationAxesVisibility = 1
-    grains, coloured = setup(run_prefix(a.run), view, a.slice_normal)
+    grains, coloured = setup(run_prefix(a.run), view, a.view, a.slice_normal, clip=not a.no_clip)
 
     times = list(grains.TimestepValues) if grains.TimestepValues else [0.0]
     scene = pv.GetAnimationScene()
@@ -122,9 +159,11 @@ def main(argv=None):
     for d in coloured:
         d.RescaleTransferFunctionToDataRange(False, True)  # the range of the frame shown
     pv.Render(view)  # the first render resets the camera: set it afterwards
-    view.CameraPosition = [0, -1, 0]   # look along +y at the x-z plane (shear, depth)
-    view.CameraFocalPoint = [0, 0, 0]
-    view.CameraViewUp = [0, 0, 1]
+    grains.UpdatePipeline(times[a.frame])
+    position, focal, up = cam.camera(a.view, grains.GetDataInformation().GetBounds())
+    view.CameraPosition = list(position)
+    view.CameraFocalPoint = list(focal)
+    view.CameraViewUp = list(up)
     view.ResetCamera()
     pv.Render(view)
     if a.screenshot:
