@@ -13,6 +13,10 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
+# The header of a run log as the README lists it (docs/outputs.md).
+RUN_LOG_COLUMNS = ["step[-]", "t[s]", "ke_trans[J]", "ke_rot[J]", "wall_z[m]", "wall_vz[m/s]", "wall_force[N]",
+                   "wall_stress[Pa]", "porosity[-]", "coordination[-]", "fluid_sweeps[-]", "fluid_residual[-]",
+                   "wall_s_per_step[s]"]
 
 
 def blocks(lang):
@@ -43,11 +47,18 @@ def test_readme_python_examples_run(tmp_path, monkeypatch):
         for snap in re.findall(r'"(output/([A-Za-z0-9_.-]+)\.output\d+\.bin)"', code):
             os.makedirs("output", exist_ok=True)
             shutil.copy(f"input/{snap[1]}.bin", snap[0])
+        for log in re.findall(r'"(output/[A-Za-z0-9_.-]+\.log\.tsv)"', code):  # a run log of two rows
+            os.makedirs("output", exist_ok=True)
+            with open(log, "w") as f:
+                f.write("\t".join(RUN_LOG_COLUMNS) + "\n")
+                f.write("\t".join(["0", "0"] + ["1"] * (len(RUN_LOG_COLUMNS) - 2)) + "\n")
+                f.write("\t".join(["200", "0.01"] + ["2"] * (len(RUN_LOG_COLUMNS) - 2)) + "\n")
         exec(compile(code, f"README.md, Python example {k + 1}", "exec"), ns)
     assert os.path.exists("input/mybox.bin")
     assert ns["s"]["grains/x"].shape == (1500, 3)
     assert len(ns["sw"].tasks) == 6 and len(json.load(open("input/grad.sweep.json"))["tasks"]) == 6
     assert os.path.exists("grad.sbatch")
+    assert ns["log"]["step"].tolist() == [0, 200] and os.path.exists("figures/mybox_log.png")
     ns["sim"].write("input/mybox-fluid.bin")  # the pore-water settings make a valid input too
     assert "fluid/grid" in ns["tf"].read("input/mybox-fluid.bin")
 
