@@ -4,6 +4,10 @@
 
 #include <string>
 
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
+
 #include "tillsim/backend.h"
 #include "tillsim/backend_options.h"
 #include "tillsim/error.h"
@@ -25,6 +29,7 @@ TEST(BackendOptions, DefaultsAreTheAutomaticChoices) {
   EXPECT_TRUE(o.graphs);
   EXPECT_EQ(o.watchdog_scan, WatchdogScan::Device);
   EXPECT_EQ(o.memory_limit_bytes, 0u);
+  EXPECT_EQ(o.threads, 0);
 }
 
 TEST(BackendOptions, EveryNameParsesBackToItsValue) {
@@ -75,6 +80,24 @@ TEST(BackendOptions, MakeBackendTakesOptions) {
   o.watchdog_scan = WatchdogScan::Host;
   EXPECT_EQ(make_backend("cpu", o)->name(), "cpu");
   EXPECT_THROW(make_backend("gpu", o), InputError);
+}
+
+// The CPU backend runs its loops on BackendOptions::threads and leaves the program's OpenMP
+// setting as it found it.
+TEST(BackendOptions, ThreadsReachTheCpuBackendOnly) {
+#if defined(_OPENMP)
+  const int before = omp_get_max_threads();
+  BackendOptions o;
+  o.threads = before + 2;
+  const auto b = make_backend("cpu", o);
+  EXPECT_EQ(b->description(), std::to_string(before + 2) + " OpenMP threads");
+  EXPECT_EQ(omp_get_max_threads(), before);
+  o.threads = 0;  // OpenMP's own choice
+  EXPECT_EQ(make_backend("cpu", o)->description(),
+            std::to_string(before) + " OpenMP thread" + (before == 1 ? "" : "s"));
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
 }
 
 }  // namespace
