@@ -4,7 +4,7 @@ Submodules:
     tillsim.format   reader/writer of the binary format v1 (docs/format.md), on numpy
     tillsim.builder  a minimal builder of input files (Simulation)
     tillsim.run      running the tillsim program (run, continue_run, RunError)
-    tillsim.series   a run's snapshots as a lazy, memory-mapped series (Series)
+    tillsim.series   a run's snapshots as a lazy, memory-mapped series (Series); its run log (read_log)
     tillsim.analysis profiles, bulk quantities, stresses, fluid fields, eq. 6 stability
     tillsim.plots    the seed's Fig. 2 / Fig. 3 analogues and the usual curves (matplotlib, Agg)
     tillsim.sweep    one input per parameter combination, local runs or a SLURM job array
