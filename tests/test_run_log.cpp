@@ -137,6 +137,20 @@ TEST(RunLog, ARunWritesARowEveryNStepsAndAContinuedRunAppendsWithoutDuplicates) 
   EXPECT_EQ(steps_of(lines_of(path)), (std::vector<int64_t>{0, 150, 300}));
 }
 
+TEST(RunLog, TheProgressLineEndsWithTheLastRowsNumbers) {
+  const auto dir = test::fresh_dir("run_log_progress");
+  RunOptions opt = test::cpu_run_options(one_grain("prog", 400), dir);
+  opt.log_every = 200;
+  opt.quiet = false;
+  opt.progress_interval_s = 0;  // a line after every chunk
+  ::testing::internal::CaptureStderr();
+  run_simulation(opt);
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("steps/s  ETA 0:00:00  KE "), std::string::npos) << err;
+  EXPECT_NE(err.find(" J  porosity 0.9"), std::string::npos) << err;
+  EXPECT_NE(err.find("  wall z 0.1 m  0 Pa"), std::string::npos) << err;  // the fixed wall at 10 r
+}
+
 TEST(RunLog, ZeroTurnsItOff) {
   const auto dir = test::fresh_dir("run_log_off");
   RunOptions opt = test::cpu_run_options(one_grain("off", 400), dir);
