@@ -48,6 +48,7 @@ add_library(tillsim_run STATIC
   run/output_schedule.cpp
   run/progress.cpp
   run/run.cpp
+  run/run_log.cpp
   run/run_setup.cpp
   run/snapshot_writer.cpp
   run/status_file.cpp
@@ -61,9 +62,9 @@ add_library(tillsim_run STATIC
   vtk_fluid.cpp
 )
 target_link_libraries(tillsim_run PUBLIC tillsim_backends)
-# VTK is used only by vtk_writer.cpp (a host file, never seen by nvcc).
+# VTK is used only by vtk_writer.cpp and pvd_xml.cpp (host files, never seen by nvcc).
 if(TILLSIM_HAVE_VTK)
-  target_sources(tillsim_run PRIVATE vtk_writer.cpp)
+  target_sources(tillsim_run PRIVATE vtk_writer.cpp pvd_xml.cpp)
   target_link_libraries(tillsim_run PRIVATE VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML)
   vtk_module_autoinit(TARGETS tillsim_run MODULES VTK::CommonCore VTK::CommonDataModel VTK::IOXML)
 else()
@@ -76,4 +77,5 @@ target_link_libraries(tillsim_core INTERFACE tillsim_run)
 
 add_executable(tillsim main.cpp backend_flags.cpp)
 target_link_libraries(tillsim PRIVATE tillsim_run CLI11::CLI11)
+target_include_directories(tillsim PRIVATE ${PROJECT_BINARY_DIR}/generated)  # tillsim/version.h
 set_target_properties(tillsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

@@ -371,6 +371,41 @@ TEST(VtkSeries, PvdAddReplaceSortAndReadBack) {
   EXPECT_EQ(t.entries().size(), 2u);
 }
 
+// Series written by other tools are XML like any other: comments, a '>' inside an attribute value,
+// character references; a file that is not well-formed XML is refused with its name.
+TEST(VtkSeries, PvdReadIsAnXmlParser) {
+  const std::string dir = test_dir();
+  const std::string path = dir + "/other.pvd";
+  {
+    std::ofstream f(path);
+    f << "<?xml version='1.0'?>\n<!-- made by hand: <DataSet file=\"ghost.vtu\"/> -->\n"
+         "<VTKFile type='Collection' version='1.0'>\n  <Collection>\n"
+         "    <DataSet part='0' file='a>b.vtu' timestep='0.5'/>\n"
+         "    <DataSet timestep=\"0.30000000000000004\" file=\"x&#38;y.vtu\"></DataSet>\n"
+         "  </Collection>\n</VTKFile>\n";
+  }
+  const auto e = PvdSeries::read(path);
+  ASSERT_EQ(e.size(), 2u);
+  EXPECT_EQ(e[0].file, "a>b.vtu");
+  EXPECT_EQ(e[0].time, 0.5);
+  EXPECT_EQ(e[1].file, "x&y.vtu");
+  EXPECT_EQ(e[1].time, 0.1 + 0.2);  // every bit of the double
+  PvdSeries s(dir + "/round.pvd");
+  s.add(0.1 + 0.2, "x&y.vtu");
+  s.write();
+  EXPECT_EQ(PvdSeries::read(dir + "/round.pvd")[0].time, 0.1 + 0.2);
+  {
+    std::ofstream f(dir + "/bad.pvd");
+    f << "<VTKFile type=\"Collection\"><Collection><DataSet file=\"a.vtu\"";
+  }
+  try {
+    PvdSeries::read(dir + "/bad.pvd");
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& err) {
+    EXPECT_NE(std::string(err.what()).find("bad.pvd"), std::string::npos) << err.what();
+  }
+}
+
 // A short run with --vtk: one frame per snapshot, series with the snapshots' times; a continued run
 // extends them; `tillsim vtk` on any subset rebuilds the same series from the snapshots.
 TEST(VtkRun, SeriesListEveryFrameWithTheSnapshotTimes) {
@@ -490,5 +525,47 @@ TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
     double pc[3];
     ASSERT_TRUE(img->ComputeStructuredCoordinates(x, sub, pc));
     EXPECT_EQ(gp->GetTuple1(i), double(float(s.fluid.p[size_t(img->ComputeCellId(sub))]))) << i;
+  }
+}
+
+// Grains without a vertical contact load have an infinite eq. 6 ratio; the files hold NaN there
+// (VTK's ASCII reader cannot read "inf", and infinities spoil ParaView's colour ranges), in both
+// encodings, and no infinity anywhere.
+TEST(VtkFluid, NoInfinitiesInAsciiOrBinaryFilesOfFreeGrains) {
+  const std::string dir = test_dir();
+  State s = random_state(12, 5);
+  FluidParams& fp = s.params.fluid;
+  fp.enabled = 1;
+  fp.nx = 2, fp.ny = 2, fp.nz = 3;
+  fp.grad_x = Real(-500);  // Pa/m: a horizontal gradient on every grain
+  const size_t nc = 12;
+  s.fluid.p.assign(nc, Real(0));
+  s.fluid.phi.assign(nc, Real(0.4));
+  s.fluid.k.assign(nc, Real(1e-12));
+  s.fluid.dphi_dt.assign(nc, Real(0));
+  s.fluid.grain_load.assign(s.grains.size(), Real(0));  // free grains: no contact load
+  for (bool ascii : {true, false}) {
+    VtkOptions o;
+    o.ascii = ascii;
+    const VtkFrame f = write_vtk_frame(s, dir, ascii ? 0 : 1, o);
+    for (const auto& [kind, path] : f.files) {
+      std::string text = slurp(path);
+      text = text.substr(0, text.find("<AppendedData"));  // the XML (ranges, ASCII data), not raw bytes
+      EXPECT_EQ(text.find("inf"), std::string::npos) << path;
+      EXPECT_EQ(text.find("Infinity"), std::string::npos) << path;
+    }
+    auto r = read_vtk<vtkXMLUnstructuredGridReader>(f.files[0].second);
+    vtkUnstructuredGrid* ug = r->GetOutput();
+    ASSERT_EQ(ug->GetNumberOfPoints(), vtkIdType(s.grains.size())) << (ascii ? "ascii" : "binary");
+    vtkDataArray* m = array(ug->GetPointData(), "stability_ratio", 12, 1);
+    ASSERT_TRUE(m);
+    for (vtkIdType i = 0; i < 12; ++i) EXPECT_TRUE(std::isnan(m->GetTuple1(i))) << i;
+    vtkPointData* pd = ug->GetPointData();
+    for (int a = 0; a < pd->GetNumberOfArrays(); ++a) {
+      vtkDataArray* arr = pd->GetArray(a);
+      for (vtkIdType i = 0; i < arr->GetNumberOfValues(); ++i)
+        ASSERT_FALSE(std::isinf(arr->GetComponent(i / arr->GetNumberOfComponents(), int(i % arr->GetNumberOfComponents()))))
+            << arr->GetName();
+    }
   }
 }
