@@ -63,6 +63,14 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
+  cmd->add_option("--stop-wall-factor", run.stop_rest.wall_factor,
+                  "the consolidation stop needs the wall's |v_z|/h below this times stop/rate over the window")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--stop-grain-factor", run.stop_rest.grain_factor,
+                  "the consolidation stop needs the free grains' rms speed / h below this times stop/rate")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--max-wall", run.max_wall_s,
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)

@@ -6,6 +6,7 @@
 
 #include "tillsim/backend_options.h"
 #include "tillsim/state.h"
+#include "tillsim/stop_criterion.h"
 
 namespace tillsim {
 
@@ -20,6 +21,10 @@ struct RunOptions {
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
   bool vtk = false;                  // also write VTK frames and .pvd series beside each snapshot
   bool vtk_ascii = false;            // VTK data arrays as ASCII (debugging)
+  // The consolidation stop (stop/ sections) fires only when the bed is also at rest: the wall's
+  // |v_z|/h over the whole window and the free grains' rms speed over h at the check below these
+  // factors times stop/rate (stop_criterion.h).
+  RestTestOptions stop_rest;
   double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
                                      // since stepping began (checked every 200 steps)
   // Nonzero: a stop request, e.g. the SIGINT/SIGTERM the program caught (main.cpp installs the

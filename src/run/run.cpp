@@ -77,7 +77,13 @@ std::optional<StopRequest> Run::advance_to(double t_next, StopRules& rules, Prog
     n -= k;
     fluid_warnings_.update(st);
     const auto now = RunClock::now();
-    const std::optional<StopRequest> stop = rules.after_chunk(s_, st, now);
+    // The grain rest test downloads the grains (into the run's state, as a snapshot does), only
+    // at a check where the strain rate and the wall have already come to rest.
+    const auto grain_rate = [this](double h) {
+      backend_->download(s_);
+      return grain_rest_rate(s_, h);
+    };
+    const std::optional<StopRequest> stop = rules.after_chunk(s_, st, now, grain_rate);
     progress.update(now, t_, double(s_.time.t_end), dt, step_);
     if (stop) return stop;
   }

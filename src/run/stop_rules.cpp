@@ -11,18 +11,26 @@ StopRules::StopRules(const State& s, const RunOptions& opt, std::chrono::steady_
       max_wall_s_(opt.max_wall_s),
       stop_signal_(opt.stop_signal),
       t0_(t0),
-      strain_window_(double(s.stop.hold_time)) {}  // a continued run refills its window
+      strain_window_(double(s.stop.hold_time)),  // a continued run refills its window
+      rest_(opt.stop_rest) {}
+
+bool StopRules::consolidated(const State& s, const BackendStatus& st, const GrainRate& grain_rate) {
+  const double h = double(st.top.z - s.params.domain.origin.z);
+  const std::optional<double> rate = strain_window_.add(double(st.t), h, double(st.top.vz));
+  const double limit = double(s.stop.rate);
+  if (!rate || !(std::fabs(*rate) < limit)) return false;
+  if (!(strain_window_.max_wall_rate() <= rest_.wall_factor * limit)) return false;  // the wall still moves
+  return !grain_rate || grain_rate(h) <= rest_.grain_factor * limit;
+}
 
 std::optional<StopRequest> StopRules::after_chunk(State& s, const BackendStatus& st,
-                                                  std::chrono::steady_clock::time_point now) {
+                                                  std::chrono::steady_clock::time_point now,
+                                                  const GrainRate& grain_rate) {
   const double t = double(st.t);
   std::optional<StopRequest> stop;
-  if (s.stop.enabled) {
-    const std::optional<double> rate = strain_window_.add(t, double(st.top.z - s.params.domain.origin.z));
-    if (rate && std::fabs(*rate) < double(s.stop.rate)) {
-      s.stop.below_since = Real(strain_window_.window_start());
-      stop = StopRequest{"strain rate"};
-    }
+  if (s.stop.enabled && consolidated(s, st, grain_rate)) {
+    s.stop.below_since = Real(strain_window_.window_start());
+    stop = StopRequest{"strain rate"};
   }
   const int sig = stop_signal_ ? stop_signal_->load() : 0;
   if (sig) stop = StopRequest{"signal", sig};

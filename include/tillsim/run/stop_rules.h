@@ -3,6 +3,7 @@
 #pragma once
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <optional>
 
 #include "tillsim/backend.h"
@@ -27,7 +28,12 @@ class StopRules {
   // After a chunk ending in status st at time `now`: the rule that stops the run there, if any
   // (a signal overrides the strain rate; the wall limit applies only when nothing else stopped
   // it and the chunk did not reach t_end). Sets s.stop.below_since when the strain rate stops it.
-  std::optional<StopRequest> after_chunk(State& s, const BackendStatus& st, std::chrono::steady_clock::time_point now);
+  // grain_rate: the free grains' rms speed over h (1/s, grain_rest_rate), asked for only when the
+  // mean strain rate and the wall are already at rest (it downloads the grains); none: the grain
+  // test is not made.
+  using GrainRate = std::function<double(double h)>;
+  std::optional<StopRequest> after_chunk(State& s, const BackendStatus& st, std::chrono::steady_clock::time_point now,
+                                         const GrainRate& grain_rate = {});
 
  private:
   double dt_;                            // s
@@ -35,6 +41,9 @@ class StopRules {
   const std::atomic<int>* stop_signal_;  // nonzero: a signal asked the run to stop
   std::chrono::steady_clock::time_point t0_;
   StrainRateWindow strain_window_;
+  RestTestOptions rest_;
+  // Whether the packing no longer compacts and is at rest (stop_criterion.h) after the sample at t.
+  bool consolidated(const State& s, const BackendStatus& st, const GrainRate& grain_rate);
 };
 
 }  // namespace tillsim
