@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 
 import shear_margin as sm  # noqa: E402
 import tillsim.analysis as an  # noqa: E402
+import tillsim.mobilisation as mob  # noqa: E402
 from tillsim import plots  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
@@ -43,33 +44,49 @@ def default_gradients(c, factors=(0.0, 0.5, 1.0, 2.0)):
     return [round(f * g_c, 1) for f in factors]
 
 
-ONSET = 1.1  # v/V_sh above which a depth bin counts as mobilised beyond the imposed shear (1.0 catches noise)
+ONSET = 1.0  # v/V_sh above which a depth bin counts as mobilised (and above the zero-gradient run there)
 
 
 def analyse(c, runs, mobilised_threshold=1.0):
-    """Table rows per gradient: mobilised fraction (last, max over snapshots), onset of v/V_sh > ONSET."""
+    """Table rows per gradient: G/G_c, mobilised fraction of the load-bearing free grains (last, max
+    over snapshots) and the rattler fraction, the cascades (mobilisation events) and the onset of the
+    first lasting one with its uncertainty (v/V_sh beyond 1 and beyond the zero-gradient run at that
+    depth), friction at the driven layer and at the base under the fast band."""
     rows = []
+    maps = {G: an.velocity_ratio_map(series, sm.V_SH, y_range=sm.fast_range(c), bins=10) for G, series in runs.items()}
+    ref = maps.get(0.0)
+    ref = (ref[1], ref[2]) if ref is not None else None
+    band = (c["y_d"], c["Ly"] - c["y_d"])  # the fast band: the FIXED base under it, over its width
     for G, series in runs.items():
         fr = [an.mobilised_fraction(s, mobilised_threshold) for s in series]
-        t, depth, ratio = an.velocity_ratio_map(series, sm.V_SH, y_range=sm.fast_range(c), bins=10)
-        t_on, d_on = an.onset_of_mobilisation(t, depth, ratio, ONSET)
+        t, depth, ratio = maps[G]
+        events = mob.mobilisation_events(t, depth, ratio, ONSET, ref)
+        on = an.onset_of_mobilisation(t, depth, ratio, ONSET, ref)
         last = series.last()
-        rows.append(dict(dpdx_Pa_per_m=-G, gradient_magnitude=G, mobilised_fraction_last=fr[-1],
-                         mobilised_fraction_max=float(np.nanmax(fr)), onset_time_s=t_on, onset_depth_m=d_on,
+        rows.append(dict(dpdx_Pa_per_m=-G, gradient_magnitude=G, gradient_over_critical=mob.gradient_ratio(last, G),
+                         mobilised_fraction_last=fr[-1], mobilised_fraction_max=float(np.nanmax(fr)),
+                         rattler_fraction_last=mob.rattler_fraction(last),
+                         onset_time_s=on.time, onset_time_err_s=on.time_err, onset_depth_m=on.depth,
+                         onset_depth_err_m=on.depth_err, events=len(events),
+                         event_sizes=[e.size for e in events], event_depths_m=[e.start_depth for e in events],
+                         event_starts_s=[e.start for e in events],
                          max_velocity_ratio=float(np.nanmax(ratio)) if np.isfinite(ratio).any() else float("nan"),
                          friction_last=an.friction(last, width=c["fast_width"]),
-                         friction_base_last=an.friction(last, width=c["fast_width"], layer="fixed"),
+                         friction_base_last=an.friction(last, y_range=band, layer="fixed"),
                          fluid=an.has_fluid(last)))
     return rows
 
 
 def write_table(rows, path):
-    cols = ["gradient_magnitude", "dpdx_Pa_per_m", "mobilised_fraction_last", "mobilised_fraction_max",
-            "onset_time_s", "onset_depth_m", "max_velocity_ratio", "friction_last", "friction_base_last"]
+    cols = ["gradient_magnitude", "dpdx_Pa_per_m", "gradient_over_critical", "mobilised_fraction_last",
+            "mobilised_fraction_max", "rattler_fraction_last", "onset_time_s", "onset_time_err_s", "onset_depth_m",
+            "onset_depth_err_m", "events", "max_velocity_ratio", "friction_last", "friction_base_last"]
     with open(path + ".txt", "w") as f:
-        f.write(f"# |dp/dx| (Pa/m), dp/dx, mobilised fraction (eq. 6 > 1; last, max), onset of v/V_sh > {ONSET} "
-                "(time s, depth m below the top; nan: none), max v/V_sh, tau/sigma_n' (last; driven layer incl. "
-                "wall friction, and at the FIXED base)\n")
+        f.write(f"# |dp/dx| (Pa/m), dp/dx, G/G_c, mobilised fraction of the load-bearing free grains (eq. 6 > 1; "
+                f"last, max), rattler fraction, onset of the first lasting cascade (v/V_sh > {ONSET} and above the "
+                "zero-gradient run; time and its error s, depth and its error m below the top; nan: none), number "
+                "of cascades, max v/V_sh, tau/sigma_n' (last; driven layer incl. wall friction, and at the FIXED "
+                "base under the fast band)\n")
         f.write("\t".join(cols) + "\n")
         for r in rows:
             f.write("\t".join(f"{r[k]:.6g}" for k in cols) + "\n")
@@ -113,8 +130,9 @@ def main(argv=None):
         walls[G] = round(time.time() - t1, 1)
         runs[G] = Series(name)
     figs = os.path.join("output", "figures")
+    g_c = mob.critical_gradient(next(iter(runs.values())).last())
     out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, sm.V_SH, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
-                                    bins=10)
+                                    bins=10, g_c=g_c)
     for i, (G, series) in enumerate(runs.items()):
         out += plots.stress_strain(series, sm.V_SH, os.path.join(figs, f"{base}-stress_strain-G{i}"),
                                    width=c["fast_width"], label=f"|dp/dx| = {G:g} Pa/m")

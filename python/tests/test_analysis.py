@@ -250,10 +250,11 @@ def test_velocity_ratio_map_and_onset():
     np.testing.assert_allclose(depth, [0.01, 0.03, 0.05, 0.07, 0.09])
     np.testing.assert_allclose(r[:, 0], [0.8, 0.4, 0.0, 0.0, 0.0], atol=1e-12)
     assert r.shape == (5, 3)
-    t_on, d_on = an.onset_of_mobilisation(t, depth, r)
+    t_on, d_on = an.onset_of_mobilisation(t, depth, r, min_snapshots=1)
     assert t_on == 2.0 and d_on == pytest.approx(0.05)
-    assert an.onset_of_mobilisation(t[:2], depth, r[:, :2]) != an.onset_of_mobilisation(t, depth, r)
-    assert all(math.isnan(v) for v in an.onset_of_mobilisation(t[:2], depth, r[:, :2]))
+    assert all(math.isnan(v) for v in an.onset_of_mobilisation(t[:2], depth, r[:, :2], min_snapshots=1))
+    # one snapshot above the threshold is not a lasting event (the default asks for two)
+    assert all(math.isnan(v) for v in an.onset_of_mobilisation(t, depth, r))
     assert an.shear_zone_thickness(depth, r[:, 0], 0.1) == pytest.approx(0.03 + 0.02 * 0.3 / 0.4)
 
 

@@ -39,3 +39,15 @@ def test_figures(tmp_path, monkeypatch):
     _check(plots.stress_strain(_run(), 0.01, tmp_path / "ss", width=0.08), png)
     _check(plots.porosity_time({"a": _run(), "b": _run(fluid=False)}, tmp_path / "pt"), png)
     _check(plots.profiles_with_depth(_run()[0], tmp_path / "prof.png", v_sh=0.01, bins=5), png)
+
+
+def test_fig3_titles_read_g_over_gc_and_never_minus_zero(tmp_path, monkeypatch):
+    figs = []
+    monkeypatch.setattr(plots, "save", lambda fig, path, formats=None: figs.append(fig) or [])
+    runs = {-0.0: _run(G=0.0), -3924.0: _run(G=1.0)}
+    plots.fig3_velocity_ratio(runs, 0.01, tmp_path / "f3", bins=5)
+    titles = [a.get_title() for a in figs[0].axes if a.get_title()]
+    assert titles == ["dp/dx = 0 Pa/m", "dp/dx = -3.92e+03 Pa/m"]
+    plots.fig3_velocity_ratio(runs, 0.01, tmp_path / "f3", bins=5, g_c=7848.0)
+    titles = [a.get_title() for a in figs[1].axes if a.get_title()]
+    assert titles == ["G/G_c = 0 (dp/dx = 0 Pa/m)", "G/G_c = 0.5 (dp/dx = -3.92e+03 Pa/m)"]

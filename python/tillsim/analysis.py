@@ -12,7 +12,10 @@ permeability, pressure, ... per cell layer), pressure_gradient, darcy_flux, rela
 (q / phi), transmissivity and horizontal_discharge (per column), stability_ratio (seed eq. 6, per
 grain) and mobilised_fraction.
 Time series: velocity_ratio_map (grain v_x / V_sh by depth and time, the seed's Fig. 3),
-onset_of_mobilisation, steady_trend (is a quantity steady, i.e. a critical state?).
+onset_of_mobilisation (tillsim.mobilisation: cascades, onset with uncertainties, rattlers, G_c),
+steady_trend (is a quantity steady, i.e. a critical state?).
+Margin hydraulics (k(y, z), T(y), flux and their enhancement): tillsim.hydraulics; shear-zone
+thickness from a fitted profile: tillsim.shear_zone.
 
 Units are SI.  Depth is measured down from the top of the layer (the top wall when there is one).
 """
@@ -23,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import format as _fmt
+from . import mobilisation as _mob
 
 __all__ = [
     "Profile", "grain_volume", "layer_bounds", "layer_height", "porosity_profile", "velocity_profile",
@@ -31,7 +35,7 @@ __all__ = [
     "relative_fluid_velocity", "fluid_profile", "transmissivity", "horizontal_discharge", "stability_ratio",
     "mobilised_fraction", "free_grains", "velocity_ratio_map", "onset_of_mobilisation", "time_series",
     "interpolate_cells", "grain_map", "shear_zone_thickness", "mean_snapshot_quantity", "fluid_profile_yz",
-    "SteadyTrend", "steady_trend",
+    "SteadyTrend", "steady_trend", "kozeny_carman",
 ]
 
 _AX = {"x": 0, "y": 1, "z": 2}
@@ -352,10 +356,17 @@ def pressure_gradient(s, total=True):
     return g
 
 
+def kozeny_carman(phi, k_c, phi_min=0.1, phi_max=0.9):
+    """k = k_c phi^3 / (1 - phi)^2 (m^2) of the porosity clamped to [phi_min, phi_max], as the engine
+    computes it per fluid cell (docs/physics.md)."""
+    phi = np.clip(np.asarray(phi, dtype=float), phi_min, phi_max)
+    return float(k_c) * phi ** 3 / (1.0 - phi) ** 2
+
+
 def _fluid_field(s, name):
     if name == "permeability" and "fluid/permeability" not in s and "fluid/porosity" in s:
-        phi = np.asarray(s["fluid/porosity"], dtype=float)
-        return float(s.get("fluid/k_c", 1e-12)) * phi ** 3 / (1.0 - phi) ** 2
+        return kozeny_carman(s["fluid/porosity"], s.get("fluid/k_c", 1e-12), float(s.get("fluid/phi_min", 0.1)),
+                             float(s.get("fluid/phi_max", 0.9)))
     key = "fluid/" + name
     if key not in s:
         raise ValueError(f"field: the snapshot has no section {key!r}")
@@ -504,9 +515,14 @@ def free_grains(s):
     return np.asarray(s["grains/flags"]) == 0
 
 
-def mobilised_fraction(s, threshold=1.0, mask=None):
-    """Fraction of the (free, or mask) grains with stability ratio > threshold."""
+def mobilised_fraction(s, threshold=1.0, mask=None, min_contacts=2):
+    """Fraction of the free (or mask), load-bearing grains with stability ratio > threshold (nan when
+    there are none). Rattlers (mobilisation.load_bearing: no vertical load, fewer than min_contacts
+    contacts) have an infinite ratio for any gradient and are left out: they move freely already."""
     m = free_grains(s) if mask is None else np.asarray(mask, dtype=bool)
+    if not has_fluid(s):  # no pore pressure: nothing is mobilised by it
+        return 0.0 if m.any() else float("nan")
+    m = m & _mob.load_bearing(s, min_contacts)
     if not m.any():
         return float("nan")
     return float(np.mean(stability_ratio(s)[m] > threshold))
@@ -536,16 +552,7 @@ def velocity_ratio_map(snapshots, v_sh, y_range=None, bins=20, exclude_flagged=T
     return np.array(ts), depth, np.array(cols).T
 
 
-def onset_of_mobilisation(t, depth, ratio, threshold=1.0):
-    """First time a depth bin moves faster than threshold * V_sh, and its depth (the fastest bin at
-    that time); (nan, nan) when it never does.  Arguments as returned by velocity_ratio_map."""
-    hit = np.nan_to_num(ratio, nan=-np.inf) > threshold
-    cols = np.where(hit.any(axis=0))[0]
-    if not len(cols):
-        return float("nan"), float("nan")
-    c = cols[0]
-    k = int(np.nanargmax(np.where(hit[:, c], ratio[:, c], -np.inf)))
-    return float(t[c]), float(depth[k])
+onset_of_mobilisation = _mob.onset_of_mobilisation  # the first lasting cascade (mobilisation.py)
 
 
 def grain_map(s, quantity="vx", bins=(10, 10), y_range=None, z_range=None, exclude_flagged=False):

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 
 from . import analysis as an  # noqa: E402
 
-__all__ = ["save", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth"]
+__all__ = ["save", "gradient_label", "fig2_shear_margin", "fig3_velocity_ratio", "stress_strain", "porosity_time", "profiles_with_depth"]
 
 plt.rcParams.update({"text.usetex": False, "font.size": 9, "figure.dpi": 110})
 
@@ -121,10 +121,22 @@ def fig2_shear_margin(snapshots, v_sh, path, bins=(16, 12), y_discontinuity=None
     return save(fig, path)
 
 
-def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
+def gradient_label(dpdx, g_c=None):
+    """Panel title of an imposed gradient dp/dx (Pa/m): "G/G_c = 0.5 (dp/dx = -1.5e+03 Pa/m)" with the
+    critical gradient g_c (mobilisation.critical_gradient), else "dp/dx = ... Pa/m"; a zero gradient
+    reads 0, never -0."""
+    v = float(dpdx) + 0.0  # -0.0 + 0.0 is +0.0
+    base = f"dp/dx = {v:.3g} Pa/m"
+    if g_c:
+        return f"G/G_c = {abs(v) / float(g_c):.3g} ({base})"
+    return base
+
+
+def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None, g_c=None):
     """The seed's Fig. 3 analogue: v_grains / V_sh of the grains in y_range over depth (vertical)
     and time (horizontal), one panel per dp/dx.  runs: {dp/dx (Pa/m): snapshots}; the free grains
-    (neither FIXED nor DRIVEN) are averaged."""
+    (neither FIXED nor DRIVEN) are averaged.  g_c: the critical gradient (Pa/m), to title each panel
+    with G/G_c (gradient_label)."""
     keys = list(runs)
     if not keys:
         raise ValueError("runs: none given")
@@ -141,7 +153,7 @@ def fig3_velocity_ratio(runs, v_sh, path, y_range=None, bins=12, vmax=None):
         dd = depth[1] - depth[0] if len(depth) > 1 else 1.0
         de = np.concatenate([depth - dd / 2, [depth[-1] + dd / 2]])
         m = a.pcolormesh(te, de, r, cmap="RdYlBu", vmin=0.0, vmax=vmax, shading="flat")
-        a.set_title(f"dp/dx = {k:g} Pa/m")
+        a.set_title(gradient_label(k, g_c))
         a.set_xlabel("t (s)")
         a.invert_yaxis() if a is ax[0, 0] else None
     ax[0, 0].set_ylabel("depth below the top (m)")
