@@ -40,6 +40,7 @@ sys.path.insert(0, str(ROOT / "python"))
 import numpy as np  # noqa: E402
 
 import tillsim.analysis as an  # noqa: E402
+from tillsim import hydraulics, shear_zone  # noqa: E402
 import tillsim.format as tf  # noqa: E402
 from tillsim.builder import FLAG_DRIVEN, FLAG_FIXED, Simulation  # noqa: E402
 from tillsim.run import last_snapshot, read_status, run, snapshot_paths  # noqa: E402
@@ -347,7 +348,20 @@ def summarise(c, shear, mean_fraction):
     prof = an.mean_snapshot_quantity(list(ratio.T), lambda r: r)
     thick = an.shear_zone_thickness(depth, prof, 0.1)
     phi_y = an.mean_snapshot_quantity(crit, lambda s: an.porosity_profile(s, "y", bins=8).value)
-    return dict(shear_zone_thickness_m=thick, shear_zone_thickness_diameters=thick / c["d"],
+    fit = shear_zone.fit_profile(depth, prof, "exponential")
+    w_mean, w_err, _ = shear_zone.thickness_over_snapshots(depth, ratio, "exponential")
+    out = dict(shear_zone_decay_length_m=fit.width, shear_zone_decay_length_err_m=fit.width_err,
+               shear_zone_decay_length_over_snapshots_m=[w_mean, w_err],
+               shear_zone_cutoff_thickness_m={f"{k:g}": v for k, v in shear_zone.cutoff_thickness(depth, prof).items()})
+    if an.has_fluid(crit[-1]):
+        _, yc, _ = an.fluid_cell_centres(crit[-1])
+        disc, half = (c["y_d"], c["Ly"] - c["y_d"]), float(yc[1] - yc[0])
+        for key, fn in (("permeability", lambda s: np.mean(hydraulics.permeability_yz(s)[an._cell_mask_in_layer(s)], axis=0)),
+                        ("transmissivity", hydraulics.transmissivity_y)):
+            e = hydraulics.margin_enhancement(yc, [fn(s) for s in crit], disc, half, far_distance=0.5 * c["y_d"],
+                                              start=fn(shear[0]))
+            out[key + "_enhancement"] = dict(over_far_field=[e.far, e.far_err], over_start=[e.start, e.start_err])
+    return dict(**out, shear_zone_thickness_m=thick, shear_zone_thickness_diameters=thick / c["d"],
                 porosity_across_y=[round(float(v), 4) for v in phi_y],
                 porosity_contrast=float(np.max(phi_y) - np.min(phi_y)),
                 velocity_ratio_by_depth=[round(float(v), 3) for v in prof],
