@@ -68,6 +68,14 @@ void add_run_command(CLI::App& app, Commands& c) {
                   "steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (0: no log)")
       ->check(CLI::NonNegativeNumber)
       ->default_str("at most ~500 rows");
+  cmd->add_option("--stop-wall-factor", run.stop_rest.wall_factor,
+                  "the consolidation stop needs the wall's |v_z|/h below this times stop/rate over the window")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--stop-grain-factor", run.stop_rest.grain_factor,
+                  "the consolidation stop needs the free grains' rms speed / h below this times stop/rate")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--max-wall", run.max_wall_s,
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)

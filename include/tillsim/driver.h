@@ -6,6 +6,7 @@
 
 #include "tillsim/backend_options.h"
 #include "tillsim/state.h"
+#include "tillsim/stop_criterion.h"
 
 namespace tillsim {
 
@@ -23,6 +24,10 @@ struct RunOptions {
   // Steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (tillsim/run/run_log.h); 0: no log;
   // < 0: default_run_log_every (at most about 500 rows per run).
   int64_t log_every = -1;
+  // The consolidation stop (stop/ sections) fires only when the bed is also at rest: the wall's
+  // |v_z|/h over the whole window and the free grains' rms speed over h at the check below these
+  // factors times stop/rate (stop_criterion.h).
+  RestTestOptions stop_rest;
   double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
                                      // since stepping began (checked every 200 steps)
   // Nonzero: a stop request, e.g. the SIGINT/SIGTERM the program caught (main.cpp installs the
