@@ -45,9 +45,11 @@ endif()
 
 add_library(tillsim_run STATIC
   driver.cpp
+  run/output_lock.cpp
   run/output_schedule.cpp
   run/progress.cpp
   run/run.cpp
+  run/run_outputs.cpp
   run/run_setup.cpp
   run/snapshot_writer.cpp
   run/status_file.cpp

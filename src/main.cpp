@@ -1,7 +1,10 @@
 // The tillsim program: run | info | vtk | schema | bench.
 #include <CLI/CLI.hpp>
+#include <signal.h>
+
 #include <atomic>
 #include <csignal>
+#include <cstdint>
 #include <iostream>
 
 #include "backend_flags.h"
@@ -23,6 +26,34 @@ using namespace tillsim;
 // The signal that asked the run to stop (0: none); the run reads it after every chunk of steps.
 std::atomic<int> g_stop_signal{0};
 extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig); }
+
+// First thing in main, before anything that takes time: a SIGINT/SIGTERM at any moment of a
+// run only asks it to stop, and it ends with a final snapshot and its status. They are also
+// unblocked, so that one sent while the program was starting with them blocked (a launcher's
+// mask is inherited) is delivered now. SIGXFSZ is ignored: past a file-size limit (ulimit -f) a
+// write then fails (EFBIG) and the run ends with "failed: ..." instead of dying mid-write.
+void catch_stop_signals() {
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESTART;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  std::signal(SIGXFSZ, SIG_IGN);
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  sigprocmask(SIG_UNBLOCK, &stop, nullptr);
+}
+
+// The subcommands other than `run` have no final snapshot to write: the default handlers again,
+// and a signal caught while the command line was read acts now.
+void release_stop_signals() {
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (const int sig = g_stop_signal.load()) std::raise(sig);
+}
 
 // The subcommands and the values their options fill. CLI11 keeps pointers to these members, so
 // one Commands lives in main for the whole parse and run.
@@ -63,6 +94,15 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
+  auto* cont = cmd->add_flag_function(
+      "--continue", [&run](std::int64_t) { run.existing = ExistingOutputs::kContinue; },
+      "carry on the series of this name in --output-dir from its newest snapshot (from the input when "
+      "there is none; a finished run says so and exits 0)");
+  cmd->add_flag_function(
+         "--overwrite", [&run](std::int64_t) { run.existing = ExistingOutputs::kOverwrite; },
+         "first remove the snapshots (and status, VTK files) of an earlier run of this name in --output-dir "
+         "that this run would overwrite or leave in its series")
+      ->excludes(cont);
   cmd->add_option("--max-wall", run.max_wall_s,
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(CLI::PositiveNumber)
@@ -113,8 +153,8 @@ void add_bench_command(CLI::App& app, Commands& c) {
 }
 #endif
 
-// `tillsim run`: 0 when the run reached its end or a stop rule, 128 + signal when a signal
-// stopped it, kExitWallLimit at the --max-wall limit.
+// `tillsim run`: 0 when the run reached its end or a stop rule (or had already), 128 + signal
+// when a signal stopped it, kExitWallLimit at the --max-wall limit.
 int execute_run(Commands& c) {
   RunOptions& run = c.run_options;
   if (c.t_end >= 0) run.t_end = c.t_end;
@@ -122,8 +162,6 @@ int execute_run(Commands& c) {
   // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
   // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
   run.stop_signal = &g_stop_signal;
-  std::signal(SIGINT, on_stop_signal);
-  std::signal(SIGTERM, on_stop_signal);
   const RunSummary sum = run_simulation(run);
   if (sum.signal) return 128 + sum.signal;
   if (sum.stop_reason == "wall limit") {
@@ -137,6 +175,7 @@ int execute_run(Commands& c) {
 // Runs the parsed subcommand; its exit status.
 int execute(Commands& c) {
   if (c.run->parsed()) return execute_run(c);
+  release_stop_signals();
   if (c.info->parsed()) {
     print_info(read_state(c.info_file), c.info_file, std::cout);
   } else if (c.vtk->parsed()) {
@@ -172,6 +211,7 @@ int execute_reporting_errors(Commands& c) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  catch_stop_signals();
   CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();  // --help shows every option's default

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "tillsim/backend_options.h"
+#include "tillsim/run/run_outputs.h"
 #include "tillsim/state.h"
 
 namespace tillsim {
@@ -26,6 +27,10 @@ struct RunOptions {
   // handlers); the run ends with a final snapshot and RunSummary::signal set to the value. Read
   // after every chunk of 200 steps; null: no stop requests.
   const std::atomic<int>* stop_signal = nullptr;
+  // Snapshots of an earlier run of this name in output_dir that the run would overwrite or leave
+  // in its series: refused (the default), continued from the newest (--continue), or removed
+  // first (--overwrite). See claim_run_outputs (tillsim/run/run_outputs.h).
+  ExistingOutputs existing = ExistingOutputs::kRefuse;
 };
 
 // Exit status of `tillsim run` for a run stopped at --max-wall: incomplete, continue it from its
@@ -39,9 +44,11 @@ struct RunSummary {
   std::string last_file;
   std::string stop_reason;  // "t_end", "strain rate", "signal", "wall limit"
   int signal = 0;           // SIGINT/SIGTERM that ended the run, 0 if none
+  bool already_finished = false;  // the input was the end of a finished run: nothing was done
 };
 
-// Runs a simulation to its end; throws InputError (bad input) or RunError (run failed).
+// Runs a simulation to its end; throws InputError (bad input, outputs in the way, another run of
+// the name in output_dir) or RunError (run failed; the status file says "failed: ...").
 RunSummary run_simulation(const RunOptions& opt);
 
 // output_dir/NAME.outputNNNNN.bin

@@ -1,6 +1,6 @@
-// A run of the simulation, made of its parts: the input read and checked, the backend, the
-// output schedule, the snapshot writer, the watchdog guard, the stop rules and the progress lines.
-// run_simulation (tillsim/driver.h) is Run(opt).execute().
+// A run of the simulation, made of its parts: the input read and checked, the backend, the lock
+// on its name in the output folder, the output schedule, the snapshot writer, the watchdog guard,
+// the stop rules and the progress lines. run_simulation (tillsim/driver.h) is Run(opt).execute().
 #pragma once
 #include <memory>
 #include <optional>
@@ -8,6 +8,7 @@
 
 #include "tillsim/backend.h"
 #include "tillsim/driver.h"
+#include "tillsim/run/output_lock.h"
 #include "tillsim/run/output_schedule.h"
 #include "tillsim/run/progress.h"
 #include "tillsim/run/snapshot_writer.h"
@@ -26,28 +27,43 @@ State load_run_input(const RunOptions& opt);
 // stage; throws RunError when the one asked for cannot.
 std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s);
 
+// Whether state s is the end of a finished run: a snapshot (not a fresh input) at its end time,
+// or one the strain-rate criterion stopped. Running it again would do nothing.
+bool is_finished_run(const State& s);
+
 class Run {
  public:
-  // Reads and checks the input, chooses the backend and uploads the state to it; throws
-  // InputError or RunError before any output is written.
+  // Reads and checks the input, chooses the backend, locks the name in the output folder, makes
+  // way for the outputs (opt.existing) and uploads the state to the backend; throws InputError
+  // or RunError before any output is written.
   explicit Run(const RunOptions& opt);
   ~Run();
   Run(const Run&) = delete;
   Run& operator=(const Run&) = delete;
 
   // Steps to the end time or a stop rule, writing the snapshots on the schedule and a final one;
-  // throws RunError when the run fails (the watchdog, a step, the disk).
+  // throws RunError when the run fails (the watchdog, a step, the disk), after recording
+  // "failed: REASON" in the status file. A finished run (is_finished_run) returns at once,
+  // touching nothing.
   RunSummary execute();
 
  private:
+  // --continue: the state becomes the newest snapshot of the name in the output folder, if any.
+  void continue_from_newest();
+  // The time loop: snapshots on the schedule, the stop rules, the final snapshot.
+  void run_to_end();
   // Steps to time t_next (s) in chunks; the stop rule that ended it early, if any.
   std::optional<StopRequest> advance_to(double t_next, StopRules& rules, ProgressLine& progress);
   // One chunk of k steps, then the watchdog; updates t_ and step_.
   BackendStatus advance_chunk(int64_t k);
   void finish(RunClock::time_point t0, int64_t step0);
+  // The status "failed: why", best effort (the error that ended the run is what gets reported).
+  void record_failure(const std::string& why) const noexcept;
+  void tell(const std::string& line) const;
 
   RunOptions opt_;
   State s_;
+  std::unique_ptr<OutputLock> lock_;  // from before the first output is read until the end
   std::unique_ptr<Backend> backend_;
   std::unique_ptr<StatusFile> status_;
   std::unique_ptr<SnapshotWriter> snapshots_;

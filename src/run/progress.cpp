@@ -17,8 +17,17 @@ std::string format_duration(double s) {
   return m.str();
 }
 
-ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0)
-    : quiet_(quiet), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
+std::string progress_text(double t, double t_end, double sps, double eta_s, bool may_stop_sooner) {
+  char line[256];
+  std::snprintf(line, sizeof line, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s%s", t, 100.0 * t / t_end, sps,
+                format_duration(eta_s).c_str(),
+                may_stop_sooner ? " at the latest (the stop criterion may end the run sooner)" : "");
+  return line;
+}
+
+ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0,
+                           bool may_stop_sooner)
+    : quiet_(quiet), may_stop_sooner_(may_stop_sooner), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
 
 void ProgressLine::update(RunClock::time_point now, double t, double t_end, double dt, int64_t step) {
   if (quiet_ || std::chrono::duration<double>(now - last_).count() < interval_s_) return;
@@ -26,8 +35,7 @@ void ProgressLine::update(RunClock::time_point now, double t, double t_end, doub
   const double wall = std::chrono::duration<double>(now - t0_).count();
   const double sps = double(step - step0_) / wall;
   const double eta = (t_end - t) / dt / sps;
-  std::fprintf(stderr, "t = %.6g s (%5.1f%%)  %.4g steps/s  ETA %s\n", t, 100.0 * t / t_end, sps,
-               format_duration(eta).c_str());
+  std::fprintf(stderr, "%s\n", progress_text(t, t_end, sps, eta, may_stop_sooner_).c_str());
 }
 
 void FluidSolveWarnings::update(const BackendStatus& st) {
@@ -40,12 +48,20 @@ void FluidSolveWarnings::update(const BackendStatus& st) {
   reported_ = st.fluid_unconverged_total;
 }
 
-void print_run_done(const RunSummary& sum, double t) {
-  std::fprintf(stderr,
-               "tillsim: done (%s) at t = %.6g s: %lld steps in %.3f s wall, %.4g steps/s, %.4g grain-steps/s; "
-               "last file %s\n",
-               sum.stop_reason.c_str(), t, static_cast<long long>(sum.steps), sum.wall_s,
-               double(sum.steps) / sum.wall_s, sum.grain_steps_per_s, sum.last_file.c_str());
+std::string run_end_state(const RunSummary& sum) {
+  const bool stopped = sum.signal != 0 || sum.stop_reason == "signal" || sum.stop_reason == "wall limit";
+  return (stopped ? "stopped (" : "finished (") + sum.stop_reason + ")";
 }
+
+std::string run_end_text(const RunSummary& sum, double t) {
+  char line[256];
+  std::snprintf(line, sizeof line,
+                "tillsim: %s at t = %.6g s: %lld steps in %.3f s wall, %.4g steps/s, %.4g grain-steps/s; last file ",
+                run_end_state(sum).c_str(), t, static_cast<long long>(sum.steps), sum.wall_s,
+                double(sum.steps) / sum.wall_s, sum.grain_steps_per_s);
+  return line + sum.last_file;
+}
+
+void print_run_done(const RunSummary& sum, double t) { std::fprintf(stderr, "%s\n", run_end_text(sum, t).c_str()); }
 
 }  // namespace tillsim

@@ -8,10 +8,9 @@
 
 namespace tillsim {
 
-WatchdogGuard::WatchdogGuard(Backend& backend, const StatusFile& status, const std::string& output_dir,
-                             const std::string& name, std::string input)
+WatchdogGuard::WatchdogGuard(Backend& backend, const std::string& output_dir, const std::string& name,
+                             std::string input)
     : backend_(backend),
-      status_(status),
       crash_path_((std::filesystem::path(output_dir) / (name + ".crash.bin")).string()),
       input_(std::move(input)) {}
 
@@ -30,11 +29,6 @@ void WatchdogGuard::check(const State& s, const std::string& last_file, const ch
     msg += std::string("; (the diverged state could not be written: ") + e.what() + ")";
   }
   msg += "; the last good snapshot is " + (last_file.empty() ? input_ : last_file);
-  try {
-    status_.write(s, last_file, "failed (watchdog at step " + std::to_string(wr.step) + ")");
-  } catch (const std::exception&) {
-    // the RunError below names the problem; a status file that cannot be written must not hide it
-  }
   throw RunError(msg);
 }
 

@@ -15,16 +15,23 @@ std::string format_duration(double s);
 
 using RunClock = std::chrono::steady_clock;
 
-// "t = ... s (...%)  ... steps/s  ETA h:mm:ss", at most once per interval of wall-clock time.
+// "t = ... s (...%)  ... steps/s  ETA h:mm:ss" at time t of a run to t_end (s), `sps` steps per
+// wall-clock s, `eta_s` wall-clock s to t_end; `may_stop_sooner`: a stop criterion may end the
+// run before t_end (the ETA is then an upper bound, and the line says so).
+std::string progress_text(double t, double t_end, double sps, double eta_s, bool may_stop_sooner);
+
+// That line at most once per interval of wall-clock time.
 class ProgressLine {
  public:
-  // From wall-clock time t0 at step step0; `interval_s`: wall-clock s between lines.
-  ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0);
+  // From wall-clock time t0 at step step0; `interval_s`: wall-clock s between lines;
+  // `may_stop_sooner`: as for progress_text.
+  ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner = false);
   // After a chunk ending at time t (s) and step `step`, of a run to t_end with step dt (s).
   void update(RunClock::time_point now, double t, double t_end, double dt, int64_t step);
 
  private:
   bool quiet_;
+  bool may_stop_sooner_;
   double interval_s_;
   RunClock::time_point t0_, last_;
   int64_t step0_;
@@ -40,7 +47,13 @@ class FluidSolveWarnings {
   int64_t reported_ = 0;  // unconverged fluid steps already warned about
 };
 
-// "tillsim: done (REASON) at t = ... s: ..." at the end of a run ending at time t (s).
+// How a run ended, for the status file and the end line: "finished (t_end)", "finished (strain
+// rate)", "stopped (signal)", "stopped (wall limit)" (the stopped ones are incomplete).
+std::string run_end_state(const RunSummary& sum);
+
+// "tillsim: finished (REASON) at t = ... s: ..." (or "stopped (...)") at the end of a run ending
+// at time t (s).
+std::string run_end_text(const RunSummary& sum, double t);
 void print_run_done(const RunSummary& sum, double t);
 
 }  // namespace tillsim
