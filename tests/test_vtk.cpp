@@ -408,9 +408,12 @@ TEST(VtkRun, SeriesListEveryFrameWithTheSnapshotTimes) {
   };
   check(dir + "/out", 5);
 
-  // Continue to t = 0.006 from snapshot 2: frames 0..2 stay, 3..6 are this run's.
+  // Continue to t = 0.006 from snapshot 2, replacing the old 3..4: frames 0..2 stay, 3..6 are
+  // this run's.
   run.input = snapshot_path(dir + "/out", "vtkrun", 2);
   run.t_end = 0.006;
+  EXPECT_THROW(run_simulation(run), InputError);  // (not unless told: 3..4 are in the way)
+  run.existing = ExistingOutputs::kOverwrite;
   run_simulation(run);
   check(dir + "/out", 7);
 

@@ -332,11 +332,14 @@ def executor(args):
 
 
 def prepare(c, ex, fresh=False):
-    """Settled and consolidated packing (reused when its snapshots exist, unless fresh)."""
+    """Settled and consolidated packing (reused when its snapshots exist, unless fresh; made again,
+    it replaces the snapshots of an earlier settling and consolidation)."""
     name = c["name"] + "-consolidate"
     if not fresh and snapshot_paths(name):
         return last_snapshot(name)
-    return consolidate(c, settle(c, ex), ex)
+    def again(path, **kw):
+        return ex(path, overwrite=True, **kw)
+    return consolidate(c, settle(c, again), again)
 
 
 def summarise(c, shear, mean_fraction):

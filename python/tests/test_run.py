@@ -52,7 +52,7 @@ def test_run_streams_progress_and_continues(tmp_path, capfd):
     snaps = run(path, backend="cpu", tillsim=exe, threads=1)
     assert [os.path.basename(p) for p in snaps] == [f"r.output0000{i}.bin" for i in range(3)]
     err = capfd.readouterr().err
-    assert "tillsim: done" in err  # the program's end summary reached our stderr
+    assert "tillsim: finished (t_end)" in err  # the program's end summary reached our stderr
     more = continue_run("r", t_end=0.004, backend="cpu", tillsim=exe, quiet=True)
     assert len(more) == 5 and more == snapshot_paths("r")
     assert float(tf.read(more[-1])["time/t"]) == pytest.approx(0.004, abs=2e-4)

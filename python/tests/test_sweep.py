@@ -46,7 +46,7 @@ def test_inputs_manifest_and_slurm_script(tmp_path):
                  "#SBATCH --error=slurm/sw-%A_%a.err", "#SBATCH --time=02:00:00", "#SBATCH --partition=gpu",
                  "#SBATCH --gres=gpu:1", "#SBATCH --cpus-per-task=4", "echo setting up",
                  'input="${inputs[$SLURM_ARRAY_TASK_ID]}"',
-                 'exec /opt/tillsim/bin/tillsim run "$input" --backend cuda --output-dir output']:
+                 'exec /opt/tillsim/bin/tillsim run "$input" --backend cuda --output-dir output --continue']:
         assert line in text.splitlines(), line
     for p in paths:
         assert f"  {p}" in text.splitlines()
@@ -56,20 +56,10 @@ def test_inputs_manifest_and_slurm_script(tmp_path):
     r = subprocess.run(["bash", "-c", body], env=dict(os.environ, SLURM_ARRAY_TASK_ID="3"), capture_output=True,
                        text=True)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[-1] == "run input/sw-003.bin --backend cuda --output-dir output"
-    # resubmitted: a task with snapshots continues from its newest one (numeric order)
-    os.makedirs("output", exist_ok=True)
-    for k in (9, 10, 2):
-        open(f"output/sw-003.output{k:05d}.bin", "w").close()
-    r = subprocess.run(["bash", "-c", body], env=dict(os.environ, SLURM_ARRAY_TASK_ID="3"), capture_output=True,
-                       text=True)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[-1] == "run output/sw-003.output00010.bin --backend cuda --output-dir output"
-    r = subprocess.run(["bash", "-c", body], env=dict(os.environ, SLURM_ARRAY_TASK_ID="2"), capture_output=True,
-                       text=True)
-    assert r.stdout.splitlines()[-1] == "run input/sw-002.bin --backend cuda --output-dir output"
+    # resubmitted, a task carries its series on from the newest snapshot (the program's --continue)
+    assert r.stdout.splitlines()[-1] == "run input/sw-003.bin --backend cuda --output-dir output --continue"
     text2 = open(sw.write_slurm("w.sbatch", max_wall=3300, resume=False)).read()
-    assert text2.splitlines()[-1].endswith("--output-dir output --max-wall 3300.0") and "names=(" not in text2
+    assert text2.splitlines()[-1].endswith("--output-dir output --max-wall 3300.0") and "--continue" not in text2
     with pytest.raises(ValueError, match="^max_wall"):
         sw.write_slurm("d.sbatch", max_wall=0)
     assert "--array=0-5\n" in open(sw.write_slurm("b.sbatch")).read()
@@ -99,3 +89,33 @@ def test_run_local(tmp_path):
     assert sorted(res) == [0, 1]
     for i in (0, 1):
         assert res[i] and res[i][-1].endswith(f"loc-{i:03d}.output00002.bin")
+    # run again into the same folder: refused unless told to carry on or to start again
+    from tillsim.run import RunError, read_status
+    with pytest.raises(RunError) as e:
+        sw.run_local(backend="cpu", quiet=True, threads=1)
+    assert e.value.returncode == 2 and "--continue" in str(e.value)
+    again = sw.run_local(backend="cpu", quiet=True, threads=1, resume=True)
+    assert again == res and read_status("loc-000")["last_file"] == res[0][-1]
+    assert sw.run_local(backend="cpu", quiet=True, threads=1, overwrite=True) == res
+
+
+def test_slurm_task_submitted_again_carries_on_and_a_finished_one_keeps_its_status(tmp_path):
+    """The job-array script run as task 0 three times: the first runs to the end, the second
+    and third find it finished (exit 0) and leave its snapshots and status file as they were."""
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    os.chdir(tmp_path)
+    sw = Sweep("sub", make, {"mu": [0.3], "N": [1e3]})
+    sw.write_inputs("input")
+    script = sw.write_slurm("sub.sbatch", tillsim=exe, backend="cpu")
+    env = dict(os.environ, SLURM_ARRAY_TASK_ID="0", OMP_NUM_THREADS="1")
+    first = subprocess.run(["bash", script], env=env, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    snaps = sorted(os.listdir("output"))
+    status = open("output/sub-000.status").read()
+    assert "last_file output/sub-000.output00002.bin" in status and "state finished (t_end)" in status
+    for _ in range(2):
+        r = subprocess.run(["bash", script], env=env, capture_output=True, text=True)
+        assert r.returncode == 0 and "already finished" in r.stderr, r.stderr
+        assert sorted(os.listdir("output")) == snaps and open("output/sub-000.status").read() == status

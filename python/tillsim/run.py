@@ -5,7 +5,8 @@
     continue_run("shear", t_end=20.0)                  # from output/shear.outputNNNNN.bin (the last one)
 
 ``run`` raises ``RunError`` (a ``RuntimeError``) carrying the program's exit code and its last
-message when the program fails (exit code 2: bad input, 3: the run failed).  The program is found
+message when the program fails (exit code 2: bad input, snapshots of an earlier run of the name in
+the way, or another run of the name writing to the folder; 3: the run failed).  The program is found
 from the ``tillsim`` argument, else the environment variable ``TILLSIM_BIN``, else the build
 folders of the repository (``build/bin``, ``build-ci/bin``, ...), else ``tillsim`` on the PATH.
 """
@@ -101,8 +102,15 @@ def max_wall_args(max_wall):
     return ["--max-wall", repr(float(max_wall))]
 
 
+def existing_args(resume, overwrite):
+    """``--continue`` (resume) or ``--overwrite`` for the program; ValueError for both."""
+    if resume and overwrite:
+        raise ValueError("resume and overwrite exclude each other: carry the earlier series on, or replace it")
+    return ["--continue"] if resume else ["--overwrite"] if overwrite else []
+
+
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None, max_wall=None):
+        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
@@ -110,7 +118,11 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     much faster than 2 on a busy 2-core machine).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
-    and continue it with ``run(last_snapshot(name), ...)``.
+    and continue it with ``run(last_snapshot(name), ...)`` or ``run(input_path, resume=True)``.
+    An earlier run's snapshots of this name in output_dir that the run would overwrite or leave in
+    its series make the program refuse (RunError, exit code 2) unless resume (``--continue``: carry
+    the series on from its newest snapshot; a finished one returns at once) or overwrite
+    (``--overwrite``: remove them first).
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
@@ -133,6 +145,7 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     if vtk:
         cmd.append("--vtk")
     cmd += max_wall_args(max_wall)
+    cmd += existing_args(resume, overwrite)
     cmd += list(extra_args)
     env = None
     if threads is not None:
@@ -173,7 +186,8 @@ def last_snapshot(name, output_dir="output"):
 
 def read_status(name, output_dir="output"):
     """output_dir/NAME.status as a dict of strings: time, t_end, percent, step, last_file, state
-    ("running", "finished (REASON)", "failed (...)") and backend (cpu or cuda: the one that ran,
+    ("running"; "finished (t_end)" or "finished (strain rate)"; "stopped (signal)" or "stopped (wall
+    limit)", incomplete: continue it; "failed: REASON") and backend (cpu or cuda: the one that ran,
     also under --backend auto; absent in files of older versions).  None when there is no file."""
     path = os.path.join(os.fspath(output_dir), name + ".status")
     try:

@@ -8,7 +8,7 @@
     sw.run_local(backend="cpu")               # one after another
     sw.write_slurm("grad.sbatch", max_parallel=4, time="04:00:00", partition="gpu", gres="gpu:1")
     # sbatch grad.sbatch  -> --array=0-5%4, one input per task, logs slurm/grad-%A_%a.out
-    # (sbatch it again: unfinished tasks continue from their newest snapshots)
+    # (sbatch it again: unfinished tasks continue from their newest snapshots, `tillsim run --continue`)
 
 The manifest (NAME.sweep.json) lists each task's index, input file, simulation name and parameters.
 """
@@ -100,7 +100,9 @@ class Sweep:
 
     def run_local(self, backend="auto", tillsim=None, output_dir="output", keep_going=False, **kw):
         """Run the inputs one after another.  Returns {index: snapshot paths or the RunError}; stops at
-        the first failure unless keep_going."""
+        the first failure unless keep_going.  kw goes to tillsim.run.run: a sweep run again into the
+        same output_dir needs resume=True (carry each task on; finished ones return at once) or
+        overwrite=True (start each again), else the program refuses the earlier snapshots."""
         self._need_inputs()
         results = {}
         for i, path in enumerate(self.inputs):
@@ -120,10 +122,12 @@ class Sweep:
         tasks at a time).  setup: shell lines run before (module load ..., cd ...).  Paths are relative
         to the folder sbatch is called from (log_dir is created here, as SLURM needs it before the
         job starts).
-        resume (default): a task whose simulation already has snapshots in output_dir continues from
-        the newest one, so submitting the script again carries unfinished runs on past a job's time
-        limit (a finished task returns at once).  max_wall: seconds after which each task stops with
-        a snapshot (``tillsim run --max-wall``; exit status 75), e.g. a few minutes below ``time``.
+        resume (default): each task runs with ``tillsim run --continue``: one whose simulation already
+        has snapshots in output_dir carries them on from the newest, so submitting the script again
+        carries unfinished runs on past a job's time limit (a finished task says so and exits 0).
+        Without it a task refuses the snapshots of an earlier submission (exit code 2).  max_wall:
+        seconds after which each task stops with a snapshot (``tillsim run --max-wall``; exit status
+        75), e.g. a few minutes below ``time``.
         Returns path."""
         self._need_inputs()
         n = len(self.inputs)
@@ -152,17 +156,9 @@ class Sweep:
         lines += [f"  {shlex.quote(p)}" for p in self.inputs]
         lines.append(")")
         lines.append('input="${inputs[$SLURM_ARRAY_TASK_ID]}"')
-        if resume:
-            lines.append("names=(")
-            lines += [f"  {self.task_name(i)}" for i in range(n)]
-            lines.append(")")
-            lines += ["# a resubmitted task continues from its newest snapshot",
-                      f'last=$(ls -1 {shlex.quote(output_dir)}/"${{names[$SLURM_ARRAY_TASK_ID]}}".output*.bin 2>/dev/null '
-                      '| sort -V | tail -n 1 || true)',
-                      'if [ -n "$last" ]; then input="$last"; fi']
         lines += ['echo "tillsim sweep task $SLURM_ARRAY_TASK_ID: $input"',
                   f'exec {shlex.quote(tillsim)} run "$input" --backend {backend} --output-dir {shlex.quote(output_dir)}'
-                  + wall]
+                  + wall + (" --continue" if resume else "")]
         d = os.path.dirname(os.fspath(path))
         if d:
             os.makedirs(d, exist_ok=True)

@@ -80,6 +80,8 @@ std::vector<RunOutputFile> list_run_outputs(const std::string& output_dir, const
   std::vector<RunOutputFile> out;
   std::error_code ec;
   for (fs::directory_iterator it(output_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    std::error_code kind;
+    if (!it->is_regular_file(kind)) continue;  // (a folder of that name is no output)
     std::string f = it->path().filename().string();
     RunOutputFile r;
     r.partial = ends_with(f, ".tmp");
