@@ -26,6 +26,10 @@ if(TILLSIM_PYTHON)
     list(APPEND _env "TILLSIM_FORMAT_TOOL=$<TARGET_FILE:format_roundtrip_tool>")
   endif()
   set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${_env}" TIMEOUT 300)
+  # The long randomised soak tests (pytest marker soak; skipped by python_tests): ctest -L soak.
+  add_test(NAME python_tests_soak
+           COMMAND ${TILLSIM_PYTHON} -m pytest -q -p no:cacheprovider --soak -m soak ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+  set_tests_properties(python_tests_soak PROPERTIES ENVIRONMENT "${_env}" TIMEOUT 600 LABELS soak)
 else()
   message(WARNING "tillsim: no Python with numpy and pytest found; Python tests are not registered "
                   "(apt-get install python3-numpy python3-pytest)")
