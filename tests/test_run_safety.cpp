@@ -87,14 +87,13 @@ TEST(OutputLock, TheLockFileOfARunThatDiedIsTakenOverNamingIt) {
   std::ofstream(dir / "x.lock") << "424242 deadhost\n";  // what a killed run leaves
   OutputLock a(dir.string(), "x");
   EXPECT_NE(a.note().find("pid 424242 on host deadhost"), std::string::npos) << a.note();
-  EXPECT_EQ(read_text(dir / "x.lock").substr(0, std::to_string(getpid()).size() + 1),
-            std::to_string(getpid()) + " ");
+  EXPECT_EQ(read_text(dir / "x.lock").substr(0, std::to_string(getpid()).size() + 1), std::to_string(getpid()) + " ");
 }
 
 TEST(RunOutputs, TheFilesOfANameAreFoundByTheirExactNames) {
   const auto dir = test::fresh_dir("safety_files");
-  for (const char* f : {"a.output00000.bin", "a.output00012.bin", "a.output00003.bin.tmp", "a.status",
-                        "a.status.tmp", "a.crash.bin", "a.grains.pvd", "a.grains.00012.vtu", "a.walls.00003.vtp.tmp",
+  for (const char* f : {"a.output00000.bin", "a.output00012.bin", "a.output00003.bin.tmp", "a.status", "a.status.tmp",
+                        "a.crash.bin", "a.grains.pvd", "a.grains.00012.vtu", "a.walls.00003.vtp.tmp",
                         "a.b.output00001.bin", "a.b.status", "a.outputx.bin", "a.lock", "a.bin", "ab.status"})
     std::ofstream(dir / f) << "x";
   std::vector<std::string> got;
@@ -102,9 +101,14 @@ TEST(RunOutputs, TheFilesOfANameAreFoundByTheirExactNames) {
     got.push_back(fs::path(f.path).filename().string() + ":" + std::to_string(f.index) + (f.snapshot ? "s" : "") +
                   (f.partial ? "p" : ""));
   std::sort(got.begin(), got.end());
-  const std::vector<std::string> want = {"a.crash.bin:-1",        "a.grains.00012.vtu:12", "a.grains.pvd:-1",
-                                         "a.output00000.bin:0s",  "a.output00003.bin.tmp:3sp",
-                                         "a.output00012.bin:12s", "a.status.tmp:-1p",      "a.status:-1",
+  const std::vector<std::string> want = {"a.crash.bin:-1",
+                                         "a.grains.00012.vtu:12",
+                                         "a.grains.pvd:-1",
+                                         "a.output00000.bin:0s",
+                                         "a.output00003.bin.tmp:3sp",
+                                         "a.output00012.bin:12s",
+                                         "a.status.tmp:-1p",
+                                         "a.status:-1",
                                          "a.walls.00003.vtp.tmp:3p"};
   EXPECT_EQ(got, want);
   EXPECT_EQ(fs::path(newest_snapshot(dir.string(), "a")).filename(), "a.output00012.bin");
@@ -124,14 +128,15 @@ TEST(Run, AnEarlierSeriesIsRefusedContinuedOrOverwrittenButNeverMixed) {
 
   const std::string e = error_of([&] { run_simulation(opt); });
   EXPECT_EQ(e.rfind("InputError: ", 0), 0u) << e;
-  for (const char* w : {"safe.output00000.bin", "--continue", "--overwrite"}) EXPECT_NE(e.find(w), std::string::npos) << e;
+  for (const char* w : {"safe.output00000.bin", "--continue", "--overwrite"})
+    EXPECT_NE(e.find(w), std::string::npos) << e;
 
   // An earlier end, overwriting: only this run's snapshots 0..2 are left.
   opt.existing = ExistingOutputs::kOverwrite;
   opt.t_end = 400 * double(read_state(opt.input).params.dt);
   run_simulation(opt);
   EXPECT_EQ(names_in(opt.output_dir), (std::vector<std::string>{"safe.output00000.bin", "safe.output00001.bin",
-                                                                 "safe.output00002.bin", "safe.status"}));
+                                                                "safe.output00002.bin", "safe.status"}));
   // Carried on from the newest: the uninterrupted run's bits.
   opt.existing = ExistingOutputs::kContinue;
   opt.t_end = double(uninterrupted.time.t_end);  // (the snapshots keep the earlier end they were run to)

@@ -42,8 +42,8 @@ struct RunSummary {
   double wall_s = 0;
   double grain_steps_per_s = 0;
   std::string last_file;
-  std::string stop_reason;  // "t_end", "strain rate", "signal", "wall limit"
-  int signal = 0;           // SIGINT/SIGTERM that ended the run, 0 if none
+  std::string stop_reason;        // "t_end", "strain rate", "signal", "wall limit"
+  int signal = 0;                 // SIGINT/SIGTERM that ended the run, 0 if none
   bool already_finished = false;  // the input was the end of a finished run: nothing was done
 };
 

@@ -214,9 +214,10 @@ def status_of(out, name):
 
 def test_sigkill_at_fixed_moments_then_continue_gives_the_uninterrupted_bits(tmp_path):
     """SIGKILL as soon as snapshot k is on disk (k = 1, 4, 8) and as soon as the temporary file
-    of a later snapshot appears (mid-write, when the poll catches it): the newest snapshot reads back, and `--continue` into the same folder
-    ends with the uninterrupted run's final state bit for bit, its series and a 'finished'
-    status; it names the dead run's lock it takes over and the partial files it removes."""
+    of a later snapshot appears (mid-write, when the poll catches it): the newest snapshot reads
+    back; the next run of the name names the dead run's lock it takes over and the partial files
+    it removes, and `--continue` into the same folder ends with the uninterrupted run's final
+    state bit for bit, its series and a 'finished' status."""
     inp = make_input(tmp_path, t_end_snapshots=10, file_steps=200)
     ref = str(tmp_path / "ref")
     r = run([inp, "--output-dir", ref])
@@ -352,7 +353,8 @@ def test_a_full_disk_fails_the_run_with_exit_3_and_keeps_the_complete_snapshots(
     m = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={(3 * pages + 3) * 4096}", "tmpfs", str(out)],
                        capture_output=True, text=True)
     if m.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs ({m.stderr.strip()}); the file-size-limit test covers the disk-full path")
+        pytest.skip(f"cannot mount a small tmpfs ({m.stderr.strip()}); "
+                    "the file-size-limit test covers the disk-full path")
     try:
         r = subprocess.run([BIN, "run", inp, "--backend", "cpu", "--quiet", "--output-dir", str(out)], env=ENV,
                            capture_output=True, text=True)
@@ -432,4 +434,4 @@ def test_existing_outputs_are_refused_unless_continue_or_overwrite(tmp_path):
     assert r.returncode == 0, r.stderr
     assert [os.path.basename(q) for q in snapshots(out)] == [f"ex.output{i:05d}.bin" for i in range(7)]
     r = run([inp, "--output-dir", out, "--continue", "--overwrite"])
-    assert r.returncode != 0  # one or the other
+    assert r.returncode != 0 and "--continue excludes --overwrite" in r.stderr, r.stderr  # one or the other

@@ -40,7 +40,8 @@ std::string this_holder() {
 // Whether fd is still the file at path: a holder that ended removed the file it had locked, so
 // a lock won on that removed file locks nothing that a newcomer would see.
 bool is_current(int fd, const std::string& path) {
-  struct stat a {}, b {};
+  struct stat a {
+  }, b{};
   return fstat(fd, &a) == 0 && stat(path.c_str(), &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino;
 }
 
@@ -58,16 +59,15 @@ OutputLock::OutputLock(const std::string& output_dir, const std::string& name)
     if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
       const int err = errno;
       if (no_locks_here(err)) {
-        note_ = path_ + ": this file system has no locks (" + std::strerror(err) +
-                "): a second run of " + name + " in this folder would not be stopped";
+        note_ = path_ + ": this file system has no locks (" + std::strerror(err) + "): a second run of " + name +
+                " in this folder would not be stopped";
         fd_ = fd;
         break;
       }
       std::string holder;
       for (int i = 0; i < 50 && (holder = read_holder(fd)).empty(); ++i) usleep(2000);  // it writes its pid next
       ::close(fd);
-      if (err != EWOULDBLOCK)
-        throw RunError("cannot lock " + path_ + " (" + std::strerror(err) + ")");
+      if (err != EWOULDBLOCK) throw RunError("cannot lock " + path_ + " (" + std::strerror(err) + ")");
       throw InputError(path_ + ": another run of " + name + " (" + (holder.empty() ? "pid unknown" : describe(holder)) +
                        ") is writing to this output folder: wait for it to end, or give this run another --output-dir");
     }

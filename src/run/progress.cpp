@@ -25,8 +25,7 @@ std::string progress_text(double t, double t_end, double sps, double eta_s, bool
   return line;
 }
 
-ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0,
-                           bool may_stop_sooner)
+ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner)
     : quiet_(quiet), may_stop_sooner_(may_stop_sooner), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
 
 void ProgressLine::update(RunClock::time_point now, double t, double t_end, double dt, int64_t step) {

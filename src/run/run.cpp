@@ -79,8 +79,8 @@ RunSummary Run::execute() {
   if (!status_) {  // (the constructor found a finished run)
     const bool at_end = s_.time.t >= s_.time.t_end - Real(0.5) * s_.params.dt;
     sum_.stop_reason = at_end ? "t_end" : "strain rate";
-    std::cerr << "tillsim: " << s_.name << " is already finished (" << sum_.stop_reason << ") at t = " << double(s_.time.t)
-              << " s: " << opt_.input << "; nothing to do"
+    std::cerr << "tillsim: " << s_.name << " is already finished (" << sum_.stop_reason
+              << ") at t = " << double(s_.time.t) << " s: " << opt_.input << "; nothing to do"
               << (at_end ? " (a later --t-end carries it on)" : " (the strain-rate criterion ended it)") << "\n";
     sum_.last_file = opt_.input;
     sum_.already_finished = true;

@@ -39,8 +39,8 @@ bool classify(const std::string& f, const std::string& name, RunOutputFile& out)
       return true;
     }
   }
-  for (const auto& [kind, ext] : {std::pair<std::string, std::string>{"grains", ".vtu"}, {"walls", ".vtp"},
-                                  {"fluid", ".vti"}}) {
+  for (const auto& [kind, ext] :
+       {std::pair<std::string, std::string>{"grains", ".vtu"}, {"walls", ".vtp"}, {"fluid", ".vti"}}) {
     if (f == stem + kind + ".pvd") return true;
     if (!starts_with(f, stem + kind + ".")) continue;
     if (const auto k = number_between(f, stem.size() + kind.size() + 1, ext)) {
@@ -60,8 +60,8 @@ std::string name_files(const std::vector<RunOutputFile>& files, const std::strin
     for (const RunOutputFile& f : files) s += (s.empty() ? "" : ", ") + f.path;
     return s;
   }
-  return files.front().path + " … " + file_name(files.back().path) + " (" + std::to_string(files.size()) + " " +
-         what + ")";
+  return files.front().path + " … " + file_name(files.back().path) + " (" + std::to_string(files.size()) + " " + what +
+         ")";
 }
 
 void remove_file(const std::string& path) {
