@@ -5,7 +5,8 @@
     continue_run("shear", t_end=20.0)                  # from output/shear.outputNNNNN.bin (the last one)
 
 ``run`` raises ``RunError`` (a ``RuntimeError``) carrying the program's exit code and its last
-message when the program fails (exit code 2: bad input, 3: the run failed).  The program is found
+message when the program fails (exit code 2: bad input, snapshots of an earlier run of the name in
+the way, or another run of the name writing to the folder; 3: the run failed).  The program is found
 from the ``tillsim`` argument, else the environment variable ``TILLSIM_BIN``, else the build
 folders of the repository (``build/bin``, ``build-ci/bin``, ``build-cpu/bin``, ...), else ``tillsim`` on the PATH.
 """
@@ -103,17 +104,21 @@ def max_wall_args(max_wall):
 
 
 # Extra arguments of a ``tillsim run`` that continues a simulation from its newest snapshot (its
-# earlier outputs exist).  None: the program continues from whichever snapshot it is given.
-CONTINUE_ARGS = ()
+# earlier outputs exist): the program's --continue (a finished run then returns at once).
+CONTINUE_ARGS = ("--continue",)
 
 
 def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None, quiet=False, vtk=False,
-                max_wall=None, extra_args=(), continuing=False):
+                max_wall=None, extra_args=(), continuing=False, overwrite=False):
     """The argument list of one ``tillsim run``: the one place it is built (``run``, ``continue_run``,
-    ``Sweep.run_local`` and the sweep's SLURM script).  continuing: input_path is a snapshot of a
-    simulation whose earlier outputs are in output_dir.  ValueError on a bad backend, t_end or max_wall."""
+    ``Sweep.run_local`` and the sweep's SLURM script).  continuing: carry on the series of this
+    simulation in output_dir from its newest snapshot (``--continue``); overwrite: remove the
+    snapshots of an earlier run of the name first (``--overwrite``).  ValueError on a bad backend,
+    t_end or max_wall, or on both continuing and overwrite."""
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+    if continuing and overwrite:
+        raise ValueError("resume and overwrite exclude each other: carry the earlier series on, or replace it")
     cmd = [os.fspath(exe), "run", os.fspath(input_path), "--backend", backend, "--output-dir", os.fspath(output_dir)]
     if t_end is not None:
         t = float(t_end)
@@ -127,11 +132,13 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
     cmd += max_wall_args(max_wall)
     if continuing:
         cmd += list(CONTINUE_ARGS)
+    elif overwrite:
+        cmd.append("--overwrite")
     return cmd + list(extra_args)
 
 
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None, max_wall=None, continuing=False):
+        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False, continuing=False):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
@@ -139,9 +146,12 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     core; 1 is much faster than 2 on a busy 2-core machine).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
-    and continue it with ``run(last_snapshot(name), ...)``.
-    continuing: input_path is a snapshot whose simulation has earlier outputs in output_dir
-    (``continue_run`` and sweeps set it).
+    and continue it with ``run(last_snapshot(name), ...)`` or ``run(input_path, resume=True)``.
+    An earlier run's snapshots of this name in output_dir that the run would overwrite or leave in
+    its series make the program refuse (RunError, exit code 2) unless resume (``--continue``: carry
+    the series on from its newest snapshot; a finished one returns at once) or overwrite
+    (``--overwrite``: remove them first).
+    continuing: the same as resume (``continue_run`` and sweeps set it).
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
@@ -153,7 +163,8 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     base = cwd or os.getcwd()
     if not os.path.isfile(os.path.join(base, input_path)):
         raise FileNotFoundError(f"input_path: {input_path} does not exist")
-    cmd = run_command(exe, input_path, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args, continuing)
+    cmd = run_command(exe, input_path, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args,
+                      continuing or resume, overwrite)
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
@@ -192,7 +203,8 @@ def last_snapshot(name, output_dir="output"):
 
 def read_status(name, output_dir="output"):
     """output_dir/NAME.status as a dict of strings: time, t_end, percent, step, last_file, state
-    ("running", "finished (REASON)", "failed (...)") and backend (cpu or cuda: the one that ran,
+    ("running"; "finished (t_end)" or "finished (strain rate)"; "stopped (signal)" or "stopped (wall
+    limit)", incomplete: continue it; "failed: REASON") and backend (cpu or cuda: the one that ran,
     also under --backend auto; absent in files of older versions).  None when there is no file."""
     path = os.path.join(os.fspath(output_dir), name + ".status")
     try:
