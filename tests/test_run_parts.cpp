@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "run_support.h"
@@ -33,6 +35,22 @@ TEST(OutputSchedule, AContinuedRunNumbersOnFromTheFirstOutputAfterItsTime) {
   EXPECT_EQ(OutputSchedule::first_file_index(7, 2.5, 0.1, 1.0), 7);  // the snapshot's own index
   EXPECT_EQ(OutputSchedule(2.5, 0.1, 1.0).next_k(), 3);
   EXPECT_EQ(OutputSchedule(2.96, 0.1, 1.0).next_k(), 4);  // 3 s is reached already
+}
+
+// The index is computed, not counted up to: a snapshot at t = 1e12 s with file_dt = 1 ms is
+// 1e15 outputs from 0 (a loop from 0 never finished); and it is the loop's answer everywhere.
+TEST(OutputSchedule, TheFirstIndexIsComputedAtAnyTime) {
+  EXPECT_EQ(OutputSchedule::first_file_index(0, 1e12, 1e-6, 1e-3), int64_t(1000000000000000));
+  EXPECT_EQ(OutputSchedule(1e12, 1e-6, 1e-3).next_k(), int64_t(1000000000000000));
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int i = 0; i < 2000; ++i) {
+    const double file_dt = std::pow(10.0, -4 + 4 * u(rng)), dt = file_dt * u(rng);
+    const double t = i % 2 ? std::floor(200 * u(rng)) * file_dt : 200 * file_dt * u(rng);  // on and off the grid
+    int64_t k = 0;
+    while (double(k) * file_dt < t + 0.5 * dt) ++k;
+    EXPECT_EQ(OutputSchedule::first_file_index(0, t, dt, file_dt), k) << t << " " << dt << " " << file_dt;
+  }
 }
 
 TEST(StopRules, AStopRequestEndsTheRunWithItsSignal) {

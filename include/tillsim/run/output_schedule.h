@@ -18,6 +18,10 @@ class OutputSchedule {
   // at least the index of the first output time after t (an input written with file_index 0 at
   // t > 0). The numbers only name files; next_k() is the schedule.
   static int64_t first_file_index(int64_t file_index, double t, double dt, double file_dt);
+  // The smallest k >= 0 with k * file_dt >= target (s), computed, not counted up to: a snapshot
+  // at t = 1e12 s with file_dt = 1e-3 s costs no more than one at t = 0. Needs target / file_dt
+  // below 2^53 (validate_state refuses files beyond it).
+  static int64_t first_multiple_after(double target, double file_dt);
 
   // Where the next stretch of steps ends: the next output time, or t_end when that comes first (s).
   double next_stop(double t_end) const;
