@@ -19,6 +19,7 @@ add_library(tillsim_model STATIC
   fluid.cpp
   contact_load.cpp
   cell_grid.cpp
+  grain_pairs.cpp
   grain_storage.cpp
   schema.cpp
   backend_options.cpp
@@ -54,6 +55,7 @@ add_library(tillsim_run STATIC
   run/stop_rules.cpp
   run/watchdog_guard.cpp
   info.cpp
+  output_dir.cpp
   bench.cpp
   pvd_series.cpp
   vtk_series.cpp

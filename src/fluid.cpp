@@ -139,9 +139,9 @@ void validate_fluid(const State& s, const std::string& where) {
            "cell " + std::to_string(c) + " has porosity " + num(fs.phi[c]) + " outside [phi_min, phi_max] = [" +
                num(f.phi_min) + ", " + num(f.phi_max) + "]");
   const size_t ng = s.grains.size();
-  for (const std::vector<Real>* a : {&fs.grain_fx, &fs.grain_fy, &fs.grain_fz})
+  for (const std::vector<Real>* a : {&fs.grain_fx, &fs.grain_fy, &fs.grain_fz, &fs.grain_load})
     if (!a->empty() && a->size() != ng)
-      fail(where, "fluid/grain_force",
+      fail(where, a == &fs.grain_load ? "fluid/grain_load" : "fluid/grain_force",
            "has " + std::to_string(a->size()) + " rows, but there are " + std::to_string(ng) + " grains");
   if (f.fixed_porosity && fs.phi.empty())
     fail(where, "fluid/porosity", "is missing, but fluid/fixed_porosity = 1 holds the porosity as given");

@@ -475,6 +475,17 @@ void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
   dec.i32("fluid/solver", f.solver, false);
   dec.i32("fluid/unconverged", st.fluid.unconverged, false);
 
+  // Per-grain fields (with or without the cell fields).
+  if (dec.find("fluid/grain_force", false))
+    dec.rows3("fluid/grain_force", n_grains, st.fluid.grain_fx, st.fluid.grain_fy, st.fluid.grain_fz, false,
+              "'grains/x' has " + std::to_string(n_grains) + " rows (one per grain)");
+  if (const Section* s = dec.find("fluid/grain_load", false)) {  // derived, but checked like any value
+    dec.expect(*s, DType::kF64, {-1});
+    dec.count_must_be(*s, s->shape[0], n_grains,
+                      "'grains/x' has " + std::to_string(n_grains) + " rows (one per grain)");
+    st.fluid.grain_load.resize(size_t(n_grains));
+    dec.reals(*s, st.fluid.grain_load.data());
+  }
   const char* fields[] = {"fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity"};
   bool any = false;
   for (const char* name : fields) any = any || dec.find(name, false);
@@ -500,9 +511,6 @@ void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
     for (size_t c = 0; c < nc; ++c)
       st.fluid.vx[c] = all[3 * c], st.fluid.vy[c] = all[3 * c + 1], st.fluid.vz[c] = all[3 * c + 2];
   }
-  if (dec.find("fluid/grain_force", false))
-    dec.rows3("fluid/grain_force", n_grains, st.fluid.grain_fx, st.fluid.grain_fy, st.fluid.grain_fz, false,
-              "'grains/x' has " + std::to_string(n_grains) + " rows (one per grain)");
 }
 
 // meta/ and time/: the run's name and seed, and where it stands in time (s).
@@ -668,14 +676,29 @@ struct FileReader {
   }
 };
 
-// Opens path for reading; size gets its length in bytes. A directory or device is an input error.
+// Opens path for reading; size gets its length in bytes. A directory, FIFO or device is an input
+// error. The open does not block (a FIFO without a writer would wait for one forever), and the
+// type is checked on the opened file, not on the name.
 File open_regular_file(const std::string& path, uint64_t& size) {
-  File f(std::fopen(path.c_str(), "rb"));
-  if (!f) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) input_error(path, std::string("cannot open the file (") + std::strerror(errno) + ")");
   struct stat sb;
-  if (fstat(fileno(f.get()), &sb) != 0)
-    input_error(path, std::string("cannot stat the file (") + std::strerror(errno) + ")");
-  if (!S_ISREG(sb.st_mode)) input_error(path, "not a regular file");
+  if (fstat(fd, &sb) != 0) {
+    const int err = errno;
+    ::close(fd);
+    input_error(path, std::string("cannot stat the file (") + std::strerror(err) + ")");
+  }
+  if (!S_ISREG(sb.st_mode)) {
+    ::close(fd);
+    input_error(path, "not a regular file (a directory, FIFO or device): give a tillsim .bin file");
+  }
+  (void)fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  File f(fdopen(fd, "rb"));
+  if (!f) {
+    const int err = errno;
+    ::close(fd);
+    input_error(path, std::string("cannot open the file (") + std::strerror(err) + ")");
+  }
   size = uint64_t(sb.st_size);
   return f;
 }

@@ -4,9 +4,10 @@
 #include <cmath>
 #include <iomanip>
 
-#include "tillsim/backend.h"
 #include "tillsim/fluid.h"
+#include "tillsim/grain_pairs.h"
 #include "tillsim/timestep.h"
+#include "tillsim/validate.h"
 
 namespace tillsim {
 
@@ -17,18 +18,11 @@ DerivedNumbers derive_numbers(const State& s) {
   const GrainArrays& g = s.grains;
   const size_t n = g.size();
   if (n == 0) return d;
-  // Contacts now: a CPU backend at step 0 computes them on upload (no motion).
-  State probe = s;
-  probe.time.step = 0;
-  probe.history.clear_for(n);
-  if (probe.params.dt <= 0) probe.params.dt = d.auto_dt;
-  probe.params.max_contacts = 256;
-  auto cpu = make_backend("cpu");
-  cpu->upload(probe);
-  cpu->download(probe);
+  // Contacts now, from the geometry (no backend: its contact grid is sized by the domain, this
+  // scan by the grains).
+  const OverlapScan scan = scan_overlaps(s, uint32_t(kMaxMaxContacts), double(kMaxInitialOverlap));
   uint64_t grain_contacts = 0;
-  for (uint32_t p : probe.history.partner)
-    if (!is_wall_partner(p)) ++grain_contacts;
+  for (uint32_t k : scan.partners) grain_contacts += k;
   d.mean_coordination = Real(double(grain_contacts) / double(n));
   double v = 0, top = -1e300;
   for (size_t i = 0; i < n; ++i) {

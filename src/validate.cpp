@@ -7,14 +7,16 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
-#include "tillsim/physics/neighbour_walk.h"
+#include "tillsim/grain_pairs.h"
 #include "tillsim/physics/walls.h"
+#include "tillsim/timestep.h"
 
 namespace tillsim {
 
@@ -76,81 +78,23 @@ uint64_t contact_cells(const Domain& d, Real r_max) {
 }
 
 // Initial overlaps (a fresh input, step 0): the worst grain pair overlap relative to the smaller
-// radius, found with a cell grid (O(N)); above kMaxInitialOverlap the run would start with a
-// violent, unphysical repulsion.
-void check_initial_pair_overlaps(const State& s, const Checker& c) {
-  const GrainArrays& g = s.grains;
-  const Domain& d = s.params.domain;
-  const size_t n = g.size();
-  Real r_max = 0;
-  for (Real r : g.radius) r_max = std::max(r_max, r);
-  const Real L[3] = {d.length.x, d.length.y, d.length.z}, o[3] = {d.origin.x, d.origin.y, d.origin.z};
-  const bool per[3] = {d.periodic_x != 0, d.periodic_y != 0, false};
-  // Cells at least 2 r_max wide, and not many more cells than grains (a sparse box stays cheap).
-  double width = 2.0 * double(r_max);
-  const double cap = 8.0 * double(n) + 64.0;
-  int64_t nc[3];
-  for (int it = 0; it < 64; ++it) {
-    double total = 1;
-    for (int a = 0; a < 3; ++a) {
-      nc[a] = int64_t(std::max(1.0, std::min(std::floor(double(L[a]) / width), 1e6)));
-      total *= double(nc[a]);
-    }
-    if (total <= cap) break;
-    width *= std::cbrt(total / cap) * 1.01;
-  }
-  auto coord = [&](Real x, int a) {
-    const double u = (double(x) - double(o[a])) / double(L[a]) * double(nc[a]);
-    return int64_t(std::clamp(u, 0.0, double(nc[a] - 1)));
-  };
-  const size_t cells = size_t(nc[0] * nc[1] * nc[2]);
-  std::vector<uint32_t> start(cells + 1, 0), cell(n), order(n);
-  for (size_t i = 0; i < n; ++i) {
-    cell[i] = uint32_t((coord(g.z[i], 2) * nc[1] + coord(g.y[i], 1)) * nc[0] + coord(g.x[i], 0));
-    ++start[cell[i] + 1];
-  }
-  for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
-  {
-    std::vector<uint32_t> cur(start.begin(), start.end() - 1);
-    for (size_t i = 0; i < n; ++i) order[cur[cell[i]]++] = uint32_t(i);
-  }
-  // The walk uses the counts and periodic flags only (the cells here are this check's own).
-  CellGrid grid;
-  grid.nx = int32_t(nc[0]), grid.ny = int32_t(nc[1]), grid.nz = int32_t(nc[2]);
-  grid.periodic_x = per[0], grid.periodic_y = per[1];
-  auto image = [&](Real dx, int a) {
-    if (!per[a]) return double(dx);
-    double v = double(dx);
-    if (v > 0.5 * double(L[a])) v -= double(L[a]);
-    if (v < -0.5 * double(L[a])) v += double(L[a]);
-    return v;
-  };
-  double worst = 0;
-  size_t wi = 0, wj = 0, above = 0;
-  const std::vector<Real>* pos[3] = {&g.x, &g.y, &g.z};
-  for (size_t i = 0; i < n; ++i) {
-    int32_t ci[3];
-    for (int a = 0; a < 3; ++a) ci[a] = int32_t(coord((*pos[a])[i], a));
-    for_each_neighbour(grid, ci[0], ci[1], ci[2], [&](int32_t ix, int32_t iy, int32_t iz) {
-      const size_t q = size_t((int64_t(iz) * nc[1] + iy) * nc[0] + ix);
-      for (uint32_t t = start[q]; t < start[q + 1]; ++t) {
-        const size_t j = order[t];
-        if (j <= i) continue;  // each pair once
-        const double dx = image(g.x[i] - g.x[j], 0), dy = image(g.y[i] - g.y[j], 1), dz = double(g.z[i] - g.z[j]);
-        const double rs = double(g.radius[i]) + double(g.radius[j]);
-        const double d2 = dx * dx + dy * dy + dz * dz;
-        if (d2 >= rs * rs) continue;
-        const double ratio = (rs - std::sqrt(d2)) / double(std::min(g.radius[i], g.radius[j]));
-        if (ratio > double(kMaxInitialOverlap)) ++above;
-        if (ratio > worst) worst = ratio, wi = i, wj = j;
-      }
-    });
-  }
-  if (worst > double(kMaxInitialOverlap))
-    c.fail("grains/x", "grains " + std::to_string(wi) + " and " + std::to_string(wj) + " overlap by " + pct(worst) +
-                           " of the smaller radius at the start (the worst of " + std::to_string(above) +
-                           " pairs above the bound of " + pct(double(kMaxInitialOverlap)) +
+// radius; above kMaxInitialOverlap the run would start with a violent, unphysical repulsion.
+void check_initial_pair_overlaps(const OverlapScan& scan, const Checker& c) {
+  if (scan.worst > double(kMaxInitialOverlap))
+    c.fail("grains/x", "grains " + std::to_string(scan.worst_i) + " and " + std::to_string(scan.worst_j) +
+                           " overlap by " + pct(scan.worst) + " of the smaller radius at the start (the worst of " +
+                           std::to_string(scan.above) + " pairs above the bound of " + pct(double(kMaxInitialOverlap)) +
                            "): move the grains apart or shrink them (a looser initial packing)");
+}
+
+// A grain overlapping more grains than its history can hold stops a backend at its first step
+// (grains heaped on one point, a damaged state): refused up front, at any step.
+void check_contact_room(const State& s, const OverlapScan& scan, const Checker& c) {
+  if (scan.first_over_cap == SIZE_MAX) return;
+  c.fail("grains/x", "grain " + std::to_string(scan.first_over_cap) +
+                         " overlaps more than params/max_contacts = " + std::to_string(s.params.max_contacts) +
+                         " other grains (grains heaped on top of each other): move the grains apart, or raise "
+                         "params/max_contacts");
 }
 
 // Grain-wall overlaps of the walls active at a fresh start, relative to the grain's radius.
@@ -191,6 +135,8 @@ void check_time(const State& s, const Checker& c) {
   const TimeState& t = s.time;
   if (!std::isfinite(t.t) || t.t < 0) c.fail("time/t", "time " + num(t.t) + " s (must be finite and >= 0)");
   if (!std::isfinite(t.t_end)) c.fail("time/t_end", "value " + num(t.t_end) + " is not finite");
+  if (!std::isfinite(p.dt) || p.dt < 0)  // (before the rules that use it)
+    c.fail("params/dt", "time step " + num(p.dt) + " s (must be finite and >= 0; 0 means automatic)");
   // A run stops at the first step at or past t_end, so its final snapshot may lie up to one step
   // past t_end (1.5 dt allows for rounding); anything earlier is a bad setting.
   if (t.t_end + Real(1.5) * p.dt < t.t)
@@ -199,8 +145,6 @@ void check_time(const State& s, const Checker& c) {
   c.positive("time/dt_eps", t.dt_eps, "");
   if (t.step < 0) c.fail("time/step", "value " + std::to_string(t.step) + " (must be >= 0)");
   if (t.file_index < 0) c.fail("time/file_index", "value " + std::to_string(t.file_index) + " (must be >= 0)");
-  if (!std::isfinite(p.dt) || p.dt < 0)
-    c.fail("params/dt", "time step " + num(p.dt) + " s (must be finite and >= 0; 0 means automatic)");
   if (p.max_contacts < kMinMaxContacts || p.max_contacts > kMaxMaxContacts)
     c.fail("params/max_contacts", "value " + std::to_string(p.max_contacts) + " (must be " +
                                       std::to_string(kMinMaxContacts) + ".." + std::to_string(kMaxMaxContacts) + ")");
@@ -212,6 +156,29 @@ void check_time(const State& s, const Checker& c) {
     c.fail("time/t_end", "reaching t_end = " + num(t.t_end) + " s with dt = " + num(p.dt) +
                              " s takes more than 9e15 steps (the 64-bit step counter and the clock would lose "
                              "precision): use an earlier t_end");
+  if (double(t.t_end - t.t) / double(t.file_dt) > kMaxSnapshots)
+    c.fail("time/file_dt", "snapshots every " + num(t.file_dt) + " s from t = " + num(t.t) +
+                               " s to t_end = " + num(t.t_end) + " s would be more than " + num(Real(kMaxSnapshots)) +
+                               " snapshots: use a longer file_dt or an earlier t_end");
+  if (double(std::max(t.t, t.t_end)) / double(t.file_dt) > kMaxOutputIndex)
+    c.fail("time/file_dt", "the output times k * file_dt = k * " + num(t.file_dt) + " s reach t_end = " + num(t.t_end) +
+                               " s only at k > 2^52, where they are no longer distinct: use a longer "
+                               "file_dt, or bring the clock near 0 (subtract a constant from time/t and time/t_end)");
+}
+
+// The clock t += dt must advance by dt, up to rounding: at t = 1e12 s the spacing of doubles is
+// 1.2e-4 s and t + 1e-6 == t, so a run would never reach t_end. Refused when the step (the file's,
+// or the automatic one) is less than kMinStepInClockSpacings spacings at the largest time.
+void check_clock(const State& s, const Checker& c) {
+  const TimeState& t = s.time;
+  const Real dt = s.params.dt > 0 ? s.params.dt : t.dt_eps * critical_time_step(s);
+  const Real big = std::max(std::fabs(t.t), std::fabs(t.t_end));
+  const Real spacing = std::nextafter(big, std::numeric_limits<Real>::infinity()) - big;
+  if (dt >= Real(kMinStepInClockSpacings) * spacing) return;
+  c.fail("time/t", "the step dt = " + num(dt) + " s" + (s.params.dt > 0 ? "" : " (automatic)") +
+                       " does not advance the clock at t = " + num(big) + " s, where times are " + num(spacing) +
+                       " s apart (t + dt rounds to t or by a large part of dt): bring the clock near 0 (subtract a "
+                       "constant from time/t and time/t_end)");
 }
 
 void check_material_domain(const SimParams& p, const Checker& c) {
@@ -292,36 +259,126 @@ void check_grain_counts(const GrainArrays& g, const Checker& c) {
   });
 }
 
-// The table's value rules: Positive fields first (the radius), then each section of Finite
-// fields as a whole ("grain 3 has velocity (a, b, c) m/s (must be finite)").
-void check_grain_values(const GrainArrays& g, const Checker& c) {
-  struct Group {
-    const GrainFieldInfo* f;
-    const std::vector<Real>* col[3];
-    int n;
-  };
-  std::vector<Group> finite;
+// The table's Positive rule (the radius: finite and > 0).
+void check_grain_positive(const GrainArrays& g, const Checker& c) {
   for_each_grain_field(g, [&](const GrainFieldInfo& f, const auto& a) {
     if constexpr (std::is_same_v<typename std::decay_t<decltype(a)>::value_type, Real>) {
-      if (f.check == GrainCheck::Positive)
-        for (size_t i = 0; i < a.size(); ++i)
-          if (!std::isfinite(a[i]) || !(a[i] > 0))
-            c.fail(f.section, "grain " + std::to_string(i) + " has " + f.quantity + " " + num(a[i]) + " " + f.unit +
-                                  " (must be finite and > 0)");
-      if (f.check != GrainCheck::Finite) return;
-      if (f.comp <= 0) finite.push_back(Group{&f, {nullptr, nullptr, nullptr}, 0});
-      finite.back().col[finite.back().n++] = &a;
+      if (f.check != GrainCheck::Positive) return;
+      for (size_t i = 0; i < a.size(); ++i)
+        if (!std::isfinite(a[i]) || !(a[i] > 0))
+          c.fail(f.section, "grain " + std::to_string(i) + " has " + f.quantity + " " + num(a[i]) + " " + f.unit +
+                                " (must be finite and > 0)");
     }
   });
-  for (const Group& q : finite)
-    for (size_t i = 0; i < q.col[0]->size(); ++i) {
+}
+
+// One floating-point section of the state: up to 3 columns of equal length (the components of an
+// (n,3) section), a scalar being one column of length 1. `entry` names a row ("grain", "cell",
+// "entry", "point"; "" for a scalar or a fixed vector).
+struct FloatSection {
+  std::string section;
+  const char* entry;
+  const char* quantity;
+  const char* unit;
+  std::vector<const Real*> cols;
+  size_t rows;
+};
+
+void add_scalars(std::vector<FloatSection>& out, const std::string& sec, const char* unit,
+                 std::initializer_list<const Real*> parts) {
+  out.push_back(FloatSection{sec, "", "value", unit, parts, 1});
+}
+
+void add_array(std::vector<FloatSection>& out, const std::string& sec, const char* entry, const char* quantity,
+               const char* unit, std::initializer_list<const std::vector<Real>*> cols) {
+  FloatSection f{sec, entry, quantity, unit, {}, cols.size() ? (*cols.begin())->size() : 0};
+  for (const std::vector<Real>* a : cols) {
+    f.cols.push_back(a->data());
+    f.rows = std::min(f.rows, a->size());  // (sizes are checked by their own rules)
+  }
+  out.push_back(f);
+}
+
+// Every floating-point section of the format (docs/format.md), in file order: the one list that
+// "finite values everywhere" is checked against. The grain sections come from the table of
+// grain_fields.h, so a new grain field is checked without a line here.
+std::vector<FloatSection> floating_sections(const State& s) {
+  const SimParams& p = s.params;
+  const TimeState& t = s.time;
+  std::vector<FloatSection> out;
+  add_scalars(out, "time/t", "s", {&t.t});
+  add_scalars(out, "time/t_end", "s", {&t.t_end});
+  add_scalars(out, "time/file_dt", "s", {&t.file_dt});
+  add_scalars(out, "time/dt_eps", "", {&t.dt_eps});
+  add_scalars(out, "params/dt", "s", {&p.dt});
+  add_scalars(out, "material/E", "Pa", {&p.material.E});
+  add_scalars(out, "material/mu", "", {&p.material.mu});
+  add_scalars(out, "material/rho_s", "kg/m^3", {&p.material.rho_s});
+  add_scalars(out, "material/gamma_n", "N s/m", {&p.material.gamma_n});
+  add_scalars(out, "domain/origin", "m", {&p.domain.origin.x, &p.domain.origin.y, &p.domain.origin.z});
+  add_scalars(out, "domain/length", "m", {&p.domain.length.x, &p.domain.length.y, &p.domain.length.z});
+  add_scalars(out, "gravity", "m/s^2", {&p.gravity.x, &p.gravity.y, &p.gravity.z});
+  add_scalars(out, "walls/top/z", "m", {&p.top.z});
+  add_scalars(out, "walls/top/vz", "m/s", {&p.top.vz});
+  add_scalars(out, "walls/top/mass", "kg", {&p.top.mass});
+  add_scalars(out, "walls/top/force", "N", {&p.top.force});
+  add_scalars(out, "walls/top/sigma0", "Pa", {&p.top.sigma0});
+  add_scalars(out, "walls/top/sigma_amp", "Pa", {&p.top.sigma_amp});
+  add_scalars(out, "walls/top/sigma_freq", "Hz", {&p.top.sigma_freq});
+  add_scalars(out, "walls/top/velocity", "m/s", {&p.top.velocity});
+  const size_t np = size_t(std::clamp(p.profile.n, 0, kMaxProfilePoints));
+  out.push_back(FloatSection{"profile/y", "point", "y", "m", {p.profile.y}, np});
+  out.push_back(FloatSection{"profile/vx", "point", "vx", "m/s", {p.profile.vx}, np});
+  add_scalars(out, "stop/rate", "1/s", {&s.stop.rate});
+  add_scalars(out, "stop/hold_time", "s", {&s.stop.hold_time});
+  add_scalars(out, "stop/below_since", "s", {&s.stop.below_since});
+  for_each_grain_field(s.grains, [&](const GrainFieldInfo& f, const auto& a) {
+    if constexpr (std::is_same_v<typename std::decay_t<decltype(a)>::value_type, Real>) {
+      if (f.comp <= 0) out.push_back(FloatSection{f.section, "grain", f.quantity, f.unit, {}, a.size()});
+      out.back().cols.push_back(a.data());
+      out.back().rows = std::min(out.back().rows, a.size());
+    }
+  });
+  const ContactHistory& h = s.history;
+  add_array(out, "history/delta_t", "entry", "tangential displacement", "m", {&h.dx, &h.dy, &h.dz});
+  const FluidParams& f = p.fluid;
+  add_scalars(out, "fluid/eta", "Pa s", {&f.eta});
+  add_scalars(out, "fluid/beta_f", "1/Pa", {&f.beta_f});
+  add_scalars(out, "fluid/k_c", "m^2", {&f.k_c});
+  add_scalars(out, "fluid/rho_f", "kg/m^3", {&f.rho_f});
+  add_scalars(out, "fluid/phi_min", "", {&f.phi_min});
+  add_scalars(out, "fluid/phi_max", "", {&f.phi_max});
+  add_scalars(out, "fluid/p_top", "Pa", {&f.p_top});
+  add_scalars(out, "fluid/p_top_amp", "Pa", {&f.p_top_amp});
+  add_scalars(out, "fluid/p_top_freq", "Hz", {&f.p_top_freq});
+  add_scalars(out, "fluid/gradient", "Pa/m", {&f.grad_x, &f.grad_y});
+  add_scalars(out, "fluid/tolerance", "", {&f.tolerance});
+  const FluidState& fs = s.fluid;
+  add_array(out, "fluid/pressure", "cell", "pressure", "Pa", {&fs.p});
+  add_array(out, "fluid/porosity", "cell", "porosity", "", {&fs.phi});
+  add_array(out, "fluid/dphi_dt", "cell", "dphi/dt", "1/s", {&fs.dphi_dt});
+  add_array(out, "fluid/permeability", "cell", "permeability", "m^2", {&fs.k});
+  add_array(out, "fluid/velocity", "cell", "mean grain velocity", "m/s", {&fs.vx, &fs.vy, &fs.vz});
+  add_array(out, "fluid/grain_load", "grain", "vertical contact load", "N", {&fs.grain_load});
+  add_array(out, "fluid/grain_force", "grain", "fluid force", "N", {&fs.grain_fx, &fs.grain_fy, &fs.grain_fz});
+  return out;
+}
+
+// "Finite values everywhere", in one place: the first non-finite value of any floating-point
+// section, named by section and row ("section 'fluid/grain_force': grain 5 has fluid force
+// (0, nan, 0) N (must be finite)").
+void check_finite_everywhere(const State& s, const Checker& c) {
+  for (const FloatSection& f : floating_sections(s))
+    for (size_t i = 0; i < f.rows; ++i) {
       bool ok = true;
-      for (int k = 0; k < q.n; ++k) ok = ok && std::isfinite((*q.col[k])[i]);
+      for (const Real* col : f.cols) ok = ok && std::isfinite(col[i]);
       if (ok) continue;
-      std::string v = q.f->comp < 0 ? "" : "(";
-      for (int k = 0; k < q.n; ++k) v += (k ? ", " : "") + num((*q.col[k])[i]);
-      c.fail(q.f->section, "grain " + std::to_string(i) + " has " + q.f->quantity + " " + v +
-                               (q.f->comp < 0 ? " " : ") ") + q.f->unit + " (must be finite)");
+      std::string v = f.cols.size() > 1 ? "(" : "";
+      for (size_t k = 0; k < f.cols.size(); ++k) v += (k ? ", " : "") + num(f.cols[k][i]);
+      if (f.cols.size() > 1) v += ")";
+      const std::string unit = *f.unit ? std::string(" ") + f.unit : "";
+      const std::string row = *f.entry ? std::string(f.entry) + " " + std::to_string(i) + " has " : "";
+      c.fail(f.section, row + f.quantity + " " + v + unit + " (must be finite)");
     }
 }
 
@@ -349,7 +406,21 @@ void check_grain_places(const State& s, const Checker& c) {
 
 void check_cell_grid(const State& s, const Checker& c) {
   Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  size_t i_max = 0;
+  for (size_t i = 0; i < s.grains.size(); ++i)
+    if (s.grains.radius[i] > r_max) r_max = s.grains.radius[i], i_max = i;
+  // A periodic axis needs 3 contact cells (make_cell_grid), or a grain would meet its own image.
+  const Domain& d = s.params.domain;
+  const Real L[2] = {d.length.x, d.length.y};
+  const bool periodic[2] = {d.periodic_x != 0, d.periodic_y != 0};
+  for (int a = 0; a < 2; ++a)
+    if (periodic[a] && !(double(L[a]) >= 3.0 * 2.0 * double(r_max)))
+      c.fail("domain/length", std::string("the periodic axis ") + "xy"[a] + " is " + num(L[a]) +
+                                  " m long, shorter than 3 contact cells of 2 r_max = " + num(2 * r_max) +
+                                  " m (grain " + std::to_string(i_max) + " has radius " + num(r_max) +
+                                  " m): use a longer domain along " + "xy"[a] +
+                                  ", make the axis non-periodic, "
+                                  "or smaller grains");
   const uint64_t cells = contact_cells(s.params.domain, r_max);
   if (cells > uint64_t(UINT32_MAX))
     c.fail("domain/length", "the contact cell grid (cells of 2 r_max = " + num(2 * r_max) + " m) would have " +
@@ -417,13 +488,17 @@ void validate_state(const State& s, const std::string& where) {
   check_profile(s.params, c);
   check_stop(s.stop, c);
   check_grain_counts(s.grains, c);
-  check_grain_values(s.grains, c);
+  check_finite_everywhere(s, c);
+  check_grain_positive(s.grains, c);
   check_grain_places(s, c);
   check_cell_grid(s, c);
+  check_clock(s, c);
+  const OverlapScan scan = scan_overlaps(s, uint32_t(s.params.max_contacts), double(kMaxInitialOverlap));
   if (s.time.step == 0) {
-    check_initial_pair_overlaps(s, c);
+    check_initial_pair_overlaps(scan, c);
     check_initial_wall_overlaps(s, c);
   }
+  check_contact_room(s, scan, c);
   check_history(s, c);
   validate_fluid(s, where);  // pore-pressure grid (params.fluid)
 }

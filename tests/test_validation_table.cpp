@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -151,7 +152,8 @@ std::vector<Rule> rules() {
       {"HistoryPartnerOutOfRange", "history/partner", "must be another grain id",
        [](S s) { s.history.partner[0] = 99; }},
       {"HistoryPartnerItself", "history/partner", "must be another grain id", [](S s) { s.history.partner[0] = 0; }},
-      {"HistoryDeltaNaN", "history/delta_t", "is not finite", [](S s) { s.history.dy[2] = kNaN; }},
+      {"HistoryDeltaNaN", "history/delta_t", "entry 2 has tangential displacement",
+       [](S s) { s.history.dy[2] = kNaN; }},
       {"DtAboveStabilityBound", "params/dt", "stability bound",
        [](S s) { s.params.dt = Real(0.5) * test::time_scale(s); }, true},
       {"DtEpsAboveStabilityBound", "time/dt_eps", "dt_eps <= 0.2", [](S s) { s.params.dt = 0, s.time.dt_eps = 0.5; },
@@ -168,6 +170,38 @@ std::vector<Rule> rules() {
       {"FluidSideBcUnknown", "fluid/side_bc", "must be 0 or 1",
        [](S s) { enable_fluid(s), s.params.fluid.side_bc_x = 2; }},
       {"FluidNDemZero", "fluid/n_dem", "must be >= 1", [](S s) { enable_fluid(s), s.params.fluid.n_dem = 0; }},
+      {"FluidGrainForceNaN", "fluid/grain_force", "grain 5 has fluid force",
+       [](S s) {
+         enable_fluid(s);
+         for (std::vector<Real>* a : {&s.fluid.grain_fx, &s.fluid.grain_fy, &s.fluid.grain_fz})
+           a->assign(s.grains.size(), Real(0));
+         s.fluid.grain_fy[5] = kNaN;
+       }},
+      {"FluidGrainLoadInf", "fluid/grain_load", "grain 2 has vertical contact load",
+       [](S s) {
+         enable_fluid(s);
+         s.fluid.grain_load.assign(s.grains.size(), Real(0));
+         s.fluid.grain_load[2] = kInf;
+       }},
+      {"ClockCannotAdvance", "time/t", "does not advance the clock",
+       [](S s) {
+         s.time.t = Real(1e12), s.time.t_end = s.time.t + Real(0.001), s.time.file_dt = Real(1e6);
+         s.time.step = 10;
+       }},
+      {"TooManySnapshots", "time/file_dt", "snapshots",
+       [](S s) { s.time.file_dt = s.params.dt, s.time.t_end = Real(2e8) * s.params.dt; }},
+      {"PeriodicBoxShorterThanThreeCells", "domain/length", "3 contact cells",
+       [](S s) {
+         s.params.domain.length.x = Real(0.05);
+         for (Real& x : s.grains.x) x = std::fmod(x, Real(0.05));
+       }},
+      {"RadiusHuge", "domain/length", "3 contact cells", [](S s) { s.grains.radius[3] = Real(1e12); }},
+      {"GrainsOnOnePoint", "grains/x", "overlaps more than params/max_contacts",
+       [](S s) {
+         s.time.step = 100;
+         s.params.max_contacts = 8;
+         for (size_t i = 0; i < s.grains.size(); ++i) s.grains.x[i] = s.grains.y[i] = s.grains.z[i] = Real(0.05);
+       }},
   };
 }
 
@@ -283,6 +317,91 @@ TEST(ValidationTableBase, BackendFlags) {
                                       "--memory-limit 1000000000 --device 0",
                                   "flags_all");
   EXPECT_EQ(all.code, 0) << all.err;
+}
+
+// A valid state that writes every floating-point section of the format: the fluid with all its
+// cell fields and per-grain fields, a profile and a contact history.
+State state_with_every_section() {
+  State s = valid_state();
+  enable_fluid(s);
+  const FluidParams& f = s.params.fluid;
+  const size_t nc = size_t(f.nx) * size_t(f.ny) * size_t(f.nz), n = s.grains.size();
+  FluidState& fl = s.fluid;
+  for (std::vector<Real>* a : {&fl.p, &fl.dphi_dt, &fl.k, &fl.vx, &fl.vy, &fl.vz}) a->assign(nc, Real(1e-3));
+  fl.phi.assign(nc, Real(0.4));
+  for (std::vector<Real>* a : {&fl.grain_fx, &fl.grain_fy, &fl.grain_fz, &fl.grain_load}) a->assign(n, Real(1e-4));
+  return s;
+}
+
+struct Poison {
+  std::string section;
+  bool last;  // NaN in the last entry, else -inf in the first
+};
+
+// Every f64 section of that state, twice: NaN in its last entry, -inf in its first.
+std::vector<Poison> floating_sections() {
+  std::vector<Poison> out;
+  for (const Section& sec : state_to_sections(state_with_every_section()))
+    if (sec.dtype == DType::kF64)
+      for (bool last : {true, false}) out.push_back({sec.name, last});
+  return out;
+}
+
+class FiniteEverywhere : public ::testing::TestWithParam<Poison> {};
+
+// "Finite values everywhere": a non-finite value in any floating-point section (with a correct
+// checksum) is refused by read_state, naming the section and, for an array, the entry's index
+// (the grain, cell, point or history entry).
+TEST_P(FiniteEverywhere, NonFiniteValueIsRefused) {
+  const Poison& p = GetParam();
+  ASSERT_NO_THROW(validate_state(state_with_every_section(), "every section"));
+  std::vector<Section> secs = state_to_sections(state_with_every_section());
+  const Section* target = nullptr;
+  for (Section& sec : secs)
+    if (sec.name == p.section) {
+      const uint64_t k = p.last ? sec.count() - 1 : 0;
+      const double v = p.last ? std::numeric_limits<double>::quiet_NaN() : -std::numeric_limits<double>::infinity();
+      std::memcpy(sec.data.data() + 8 * k, &v, sizeof v);
+      target = &sec;
+    }
+  ASSERT_NE(target, nullptr);
+  const uint64_t k = p.last ? target->count() - 1 : 0;
+  // Rows of (n,3) sections and [Z,Y,X,3] cells are named by their first index (grain, cell, entry).
+  const bool rows_of_3 = (target->ndim == 2 && target->shape[1] == 3) || target->ndim == 4;
+  const uint64_t row = rows_of_3 ? k / 3 : k;
+  const bool indexed = target->ndim > 0 && !(target->ndim == 1 && target->shape[0] <= 3);
+  const auto file = work_dir() / ("poison_" + std::to_string(std::hash<std::string>()(p.section)) + (p.last ? "_l" : "_f") +
+                                  ".bin");
+  write_sections(secs, file.string());
+  try {
+    read_state(file.string());
+    ADD_FAILURE() << "read_state accepted a non-finite value in " << p.section;
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+    EXPECT_NE(m.find(file.string()), std::string::npos) << m;
+    EXPECT_NE(m.find("section '" + p.section + "'"), std::string::npos) << m;
+    EXPECT_NE(m.find("finite"), std::string::npos) << m;
+    if (indexed) {
+      EXPECT_NE(m.find(" " + std::to_string(row) + " "), std::string::npos) << "index " << row << ": " << m;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Sections, FiniteEverywhere, ::testing::ValuesIn(floating_sections()),
+                         [](const ::testing::TestParamInfo<Poison>& i) {
+                           std::string n = i.param.section + (i.param.last ? "_NaNLast" : "_MinusInfFirst");
+                           for (char& c : n)
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           return n;
+                         });
+
+TEST(ValidationTableBase, EveryFloatingSectionIsPoisoned) {
+  std::set<std::string> names;
+  for (const Poison& p : floating_sections()) names.insert(p.section);
+  for (const char* s : {"time/t", "grains/x", "history/delta_t", "fluid/pressure", "fluid/velocity",
+                        "fluid/grain_force", "fluid/grain_load", "profile/y", "walls/top/velocity"})
+    EXPECT_EQ(names.count(s), 1u) << s;
 }
 
 TEST(ValidationTableBase, EveryRuleHasAUniqueName) {

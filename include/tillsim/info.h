@@ -15,7 +15,8 @@ struct DerivedNumbers {
   int64_t steps_to_end = 0;    // with the file's dt (or the automatic one)
 };
 
-// Counts contacts geometrically (O(N) with the cell grid of the CPU backend).
+// Counts contacts geometrically (scan_overlaps: O(N) work and memory, whatever the domain).
+// Needs a state that passed validate_state.
 DerivedNumbers derive_numbers(const State& s);
 
 void print_info(const State& s, const std::string& path, std::ostream& out);

@@ -16,6 +16,13 @@ constexpr size_t kMaxNameLength = 200;
 // Largest initial (step 0) overlap of two grains, or of a grain and a wall, as a fraction of the
 // smaller radius; a fresh input above it is refused (the worst pair is named).
 constexpr Real kMaxInitialOverlap = Real(0.05);
+// At most this many snapshots from time/t to time/t_end (time/file_dt); more is a mistake, not a run.
+constexpr double kMaxSnapshots = 1e8;
+// Output times k * time/file_dt stay distinct doubles up to this k.
+constexpr double kMaxOutputIndex = 4503599627370496.0;  // 2^52
+// The step must be at least this many spacings of the clock's floating-point values at the
+// largest time of the run, or t + dt rounds to t (or by a large part of dt).
+constexpr int kMinStepInClockSpacings = 8;
 // Grain ids are 32-bit and the top 16 codes name walls in the contact history.
 constexpr uint64_t kMaxGrains = uint64_t(kWallPartnerBase);
 
