@@ -9,7 +9,7 @@ namespace tillsim {
 namespace {
 
 // An option whose value a parse_* function turns into an enum; its InputError becomes a CLI11
-// usage error (exit code 105 with the message, as for any other bad flag).
+// usage error (one line, exit status 2, as for any other bad option).
 template <class E, class Parse>
 void add_named(CLI::App& cmd, const std::string& flag, E& target, Parse parse, const std::string& help,
                const std::string& names) {
@@ -30,7 +30,7 @@ void add_named(CLI::App& cmd, const std::string& flag, E& target, Parse parse, c
 }  // namespace
 
 void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
-  cmd.add_option("--device", o.device, "CUDA device index")->capture_default_str();
+  cmd.add_option("--device", o.device, "CUDA device index")->check(CLI::Range(0, 1023))->capture_default_str();
   add_named(cmd, "--gather", o.gather, parse_gather,
             "contact gather of the CUDA backend, all with the same bits: auto by grain count, one thread "
             "per grain, or N lanes per grain",
@@ -46,7 +46,14 @@ void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
             "where the CUDA backend's watchdog scans: on the device, or on the host after a download",
             watchdog_scan_names());
   cmd.add_option("--memory-limit", o.memory_limit_bytes,
-                 "host memory the CPU backend may allocate, bytes (0: MemAvailable of /proc/meminfo)")
+                 "host memory the CPU backend may allocate, bytes (0: the least of MemAvailable, ulimit -v and -d, "
+                 "and the cgroup's limit)")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {  // (CLI11 would wrap "-5" around to 2^64 - 5)
+            const bool digits = !v.empty() && v.find_first_not_of("0123456789") == std::string::npos;
+            return digits ? std::string() : "'" + v + "' is not a whole number of bytes >= 0";
+          },
+          ""))
       ->capture_default_str()
       ->type_name("BYTES");
 }

@@ -1,5 +1,7 @@
 #include "tillsim/limits.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -25,6 +27,9 @@ uint64_t per_grain_bytes(int32_t max_contacts) {
   return 2 * fields + 3 * 4 + 3 * R + uint64_t(std::max(max_contacts, 1)) * slot;
 }
 
+// Bytes of the contact cell grid: cell start and end, and the per-cell scratch of the sort.
+uint64_t contact_grid_bytes(uint64_t contact_cells) { return 2 * 4 * contact_cells + 4 * (contact_cells + 1); }
+
 std::string gib(uint64_t b) {
   std::ostringstream m;
   m.precision(3);
@@ -32,46 +37,134 @@ std::string gib(uint64_t b) {
   return m.str();
 }
 
-}  // namespace
-
-uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells) {
-  return n * per_grain_bytes(max_contacts) + 2 * 4 * contact_cells + 4 * (contact_cells + 1) +
-         13 * sizeof(Real) * fluid_cells;
-}
-
-uint64_t available_host_memory(uint64_t limit) {
-  if (limit > 0) return limit;
-  std::ifstream f("/proc/meminfo");
-  std::string key;
-  uint64_t kb = 0;
-  std::string unit;
-  while (f >> key >> kb >> unit)
-    if (key == "MemAvailable:") return kb * 1024;
+// A "Key:  123 kB" line of /proc/self/status, bytes; 0 when absent.
+uint64_t proc_status_bytes(const std::string& key) {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.compare(0, key.size() + 1, key + ":") == 0) {
+      std::istringstream v(line.substr(key.size() + 1));
+      uint64_t kb = 0;
+      v >> kb;
+      return kb * 1024;
+    }
   return 0;
 }
 
-void check_cpu_memory(const State& s, uint64_t available) {
-  if (available == 0) return;
-  const uint64_t n = s.grains.size();
+// The first number of a file (a cgroup's memory.max, memory.current, ...); false when it is not
+// there or says "max".
+bool read_number(const std::string& path, uint64_t& out) {
+  std::ifstream f(path);
+  std::string s;
+  if (!(f >> s) || s.empty() || s.find_first_not_of("0123456789") != std::string::npos) return false;
+  out = std::stoull(s);
+  return true;
+}
+
+// Room left under the memory limits of this process's cgroup and its parents (v2: memory.max
+// less memory.current; v1: memory.limit_in_bytes less memory.usage_in_bytes); false when none.
+bool cgroup_room(uint64_t& room) {
+  std::ifstream f("/proc/self/cgroup");
+  std::string line;
+  bool found = false;
+  while (std::getline(f, line)) {
+    const size_t a = line.find(':'), b = line.find(':', a + 1);
+    if (a == std::string::npos || b == std::string::npos) continue;
+    const std::string controllers = line.substr(a + 1, b - a - 1);
+    std::string path = line.substr(b + 1);
+    const bool v2 = controllers.empty();
+    if (!v2 && controllers.find("memory") == std::string::npos) continue;
+    const std::string root = v2 ? "/sys/fs/cgroup" : "/sys/fs/cgroup/memory";
+    const char* max_name = v2 ? "/memory.max" : "/memory.limit_in_bytes";
+    const char* used_name = v2 ? "/memory.current" : "/memory.usage_in_bytes";
+    for (;;) {  // this cgroup, then each parent up to the root
+      uint64_t max = 0, used = 0;
+      if (read_number(root + path + max_name, max) && max < (uint64_t(1) << 60)) {
+        read_number(root + path + used_name, used);
+        const uint64_t r = max > used ? max - used : 0;
+        room = found ? std::min(room, r) : r;
+        found = true;
+      }
+      if (path.empty() || path == "/") break;
+      const size_t slash = path.find_last_of('/');
+      path = slash == 0 || slash == std::string::npos ? "/" : path.substr(0, slash);
+    }
+  }
+  return found;
+}
+
+// Room left under a resource limit (soft), given what the process uses of it now.
+void rlimit_room(int resource, uint64_t used, const char* name, HostMemory& best) {
+  struct rlimit rl;
+  if (getrlimit(resource, &rl) != 0 || rl.rlim_cur == RLIM_INFINITY) return;
+  const uint64_t lim = uint64_t(rl.rlim_cur);
+  const uint64_t room = lim > used ? lim - used : 0;
+  if (best.bytes == 0 || room < best.bytes) best = HostMemory{room, name};
+}
+
+}  // namespace
+
+uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells) {
+  return n * per_grain_bytes(max_contacts) + contact_grid_bytes(contact_cells) + 13 * sizeof(Real) * fluid_cells;
+}
+
+uint64_t contact_cell_count(const State& s) {
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   const double width = std::max(2.0 * double(r_max), 1e-300);
   uint64_t cells = 1;
   for (Real L : {s.params.domain.length.x, s.params.domain.length.y, s.params.domain.length.z})
     cells *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
+  return cells;
+}
+
+HostMemory host_memory_available(uint64_t limit) {
+  if (limit > 0) return HostMemory{limit, "--memory-limit"};
+  HostMemory best;
+  {
+    std::ifstream f("/proc/meminfo");
+    std::string key, unit;
+    uint64_t kb = 0;
+    while (f >> key >> kb >> unit)
+      if (key == "MemAvailable:") {
+        best = HostMemory{kb * 1024, "MemAvailable of /proc/meminfo"};
+        break;
+      }
+  }
+  rlimit_room(RLIMIT_AS, proc_status_bytes("VmSize"), "RLIMIT_AS (ulimit -v)", best);
+  rlimit_room(RLIMIT_DATA, proc_status_bytes("VmData"), "RLIMIT_DATA (ulimit -d)", best);
+  uint64_t room = 0;
+  if (cgroup_room(room) && (best.bytes == 0 || room < best.bytes)) best = HostMemory{room, "the cgroup's memory.max"};
+  return best;
+}
+
+uint64_t available_host_memory(uint64_t limit) { return host_memory_available(limit).bytes; }
+
+void check_cpu_memory(const State& s, uint64_t available) {
+  check_cpu_memory(s, HostMemory{available, "the limit given"}, "");
+}
+
+void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where) {
+  if (available.bytes == 0) return;
+  const uint64_t n = s.grains.size();
+  const uint64_t cells = contact_cell_count(s);
   const FluidParams& f = s.params.fluid;
   const uint64_t fcells =
       f.enabled ? uint64_t(std::max(f.nx, 0)) * uint64_t(std::max(f.ny, 0)) * uint64_t(std::max(f.nz, 0)) : 0;
   const uint64_t need = cpu_backend_bytes(n, s.params.max_contacts, cells, fcells);
-  if (need <= available) return;
+  if (need <= available.bytes) return;
   const uint64_t fixed = cpu_backend_bytes(0, s.params.max_contacts, cells, fcells);
-  const uint64_t fit = available > fixed ? (available - fixed) / per_grain_bytes(s.params.max_contacts) : 0;
+  const uint64_t fit = available.bytes > fixed ? (available.bytes - fixed) / per_grain_bytes(s.params.max_contacts) : 0;
+  const bool grid_dominates = contact_grid_bytes(cells) > need / 2;
   std::ostringstream m;
-  m << "not enough memory: the CPU backend needs " << gib(need) << " for " << n << " grains (max_contacts "
-    << s.params.max_contacts << ", " << cells << " contact cells"
-    << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << "), but only " << gib(available)
-    << " are available: at most " << fit
-    << " grains fit; use fewer grains, a smaller max_contacts, or a machine with more memory";
+  if (!where.empty()) m << where << ": ";
+  m << "not enough memory: the CPU backend needs " << gib(need) << " (" << need << " bytes) for " << n
+    << " grains (max_contacts " << s.params.max_contacts << ", " << cells << " contact cells"
+    << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << "), but only " << gib(available.bytes) << " ("
+    << available.bytes << " bytes) are available (" << available.limit << "): at most " << fit << " grains fit; "
+    << (grid_dominates ? "the contact cell grid (cells of 2 r_max over domain/length) takes " +
+                             gib(contact_grid_bytes(cells)) + ": use a smaller domain or larger grains"
+                       : std::string("use fewer grains, a smaller max_contacts, or a machine with more memory"));
   throw RunError(m.str());
 }
 

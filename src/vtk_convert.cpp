@@ -7,11 +7,13 @@
 #include <limits>
 #include <map>
 #include <mutex>
+#include <new>
 #include <regex>
 #include <thread>
 
 #include "tillsim/error.h"
 #include "tillsim/format.h"
+#include "tillsim/output_dir.h"
 #include "tillsim/vtk_writer.h"
 
 namespace tillsim {
@@ -51,7 +53,7 @@ std::vector<VtkFrame> convert_snapshots_to_vtk(const std::vector<std::string>& f
           dir = std::filesystem::path(files[i]).parent_path().string();
           if (dir.empty()) dir = ".";
         }
-        std::filesystem::create_directories(dir);
+        prepare_output_dir(dir, opt.output_dir.empty() ? "the snapshot's folder" : "--output-dir");
         done[i].frame = write_vtk_frame(s, dir, snapshot_index(files[i], s), opt.vtk);
         done[i].dir = dir;
         done[i].name = s.name;
@@ -59,6 +61,12 @@ std::vector<VtkFrame> convert_snapshots_to_vtk(const std::vector<std::string>& f
           std::lock_guard<std::mutex> lock(mu);
           std::fprintf(stderr, "tillsim vtk: %s -> %s\n", files[i].c_str(), done[i].frame.files.front().second.c_str());
         }
+      } catch (const std::bad_alloc&) {  // named here, where the file is known
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error)
+          error = std::make_exception_ptr(
+              RunError(files[i] + ": out of memory while converting it: convert fewer files at once (--jobs)"));
+        failed.store(true);
       } catch (...) {
         std::lock_guard<std::mutex> lock(mu);
         if (!error) error = std::current_exception();

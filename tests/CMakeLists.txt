@@ -95,6 +95,9 @@ endif()
 tillsim_add_test(test_validation_table)
 target_compile_definitions(test_validation_table PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>")
 add_dependencies(test_validation_table tillsim)
+tillsim_add_test(test_input_contract)  # the program's one-line errors for files, options and limits
+target_compile_definitions(test_input_contract PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>")
+add_dependencies(test_input_contract tillsim)
 tillsim_add_test(test_watchdog GPU_CASES "Watchdog.EveryBackendFindsTheSameProblems")  # CPU and CUDA in one case
 tillsim_add_test(test_fuzz_regressions)
 target_compile_definitions(test_fuzz_regressions PRIVATE TILLSIM_FUZZ_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz")

@@ -1,5 +1,5 @@
 // Memory limits: what a run needs is computed before anything is allocated, and a run that does
-// not fit is refused with the largest grain count that would.
+// not fit is refused with the figures (bytes needed and available, which limit) and the fix.
 #pragma once
 #include <cstdint>
 #include <string>
@@ -12,14 +12,28 @@ namespace tillsim {
 // table, sort scratch), the contact cell grid and a fluid grid of fluid_cells cells.
 uint64_t cpu_backend_bytes(uint64_t n_grains, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells);
 
-// Memory this process may still allocate, bytes: `limit` (BackendOptions::memory_limit_bytes, for
-// tests and batch systems) when non-zero, else MemAvailable of /proc/meminfo; 0 when unknown (no
-// check then).
-uint64_t available_host_memory(uint64_t limit);
+// Cells of the contact grid the backends build for s (make_cell_grid: 2 r_max wide, at most 2048
+// per axis): set by the domain, not by the grain count.
+uint64_t contact_cell_count(const State& s);
+
+// Memory this process may still allocate and what bounds it.
+struct HostMemory {
+  uint64_t bytes = 0;  // 0: unknown (no check)
+  std::string limit;   // "--memory-limit", "MemAvailable of /proc/meminfo", "RLIMIT_AS (ulimit -v)", ...
+};
+
+// `limit` (BackendOptions::memory_limit_bytes, for tests and batch systems) when non-zero; else
+// the least of MemAvailable, the room under RLIMIT_AS and RLIMIT_DATA (less what the process
+// maps now) and the room under the cgroup's memory limit (v2 memory.max or v1, parents included).
+HostMemory host_memory_available(uint64_t limit);
+uint64_t available_host_memory(uint64_t limit);  // host_memory_available(limit).bytes
 
 // Throws RunError when the CPU backend for `s` needs more than `available` bytes (0: unknown):
-// "the CPU backend needs 12.3 GiB for 50000000 grains (max_contacts 24), 8.0 GiB are available:
-// at most 32000000 grains fit; ...".
+// "FILE: not enough memory: the CPU backend needs 12.3 GiB (...) for 50000000 grains (max_contacts
+// 24, ... contact cells), but only 8 GiB (...) are available (RLIMIT_AS (ulimit -v)): at most
+// 32000000 grains fit; ...", with the fix: a smaller domain or larger grains when the contact cell
+// grid takes most of it. `where`: the input file ("" for none).
+void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where);
 void check_cpu_memory(const State& s, uint64_t available);
 
 }  // namespace tillsim

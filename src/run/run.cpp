@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <iostream>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/output_dir.h"
 #include "tillsim/vtk_writer.h"
 
 namespace tillsim {
@@ -27,8 +27,8 @@ Run::Run(const RunOptions& opt) : opt_(opt), s_(load_run_input(opt)) {
   if (!opt_.quiet)
     std::cerr << "tillsim: " << s_.grains.size() << " grains, dt = " << s_.params.dt << " s, backend "
               << backend_->description() << "\n";
+  prepare_output_dir(opt_.output_dir, "--output-dir");
   backend_->upload(s_);
-  std::filesystem::create_directories(opt_.output_dir);
   status_ = std::make_unique<StatusFile>(opt_.output_dir, s_.name, backend_->name());
   snapshots_ = std::make_unique<SnapshotWriter>(*backend_, *status_, opt_, s_);
   watchdog_ = std::make_unique<WatchdogGuard>(*backend_, *status_, opt_.output_dir, s_.name, opt_.input);

@@ -1,22 +1,41 @@
 // The start of a run: its input read and checked, and its backend.
+#include <cstdio>
 #include <string>
 
 #include "tillsim/error.h"
 #include "tillsim/format.h"
+#include "tillsim/limits.h"
 #include "tillsim/run.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 
 namespace tillsim {
 
+namespace {
+
+std::string num(double v) {  // enough digits to tell 0.1 from 0.100000022
+  char b[32];
+  std::snprintf(b, sizeof b, "%.9g", v);
+  return b;
+}
+
+// --t-end on a state whose step dt is known: no earlier than the state's time, up to the last
+// step's overshoot (a snapshot taken at the end of a run lies up to one step past its t_end).
+void apply_t_end(State& s, double t_end, const std::string& where) {
+  const double t = double(s.time.t), dt = double(s.params.dt);
+  if (t_end + 1.5 * dt < t)
+    throw InputError(where + ": --t-end " + num(t_end) + " s is before the snapshot's time time/t = " + num(t) +
+                     " s (by more than a step of " + num(dt) + " s): use a later --t-end");
+  s.time.t_end = Real(t_end);
+}
+
+}  // namespace
+
 State load_run_input(const RunOptions& opt) {
   State s = read_state_unvalidated(opt.input);
-  if (opt.t_end) s.time.t_end = Real(*opt.t_end);
-  if (opt.t_end && s.time.t_end < s.time.t)  // (a file's own t_end is checked by validate_state)
-    throw InputError(opt.input + ": --t-end " + std::to_string(double(s.time.t_end)) +
-                     " is before the snapshot's time " + std::to_string(double(s.time.t)));
   validate_state(s, opt.input);  // first: a bad radius is named as such, not as a bad automatic dt
   choose_time_step(s, opt.force, opt.input);
+  if (opt.t_end) apply_t_end(s, *opt.t_end, opt.input);
   validate_state(s, opt.input);
   return s;
 }
@@ -31,6 +50,8 @@ std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s) {
                      "use --backend cpu");
     backend = make_backend("cpu", opt.backend_options);
   }
+  if (backend->name() == "cpu")  // before anything is allocated, naming the file and the limit
+    check_cpu_memory(s, host_memory_available(opt.backend_options.memory_limit_bytes), opt.input);
   return backend;
 }
 
