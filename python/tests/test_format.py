@@ -305,3 +305,16 @@ def test_cpp_fills_missing_optional_sections(tmp_path, written):
     r = tf.read(b)
     assert np.all(r["grains/velocity"] == 0) and float(r["stop/below_since"]) == -1.0
     assert np.all(r["history/offset"] == 0) and r["history/partner"].shape == (0,)
+
+
+@pytest.mark.parametrize("shape", [(0, 2**62), (2**62, 0, 3), (0, 2**63, 2**63)])
+def test_unknown_empty_section_of_absurd_shape(written, shape):
+    """An unknown section with no payload but a shape numpy cannot hold: a FormatError naming the
+    file and the section, not numpy's ValueError."""
+    data = bytearray(written.read_bytes())
+    _, _, n, _ = tf.FILE_HEADER.unpack_from(data, 0)
+    struct.pack_into("<I", data, 12, n + 1)
+    dims = list(shape) + [0] * (tf.MAX_DIMS - len(shape))
+    data += tf.SECTION_HEADER.pack(b"zz/huge", 1, len(shape), zlib.crc32(b""), *dims, 0)
+    written.write_bytes(bytes(data))
+    expect_error(written, "section 'zz/huge'", "shape")

@@ -277,7 +277,10 @@ def read(path, verify=True, check=True, mmap=True):
             if got != crc:
                 raise _err(where, f"checksum mismatch (stored CRC32 0x{crc:08x}, computed 0x{got:08x}): "
                                   "the file is damaged", name)
-        arr = payload.view(dt).reshape(shape)
+        try:
+            arr = payload.view(dt).reshape(shape)
+        except ValueError as e:  # e.g. an empty section of shape [0, 2**62]: numpy cannot hold it
+            raise _err(where, f"has shape {_shape_str(shape)}, which numpy cannot hold ({e})", name) from None
         if isinstance(arr, np.memmap):
             arr = np.asarray(arr)  # plain ndarray view, still backed by the map
         arr.flags.writeable = False
