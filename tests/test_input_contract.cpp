@@ -10,10 +10,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "test_support.h"
 #include "tillsim/format.h"
@@ -208,6 +210,39 @@ TEST(InputContract, RunBeyondTheAddressSpaceLimitIsRefusedWithTheFigure) {
   const Outcome o = run_program(run_args(in, "wide35"), "wide35_run", 20, "ulimit -v 1000000;");
   EXPECT_EQ(o.code, 3) << o.err;
   expect_one_line(o, {in, "not enough memory", "RLIMIT_AS", "contact cells", "larger grains"});
+}
+
+// A file whose sections need more memory than the process may take (an unknown section of 256
+// MiB of zeros, a sparse file): the failed allocation is reported with the file, exit 3.
+TEST(InputContract, AllocationFailureNamesTheFile) {
+  std::vector<Section> secs = state_to_sections(small_state());
+  const fs::path p = work_dir() / "big_section.bin";
+  write_sections(secs, p.string());
+  const uint64_t big = uint64_t(256) << 20;
+  {
+    std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+    uint32_t n = 0;
+    f.seekg(12);
+    f.read(reinterpret_cast<char*>(&n), 4);
+    ++n;
+    f.seekp(12);
+    f.write(reinterpret_cast<const char*>(&n), 4);
+    unsigned char sh[96] = {};
+    std::memcpy(sh, "zz/big", 6);
+    sh[48] = 7;  // u8
+    sh[49] = 1;
+    std::memcpy(sh + 56, &big, 8);
+    std::memcpy(sh + 88, &big, 8);
+    f.seekp(0, std::ios::end);
+    f.write(reinterpret_cast<const char*>(sh), sizeof sh);
+  }
+  fs::resize_file(p, fs::file_size(p) + big);  // zeros, without writing them
+  for (const std::string& args : {"info " + q(p.string()), run_args(p.string(), "big")}) {
+    SCOPED_TRACE(args);
+    const Outcome o = run_program(args, "big", 20, "ulimit -v 200000;");
+    EXPECT_EQ(o.code, 3) << o.err;
+    expect_one_line(o, {p.string(), "out of memory"});
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
