@@ -161,10 +161,12 @@ void check_cpu_memory(const State& s, const HostMemory& available, const std::st
   m << "not enough memory: the CPU backend needs " << gib(need) << " (" << need << " bytes) for " << n
     << " grains (max_contacts " << s.params.max_contacts << ", " << cells << " contact cells"
     << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << "), but only " << gib(available.bytes) << " ("
-    << available.bytes << " bytes) are available (" << available.limit << "): at most " << fit << " grains fit; "
-    << (grid_dominates ? "the contact cell grid (cells of 2 r_max over domain/length) takes " +
-                             gib(contact_grid_bytes(cells)) + ": use a smaller domain or larger grains"
-                       : std::string("use fewer grains, a smaller max_contacts, or a machine with more memory"));
+    << available.bytes << " bytes) are available (" << available.limit << "): ";
+  if (grid_dominates)  // the box, not the grain count: fewer grains would not help
+    m << "the contact cell grid (cells of 2 r_max over domain/length) takes " << gib(contact_grid_bytes(cells))
+      << ": use a smaller domain or larger grains";
+  else
+    m << "at most " << fit << " grains fit; use fewer grains, a smaller max_contacts, or a machine with more memory";
   throw RunError(m.str());
 }
 
