@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <iostream>
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/output_dir.h"
 #include "tillsim/vtk_writer.h"
 
 namespace tillsim {
@@ -39,7 +39,7 @@ bool is_finished_run(const State& s) {
 Run::Run(const RunOptions& opt) : opt_(opt), s_(load_run_input(opt)) {
   if (opt_.vtk) require_vtk();  // refuse before running, not at the first snapshot
   backend_ = choose_backend(opt_, s_);
-  std::filesystem::create_directories(opt_.output_dir);
+  prepare_output_dir(opt_.output_dir, "--output-dir");
   lock_ = std::make_unique<OutputLock>(opt_.output_dir, s_.name);  // before any output is read or written
   tell(lock_->note());
   if (opt_.existing == ExistingOutputs::kContinue) continue_from_newest();
