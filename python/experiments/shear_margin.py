@@ -41,7 +41,8 @@ import numpy as np  # noqa: E402
 
 import tillsim.analysis as an  # noqa: E402
 import tillsim.format as tf  # noqa: E402
-from tillsim.builder import FLAG_DRIVEN, FLAG_FIXED, Simulation  # noqa: E402
+import tillsim.stages as stages  # noqa: E402
+from tillsim.builder import FLAG_DRIVEN, Simulation  # noqa: E402
 from tillsim.run import last_snapshot, read_status, run, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
@@ -83,26 +84,6 @@ def fast_range(c):
     return (0.375 * c["Ly"], 0.625 * c["Ly"])
 
 
-def _reset_time(s, name, t_end, file_dt):
-    s["meta/name"] = tf.name_array(name)
-    s["time/t"] = np.float64(0.0)
-    s["time/step"] = np.int64(0)
-    s["time/file_index"] = np.int64(0)
-    s["time/t_end"] = np.float64(t_end)
-    s["time/file_dt"] = np.float64(file_dt)
-    s["stop/below_since"] = np.float64(-1.0)
-
-
-def _shrink_domain(s, margin):
-    """Lower the domain top to just above the packing (or the wall): fewer empty fluid cells."""
-    x, r = s["grains/x"], s["grains/radius"]
-    z0 = float(s["domain/origin"][2])
-    top = max(float(np.max(x[:, 2] + r)), float(s["walls/top/z"]) if int(s["walls/top/mode"]) else 0.0)
-    L = np.array(s["domain/length"], dtype=float)
-    L[2] = min(L[2], top - z0 + margin)
-    s["domain/length"] = L
-
-
 def settle(c, ex):
     sim = Simulation(c["name"] + "-settle")
     solid = c["n"] * 4.0 / 3.0 * math.pi * c["r"] ** 3
@@ -110,44 +91,18 @@ def settle(c, ex):
     sim.set_domain(length=(c["Lx"], c["Ly"], Lz), periodic=(True, True))
     sim.add_random_grains(c["n"], radius_mean=c["r"], radius_rel_std=c["rel_std"], distribution="uniform",
                           seed=c.get("seed", 42))
-    m = 4.0 / 3.0 * math.pi * c["r"] ** 3 * c["rho_s"]
-    k = c["E"] * math.pi * c["r"]
-    sim.set_material(E=c["E"], mu=c["mu"], rho_s=c["rho_s"], gamma_n=0.2 * 2.0 * math.sqrt(k * m))
-    sim.set_bottom_wall(True)
-    sim.set_time(t_end=c["t_settle"], file_dt=c["file_dt"])
-    path = sim.write(os.path.join("input", sim.name + ".bin"))
-    ex(path)
+    sim.set_material(E=c["E"], mu=c["mu"], rho_s=c["rho_s"])
+    stages.settle(sim, t_end=c["t_settle"], file_dt=c["file_dt"], damping_ratio=0.2, reference_radius=c["r"])
+    ex(sim.write(os.path.join("input", sim.name + ".bin")))
     return last_snapshot(sim.name)
 
 
 def consolidate(c, settled, ex):
-    s = dict(tf.read(settled))
-    name = c["name"] + "-consolidate"
-    _reset_time(s, name, c["t_consolidate"], c["file_dt"])
-    top = float(np.max(s["grains/x"][:, 2] + s["grains/radius"]))
-    mass = float(np.sum(an.grain_volume(s)) * c["rho_s"])
-    s.update({"walls/top/mode": np.int32(2), "walls/top/z": np.float64(top + 0.05 * c["d"]),
-              "walls/top/vz": np.float64(0.0), "walls/top/mass": np.float64(mass),
-              "walls/top/force": np.float64(0.0), "walls/top/sigma0": np.float64(c["N"]),
-              "stop/enabled": np.int32(1), "stop/rate": np.float64(c["stop_rate"]),
-              "stop/hold_time": np.float64(c["stop_hold"])})
-    _shrink_domain(s, 3 * c["d"])
-    path = os.path.join("input", name + ".bin")
-    tf.write(path, s)
-    ex(path)
-    return last_snapshot(name)
-
-
-def fluid_sections(s, c, gradient=(0.0, 0.0)):
-    """The fluid/ sections for snapshot s (through tillsim.builder's set_fluid and its checks)."""
-    sim = Simulation("fluid")
-    L = tuple(float(v) for v in s["domain/length"])
-    sim.set_domain(length=L, origin=tuple(float(v) for v in s["domain/origin"]),
-                   periodic=tuple(bool(v) for v in s["domain/periodic"]))
-    sim.x, sim.radius = np.array(s["grains/x"]), np.array(s["grains/radius"])
-    grid = tuple(max(3, int(L[a] // c["cell"])) for a in range(3))
-    sim.set_fluid(grid=grid, eta=c["eta"], beta_f=c["beta_f"], k_c=c["k_c"], gradient=gradient, n_dem=c["n_dem"], p_top=0.0)
-    return sim._fluid_sections()
+    sim = stages.consolidate(settled, c["name"] + "-consolidate", sigma0=c["N"], t_end=c["t_consolidate"],
+                             file_dt=c["file_dt"], stop_rate=c["stop_rate"], stop_hold=c["stop_hold"],
+                             wall_gap=0.05 * c["d"], trim_margin=3 * c["d"])
+    ex(sim.write(os.path.join("input", sim.name + ".bin")))
+    return last_snapshot(sim.name)
 
 
 def near_discontinuity(c, y):
@@ -164,32 +119,17 @@ def near_discontinuity(c, y):
 
 
 def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
-    """The shear-stage input from the consolidated snapshot: DRIVEN top layer with the v_x(y)
-    step, FIXED bottom layer, pore fluid (when builder.set_fluid exists), no damping, no stop."""
-    s = dict(tf.read(consolidated))
-    _reset_time(s, name, t_end, c["shear_file_dt"])
-    x = s["grains/x"]
-    z_top = float(s["walls/top/z"])
-    flags = np.zeros(len(x), dtype=np.uint32)
-    flags[(x[:, 2] > z_top - 1.5 * c["d"]) & ~near_discontinuity(c, x[:, 1])] = FLAG_DRIVEN
-    flags[x[:, 2] < float(s["domain/origin"][2]) + 1.2 * c["d"]] = FLAG_FIXED
-    s["grains/flags"] = flags
-    v = np.array(s["grains/velocity"])
-    v[flags == FLAG_FIXED] = 0.0
-    s["grains/velocity"] = v
-    s["grains/angular_velocity"] = np.where((flags == FLAG_FIXED)[:, None], 0.0, s["grains/angular_velocity"])
+    """The shear-stage input from the consolidated snapshot: DRIVEN top layer (1.5 d) with the v_x(y)
+    step, FIXED bottom layer (1.2 d), pore fluid, no damping, no stop."""
     w = 0.5 * c["d"]
     y2 = c["Ly"] - c["y_d"]
-    s["profile/y"] = np.array([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w])
-    s["profile/vx"] = np.array([0.0, V_SH, V_SH, 0.0])
-    s["material/gamma_n"] = np.float64(0.0)
-    s["stop/enabled"] = np.int32(0)
-    _shrink_domain(s, 3 * c["d"])
-    if fluid and hasattr(Simulation, "set_fluid"):
-        s.update(fluid_sections(s, c, gradient))
-    path = os.path.join("input", name + ".bin")
-    tf.write(path, s)
-    return path
+    profile = ([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w], [0.0, V_SH, V_SH, 0.0])
+    water = dict(cell=c["cell"], eta=c["eta"], beta_f=c["beta_f"], k_c=c["k_c"], gradient=gradient,
+                 n_dem=c["n_dem"], p_top=0.0) if fluid else None
+    sim = stages.shear(consolidated, name, profile, t_end=t_end, file_dt=c["shear_file_dt"],
+                       driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"],
+                       free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water, trim_margin=3 * c["d"])
+    return sim.write(os.path.join("input", name + ".bin"))
 
 
 def critical_state(c, rows):

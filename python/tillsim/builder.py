@@ -18,6 +18,7 @@ import re
 
 import numpy as np
 
+from . import _snapshot
 from . import format as _fmt
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9._-]{1,200}$")
@@ -60,6 +61,21 @@ def _triple(name, v, check):
     return tuple(check(f"{name}[{i}]", x) for i, x in enumerate(t))
 
 
+def _finite_array(name, v, shape):
+    """v as a float array of the given shape (None: any length); ValueError naming name."""
+    try:
+        a = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, not {type(v).__name__}") from None
+    want = "[" + ", ".join("n" if s is None else str(s) for s in shape) + "]"
+    if a.ndim != len(shape) or any(s is not None and a.shape[d] != s for d, s in enumerate(shape)):
+        raise ValueError(f"{name} must have shape {want}, not {list(a.shape)}")
+    if not np.all(np.isfinite(a)):
+        k = int(np.argmax(~np.isfinite(a).reshape(len(a), -1).all(axis=1)))
+        raise ValueError(f"{name} must be finite (row {k} is not)")
+    return a
+
+
 def _bool(name, v):
     if isinstance(v, (bool, np.bool_)) or v in (0, 1):
         return bool(v)
@@ -93,6 +109,10 @@ class Simulation:
         self.stop = None
         self.max_contacts = 24
         self.fluid = None
+        self.velocity = np.zeros((0, 3))
+        self.top_state = (0.0, 0.0)  # top wall (vz m/s, grain force N): restart state, zero for a new wall
+        self.carried = {}  # restart state of Simulation.from_snapshot: per-grain arrays, history, fluid cells
+        self.carried_geometry = None  # (origin, length, grid) the carried fluid cells belong to
 
     # ---- geometry -------------------------------------------------------------------------
     def set_domain(self, length, origin=(0.0, 0.0, 0.0), periodic=(True, True)):
@@ -186,10 +206,67 @@ class Simulation:
                 raise ValueError(f"n: {n} grains (radius_mean {r_mean} m, volume fraction {volume_fraction:.2f}) "
                                  "do not fit in the domain without overlap; reduce n or radius_mean, or enlarge "
                                  "the domain")
-        self.x = np.concatenate([self.x, placed])
-        self.radius = np.concatenate([self.radius, r])
-        self.flags = np.concatenate([self.flags, np.zeros(n, dtype=np.uint32)])
+        self._append(placed, r, np.zeros(n, dtype=np.uint32), np.zeros((n, 3)))
         self.seed = seed
+        return self
+
+    def _append(self, x, r, flags, velocity):
+        self.x = np.concatenate([self.x, x])
+        self.radius = np.concatenate([self.radius, r])
+        self.flags = np.concatenate([self.flags, flags])
+        self.velocity = np.concatenate([self.velocity, velocity])
+
+    def add_grains(self, x, radius, flags=None, velocity=None):
+        """Add grains of one's own packing: centres x [n, 3] (m), radius (m; one number or [n]),
+        flags [n] (0, FLAG_FIXED, FLAG_DRIVEN; default 0) and velocity [n, 3] (m/s; default 0).
+        Centres must lie inside the domain (periodic axes half-open [origin, origin + L)).  Overlaps
+        are left to the program's start check.  Raises ValueError naming the parameter."""
+        self._need_domain("add_grains")
+        xa = _finite_array("x", x, (None, 3))
+        n = len(xa)
+        if n < 1:
+            raise ValueError("x must hold at least one grain (shape [n, 3])")
+        ra = _finite_array("radius", np.broadcast_to(np.asarray(radius, dtype=float), (n,)) if np.ndim(radius) == 0
+                           else radius, (n,))
+        if not np.all(ra > 0):
+            raise ValueError(f"radius must be > 0, not {float(ra[np.argmin(ra)])!r} (grain {int(np.argmin(ra))})")
+        fa = np.zeros(n, dtype=np.uint32)
+        if flags is not None:
+            fl = np.asarray(flags)
+            if fl.shape != (n,) or fl.dtype.kind not in "biu":
+                raise ValueError(f"flags must be {n} integers (one per grain), not an array of shape {list(fl.shape)} "
+                                 f"and dtype {fl.dtype}")
+            bad = (fl < 0) | (fl > (FLAG_FIXED | FLAG_DRIVEN))
+            if np.any(bad):
+                k = int(np.argmax(bad))
+                raise ValueError(f"flags[{k}] is {int(fl[k])}: use 0, FLAG_FIXED ({FLAG_FIXED}) or FLAG_DRIVEN "
+                                 f"({FLAG_DRIVEN})")
+            fa = fl.astype(np.uint32)
+        va = np.zeros((n, 3)) if velocity is None else _finite_array("velocity", velocity, (n, 3))
+        o, L = np.array(self.origin), np.array(self.length)
+        per = (self.periodic[0], self.periodic[1], False)
+        for a in range(3):
+            v = xa[:, a]
+            out = (v < o[a]) | ((v >= o[a] + L[a]) if per[a] else (v > o[a] + L[a]))
+            if np.any(out):
+                k = int(np.argmax(out))
+                hi = ")" if per[a] else "]"
+                raise ValueError(f"x: grain {k} has {'xyz'[a]} = {v[k]!r} m, outside the domain [{o[a]}, "
+                                 f"{o[a] + L[a]}{hi} of set_domain (move it inside or enlarge the domain)")
+        self._append(xa, ra, fa, va)
+        return self
+
+    def set_flags(self, flags):
+        """Replace every grain's flags (0, FLAG_FIXED, FLAG_DRIVEN), e.g. to clear the layers of a
+        snapshot before flagging new ones.  flags: [n] integers or one integer for all grains."""
+        n = len(self.radius)
+        fl = np.asarray(flags)
+        if fl.ndim == 0:
+            fl = np.full(n, fl)
+        if fl.shape != (n,) or fl.dtype.kind not in "biu" or np.any((fl < 0) | (fl > (FLAG_FIXED | FLAG_DRIVEN))):
+            raise ValueError(f"flags must be {n} integers (one per grain) of 0, FLAG_FIXED ({FLAG_FIXED}), "
+                             f"FLAG_DRIVEN ({FLAG_DRIVEN})")
+        self.flags = fl.astype(np.uint32)
         return self
 
     def _existing_grid(self, o, csize, nc):
@@ -343,6 +420,7 @@ class Simulation:
         self.top = dict(mode=TOP_WALL_MODES[mode], z=zz, mass=m, sigma0=_finite("sigma0", sigma0),
                         sigma_amp=_finite("sigma_amp", sigma_amp), sigma_freq=_non_negative("sigma_freq", sigma_freq),
                         velocity=_finite("velocity", velocity))
+        self.top_state = (0.0, 0.0)  # a new wall starts at rest
         return self
 
     def set_time(self, t_end, file_dt, dt=None, dt_eps=0.07):
@@ -393,6 +471,11 @@ class Simulation:
     def set_stop(self, rate, hold_time):
         """Stop once |volumetric strain rate| < rate (1/s) for hold_time (s)."""
         self.stop = (_positive("rate", rate), _non_negative("hold_time", hold_time))
+        return self
+
+    def remove_stop(self):
+        """No stop criterion (the run goes to t_end)."""
+        self.stop = None
         return self
 
     def set_max_contacts(self, n):
@@ -506,6 +589,55 @@ class Simulation:
             s["fluid/porosity"] = np.array(f["porosity"], dtype=f64)
         return s
 
+    def remove_fluid(self):
+        """No pore-pressure grid (e.g. a dry stage from a snapshot that had one)."""
+        self.fluid = None
+        return self
+
+    def fluid_grid(self, cell):
+        """Cells (nx, ny, nz) of about `cell` m over the domain: floor(L / cell) per axis, at least 3."""
+        self._need_domain("fluid_grid")
+        cell = _positive("cell", cell)
+        return tuple(max(3, int(L // cell)) for L in self.length)
+
+    # ---- a later stage of a run -------------------------------------------------------------------
+    @classmethod
+    def from_snapshot(cls, path, name=None):
+        """A new stage from a snapshot (or input file): its grains (positions, radii, flags, velocities,
+        rotation), contact history, top wall (with its motion), fluid grid and state, material,
+        domain, profile and stop rule.  Time starts again at t = 0: call set_time; any setter
+        changes the rest (set_top_wall, set_fluid, set_profile, set_flags, set_material, ...).  The
+        name defaults to the snapshot's.  Continuing the same run is `tillsim run SNAPSHOT`
+        (tillsim.run.continue_run) instead."""
+        return _snapshot.simulation_from_snapshot(cls, path, name)
+
+    def trim_domain_top(self, margin):
+        """Lower the domain top to `margin` (m) above the highest grain or the top wall, whichever is
+        higher (fewer empty fluid cells above the layer); never raises it.  Returns the new height."""
+        self._need_domain("trim_domain_top")
+        margin = _non_negative("margin", margin)
+        if not len(self.radius):
+            raise ValueError("n: no grains yet (call add_random_grains or add_grains)")
+        top = max(float(np.max(self.x[:, 2] + self.radius)), self.top_wall_z() if self.top["mode"] else 0.0)
+        length = list(self.length)
+        length[2] = min(length[2], top - self.origin[2] + margin)
+        self.length = tuple(length)
+        return length[2]
+
+    def top_wall_z(self):
+        """Where the top wall is written (m): the z of set_top_wall, else just above the highest grain
+        (1e-3 mean radii, at most at the domain top), or the domain top when there is no wall."""
+        self._need_domain("top_wall_z")
+        domain_top = self.origin[2] + self.length[2]
+        if self.top["z"] is not None:
+            return self.top["z"]
+        if not self.top["mode"]:
+            return domain_top
+        if not len(self.radius):
+            raise ValueError("n: no grains yet (call add_random_grains or add_grains)")
+        top_z = float(np.max(self.x[:, 2] + self.radius))
+        return min(top_z + 1e-3 * float(self.radius.mean()), max(top_z, domain_top))
+
     # ---- derived numbers and output -----------------------------------------------------------
     def critical_dt(self):
         """sqrt(m_min / k_max) with k_max = E pi r_max (docs/physics.md, 'Equations of motion')."""
@@ -523,16 +655,20 @@ class Simulation:
         if self.t_end is None:
             raise ValueError("t_end: call set_time(t_end, file_dt) first")
         n = len(self.radius)
+        tz = self.top_wall_z()
         top_z = float(np.max(self.x[:, 2] + self.radius))
-        tz = self.top["z"]
-        if tz is None:
-            tz = top_z + 1e-3 * float(self.radius.mean()) if self.top["mode"] else self.origin[2] + self.length[2]
-        if self.top["mode"]:
+        if self.top["mode"] and self.top["z"] is None and top_z > self.origin[2] + self.length[2]:
+            raise ValueError(f"length: a grain reaches z = {top_z!r} m, above the domain top "
+                             f"{self.origin[2] + self.length[2]!r} of set_domain, so the top wall cannot go above "
+                             "the packing: enlarge length[2]")
+        if self.top["mode"] and self.top["z"] is not None:
             if tz < float(np.max(self.x[:, 2])):
-                raise ValueError(f"z: the top wall at z = {tz} is below the centre of the highest grain")
+                raise ValueError(f"z: set_top_wall(z={tz!r}) is below the centre of the highest grain "
+                                 f"({float(np.max(self.x[:, 2]))!r} m): raise it, or leave z out to place the wall on "
+                                 "the packing")
             if tz > self.origin[2] + self.length[2]:
-                raise ValueError(f"z: the top wall at z = {tz} is above the domain top "
-                                 f"{self.origin[2] + self.length[2]} (enlarge length[2])")
+                raise ValueError(f"z: set_top_wall(z={tz!r}) is above the domain top "
+                                 f"{self.origin[2] + self.length[2]!r} of set_domain: lower z or enlarge length[2]")
         dt = self.dt if self.dt is not None else self.dt_eps * self.critical_dt()
         f64, i32 = np.float64, np.int32
         s = {
@@ -557,7 +693,7 @@ class Simulation:
             "stop/hold_time": f64(self.stop[1] if self.stop else 0.0),
             "stop/below_since": f64(-1.0),
             "grains/x": np.array(self.x, dtype=f64), "grains/radius": np.array(self.radius, dtype=f64),
-            "grains/velocity": np.zeros((n, 3)), "grains/angular_velocity": np.zeros((n, 3)),
+            "grains/velocity": np.array(self.velocity, dtype=f64), "grains/angular_velocity": np.zeros((n, 3)),
             "grains/angular_position": np.zeros((n, 3)), "grains/force": np.zeros((n, 3)),
             "grains/torque": np.zeros((n, 3)),
             "grains/flags": np.array(self.flags, dtype=np.uint32), "grains/n_contacts": np.zeros(n, dtype=np.uint32),
@@ -566,6 +702,11 @@ class Simulation:
         }
         if self.fluid is not None:
             s.update(self._fluid_sections())
+        s["walls/top/vz"], s["walls/top/force"] = f64(self.top_state[0]), f64(self.top_state[1])
+        s.update(_snapshot.carried_sections(self, n))
+        fixed = (s["grains/flags"] & FLAG_FIXED) != 0  # FIXED grains do not move (docs/physics.md)
+        for name in ("grains/velocity", "grains/angular_velocity"):
+            s[name] = np.where(fixed[:, None], 0.0, s[name])
         return s
 
     def write(self, path=None):
