@@ -25,6 +25,7 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9._-]{1,200}$")
 TOP_WALL_MODES = {"none": 0, "fixed": 1, "stress": 2, "velocity": 3}
 FLAG_FIXED = _fmt.FLAG_FIXED
 FLAG_DRIVEN = _fmt.FLAG_DRIVEN
+_ROUNDING = 1e-9  # relative: a grain placed against the domain top may reach past it by rounding
 
 
 def _finite(name, v):
@@ -636,7 +637,9 @@ class Simulation:
         if not len(self.radius):
             raise ValueError("n: no grains yet (call add_random_grains or add_grains)")
         top_z = float(np.max(self.x[:, 2] + self.radius))
-        return min(top_z + 1e-3 * float(self.radius.mean()), max(top_z, domain_top))
+        if top_z > domain_top + _ROUNDING * self.length[2]:
+            return top_z + 1e-3 * float(self.radius.mean())  # (sections() refuses it, naming set_domain)
+        return min(top_z + 1e-3 * float(self.radius.mean()), domain_top)
 
     # ---- derived numbers and output -----------------------------------------------------------
     def critical_dt(self):
@@ -657,7 +660,7 @@ class Simulation:
         n = len(self.radius)
         tz = self.top_wall_z()
         top_z = float(np.max(self.x[:, 2] + self.radius))
-        if self.top["mode"] and self.top["z"] is None and top_z > self.origin[2] + self.length[2]:
+        if self.top["mode"] and self.top["z"] is None and top_z > self.origin[2] + (1 + _ROUNDING) * self.length[2]:
             raise ValueError(f"length: a grain reaches z = {top_z!r} m, above the domain top "
                              f"{self.origin[2] + self.length[2]!r} of set_domain, so the top wall cannot go above "
                              "the packing: enlarge length[2]")
