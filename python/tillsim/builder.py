@@ -19,6 +19,7 @@ import re
 import numpy as np
 
 from . import _snapshot
+from . import packing as _packing
 from . import format as _fmt
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9._-]{1,200}$")
@@ -142,11 +143,13 @@ class Simulation:
         'lognormal' (same mean and relative standard deviation).  Grains keep clear of the
         non-periodic faces (and the bottom/top of z_range) by their radius.
         placement: 'random' (random sequential addition: each grain at a uniformly random free spot,
-        found by rejection on a cell grid), 'lattice' (a random subset of the sites of a
-        face-centred cubic lattice with sites >= 2 r_max apart, each grain jittered at random
-        within the spare room; up to a volume fraction of about 0.7 (r_mean/r_max)^3), or 'auto'
-        (random below a volume fraction of 0.25 or when random fails, else lattice; random
-        addition cannot go much beyond 0.3).  Raises ValueError naming n when the grains do not fit.
+        found by rejection on a cell grid; not much beyond a volume fraction of 0.3), 'grow' (a
+        random dense packing: radius growth from random centres with overlap relaxation,
+        tillsim.packing; up to a volume fraction of about 0.6, 1e4 grains in seconds), 'lattice'
+        (a random subset of the sites of a face-centred cubic lattice with sites >= 2 r_max apart,
+        each grain jittered at random within the spare room; up to a volume fraction of about 0.7
+        (r_mean/r_max)^3, but crystalline), or 'auto' (random below a volume fraction of 0.25, else
+        or when random fails grow).  Raises ValueError naming n when the grains do not fit.
         """
         self._need_domain("add_random_grains")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -192,21 +195,23 @@ class Simulation:
 
         per = np.array(periodic)
         volume_fraction = float(np.sum(4.0 / 3.0 * math.pi * r ** 3) / np.prod(hi - lo))
-        if placement not in ("auto", "random", "lattice"):
-            raise ValueError(f"placement must be 'auto', 'random' or 'lattice', not {placement!r}")
+        if placement not in ("auto", "random", "lattice", "grow"):
+            raise ValueError(f"placement must be 'auto', 'random', 'lattice' or 'grow', not {placement!r}")
         placed = None
         if placement == "random" or (placement == "auto" and volume_fraction < 0.25):
             placed, k = self._place_random(r, o, L, lo, hi, per, rng, max_attempts)
             if placed is None and placement == "random":
                 raise ValueError(f"n: could only place {k} of {n} grains (radius_mean {r_mean} m) without overlap "
                                  f"after {max_attempts} attempts each; reduce n or radius_mean, enlarge the domain, "
-                                 "or use placement='lattice'")
-        if placed is None:
+                                 "or use placement='lattice' or placement='grow'")
+        if placed is None and placement == "lattice":
             placed = self._place_lattice(r, o, L, lo, hi, per, rng)
-            if placed is None:
-                raise ValueError(f"n: {n} grains (radius_mean {r_mean} m, volume fraction {volume_fraction:.2f}) "
-                                 "do not fit in the domain without overlap; reduce n or radius_mean, or enlarge "
-                                 "the domain")
+        elif placed is None:
+            placed = _packing.grow_packing(r, lo, hi, per, rng, self.x, self.radius)
+        if placed is None:
+            raise ValueError(f"n: {n} grains (radius_mean {r_mean} m, volume fraction {volume_fraction:.2f}) "
+                             f"do not fit in the domain without overlap ({placement} placement); reduce n or "
+                             "radius_mean, or enlarge the domain")
         self._append(placed, r, np.zeros(n, dtype=np.uint32), np.zeros((n, 3)))
         self.seed = seed
         return self
