@@ -1,5 +1,5 @@
-"""The examples of README.md work as written: the Python blocks run, in order and in one namespace,
-in a scratch directory; in the shell blocks every `tillsim` command line uses a subcommand and
+"""The examples of README.md and docs/python.md work as written: the Python blocks of each run, in
+order and in one namespace per file, in a scratch directory; in the README's shell blocks every `tillsim` command line uses a subcommand and
 options the program knows, every preset exists, and every script named is in the repository."""
 import json
 import os
@@ -13,10 +13,18 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
+DOCS_PYTHON = ROOT / "docs" / "python.md"
 
 
-def blocks(lang):
-    return re.findall(r"^```" + lang + r"\n(.*?)^```", README.read_text(), re.M | re.S)
+def blocks(lang, path=README):
+    return re.findall(r"^```" + lang + r"\n(.*?)^```", path.read_text(), re.M | re.S)
+
+
+def need_tillsim():
+    """The examples run the program: TILLSIM_BIN (ctest sets it)."""
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it): the examples run the tillsim program")
 
 
 def shell_commands():
@@ -33,23 +41,43 @@ def test_readme_has_examples():
     assert len(blocks("python")) >= 4 and len(list(shell_commands())) >= 8
 
 
-def test_readme_python_examples_run(tmp_path, monkeypatch):
+def run_blocks(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "python").symlink_to(ROOT / "python")  # the first block's sys.path.insert(0, "python")
     ns = {}
-    for k, code in enumerate(blocks("python")):
+    for k, code in enumerate(blocks("python", path)):
         # The reading example opens a snapshot of a finished run: a snapshot has the layout of the
         # input it was run from, so the input written by the first example stands in for it.
         for snap in re.findall(r'"(output/([A-Za-z0-9_.-]+)\.output\d+\.bin)"', code):
-            os.makedirs("output", exist_ok=True)
-            shutil.copy(f"input/{snap[1]}.bin", snap[0])
-        exec(compile(code, f"README.md, Python example {k + 1}", "exec"), ns)
+            if not os.path.exists(snap[0]):
+                os.makedirs("output", exist_ok=True)
+                shutil.copy(f"input/{snap[1]}.bin", snap[0])
+        exec(compile(code, f"{path.name}, Python example {k + 1}", "exec"), ns)
+    return ns
+
+
+def test_readme_python_examples_run(tmp_path, monkeypatch):
+    need_tillsim()
+    ns = run_blocks(README, tmp_path, monkeypatch)
     assert os.path.exists("input/mybox.bin")
     assert ns["s"]["grains/x"].shape == (1500, 3)
     assert len(ns["sw"].tasks) == 6 and len(json.load(open("input/grad.sweep.json"))["tasks"]) == 6
     assert os.path.exists("grad.sbatch")
     ns["sim"].write("input/mybox-fluid.bin")  # the pore-water settings make a valid input too
     assert "fluid/grid" in ns["tf"].read("input/mybox-fluid.bin")
+    # the workflow: three stages ran, each from the last snapshot of the one before
+    from tillsim.run import snapshot_paths
+    assert all(len(snapshot_paths(n)) >= 2 for n in ("tiny", "tiny-consolidate", "tiny-shear"))
+    assert int(ns["tf"].read(snapshot_paths("tiny-shear")[-1])["fluid/enabled"]) == 1
+    assert os.path.exists("output/figures/tiny-stress_strain.png")
+    assert os.path.exists("input/liggghts_packing.bin")
+
+
+def test_docs_python_examples_run(tmp_path, monkeypatch):
+    need_tillsim()
+    assert len(blocks("python", DOCS_PYTHON)) >= 1
+    ns = run_blocks(DOCS_PYTHON, tmp_path, monkeypatch)
+    assert len(ns["phi"].value) == 5 and len(ns["t"]) == 3
 
 
 def test_readme_tillsim_command_lines_use_known_options():
