@@ -130,8 +130,10 @@ TEST(RunLog, ARunWritesARowEveryNStepsAndAContinuedRunAppendsWithoutDuplicates) 
   lines = lines_of(path);
   EXPECT_EQ(steps_of(lines), (std::vector<int64_t>{0, 150, 300, 450, 600, 750, 900, 1000, 1050, 1200, 1350, 1500,
                                                    1650, 1800, 1950, 2000}));
-  // Continuing from snapshot 0 (step 0, but file index 1: a continued run) replaces the later rows.
+  // Continuing from snapshot 0 (step 0, but file index 1: a continued run) over the later
+  // snapshots (--overwrite) replaces the later rows.
   opt.input = snapshot_path(opt.output_dir, "cont", 0);
+  opt.existing = ExistingOutputs::kOverwrite;
   opt.t_end = 300 * double(s.params.dt);
   run_simulation(opt);
   EXPECT_EQ(steps_of(lines_of(path)), (std::vector<int64_t>{0, 150, 300}));

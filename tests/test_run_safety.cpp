@@ -135,8 +135,9 @@ TEST(Run, AnEarlierSeriesIsRefusedContinuedOrOverwrittenButNeverMixed) {
   opt.existing = ExistingOutputs::kOverwrite;
   opt.t_end = 400 * double(read_state(opt.input).params.dt);
   run_simulation(opt);
-  EXPECT_EQ(names_in(opt.output_dir), (std::vector<std::string>{"safe.output00000.bin", "safe.output00001.bin",
-                                                                "safe.output00002.bin", "safe.status"}));
+  EXPECT_EQ(names_in(opt.output_dir), (std::vector<std::string>{"safe.log.tsv", "safe.output00000.bin",
+                                                                "safe.output00001.bin", "safe.output00002.bin",
+                                                                "safe.status"}));
   // Carried on from the newest: the uninterrupted run's bits.
   opt.existing = ExistingOutputs::kContinue;
   opt.t_end = double(uninterrupted.time.t_end);  // (the snapshots keep the earlier end they were run to)
@@ -159,7 +160,7 @@ TEST(Run, AFinishedRunInvokedAgainSaysSoAndTouchesNothing) {
     EXPECT_TRUE(sum.already_finished);
     EXPECT_EQ(sum.steps, 0);
     EXPECT_EQ(read_text(opt.output_dir + "/safe.status"), status);
-    EXPECT_EQ(names_in(opt.output_dir).size(), 7u);  // 6 snapshots and the status
+    EXPECT_EQ(names_in(opt.output_dir).size(), 8u);  // 6 snapshots, the status and the run log
   }
 }
 

@@ -29,7 +29,7 @@ std::optional<int64_t> number_between(const std::string& s, size_t from, const s
 
 // Whether file name f (no .tmp) is an output of a run of NAME; sets index and snapshot.
 bool classify(const std::string& f, const std::string& name, RunOutputFile& out) {
-  if (f == name + ".status" || f == name + ".crash.bin") return true;
+  if (f == name + ".status" || f == name + ".crash.bin" || f == name + ".log.tsv") return true;
   const std::string stem = name + ".";
   if (!starts_with(f, stem)) return false;
   if (starts_with(f, stem + "output")) {

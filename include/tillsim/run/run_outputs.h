@@ -1,6 +1,6 @@
 // The files a run of NAME keeps in its output folder, found by their exact names (a name may
 // hold dots: "a" does not own "a.b.status"): the snapshots NAME.outputNNNNN.bin, NAME.status,
-// NAME.crash.bin, the VTK frames NAME.KIND.NNNNN.EXT and series NAME.KIND.pvd, and the
+// NAME.crash.bin, the run log NAME.log.tsv, the VTK frames NAME.KIND.NNNNN.EXT and series NAME.KIND.pvd, and the
 // temporary files FILE.tmp of any of them that a killed run left behind. Before a run writes, it
 // removes those temporary files and makes sure that it overwrites nothing of an earlier run and
 // leaves nothing of one in its series (claim_run_outputs).
