@@ -45,7 +45,8 @@ def test_help_shows_the_default_of_every_option_with_a_value(sub):
     assert p.returncode == 0, p.stderr
     # "  --name TYPE[:CHECK]=DEFAULT" for options with a value; flags have no TYPE; REQUIRED ones no default
     for line in p.stdout.splitlines():
-        m = re.match(r"\s+(--[\w-]+) ([A-Z]+)(\S*)", line)  # one space: the type, not the description
+        # "--name TYPE:CHECK=DEFAULT", then two or more spaces before the description (a check may hold spaces)
+        m = re.match(r"\s+(--[\w-]+) ([A-Z]+)(?![a-z])(.*?)(?:\s{2,}|$)", line)
         if not m or "REQUIRED" in (m.group(2), m.group(3)):
             continue
         assert "=" in m.group(3), f"tillsim {sub} --help: {m.group(1)} shows no default: {line.strip()}"

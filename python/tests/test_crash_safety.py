@@ -272,7 +272,7 @@ def test_partial_files_of_a_killed_run_are_removed_and_named(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if "partial files" in ln]
     assert len(lines) == 1 and all(f in lines[0] for f in planted), r.stderr
-    assert sorted(os.listdir(out)) == sorted(["ks.output00000.bin", "ks.output00001.bin", "ks.output00002.bin",
+    assert sorted(os.listdir(out)) == sorted(["ks.log.tsv", "ks.output00000.bin", "ks.output00001.bin", "ks.output00002.bin",
                                               "ks.status", "other.output00001.bin.tmp", "ks2.status.tmp"])
 
 

@@ -118,7 +118,7 @@ n=$(ls "$out/$name".output*.bin 2>/dev/null | wc -l)
 step=$(sed -n 's/^step //p' "$out/$name.status" 2>/dev/null || true)
 step=$(( ${step:-0} + ${FAKE_ADVANCE:-100} ))
 snap=$(printf "%s/%s.output%05d.bin" "$out" "$name" "$n"); : >"$snap"
-case $rc in 0) st="finished (t_end)";; 75) st="finished (wall limit)";; *) st=running;; esac
+case $rc in 0) st="finished (t_end)";; 75) st="stopped (wall limit)";; *) st=running;; esac
 printf "time %s\nt_end 1\npercent 0\nstep %s\nlast_file %s\nstate %s\nbackend cpu\n" "$step" "$step" "$snap" "$st" \
   >"$out/$name.status"
 exit "$rc"
@@ -218,7 +218,7 @@ def test_status_collect_and_cli(tmp_path, monkeypatch):
         open(f"output/st-{i:03d}.status", "w").write(
             f"time {t}\nt_end 0.002\npercent 50\nstep {k * 100}\nlast_file {snap}\nstate {state}\nbackend cpu\n")
     fake_run(0, 2, "finished (t_end)", 0.002)
-    fake_run(1, 1, "finished (wall limit)", 0.001)
+    fake_run(1, 1, "stopped (wall limit)", 0.001)
     fake_run(2, 1, "failed (watchdog at step 100)", 0.001)
     rows = sw.status()
     assert [r["state"] for r in rows] == ["finished", "stopped (wall limit)", "failed", "not started"]

@@ -197,7 +197,7 @@ class Sweep:
             finally:
                 _state.record_exit(name, output_dir, rc, (read_status(name, output_dir) or {}).get("step"))
             status = read_status(name, output_dir) or {}
-            if status.get("state") != "finished (wall limit)":
+            if _state.task_state(status, None)[0] != "stopped (wall limit)":
                 return snapshot_paths(name, output_dir)
             if status.get("step") == step_before:
                 raise RunError([name], EXIT_WALL_LIMIT, f"{name}: no progress before the wall-clock limit (step "

@@ -48,7 +48,7 @@ input="${inputs[$task]}"
 last=""
 if [ "$resume" = 1 ] || [ "${SLURM_RESTART_COUNT:-0}" -gt 0 ]; then
   case "$(status_field state)" in
-    "finished (wall limit)" | "finished (signal)") ;;  # stopped: continue
+    "finished (wall limit)" | "finished (signal)") ;;  # stopped (older versions' words): continue
     finished*) say "already $(status_field state) at t = $(status_field time) s"; exit 0 ;;
   esac
   last=$(ls -1 "$output_dir/$name".output*.bin 2>/dev/null | sort -V | tail -n 1 || true)

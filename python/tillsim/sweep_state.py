@@ -21,7 +21,9 @@ __all__ = ["STATES", "attempts_path", "read_attempts", "record_start", "record_e
 STATES = ("not started", "running", "stopped (wall limit)", "stopped (signal)", "finished", "failed")
 
 # status-file states after which the simulation is not complete and continues from its newest snapshot
-_STOPS = {"finished (wall limit)": "stopped (wall limit)", "finished (signal)": "stopped (signal)"}
+# (the program writes "stopped (...)"; status files of older versions say "finished (...)")
+_STOPS = {"stopped (wall limit)": "stopped (wall limit)", "stopped (signal)": "stopped (signal)",
+          "finished (wall limit)": "stopped (wall limit)", "finished (signal)": "stopped (signal)"}
 
 
 def attempts_path(name, output_dir):
@@ -83,7 +85,7 @@ def task_state(status, attempts):
     if is_finished(status):
         return "finished", raw[len("finished"):].strip(" ()")
     if raw.startswith("failed"):
-        return "failed", raw[len("failed"):].strip(" ()")
+        return "failed", raw[len("failed"):].strip(" ():")
     last = attempts[-1] if attempts else None
     if last is not None and last["exit"] not in (0, 75):
         return "failed", f"exit {last['exit']}"
