@@ -16,6 +16,7 @@
 #include "tillsim/fluid.h"
 #include "tillsim/grain_pairs.h"
 #include "tillsim/physics/walls.h"
+#include "tillsim/physics/watchdog.h"
 #include "tillsim/timestep.h"
 
 namespace tillsim {
@@ -85,6 +86,18 @@ void check_initial_pair_overlaps(const OverlapScan& scan, const Checker& c) {
                            " overlap by " + pct(scan.worst) + " of the smaller radius at the start (the worst of " +
                            std::to_string(scan.above) + " pairs above the bound of " + pct(double(kMaxInitialOverlap)) +
                            "): move the grains apart or shrink them (a looser initial packing)");
+}
+
+// Deep overlaps in a snapshot (any step): a pair beyond the watchdog's overlap bound is no state a
+// run reaches (the watchdog stops it first), but an edited or damaged file; run from, it would
+// blow the grains apart at once and fail much later for another reason.
+void check_snapshot_pair_overlaps(const OverlapScan& scan, const Checker& c) {
+  const double bound = double(WatchdogLimits{}.overlap_fraction);
+  if (scan.worst > bound)
+    c.fail("grains/x", "grains " + std::to_string(scan.worst_i) + " and " + std::to_string(scan.worst_j) +
+                           " overlap by " + pct(scan.worst) + " of the smaller radius, beyond the " + pct(bound) +
+                           " a run ever reaches (the watchdog stops it there): the file was edited or damaged; "
+                           "move the grains apart or continue from an earlier snapshot");
 }
 
 // A grain overlapping more grains than its history can hold stops a backend at its first step
@@ -499,6 +512,7 @@ void validate_state(const State& s, const std::string& where) {
     check_initial_wall_overlaps(s, c);
   }
   check_contact_room(s, scan, c);
+  check_snapshot_pair_overlaps(scan, c);
   check_history(s, c);
   validate_fluid(s, where);  // pore-pressure grid (params.fluid)
 }

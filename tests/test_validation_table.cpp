@@ -143,6 +143,12 @@ std::vector<Rule> rules() {
          s.grains.x[1] = s.grains.x[0] + Real(0.018);  // 0.002 m = 20% of r
          s.grains.x[2] = s.grains.x[0] + Real(0.05);   // (and no new overlap with grain 2)
        }},
+      {"SnapshotGrainDroppedOntoAnother", "grains/x", "grains 0 and 1 overlap by 120% of the smaller radius",
+       [](S s) {
+         s.time.step = 100;  // a snapshot: the start's tighter bound does not apply
+         s.grains.x[1] = s.grains.x[0] + Real(0.008);
+         s.grains.x[2] = s.grains.x[0] + Real(0.05);
+       }},
       {"InitialOverlapWithWall", "grains/x", "grain 6 overlaps the bottom wall",
        [](S s) { s.grains.z[6] = Real(0.009); }},
       {"HistoryOffsetsNotMonotone", "history/offset", "not monotone",
