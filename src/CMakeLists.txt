@@ -12,6 +12,7 @@
 add_library(tillsim_model STATIC
   state.cpp
   format.cpp
+  section_names.cpp
   validate.cpp
   timestep.cpp
   stop_criterion.cpp

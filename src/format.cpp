@@ -1,5 +1,5 @@
-// tillsim binary format v1: section I/O (read_sections/write_sections) and the State <-> sections
-// mapping. The byte layout is specified in docs/format.md; python/tillsim/format.py mirrors it.
+// tillsim binary format (version 2; version 1 read): section I/O (read_sections/write_sections) and
+// the State <-> sections mapping. The byte layout is specified in docs/format.md; python/tillsim/format.py mirrors it.
 #include "tillsim/format.h"
 
 #include <fcntl.h>
@@ -7,9 +7,11 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <array>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <iostream>
 #include <limits>
 #include <map>
 #include <memory>
@@ -85,8 +87,9 @@ namespace {
   input_error(path, "section '" + name + "': " + msg);
 }
 
-uint32_t crc_of(const unsigned char* p, size_t n) {
-  uLong c = crc32(0L, Z_NULL, 0);
+// CRC32 (zlib) of n bytes, continuing from crc (start: 0).
+uint32_t crc_of(const unsigned char* p, size_t n, uint32_t crc = 0) {
+  uLong c = crc;
   while (n > 0) {
     const uInt k = n > (size_t(1) << 30) ? uInt(1u << 30) : uInt(n);
     c = crc32(c, p, k);
@@ -680,10 +683,24 @@ File open_regular_file(const std::string& path, uint64_t& size) {
   return f;
 }
 
-// The file header: magic bytes, a version this build reads, and the section count it returns.
+// The file header as read: the version and section count, and the raw bytes (the table CRC).
+struct FileHeader {
+  uint32_t version = 0;
+  uint32_t n_sections = 0;
+  unsigned char bytes[kFileHeaderBytes] = {};
+};
+
+std::string readable_versions() {
+  return kFormatMinVersion == kFormatVersion
+             ? "version " + std::to_string(kFormatVersion)
+             : "versions " + std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion);
+}
+
+// The file header: magic bytes, a version this build reads, and the section count.
 // The magic is checked before the length, so a short file of another kind is "not a tillsim file".
-uint32_t read_file_header(FileReader& r) {
-  unsigned char hdr[kFileHeaderBytes];
+FileHeader read_file_header(FileReader& r) {
+  FileHeader h;
+  unsigned char* hdr = h.bytes;
   const size_t head = size_t(std::min<uint64_t>(r.size, kFileHeaderBytes));
   r.read_exact(hdr, head, "the file header");
   if (head < 8 || std::memcmp(hdr, kFormatMagic, 8) != 0)
@@ -691,16 +708,49 @@ uint32_t read_file_header(FileReader& r) {
   if (head < kFileHeaderBytes)
     input_error(r.path, "truncated: the file ends inside its " + std::to_string(kFileHeaderBytes) + "-byte header (" +
                             std::to_string(r.size) + " bytes)");
-  const uint32_t version = get_u32(hdr + 8);
-  const uint32_t n_sections = get_u32(hdr + 12);
-  if (version < kFormatMinVersion || version > kFormatVersion)
-    input_error(r.path, "unsupported format version " + std::to_string(version) +
-                            " (this build of tillsim reads version " +
-                            (kFormatMinVersion == kFormatVersion
-                                 ? std::to_string(kFormatVersion)
-                                 : std::to_string(kFormatMinVersion) + " to " + std::to_string(kFormatVersion)) +
-                            ")");
-  return n_sections;
+  h.version = get_u32(hdr + 8);
+  h.n_sections = get_u32(hdr + 12);
+  if (h.version < kFormatMinVersion || h.version > kFormatVersion)
+    input_error(r.path, "unsupported format version " + std::to_string(h.version) + " (this build of tillsim reads " +
+                            readable_versions() + ")");
+  return h;
+}
+
+// The CRC32 of the section table as a version-2 writer computes it: the file header with its
+// table-CRC field taken as zero, then each 96-byte section header in file order.
+uint32_t table_crc_start(const unsigned char* file_header) {
+  unsigned char h[kFileHeaderBytes];
+  std::memcpy(h, file_header, kFileHeaderBytes);
+  put_u32(h + kTableCrcOffset, 0);
+  return crc_of(h, kFileHeaderBytes);
+}
+
+// Version 2: walks the section headers (seeking over the payloads) and compares their CRC with the
+// stored one before any of them is interpreted, so that a damaged name, dtype, shape or length is
+// reported as such. A table that runs past the end of the file is left to the main pass, which
+// names the truncated part. The file is left positioned after the file header.
+void check_section_table(FileReader& r, const FileHeader& h) {
+  uint32_t crc = table_crc_start(h.bytes);
+  uint64_t pos = kFileHeaderBytes;
+  uint32_t k = 0;
+  for (; k < h.n_sections; ++k) {
+    unsigned char sh[kSectionHeaderBytes];
+    if (r.size - pos < kSectionHeaderBytes || fseeko(r.f, off_t(pos), SEEK_SET) != 0 ||
+        std::fread(sh, 1, kSectionHeaderBytes, r.f) != kSectionHeaderBytes)
+      break;
+    crc = crc_of(sh, kSectionHeaderBytes, crc);
+    const uint64_t len = get_u64(sh + 88);
+    const uint64_t padded = len + (8 - len % 8) % 8;
+    pos += kSectionHeaderBytes;
+    if (padded < len || r.size - pos < padded) break;
+    pos += padded;
+  }
+  const uint32_t stored = get_u32(h.bytes + kTableCrcOffset);
+  if (k == h.n_sections && crc != stored)
+    input_error(r.path, "section table checksum mismatch (stored CRC32 " + hex32(stored) + ", computed " + hex32(crc) +
+                            "): a section name, dtype, shape or length is damaged");
+  if (fseeko(r.f, off_t(kFileHeaderBytes), SEEK_SET) != 0)
+    input_error(r.path, std::string("cannot seek in the file (") + std::strerror(errno) + ")");
 }
 
 // The name field of a section header: NUL-padded ASCII, at least one NUL, zeros after it.
@@ -724,7 +774,7 @@ uint64_t section_header_layout(const unsigned char* sh, const std::string& path,
   s.ndim = sh[49];
   for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
   const uint64_t nbytes = get_u64(sh + 88);
-  if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (v1 knows 1..7)");
+  if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (known: 1..7)");
   s.dtype = DType(code);
   if (s.ndim > kMaxSectionDims)
     section_error(path, name,
@@ -750,9 +800,9 @@ uint64_t section_header_layout(const unsigned char* sh, const std::string& path,
   return nbytes;
 }
 
-// The payload of s (nbytes), its zero padding to 8 bytes, and the CRC32 check against crc. The
-// length is checked against the file size before anything is allocated.
-void read_section_payload(FileReader& r, Section& s, uint64_t nbytes, uint32_t crc) {
+// The payload of s (nbytes), its padding to 8 bytes (zero, checked from version 2 on) and the CRC32
+// check against crc. The length is checked against the file size before anything is allocated.
+void read_section_payload(FileReader& r, Section& s, uint64_t nbytes, uint32_t crc, uint32_t version) {
   const std::string& name = s.name;
   const uint64_t pad = (8 - nbytes % 8) % 8;
   if (r.left() < nbytes || r.left() - nbytes < pad)
@@ -761,8 +811,12 @@ void read_section_payload(FileReader& r, Section& s, uint64_t nbytes, uint32_t c
                             ", but the file has only " + std::to_string(r.size) + " bytes");
   s.data.resize(size_t(nbytes));
   r.read_exact(s.data.data(), nbytes, "the payload of section '" + name + "'");
-  unsigned char padbuf[8];
+  unsigned char padbuf[8] = {};
   r.read_exact(padbuf, pad, "the padding of section '" + name + "'");
+  if (version >= 2)
+    for (uint64_t i = 0; i < pad; ++i)
+      if (padbuf[i] != 0)
+        section_error(r.path, name, "padding byte " + std::to_string(i) + " is not zero: the file is damaged");
   const uint32_t got = crc_of(s.data.data(), s.data.size());
   if (got != crc)
     section_error(
@@ -779,7 +833,9 @@ std::vector<Section> read_sections(const std::string& path) {
   uint64_t size = 0;
   const File f = open_regular_file(path, size);
   FileReader r{path, f.get(), size};
-  const uint32_t n_sections = read_file_header(r);
+  const FileHeader h = read_file_header(r);
+  const uint32_t n_sections = h.n_sections;
+  if (h.version >= 2) check_section_table(r, h);
 
   std::vector<Section> out;
   std::set<std::string> seen;
@@ -795,7 +851,7 @@ std::vector<Section> read_sections(const std::string& path) {
     s.name = section_header_name(sh, path, which);
     if (!seen.insert(s.name).second) section_error(path, s.name, "appears twice");
     const uint64_t nbytes = section_header_layout(sh, path, s);
-    read_section_payload(r, s, nbytes, get_u32(sh + 52));
+    read_section_payload(r, s, nbytes, get_u32(sh + 52), h.version);
     prev = s.name;
     out.push_back(std::move(s));
   }
@@ -829,22 +885,31 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
     if (n && std::fwrite(p, 1, n, f.get()) != n) fail("write", errno ? errno : EIO);
   };
 
-  unsigned char hdr[kFileHeaderBytes] = {};
-  std::memcpy(hdr, kFormatMagic, 8);
-  put_u32(hdr + 8, kFormatVersion);
-  put_u32(hdr + 12, uint32_t(sections.size()));
-  put_u64(hdr + 16, 0);
-  put(hdr, sizeof hdr);
-  static const unsigned char zeros[8] = {};
-  for (const Section& s : sections) {
-    unsigned char sh[kSectionHeaderBytes] = {};
+  // The section headers first: the file header holds their CRC.
+  std::vector<std::array<unsigned char, kSectionHeaderBytes>> headers(sections.size());
+  for (size_t k = 0; k < sections.size(); ++k) {
+    const Section& s = sections[k];
+    unsigned char* sh = headers[k].data();
+    std::memset(sh, 0, kSectionHeaderBytes);
     std::memcpy(sh, s.name.data(), s.name.size());
     sh[48] = uint8_t(s.dtype);
     sh[49] = s.ndim;
     put_u32(sh + 52, crc_of(s.data.data(), s.data.size()));
     for (int d = 0; d < s.ndim; ++d) put_u64(sh + 56 + 8 * d, s.shape[d]);
     put_u64(sh + 88, s.data.size());
-    put(sh, sizeof sh);
+  }
+  unsigned char hdr[kFileHeaderBytes] = {};
+  std::memcpy(hdr, kFormatMagic, 8);
+  put_u32(hdr + 8, kFormatVersion);
+  put_u32(hdr + 12, uint32_t(sections.size()));
+  uint32_t table = table_crc_start(hdr);
+  for (const auto& sh : headers) table = crc_of(sh.data(), sh.size(), table);
+  put_u32(hdr + kTableCrcOffset, table);
+  put(hdr, sizeof hdr);
+  static const unsigned char zeros[8] = {};
+  for (size_t k = 0; k < sections.size(); ++k) {
+    const Section& s = sections[k];
+    put(headers[k].data(), kSectionHeaderBytes);
     put(s.data.data(), s.data.size());
     put(zeros, (8 - s.data.size() % 8) % 8);
   }
@@ -936,13 +1001,47 @@ std::vector<Section> state_to_sections(const State& st) {
   return out;
 }
 
-State read_state_unvalidated(const std::string& path) { return decode_state(path, read_sections(path)); }
+State state_with_every_section() {
+  State s;
+  s.grains.resize(1);
+  s.history.clear_for(1);
+  s.history.partner = {kWallPartnerBase};
+  s.history.dx = s.history.dy = s.history.dz = {Real(0)};
+  s.history.offset[1] = 1;
+  s.params.fluid.enabled = 1;
+  s.params.fluid.nx = s.params.fluid.ny = s.params.fluid.nz = 1;
+  FluidState& f = s.fluid;
+  for (auto* a :
+       {&f.p, &f.phi, &f.dphi_dt, &f.k, &f.vx, &f.vy, &f.vz, &f.grain_fx, &f.grain_fy, &f.grain_fz, &f.grain_load})
+    a->assign(1, Real(0));
+  return s;
+}
 
-State read_state(const std::string& path) {
-  State s = read_state_unvalidated(path);
+State read_state_unvalidated(const std::string& path, std::ostream& warnings) {
+  const std::vector<Section> sections = read_sections(path);
+  static const std::vector<std::string> known = [] {
+    std::vector<std::string> names;
+    for (const Section& s : state_to_sections(state_with_every_section())) names.push_back(s.name);
+    return names;
+  }();
+  for (const Section& s : sections) {
+    const std::string near = near_miss_section_name(s.name, known);
+    if (!near.empty())
+      warnings << path << ": warning: section '" << s.name << "' is unknown and was skipped; it is one character "
+               << "away from '" << near << "' (a misspelt or damaged name?)\n";
+  }
+  return decode_state(path, sections);
+}
+
+State read_state_unvalidated(const std::string& path) { return read_state_unvalidated(path, std::cerr); }
+
+State read_state(const std::string& path, std::ostream& warnings) {
+  State s = read_state_unvalidated(path, warnings);
   validate_state(s, path);
   return s;
 }
+
+State read_state(const std::string& path) { return read_state(path, std::cerr); }
 
 void write_state(const State& s, const std::string& path) { write_sections(state_to_sections(s), path); }
 

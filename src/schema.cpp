@@ -59,24 +59,6 @@ void print_grain_sections(std::ostream& out) {
   out << "\n  ],\n";
 }
 
-// A state with one grain, one history entry and every optional part (the fluid with all its
-// arrays), so that state_to_sections lists every section this build writes.
-State state_with_every_section() {
-  State s;
-  s.grains.resize(1);
-  s.history.clear_for(1);
-  s.history.partner = {kWallPartnerBase};
-  s.history.dx = s.history.dy = s.history.dz = {Real(0)};
-  s.history.offset[1] = 1;
-  s.params.fluid.enabled = 1;
-  s.params.fluid.nx = s.params.fluid.ny = s.params.fluid.nz = 1;
-  FluidState& f = s.fluid;
-  for (auto* a :
-       {&f.p, &f.phi, &f.dphi_dt, &f.k, &f.vx, &f.vy, &f.vz, &f.grain_fx, &f.grain_fy, &f.grain_fz, &f.grain_load})
-    a->assign(1, Real(0));
-  return s;
-}
-
 void print_sections(std::ostream& out) {
   const std::vector<Section> all = state_to_sections(state_with_every_section());
   out << "  \"sections\": [\n";

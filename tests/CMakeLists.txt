@@ -68,6 +68,13 @@ tillsim_add_test(test_neighbour_walk)
 tillsim_add_test(test_bench)
 tillsim_add_test(test_backend_options)
 
+# Format versions: the version-2 section-table checksum, the committed version-1 file (tests/fixtures/)
+# and the warning of `tillsim info` for a near-miss section name.
+tillsim_add_test(test_format_versions)
+target_compile_definitions(test_format_versions PRIVATE TILLSIM_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+                                                        TILLSIM_BIN="$<TARGET_FILE:tillsim>")
+add_dependencies(test_format_versions tillsim)
+
 # format_roundtrip_tool IN OUT (read_state + write_state) for the C++ <-> Python round trip;
 # python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.
 add_executable(format_roundtrip_tool format_roundtrip_tool.cpp)

@@ -1,4 +1,4 @@
-// Binary format v1: round trips, damaged files, and validation messages (docs/format.md).
+// Binary format: round trips, damaged files, and validation messages (docs/format.md).
 #include <gtest/gtest.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "format_image.h"
 #include "state_compare.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
@@ -216,13 +217,14 @@ TEST(FormatRoundTrip, LayoutOfHeaderAndSections) {
   const auto b = slurp(path);
   ASSERT_GE(b.size(), kFileHeaderBytes);
   EXPECT_EQ(std::memcmp(b.data(), "TILLSIM\0", 8), 0);
-  uint32_t version, nsec;
-  uint64_t reserved;
+  uint32_t version, nsec, table, reserved;
   std::memcpy(&version, b.data() + 8, 4);
   std::memcpy(&nsec, b.data() + 12, 4);
-  std::memcpy(&reserved, b.data() + 16, 8);
-  EXPECT_EQ(version, 1u);
+  std::memcpy(&table, b.data() + 16, 4);
+  std::memcpy(&reserved, b.data() + 20, 4);
+  EXPECT_EQ(version, 2u);
   EXPECT_EQ(nsec, state_to_sections(s).size());
+  EXPECT_EQ(table, test::table_crc(b));
   EXPECT_EQ(reserved, 0u);
   const size_t off = section_offset(b, "grains/x");
   EXPECT_EQ(off % 8, 0u);
@@ -344,10 +346,10 @@ TEST_F(FormatDamage, BadMagic) {
 }
 
 TEST_F(FormatDamage, UnsupportedVersion) {
-  const uint32_t v = 2;
+  const uint32_t v = 3;
   std::memcpy(bytes.data() + 8, &v, 4);
   spit(path, bytes);
-  expect_read_error(path, {"unsupported format version 2", "reads version 1"});
+  expect_read_error(path, {"unsupported format version 3", "reads versions 1 to 2"});
   const uint32_t z = 0;
   std::memcpy(bytes.data() + 8, &z, 4);
   spit(path, bytes);
@@ -394,12 +396,18 @@ TEST_F(FormatDamage, ByteLengthDisagreesWithShape) {
   shape0 += 1;
   std::memcpy(bytes.data() + off + 56, &shape0, 8);
   spit(path, bytes);
+  expect_read_error(path, {"section table checksum mismatch"});
+  test::seal_table(bytes);  // a header written so (not damaged): the structural check names it
+  spit(path, bytes);
   expect_read_error(path, {"section 'grains/radius'", "byte length"});
 }
 
 TEST_F(FormatDamage, UnknownDtypeCode) {
   const size_t off = section_offset(bytes, "material/E");
   bytes[off + 48] = 99;
+  spit(path, bytes);
+  expect_read_error(path, {"section table checksum mismatch"});
+  test::seal_table(bytes);
   spit(path, bytes);
   expect_read_error(path, {"section 'material/E'", "dtype code 99"});
 }
