@@ -44,12 +44,12 @@ int replay(const std::string& sub, int* accepted) {
   return n;
 }
 
-// The committed seed corpus (tests/fuzz/make_corpus.py writes it): two valid files and ten
+// The committed seed corpus (tests/fuzz/make_corpus.py writes it): three valid files and eleven
 // damaged variants. An empty or missing corpus fails here instead of passing with nothing replayed.
 TEST(FuzzRegressions, SeedCorpus) {
   int ok = 0;
-  EXPECT_GE(replay("corpus", &ok), 12) << "the seed corpus is incomplete: run tests/fuzz/make_corpus.py";
-  EXPECT_EQ(ok, 2);  // valid_grains.bin and valid_fluid.bin
+  EXPECT_GE(replay("corpus", &ok), 14) << "the seed corpus is incomplete: run tests/fuzz/make_corpus.py";
+  EXPECT_EQ(ok, 3);  // valid_grains.bin, valid_fluid.bin (version 2) and valid_v1.bin (version 1)
 }
 
 // Crash inputs kept after their fix; the folder holds at least its README, so a wrong

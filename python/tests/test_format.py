@@ -57,7 +57,7 @@ def assert_bit_equal(a, b):
 
 
 def section_offset(data, name):
-    _, _, n, _ = tf.FILE_HEADER.unpack_from(data, 0)
+    n = tf.FILE_HEADER.unpack_from(data, 0)[2]
     pos = tf.FILE_HEADER.size
     for _ in range(n):
         raw, _, _, _, _, _, _, _, nbytes = tf.SECTION_HEADER.unpack_from(data, pos)
@@ -92,8 +92,9 @@ def test_round_trip_bit_exact(tmp_path):
 
 def test_layout(written):
     data = written.read_bytes()
-    magic, version, n, reserved = struct.unpack_from("<8sIIQ", data, 0)
-    assert magic == b"TILLSIM\0" and version == 1 and reserved == 0
+    magic, version, n, table, reserved = struct.unpack_from("<8sIIII", data, 0)
+    assert magic == b"TILLSIM\0" and version == 2 and reserved == 0
+    assert table == tf._table_crc(data, n)
     s = tf.read(written)
     assert n == len(s)
     off = section_offset(data, "grains/radius")
@@ -172,7 +173,7 @@ def test_unsupported_version(written):
     data = bytearray(written.read_bytes())
     struct.pack_into("<I", data, 8, 7)
     written.write_bytes(bytes(data))
-    expect_error(written, "unsupported format version 7", "reads version 1")
+    expect_error(written, "unsupported format version 7", "reads versions 1 to 2")
 
 
 def test_crc_mismatch_names_section(written):
@@ -213,9 +214,11 @@ def test_duplicate_and_bad_headers(written):
     off = section_offset(data, "material/E")
     data[off + 48] = 42  # dtype code
     written.write_bytes(bytes(data))
+    expect_error(written, "section table checksum mismatch")
+    written.write_bytes(bytes(tf._seal_table(data)))  # a header written so: the structural check names it
     expect_error(written, "section 'material/E'", "dtype code 42")
     data[off + 48] = 2   # f32: byte length no longer matches
-    written.write_bytes(bytes(data))
+    written.write_bytes(bytes(tf._seal_table(data)))
     expect_error(written, "section 'material/E'", "byte length")
 
 

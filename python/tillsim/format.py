@@ -1,7 +1,9 @@
-"""The tillsim binary format, version 1, on numpy (specification: docs/format.md).
+"""The tillsim binary format, version 2 (version 1 is still read), on numpy (specification:
+docs/format.md).
 
-A file is a 24-byte header followed by named sections, each a 96-byte header (name, dtype code,
-ndim, CRC32, shape[4], byte length) and a payload padded with zeros to a multiple of 8 bytes.
+A file is a 24-byte header (magic, version, section count, and from version 2 on the CRC32 of the
+section table) followed by named sections, each a 96-byte header (name, dtype code, ndim, CRC32 of
+the payload, shape[4], byte length) and a payload padded with zeros to a multiple of 8 bytes.
 Everything is little-endian.
 
     >>> import tillsim.format as tf
@@ -12,31 +14,35 @@ Everything is little-endian.
 ``read`` maps the file (``np.memmap``) and returns read-only views; copy an array
 (``np.array(a)``) before changing it in place.  Scalars are 0-d arrays.  Problems raise
 ``FormatError`` with a one-line message naming the file and, where there is one, the section.
+An unknown section whose name is one character away from a known one is reported with a
+``FormatWarning`` (most likely a misspelt or damaged name).
 
 This module and src/format.cpp are the only places that know the byte layout.
 """
 
 import os
 import struct
+import warnings
 import zlib
 
 import numpy as np
 
 __all__ = [
-    "FormatError", "read", "write", "MAGIC", "VERSION", "SUPPORTED_VERSIONS", "DTYPE_CODES", "SCHEMA",
+    "FormatError", "FormatWarning", "read", "write", "MAGIC", "VERSION", "SUPPORTED_VERSIONS", "DTYPE_CODES", "SCHEMA",
     "get_name", "name_array", "check_schema",
 ]
 
 MAGIC = b"TILLSIM\0"
-VERSION = 1                 # the version this module writes
-SUPPORTED_VERSIONS = (1,)   # versions it reads
-FILE_HEADER = struct.Struct("<8sIIQ")                  # magic, version, n_sections, reserved
+VERSION = 2                   # the version this module writes
+SUPPORTED_VERSIONS = (1, 2)   # versions it reads
+FILE_HEADER = struct.Struct("<8sIIII")                 # magic, version, n_sections, table CRC32 (v2), reserved
+TABLE_CRC_OFFSET = 16
 SECTION_HEADER = struct.Struct("<48sBBxxI4QQ")         # name, dtype, ndim, pad[2], crc32, shape[4], nbytes
 assert FILE_HEADER.size == 24 and SECTION_HEADER.size == 96
 MAX_DIMS = 4
 NAME_BYTES = 48
 
-# dtype code -> numpy dtype (little-endian).  0 and codes above 7 are invalid in version 1.
+# dtype code -> numpy dtype (little-endian).  0 and codes above 7 are invalid (versions 1 and 2).
 DTYPE_CODES = {
     1: np.dtype("<f8"), 2: np.dtype("<f4"), 3: np.dtype("<i4"), 4: np.dtype("<u4"),
     5: np.dtype("<i8"), 6: np.dtype("<u8"), 7: np.dtype("u1"),
@@ -132,7 +138,11 @@ FLAG_DRIVEN = 2
 
 
 class FormatError(ValueError):
-    """A file (or a dictionary to be written) that is not valid tillsim format v1."""
+    """A file (or a dictionary to be written) that is not a valid tillsim file."""
+
+
+class FormatWarning(UserWarning):
+    """A file that reads, but holds something most likely unintended (a near-miss section name)."""
 
 
 def _err(where, msg, section=None):
@@ -153,6 +163,62 @@ def _want_str(code, spec):
 
 def _valid_name(name):
     return 0 < len(name) < NAME_BYTES and all(0x21 <= ord(c) <= 0x7E for c in name)
+
+
+def _one_edit_apart(a, b):
+    """True when a and b differ by one substitution, insertion, deletion or swap of neighbours."""
+    if a == b or abs(len(a) - len(b)) > 1:
+        return False
+    s, l = (a, b) if len(a) <= len(b) else (b, a)
+    i = 0
+    while i < len(s) and s[i] == l[i]:
+        i += 1
+    if len(s) != len(l):
+        return s[i:] == l[i + 1:]
+    return s[i + 1:] == l[i + 1:] or (i + 1 < len(s) and s[i] == l[i + 1] and s[i + 1] == l[i]
+                                      and s[i + 2:] == l[i + 2:])
+
+
+def near_miss_name(name):
+    """The known section name one edit away from name (see _one_edit_apart), or None."""
+    if name in SCHEMA:
+        return None
+    return next((k for k in SCHEMA if _one_edit_apart(name, k)), None)
+
+
+def _warn_near_misses(names, where):
+    for name in names:
+        near = near_miss_name(name)
+        if near is not None:
+            warnings.warn(FormatWarning(f"{where}: warning: section '{name}' is unknown (tillsim skips it); it is one "
+                                        f"character away from '{near}' (a misspelt or damaged name?)"), stacklevel=3)
+
+
+def _table_crc(buf, n_sections):
+    """The section-table CRC32 of a version-2 image: the file header with its CRC field as zero,
+    then every section header in file order; None when the headers run past the end of buf."""
+    hdr = bytearray(bytes(buf[:FILE_HEADER.size]))
+    hdr[TABLE_CRC_OFFSET:TABLE_CRC_OFFSET + 4] = b"\0\0\0\0"
+    crc = zlib.crc32(bytes(hdr))
+    pos, size = FILE_HEADER.size, len(buf)
+    for _ in range(n_sections):
+        if size - pos < SECTION_HEADER.size:
+            return None
+        sh = bytes(buf[pos:pos + SECTION_HEADER.size])
+        crc = zlib.crc32(sh, crc)
+        nbytes = SECTION_HEADER.unpack(sh)[-1]
+        pos += SECTION_HEADER.size + nbytes + (-nbytes) % 8
+        if pos > size:
+            return None
+    return crc & 0xFFFFFFFF
+
+
+def _seal_table(data):
+    """Store the table CRC of a version-2 image (a bytearray) in its header: for tests and tools
+    that build deliberately odd files, never for repairing a damaged one."""
+    n = struct.unpack_from("<I", data, 12)[0]
+    struct.pack_into("<I", data, TABLE_CRC_OFFSET, _table_crc(data, n))
+    return data
 
 
 def check_schema(sections, where="<sections>", require=True):
@@ -231,10 +297,17 @@ def read(path, verify=True, check=True, mmap=True):
         raise _err(where, 'not a tillsim file (it does not start with the magic bytes "TILLSIM\\0")')
     if size < FILE_HEADER.size:
         raise _err(where, f"truncated: the file ends inside its {FILE_HEADER.size}-byte header ({size} bytes)")
-    _, version, n_sections, _ = FILE_HEADER.unpack_from(buf, 0)
+    _, version, n_sections, stored_table_crc, _ = FILE_HEADER.unpack_from(buf, 0)
     if version not in SUPPORTED_VERSIONS:
-        raise _err(where, f"unsupported format version {version} (this reader reads version "
-                          + ", ".join(str(v) for v in SUPPORTED_VERSIONS) + ")")
+        raise _err(where, f"unsupported format version {version} (this reader reads versions "
+                          f"{SUPPORTED_VERSIONS[0]} to {SUPPORTED_VERSIONS[-1]})")
+    if version >= 2:
+        # Checked before any header is interpreted, so that a damaged name, dtype, shape or length is
+        # named as such; a table running past the end of the file is left to the truncation checks.
+        crc = _table_crc(buf, n_sections)
+        if crc is not None and crc != stored_table_crc:
+            raise _err(where, f"section table checksum mismatch (stored CRC32 0x{stored_table_crc:08x}, computed "
+                              f"0x{crc:08x}): a section name, dtype, shape or length is damaged")
     pos = FILE_HEADER.size
     out = {}
     prev = None
@@ -252,7 +325,7 @@ def read(path, verify=True, check=True, mmap=True):
         if name in out:
             raise _err(where, "appears twice", name)
         if code not in DTYPE_CODES:
-            raise _err(where, f"unknown dtype code {code} (v1 knows 1..7)", name)
+            raise _err(where, f"unknown dtype code {code} (known: 1..7)", name)
         shape4 = (s0, s1, s2, s3)
         if ndim > MAX_DIMS:
             raise _err(where, f"has ndim {ndim} (at most {MAX_DIMS})", name)
@@ -272,6 +345,10 @@ def read(path, verify=True, check=True, mmap=True):
             raise _err(where, f"truncated: section '{name}' needs {nbytes} payload bytes (+{pad} padding) at "
                               f"offset {pos}, but the file has only {size} bytes")
         payload = buf[pos:pos + nbytes]
+        if version >= 2 and pad:
+            nonzero = np.flatnonzero(np.asarray(buf[pos + nbytes:pos + nbytes + pad]))
+            if len(nonzero):
+                raise _err(where, f"padding byte {int(nonzero[0])} is not zero: the file is damaged", name)
         if verify:
             got = zlib.crc32(payload) & 0xFFFFFFFF
             if got != crc:
@@ -289,6 +366,7 @@ def read(path, verify=True, check=True, mmap=True):
                           "(damaged header or appended data)")
     if check:
         check_schema(out, where)
+    _warn_near_misses(out, where)
     return out
 
 
@@ -348,19 +426,27 @@ def write(path, sections, check=True):
         arrays[name] = _as_array(name, value, where)
     if check:
         check_schema(arrays, where)
+    _warn_near_misses(arrays, where)
     order = [n for n in SCHEMA if n in arrays] + [n for n in arrays if n not in SCHEMA]
     tmp = where + ".tmp"
     try:
         with open(tmp, "wb") as f:
-            f.write(FILE_HEADER.pack(MAGIC, VERSION, len(order), 0))
+            payloads, headers = [], []
             for name in order:
                 a = arrays[name]
                 data = memoryview(a.reshape(-1)).cast("B") if a.size else b""
                 shape = list(a.shape) + [0] * (MAX_DIMS - a.ndim)
-                f.write(SECTION_HEADER.pack(name.encode("ascii"), _CODE_OF[a.dtype], a.ndim,
-                                            zlib.crc32(data) & 0xFFFFFFFF, *shape, a.nbytes))
+                headers.append(SECTION_HEADER.pack(name.encode("ascii"), _CODE_OF[a.dtype], a.ndim,
+                                                   zlib.crc32(data) & 0xFFFFFFFF, *shape, a.nbytes))
+                payloads.append(data)
+            table = zlib.crc32(FILE_HEADER.pack(MAGIC, VERSION, len(order), 0, 0))
+            for h in headers:
+                table = zlib.crc32(h, table)
+            f.write(FILE_HEADER.pack(MAGIC, VERSION, len(order), table & 0xFFFFFFFF, 0))
+            for h, data in zip(headers, payloads):
+                f.write(h)
                 f.write(data)
-                f.write(b"\0" * ((-a.nbytes) % 8))
+                f.write(b"\0" * ((-len(data) if data else 0) % 8))
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, where)

@@ -32,7 +32,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::fclose(f);
   try {
     const std::vector<tillsim::Section> sections = tillsim::read_sections(path);
-    const tillsim::State s = tillsim::read_state(path);
+    std::ostringstream warnings;  // near-miss section names: not a failure, and not worth the noise
+    const tillsim::State s = tillsim::read_state(path, warnings);
     std::ostringstream out;
     tillsim::print_info(s, path, out);
     (void)sections;

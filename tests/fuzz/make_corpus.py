@@ -1,8 +1,12 @@
-"""Writes the fuzz seed corpus (tests/fuzz/corpus/): two small valid files (grains with contact
-history; the fluid grid) and damaged variants of them. Run: /usr/bin/python3 tests/fuzz/make_corpus.py"""
+"""Writes the fuzz seed corpus (tests/fuzz/corpus/): two small valid files of the current version
+(grains with contact history; the fluid grid), the committed version-1 file (tests/fixtures/; a
+version-1 file has no section-table checksum, so mutations of its headers reach the header checks)
+and damaged variants of them. Run: /usr/bin/python3 tests/fuzz/make_corpus.py"""
 import os
+import shutil
 import struct
 import sys
+import warnings
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "python"))
@@ -43,10 +47,13 @@ def put(name, b):
 put("truncated_header.bin", data[:20])
 put("truncated_section.bin", data[: len(data) // 2])
 put("bad_magic.bin", b"XILLSIM\0" + data[8:])
-put("version_2.bin", data[:8] + struct.pack("<I", 2) + data[12:])
+put("version_3.bin", data[:8] + struct.pack("<I", 3) + data[12:])
+assert data.count(b"grains/velocity\0") == 1
+put("name_flipped.bin", data.replace(b"grains/velocity\0", b"grains/velocitx\0"))  # table checksum
+shutil.copyfile(os.path.join(HERE, "..", "fixtures", "format_v1_small.bin"), os.path.join(out, "valid_v1.bin"))
 put("many_sections.bin", data[:12] + struct.pack("<I", 0xFFFFFFFF) + data[16:])
 flip = bytearray(data)
-flip[len(flip) - 9] ^= 0xFF
+flip[data.index(b"grains/x\0") + 96 + 5] ^= 0xFF  # a payload byte: its section's CRC32
 put("bad_crc.bin", bytes(flip))
 put("trailing.bin", data + b"\0" * 8)
 # Valid CRCs but bad values: history pointing nowhere, a huge shape, a wrong dtype.
@@ -57,14 +64,16 @@ s2["history/partner"] = np.array([7, 0, 0xFFFFFFF5], dtype=np.uint32)
 s2["history/delta_t"] = np.zeros((3, 3))
 tf.write(os.path.join(out, "history_bad.bin"), s2, check=False)
 # material/E as f32: the writer converts known sections to their dtype, so write it under an unknown
-# name of the same length and rename it in the section header (the CRC covers the payload only).
+# name of the same length, rename it in the section header and store the new table checksum.
 s3 = {k: v for k, v in s.items() if k != "material/E"}
 s3["material/e"] = np.float32(1e8)
 f32 = os.path.join(out, "dtype_f32.bin")
-tf.write(f32, s3, check=False)
+with warnings.catch_warnings():  # material/e is one character from material/E, as intended
+    warnings.simplefilter("ignore", tf.FormatWarning)
+    tf.write(f32, s3, check=False)
 raw = open(f32, "rb").read()
 assert raw.count(b"material/e\0") == 1
-put("dtype_f32.bin", raw.replace(b"material/e\0", b"material/E\0"))
+put("dtype_f32.bin", bytes(tf._seal_table(bytearray(raw.replace(b"material/e\0", b"material/E\0")))))
 s4 = dict(s)
 s4["grains/radius"] = np.array([-1.0, np.nan, 0.0, 1e308])
 tf.write(os.path.join(out, "radius_bad.bin"), s4, check=False)
