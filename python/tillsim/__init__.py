@@ -1,7 +1,7 @@
 """tillsim: DEM simulation of water-saturated glacial till (Python side).
 
 Submodules:
-    tillsim.format   reader/writer of the binary format v1 (docs/format.md), on numpy
+    tillsim.format   reader/writer of the binary format (version 2, reads 1; docs/format.md), on numpy
     tillsim.builder  a minimal builder of input files (Simulation)
     tillsim.run      running the tillsim program (run, continue_run, RunError)
     tillsim.series   a run's snapshots as a lazy, memory-mapped series (Series)
