@@ -1,4 +1,6 @@
 """tillsim.builder: validation of every setter, placement without overlap, written sections."""
+import copy
+import inspect
 import math
 import os
 
@@ -158,7 +160,7 @@ def test_auto_dt_is_eps_sqrt_m_over_k():
     (lambda s: s.set_time(t_end=1, file_dt=0.1, dt_eps=2), "dt_eps"),
     (lambda s: s.set_profile([0.0, 0.0], [0, 1]), "y"),
     (lambda s: s.set_profile(list(range(65)), [0] * 65), "y"),
-    (lambda s: s.set_profile([0.0, 1.0], [0.0]), "vx"),
+    (lambda s: s.set_profile([0.0, 0.1], [0.0]), "vx"),
     (lambda s: s.set_stop(rate=0, hold_time=1), "rate"),
     (lambda s: s.set_stop(rate=1e-3, hold_time=-1), "hold_time"),
     (lambda s: s.set_max_contacts(0), "n"),
@@ -215,3 +217,154 @@ def test_lattice_reaches_dense_packings(n, length, periodic):
             assert np.all(x[:, a] >= 0) and np.all(x[:, a] < length[a])
         else:
             assert np.all(x[:, a] - r >= 0) and np.all(x[:, a] + r <= length[a])
+
+
+# ---- one validation rule for every parameter (tillsim/_checks.py) ------------------------------
+
+_TEMPLATES = {}
+
+
+def _sim_for(setter):
+    """A simulation in the state each setter expects: no domain for set_domain, a domain for
+    add_random_grains, a domain with 20 grains for the others (copies of one built once)."""
+    kind = {"set_domain": "bare", "add_random_grains": "domain"}.get(setter, "grains")
+    if kind not in _TEMPLATES:
+        sim = Simulation("checks")
+        if kind != "bare":
+            sim.set_domain(length=(0.2, 0.2, 0.3), periodic=(True, False))
+        if kind == "grains":
+            sim.add_random_grains(20, radius_mean=0.01, seed=1)
+        _TEMPLATES[kind] = sim
+    return copy.deepcopy(_TEMPLATES[kind])
+
+
+_REQUIRED = {"set_domain": dict(length=(0.2, 0.2, 0.3)), "add_random_grains": dict(n=10, radius_mean=0.01, seed=1),
+             "set_time": dict(t_end=1.0, file_dt=0.1), "set_fluid": dict(grid=(3, 3, 3)),
+             "set_stop": dict(rate=1e-3, hold_time=0.1), "set_profile": dict(y=[0.05, 0.1], vx=[0.0, 0.01]),
+             "fix_grains_below": dict(z=0.1), "drive_grains_above": dict(z=0.05), "set_max_contacts": dict(n=24),
+             "set_top_wall": dict(mode="stress", sigma0=1e3)}
+
+
+def _call(setter, **kw):
+    sim = _sim_for(setter)
+    return getattr(sim, setter)(**{**_REQUIRED.get(setter, {}), **kw}), sim
+
+
+# (setter, parameter, a valid value): every scalar number a setter takes.
+REAL_PARAMS = [
+    ("add_random_grains", "radius_mean", 0.01), ("add_random_grains", "radius_rel_std", 0.05),
+    ("set_material", "E", 7e8), ("set_material", "mu", 0.5), ("set_material", "rho_s", 2600.0),
+    ("set_material", "gamma_n", 0.0),
+    ("set_top_wall", "z", 0.29), ("set_top_wall", "mass", 1.0), ("set_top_wall", "sigma0", 1e3),
+    ("set_top_wall", "sigma_amp", 10.0), ("set_top_wall", "sigma_freq", 1.0), ("set_top_wall", "velocity", 0.0),
+    ("set_time", "t_end", 1.0), ("set_time", "file_dt", 0.1), ("set_time", "dt", 1e-6), ("set_time", "dt_eps", 0.07),
+    ("fix_grains_below", "z", 0.1), ("drive_grains_above", "z", 0.05),
+    ("set_stop", "rate", 1e-3), ("set_stop", "hold_time", 0.1),
+    ("set_fluid", "eta", 1e-3), ("set_fluid", "beta_f", 4.5e-10), ("set_fluid", "k_c", 1e-12),
+    ("set_fluid", "rho_f", 1000.0), ("set_fluid", "phi_min", 0.1), ("set_fluid", "phi_max", 0.9),
+    ("set_fluid", "p_top", 0.0), ("set_fluid", "p_top_amp", 0.0), ("set_fluid", "p_top_freq", 0.0),
+    ("set_fluid", "tolerance", 1e-8),
+]
+# (setter, parameter, a valid value, the largest value allowed): every integer a setter takes.
+INT_PARAMS = [
+    ("add_random_grains", "n", 10, 0xFFFFFFEF), ("add_random_grains", "seed", 1, 2**64 - 1),
+    ("add_random_grains", "max_attempts", 500, None), ("set_max_contacts", "n", 24, 256),
+    ("set_fluid", "max_iter", 10000, 2**31 - 1), ("set_fluid", "n_dem", 1, 2**31 - 1),
+    ("set_fluid", "max_unconverged", 10, 2**31 - 1),
+]
+# (setter, parameter, a valid value): sequences of numbers, checked entry by entry.
+VECTOR_PARAMS = [
+    ("set_domain", "length", (0.2, 0.2, 0.3)), ("set_domain", "origin", (0.0, 0.0, 0.0)),
+    ("set_gravity", "g", (0.0, 0.0, -9.81)), ("set_fluid", "gradient", (0.0, 0.0)),
+    ("set_fluid", "grid", (3, 3, 3)), ("add_random_grains", "z_range", (0.0, 0.3)),
+    ("set_profile", "y", [0.05, 0.1]), ("set_profile", "vx", [0.0, 0.01]),
+]
+# (setter, parameter): booleans.
+FLAG_PARAMS = [("set_domain", "periodic"), ("set_bottom_wall", "enabled")]
+
+
+def _expect_refused(setter, param, value, *pieces):
+    with pytest.raises(ValueError) as e:
+        _call(setter, **{param: value})
+    msg = str(e.value)
+    assert msg.startswith(param), msg
+    for p in pieces:
+        assert p in msg, (p, msg)
+    return msg
+
+
+@pytest.mark.parametrize("setter, param, good", REAL_PARAMS + [p[:3] for p in INT_PARAMS])
+def test_numbers_refuse_bools_strings_and_others(setter, param, good):
+    default = inspect.signature(getattr(Simulation, setter)).parameters[param].default
+    for bad in (True, False, np.bool_(True), "7e8", "1", b"1", None, [1.0], 1 + 2j):
+        if bad is None and default is None:  # None: "choose it for me"
+            continue
+        _expect_refused(setter, param, bad, repr(bad))
+
+
+@pytest.mark.parametrize("setter, param, good", REAL_PARAMS)
+def test_reals_accept_numpy_scalars_and_refuse_non_finite(setter, param, good):
+    for v in (np.float64(good), np.float32(good), np.array(good)):
+        _, sim = _call(setter, **{param: v})
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        _expect_refused(setter, param, bad, repr(bad))
+
+
+@pytest.mark.parametrize("setter, param, good, hi", INT_PARAMS)
+def test_integers_are_checked_against_their_range(setter, param, good, hi):
+    for v in (good, np.int64(good), np.uint32(good)):
+        _call(setter, **{param: v})
+    if hi is not None:
+        msg = _expect_refused(setter, param, hi + 1, repr(hi + 1), str(hi))
+        assert "integer" in msg
+    _expect_refused(setter, param, -1, "-1", "integer")
+    _expect_refused(setter, param, float(good), repr(float(good)), "integer")  # 3.0 is not an integer
+
+
+def test_fluid_integers_no_longer_wrap():
+    """max_iter=2**32+5 and n_dem=2**32+1 were written as 5 and 1 (the i32 of the file)."""
+    _expect_refused("set_fluid", "max_iter", 2**32 + 5, "4294967301", "2147483647", "i32", "fluid/max_iter")
+    _expect_refused("set_fluid", "n_dem", 2**32 + 1, "4294967297", "2147483647", "fluid/n_dem")
+    _expect_refused("set_fluid", "grid", (2**31, 3, 3), "grid[0]", "2147483648", "2147483647")
+
+
+@pytest.mark.parametrize("setter, param, good", VECTOR_PARAMS)
+def test_vectors_check_every_entry(setter, param, good):
+    _call(setter, **{param: tuple(np.float64(v) if isinstance(v, float) else np.int64(v) for v in good)})
+    bad = list(good)
+    bad[1] = True
+    _expect_refused(setter, param, bad, f"{param}[1]", "True")
+    bad[1] = "0.1"
+    _expect_refused(setter, param, bad, f"{param}[1]", "'0.1'")
+    _expect_refused(setter, param, "abc", repr("abc"))
+
+
+@pytest.mark.parametrize("setter, param", FLAG_PARAMS)
+def test_flags_refuse_numbers_and_strings(setter, param):
+    good = (True, False) if param == "periodic" else True
+    _call(setter, **{param: good})
+    for bad in ("yes", 2, 1.0, None):
+        v = (bad, False) if param == "periodic" else bad
+        _expect_refused(setter, param, v, repr(bad))
+
+
+@pytest.mark.parametrize("setter, param, bad, pieces", [
+    ("set_material", "E", 0.0, ("0.0", "> 0")),
+    ("set_material", "mu", -0.5, ("-0.5", ">= 0")),
+    ("set_time", "dt_eps", 2.0, ("2.0", "(0.0, 1.0]")),
+    ("set_fluid", "phi_max", 1.0, ("1.0", "(0.0, 1.0)")),
+    ("set_max_contacts", "n", 0, ("0", "1 .. 256")),
+    ("set_top_wall", "sigma_freq", -1.0, ("-1.0", ">= 0")),
+    ("set_profile", "y", [0.05, 0.05], ("y[1]", "0.05", "increasing")),
+    ("set_profile", "y", [0.05, 0.5], ("y[1]", "0.5", "[0.0, 0.2]")),      # outside the domain along y
+    ("set_profile", "y", [[0.05, 0.1]], ("1-D", "(1, 2)")),                # a 2-D y
+    ("set_profile", "y", list(np.linspace(0, 0.2, 65)), ("65", "1 .. 64")),
+    ("set_profile", "vx", [0.0], ("vx", "1", "2")),
+])
+def test_messages_name_the_parameter_the_value_and_the_range(setter, param, bad, pieces):
+    _expect_refused(setter, param, bad, *pieces)
+
+
+def test_profile_needs_the_domain():
+    with pytest.raises(ValueError, match="^y: call set_domain"):
+        Simulation("p").set_profile([0.0, 1.0], [0.0, 0.0])

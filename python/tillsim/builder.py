@@ -9,7 +9,9 @@
     sim.set_time(t_end=0.5, file_dt=0.05)
     sim.write()                       # -> input/settle.bin
 
-Every setter checks its arguments and raises ValueError naming the parameter.
+Every setter checks its arguments (tillsim/_checks.py: numbers are numbers, never bool or str;
+integers fit the dtype of their file section; ranges) and raises ValueError naming the parameter,
+the value and what is allowed.
 """
 
 import math
@@ -18,6 +20,7 @@ import re
 
 import numpy as np
 
+from . import _checks
 from . import format as _fmt
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9._-]{1,200}$")
@@ -26,44 +29,15 @@ FLAG_FIXED = _fmt.FLAG_FIXED
 FLAG_DRIVEN = _fmt.FLAG_DRIVEN
 
 
-def _finite(name, v):
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, not {v!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, not {x!r}")
-    return x
-
-
-def _positive(name, v):
-    x = _finite(name, v)
-    if not x > 0:
-        raise ValueError(f"{name} must be > 0, not {x!r}")
-    return x
-
-
-def _non_negative(name, v):
-    x = _finite(name, v)
-    if not x >= 0:
-        raise ValueError(f"{name} must be >= 0, not {x!r}")
-    return x
+# The argument checks (tillsim/_checks.py): every setter goes through them.
+_finite = _checks.real
+_positive = _checks.positive
+_non_negative = _checks.non_negative
+_bool = _checks.flag
 
 
 def _triple(name, v, check):
-    try:
-        t = tuple(v)
-    except TypeError:
-        raise ValueError(f"{name} must be a sequence of 3 numbers, not {v!r}") from None
-    if len(t) != 3:
-        raise ValueError(f"{name} must have 3 entries, not {len(t)}")
-    return tuple(check(f"{name}[{i}]", x) for i, x in enumerate(t))
-
-
-def _bool(name, v):
-    if isinstance(v, (bool, np.bool_)) or v in (0, 1):
-        return bool(v)
-    raise ValueError(f"{name} must be True or False, not {v!r}")
+    return _checks.reals(name, v, 3, check)
 
 
 class Simulation:
@@ -99,11 +73,9 @@ class Simulation:
         """Box [origin, origin + length] (m); periodic = (x, y)."""
         length = _triple("length", length, _positive)
         origin = _triple("origin", origin, _finite)
-        try:
-            px, py = periodic
-        except (TypeError, ValueError):
-            raise ValueError(f"periodic must be a pair (x, y) of booleans, not {periodic!r}") from None
-        periodic = (_bool("periodic[0]", px), _bool("periodic[1]", py))
+        periodic = _checks.flags("periodic", periodic, 2)
+        if len(self.profile_y):
+            _checks.points("y", self.profile_y, _fmt.MAX_PROFILE_POINTS, origin[1], origin[1] + length[1])
         if len(self.radius):
             raise ValueError("length: set the domain before adding grains")
         self.origin, self.length, self.periodic = origin, length, periodic
@@ -128,29 +100,23 @@ class Simulation:
         addition cannot go much beyond 0.3).  Raises ValueError naming n when the grains do not fit.
         """
         self._need_domain("add_random_grains")
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n must be a positive integer, not {n!r}")
-        n = int(n)
+        n = _checks.integer("n", n, 1, _fmt.WALL_PARTNER_BASE - 1 - len(self.radius))  # u32 grain ids
         r_mean = _positive("radius_mean", radius_mean)
         rel = _non_negative("radius_rel_std", radius_rel_std)
-        if distribution not in ("uniform", "lognormal"):
-            raise ValueError(f"distribution must be 'uniform' or 'lognormal', not {distribution!r}")
+        _checks.choice("distribution", distribution, ("uniform", "lognormal"))
+        _checks.choice("placement", placement, ("auto", "random", "lattice"))
+        max_attempts = _checks.integer("max_attempts", max_attempts, 1)
         if distribution == "uniform" and rel * math.sqrt(3.0) >= 1.0:
             raise ValueError(f"radius_rel_std must be < 1/sqrt(3) = 0.577 for a uniform distribution, not {rel}")
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (1 << 63))
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0 or seed >= 1 << 64:
-            raise ValueError(f"seed must be an integer in 0 .. 2**64-1, not {seed!r}")
-        seed = int(seed)
+        seed = _checks.integer("seed", seed, 0, section="meta/seed")
         o = np.array(self.origin, dtype=float)
         L = np.array(self.length, dtype=float)
         if z_range is None:
             z_lo, z_hi = o[2], o[2] + L[2]
         else:
-            try:
-                z_lo, z_hi = (_finite("z_range[0]", z_range[0]), _finite("z_range[1]", z_range[1]))
-            except (TypeError, IndexError):
-                raise ValueError(f"z_range must be a pair (z_min, z_max), not {z_range!r}") from None
+            z_lo, z_hi = _checks.reals("z_range", z_range, 2)
             if not (o[2] <= z_lo < z_hi <= o[2] + L[2]):
                 raise ValueError(f"z_range must satisfy {o[2]} <= z_min < z_max <= {o[2] + L[2]} (the domain), "
                                  f"not {z_range!r}")
@@ -332,8 +298,7 @@ class Simulation:
     def set_top_wall(self, mode="none", z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0):
         """Top wall: 'none', 'fixed', 'stress' (sigma0 + sigma_amp sin(2 pi sigma_freq t), Pa, integrated
         with its mass in kg) or 'velocity' (m/s).  z defaults to just above the highest grain when written."""
-        if mode not in TOP_WALL_MODES:
-            raise ValueError(f"mode must be one of {', '.join(TOP_WALL_MODES)}, not {mode!r}")
+        _checks.choice("mode", mode, tuple(TOP_WALL_MODES))
         zz = None if z is None else _finite("z", z)
         if zz is not None and self.origin is not None and not zz > self.origin[2]:
             raise ValueError(f"z must be above the domain bottom {self.origin[2]}, not {zz}")
@@ -350,25 +315,17 @@ class Simulation:
         self.t_end = _positive("t_end", t_end)
         self.file_dt = _positive("file_dt", file_dt)
         self.dt = None if dt is None else _positive("dt", dt)
-        self.dt_eps = _positive("dt_eps", dt_eps)
-        if self.dt_eps > 1:
-            raise ValueError(f"dt_eps must be <= 1 (about 0.07 is usual), not {self.dt_eps}")
+        self.dt_eps = _checks.real("dt_eps", dt_eps, 0.0, 1.0, lo_open=True)  # about 0.07 is usual
         return self
 
     def set_profile(self, y, vx):
         """Piecewise-linear v_x(y) (m, m/s) imposed on DRIVEN grains; y strictly increasing."""
-        ya = np.asarray(y, dtype=float).reshape(-1) if np.ndim(y) else None
-        va = np.asarray(vx, dtype=float).reshape(-1) if np.ndim(vx) else None
-        if ya is None or not 1 <= len(ya) <= _fmt.MAX_PROFILE_POINTS:
-            raise ValueError(f"y must be a sequence of 1..{_fmt.MAX_PROFILE_POINTS} points")
-        if va is None or len(va) != len(ya):
-            raise ValueError(f"vx must have as many points as y ({len(ya)})")
-        if not np.all(np.isfinite(ya)):
-            raise ValueError("y must be finite")
-        if not np.all(np.isfinite(va)):
-            raise ValueError("vx must be finite")
-        if np.any(np.diff(ya) <= 0):
-            raise ValueError("y must be strictly increasing")
+        self._need_domain("y")
+        y_lo, y_hi = self.origin[1], self.origin[1] + self.length[1]
+        ya = _checks.points("y", y, _fmt.MAX_PROFILE_POINTS, y_lo, y_hi, increasing=True)
+        va = _checks.points("vx", vx, _fmt.MAX_PROFILE_POINTS)
+        if len(va) != len(ya):
+            raise ValueError(f"vx must have {len(ya)} points (as many as y), not {len(va)}")
         self.profile_y, self.profile_vx = ya, va
         return self
 
@@ -398,9 +355,7 @@ class Simulation:
     def set_max_contacts(self, n):
         """History slots per grain (1..256): each step a grain's contacts of the step before and its
         new ones must fit together, else the run stops with the contact overflow error."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 256:
-            raise ValueError(f"n must be an integer in 1..256, not {n!r}")
-        self.max_contacts = int(n)
+        self.max_contacts = _checks.integer("n", n, 1, 256, section="params/max_contacts")
         return self
 
     # ---- pore-pressure grid ---------------------------------------------------------------------
@@ -424,39 +379,23 @@ class Simulation:
         Chebyshev's row-sum bound of it is loose; `tillsim info` prints both estimates).
         """
         solvers = {"jacobi": 0, "chebyshev": 1}
-        if solver not in solvers:
-            raise ValueError(f"solver must be 'jacobi' or 'chebyshev', not {solver!r}")
-        try:
-            g = tuple(grid)
-        except TypeError:
-            raise ValueError(f"grid must be (nx, ny, nz), not {grid!r}") from None
-        if len(g) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 3 for v in g):
-            raise ValueError(f"grid must be three integers >= 3 (cells along x, y, z), not {grid!r}")
-        f = dict(grid=tuple(int(v) for v in g), eta=_positive("eta", eta), beta_f=_positive("beta_f", beta_f),
+        _checks.choice("solver", solver, tuple(solvers))
+        f = dict(grid=_checks.integers("grid", grid, 3, 3, section="fluid/grid"),  # cells along x, y, z
+                 eta=_positive("eta", eta), beta_f=_positive("beta_f", beta_f),
                  k_c=_positive("k_c", k_c), rho_f=_non_negative("rho_f", rho_f),
-                 phi_min=_positive("phi_min", phi_min), phi_max=_positive("phi_max", phi_max),
+                 phi_min=_checks.real("phi_min", phi_min, 0.0, 1.0, True, True),
+                 phi_max=_checks.real("phi_max", phi_max, 0.0, 1.0, True, True),
                  p_top=_finite("p_top", p_top), p_top_amp=_finite("p_top_amp", p_top_amp),
                  p_top_freq=_finite("p_top_freq", p_top_freq), tolerance=_positive("tolerance", tolerance))
-        if not f["phi_min"] < f["phi_max"] < 1:
+        if not f["phi_min"] < f["phi_max"]:
             raise ValueError(f"phi_max must satisfy phi_min < phi_max < 1, not phi_min = {phi_min}, phi_max = {phi_max}")
-        try:
-            gx, gy = gradient
-        except (TypeError, ValueError):
-            raise ValueError(f"gradient must be a pair (dp/dx, dp/dy) in Pa/m, not {gradient!r}") from None
-        f["gradient"] = (_finite("gradient[0]", gx), _finite("gradient[1]", gy))
+        f["gradient"] = _checks.reals("gradient", gradient, 2)  # (dp/dx, dp/dy), Pa/m
         for name, v in (("max_iter", max_iter), ("n_dem", n_dem), ("max_unconverged", max_unconverged)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, not {v!r}")
-            f[name] = int(v)
+            f[name] = _checks.integer(name, v, 1, section="fluid/" + name)
         codes = {"no-flow": 0, "fixed-pressure": 1}
-        try:
-            bx, by = side_bc
-        except (TypeError, ValueError):
-            raise ValueError(f"side_bc must be a pair of 'no-flow'/'fixed-pressure', not {side_bc!r}") from None
-        for i, b in enumerate((bx, by)):
-            if b not in codes:
-                raise ValueError(f"side_bc[{i}] must be 'no-flow' or 'fixed-pressure', not {b!r}")
-        f["side_bc"] = (codes[bx], codes[by])
+        if isinstance(side_bc, str) or np.ndim(side_bc) != 1 or len(side_bc) != 2:
+            raise ValueError(f"side_bc must be a pair of 'no-flow'/'fixed-pressure', not {side_bc!r}")
+        f["side_bc"] = tuple(codes[_checks.choice(f"side_bc[{i}]", b, tuple(codes))] for i, b in enumerate(side_bc))
         f["solver"] = solvers[solver]
         shape = (f["grid"][2], f["grid"][1], f["grid"][0])
 
