@@ -442,6 +442,12 @@ void decode_fluid(const Decoder& dec, State& st, uint64_t n_grains) {
   FluidParams& f = st.params.fluid;
   const std::string& path = dec.path();
   dec.i32("fluid/enabled", f.enabled, false);
+  // Without fluid/enabled the fluid is off, and the grid and its fields would be dropped unread.
+  if (!dec.find("fluid/enabled", false))
+    for (const char* name : {"fluid/grid", "fluid/pressure", "fluid/porosity"})
+      if (dec.find(name, false))
+        input_error(path, std::string("section 'fluid/enabled' is missing, but the file holds '") + name +
+                              "' (add fluid/enabled: 1 runs the fluid, 0 leaves it off)");
   if (const Section* s = dec.find("fluid/grid", f.enabled != 0)) {
     dec.expect(*s, DType::kI32, {3});
     int32_t v[3];

@@ -24,15 +24,16 @@ include(GoogleTest)
 # cores they oversubscribe. Tests that need several threads set them themselves.
 set(TILLSIM_TEST_OMP_THREADS "1" CACHE STRING "OMP_NUM_THREADS of each test process")
 
-# tillsim_add_test(name [LABEL label] [GPU_CASES filter]): tests/name.cpp linked to the engine,
-# cases registered with ctest. PRE_TEST discovery lists the cases when ctest runs, so building never
-# runs a test binary. LABEL labels every case of the binary; GPU_CASES (a --gtest_filter pattern)
-# picks the cases that run on the CUDA backend, which get the label "gpu-backend".
+# tillsim_add_test(name [LABEL label] [GPU_CASES filter] [SOAK_CASES filter]): tests/name.cpp linked
+# to the engine, cases registered with ctest. PRE_TEST discovery lists the cases when ctest runs, so
+# building never runs a test binary. LABEL labels every case of the binary; GPU_CASES (a
+# --gtest_filter pattern) picks the cases that run on the CUDA backend, which get the label
+# "gpu-backend"; SOAK_CASES picks long cases, labelled "soak" (the CI presets leave them out).
 # GPU labels: "gpu" for the binaries that test the CUDA backend only (they skip without a GPU),
 # "gpu-backend" for the CUDA cases of the suites that run every backend. `ctest -L gpu` (a regular
 # expression) runs both, `ctest -L '^gpu$'` the GPU-only binaries, `ctest -LE gpu` the CPU cases.
 function(tillsim_add_test name)
-  cmake_parse_arguments(arg "" "LABEL;GPU_CASES" "" ${ARGN})
+  cmake_parse_arguments(arg "" "LABEL;GPU_CASES;SOAK_CASES" "" ${ARGN})
   add_executable(${name} ${name}.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE tillsim_core GTest::gtest_main)
@@ -41,6 +42,9 @@ function(tillsim_add_test name)
   if(arg_GPU_CASES)  # the CUDA cases labelled, the others not
     gtest_discover_tests(${discover} TEST_FILTER "${arg_GPU_CASES}" PROPERTIES ${props} LABELS gpu-backend)
     gtest_discover_tests(${discover} TEST_FILTER "-${arg_GPU_CASES}" PROPERTIES ${props})
+  elseif(arg_SOAK_CASES)
+    gtest_discover_tests(${discover} TEST_FILTER "${arg_SOAK_CASES}" PROPERTIES ${props} LABELS soak TIMEOUT 7200)
+    gtest_discover_tests(${discover} TEST_FILTER "-${arg_SOAK_CASES}" PROPERTIES ${props})
   else()
     if(arg_LABEL)
       list(APPEND props LABELS "${arg_LABEL}")
@@ -74,6 +78,12 @@ tillsim_add_test(test_format_versions)
 target_compile_definitions(test_format_versions PRIVATE TILLSIM_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                         TILLSIM_BIN="$<TARGET_FILE:tillsim>")
 add_dependencies(test_format_versions tillsim)
+# The reader's mutation corpus: `tillsim info` on many damaged variants of a valid file (a few
+# seconds in CI; FormatMutationsSoak.* many more, label "soak": ctest -L soak).
+tillsim_add_test(test_format_mutations SOAK_CASES "FormatMutationsSoak.*")
+target_compile_definitions(test_format_mutations PRIVATE TILLSIM_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+                                                         TILLSIM_BIN="$<TARGET_FILE:tillsim>")
+add_dependencies(test_format_mutations tillsim)
 
 # format_roundtrip_tool IN OUT (read_state + write_state) for the C++ <-> Python round trip;
 # python/tests/test_format.py finds it through TILLSIM_FORMAT_TOOL.

@@ -559,6 +559,16 @@ TEST_F(FormatSections, ProfileLengthsDiffer) {
   expect_error({"section 'profile/vx'"});
 }
 
+// Without fluid/enabled the fluid would be off and the file's other fluid sections dropped unread.
+TEST(FormatFluidSections, FluidSectionsWithoutEnabledAreRefused) {
+  auto secs = state_to_sections(state_with_every_section());
+  drop_section(secs, "fluid/enabled");
+  const std::string path = temp_path("fluid_no_enabled.bin");
+  write_sections(secs, path);
+  expect_read_error(path, {"section 'fluid/enabled' is missing", "'fluid/grid'"});
+  std::remove(path.c_str());
+}
+
 TEST_F(FormatSections, DuplicateSection) {
   secs.push_back(*find_section(secs, "material/mu"));
   expect_error({"section 'material/mu'", "appears twice"});
