@@ -1,5 +1,6 @@
 // tillsim binary format (version 2; version 1 read): section I/O (read_sections/write_sections) and
-// the State <-> sections mapping. The byte layout is specified in docs/format.md; python/tillsim/format.py mirrors it.
+// the State <-> sections mapping. The byte layout is specified in docs/format.md;
+// python/tillsim/format.py mirrors it.
 #include "tillsim/format.h"
 
 #include <fcntl.h>

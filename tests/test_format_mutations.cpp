@@ -46,22 +46,11 @@ namespace {
 
 using Bytes = std::vector<unsigned char>;
 
-// Mutations that today end in exit 0 with a changed state because a value rule is missing from
-// validate_state (src/validate.cpp, being extended separately). Each is expected to fail, with its
-// reason; when validation refuses it, the test says so and the entry must go.
+// Mutations expected to fail, each with its reason: for a case that a value rule of validate_state
+// (src/validate.cpp) does not catch yet. None today: every non-finite value of the corpus is
+// refused. A listed case that passes is reported, so that the entry goes once it is fixed.
 const std::map<std::string, std::string>& known_gaps() {
-  static const std::map<std::string, std::string> gaps = [] {
-    std::map<std::string, std::string> g;
-    const char* non_finite_reason = "validate_state does not check this value for finiteness";
-    for (const char* s : std::initializer_list<const char*>{} /*{"walls/top/vz", "walls/top/force", "walls/top/sigma0", "walls/top/sigma_amp",
-                          "walls/top/sigma_freq", "walls/top/velocity", "stop/rate", "stop/hold_time",
-                          "stop/below_since", "gravity", "fluid/p_top", "fluid/p_top_amp", "fluid/p_top_freq",
-                          "fluid/gradient", "fluid/dphi_dt", "fluid/permeability", "fluid/velocity",
-                          "fluid/pressure", "fluid/porosity", "fluid/grain_force", "grains/angular_position",
-                          "grains/force", "grains/torque", "history/delta_t", "profile/vx", "material/gamma_n"}*/)
-      for (const char* v : {"nan", "inf", "-inf"}) g[std::string("nonfinite:") + s + ":" + v] = non_finite_reason;
-    return g;
-  }();
+  static const std::map<std::string, std::string> gaps;
   return gaps;
 }
 
@@ -175,7 +164,8 @@ class Corpus {
     size_t off = kFileHeaderBytes;
     for (const Section& s : sections_) {
       for (size_t cut : {off, off + 50, off + kSectionHeaderBytes + 1})
-        if (cut < base_.size()) out.push_back({"truncate:" + std::to_string(cut), Bytes(base_.begin(), base_.begin() + long(cut)), ""});
+        if (cut < base_.size())
+          out.push_back({"truncate:" + std::to_string(cut), Bytes(base_.begin(), base_.begin() + long(cut)), ""});
       off += kSectionHeaderBytes + (s.data.size() + 7) / 8 * 8;
     }
     for (size_t cut : {size_t(0), size_t(7), size_t(23), base_.size() - 1})
@@ -219,9 +209,14 @@ class Corpus {
       std::vector<Section> secs = sections_;
       Section& s = secs[k];
       const size_t isz = dtype_size(s.dtype);
-      if (isz == 8) s.dtype = s.dtype == DType::kF64 ? DType::kI64 : DType::kF64;
-      else if (isz == 4) s.dtype = s.dtype == DType::kI32 ? DType::kU32 : DType::kI32;
-      else if (s.ndim == 1) { s.dtype = DType::kI32; s.data.resize(s.data.size() * 4); }
+      if (isz == 8)
+        s.dtype = s.dtype == DType::kF64 ? DType::kI64 : DType::kF64;
+      else if (isz == 4)
+        s.dtype = s.dtype == DType::kI32 ? DType::kU32 : DType::kI32;
+      else if (s.ndim == 1) {
+        s.dtype = DType::kI32;
+        s.data.resize(s.data.size() * 4);
+      }
       out.push_back(written("retype:" + s.name, secs));
     }
   }
@@ -321,8 +316,8 @@ void run_corpus(size_t n, size_t n_program, uint64_t seed) {
                              << " no longer holds): remove it from known_gaps()";
     }
   }
-  std::cout << "[ mutations ] " << ms.size() << " files (" << std::min(n, n_program) << " through the program): "
-            << t.refused << " refused, " << t.unchanged << " read unchanged, " << gaps_seen
+  std::cout << "[ mutations ] " << ms.size() << " files (" << std::min(n, n_program)
+            << " through the program): " << t.refused << " refused, " << t.unchanged << " read unchanged, " << gaps_seen
             << " known gaps (expected to fail)\n";
 }
 

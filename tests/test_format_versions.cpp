@@ -150,8 +150,7 @@ TEST(FormatVersion2, EveryOneBitChangeIsRefused) {
     try {
       (void)read_sections(path);
       if (accepted++ < 10) ADD_FAILURE() << "a change of byte " << off << " was accepted";
-    } catch (const InputError&) {
-    }
+    } catch (const InputError&) {}
   }
   EXPECT_EQ(accepted, 0);
 }
@@ -217,8 +216,9 @@ TEST(FormatVersion2, UnknownSectionsAreSkippedAndNearMissesWarned) {
   std::ostringstream warn;
   EXPECT_NO_THROW((void)read_state(path, warn));
   EXPECT_EQ(warn.str(),
-            path + ": warning: section 'material/mv' is unknown and was skipped; it is one character away from "
-                   "'material/mu' (a misspelt or damaged name?)\n");
+            path +
+                ": warning: section 'material/mv' is unknown and was skipped; it is one character away from "
+                "'material/mu' (a misspelt or damaged name?)\n");
 }
 
 // --------------------------------------------------------------------------------------------

@@ -67,15 +67,16 @@ def non_negative(name, value):
     return real(name, value, lo=0.0)
 
 
-def integer(name, value, lo, hi=None, section=None):
-    """An integer in lo .. hi; with section, also within the range of that file section's dtype."""
-    where = ""
+def integer(name, value, lo, hi=None, section=None, note=None):
+    """An integer in lo .. hi; with section, also within the range of that file section's dtype.
+    note: why the range is what it is (put in the message)."""
+    where = f" ({note})" if note else ""
     if section is not None:
         dt = _fmt.DTYPE_CODES[_fmt.SCHEMA[section][0]]
         info = np.iinfo(dt)
         hi = int(info.max) if hi is None else min(hi, int(info.max))
         lo = max(lo, int(info.min))
-        where = f" (stored as {_fmt._DTYPE_NAME[_fmt.SCHEMA[section][0]]} in '{section}')"
+        where += f" (stored as {_fmt._DTYPE_NAME[_fmt.SCHEMA[section][0]]} in '{section}')"
     rule = f"{lo} .. {hi}" if hi is not None else f">= {lo}"
     x = _scalar(value)
     if not isinstance(x, int):

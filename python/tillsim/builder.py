@@ -100,7 +100,8 @@ class Simulation:
         addition cannot go much beyond 0.3).  Raises ValueError naming n when the grains do not fit.
         """
         self._need_domain("add_random_grains")
-        n = _checks.integer("n", n, 1, _fmt.WALL_PARTNER_BASE - 1 - len(self.radius))  # u32 grain ids
+        n = _checks.integer("n", n, 1, _fmt.WALL_PARTNER_BASE - 1 - len(self.radius),
+                            note=f"fewer than {_fmt.WALL_PARTNER_BASE} grains in all: 32-bit grain ids")
         r_mean = _positive("radius_mean", radius_mean)
         rel = _non_negative("radius_rel_std", radius_rel_std)
         _checks.choice("distribution", distribution, ("uniform", "lognormal"))
