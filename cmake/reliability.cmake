@@ -4,6 +4,9 @@
 #                 compiler with -fsanitize=fuzzer, i.e. clang; refused with a message otherwise).
 option(TILLSIM_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(TILLSIM_FUZZ "Build the libFuzzer harness of the file reader (clang)" OFF)
+# Long test cases (label "soak", e.g. FormatMutationsSoak.*: tens of minutes) are registered only on
+# request, so that a plain `ctest` stays short; run them with ctest -L soak.
+option(TILLSIM_SOAK_TESTS "Register the soak test cases (ctest label soak)" OFF)
 set(TILLSIM_FUZZ_SECONDS "45" CACHE STRING "Length of the bounded fuzz run of the test suite, s")
 
 if(TILLSIM_SANITIZE)

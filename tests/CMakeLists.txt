@@ -28,7 +28,8 @@ set(TILLSIM_TEST_OMP_THREADS "1" CACHE STRING "OMP_NUM_THREADS of each test proc
 # to the engine, cases registered with ctest. PRE_TEST discovery lists the cases when ctest runs, so
 # building never runs a test binary. LABEL labels every case of the binary; GPU_CASES (a
 # --gtest_filter pattern) picks the cases that run on the CUDA backend, which get the label
-# "gpu-backend"; SOAK_CASES picks long cases, labelled "soak" (the CI presets leave them out).
+# "gpu-backend"; SOAK_CASES picks long cases, registered only with TILLSIM_SOAK_TESTS=ON and
+# labelled "soak" (the test presets leave that label out).
 # GPU labels: "gpu" for the binaries that test the CUDA backend only (they skip without a GPU),
 # "gpu-backend" for the CUDA cases of the suites that run every backend. `ctest -L gpu` (a regular
 # expression) runs both, `ctest -L '^gpu$'` the GPU-only binaries, `ctest -LE gpu` the CPU cases.
@@ -43,7 +44,9 @@ function(tillsim_add_test name)
     gtest_discover_tests(${discover} TEST_FILTER "${arg_GPU_CASES}" PROPERTIES ${props} LABELS gpu-backend)
     gtest_discover_tests(${discover} TEST_FILTER "-${arg_GPU_CASES}" PROPERTIES ${props})
   elseif(arg_SOAK_CASES)
-    gtest_discover_tests(${discover} TEST_FILTER "${arg_SOAK_CASES}" PROPERTIES ${props} LABELS soak TIMEOUT 7200)
+    if(TILLSIM_SOAK_TESTS)
+      gtest_discover_tests(${discover} TEST_FILTER "${arg_SOAK_CASES}" PROPERTIES ${props} LABELS soak TIMEOUT 7200)
+    endif()
     gtest_discover_tests(${discover} TEST_FILTER "-${arg_SOAK_CASES}" PROPERTIES ${props})
   else()
     if(arg_LABEL)
@@ -79,7 +82,7 @@ target_compile_definitions(test_format_versions PRIVATE TILLSIM_FIXTURE_DIR="${C
                                                         TILLSIM_BIN="$<TARGET_FILE:tillsim>")
 add_dependencies(test_format_versions tillsim)
 # The reader's mutation corpus: `tillsim info` on many damaged variants of a valid file (a few
-# seconds in CI; FormatMutationsSoak.* many more, label "soak": ctest -L soak).
+# seconds in CI; FormatMutationsSoak.* many more: -DTILLSIM_SOAK_TESTS=ON, then ctest -L soak).
 tillsim_add_test(test_format_mutations SOAK_CASES "FormatMutationsSoak.*")
 target_compile_definitions(test_format_mutations PRIVATE TILLSIM_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                          TILLSIM_BIN="$<TARGET_FILE:tillsim>")

@@ -1,14 +1,16 @@
 // A mutation corpus for the reader: a valid small file (the committed version-1 fixture, rewritten
 // as version 2) is changed in N deterministic ways, and `tillsim info` on each must either exit 0
 // with the state unchanged, or exit 2 with one line on stderr naming the file. Never a crash,
-// another exit code or a silently changed state. FormatMutations.Bounded runs in CI (a few
-// seconds); FormatMutationsSoak.Many runs many more behind the ctest label "soak".
+// another exit code or a silently changed state. FormatMutations.Bounded (CI, a few seconds) takes
+// 1200 mutations, every kind in turn, and runs the program on the first 60 and the same calls
+// (read_state, print_info) in this process on the rest; FormatMutationsSoak.Many runs the program
+// on 30000 (configure with -DTILLSIM_SOAK_TESTS=ON, then ctest -L soak).
 //
-// Kinds: one-bit flips anywhere (every byte of the file header and of the section table, random
-// payload bytes); truncations; header fields (version, section count, table checksum, reserved);
-// and, with every checksum recomputed (written by write_sections), non-finite values in each f64
-// section, each section removed, and each section retyped. A removed section takes its documented
-// default; nothing else may change.
+// Kinds: one-bit flips (every byte of the file header, every third byte of each section header,
+// random bytes anywhere); truncations; header fields (version, section count, table checksum,
+// reserved; with and without a recomputed table checksum); and, with every checksum recomputed
+// (written by write_sections), non-finite values in each f64 section, each section removed, and
+// each section retyped. A removed section takes its documented default; nothing else may change.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
