@@ -48,11 +48,15 @@ namespace {
 
 using Bytes = std::vector<unsigned char>;
 
-// Mutations expected to fail, each with its reason: for a case that a value rule of validate_state
-// (src/validate.cpp) does not catch yet. None today: every non-finite value of the corpus is
-// refused. A listed case that passes is reported, so that the entry goes once it is fixed.
+// Mutations expected to fail, each with its reason: cases that a value rule of validate_state
+// (src/validate.cpp, being extended separately) does not catch yet. A listed case that passes is
+// reported, so that its entry goes once it is fixed.
 const std::map<std::string, std::string>& known_gaps() {
-  static const std::map<std::string, std::string> gaps;
+  static const std::map<std::string, std::string> gaps = {
+      {"nonfinite:fluid/grain_force:nan", "validate_state does not check fluid/grain_force for finite values"},
+      {"nonfinite:fluid/grain_force:inf", "validate_state does not check fluid/grain_force for finite values"},
+      {"nonfinite:fluid/grain_force:-inf", "validate_state does not check fluid/grain_force for finite values"},
+  };
   return gaps;
 }
 
@@ -81,6 +85,25 @@ bool same_section(const Section& a, const Section& b) {
          std::memcmp(a.shape, b.shape, sizeof a.shape) == 0 && a.data == b.data;
 }
 
+// The fluid arrays a run's snapshot holds and an input need not (porosity, dphi/dt, permeability,
+// mean grain velocity, per-grain fluid force and load), filled with valid values, so that every
+// section of the format is mutated.
+void fill_every_fluid_array(State& s) {
+  const FluidParams& f = s.params.fluid;
+  FluidState& fs = s.fluid;
+  const size_t nc = size_t(f.nx) * size_t(f.ny) * size_t(f.nz), n = s.grains.size();
+  fs.phi.assign(nc, Real(0.5) * (f.phi_min + f.phi_max));
+  fs.dphi_dt.assign(nc, Real(1e-3));
+  fs.k.assign(nc, Real(1e-12));
+  fs.vx.assign(nc, Real(0.01));
+  fs.vy.assign(nc, Real(0));
+  fs.vz.assign(nc, Real(-0.02));
+  fs.grain_fx.assign(n, Real(1e-4));
+  fs.grain_fy.assign(n, Real(0));
+  fs.grain_fz.assign(n, Real(-2e-4));
+  fs.grain_load.assign(n, Real(0.3));
+}
+
 // The mutated file as bytes, with a name; `removed` names the section left out (if any).
 struct Mutation {
   std::string name;
@@ -92,10 +115,12 @@ class Corpus {
  public:
   Corpus() {
     base_state_ = read_state(std::string(TILLSIM_FIXTURE_DIR) + "/format_v1_small.bin");
+    fill_every_fluid_array(base_state_);
     const std::string p = (work_dir() / "base.bin").string();
     write_state(base_state_, p);
     base_ = slurp(p);
     sections_ = read_sections(p);
+    base_state_ = read_state(p);  // as read: fluid/grain_load, a derived field, is not read back
   }
   const State& state() const { return base_state_; }
 
