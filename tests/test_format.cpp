@@ -120,7 +120,7 @@ State random_state(size_t n, uint64_t seed) {
     g.x[i] = o.x + L.x * Real(u(rng));
     g.y[i] = o.y + L.y * Real(u(rng));
     g.z[i] = o.z + L.z * Real(u(rng));
-    g.radius[i] = Real(0.005 + 0.01 * u(rng));
+    g.radius[i] = Real(0.0005 + 0.001 * u(rng));  // small: random places overlap little (a valid snapshot)
     for (auto* a :
          {&g.vx, &g.vy, &g.vz, &g.wx, &g.wy, &g.wz, &g.ax, &g.ay, &g.az, &g.fx, &g.fy, &g.fz, &g.tx, &g.ty, &g.tz})
       (*a)[i] = any();

@@ -52,11 +52,7 @@ using Bytes = std::vector<unsigned char>;
 // (src/validate.cpp, being extended separately) does not catch yet. A listed case that passes is
 // reported, so that its entry goes once it is fixed.
 const std::map<std::string, std::string>& known_gaps() {
-  static const std::map<std::string, std::string> gaps = {
-      {"nonfinite:fluid/grain_force:nan", "validate_state does not check fluid/grain_force for finite values"},
-      {"nonfinite:fluid/grain_force:inf", "validate_state does not check fluid/grain_force for finite values"},
-      {"nonfinite:fluid/grain_force:-inf", "validate_state does not check fluid/grain_force for finite values"},
-  };
+  static const std::map<std::string, std::string> gaps = {};  // none known
   return gaps;
 }
 

@@ -13,10 +13,12 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "format_image.h"
 #include "test_support.h"
 #include "tillsim/format.h"
 
@@ -220,21 +222,23 @@ TEST(InputContract, AllocationFailureNamesTheFile) {
   write_sections(secs, p.string());
   const uint64_t big = uint64_t(256) << 20;
   {
-    std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+    std::ifstream in(p, std::ios::binary);
+    std::vector<unsigned char> b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    in.close();
     uint32_t n = 0;
-    f.seekg(12);
-    f.read(reinterpret_cast<char*>(&n), 4);
+    std::memcpy(&n, b.data() + 12, 4);
     ++n;
-    f.seekp(12);
-    f.write(reinterpret_cast<const char*>(&n), 4);
+    std::memcpy(b.data() + 12, &n, 4);
     unsigned char sh[96] = {};
     std::memcpy(sh, "zz/big", 6);
     sh[48] = 7;  // u8
     sh[49] = 1;
     std::memcpy(sh + 56, &big, 8);
     std::memcpy(sh + 88, &big, 8);
-    f.seekp(0, std::ios::end);
-    f.write(reinterpret_cast<const char*>(sh), sizeof sh);
+    b.insert(b.end(), sh, sh + sizeof sh);
+    test::seal_table(b);  // a well-formed table: the size, not damage, is the problem
+    std::ofstream out(p, std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
   }
   fs::resize_file(p, fs::file_size(p) + big);  // zeros, without writing them
   for (const std::string& args : {"info " + q(p.string()), run_args(p.string(), "big")}) {
