@@ -315,9 +315,9 @@ def test_unknown_empty_section_of_absurd_shape(written, shape):
     """An unknown section with no payload but a shape numpy cannot hold: a FormatError naming the
     file and the section, not numpy's ValueError."""
     data = bytearray(written.read_bytes())
-    _, _, n, _ = tf.FILE_HEADER.unpack_from(data, 0)
+    n = tf.FILE_HEADER.unpack_from(data, 0)[2]
     struct.pack_into("<I", data, 12, n + 1)
     dims = list(shape) + [0] * (tf.MAX_DIMS - len(shape))
     data += tf.SECTION_HEADER.pack(b"zz/huge", 1, len(shape), zlib.crc32(b""), *dims, 0)
-    written.write_bytes(bytes(data))
+    written.write_bytes(bytes(tf._seal_table(data)))  # a well-formed table: the shape is the problem
     expect_error(written, "section 'zz/huge'", "shape")
