@@ -46,6 +46,10 @@ WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& l
           r.value = norm(r.v) * p.dt / r.radius;
           r.limit = lim.step_fraction;
         }
+        if (r.code == kWatchSpin) {  // rad per step
+          r.value = norm(Vec3{v.wx[s], v.wy[s], v.wz[s]}) * p.dt;
+          r.limit = lim.step_fraction;
+        }
         break;
       }
     return r;
@@ -129,6 +133,12 @@ std::string watchdog_message(const WatchdogReport& r, const SimParams& p) {
       m << "watchdog: " << grain() << " moves " << r.value << " of its radius per step (limit " << r.limit << ")" << at
         << r.t << " s): the time step is likely too large (dt = " << p.dt
         << " s; use params/dt = 0 for the automatic step), or initial overlaps or a stiff contact launched it";
+      break;
+    case kWatchSpin:
+      m << "watchdog: " << grain() << " turns " << r.value << " rad per step (|w| = " << r.value / p.dt
+        << " rad/s; limit " << r.limit << ": its surface would move that fraction of its radius)" << at << r.t
+        << " s): likely causes: a damaged or edited grains/angular_velocity, a time step too large (dt = " << p.dt
+        << " s; use params/dt = 0 for the automatic step), or a stiff contact that set it spinning";
       break;
     case kWatchOverlap:
       m << "watchdog: " << grain() << " overlaps "

@@ -75,6 +75,20 @@ TEST(Watchdog, GrainMovingTooFarPerStep) {
   EXPECT_TRUE(has(watchdog_message(r, s.params), "time step is likely too large"));
 }
 
+TEST(Watchdog, GrainSpinningTooFast) {
+  State s = test::settling_packing(4);
+  s.grains.wz[7] = Real(1e9);  // rad/s: finite, and far beyond any rotation a step can resolve
+  auto b = make_backend("cpu");
+  b->upload(s);
+  const WatchdogReport r = b->check(s.params, {});
+  ASSERT_EQ(r.code, kWatchSpin) << watchdog_message(r, s.params);
+  EXPECT_EQ(r.grain, 7u);
+  EXPECT_NEAR(double(r.value), 1e9 * double(s.params.dt), 1e-9 * 1e9 * double(s.params.dt));
+  const std::string m = watchdog_message(r, s.params);
+  EXPECT_TRUE(has(m, "rad per step") && has(m, "grains/angular_velocity")) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos);
+}
+
 TEST(Watchdog, LargeOverlapNamesBothGrains) {
   State s = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
   const Real r = Real(0.01);
@@ -133,6 +147,12 @@ TEST(Watchdog, EveryBackendFindsTheSameProblems) {
     r = b->check(fast.params, {});
     EXPECT_EQ(r.code, kWatchTooFast);
     EXPECT_EQ(r.grain, 5u);
+    State spin = s;
+    spin.grains.wy[3] = Real(1e9);
+    b->upload(spin);
+    r = b->check(spin.params, {});
+    EXPECT_EQ(r.code, kWatchSpin);
+    EXPECT_EQ(r.grain, 3u);
     State ov = test::empty_state({0, 0, 0}, test::v3(0.2, 0.2, 0.2), true);
     test::add_grain(ov, test::v3(0.1, 0.1, 0.1), Real(0.01));
     test::add_grain(ov, test::v3(0.1 + 1.3 * 0.01, 0.1, 0.1), Real(0.01));

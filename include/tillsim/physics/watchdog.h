@@ -1,5 +1,5 @@
 // Per-grain health checks of the run watchdog (host+device): non-finite values, grains outside
-// the domain, grains moving too far per step, overlaps that are too large. Both backends call
+// the domain, grains moving or spinning too far per step, overlaps that are too large. Both backends call
 // these; the driver turns the first problem into a one-line RunError (tillsim/watchdog.h).
 #pragma once
 #include "tillsim/physics/contact_gather.h"
@@ -15,6 +15,7 @@ enum WatchdogCode : uint32_t {
   kWatchTooFast = 3,    // |v| dt > step_fraction * r
   kWatchOverlap = 4,    // overlap > overlap_fraction * smaller radius (grain or wall)
   kWatchWall = 5,       // the top wall left the domain (or is not finite)
+  kWatchSpin = 6,       // |w| dt > step_fraction: the surface turns more than that fraction of r per step
 };
 
 struct WatchdogLimits {
@@ -38,6 +39,9 @@ TILLSIM_HD inline uint32_t watchdog_grain(uint32_t s, const GrainView& g, const 
   const Real v2 = g.vx[s] * g.vx[s] + g.vy[s] * g.vy[s] + g.vz[s] * g.vz[s];
   const Real lim_v = lim.step_fraction * g.r[s];
   if (v2 * p.dt * p.dt > lim_v * lim_v) return kWatchTooFast;
+  // A grain's surface moves |w| r dt per step: the same bound as for its centre.
+  const Real w2 = g.wx[s] * g.wx[s] + g.wy[s] * g.wy[s] + g.wz[s] * g.wz[s];
+  if (w2 * p.dt * p.dt > lim.step_fraction * lim.step_fraction) return kWatchSpin;
   return kWatchOk;
 }
 
