@@ -6,7 +6,7 @@
     sim.set_time(t_end=1.0, file_dt=0.05); sim.write()
 
 Each returns a tillsim.builder.Simulation (change anything with its setters before writing) and
-names everything the file holds that has no counterpart in tillsim in one ImportWarning.
+names everything the file holds that has no counterpart in tillsim in one UnmappedWarning.
 Command line: python -m tillsim.importers {sphere,lammps} FILE -o input/NAME.bin.
 """
 
