@@ -92,7 +92,8 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   out << "steps to end   " << d.steps_to_end << "\n";
   if (s.stop.enabled)
     out << "stop           mean |volumetric strain rate| over the last " << s.stop.hold_time << " s < " << s.stop.rate
-        << " 1/s\n";
+        << " 1/s, and at rest: the wall's |v_z|/h and the free grains' rms speed / h below " << s.stop.rate
+        << " 1/s times tillsim run's --stop-wall-factor and --stop-grain-factor (default 1)\n";
   out << "contacts       max " << p.max_contacts << " per grain, mean coordination number " << d.mean_coordination
       << "\n";
   out << "porosity       " << d.porosity << " (packing height " << d.packing_height << " m)\n";
@@ -119,9 +120,9 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
   out << "fluid derived  phi ~ " << fn.phi << ", k = " << fn.k
       << " m^2, hydraulic diffusivity D = k/(beta_f phi eta) = " << fn.diffusivity
       << " m^2/s, explicit stable step h^2/(6D) = " << fn.explicit_dt << " s, D dt_f/h^2 = " << fn.stiffness
-      << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << fn.jacobi_sweeps
-      << " sweeps per step), Chebyshev factor ~ " << fn.chebyshev_factor << " (~" << fn.chebyshev_sweeps
-      << " sweeps)\n";
+      << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << std::llround(double(fn.jacobi_sweeps))
+      << " sweeps per step), Chebyshev factor ~ " << fn.chebyshev_factor << " (~"
+      << std::llround(double(fn.chebyshev_sweeps)) << " sweeps)\n";
   const std::string warn = fluid_stiffness_warning(s);
   if (!warn.empty()) out << "fluid warning  " << warn << "\n";
 }

@@ -115,7 +115,7 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   add_backend_flags(*cmd, run.backend_options);
-  cmd->add_option("--output-dir", run.output_dir, "where snapshots and the status file go");
+  cmd->add_option("--output-dir", run.output_dir, "where the snapshots, status file, run log and lock go");
   c.t_end_option = cmd->add_option("--t-end", c.t_end, "new end time in s (continue a run beyond its old end)")
                        ->check(finite_number(0, false, "s"))
                        ->default_str("the file's");
@@ -141,8 +141,8 @@ void add_run_command(CLI::App& app, Commands& c) {
       "there is none; a finished run says so and exits 0)");
   cmd->add_flag_function(
          "--overwrite", [&run](std::int64_t) { run.existing = ExistingOutputs::kOverwrite; },
-         "first remove the snapshots (and status, VTK files) of an earlier run of this name in --output-dir "
-         "that this run would overwrite or leave in its series")
+         "first remove the snapshots (and status, run log, crash and VTK files) of an earlier run of this name "
+         "in --output-dir that this run would overwrite or leave in its series")
       ->excludes(cont);
   cmd->add_option("--max-wall", run.max_wall_s,
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")

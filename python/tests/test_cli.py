@@ -74,3 +74,47 @@ def test_info_prints_numbers_in_general_format(tmp_path):
     assert "dt = 1.3046e-06 s" in p.stdout, p.stdout
     assert "plane at z = 0 m" in p.stdout, p.stdout
     assert "0.000000" not in p.stdout, p.stdout  # no fixed-point %f anywhere
+
+
+def _help_entry(text, option):
+    """The description of option in a --help text (its line and the continuation lines below it)."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if re.match(r"\s+" + re.escape(option) + r"\b", line):
+            out = [line]
+            for more in lines[i + 1:]:
+                if re.match(r"\s+-", more) or not more.strip():
+                    break
+                out.append(more)
+            return " ".join(s.strip() for s in out)
+    raise AssertionError(f"{option} is not in the help: {text}")
+
+
+def test_run_help_names_every_file_of_a_run_that_the_options_touch():
+    text = _tillsim("run", "--help").stdout
+    output_dir = _help_entry(text, "--output-dir")
+    for what in ("snapshots", "status", "run log", "lock"):
+        assert what in output_dir, output_dir
+    overwrite = _help_entry(text, "--overwrite")
+    for what in ("snapshots", "status", "run log", "crash", "VTK"):  # what claim_run_outputs removes
+        assert what in overwrite, overwrite
+
+
+def test_info_states_the_whole_stop_criterion_and_whole_sweep_counts(tmp_path):
+    os.chdir(tmp_path)
+    sim = Simulation("cli")
+    sim.set_domain(length=(0.1, 0.1, 0.1))
+    sim.add_random_grains(6, radius_mean=0.01, seed=4)
+    sim.set_top_wall("stress", sigma0=1e3)
+    sim.set_fluid(grid=(3, 3, 3), eta=2.08e-7)
+    sim.set_stop(rate=1e-3, hold_time=0.01)
+    sim.set_time(t_end=0.002, file_dt=0.001)
+    p = _tillsim("info", sim.write())
+    assert p.returncode == 0, p.stderr
+    stop = next(line for line in p.stdout.splitlines() if line.startswith("stop "))
+    # the rest tests (docs/physics.md) are part of the criterion, with the run's factors
+    assert "at rest" in stop and "--stop-wall-factor" in stop and "--stop-grain-factor" in stop, stop
+    derived = next(line for line in p.stdout.splitlines() if line.startswith("fluid derived"))
+    counts = re.findall(r"~(\S+) sweeps", derived)
+    assert len(counts) == 2, derived
+    assert all(re.fullmatch(r"\d+", c) for c in counts), derived  # an estimate in whole sweeps
