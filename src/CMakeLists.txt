@@ -21,6 +21,7 @@ add_library(tillsim_model STATIC
   contact_load.cpp
   cell_grid.cpp
   grain_pairs.cpp
+  packing_column.cpp
   grain_storage.cpp
   schema.cpp
   backend_options.cpp

@@ -10,6 +10,7 @@
 
 #include "tillsim/error.h"
 #include "tillsim/fluid_solve_log.h"
+#include "tillsim/packing_column.h"
 #include "tillsim/physics/fluid.h"
 #include "tillsim/timestep.h"
 
@@ -59,16 +60,8 @@ Real representative_porosity(const State& s) {
     phi /= double(s.fluid.phi.size());
     // Cells above the column sit at phi_max: average the column only when a wall marks it.
   } else {
-    const GrainArrays& g = s.grains;
-    double v = 0, top = -1e300;
-    for (size_t i = 0; i < g.size(); ++i) {
-      v += 4.0 / 3.0 * M_PI * std::pow(double(g.radius[i]), 3);
-      top = std::max(top, double(g.z[i] + g.radius[i]));
-    }
-    const Domain& d = s.params.domain;
-    double h = top - double(d.origin.z);
-    if (s.params.top.mode != int32_t(TopWallMode::kNone)) h = double(s.params.top.z - d.origin.z);
-    phi = h > 0 ? 1.0 - v / (double(d.length.x) * double(d.length.y) * h) : double(f.phi_max);
+    const double packing = packing_column(s.grains, s.params.domain, s.params.top).porosity();
+    phi = std::isfinite(packing) ? packing : double(f.phi_max);
   }
   return std::clamp(Real(phi), f.phi_min, f.phi_max);
 }

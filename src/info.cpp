@@ -6,6 +6,7 @@
 
 #include "tillsim/fluid.h"
 #include "tillsim/grain_pairs.h"
+#include "tillsim/packing_column.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 
@@ -24,16 +25,9 @@ DerivedNumbers derive_numbers(const State& s) {
   uint64_t grain_contacts = 0;
   for (uint32_t k : scan.partners) grain_contacts += k;
   d.mean_coordination = Real(double(grain_contacts) / double(n));
-  double v = 0, top = -1e300;
-  for (size_t i = 0; i < n; ++i) {
-    v += 4.0 / 3.0 * M_PI * std::pow(double(g.radius[i]), 3);
-    top = std::max(top, double(g.z[i] + g.radius[i]));
-  }
-  const Domain& dom = s.params.domain;
-  double h = top - double(dom.origin.z);
-  if (s.params.top.mode != int32_t(TopWallMode::kNone)) h = double(s.params.top.z - dom.origin.z);
-  d.packing_height = Real(h);
-  d.porosity = Real(1.0 - v / (double(dom.length.x) * double(dom.length.y) * h));
+  const PackingColumn col = packing_column(g, s.params.domain, s.params.top);
+  d.packing_height = Real(col.height);
+  d.porosity = Real(col.porosity());
   const Real dt = s.params.dt > 0 ? s.params.dt : d.auto_dt;
   d.steps_to_end = int64_t(std::ceil(double((s.time.t_end - s.time.t) / dt)));
   return d;

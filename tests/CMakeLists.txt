@@ -75,6 +75,7 @@ tillsim_add_test(test_run_parts)
 tillsim_add_test(test_run_log)
 tillsim_add_test(test_run_safety)
 tillsim_add_test(test_neighbour_walk)
+tillsim_add_test(test_packing_column)
 tillsim_add_test(test_bench)
 tillsim_add_test(test_backend_options)
 

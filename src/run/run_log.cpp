@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "tillsim/error.h"
+#include "tillsim/packing_column.h"
 
 namespace tillsim {
 
@@ -58,7 +59,6 @@ RunLogRow measure_run_log_row(const State& s, const BackendStatus& st) {
   r.t = double(st.t);
   const GrainArrays& g = s.grains;
   const double rho = double(s.params.material.rho_s);
-  double v_grains = 0, top = -std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < g.size(); ++i) {
     const double rad = double(g.radius[i]);
     const double vol = 4.0 / 3.0 * M_PI * rad * rad * rad;
@@ -69,8 +69,6 @@ RunLogRow measure_run_log_row(const State& s, const BackendStatus& st) {
                       double(g.wz[i]) * double(g.wz[i]);
     r.ke_translational += 0.5 * m * v2;
     r.ke_rotational += 0.5 * (0.4 * m * rad * rad) * w2;
-    v_grains += vol;
-    top = std::max(top, double(g.z[i]) + rad);
   }
   const Domain& d = s.params.domain;
   const double area = double(d.length.x) * double(d.length.y);
@@ -79,8 +77,7 @@ RunLogRow measure_run_log_row(const State& s, const BackendStatus& st) {
   r.wall_vz = wall ? double(st.top.vz) : kNaN;
   r.wall_force = wall ? double(st.top.force) : kNaN;
   r.wall_stress = wall ? double(st.top.force) / area : kNaN;
-  const double h = (wall ? double(st.top.z) : top) - double(d.origin.z);
-  r.porosity = g.size() > 0 && h > 0 ? 1.0 - v_grains / (area * h) : kNaN;
+  r.porosity = packing_column(g, d, st.top).porosity();
   uint64_t contacts = 0;
   for (uint32_t p : s.history.partner)
     if (!is_wall_partner(p)) ++contacts;
