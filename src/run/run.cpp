@@ -114,7 +114,7 @@ void Run::run_to_end() {
   sum_.stop_reason = "t_end";
   t_ = double(s_.time.t);
   step_ = s_.time.step;
-  log_->write_if_due(*backend_, backend_->status(), t0);
+  log_->write_if_due(*backend_, s_, backend_->status(), t0);
   while (!rules.at_end(t_, double(s_.time.t_end))) {
     const double t_next = schedule.next_stop(double(s_.time.t_end));
     const std::optional<StopRequest> stop = advance_to(t_next, rules, progress);
@@ -126,7 +126,7 @@ void Run::run_to_end() {
       break;
     }
   }
-  if (s_.time.step != step_) snapshots_->write(s_);  // never end without the final state on disk
+  if (snapshots_->last_step() != step_) snapshots_->write(s_);  // never end without the final state on disk
   finish(t0, step0);
 }
 
@@ -140,7 +140,7 @@ std::optional<StopRequest> Run::advance_to(double t_next, StopRules& rules, Prog
     n -= k;
     fluid_warnings_.update(st);
     const auto now = RunClock::now();
-    if (log_->write_if_due(*backend_, st, now)) progress.set_detail(log_->progress_text());
+    if (log_->write_if_due(*backend_, s_, st, now)) progress.set_detail(log_->progress_text());
     // The grain rest test downloads the grains (into the run's state, as a snapshot does), only
     // at a check where the strain rate and the wall have already come to rest.
     const auto grain_rate = [this](double h) {
@@ -171,7 +171,7 @@ BackendStatus Run::advance_chunk(int64_t k) {
 
 void Run::finish(RunClock::time_point t0, int64_t step0) {
   const auto now = RunClock::now();
-  log_->write_if_due(*backend_, backend_->status(), now, true);
+  log_->write_if_due(*backend_, s_, backend_->status(), now, true);
   const double wall = std::chrono::duration<double>(now - t0).count();
   sum_.last_file = snapshots_->last_file();
   sum_.steps = step_ - step0;

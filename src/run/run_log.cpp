@@ -103,7 +103,7 @@ std::string run_log_path(const std::string& output_dir, const std::string& name)
 RunLog::RunLog(const std::string& output_dir, const State& s, int64_t every)
     : path_(run_log_path(output_dir, s.name)), every_(std::max<int64_t>(0, every)) {
   if (!enabled()) return;
-  scratch_ = s;
+  fluid_ = s.params.fluid.enabled != 0;
   const bool continued = !(s.time.step == 0 && s.time.file_index == 0);
   std::error_code ec;
   if (continued && std::filesystem::exists(path_, ec)) keep_rows_before(s.time.step);
@@ -154,12 +154,13 @@ int64_t RunLog::steps_to_next_row(int64_t step) const {
   return every_ - step % every_;
 }
 
-bool RunLog::write_if_due(Backend& backend, const BackendStatus& st, RunClock::time_point now, bool force) {
+bool RunLog::write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
+                          bool force) {
   if (!enabled()) return false;
   const bool written = rows_ > 0 && last_.step == st.step;
   if (written || !(rows_ == 0 || st.step % every_ == 0 || force)) return false;
-  backend.download(scratch_);
-  RunLogRow r = measure_run_log_row(scratch_, st);
+  backend.download(s);
+  RunLogRow r = measure_run_log_row(s, st);
   r.wall_s_per_step = rows_ > 0 && r.step > last_.step
                           ? std::chrono::duration<double>(now - last_wall_).count() / double(r.step - last_.step)
                           : kNaN;
@@ -182,7 +183,7 @@ std::string RunLog::progress_text() const {
     std::snprintf(buf, sizeof buf, "  wall z %.6g m  %.4g Pa", last_.wall_z, last_.wall_stress);
     s += buf;
   }
-  if (scratch_.params.fluid.enabled) {
+  if (fluid_) {
     std::snprintf(buf, sizeof buf, "  sweeps %d", last_.fluid_sweeps);
     s += buf;
   }

@@ -17,7 +17,7 @@ std::string snapshot_path(const std::string& output_dir, const std::string& name
 }
 
 SnapshotWriter::SnapshotWriter(Backend& backend, const StatusFile& status, const RunOptions& opt, const State& s)
-    : backend_(backend), status_(status), output_dir_(opt.output_dir) {
+    : backend_(backend), status_(status), output_dir_(opt.output_dir), last_step_(s.time.step) {
   if (!opt.vtk) return;
   VtkOptions vo;
   vo.ascii = opt.vtk_ascii;
@@ -36,6 +36,7 @@ void SnapshotWriter::write(State& s) {
   write_state(s, path);
   if (vtk_) vtk_->write(s, index);
   last_file_ = path;
+  last_step_ = s.time.step;
   status_.write(s, path, "running");
 }
 

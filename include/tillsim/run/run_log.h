@@ -65,9 +65,10 @@ class RunLog {
   int64_t steps_to_next_row(int64_t step) const;
   // A row when `step` (the backend's step, status st) is due: the first row, a multiple of
   // `every`, or `force` (the end of the run) unless that step has its row already. Downloads the
-  // backend's state into the log's own copy (the run's state stays as its snapshots left it).
+  // backend's state into `s` (the run's own host state: no second copy of the grains).
   // Returns whether it wrote a row.
-  bool write_if_due(Backend& backend, const BackendStatus& st, RunClock::time_point now, bool force = false);
+  bool write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
+                    bool force = false);
   // The last row written (valid once rows() > 0) and the count of rows this run wrote.
   const RunLogRow& last_row() const { return last_; }
   int64_t rows() const { return rows_; }
@@ -79,7 +80,7 @@ class RunLog {
   void keep_rows_before(int64_t step);
   std::string path_;
   int64_t every_ = 0;
-  State scratch_;  // the downloaded state of the last row (buffers kept from row to row)
+  bool fluid_ = false;  // the run has a fluid grid (the progress text names its sweeps)
   std::FILE* file_ = nullptr;
   RunLogRow last_;
   int64_t rows_ = 0;

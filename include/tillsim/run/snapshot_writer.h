@@ -24,6 +24,8 @@ class SnapshotWriter {
   void write(State& s);
   // The newest snapshot written, empty before the first.
   const std::string& last_file() const { return last_file_; }
+  // The step whose state is on disk last: the newest snapshot's, else the input's.
+  int64_t last_step() const { return last_step_; }
 
  private:
   Backend& backend_;
@@ -31,6 +33,7 @@ class SnapshotWriter {
   std::string output_dir_;
   std::unique_ptr<VtkRunWriter> vtk_;
   std::string last_file_;
+  int64_t last_step_ = 0;
 };
 
 }  // namespace tillsim
