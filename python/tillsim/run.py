@@ -138,7 +138,7 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
 
 
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False, continuing=False):
+        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
@@ -151,7 +151,6 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     its series make the program refuse (RunError, exit code 2) unless resume (``--continue``: carry
     the series on from its newest snapshot; a finished one returns at once) or overwrite
     (``--overwrite``: remove them first).
-    continuing: the same as resume (``continue_run`` and sweeps set it).
     Returns the list of snapshot paths of this simulation in output_dir, oldest first.  Raises
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
@@ -164,7 +163,7 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     if not os.path.isfile(os.path.join(base, input_path)):
         raise FileNotFoundError(f"input_path: {input_path} does not exist")
     cmd = run_command(exe, input_path, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args,
-                      continuing or resume, overwrite)
+                      resume, overwrite)
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
@@ -218,7 +217,7 @@ def read_status(name, output_dir="output"):
 def continue_run(name, t_end, backend="auto", tillsim=None, output_dir="output", quiet=False, **kw):
     """Continue simulation NAME from its last snapshot up to the new end time t_end (s)."""
     return run(last_snapshot(name, output_dir), backend=backend, tillsim=tillsim, output_dir=output_dir,
-               t_end=t_end, quiet=quiet, continuing=True, **kw)
+               t_end=t_end, quiet=quiet, resume=True, **kw)
 
 
 def run_simulation(sim, backend="auto", path=None, **kw):

@@ -184,7 +184,7 @@ class Sweep:
             rc = 0
             try:
                 run(start, backend=backend, tillsim=tillsim, output_dir=output_dir, max_wall=max_wall,
-                    continuing=bool(snaps), **kw)
+                    **dict(kw, resume=bool(snaps) or kw.get("resume", False)))
             except RunError as e:
                 rc = e.returncode
                 raise
