@@ -20,6 +20,9 @@ constexpr int64_t kChunk = 200;
 
 bool is_fresh(const State& s) { return s.time.step == 0 && s.time.file_index == 0; }
 
+// Within half a step of t_end: nothing left to run.
+bool at_t_end(const State& s) { return s.time.t >= s.time.t_end - Real(0.5) * s.params.dt; }
+
 // The number of the first snapshot a run of s writes: 0 for a fresh input, else the one after
 // the snapshot's own (OutputSchedule::first_file_index).
 int64_t first_output_index(const State& s) {
@@ -32,7 +35,7 @@ int64_t first_output_index(const State& s) {
 
 bool is_finished_run(const State& s) {
   if (is_fresh(s)) return false;
-  const bool at_end = s.time.t >= s.time.t_end - Real(0.5) * s.params.dt;
+  const bool at_end = at_t_end(s);
   const bool strain_rate_stop = s.stop.enabled && s.stop.below_since >= 0;
   return at_end || strain_rate_stop;
 }
@@ -81,7 +84,7 @@ void Run::continue_from_newest() {
 
 RunSummary Run::execute() {
   if (!status_) {  // (the constructor found a finished run)
-    const bool at_end = s_.time.t >= s_.time.t_end - Real(0.5) * s_.params.dt;
+    const bool at_end = at_t_end(s_);
     sum_.stop_reason = at_end ? "t_end" : "strain rate";
     std::cerr << "tillsim: " << s_.name << " is already finished (" << sum_.stop_reason
               << ") at t = " << double(s_.time.t) << " s: " << opt_.input << "; nothing to do"
