@@ -17,6 +17,7 @@ struct RunOptions {
   BackendOptions backend_options;  // CUDA device and kernels, host memory limit
   std::string output_dir = "output";
   bool quiet = false;                // no progress lines
+  bool name_progress = false;        // progress lines begin with "NAME: " (several runs in one process)
   bool force = false;                // accept a dt above the stability bound
   std::optional<double> t_end;       // override the end time (continuing a run)
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines

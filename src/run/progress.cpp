@@ -25,8 +25,11 @@ std::string progress_text(double t, double t_end, double sps, double eta_s, bool
   return line;
 }
 
-ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner)
-    : quiet_(quiet), may_stop_sooner_(may_stop_sooner), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
+ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner,
+                           std::string label)
+    : quiet_(quiet),
+      label_(label.empty() ? label : label + ": "),
+      may_stop_sooner_(may_stop_sooner), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
 
 void ProgressLine::update(RunClock::time_point now, double t, double t_end, double dt, int64_t step) {
   if (quiet_ || std::chrono::duration<double>(now - last_).count() < interval_s_) return;
@@ -35,7 +38,7 @@ void ProgressLine::update(RunClock::time_point now, double t, double t_end, doub
   const double sps = double(step - step0_) / wall;
   const double eta = (t_end - t) / dt / sps;
   const std::string line = progress_text(t, t_end, sps, eta, may_stop_sooner_);
-  std::fprintf(stderr, "%s%s%s\n", line.c_str(), detail_.empty() ? "" : "  ", detail_.c_str());
+  std::fprintf(stderr, "%s%s%s%s\n", label_.c_str(), line.c_str(), detail_.empty() ? "" : "  ", detail_.c_str());
 }
 
 void FluidSolveWarnings::update(const BackendStatus& st) {

@@ -117,25 +117,39 @@ std::string remove_partial_outputs(const std::string& output_dir, const std::str
   return gone.empty() ? gone : "removed the partial files of an interrupted run of " + name + ":" + gone;
 }
 
-std::string claim_run_outputs(const OutputClaim& c) {
-  const std::vector<RunOutputFile> files = list_run_outputs(c.output_dir, c.name);
-  std::vector<RunOutputFile> in_the_way, snapshots;  // (the input itself never is)
-  for (const RunOutputFile& f : files) {
-    if (f.partial || same_file(f.path, c.input)) continue;
+namespace {
+
+// The files of an earlier run that a run claiming c would overwrite or leave in its series, and
+// the snapshots among them; refused unless c.existing is kOverwrite.
+void files_in_the_way(const OutputClaim& c, std::vector<RunOutputFile>& in_the_way,
+                      std::vector<RunOutputFile>& snapshots) {
+  for (const RunOutputFile& f : list_run_outputs(c.output_dir, c.name)) {
+    if (f.partial || same_file(f.path, c.input)) continue;  // (the input itself never is)
     const bool numbered = f.index >= 0;
     if (numbered ? f.index >= c.first_index : c.fresh) in_the_way.push_back(f);
     if (f.snapshot && f.index >= c.first_index) snapshots.push_back(f);
   }
+  if (snapshots.empty() || c.existing == ExistingOutputs::kOverwrite) return;
+  const std::string fix =
+      ": carry that series on with --continue, replace it with --overwrite, or give this run another --output-dir";
+  if (c.fresh)
+    throw InputError(name_files(snapshots, "snapshots") + ": snapshots of an earlier run of " + c.name +
+                     " (this run would overwrite them or mix with them)" + fix);
+  throw InputError(name_files(snapshots, "snapshots") + ": snapshots after the time of " + c.input +
+                   " (this run would overwrite them and leave the rest in its series)" + fix);
+}
+
+}  // namespace
+
+void check_run_outputs(const OutputClaim& c) {
+  std::vector<RunOutputFile> in_the_way, snapshots;
+  files_in_the_way(c, in_the_way, snapshots);
+}
+
+std::string claim_run_outputs(const OutputClaim& c) {
+  std::vector<RunOutputFile> in_the_way, snapshots;
+  files_in_the_way(c, in_the_way, snapshots);
   if (snapshots.empty()) return "";  // (status and series files alone: rewritten, nothing mixes)
-  if (c.existing != ExistingOutputs::kOverwrite) {
-    const std::string fix =
-        ": carry that series on with --continue, replace it with --overwrite, or give this run another --output-dir";
-    if (c.fresh)
-      throw InputError(name_files(snapshots, "snapshots") + ": snapshots of an earlier run of " + c.name +
-                       " (this run would overwrite them or mix with them)" + fix);
-    throw InputError(name_files(snapshots, "snapshots") + ": snapshots after the time of " + c.input +
-                     " (this run would overwrite them and leave the rest in its series)" + fix);
-  }
   for (const RunOutputFile& f : in_the_way) remove_file(f.path);
   return "--overwrite: removed " + std::to_string(in_the_way.size()) + " files of an earlier run of " + c.name + " (" +
          name_files(snapshots, "snapshots") + ")";

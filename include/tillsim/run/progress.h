@@ -25,8 +25,10 @@ std::string progress_text(double t, double t_end, double sps, double eta_s, bool
 class ProgressLine {
  public:
   // From wall-clock time t0 at step step0; `interval_s`: wall-clock s between lines;
-  // `may_stop_sooner`: as for progress_text.
-  ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner = false);
+  // `may_stop_sooner`: as for progress_text; `label`: put before each line with ": " (none when
+  // empty), to tell the lines of several runs apart.
+  ProgressLine(bool quiet, double interval_s, RunClock::time_point t0, int64_t step0, bool may_stop_sooner = false,
+               std::string label = {});
   // After a chunk ending at time t (s) and step `step`, of a run to t_end with step dt (s).
   void update(RunClock::time_point now, double t, double t_end, double dt, int64_t step);
   // Text appended to the following lines (the run log's last row: RunLog::progress_text).
@@ -34,6 +36,7 @@ class ProgressLine {
 
  private:
   bool quiet_;
+  std::string label_;
   std::string detail_;
   bool may_stop_sooner_;
   double interval_s_;

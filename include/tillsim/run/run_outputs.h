@@ -50,5 +50,7 @@ std::string remove_partial_outputs(const std::string& output_dir, const std::str
 // was removed ("" when nothing). Throws InputError in one line naming the files and the fix;
 // RunError when a file cannot be removed.
 std::string claim_run_outputs(const OutputClaim& c);
+// The refusal of claim_run_outputs alone: throws its InputError, removes nothing.
+void check_run_outputs(const OutputClaim& c);
 
 }  // namespace tillsim
