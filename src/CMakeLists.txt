@@ -48,6 +48,8 @@ endif()
 
 add_library(tillsim_run STATIC
   driver.cpp
+  run/ensemble.cpp
+  run/input_list.cpp
   run/output_lock.cpp
   run/output_schedule.cpp
   run/progress.cpp

@@ -18,6 +18,9 @@
 #include "tillsim/format.h"
 #include "tillsim/info.h"
 #include "tillsim/limits.h"
+#include "tillsim/run/ensemble.h"
+#include "tillsim/run/input_list.h"
+#include "tillsim/run/progress.h"
 #include "tillsim/schema.h"
 #include "tillsim/version.h"
 #include "tillsim/vtk_writer.h"
@@ -29,12 +32,6 @@
 namespace {
 
 using namespace tillsim;
-
-// Exit statuses (README "Exit status"): bad input (file, option, command line), a run that cannot
-// go on (including not enough memory), a bug.
-constexpr int kExitBadInput = 2;
-constexpr int kExitRunFailed = 3;
-constexpr int kExitInternal = 1;
 
 // A number option that must be finite and above `lo` (or at least `lo` when !strict): CLI11 would
 // take "nan", "inf" and negative values. The message names the option (CLI11 prefixes it).
@@ -87,7 +84,9 @@ void release_stop_signals() {
 // one Commands lives in main for the whole parse and run.
 struct Commands {
   CLI::App* run = nullptr;
-  RunOptions run_options;
+  RunOptions run_options;  // of every input (each one's own input file)
+  std::vector<std::string> run_files;
+  std::string run_list;  // --inputs: a file naming more inputs
   CLI::Option* t_end_option = nullptr;
   double t_end = 0;  // s; used when --t-end was given
 
@@ -111,7 +110,18 @@ void add_run_command(CLI::App& app, Commands& c) {
   RunOptions& run = c.run_options;
   auto* cmd = app.add_subcommand("run", "run a simulation from an input file or continue from a snapshot");
   // (The file is checked by the reader: one line naming it, exit status 2.)
-  cmd->add_option("file", run.input, "input/NAME.bin, or output/NAME.outputNNNNN.bin to continue")->required();
+  cmd->add_option("files", c.run_files,
+                  "input/NAME.bin, or output/NAME.outputNNNNN.bin to continue; several: an ensemble, run in turn "
+                  "in this process, each with its own outputs")
+      ->default_str("");
+  cmd->add_option("--inputs", c.run_list,
+                  "a text file naming more inputs, one per line ('#' comments; paths relative to the file)")
+      ->check(CLI::ExistingFile)
+      ->default_str("none");
+  cmd->callback([&c] {
+    if (c.run_files.empty() && c.run_list.empty())
+      throw CLI::RequiredError("an input file (input/NAME.bin, several, or --inputs LIST)");
+  });
   cmd->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   add_backend_flags(*cmd, run.backend_options);
@@ -123,8 +133,7 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
   cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
-  cmd->add_option("--log-every", run.log_every,
-                  "steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (0: no log)")
+  cmd->add_option("--log-every", run.log_every, "steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (0: no log)")
       ->check(CLI::NonNegativeNumber)
       ->default_str("at most ~500 rows");
   cmd->add_option("--stop-wall-factor", run.stop_rest.wall_factor,
@@ -195,8 +204,46 @@ void add_bench_command(CLI::App& app, Commands& c) {
 }
 #endif
 
+// The inputs of `tillsim run`: the files given, then those of the --inputs list.
+std::vector<std::string> run_inputs(const Commands& c) {
+  std::vector<std::string> in = c.run_files;
+  if (!c.run_list.empty())
+    for (std::string& p : read_input_list(c.run_list)) in.push_back(std::move(p));
+  return in;
+}
+
+// `tillsim run` of several inputs: ensemble_exit_status, with a line naming the members stopped
+// at the wall-clock limit and how to continue them.
+int execute_ensemble(const RunOptions& run, const std::vector<std::string>& inputs) {
+  std::vector<RunOptions> members;
+  for (const std::string& in : inputs) {
+    members.push_back(run);
+    members.back().input = in;
+    members.back().name_lines = true;
+  }
+  const std::vector<MemberResult> results = Ensemble(members).run();
+  std::string walled;
+  int finished = 0, failed = 0;
+  for (const MemberResult& r : results) {
+    failed += r.failed ? 1 : 0;
+    const bool stopped = !r.failed && run_end_state(r.summary).rfind("stopped", 0) == 0;
+    finished += !r.failed && !stopped ? 1 : 0;
+    if (!r.failed && r.summary.stop_reason == "wall limit") walled += (walled.empty() ? "" : ", ") + r.name;
+  }
+  const int status = ensemble_exit_status(results);
+  if (!walled.empty())
+    std::cerr << "tillsim: stopped at the wall-clock limit (--max-wall): " << walled
+              << "; continue with the same command and --continue\n";
+  if (!run.quiet || status != 0)
+    std::cerr << "tillsim: ensemble of " << results.size() << " runs: " << finished << " finished, "
+              << results.size() - size_t(finished + failed) << " stopped, " << failed << " failed; exit status "
+              << status << "\n";
+  return status;
+}
+
 // `tillsim run`: 0 when the run reached its end or a stop rule (or had already), 128 + signal
-// when a signal stopped it, kExitWallLimit at the --max-wall limit.
+// when a signal stopped it, kExitWallLimit at the --max-wall limit; several inputs:
+// execute_ensemble.
 int execute_run(Commands& c) {
   RunOptions& run = c.run_options;
   if (c.t_end_option->count() > 0) run.t_end = c.t_end;
@@ -204,6 +251,9 @@ int execute_run(Commands& c) {
   // A run ended by SIGINT/SIGTERM has written its final snapshot, but is not complete:
   // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
   run.stop_signal = &g_stop_signal;
+  const std::vector<std::string> inputs = run_inputs(c);
+  if (inputs.size() > 1) return execute_ensemble(run, inputs);
+  run.input = inputs.front();
   const RunSummary sum = run_simulation(run);
   if (sum.signal) return 128 + sum.signal;
   if (sum.stop_reason == "wall limit") {
@@ -235,7 +285,11 @@ int execute(Commands& c) {
 
 // The file(s) the parsed subcommand works on, for a message that has no other subject.
 std::string subject(const Commands& c) {
-  if (c.run->parsed()) return c.run_options.input;
+  if (c.run->parsed()) {
+    if (!c.run_options.input.empty()) return c.run_options.input;
+    const size_t n = c.run_files.size();
+    return n == 1 ? c.run_files.front() : c.run_list.empty() ? std::to_string(n) + " inputs" : c.run_list;
+  }
   if (c.info->parsed()) return c.info_file;
   if (c.vtk->parsed() && !c.vtk_files.empty())
     return c.vtk_files.front() + (c.vtk_files.size() > 1 ? " (of " + std::to_string(c.vtk_files.size()) + ")" : "");

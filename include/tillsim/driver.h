@@ -17,7 +17,7 @@ struct RunOptions {
   BackendOptions backend_options;  // CUDA device and kernels, host memory limit
   std::string output_dir = "output";
   bool quiet = false;                // no progress lines
-  bool name_progress = false;        // progress lines begin with "NAME: " (several runs in one process)
+  bool name_lines = false;           // the start and progress lines name the run (several runs in one process)
   bool force = false;                // accept a dt above the stability bound
   std::optional<double> t_end;       // override the end time (continuing a run)
   double progress_interval_s = 2.0;  // wall-clock seconds between progress lines
@@ -30,8 +30,8 @@ struct RunOptions {
   // |v_z|/h over the whole window and the free grains' rms speed over h at the check below these
   // factors times stop/rate (stop_criterion.h).
   RestTestOptions stop_rest;
-  double max_wall_s = 0;             // > 0: stop with a snapshot once this much wall-clock time has passed
-                                     // since stepping began (checked every 200 steps)
+  double max_wall_s = 0;  // > 0: stop with a snapshot once this much wall-clock time has passed
+                          // since stepping began (checked every 200 steps)
   // Nonzero: a stop request, e.g. the SIGINT/SIGTERM the program caught (main.cpp installs the
   // handlers); the run ends with a final snapshot and RunSummary::signal set to the value. Read
   // after every chunk of 200 steps; null: no stop requests.
@@ -42,8 +42,13 @@ struct RunOptions {
   ExistingOutputs existing = ExistingOutputs::kRefuse;
 };
 
-// Exit status of `tillsim run` for a run stopped at --max-wall: incomplete, continue it from its
-// last snapshot (EX_TEMPFAIL of sysexits.h: "try again later").
+// Exit statuses of `tillsim run` (README "Exit status"; 128 + N for a stop by signal N): a bug,
+// bad input (file, option, command line), a run that cannot go on (including not enough
+// memory), and a run stopped at --max-wall: incomplete, continue it from its last snapshot
+// (EX_TEMPFAIL of sysexits.h: "try again later").
+constexpr int kExitInternal = 1;
+constexpr int kExitBadInput = 2;
+constexpr int kExitRunFailed = 3;
 constexpr int kExitWallLimit = 75;
 
 struct RunSummary {

@@ -29,7 +29,11 @@ ProgressLine::ProgressLine(bool quiet, double interval_s, RunClock::time_point t
                            std::string label)
     : quiet_(quiet),
       label_(label.empty() ? label : label + ": "),
-      may_stop_sooner_(may_stop_sooner), interval_s_(interval_s), t0_(t0), last_(t0), step0_(step0) {}
+      may_stop_sooner_(may_stop_sooner),
+      interval_s_(interval_s),
+      t0_(t0),
+      last_(t0),
+      step0_(step0) {}
 
 void ProgressLine::update(RunClock::time_point now, double t, double t_end, double dt, int64_t step) {
   if (quiet_ || std::chrono::duration<double>(now - last_).count() < interval_s_) return;

@@ -105,8 +105,9 @@ void Run::open_outputs() {
     if (!w.empty()) std::cerr << "tillsim: " << w << "\n";
   }
   if (!opt_.quiet)
-    std::cerr << "tillsim: " << s_.grains.size() << " grains, dt = " << s_.params.dt << " s, backend "
-              << backend_->name() << " (" << backend_->description() << ")\n";
+    std::cerr << "tillsim: " << (opt_.name_lines ? s_.name + ": " : "") << s_.grains.size()
+              << " grains, dt = " << s_.params.dt << " s, backend " << backend_->name() << " ("
+              << backend_->description() << ")\n";
   backend_->upload(s_);
   status_ = std::make_unique<StatusFile>(opt_.output_dir, s_.name, backend_->name());
   snapshots_ = std::make_unique<SnapshotWriter>(*backend_, *status_, opt_, s_);
@@ -126,7 +127,7 @@ void Run::begin_stepping() {
   step0_ = s_.time.step;
   rules_.emplace(s_, opt_, t0_);
   progress_.emplace(opt_.quiet, opt_.progress_interval_s, t0_, step0_, s_.stop.enabled != 0,
-                    opt_.name_progress ? s_.name : std::string());
+                    opt_.name_lines ? s_.name : std::string());
   sum_.stop_reason = "t_end";
   t_ = double(s_.time.t);
   step_ = s_.time.step;
