@@ -4,7 +4,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <memory>
 #include <random>
+#include <vector>
 
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
@@ -85,11 +88,62 @@ State bench_packing(uint64_t n_target, int32_t max_contacts) {
   return s;
 }
 
+// Steps of each copy's turn in an ensemble: the run's chunk between checks (src/run/run.cpp).
+constexpr int64_t kEnsembleChunk = 200;
+
+// Whether every grain field of a and b holds the same bits.
+bool same_grains(const GrainArrays& a, const GrainArrays& b) {
+  bool same = true;
+  for_each_grain_field_pair(a, b, [&](const auto&, const auto& x, const auto& y) {
+    same = same && x.size() == y.size() && (x.empty() || std::memcmp(x.data(), y.data(), x.size() * sizeof(x[0])) == 0);
+  });
+  return same;
+}
+
+// The figures of `copies` copies of packing s, each on its own backend, advanced in turn in
+// chunks as the members of an ensemble are (Ensemble), after the same untimed steps as the
+// single copy; each copy must end in the single copy's state `single` (grains, bit for bit).
+struct EnsembleFigures {
+  double us_per_step = 0;        // wall-clock us for every copy to advance one step
+  double grain_steps_per_s = 0;  // all copies together
+};
+
+EnsembleFigures time_copies(const BenchOptions& opt, const State& s, const State& single) {
+  std::vector<std::unique_ptr<Backend>> copies;
+  for (int32_t i = 0; i < opt.copies; ++i) {
+    copies.push_back(make_backend(opt.backend, opt.backend_options));
+    copies.back()->upload(s);
+    copies.back()->advance(opt.warmup);
+    copies.back()->advance(opt.steps);
+    (void)copies.back()->status();
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t done = 0; done < opt.steps;) {
+    const int64_t k = std::min(kEnsembleChunk, opt.steps - done);
+    for (auto& b : copies) b->advance(k);
+    done += k;
+  }
+  for (auto& b : copies) (void)b->status();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  State end = s;
+  for (size_t i = 0; i < copies.size(); ++i) {
+    copies[i]->download(end);
+    if (!same_grains(end.grains, single.grains))
+      throw RunError("bench --copies: copy " + std::to_string(i + 1) + " of " + std::to_string(copies.size()) +
+                     " ended in another state than the copy run alone: backends in one process are not independent");
+  }
+  EnsembleFigures f;
+  f.us_per_step = 1e6 * seconds / double(opt.steps);
+  f.grain_steps_per_s = double(copies.size()) * double(s.grains.size()) * double(opt.steps) / seconds;
+  return f;
+}
+
 }  // namespace
 
 int run_bench(const BenchOptions& opt, std::ostream& out) {
   if (opt.grains < 64) throw InputError("bench needs at least 64 grains");
   if (opt.steps < 1 || opt.warmup < 0) throw InputError("bench needs steps >= 1 and warmup >= 0");
+  if (opt.copies < 1) throw InputError("bench --copies must be >= 1");
   if (opt.fluid && (opt.fluid_cell < 1.0 || opt.fluid_every < 1))
     throw InputError("bench --fluid-cell must be >= 1 grain diameter and --fluid-every >= 1");
   State s = bench_packing(opt.grains, opt.max_contacts);
@@ -121,6 +175,12 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   out << "  precision     " << (sizeof(Real) == 8 ? "double" : "float") << "\n";
   out << "  grains        " << n << "\n";
   out << "  steps         " << opt.steps << " (after " << opt.warmup << " warm-up)\n";
+  EnsembleFigures ens;
+  if (opt.copies > 1) {
+    State single = s;
+    backend->download(single);
+    ens = time_copies(opt, s, single);
+  }
   std::string gather;
 #if defined(TILLSIM_HAVE_CUDA)
   gather = cuda_gather_name(*backend);
@@ -140,6 +200,20 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
   out << line;
   std::snprintf(line, sizeof line, "  grain-steps/s %.4g\n", grain_steps);
   out << line;
+  if (opt.copies > 1) {
+    std::snprintf(line, sizeof line,
+                  "  copies        %d, each its own backend, advanced in turn (chunks of up to %lld steps); "
+                  "each ends in the single copy's state\n",
+                  int(opt.copies), static_cast<long long>(kEnsembleChunk));
+    out << line;
+    std::snprintf(line, sizeof line,
+                  "  us/step       %.2f for every copy to take a step (%d copies), %.2f per copy-step\n",
+                  ens.us_per_step, int(opt.copies), ens.us_per_step / opt.copies);
+    out << line;
+    std::snprintf(line, sizeof line, "  grain-steps/s %.4g aggregate (%.3g x the single copy's)\n",
+                  ens.grain_steps_per_s, ens.grain_steps_per_s / grain_steps);
+    out << line;
+  }
   if (bytes) {
     std::snprintf(line, sizeof line, "  device bytes  %llu (%.0f per grain)\n", (unsigned long long)bytes,
                   double(bytes) / double(n));
@@ -159,6 +233,15 @@ int run_bench(const BenchOptions& opt, std::ostream& out) {
                 gather.empty() ? "-" : gather.substr(0, gather.find(' ')).c_str(), f.enabled ? "yes" : "no",
                 f.enabled ? int(st.fluid_iterations) : 0);
   out << line;
+  if (opt.copies > 1) {
+    std::snprintf(line, sizeof line,
+                  "ENSEMBLE %s %s grains=%llu copies=%d steps=%lld us_per_step=%.2f us_per_member_step=%.2f "
+                  "grain_steps_per_s=%.4g single_grain_steps_per_s=%.4g\n",
+                  backend->name().c_str(), sizeof(Real) == 8 ? "double" : "float", (unsigned long long)n,
+                  int(opt.copies), (long long)opt.steps, ens.us_per_step, ens.us_per_step / opt.copies,
+                  ens.grain_steps_per_s, grain_steps);
+    out << line;
+  }
   return 0;
 }
 

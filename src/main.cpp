@@ -108,7 +108,8 @@ struct Commands {
 
 void add_run_command(CLI::App& app, Commands& c) {
   RunOptions& run = c.run_options;
-  auto* cmd = app.add_subcommand("run", "run a simulation from an input file or continue from a snapshot");
+  auto* cmd = app.add_subcommand(
+      "run", "run a simulation from an input file or continue from a snapshot; several: an ensemble in one process");
   // (The file is checked by the reader: one line naming it, exit status 2.)
   cmd->add_option("files", c.run_files,
                   "input/NAME.bin, or output/NAME.outputNNNNN.bin to continue; several: an ensemble, run in turn "
@@ -200,6 +201,9 @@ void add_bench_command(CLI::App& app, Commands& c) {
   cmd->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps")->check(CLI::Range(1, 1 << 20));
   cmd->add_option("--fluid-solver", bench.fluid_solver, "chebyshev or jacobi")
       ->check(CLI::IsMember({"chebyshev", "jacobi"}));
+  cmd->add_option("--copies", bench.copies,
+                  "also time this many copies of the packing as an ensemble (one process, advanced in turn)")
+      ->check(CLI::Range(1, 4096));
   c.bench = cmd;
 }
 #endif

@@ -53,6 +53,27 @@ TEST(Bench, FluidOptionSolvesThePressureEveryStep) {
   }
 }
 
+TEST(Bench, CopiesRunAsAnEnsembleNextToTheSingleCopy) {
+  BenchOptions o = small();
+  o.copies = 3;
+  const std::string t = bench_output(o);
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(t, m, std::regex("BENCH cpu \\S+ grains=512 steps=5 us_per_step=([0-9.]+) "))) << t;
+  const double single_us = std::stod(m[1]);
+  ASSERT_TRUE(std::regex_search(
+      t, m,
+      std::regex("ENSEMBLE cpu \\S+ grains=512 copies=3 steps=5 us_per_step=([0-9.]+) us_per_member_step=([0-9.]+) "
+                 "grain_steps_per_s=([0-9.e+]+) single_grain_steps_per_s=([0-9.e+]+)")))
+      << t;
+  const double all_us = std::stod(m[1]), member_us = std::stod(m[2]);
+  EXPECT_NEAR(member_us, all_us / 3, 0.01);
+  EXPECT_NEAR(std::stod(m[3]), 3 * 512 / (all_us * 1e-6), 0.01 * std::stod(m[3]));
+  EXPECT_GT(std::stod(m[4]), 0.0);
+  EXPECT_GT(single_us, 0.0);
+  EXPECT_NE(t.find("each ends in the single copy's state"), std::string::npos) << t;
+  EXPECT_EQ(bench_output(small()).find("ENSEMBLE"), std::string::npos);  // one copy: the figures as before
+}
+
 TEST(Bench, BadOptionsAreRefused) {
   BenchOptions o = small();
   o.grains = 10;
@@ -64,6 +85,9 @@ TEST(Bench, BadOptionsAreRefused) {
   o = small();
   o.fluid = 1;
   o.fluid_solver = "sor";
+  EXPECT_THROW(bench_output(o), InputError);
+  o = small();
+  o.copies = 0;
   EXPECT_THROW(bench_output(o), InputError);
 }
 

@@ -22,11 +22,16 @@ struct BenchOptions {
   double fluid_cell = 2.0;                 // fluid cell edge, grain diameters
   int32_t fluid_every = 1;                 // n_dem
   std::string fluid_solver = "chebyshev";  // or "jacobi"
+  // > 1: also time this many copies of the packing as an ensemble (each its own backend, advanced
+  // in turn in chunks, as `tillsim run a.bin b.bin ...` does) next to the single copy.
+  int32_t copies = 1;
 };
 
 // Build a jittered simple-cubic packing (spacing slightly below the diameter: ~6 contacts per
 // grain, periodic x/y, bottom plane, fixed top wall, gravity), upload it, warm up, time `steps`
-// steps and print the figures. Returns the process exit code (0).
+// steps and print the figures; with copies > 1 also the ensemble's (an ENSEMBLE line after the
+// BENCH line), each copy checked to end in the single copy's state (RunError when not). Returns
+// the process exit code (0).
 int run_bench(const BenchOptions& opt, std::ostream& out);
 
 }  // namespace tillsim
