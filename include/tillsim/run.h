@@ -37,7 +37,8 @@ class Run {
  public:
   // Reads and checks the input, chooses the backend, locks the name in the output folder and
   // makes sure the outputs can be claimed (opt.existing); throws InputError or RunError. Writes
-  // nothing but the lock: the outputs are touched first by start().
+  // nothing but the lock and removes nothing but the partial (.tmp) files of a killed run of the
+  // name: the outputs are touched first by start().
   explicit Run(const RunOptions& opt);
   // The same with the input already read and checked (load_run_input(opt)).
   Run(const RunOptions& opt, State input);
@@ -58,7 +59,7 @@ class Run {
   // the middle part alone touches the backend's steps, so that a caller can advance the backends
   // of several runs at once. Each throws RunError after recording the failure, as execute().
 
-  // Makes way for the outputs (partial files, --overwrite), uploads the state, writes the first
+  // Makes way for the outputs (--overwrite), uploads the state, writes the first
   // snapshot of a fresh run and the first run-log row. A finished run says so and ends here.
   void start();
   // Whether the run has steps left (started, not ended, not failed).

@@ -50,7 +50,10 @@ Run::Run(const RunOptions& opt, State input) : opt_(opt), s_(std::move(input)) {
   tell(lock_->note());
   if (opt_.existing == ExistingOutputs::kContinue) continue_from_newest();
   if (is_finished_run(s_)) return;  // start() says so; nothing is touched
-  check_run_outputs(claim());       // refused now, before anything of any run is written
+  // The partial files of a killed run are debris, removed (and named) even when the claim is
+  // refused; the claim is refused now, before any output of any run is written.
+  tell(remove_partial_outputs(opt_.output_dir, s_.name));
+  check_run_outputs(claim());
 }
 
 Run::~Run() = default;
@@ -98,7 +101,6 @@ void Run::start() {
 }
 
 void Run::open_outputs() {
-  tell(remove_partial_outputs(opt_.output_dir, s_.name));
   tell(claim_run_outputs(claim()));
   if (s_.params.fluid.enabled) {
     const std::string w = fluid_stiffness_warning(s_);
