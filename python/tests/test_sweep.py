@@ -311,3 +311,40 @@ def test_run_local_continues_after_wall_limit(tmp_path):
     snaps = sorted(os.listdir("output"))
     again = sw.run_local(backend="cpu", quiet=True, threads=1, max_wall=1e-6)
     assert again == res and sorted(os.listdir("output")) == snaps and open("output/wl-000.status").read() == status
+
+
+def test_run_local_per_process_runs_groups_as_ensembles_to_the_bits_of_single_runs(tmp_path):
+    """Three tasks in groups of two (one program per group): every 200-step chunk ends on the wall
+    limit, so each group is continued until its tasks are finished, to the states of the tasks run
+    one by one; a finished group is not run again; a refused input refuses its own group only."""
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    os.chdir(tmp_path)
+    grid = {"mu": [0.3, 0.4, 0.5], "N": [1e3]}
+    sw = Sweep("grp", make_long, grid)
+    sw.write_inputs("input")
+    res = sw.run_local(backend="cpu", quiet=True, threads=1, max_wall=1e-6, per_process=2)
+    ref = Sweep("grp", make_long, grid)
+    ref.write_inputs("input")
+    want = ref.run_local(backend="cpu", quiet=True, threads=1, output_dir="ref")
+    rows = sw.status("output")
+    for i in range(3):
+        final, expect = tf.read(res[i][-1]), tf.read(want[i][-1])
+        for key in expect:  # bit for bit (the snapshot numbers differ: each stop adds one)
+            if key != "time/file_index":
+                assert np.array_equal(final[key], expect[key]), (i, key)
+        assert rows[i]["state"] == "finished" and rows[i]["attempts"] >= 3, rows[i]
+    assert open("output/grp-000.attempts").read().splitlines()[1].startswith("exit=75 ")  # its own end, not the group's
+    snaps = sorted(os.listdir("output"))
+    assert sw.run_local(backend="cpu", quiet=True, threads=1, per_process=2) == res
+    assert sorted(os.listdir("output")) == snaps
+
+    bad = Sweep("bg", make, grid)
+    bad.write_inputs("input")
+    open("input/bg-001.bin", "wb").write(b"not a tillsim file")
+    res = bad.run_local(backend="cpu", quiet=True, threads=1, keep_going=True, per_process=2)
+    assert all(isinstance(res[i], RunError) and res[i].returncode == 2 for i in (0, 1)), res
+    assert "bg-001.bin" in str(res[0]) and res[2][-1].endswith("bg-002.output00002.bin")
+    with pytest.raises(ValueError, match="per_process"):
+        bad.run_local(per_process=0)

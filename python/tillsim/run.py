@@ -19,7 +19,7 @@ import shutil
 import subprocess
 import sys
 
-__all__ = ["RunError", "find_tillsim", "run", "run_command", "continue_run", "last_snapshot", "snapshot_paths",
+__all__ = ["RunError", "find_tillsim", "run", "run_command", "run_ensemble", "continue_run", "last_snapshot", "snapshot_paths",
            "read_status", "run_simulation"]
 
 _ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -111,7 +111,8 @@ CONTINUE_ARGS = ("--continue",)
 def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None, quiet=False, vtk=False,
                 max_wall=None, extra_args=(), continuing=False, overwrite=False):
     """The argument list of one ``tillsim run``: the one place it is built (``run``, ``continue_run``,
-    ``Sweep.run_local`` and the sweep's SLURM script).  continuing: carry on the series of this
+    ``run_ensemble``, ``Sweep.run_local`` and the sweep's SLURM script).  input_path: one input, or a
+    list of them (an ensemble: the program runs them in one process, each with its own outputs).  continuing: carry on the series of this
     simulation in output_dir from its newest snapshot (``--continue``); overwrite: remove the
     snapshots of an earlier run of the name first (``--overwrite``).  ValueError on a bad backend,
     t_end or max_wall, or on both continuing and overwrite."""
@@ -119,7 +120,10 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
     if continuing and overwrite:
         raise ValueError("resume and overwrite exclude each other: carry the earlier series on, or replace it")
-    cmd = [os.fspath(exe), "run", os.fspath(input_path), "--backend", backend, "--output-dir", os.fspath(output_dir)]
+    inputs = [input_path] if isinstance(input_path, (str, bytes, os.PathLike)) else list(input_path)
+    if not inputs:
+        raise ValueError("input_path: no input")
+    cmd = [os.fspath(exe), "run", *map(os.fspath, inputs), "--backend", backend, "--output-dir", os.fspath(output_dir)]
     if t_end is not None:
         t = float(t_end)
         if not t > 0:
@@ -155,24 +159,52 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     RunError with the program's message on a non-zero exit, FileNotFoundError when the input or the
     program is missing, ValueError on a bad backend.
     """
+    input_path = os.fspath(input_path)
+    cmd, rc, out, tail = _run_program([input_path], backend, tillsim, output_dir, t_end, quiet, vtk, threads,
+                                      extra_args, cwd, max_wall, resume, overwrite)
+    if rc != 0 and not (rc == EXIT_WALL_LIMIT and max_wall is not None):
+        raise RunError(cmd, rc, _message(tail, out))
+    name = _name_of(input_path)
+    return snapshot_paths(name, os.fspath(output_dir) if cwd is None else os.path.join(cwd, os.fspath(output_dir)))
+
+
+def _run_program(inputs, backend, tillsim, output_dir, t_end, quiet, vtk, threads, extra_args, cwd, max_wall, resume,
+                 overwrite):
+    """``tillsim run INPUTS...`` with run()'s checks: (cmd, exit status, stdout, the tail of stderr)."""
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
     exe = find_tillsim(tillsim)
-    input_path = os.fspath(input_path)
     base = cwd or os.getcwd()
-    if not os.path.isfile(os.path.join(base, input_path)):
-        raise FileNotFoundError(f"input_path: {input_path} does not exist")
-    cmd = run_command(exe, input_path, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args,
-                      resume, overwrite)
+    for p in inputs:
+        if not os.path.isfile(os.path.join(base, p)):
+            raise FileNotFoundError(f"input_path: {p} does not exist")
+    cmd = run_command(exe, inputs, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args, resume, overwrite)
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
         cmd += ["--threads", str(threads)]
     rc, out, tail = _stream(cmd, quiet, cwd, None)
-    if rc != 0 and not (rc == EXIT_WALL_LIMIT and max_wall is not None):
+    return cmd, rc, out, tail
+
+
+EXIT_RUN_FAILED = 3  # tillsim run: the run failed (an ensemble: at least one member did)
+
+
+def run_ensemble(input_paths, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
+                 threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
+    """``tillsim run A.bin B.bin ...``: several simulations in one process, each with its own
+    snapshots, status file and run log in output_dir (the options as for run(), applied to each).
+    Returns the program's exit status: 0 (every one finished), EXIT_WALL_LIMIT (some stopped at
+    max_wall, none failed: call again with resume=True to carry on the unfinished ones) or
+    EXIT_RUN_FAILED (some failed; the others ran on); each one's status file (read_status) says how
+    it ended.  Raises RunError when the program refuses them before running any (exit code 2: a
+    bad input or two of one name, named in the message) or exits otherwise."""
+    inputs = [os.fspath(p) for p in input_paths]
+    cmd, rc, out, tail = _run_program(inputs, backend, tillsim, output_dir, t_end, quiet, vtk, threads, extra_args,
+                                      cwd, max_wall, resume, overwrite)
+    if rc not in (0, EXIT_WALL_LIMIT, EXIT_RUN_FAILED):
         raise RunError(cmd, rc, _message(tail, out))
-    name = _name_of(input_path)
-    return snapshot_paths(name, os.fspath(output_dir) if cwd is None else os.path.join(cwd, os.fspath(output_dir)))
+    return rc
 
 
 def _name_of(path):

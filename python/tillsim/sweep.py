@@ -32,7 +32,7 @@ import numpy as np
 
 from . import format as _fmt
 from . import sweep_state as _state
-from .run import EXIT_WALL_LIMIT, RunError, find_tillsim, read_status, run, snapshot_paths
+from .run import EXIT_WALL_LIMIT, RunError, find_tillsim, read_status, run, run_ensemble, snapshot_paths
 from .sweep_slurm import slurm_script, write_script
 
 __all__ = ["Sweep", "combinations", "main"]
@@ -148,26 +148,87 @@ class Sweep:
         if not self.inputs:
             raise ValueError("write_inputs() first")
 
-    def run_local(self, backend="auto", tillsim=None, output_dir="output", keep_going=False, max_wall=None, **kw):
+    def run_local(self, backend="auto", tillsim=None, output_dir="output", keep_going=False, max_wall=None,
+                  per_process=1, **kw):
         """Run the tasks one after another, each until it is finished: a task stopped at max_wall
         (seconds, ``--max-wall``) continues from its newest snapshot; a finished task is not run
         again; an unfinished one (stopped, or its run killed) continues from its newest snapshot.
+        per_process: tasks run together in one program (an ensemble, ``tillsim run A B ...``), in
+        groups of that many in task order; a group's unfinished tasks are continued together, a
+        failed one drops out alone, and an input the program refuses refuses its whole group.
         kw: run()'s other options (quiet, threads, t_end, vtk, extra_args).  Returns {index: snapshot
-        paths or the RunError}; stops at the first failure unless keep_going."""
+        paths or the RunError}; stops at the first failure (after its group) unless keep_going."""
         self._need_inputs()
         if backend not in ("auto", "cpu", "cuda"):
             raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+        if isinstance(per_process, bool) or not isinstance(per_process, int) or per_process < 1:
+            raise ValueError(f"per_process must be a positive integer, not {per_process!r}")
         exe = find_tillsim(tillsim)  # before any attempt is recorded
         self._use_output_dir(output_dir)
         results = {}
-        for i in range(len(self.inputs)):
+        for first in range(0, len(self.inputs), per_process):
+            group = list(range(first, min(first + per_process, len(self.inputs))))
             try:
-                results[i] = self._run_task_local(i, backend, exe, output_dir, max_wall, kw)
+                if per_process == 1:
+                    results[first] = self._run_task_local(first, backend, exe, output_dir, max_wall, kw)
+                    continue
+                results.update(self._run_group_local(group, backend, exe, output_dir, max_wall, kw))
             except RuntimeError as e:
-                results[i] = e
-                if not keep_going:
-                    raise
+                results.update({i: e for i in group})
+            failed = [results[i] for i in group if isinstance(results[i], RuntimeError)]
+            if failed and not keep_going:
+                raise failed[0]
         return results
+
+    def _run_group_local(self, group, backend, tillsim, output_dir, max_wall, kw):
+        """The tasks `group` in one program, again while some stopped at the wall limit with
+        progress: {index: snapshot paths or the RunError of a failed one}."""
+        done = {}
+        while True:
+            todo = [i for i in group if i not in done]
+            for i in todo:
+                name = self.task_name(i)
+                if _state.is_finished(read_status(name, output_dir)):
+                    done[i] = snapshot_paths(name, output_dir)
+                elif not os.path.isfile(self.inputs[i]):
+                    raise FileNotFoundError(f"{self.inputs[i]}: the input of task {i} does not exist; write_inputs() "
+                                            "again")
+            todo = [i for i in group if i not in done]
+            if not todo:
+                return done
+            names = [self.task_name(i) for i in todo]
+            before = {n: (read_status(n, output_dir) or {}).get("step") for n in names}
+            resume = any(snapshot_paths(n, output_dir) for n in names) or kw.get("resume", False)
+            for n in names:
+                _state.record_start(n, output_dir)
+            rc = 1  # the program did not run (e.g. a bad option of run)
+            try:
+                rc = run_ensemble([self.inputs[i] for i in todo], backend=backend, tillsim=tillsim,
+                                  output_dir=output_dir, max_wall=max_wall, **dict(kw, resume=resume))
+            except RunError as e:
+                rc = e.returncode
+                raise
+            except KeyboardInterrupt:
+                rc = 130  # the program was stopped with a snapshot (SIGTERM from run)
+                raise
+            finally:
+                for n in names:
+                    status = read_status(n, output_dir) or {}
+                    _state.record_exit(n, output_dir, _member_exit(status, rc), status.get("step"))
+            progress = False
+            for i, n in zip(todo, names):
+                status = read_status(n, output_dir) or {}
+                state = _state.task_state(status, None)[0]
+                if state == "stopped (wall limit)":
+                    progress = progress or status.get("step") != before[n]
+                elif state == "failed":
+                    done[i] = RunError([n], 3, f"{n}: {status.get('state', 'failed')}")
+                else:
+                    done[i] = snapshot_paths(n, output_dir)
+            if not progress and any(i not in done for i in group):
+                stuck = [n for i, n in zip(todo, names) if i not in done]
+                raise RunError(stuck, EXIT_WALL_LIMIT, f"{', '.join(stuck)}: no progress before the wall-clock limit; "
+                               "raise max_wall")
 
     def _run_task_local(self, i, backend, tillsim, output_dir, max_wall, kw):
         name = self.task_name(i)
@@ -293,6 +354,20 @@ class Sweep:
                 row.update(extra)
             rows.append(row)
         return _structured(rows) if as_array else rows
+
+
+def _member_exit(status, rc):
+    """The exit status a member of an ensemble would have had alone, from its status file after the
+    program's exit status rc (the worst of its members')."""
+    raw = status.get("state", "")
+    if rc in (0, 75, 3) and raw:
+        if _state.is_finished(status):
+            return 0
+        if _state.task_state(status, None)[0] == "stopped (wall limit)":
+            return EXIT_WALL_LIMIT
+        if raw.startswith("failed"):
+            return 3
+    return rc
 
 
 def _num(text, kind=float):
