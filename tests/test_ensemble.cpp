@@ -1,5 +1,5 @@
 // Several runs in one process (Ensemble): each member's outputs are byte for byte those of its
-// run alone on the CPU backend (members of different sizes, domains, end times, one with the
+// run alone on the same backend (CPU, and CUDA where a GPU is usable; members of different sizes, domains, end times, one with the
 // fluid, one failing mid-run); a wall-limit stop is continued for the unfinished members only;
 // bad inputs and two members of one name are refused before anything is written; the exit status
 // of an ensemble; the --inputs list.
@@ -11,6 +11,7 @@
 #include <map>
 #include <sstream>
 
+#include "gpu_test_support.h"
 #include "test_support.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
@@ -79,14 +80,15 @@ State member(const std::string& name, uint64_t seed, int nx, int ny, int nz, int
 }
 
 // The inputs written into dir/in; one RunOptions per member writing into `out`.
-std::vector<RunOptions> write_members(const std::vector<State>& states, const fs::path& dir, const fs::path& out) {
+std::vector<RunOptions> write_members(const std::vector<State>& states, const fs::path& dir, const fs::path& out,
+                                      const std::string& backend = "cpu") {
   fs::create_directories(dir / "in");
   std::vector<RunOptions> opts;
   for (const State& s : states) {
     RunOptions o;
     o.input = (dir / "in" / (s.name + ".bin")).string();
     if (!fs::exists(o.input)) write_state(s, o.input);
-    o.backend = "cpu";
+    o.backend = backend;
     o.output_dir = out.string();
     o.quiet = true;
     o.force = true;  // (the failing member's step is 5x the bound; the others are below it)
@@ -113,8 +115,14 @@ void expect_same_outputs(const fs::path& a, const fs::path& b, const std::string
   }
 }
 
-TEST(Ensemble, EveryMemberGivesTheBytesOfItsRunAloneAndAFailureStopsOnlyItsMember) {
-  const fs::path dir = test::fresh_dir("ensemble_bits");
+// On each backend: the members of one process, each on its own backend object, must not share
+// state (on the GPU: streams, graphs, device buffers).
+class EnsembleOn : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(EnsembleOn, EveryMemberGivesTheBytesOfItsRunAloneAndAFailureStopsOnlyItsMember) {
+  const std::string backend = GetParam();
+  if (backend == "cuda") TILLSIM_REQUIRE_GPU();
+  const fs::path dir = test::fresh_dir("ensemble_bits_" + backend);
   State fluid = member("wet", 3, 5, 5, 4, 600, 250);
   fluid.params.fluid.enabled = 1;
   fluid.params.fluid.nx = 3, fluid.params.fluid.ny = 3, fluid.params.fluid.nz = 5;
@@ -125,14 +133,14 @@ TEST(Ensemble, EveryMemberGivesTheBytesOfItsRunAloneAndAFailureStopsOnlyItsMembe
   const std::vector<State> states = {member("small", 1, 4, 4, 3, 1000, 200), diverging,
                                      member("large", 2, 7, 6, 5, 700, 300), fluid};
   // Alone, one after another.
-  for (const RunOptions& o : write_members(states, dir, dir / "alone")) {
+  for (const RunOptions& o : write_members(states, dir, dir / "alone", backend)) {
     if (o.input.find("bad.bin") != std::string::npos)
       EXPECT_THROW(run_simulation(o), RunError);
     else
       run_simulation(o);
   }
   // Together.
-  const std::vector<MemberResult> res = Ensemble(write_members(states, dir, dir / "together")).run();
+  const std::vector<MemberResult> res = Ensemble(write_members(states, dir, dir / "together", backend)).run();
   ASSERT_EQ(res.size(), 4u);
   for (size_t i = 0; i < res.size(); ++i) {
     const std::string& name = states[i].name;
@@ -152,6 +160,9 @@ TEST(Ensemble, EveryMemberGivesTheBytesOfItsRunAloneAndAFailureStopsOnlyItsMembe
   EXPECT_EQ(ensemble_exit_status(res), kExitRunFailed);
   EXPECT_FALSE(fs::exists(dir / "together" / "small.lock"));
 }
+
+INSTANTIATE_TEST_SUITE_P(Backends, EnsembleOn, ::testing::Values(std::string("cpu"), std::string("cuda")),
+                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
 
 TEST(Ensemble, AWallLimitStopsTheUnfinishedMembersAndContinueCarriesOnOnlyThem) {
   const fs::path dir = test::fresh_dir("ensemble_wall");
