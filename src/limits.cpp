@@ -118,6 +118,11 @@ uint64_t contact_cell_count(const State& s) {
   return cells;
 }
 
+uint64_t fluid_cell_count(const State& s) {
+  const FluidParams& f = s.params.fluid;
+  return f.enabled ? uint64_t(std::max(f.nx, 0)) * uint64_t(std::max(f.ny, 0)) * uint64_t(std::max(f.nz, 0)) : 0;
+}
+
 HostMemory host_memory_available(uint64_t limit) {
   if (limit > 0) return HostMemory{limit, "--memory-limit"};
   HostMemory best;
@@ -144,13 +149,15 @@ void check_cpu_memory(const State& s, uint64_t available) {
   check_cpu_memory(s, HostMemory{available, "the limit given"}, "");
 }
 
+uint64_t cpu_state_bytes(const State& s) {
+  return cpu_backend_bytes(s.grains.size(), s.params.max_contacts, contact_cell_count(s), fluid_cell_count(s));
+}
+
 void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where) {
   if (available.bytes == 0) return;
   const uint64_t n = s.grains.size();
   const uint64_t cells = contact_cell_count(s);
-  const FluidParams& f = s.params.fluid;
-  const uint64_t fcells =
-      f.enabled ? uint64_t(std::max(f.nx, 0)) * uint64_t(std::max(f.ny, 0)) * uint64_t(std::max(f.nz, 0)) : 0;
+  const uint64_t fcells = fluid_cell_count(s);
   const uint64_t need = cpu_backend_bytes(n, s.params.max_contacts, cells, fcells);
   if (need <= available.bytes) return;
   const uint64_t fixed = cpu_backend_bytes(0, s.params.max_contacts, cells, fcells);
@@ -167,6 +174,25 @@ void check_cpu_memory(const State& s, const HostMemory& available, const std::st
       << ": use a smaller domain or larger grains";
   else
     m << "at most " << fit << " grains fit; use fewer grains, a smaller max_contacts, or a machine with more memory";
+  throw RunError(m.str());
+}
+
+void check_cpu_memory_total(const std::vector<MemoryNeed>& members, const HostMemory& available) {
+  if (available.bytes == 0 || members.size() < 2) return;
+  uint64_t total = 0;
+  const MemoryNeed* largest = &members.front();
+  for (const MemoryNeed& m : members) {
+    total += m.bytes;
+    if (m.bytes > largest->bytes) largest = &m;
+  }
+  if (total <= available.bytes) return;
+  // Any k members fit when k times the largest does (each alone fits: checked before).
+  const uint64_t fit = std::max<uint64_t>(available.bytes / std::max<uint64_t>(largest->bytes, 1), 1);
+  std::ostringstream m;
+  m << members.size() << " members (" << members.front().where << ", ...): not enough memory: their CPU backends need "
+    << gib(total) << " (" << total << " bytes) together, but only " << gib(available.bytes) << " (" << available.bytes
+    << " bytes) are available (" << available.limit << "); the largest, " << largest->where << ", needs "
+    << gib(largest->bytes) << ": run fewer members per process (at most " << fit << " of this size)";
   throw RunError(m.str());
 }
 

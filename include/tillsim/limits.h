@@ -3,6 +3,7 @@
 #pragma once
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "tillsim/state.h"
 
@@ -15,6 +16,12 @@ uint64_t cpu_backend_bytes(uint64_t n_grains, int32_t max_contacts, uint64_t con
 // Cells of the contact grid the backends build for s (make_cell_grid: 2 r_max wide, at most 2048
 // per axis): set by the domain, not by the grain count.
 uint64_t contact_cell_count(const State& s);
+
+// Cells of the pore-fluid grid of s (0 when the fluid is off).
+uint64_t fluid_cell_count(const State& s);
+
+// Bytes the CPU backend allocates for s (cpu_backend_bytes of its grains and grids).
+uint64_t cpu_state_bytes(const State& s);
 
 // Memory this process may still allocate and what bounds it.
 struct HostMemory {
@@ -35,5 +42,18 @@ uint64_t available_host_memory(uint64_t limit);  // host_memory_available(limit)
 // grid takes most of it. `where`: the input file ("" for none).
 void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where);
 void check_cpu_memory(const State& s, uint64_t available);
+
+// What one member of an ensemble needs: bytes, and the member (its input file).
+struct MemoryNeed {
+  std::string where;
+  uint64_t bytes = 0;
+};
+
+// Throws RunError when the CPU backends of several members of one process together need more
+// than `available` (0: unknown): "3 members (a.bin, ...): not enough memory: their CPU backends
+// need 1.5 GiB (...) together, but only 1 GiB (...) are available (RLIMIT_AS (ulimit -v)); the
+// largest, b.bin, needs 0.6 GiB: run fewer members per process (at most 1 of this size)". Each
+// member alone is checked by check_cpu_memory.
+void check_cpu_memory_total(const std::vector<MemoryNeed>& members, const HostMemory& available);
 
 }  // namespace tillsim

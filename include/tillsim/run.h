@@ -79,6 +79,8 @@ class Run {
   const std::string& name() const { return s_.name; }
   const std::string& input() const { return opt_.input; }
   Backend& backend() { return *backend_; }
+  // The state the run starts from (its input, or under --continue its newest snapshot).
+  const State& state() const { return s_; }
 
  private:
   // --continue: the state becomes the newest snapshot of the name in the output folder, if any.

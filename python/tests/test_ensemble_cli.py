@@ -3,6 +3,7 @@ lines name it; a bad member is refused by name (exit 2) before anything is writt
 stop exits 75 and `--continue` carries on only the unfinished members; a failed member exits 3
 while the others finish."""
 import os
+import re
 import subprocess
 
 import pytest
@@ -83,3 +84,61 @@ def test_a_member_that_fails_exits_3_and_the_others_finish(tmp_path):
     assert "tillsim: run failed: bad: watchdog" in r.stderr, r.stderr
     assert _state(tmp_path / "out", "good") == "finished (t_end)"
     assert _state(tmp_path / "out", "bad").startswith("failed: ")
+
+
+def _wide(folder, name, lz):
+    """Eight grains in a wide, flat box: the contact cell grid (cells 0.02 m wide, 1780 x 1780 in
+    x and y) takes the memory, lz / 0.02 layers of it (~38 MB each); three steps."""
+    sim = Simulation(name)
+    sim.set_domain(length=(35.6, 35.6, lz))
+    sim.add_random_grains(8, radius_mean=0.01, seed=4)
+    sim.set_time(t_end=3e-6, file_dt=1.0, dt=1e-6)
+    return sim.write(os.path.join(folder, name + ".bin"))
+
+
+def _needs(path, cwd):
+    """The bytes the CPU backend needs for the input `path` alone (from its refusal under a 1-byte limit)."""
+    r = _run(path, "--output-dir", "probe", "--memory-limit", "1", cwd=cwd)
+    m = re.search(r"needs [\d.e+-]+ GiB \((\d+) bytes\)", r.stderr)
+    assert r.returncode == 3 and m, r.stderr
+    return int(m.group(1))
+
+
+def _refused_together(r, out, total, limit):
+    """Exit 3 with one line naming the total, the limit and the fix, and nothing written."""
+    assert r.returncode == 3, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for piece in (f"({total} bytes) together", f"are available ({limit}", "run fewer members per process"):
+        assert piece in r.stderr, (piece, r.stderr)
+    assert not os.path.exists(out) or not [f for f in os.listdir(out) if not f.endswith(".lock")], os.listdir(out)
+
+
+def test_members_that_fit_alone_but_not_together_are_refused_before_anything_runs(tmp_path):
+    a, b = _member(tmp_path, "a", 6, 0.002), _member(tmp_path, "b", 9, 0.002)
+    total = _needs(a, tmp_path) + _needs(b, tmp_path)
+    r = _run(a, b, "--output-dir", "out", "--memory-limit", str(total - 1), cwd=tmp_path)
+    _refused_together(r, tmp_path / "out", total, "--memory-limit")
+    r = _run(a, b, "--output-dir", "out", "--memory-limit", str(total), cwd=tmp_path)  # exactly the total fits
+    assert r.returncode == 0, r.stderr
+
+
+def test_the_address_space_limit_binds_the_members_total(tmp_path):
+    """Under RLIMIT_AS each of two members fits the room left, the two together do not."""
+    resource = pytest.importorskip("resource")
+    huge, member = _wide(tmp_path, "huge", 2.0), _wide(tmp_path, "m", 0.12)  # ~3.8 GB; ~230 MB
+    need = _needs(member, tmp_path)
+    limit = 2 << 30
+
+    def run_under(*args):
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        return subprocess.run([_exe(), "run", *args, "--backend", "cpu", "--log-every", "0", "--output-dir", "out"],
+                              capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120,
+                              preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit)))
+    probe = run_under(huge)  # the room under the limit, less what the program maps before it allocates
+    m = re.search(r"only [\d.e+-]+ GiB \((\d+) bytes\) are available \(RLIMIT_AS", probe.stderr)
+    if not m:
+        pytest.skip(f"RLIMIT_AS does not bind here: {probe.stderr.strip()}")
+    mapped = limit - int(m.group(1))
+    limit = mapped + need * 3 // 2  # room for one member and a half
+    other = _wide(tmp_path, "n", 0.12)
+    _refused_together(run_under(member, other), tmp_path / "out", 2 * need, "RLIMIT_AS")

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "tillsim/error.h"
+#include "tillsim/limits.h"
 #include "tillsim/run.h"
 
 namespace tillsim {
@@ -18,6 +19,21 @@ std::string folder_key(const std::string& dir) {
   std::error_code ec;
   const std::filesystem::path p = std::filesystem::weakly_canonical(dir, ec);
   return ec ? dir : p.string();
+}
+
+// The members that will run on the CPU backend checked together against the host's memory
+// (each alone was checked when its backend was chosen; nothing is allocated before start()).
+// The CUDA backend checks what is free on its device as each member uploads.
+void check_members_memory(const std::vector<RunOptions>& opts, const std::vector<std::unique_ptr<Run>>& runs) {
+  std::vector<MemoryNeed> cpu;
+  uint64_t limit = 0;
+  for (size_t i = 0; i < runs.size(); ++i) {
+    // (a finished member never uploads)
+    if (runs[i]->backend().name() != "cpu" || is_finished_run(runs[i]->state())) continue;
+    cpu.push_back(MemoryNeed{opts[i].input, cpu_state_bytes(runs[i]->state())});
+    limit = opts[i].backend_options.memory_limit_bytes;
+  }
+  check_cpu_memory_total(cpu, host_memory_available(limit));
 }
 
 }  // namespace
@@ -42,9 +58,12 @@ Ensemble::Ensemble(const std::vector<RunOptions>& members) {
                        opt.output_dir +
                        " would write the same files; give one of them another meta/name or run it apart");
   }
+  std::vector<std::unique_ptr<Run>> runs;
+  for (size_t i = 0; i < members.size(); ++i) runs.push_back(std::make_unique<Run>(members[i], std::move(inputs[i])));
+  check_members_memory(members, runs);  // before any member writes or allocates
   members_.resize(members.size());
   for (size_t i = 0; i < members.size(); ++i) {
-    members_[i].run = std::make_unique<Run>(members[i], std::move(inputs[i]));
+    members_[i].run = std::move(runs[i]);
     members_[i].result.name = members_[i].run->name();
     members_[i].result.input = members[i].input;
   }

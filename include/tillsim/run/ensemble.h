@@ -27,9 +27,10 @@ struct MemberResult {
 class Ensemble {
  public:
   // Reads and checks every member's input, refuses two members of one name in one output
-  // folder, then makes each member's Run (backend, lock, output claim): throws InputError or
-  // RunError naming the member before any member writes an output (the locks of those made are
-  // released).
+  // folder, then makes each member's Run (backend, lock, output claim) and checks that the
+  // members on the CPU backend fit the host's memory together (check_cpu_memory_total): throws
+  // InputError or RunError naming the member (or the total) before any member writes an output
+  // (the locks of those made are released).
   explicit Ensemble(const std::vector<RunOptions>& members);
   ~Ensemble();
   Ensemble(const Ensemble&) = delete;
