@@ -144,7 +144,8 @@ def _task(script, tmp_path, task, rcs, restarts=0, **env):
     (tmp_path / "calls").write_text("")
     e = dict(os.environ, PATH=f"{tmp_path / 'bin'}:{os.environ['PATH']}", SLURM_ARRAY_TASK_ID=str(task),
              SLURM_ARRAY_JOB_ID="7", SLURM_JOB_ID=str(100 + task), SLURM_RESTART_COUNT=str(restarts),
-             FAKE_RCS=str(tmp_path / "rcs"), FAKE_LOG=str(tmp_path / "calls"), **env)
+             FAKE_RCS=str(tmp_path / "rcs"), FAKE_LOG=str(tmp_path / "calls"))
+    e.update(env)
     r = subprocess.run(["bash", script], env=e, capture_output=True, text=True, cwd=tmp_path)
     return r.returncode, (tmp_path / "calls").read_text().splitlines(), r.stdout + r.stderr
 
@@ -201,6 +202,137 @@ def test_slurm_task_failures_are_not_retried_endlessly(tmp_path, monkeypatch):
     # scontrol refusing the requeue leaves exit 75 (FAILED) with what to do
     rc, calls, log = _task(script, tmp_path, 2, [75], restarts=2, FAKE_SCONTROL_RC="1")
     assert rc == 75 and calls[-1] == "scontrol requeue 7_2" and "submit this script again" in log, log
+
+
+# A stand-in for the program run on several inputs (an ensemble): `tillsim run A B ... --output-dir OUT
+# [--continue]` reads a line of $FAKE_RCS, one code per member (0: finished, 75: stopped at the wall
+# limit, 3: failed) or 2 alone (all refused), writes each member's next snapshot and status file as
+# FAKE_TILLSIM does, and exits with the worst code (3, then 75, then 0); each call is logged.
+FAKE_ENSEMBLE = r"""#!/bin/bash
+shift; inputs=(); out=output; cont=""
+while [ $# -gt 0 ] && [ "${1#--}" = "$1" ]; do inputs+=("$1"); shift; done
+while [ $# -gt 0 ]; do [ "$1" = --output-dir ] && out=$2; [ "$1" = --continue ] && cont=" --continue"; shift; done
+echo "tillsim ${inputs[*]}$cont" >>"$FAKE_LOG"
+read -r -a rcs <"$FAKE_RCS"; sed -i 1d "$FAKE_RCS"
+[ "${rcs[0]}" = 2 ] && exit 2
+worst=0
+for k in "${!inputs[@]}"; do
+  rc=${rcs[$k]}; name=$(basename "${inputs[$k]}"); name=${name%.bin}
+  n=$(ls "$out/$name".output*.bin 2>/dev/null | wc -l)
+  step=$(sed -n 's/^step //p' "$out/$name.status" 2>/dev/null || true)
+  step=$(( ${step:-0} + ${FAKE_ADVANCE:-100} ))
+  snap=$(printf "%s/%s.output%05d.bin" "$out" "$name" "$n"); : >"$snap"
+  case $rc in 0) st="finished (t_end)";; 75) st="stopped (wall limit)";; *) st="failed: watchdog";; esac
+  printf "time %s\nt_end 1\npercent 0\nstep %s\nlast_file %s\nstate %s\nbackend cpu\n" "$step" "$step" "$snap" \
+    "$st" >"$out/$name.status"
+  if [ "$rc" = 3 ] || { [ "$rc" = 75 ] && [ "$worst" = 0 ]; }; then worst=$rc; fi
+done
+exit "$worst"
+"""
+
+
+def test_slurm_script_with_several_inputs_per_task(tmp_path, monkeypatch):
+    """per_gpu=2: ceil(n/2) array tasks, each running its slice of inputs as one ensemble."""
+    monkeypatch.chdir(tmp_path)
+    sw = Sweep("pg", make, {"mu": [0.3, 0.5, 0.7], "N": [1e4]})
+    sw.write_inputs("input")
+    lines = open(sw.write_slurm("pg.sbatch", tillsim="tillsim", backend="cuda", max_wall=600, per_gpu=2,
+                                gres="gpu:1")).read().splitlines()
+    for line in ["#SBATCH --array=0-1", "#SBATCH --gres=gpu:1", "per_task=2  # inputs per array task: task T runs "
+                 "inputs T*2 ...", '  cmd=(tillsim run "${todo_inputs[@]}" --backend cuda --output-dir output '
+                 '--max-wall 600.0 --continue)',
+                 '  cmd=(tillsim run "${todo_inputs[@]}" --backend cuda --output-dir output --max-wall 600.0)']:
+        assert line in lines, line
+    assert "#SBATCH --array=0-0" in open(sw.write_slurm("p3.sbatch", tillsim="tillsim", per_gpu=3)).read()
+    assert "#SBATCH --array=0-2" in open(sw.write_slurm("p9.sbatch", tillsim="tillsim", per_gpu=1)).read()
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="^per_gpu"):
+            sw.write_slurm("px.sbatch", per_gpu=bad)
+
+
+def _fake_ensemble_cluster(tmp_path):
+    exe = _fake_cluster(tmp_path)
+    (tmp_path / "bin" / "tillsim").write_text(FAKE_ENSEMBLE)
+    return exe
+
+
+def _attempt_lines(name):
+    return [" ".join(w for w in line.split() if not w.startswith("job=")) for line in open(f"output/{name}.attempts")]
+
+
+def test_slurm_ensemble_task_continues_its_unfinished_members(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exe = _fake_ensemble_cluster(tmp_path)
+    sw = Sweep("en", make, {"mu": [0.3, 0.5, 0.7], "N": [1e4]})
+    sw.write_inputs("input")
+    script = sw.write_slurm("en.sbatch", tillsim=exe, max_wall=60, per_gpu=2)
+    # both stopped at the wall limit: one requeue of this array task
+    rc, calls, log = _task(script, tmp_path, 0, ["75 75"])
+    assert rc == 0 and calls == ["tillsim input/en-000.bin input/en-001.bin", "scontrol requeue 7_0"], log
+    # one finishes, the other stops again: continued together, then the unfinished one alone
+    rc, calls, log = _task(script, tmp_path, 0, ["0 75"], restarts=1)
+    assert rc == 0 and calls == ["tillsim input/en-000.bin input/en-001.bin --continue", "scontrol requeue 7_0"], log
+    rc, calls, log = _task(script, tmp_path, 0, ["0"], restarts=2)
+    assert rc == 0 and calls == ["tillsim input/en-001.bin --continue"] and "finished" in log, log
+    # finished: nothing runs, the status files stay as they were
+    before = {n: open(f"output/{n}.status").read() for n in ("en-000", "en-001")}
+    rc, calls, log = _task(script, tmp_path, 0, [], restarts=3)
+    assert rc == 0 and calls == [] and "en-000 already finished (t_end)" in log, log
+    assert before == {n: open(f"output/{n}.status").read() for n in ("en-000", "en-001")}
+    # each member's attempts record its own end (not the program's worst)
+    assert _attempt_lines("en-000") == ["start", "exit=75 step=100", "start", "exit=0 step=200"]
+    assert _attempt_lines("en-001") == ["start", "exit=75 step=100", "start", "exit=75 step=200", "start",
+                                        "exit=0 step=300"]
+    # the last task has a slice of one
+    rc, calls, log = _task(script, tmp_path, 1, ["0"])
+    assert rc == 0 and calls == ["tillsim input/en-002.bin"], log
+    rows = sw.status()
+    assert [(r["state"], r["attempts"]) for r in rows] == [("finished", 2), ("finished", 3), ("finished", 1)]
+
+
+def test_slurm_ensemble_task_retries_only_its_failed_members(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exe = _fake_ensemble_cluster(tmp_path)
+    sw = Sweep("er", make, {"mu": [0.3, 0.5, 0.7, 0.9], "N": [1e4]})
+    sw.write_inputs("input")
+    script = sw.write_slurm("er.sbatch", tillsim=exe, max_wall=60, per_gpu=2, retries=1)
+    # a failed member is retried (once) with the others; out of retries it drops out, the task
+    # ends FAILED once the other is finished
+    rc, calls, log = _task(script, tmp_path, 0, ["3 75"])
+    assert rc == 0 and calls[-1] == "scontrol requeue 7_0", log
+    rc, calls, log = _task(script, tmp_path, 0, ["3 75"], restarts=1)
+    assert rc == 0 and calls == ["tillsim input/er-000.bin input/er-001.bin --continue", "scontrol requeue 7_0"], log
+    rc, calls, log = _task(script, tmp_path, 0, ["0"], restarts=2)
+    assert rc == 3 and calls == ["tillsim input/er-001.bin --continue"] and "er-000" in log, log
+    assert [(r["state"], r["attempts"]) for r in sw.status()][:2] == [("failed", 2), ("finished", 3)]
+    # a failure alone, out of retries: not requeued, exit 3
+    rc, calls, log = _task(script, tmp_path, 1, ["3 0"])
+    assert rc == 0 and calls[-1] == "scontrol requeue 7_1", log  # retry 1 of 1
+    rc, calls, log = _task(script, tmp_path, 1, ["3"], restarts=1)
+    assert rc == 3 and calls == ["tillsim input/er-002.bin --continue"], log
+    # a new submission (another job) retries it again
+    rc, calls, log = _task(script, tmp_path, 1, ["0"], SLURM_ARRAY_JOB_ID="8")
+    assert rc == 0 and calls == ["tillsim input/er-002.bin --continue"], log
+
+
+def test_slurm_ensemble_task_refused_or_stuck_ends(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exe = _fake_ensemble_cluster(tmp_path)
+    sw = Sweep("es", make, {"mu": [0.3, 0.5], "N": [1e4]})
+    sw.write_inputs("input")
+    script = sw.write_slurm("es.sbatch", tillsim=exe, max_wall=60, per_gpu=2, retries=3)
+    # bad input (exit 2): never retried, each member's attempt says so
+    rc, calls, log = _task(script, tmp_path, 0, ["2"])
+    assert rc == 2 and calls == ["tillsim input/es-000.bin input/es-001.bin"], log
+    assert [(r["state"], r["detail"]) for r in sw.status()] == [("failed", "exit 2")] * 2
+    # stopped at the wall limit without progress: not continued (it would loop for ever)
+    rc, calls, log = _task(script, tmp_path, 0, ["75 75"])
+    assert rc == 0, log
+    rc, calls, log = _task(script, tmp_path, 0, ["75 75"], restarts=1, FAKE_ADVANCE="0")
+    assert rc == 3 and len(calls) == 1 and "no progress" in log, log
+    # scontrol refusing the requeue leaves exit 75 (FAILED) with what to do
+    rc, calls, log = _task(script, tmp_path, 0, ["75 75"], restarts=2, FAKE_SCONTROL_RC="1")
+    assert rc == 75 and calls[-1] == "scontrol requeue 7_0" and "submit this script again" in log, log
 
 
 def test_status_collect_and_cli(tmp_path, monkeypatch):

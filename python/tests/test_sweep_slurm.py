@@ -18,7 +18,7 @@ HELPER = pathlib.Path(__file__).resolve().parents[2] / "tools" / "slurm-localhos
 NEEDED = ("munged", "mungekey", "slurmctld", "slurmd", "sbatch", "squeue", "sacct", "scontrol", "sinfo")
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def slurm(tmp_path_factory):
     """The environment for SLURM's commands (SLURM_CONF) of a single-node SLURM on localhost."""
     missing = [p for p in NEEDED if not shutil.which(p) and not os.path.exists(f"/usr/sbin/{p}")]
@@ -102,6 +102,40 @@ def test_sweep_finishes_itself_on_slurm(slurm, tmp_path, monkeypatch):
     t = _tasks(failed, slurm)[0]
     assert (t["JobState"], t["ExitCode"], t["Restarts"]) == ("FAILED", "2:0", "0"), t
     assert bad.status()[0]["state"] == "failed" and bad.status()[0]["detail"] == "exit 2"
+
+
+def test_ensemble_sweep_continues_its_members_on_slurm(slurm, tmp_path, monkeypatch):
+    """per_gpu=2: three tasks in two array tasks, each an ensemble whose every chunk stops on
+    --max-wall; each array task requeues itself until its members are finished, each in the state
+    of its run alone, and SLURM records no failure."""
+    exe = os.environ.get("TILLSIM_BIN")
+    if not exe or not os.path.exists(exe):
+        pytest.skip("TILLSIM_BIN is not set (ctest sets it)")
+    monkeypatch.chdir(tmp_path)
+    grid = {"mu": [0.3, 0.4, 0.5], "N": [1e3]}
+    sw = Sweep("en", make_long, grid)
+    sw.write_inputs("input")
+    job = _submit(sw.write_slurm("en.sbatch", backend="cpu", max_wall=1e-6, cpus_per_task=1, per_gpu=2), slurm)
+    logs = "".join(p.read_text() for p in sorted(tmp_path.glob("slurm/*.out")))
+    rows = sw.status()
+    assert [r["state"] for r in rows] == ["finished"] * 3, logs
+    assert all(r["attempts"] >= 3 for r in rows), [r["attempts"] for r in rows]
+    assert "tillsim run input/en-000.bin input/en-001.bin --backend cpu" in logs, logs  # one program for two
+    assert open("output/en-000.attempts").read().splitlines()[1].startswith("exit=75 ")  # its own end
+    ref = Sweep("en", make_long, grid)
+    ref.write_inputs("input")
+    want = ref.run_local(backend="cpu", quiet=True, threads=1, output_dir="ref")
+    for row in rows:
+        final, expect = tf.read(row["last_file"]), tf.read(want[row["index"]][-1])
+        assert sorted(final) == sorted(expect)
+        for key in expect:  # bit for bit (the snapshot numbers differ: each stop adds one)
+            if key != "time/file_index":
+                assert np.array_equal(final[key], expect[key]), (row["name"], key)
+    tasks = _tasks(job, slurm)
+    assert [t["ArrayTaskId"] for t in tasks] == ["0", "1"], tasks
+    for t in tasks:
+        assert t["JobState"] == "COMPLETED" and t["ExitCode"] == "0:0" and int(t["Restarts"]) >= 2, t
+    print(f"\nslurm job {job}: attempts per member {[r['attempts'] for r in rows]}")
 
 
 def _submit(script, env):

@@ -266,7 +266,7 @@ class Sweep:
 
     def write_slurm(self, path, max_parallel=None, tillsim=None, backend="auto", output_dir="output",
                     log_dir="slurm", time=None, partition=None, gres=None, cpus_per_task=None, mem=None,
-                    account=None, extra_sbatch=(), setup=(), resume=True, max_wall=None, retries=0):
+                    account=None, extra_sbatch=(), setup=(), resume=True, max_wall=None, retries=0, per_gpu=1):
         """A SLURM job-array script: task $SLURM_ARRAY_TASK_ID runs input number ID, until it is
         finished; logs LOG_DIR/NAME-%A_%a.out (%A: the array job id, %a: the task; appended to by
         each continuation).  max_parallel adds %M (at most M tasks at a time).  setup: shell lines
@@ -281,6 +281,13 @@ class Sweep:
         resume (default): a task whose simulation is finished returns at once, one with snapshots
         continues from the newest (submitting the script again carries on what is unfinished);
         resume=False starts every task from its input (continuations still continue).
+        per_gpu: inputs per array task, run in one program (an ensemble, ``tillsim run A B ...``;
+        task T runs inputs T*K to T*K+K-1, so ceil(n/K) tasks, each given the resources of one,
+        e.g. gres="gpu:1"): the task leaves out its finished members, continues the unfinished
+        ones together after a wall-limit stop and retries each failed one on its own (retries per
+        member); the task ends COMPLETED when all of them are finished, FAILED (exit 3) when one is
+        out of retries (after the others are finished) and at once on bad input (exit 2: the
+        program refuses the whole slice).
         Returns path."""
         self._need_inputs()
         n = len(self.inputs)
@@ -289,13 +296,15 @@ class Sweep:
             raise ValueError(f"max_parallel must be a positive integer, not {max_parallel!r}")
         if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
             raise ValueError(f"retries must be an integer >= 0, not {retries!r}")
+        if isinstance(per_gpu, bool) or not isinstance(per_gpu, int) or per_gpu < 1:
+            raise ValueError(f"per_gpu must be a positive integer, not {per_gpu!r}")
         exe = os.path.abspath(find_tillsim()) if tillsim is None else os.fspath(tillsim)
         self._use_output_dir(output_dir)
         sbatch = (("time", time), ("partition", partition), ("gres", gres), ("cpus-per-task", cpus_per_task),
                   ("mem", mem), ("account", account))
         text = slurm_script(self.name, self.inputs, [self.task_name(i) for i in range(n)], self.manifest_path(), exe,
                             backend, os.fspath(output_dir), os.fspath(log_dir), max_parallel, sbatch, extra_sbatch,
-                            setup, bool(cpus_per_task), resume, max_wall, retries)
+                            setup, bool(cpus_per_task), resume, max_wall, retries, per_gpu)
         return write_script(path, text, log_dir)
 
     def status(self, output_dir=None):
