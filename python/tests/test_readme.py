@@ -76,6 +76,7 @@ def test_readme_python_examples_run(tmp_path, monkeypatch):
     assert ns["s"]["grains/x"].shape == (1500, 3)
     assert len(ns["sw"].tasks) == 6 and len(json.load(open("input/grad.sweep.json"))["tasks"]) == 6
     assert os.path.exists("grad.sbatch")
+    assert "#SBATCH --array=0-1" in open("grad-gpu.sbatch").read().splitlines()
     assert ns["log"]["step"].tolist() == [0, 200] and os.path.exists("figures/mybox_log.png")
     ns["sim"].write("input/mybox-fluid.bin")  # the pore-water settings make a valid input too
     assert "fluid/grid" in ns["tf"].read("input/mybox-fluid.bin")
@@ -92,6 +93,8 @@ def test_docs_python_examples_run(tmp_path, monkeypatch):
     assert len(blocks("python", DOCS_PYTHON)) >= 1
     ns = run_blocks(DOCS_PYTHON, tmp_path, monkeypatch)
     assert len(ns["phi"].value) == 5 and len(ns["t"]) == 3
+    assert [r["state"] for r in ns["sw"].status()] == ["finished"] * 3
+    assert "#SBATCH --array=0-1" in open("ens.sbatch").read().splitlines()
 
 
 def test_readme_tillsim_command_lines_use_known_options():

@@ -10,6 +10,7 @@
                    partition="gpu", gres="gpu:1")
     # sbatch grad.sbatch  -> --array=0-5%4, one input per task, logs slurm/grad-%A_%a.out; a task
     # stopped at max_wall requeues itself and continues from its newest snapshot until it is finished
+    sw.write_slurm("grad.sbatch", per_gpu=3, ...)  # -> --array=0-1: 3 inputs per task, one program (an ensemble)
     print(sw.status_table())                  # per task: parameters, state, t, last snapshot
     rows = sw.collect(fields=["walls/top/z"]) # one dict per finished task (or as_array=True)
 
