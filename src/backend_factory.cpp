@@ -1,4 +1,5 @@
-// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable.
+// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable (and not asked
+// for the Verlet list, which only the CPU backend has: "auto" then means the CPU backend).
 #include "cpu_backend.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
@@ -9,17 +10,19 @@
 namespace tillsim {
 
 std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
-  if (kind == "cpu") return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
+  check_backend_options(kind, options);
+  const bool cpu_only = options.neighbour_list == BackendOptions::NeighbourList::Verlet;
+  if (kind == "cpu" || (kind == "auto" && cpu_only)) return std::make_unique<CpuBackend>(options);
   if (kind == "cuda" || kind == "auto") {
 #if defined(TILLSIM_HAVE_CUDA)
     std::string why;
     if (cuda_backend_usable(options.device, &why)) return make_cuda_backend(options);
     if (kind == "cuda") throw RunError("CUDA backend unavailable: " + why);
-    return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
+    return std::make_unique<CpuBackend>(options);
 #else
     if (kind == "cuda")
       throw RunError("this tillsim was built without CUDA: rebuild with -DTILLSIM_CUDA=ON on a machine with nvcc");
-    return std::make_unique<CpuBackend>(options.memory_limit_bytes, options.threads);
+    return std::make_unique<CpuBackend>(options);
 #endif
   }
   throw InputError("unknown backend '" + kind + "': use cpu, cuda or auto");

@@ -1,5 +1,6 @@
 #include "backend_flags.h"
 
+#include <exception>
 #include <string>
 
 #include "tillsim/error.h"
@@ -56,6 +57,25 @@ void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
           ""))
       ->capture_default_str()
       ->type_name("BYTES");
+  add_named(cmd, "--neighbour-list", o.neighbour_list, parse_neighbour_list,
+            "contact search of the CPU backend: the 27-cell walk every step (the CUDA backend's bits), or a "
+            "Verlet list rebuilt when a grain has moved half the skin (the same contacts, forces within "
+            "round-off; CPU only, and auto then means the CPU backend)",
+            neighbour_list_names());
+  cmd.add_option("--skin", o.skin, "skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1]")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            try {
+              size_t used = 0;
+              const double x = std::stod(v, &used);
+              if (used == v.size()) return skin_problem(x);
+            } catch (const std::exception&) {
+            }
+            return "--skin '" + v + "': the skin is a fraction of the largest grain diameter in (0, 1], e.g. 0.1";
+          },
+          ""))
+      ->capture_default_str()
+      ->type_name("FRACTION");
   cmd.add_option("--threads", o.threads, "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

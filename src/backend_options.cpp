@@ -1,6 +1,7 @@
 // Names of the backend options, both ways, from one table per option.
 #include "tillsim/backend_options.h"
 
+#include <sstream>
 #include <utility>
 
 #include "tillsim/error.h"
@@ -12,6 +13,7 @@ namespace {
 using Gather = BackendOptions::Gather;
 using FluidSolve = BackendOptions::FluidSolve;
 using WatchdogScan = BackendOptions::WatchdogScan;
+using NeighbourList = BackendOptions::NeighbourList;
 
 template <class E, size_t N>
 using Table = std::pair<E, const char*>[N];
@@ -26,6 +28,7 @@ const Table<FluidSolve, 4> kFluidSolves = {{FluidSolve::Auto, "auto"},
                                            {FluidSolve::Block, "block"},
                                            {FluidSolve::Sweeps, "sweeps"}};
 const Table<WatchdogScan, 2> kWatchdogScans = {{WatchdogScan::Device, "device"}, {WatchdogScan::Host, "host"}};
+const Table<NeighbourList, 2> kNeighbourLists = {{NeighbourList::Cells, "cells"}, {NeighbourList::Verlet, "verlet"}};
 
 template <class E, size_t N>
 std::string name_of(const Table<E, N>& t, E e) {
@@ -53,13 +56,35 @@ E parse(const Table<E, N>& t, const std::string& name, const char* flag) {
 std::string to_string(Gather g) { return name_of(kGathers, g); }
 std::string to_string(FluidSolve f) { return name_of(kFluidSolves, f); }
 std::string to_string(WatchdogScan w) { return name_of(kWatchdogScans, w); }
+std::string to_string(NeighbourList l) { return name_of(kNeighbourLists, l); }
 
 std::string gather_names() { return names_of(kGathers); }
 std::string fluid_solve_names() { return names_of(kFluidSolves); }
 std::string watchdog_scan_names() { return names_of(kWatchdogScans); }
+std::string neighbour_list_names() { return names_of(kNeighbourLists); }
 
 Gather parse_gather(const std::string& name) { return parse(kGathers, name, "--gather"); }
 FluidSolve parse_fluid_solve(const std::string& name) { return parse(kFluidSolves, name, "--fluid-solve"); }
 WatchdogScan parse_watchdog_scan(const std::string& name) { return parse(kWatchdogScans, name, "--watchdog-scan"); }
+NeighbourList parse_neighbour_list(const std::string& name) {
+  return parse(kNeighbourLists, name, "--neighbour-list");
+}
+
+std::string skin_problem(double skin) {
+  if (skin > 0 && skin <= 1) return {};  // (false for NaN)
+  std::ostringstream m;
+  m << "--skin " << skin << ": the skin is a fraction of the largest grain diameter in (0, 1], e.g. 0.1";
+  return m.str();
+}
+
+void check_backend_options(const std::string& kind, const BackendOptions& o) {
+  if (o.neighbour_list != NeighbourList::Verlet) return;
+  const std::string why = skin_problem(o.skin);
+  if (!why.empty()) throw InputError(why);
+  if (kind == "cuda")
+    throw InputError(
+        "--neighbour-list verlet: the CUDA backend has the cell walk only: use --backend cpu, or --neighbour-list "
+        "cells");
+}
 
 }  // namespace tillsim

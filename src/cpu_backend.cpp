@@ -1,6 +1,7 @@
 #include "cpu_backend.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <sstream>
 #include <utility>
 
@@ -41,6 +42,7 @@ std::string CpuBackend::description() const {
   threads = omp_get_max_threads();
 #endif
   m << threads << " OpenMP thread" << (threads == 1 ? "" : "s");
+  if (verlet_) m << ", Verlet list with a skin of " << skin_ << " of the largest diameter";
   return m.str();
 }
 
@@ -55,13 +57,26 @@ void CpuBackend::upload(const State& s) {
   since_compact_ = 0;
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
-  grid_ = make_cell_grid(params_, r_max);
+  list_valid_ = false;
+  list_builds_ = 0;
+  if (verlet_) {
+    // The skin is skin_ x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
+    half_skin_ = Real(skin_) * r_max;
+    try {
+      grid_ = make_cell_grid(params_, r_max + half_skin_);
+    } catch (const InputError& e) {
+      throw InputError(std::string(e.what()) + " (the Verlet list's cells are 2 r_max (1 + skin) wide: a smaller " +
+                       "--skin, or --neighbour-list cells)");
+    }
+  } else {
+    grid_ = make_cell_grid(params_, r_max);
+  }
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
   if (step_ == 0) {
     // A fresh input has no forces yet: evaluate them at t = 0 with no tangential increment, so
     // the first half kick uses F(0) (velocity Verlet) and new contacts start with zero history.
-    sort_and_bin();
+    prepare_contacts(true);
     compute_contacts(Real(0));
   }
   // Otherwise forces, torques, wall force and history come from the file (exact restart); the
@@ -314,6 +329,60 @@ void CpuBackend::sort_and_bin() {
   }
 }
 
+void CpuBackend::prepare_contacts(bool force) {
+  if (!verlet_) {
+    sort_and_bin();
+    return;
+  }
+  if (!force && list_valid_ && !list_too_old()) return;
+  sort_and_bin();
+  build_list();
+}
+
+VerletListView CpuBackend::list_view() {
+  return {list_start_.data(), list_partner_.data(), list_x0_.data(), list_y0_.data(), list_z0_.data()};
+}
+
+// Whether any grain has moved more than half the skin since the build (an OR: exact, any order).
+bool CpuBackend::list_too_old() {
+  const GrainView v = g_.view();
+  const VerletListView l = list_view();
+  const CellGrid grid = grid_;
+  const Real h2 = half_skin_ * half_skin_;
+  int too_far = 0;
+#pragma omp parallel for schedule(static) reduction(|| : too_far)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) too_far = too_far || verlet_moved_too_far(uint32_t(s), v, l, grid, h2);
+  return too_far != 0;
+}
+
+// The candidates of every slot after a fresh bin: count, offsets (prefix sum in slot order), fill.
+void CpuBackend::build_list() {
+  const GrainView v = g_.view();
+  const CellGrid grid = grid_;
+  const Real h = half_skin_;
+  const uint32_t n = v.n;
+  list_start_.assign(size_t(n) + 1, 0);
+  uint32_t* start = list_start_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) start[s + 1] = verlet_count_candidates(uint32_t(s), v, grid, h);
+  uint64_t total = 0;
+  for (uint32_t s = 0; s < n; ++s) {
+    total += start[s + 1];
+    if (total > UINT32_MAX)
+      throw RunError("the Verlet list has more than 2^32 candidates: use a smaller --skin or --neighbour-list cells");
+    start[s + 1] = uint32_t(total);
+  }
+  list_partner_.resize(total);
+  uint32_t* partner = list_partner_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) verlet_fill_candidates(uint32_t(s), v, grid, h, partner + start[s]);
+  list_x0_.assign(v.x, v.x + n);
+  list_y0_.assign(v.y, v.y + n);
+  list_z0_.assign(v.z, v.z + n);
+  list_valid_ = true;
+  ++list_builds_;
+}
+
 void CpuBackend::compute_contacts(Real dt) {
   SimParams p = params_;
   p.dt = dt;
@@ -321,10 +390,19 @@ void CpuBackend::compute_contacts(Real dt) {
   const GrainView v = g_.view();
   const CellGrid grid = grid_;
   uint32_t max_seen = 0;
+  if (verlet_) {
+    const VerletListView l = list_view();
 #pragma omp parallel for schedule(static) reduction(max : max_seen)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) {
-    gather_contacts(uint32_t(s), v, grid, p, walls);
-    max_seen = std::max(max_seen, v.n_contacts[s]);
+    for (int64_t s = 0; s < int64_t(v.n); ++s) {
+      gather_contacts_listed(uint32_t(s), v, l, grid, p, walls);
+      max_seen = std::max(max_seen, v.n_contacts[s]);
+    }
+  } else {
+#pragma omp parallel for schedule(static) reduction(max : max_seen)
+    for (int64_t s = 0; s < int64_t(v.n); ++s) {
+      gather_contacts(uint32_t(s), v, grid, p, walls);
+      max_seen = std::max(max_seen, v.n_contacts[s]);
+    }
   }
   max_seen_ = max_seen;
   if (max_seen > uint32_t(p.max_contacts)) {
@@ -332,9 +410,16 @@ void CpuBackend::compute_contacts(Real dt) {
       if (v.n_contacts[s] > uint32_t(p.max_contacts))
         throw RunError(contact_overflow_message(v.id[s], v.n_contacts[s], p.max_contacts, step_));
   }
-  // Sum in slot order: deterministic.
+  // Sum in slot order: deterministic. With the Verlet list the slots are those of the last build,
+  // so the sum runs in id order instead: a function of the state, as the list's force sums are.
   Real f = 0;
-  for (uint32_t s = 0; s < v.n; ++s) f += v.wall_fz[s];
+  if (verlet_) {
+    wall_fz_by_id_.resize(v.n);
+    for (uint32_t s = 0; s < v.n; ++s) wall_fz_by_id_[v.id[s]] = v.wall_fz[s];
+    for (uint32_t i = 0; i < v.n; ++i) f += wall_fz_by_id_[i];
+  } else {
+    for (uint32_t s = 0; s < v.n; ++s) f += v.wall_fz[s];
+  }
   params_.top.force = f;
 }
 
@@ -351,7 +436,10 @@ void CpuBackend::advance(int64_t steps) {
   const OmpThreadScope scope(threads_);
   for (int64_t k = 0; k < steps; ++k) {
     integrate_first_half();
-    sort_and_bin();
+    // The fluid's grain -> grid step after this step's contacts reads the cell bins: fresh ones.
+    const bool porosity_step =
+        fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
+    prepare_contacts(porosity_step);
     compute_contacts(params_.dt);
     ++step_;
     t_ += params_.dt;

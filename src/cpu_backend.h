@@ -2,8 +2,10 @@
 #pragma once
 #include "grain_storage.h"
 #include "tillsim/backend.h"
+#include "tillsim/backend_options.h"
 #include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
+#include "tillsim/physics/verlet_list.h"
 
 namespace tillsim {
 
@@ -27,6 +29,12 @@ class CpuBackend final : public Backend {
   // threads: OpenMP threads of its loops (0: OpenMP's default).
   explicit CpuBackend(uint64_t memory_limit_bytes = 0, int threads = 0)
       : memory_limit_bytes_(memory_limit_bytes), threads_(threads) {}
+  // memory_limit_bytes, threads, neighbour_list and skin of `o` (check_backend_options first).
+  explicit CpuBackend(const BackendOptions& o)
+      : memory_limit_bytes_(o.memory_limit_bytes),
+        threads_(o.threads),
+        verlet_(o.neighbour_list == BackendOptions::NeighbourList::Verlet),
+        skin_(o.skin) {}
   std::string name() const override { return "cpu"; }
   std::string description() const override;
   void upload(const State& s) override;
@@ -40,12 +48,19 @@ class CpuBackend final : public Backend {
   // Stages of one step, public for tests.
   void integrate_first_half();
   void sort_and_bin();
+  // The contact search before compute_contacts: the cell walk sorts and bins every step; the
+  // Verlet list sorts, bins and rebuilds only when a grain has moved more than half the skin
+  // since the last build, when it has no list, or when `force` (physics/verlet_list.h).
+  void prepare_contacts(bool force);
   void compute_contacts(Real dt);
   void integrate_second_half();
   // Fluid stage (params.fluid.enabled), in this order every n_dem steps; fluid_forces every step.
   void fluid_grain_to_grid(bool first);  // porosity, dphi/dt, vbar, k per cell (gather over grains)
   void fluid_solve();                    // source term, Jacobi sweeps to the tolerance, grad p
   void fluid_forces();                   // f += -V grad p_total - rho_f V g per grain
+
+  // Verlet list builds since upload() (0 with the cell walk).
+  int64_t neighbour_list_builds() const { return list_builds_; }
 
  private:
   uint64_t memory_limit_bytes_ = 0;
@@ -58,6 +73,19 @@ class CpuBackend final : public Backend {
   uint32_t max_seen_ = 0;
   int64_t since_compact_ = 0;  // sorts since the history was last compacted
   std::vector<uint32_t> cell_of_, order_, cursor_;
+
+  // The Verlet list (neighbour_list = verlet): candidates in CSR form, positions at the build.
+  VerletListView list_view();
+  bool list_too_old();
+  void build_list();
+  bool verlet_ = false;
+  double skin_ = 0.1;     // fraction of the largest diameter
+  Real half_skin_ = 0;    // m
+  bool list_valid_ = false;
+  int64_t list_builds_ = 0;
+  std::vector<uint32_t> list_start_, list_partner_;
+  std::vector<Real> list_x0_, list_y0_, list_z0_;
+  std::vector<Real> wall_fz_by_id_;
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).
   FluidView fluid_view();

@@ -1,5 +1,6 @@
-// Backends of the parameterized suites by name: "cpu", "cuda" (automatic choices) or
-// "cuda:GATHER" (the CUDA backend with BackendOptions::gather forced, e.g. "cuda:lanes8").
+// Backends of the parameterized suites by name: "cpu", "cuda" (automatic choices),
+// "cuda:GATHER" (the CUDA backend with BackendOptions::gather forced, e.g. "cuda:lanes8") or
+// "cpu:LIST" (the CPU backend with BackendOptions::neighbour_list, e.g. "cpu:verlet").
 #pragma once
 #include <memory>
 #include <string>
@@ -27,9 +28,17 @@ inline BackendOptions gather_options(const std::string& gather) {
   return o;
 }
 
+// The options a spec names: the CUDA gather, or the CPU backend's neighbour list.
+inline BackendOptions spec_options(const std::string& spec) {
+  if (backend_of(spec) != "cpu") return gather_options(gather_of(spec));
+  BackendOptions o;
+  if (!gather_of(spec).empty()) o.neighbour_list = parse_neighbour_list(gather_of(spec));
+  return o;
+}
+
 // The backend a spec names, made with its options.
 inline std::unique_ptr<Backend> make_backend_of(const std::string& spec) {
-  return make_backend(backend_of(spec), gather_options(gather_of(spec)));
+  return make_backend(backend_of(spec), spec_options(spec));
 }
 
 }  // namespace tillsim::test

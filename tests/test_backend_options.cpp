@@ -2,6 +2,7 @@
 // and a bad name is an InputError naming the flag and every accepted value.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <string>
 
 #if defined(_OPENMP)
@@ -18,6 +19,7 @@ namespace {
 using Gather = BackendOptions::Gather;
 using FluidSolve = BackendOptions::FluidSolve;
 using WatchdogScan = BackendOptions::WatchdogScan;
+using NeighbourList = BackendOptions::NeighbourList;
 
 bool has(const std::string& m, const std::string& s) { return m.find(s) != std::string::npos; }
 
@@ -30,6 +32,8 @@ TEST(BackendOptions, DefaultsAreTheAutomaticChoices) {
   EXPECT_EQ(o.watchdog_scan, WatchdogScan::Device);
   EXPECT_EQ(o.memory_limit_bytes, 0u);
   EXPECT_EQ(o.threads, 0);
+  EXPECT_EQ(o.neighbour_list, NeighbourList::Cells);  // the cell walk: the CUDA backend's bits
+  EXPECT_EQ(o.skin, 0.1);
 }
 
 TEST(BackendOptions, EveryNameParsesBackToItsValue) {
@@ -98,6 +102,53 @@ TEST(BackendOptions, ThreadsReachTheCpuBackendOnly) {
 #else
   GTEST_SKIP() << "built without OpenMP";
 #endif
+}
+
+TEST(BackendOptions, NeighbourListNamesAndBadNames) {
+  for (NeighbourList l : {NeighbourList::Cells, NeighbourList::Verlet})
+    EXPECT_EQ(parse_neighbour_list(to_string(l)), l) << to_string(l);
+  EXPECT_EQ(neighbour_list_names(), "cells, verlet");
+  try {
+    parse_neighbour_list("verlett");
+    FAIL() << "no error for 'verlett'";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), "--neighbour-list 'verlett': use one of cells, verlet");
+  }
+}
+
+// A skin outside (0, 1] or not a number is refused by the flag and by make_backend, one line each.
+TEST(BackendOptions, BadSkinIsRefused) {
+  EXPECT_EQ(skin_problem(0.1), "");
+  EXPECT_EQ(skin_problem(1.0), "");
+  for (double bad : {0.0, -0.1, 1.5, std::nan(""), HUGE_VAL}) {
+    const std::string why = skin_problem(bad);
+    EXPECT_TRUE(has(why, "--skin") && has(why, "(0, 1]") && !has(why, "\n")) << bad << ": " << why;
+    BackendOptions o;
+    o.neighbour_list = NeighbourList::Verlet;
+    o.skin = bad;
+    EXPECT_THROW(make_backend("cpu", o), InputError) << bad;
+  }
+  BackendOptions cells;  // the cell walk does not read the skin
+  cells.skin = 0;
+  EXPECT_EQ(make_backend("cpu", cells)->name(), "cpu");
+}
+
+// The CUDA backend has no Verlet list: asked for one it refuses by name (before looking for a
+// device); auto means the CPU backend then.
+TEST(BackendOptions, VerletListIsCpuOnly) {
+  BackendOptions o;
+  o.neighbour_list = NeighbourList::Verlet;
+  try {
+    make_backend("cuda", o);
+    FAIL() << "the CUDA backend took the Verlet list";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(has(m, "--neighbour-list verlet") && has(m, "CUDA") && has(m, "--backend cpu")) << m;
+    EXPECT_FALSE(has(m, "\n")) << m;
+  }
+  const auto b = make_backend("auto", o);
+  EXPECT_EQ(b->name(), "cpu");
+  EXPECT_TRUE(has(b->description(), "Verlet list")) << b->description();
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 // (weights, stencil against a direct sparse solve, setup checks, format, info).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 
 #include <cstdio>
@@ -48,8 +49,13 @@ TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) {
   fluid_test::mobilisation_threshold(GetParam());
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, Fluid, ::testing::Values(std::string("cpu"), std::string("cuda")),
-                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+INSTANTIATE_TEST_SUITE_P(Backends, Fluid,
+                         ::testing::Values(std::string("cpu"), std::string("cpu:verlet"), std::string("cuda")),
+                         [](const ::testing::TestParamInfo<std::string>& i) {
+                           std::string name = i.param;
+                           std::replace(name.begin(), name.end(), ':', '_');
+                           return name;
+                         });
 
 // ---------------------------------------------------------------------------------------------
 // Physics functions

@@ -172,6 +172,47 @@ TEST(InputContract, BadNumericOptionsAreRefused) {
   }
 }
 
+// The contact-search flags: a bad name or skin, the Verlet list asked of the CUDA backend, and a
+// skin whose wider cells do not fit a periodic domain: one line naming the flag, exit 2.
+TEST(InputContract, BadNeighbourListFlagsAreRefused) {
+  const std::string in = write_input(small_state(), "nlist");
+  State narrow = test::empty_state({0, 0, 0}, test::v3(0.07, 0.07, 0.1), true);  // 3 cells of 2 r, 1 of 4 r
+  narrow.name = "narrow";
+  test::add_grain(narrow, test::v3(0.035, 0.035, 0.05), Real(0.01));
+  narrow.params.dt = Real(0.05) * test::time_scale(narrow);
+  narrow.time.t_end = Real(20) * narrow.params.dt;
+  narrow.time.file_dt = Real(10) * narrow.params.dt;
+  const std::string narrow_in = write_input(narrow, "narrow");
+  const std::string cuda_run =
+      "run " + q(in) + " --backend cuda --quiet --neighbour-list verlet --output-dir " + q((work_dir() / "out_nl_cuda").string());
+  struct Case {
+    std::string args;
+    std::vector<std::string> pieces;
+  };
+  const Case cases[] = {
+      {run_args(in, "nl1", "--neighbour-list verlett"), {"--neighbour-list", "cells, verlet"}},
+      {run_args(in, "nl2", "--neighbour-list verlet --skin 0"), {"--skin", "(0, 1]"}},
+      {run_args(in, "nl3", "--neighbour-list verlet --skin nan"), {"--skin", "(0, 1]"}},
+      {run_args(in, "nl4", "--neighbour-list verlet --skin 1.5"), {"--skin", "(0, 1]"}},
+      {run_args(in, "nl5", "--neighbour-list verlet --skin 0.1x"), {"--skin", "(0, 1]"}},
+      {"bench --backend cpu --grains 64 --steps 1 --skin -1", {"--skin", "(0, 1]"}},
+      {cuda_run, {"--neighbour-list verlet", "CUDA", "--backend cpu"}},
+      {"bench --backend cuda --grains 64 --steps 1 --neighbour-list verlet", {"--neighbour-list verlet", "CUDA"}},
+      {run_args(narrow_in, "nl6", "--neighbour-list verlet --skin 1"), {"shorter than 3 contact cells", "--skin"}},
+  };
+  int k = 0;
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.args);
+    const Outcome o = run_program(c.args, "nl" + std::to_string(k++));
+    EXPECT_EQ(o.code, 2) << o.err;
+    expect_one_line(o, {});
+    for (const std::string& p : c.pieces) EXPECT_NE(o.err.find(p), std::string::npos) << "'" << p << "' missing in: " << o.err;
+  }
+  // The same inputs run with a usable skin.
+  EXPECT_EQ(run_program(run_args(in, "nl_ok", "--neighbour-list verlet --skin 0.2"), "nl_ok").code, 0);
+  EXPECT_EQ(run_program(run_args(narrow_in, "nl_ok2", "--neighbour-list verlet --skin 0.1"), "nl_ok2").code, 0);
+}
+
 // A snapshot a rounding error past the new end time: nothing to do, not "0.100000 is before 0.100000".
 TEST(InputContract, TEndWithinAStepOfTheSnapshotIsAccepted) {
   State s = small_state();

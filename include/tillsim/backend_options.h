@@ -18,6 +18,11 @@ struct BackendOptions {
   // Watchdog scan of the CUDA backend: on the device (two words come back), or Host: the
   // reference scan of a full download.
   enum class WatchdogScan { Device, Host };
+  // Contact search of the CPU backend: Cells, the 27-cell walk every step (the reference order,
+  // the CUDA backend's bits), or Verlet, a list of candidates within a skin, rebuilt when a grain
+  // has moved more than half the skin (physics/verlet_list.h; the same contacts, forces within
+  // round-off of the cell walk). The CUDA backend has Cells only.
+  enum class NeighbourList { Cells, Verlet };
 
   int device = 0;  // CUDA device index
   Gather gather = Gather::Auto;
@@ -29,23 +34,37 @@ struct BackendOptions {
   // OpenMP threads of the CPU backend's loops; 0: OpenMP's own choice (OMP_NUM_THREADS, else one
   // per core).
   int threads = 0;
+  NeighbourList neighbour_list = NeighbourList::Cells;
+  // Skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1].
+  double skin = 0.1;
 };
 
 // Names as the CLI spells them ("auto", "thread", "warp", "lanes16", "lanes8"; "auto", "shared",
-// "block", "sweeps"; "device", "host").
+// "block", "sweeps"; "device", "host"; "cells", "verlet").
 std::string to_string(BackendOptions::Gather g);
 std::string to_string(BackendOptions::FluidSolve f);
 std::string to_string(BackendOptions::WatchdogScan w);
+std::string to_string(BackendOptions::NeighbourList l);
 
 // The accepted names, comma separated ("auto, thread, warp, lanes16, lanes8").
 std::string gather_names();
 std::string fluid_solve_names();
 std::string watchdog_scan_names();
+std::string neighbour_list_names();
 
 // Parse a name; throws InputError naming the flag and the accepted values, e.g.
 // "--gather 'lane8': use one of auto, thread, warp, lanes16, lanes8".
 BackendOptions::Gather parse_gather(const std::string& name);
 BackendOptions::FluidSolve parse_fluid_solve(const std::string& name);
 BackendOptions::WatchdogScan parse_watchdog_scan(const std::string& name);
+BackendOptions::NeighbourList parse_neighbour_list(const std::string& name);
+
+// Empty when `skin` is a usable Verlet skin (finite, in (0, 1]), else why not, e.g. "--skin 2: the
+// skin is a fraction of the largest grain diameter in (0, 1], e.g. 0.1".
+std::string skin_problem(double skin);
+
+// Throws InputError (one line, naming the flag and the fix) for options that backend `kind`
+// ("cpu", "cuda" or "auto") cannot take: a bad skin, or the Verlet list on the CUDA backend.
+void check_backend_options(const std::string& kind, const BackendOptions& o);
 
 }  // namespace tillsim
