@@ -78,6 +78,7 @@ tillsim_add_test(test_neighbour_walk)
 tillsim_add_test(test_packing_column)
 tillsim_add_test(test_bench)
 tillsim_add_test(test_backend_options)
+tillsim_add_test(test_verlet_list)
 
 # Format versions: the version-2 section-table checksum, the committed version-1 file (tests/fixtures/)
 # and the warning of `tillsim info` for a near-miss section name.
