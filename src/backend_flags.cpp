@@ -69,8 +69,7 @@ void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
               size_t used = 0;
               const double x = std::stod(v, &used);
               if (used == v.size()) return skin_problem(x);
-            } catch (const std::exception&) {
-            }
+            } catch (const std::exception&) {}
             return "--skin '" + v + "': the skin is a fraction of the largest grain diameter in (0, 1], e.g. 0.1";
           },
           ""))

@@ -66,9 +66,7 @@ std::string neighbour_list_names() { return names_of(kNeighbourLists); }
 Gather parse_gather(const std::string& name) { return parse(kGathers, name, "--gather"); }
 FluidSolve parse_fluid_solve(const std::string& name) { return parse(kFluidSolves, name, "--fluid-solve"); }
 WatchdogScan parse_watchdog_scan(const std::string& name) { return parse(kWatchdogScans, name, "--watchdog-scan"); }
-NeighbourList parse_neighbour_list(const std::string& name) {
-  return parse(kNeighbourLists, name, "--neighbour-list");
-}
+NeighbourList parse_neighbour_list(const std::string& name) { return parse(kNeighbourLists, name, "--neighbour-list"); }
 
 std::string skin_problem(double skin) {
   if (skin > 0 && skin <= 1) return {};  // (false for NaN)

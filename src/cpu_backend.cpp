@@ -437,8 +437,7 @@ void CpuBackend::advance(int64_t steps) {
   for (int64_t k = 0; k < steps; ++k) {
     integrate_first_half();
     // The fluid's grain -> grid step after this step's contacts reads the cell bins: fresh ones.
-    const bool porosity_step =
-        fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
+    const bool porosity_step = fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
     prepare_contacts(porosity_step);
     compute_contacts(params_.dt);
     ++step_;

@@ -79,8 +79,8 @@ class CpuBackend final : public Backend {
   bool list_too_old();
   void build_list();
   bool verlet_ = false;
-  double skin_ = 0.1;     // fraction of the largest diameter
-  Real half_skin_ = 0;    // m
+  double skin_ = 0.1;   // fraction of the largest diameter
+  Real half_skin_ = 0;  // m
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
   std::vector<uint32_t> list_start_, list_partner_;

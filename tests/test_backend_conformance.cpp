@@ -62,8 +62,8 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
 
 INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
                          ::testing::Values(std::string("cpu"), std::string("cpu:verlet"), std::string("cuda"),
-                                           std::string("cuda:thread"),
-                                           std::string("cuda:lanes8"), std::string("cuda:warp")),
+                                           std::string("cuda:thread"), std::string("cuda:lanes8"),
+                                           std::string("cuda:warp")),
                          [](const ::testing::TestParamInfo<std::string>& i) {
                            std::string name = i.param;
                            std::replace(name.begin(), name.end(), ':', '_');

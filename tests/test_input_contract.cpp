@@ -183,8 +183,8 @@ TEST(InputContract, BadNeighbourListFlagsAreRefused) {
   narrow.time.t_end = Real(20) * narrow.params.dt;
   narrow.time.file_dt = Real(10) * narrow.params.dt;
   const std::string narrow_in = write_input(narrow, "narrow");
-  const std::string cuda_run =
-      "run " + q(in) + " --backend cuda --quiet --neighbour-list verlet --output-dir " + q((work_dir() / "out_nl_cuda").string());
+  const std::string cuda_run = "run " + q(in) + " --backend cuda --quiet --neighbour-list verlet --output-dir " +
+                               q((work_dir() / "out_nl_cuda").string());
   struct Case {
     std::string args;
     std::vector<std::string> pieces;
@@ -206,7 +206,8 @@ TEST(InputContract, BadNeighbourListFlagsAreRefused) {
     const Outcome o = run_program(c.args, "nl" + std::to_string(k++));
     EXPECT_EQ(o.code, 2) << o.err;
     expect_one_line(o, {});
-    for (const std::string& p : c.pieces) EXPECT_NE(o.err.find(p), std::string::npos) << "'" << p << "' missing in: " << o.err;
+    for (const std::string& p : c.pieces)
+      EXPECT_NE(o.err.find(p), std::string::npos) << "'" << p << "' missing in: " << o.err;
   }
   // The same inputs run with a usable skin.
   EXPECT_EQ(run_program(run_args(in, "nl_ok", "--neighbour-list verlet --skin 0.2"), "nl_ok").code, 0);

@@ -173,8 +173,8 @@ TEST(VerletList, SameContactsHistoryAndForcesAsTheCellWalk) {
   EXPECT_GT(builds, 1) << "the list was never rebuilt: the packing does not move enough to test it";
   EXPECT_LT(builds, steps / 20) << "the list is rebuilt too often to save anything";
   EXPECT_GT(reordered, 0) << "no sum came out in other bits: the orders never differed";
-  std::printf("  %lld builds in %lld steps; %d steps with reordered force bits\n", (long long)builds,
-              (long long)steps, reordered);
+  std::printf("  %lld builds in %lld steps; %d steps with reordered force bits\n", (long long)builds, (long long)steps,
+              reordered);
 }
 
 // After every step, the backend's build count equals that of the rule applied to the downloaded

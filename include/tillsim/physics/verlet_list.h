@@ -30,8 +30,8 @@ namespace tillsim {
 // the other grains in ascending id order; x0, y0, z0 its position at the build (m), slot order.
 // Slots do not change between builds (the cell sort runs only at a build).
 struct VerletListView {
-  const uint32_t* start;    // n + 1 offsets
-  uint32_t* partner;        // start[n] candidate slots
+  const uint32_t* start;     // n + 1 offsets
+  uint32_t* partner;         // start[n] candidate slots
   const Real *x0, *y0, *z0;  // m
 };
 
