@@ -10,6 +10,7 @@
 # The physics (include/tillsim/physics/) is header-only and shared by every layer.
 
 add_library(tillsim_model STATIC
+  atomic_file.cpp
   state.cpp
   format.cpp
   section_names.cpp

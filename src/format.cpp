@@ -20,6 +20,7 @@
 #include <sstream>
 #include <type_traits>
 
+#include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
 #include "tillsim/validate.h"
 
@@ -901,19 +902,8 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
   if (sections.size() > std::numeric_limits<uint32_t>::max())
     throw RunError(path + ": cannot write: too many sections");
 
-  const std::string tmp = path + ".tmp";
-  std::FILE* raw = std::fopen(tmp.c_str(), "wb");
-  if (!raw) throw RunError(path + ": cannot write: cannot create '" + tmp + "' (" + std::strerror(errno) + ")");
-  File f(raw);
-  auto fail = [&](const char* what, int err) {
-    f.reset();
-    std::remove(tmp.c_str());
-    throw RunError(path + ": cannot write: " + what + " failed (" + std::strerror(err) +
-                   "); no file was written under this name (an older one is unchanged)");
-  };
-  auto put = [&](const void* p, size_t n) {
-    if (n && std::fwrite(p, 1, n, f.get()) != n) fail("write", errno ? errno : EIO);
-  };
+  AtomicFile f(path);
+  auto put = [&](const void* p, size_t n) { f.write(p, n); };
 
   // The section headers first: the file header holds their CRC.
   std::vector<std::array<unsigned char, kSectionHeaderBytes>> headers(sections.size());
@@ -943,29 +933,7 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
     put(s.data.data(), s.data.size());
     put(zeros, (8 - s.data.size() % 8) % 8);
   }
-  errno = 0;
-  if (std::fflush(f.get()) != 0) fail("flush", errno ? errno : EIO);
-  if (fsync(fileno(f.get())) != 0) fail("fsync", errno);
-  std::FILE* done = f.release();
-  if (std::fclose(done) != 0) {
-    const int err = errno;
-    std::remove(tmp.c_str());
-    throw RunError(path + ": cannot write: close failed (" + std::strerror(err) +
-                   "); no file was written under this name");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    std::remove(tmp.c_str());
-    throw RunError(path + ": cannot write: rename from '" + tmp + "' failed (" + std::strerror(err) + ")");
-  }
-  // Make the rename durable (best effort).
-  const size_t slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (dfd >= 0) {
-    (void)fsync(dfd);
-    ::close(dfd);
-  }
+  f.commit();
 }
 
 // ---------------------------------------------------------------------------------------------

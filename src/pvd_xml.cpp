@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
 #include "tillsim/pvd_series.h"
 
@@ -27,20 +28,6 @@ vtkSmartPointer<vtkXMLDataElement> element(const char* name) {
   auto e = vtkSmartPointer<vtkXMLDataElement>::New();
   e->SetName(name);
   return e;
-}
-
-void write_atomically(const std::string& path, const std::string& data) {
-  const std::string tmp = path + ".tmp";
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw RunError("cannot write " + tmp + " (folder missing or not writable?)");
-  const bool ok = std::fwrite(data.data(), 1, data.size(), f) == data.size() && std::fflush(f) == 0;
-  if (std::fclose(f) != 0 || !ok) {
-    std::remove(tmp.c_str());
-    throw RunError("cannot write " + tmp + " completely (disk full?)");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw RunError("cannot rename " + tmp + " to " + path + ": " + ec.message());
 }
 
 }  // namespace
@@ -66,7 +53,7 @@ void PvdSeries::write() const {
   vtkIndent indent;
   vtkXMLUtilities::FlattenElement(root, x, &indent, 0);
   x << "\n";
-  write_atomically(path_, x.str());
+  write_file_atomically(path_, x.str());
 }
 
 std::vector<PvdEntry> PvdSeries::read(const std::string& path) {

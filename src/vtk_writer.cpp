@@ -6,6 +6,7 @@
 #include <vtkCellData.h>
 #include <vtkCellType.h>
 #include <vtkDoubleArray.h>
+#include <vtkErrorCode.h>
 #include <vtkFieldData.h>
 #include <vtkIdTypeArray.h>
 #include <vtkImageData.h>
@@ -26,6 +27,7 @@
 #include <filesystem>
 #include <type_traits>
 
+#include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
 #include "tillsim/physics/walls.h"
 
@@ -149,19 +151,20 @@ void configure(vtkXMLWriter* w, const VtkOptions& opt) {
   }
 }
 
-// Writes through PATH.tmp and renames, so that a reader never sees a partial file.
+// Through the atomic writer (VTK's writer fills its temporary file by name), so that a reader
+// never sees a partial file.
 void write_atomically(vtkXMLWriter* w, vtkDataObject* d, const std::string& path, const VtkOptions& opt) {
-  const std::string tmp = path + ".tmp";
+  AtomicFile f(path);
   configure(w, opt);
-  w->SetFileName(tmp.c_str());
+  w->SetFileName(f.temp_path().c_str());
   w->SetInputData(d);
   if (w->Write() != 1 || w->GetErrorCode() != 0) {
-    std::remove(tmp.c_str());
-    throw RunError("cannot write " + path + " (folder missing, not writable or disk full?)");
+    const unsigned long code = w->GetErrorCode();
+    f.fail("VTK's writer", code == vtkErrorCode::OutOfDiskSpaceError  ? "out of disk space or the file-size limit"
+                           : code == vtkErrorCode::CannotOpenFileError ? "cannot open the file"
+                                                                       : "VTK error code " + std::to_string(code));
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw RunError("cannot rename " + tmp + " to " + path + ": " + ec.message());
+  f.commit();
 }
 
 void check_size(const std::vector<double>& v, size_t n, const char* what) {

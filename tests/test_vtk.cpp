@@ -27,6 +27,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/vtk_writer.h"
+#include "write_failures.h"
 
 using namespace tillsim;
 namespace fs = std::filesystem;
@@ -571,4 +572,31 @@ TEST(VtkFluid, NoInfinitiesInAsciiOrBinaryFilesOfFreeGrains) {
             << arr->GetName();
     }
   }
+}
+
+// Every VTK file goes through the one atomic writer: a failed write is one line naming the file,
+// leaves no temporary file and an older file unchanged.
+TEST(VtkAtomic, FailedWritesOfEveryKindOfFileAreClean) {
+  const State s = random_state(2000, 9);  // a .vtu of ~200 kB, beyond the file-size limit below
+  FluidFrame fluid;
+  fluid.nx = 4, fluid.ny = 3, fluid.nz = 5;
+  fluid.pressure.assign(fluid.cells(), 1.0);
+  const std::vector<std::pair<std::string, test::AtomicWriter>> writers = {
+      {"grains", {[](const std::string& d) { return d + "/g.vtu"; },
+                  [&s](const std::string& d) { write_grains_vtu(s, d + "/g.vtu", VtkOptions{}); }}},
+      {"walls", {[](const std::string& d) { return d + "/w.vtp"; },
+                 [&s](const std::string& d) { write_walls_vtp(s, d + "/w.vtp", VtkOptions{}); }}},
+      {"fluid", {[](const std::string& d) { return d + "/f.vti"; },
+                 [&fluid](const std::string& d) { write_fluid_vti(fluid, d + "/f.vti", VtkOptions{}); }}},
+      {"pvd", {[](const std::string& d) { return d + "/x.grains.pvd"; },
+               [](const std::string& d) {
+                 PvdSeries p(d + "/x.grains.pvd");
+                 p.add(0.5, "x.grains.00001.vtu");
+                 p.write();
+               }}},
+  };
+  const fs::path base = test_dir();
+  for (const auto& [kind, w] : writers)
+    for (test::WriteFailure f : test::all_write_failures())
+      EXPECT_EQ(test::check_write_failure(w, f, base / kind, 64), "") << kind << ": " << test::write_failure_name(f);
 }

@@ -8,6 +8,7 @@
 #include <limits>
 #include <sstream>
 
+#include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
 #include "tillsim/packing_column.h"
 
@@ -139,14 +140,7 @@ void RunLog::keep_rows_before(int64_t step) {
     if (k >= 0 && k < step) kept << line << '\n';
   }
   in.close();
-  const std::string tmp = path_ + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << kept.str();
-    out.close();
-    if (!out) throw RunError("cannot write the run log " + tmp + " (disk full or not writable?)");
-  }
-  std::filesystem::rename(tmp, path_);
+  write_file_atomically(path_, kept.str());
 }
 
 int64_t RunLog::steps_to_next_row(int64_t step) const {

@@ -4,13 +4,12 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <iomanip>
 #include <sstream>
 #include <utility>
 
+#include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
 
 namespace tillsim {
@@ -28,8 +27,6 @@ bool put_all(int fd, const std::string& text) {
   }
   return true;
 }
-
-std::string error_text(int err) { return std::strerror(err); }
 
 }  // namespace
 
@@ -49,29 +46,23 @@ std::string StatusFile::text(const State& s, const std::string& last_file, const
 
 void StatusFile::write(const State& s, const std::string& last_file, const std::string& state) const {
   const std::string t = text(s, last_file, state);
-  const std::string tmp = path_ + ".tmp";
-  int err = 0;
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd >= 0) {
-    const bool ok = put_all(fd, t);
-    err = ok ? 0 : errno;
-    if (::close(fd) != 0 && ok) err = errno;
-    if (err == 0 && std::rename(tmp.c_str(), path_.c_str()) == 0) return;
-    if (err == 0) err = errno;
-    std::remove(tmp.c_str());
-  } else {
-    err = errno;
+  std::string why;
+  try {
+    write_file_atomically(path_, t);
+    return;
+  } catch (const RunError& e) {
+    why = e.what();
   }
   // A full disk has no block for a new file, but the old status file has one: write over it (a
   // few hundred bytes, one block), so that the final state of a run that fails on a full disk
   // is still on record.
   const int old = ::open(path_.c_str(), O_WRONLY | O_CLOEXEC);
   if (old >= 0) {
-    const bool ok = put_all(old, t) && ftruncate(old, off_t(t.size())) == 0;
+    const bool ok = put_all(old, t) && ftruncate(old, off_t(t.size())) == 0 && fsync(old) == 0;
     ::close(old);
     if (ok) return;
   }
-  throw RunError("cannot write the status file " + path_ + " (" + error_text(err) + "; disk full or not writable?)");
+  throw RunError(why);
 }
 
 }  // namespace tillsim
