@@ -188,6 +188,20 @@ TEST(InputContract, TEndWithinAStepOfTheSnapshotIsAccepted) {
   expect_one_line(early, {"--t-end 0.09", "0.100000022", in});
 }
 
+// --t-end on a fresh input that leaves no step to take computes nothing: refused, naming the
+// option, the input's time and the fix. On a snapshot at its time it is the finished run above.
+TEST(InputContract, TEndThatLeavesAFreshInputNothingToRunIsRefused) {
+  const std::string in = write_input(small_state(), "tend_fresh");
+  for (const char* t_end : {"0", "1e-12"}) {
+    SCOPED_TRACE(t_end);
+    const Outcome o = run_program(run_args(in, "tend_fresh", std::string("--t-end ") + t_end), "tend_fresh");
+    EXPECT_EQ(o.code, 2) << o.err;
+    expect_one_line(o, {in, std::string("--t-end ") + t_end, "time/t = 0", "later --t-end"});
+  }
+  const Outcome ok = run_program(run_args(in, "tend_fresh_ok", "--t-end 1e-4"), "tend_fresh_ok");
+  EXPECT_EQ(ok.code, 0) << ok.err;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Work and memory in proportion to the file.
 

@@ -29,6 +29,11 @@ State load_run_input(const RunOptions& opt);
 // stage; throws RunError when the one asked for cannot.
 std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s);
 
+// Whether s is a fresh input (step 0, no snapshot written), not a snapshot of a run.
+bool is_fresh_input(const State& s);
+// Whether the clock of s is within half a step of its end time: no step left to take.
+bool at_end_time(const State& s);
+
 // Whether state s is the end of a finished run: a snapshot (not a fresh input) at its end time,
 // or one the strain-rate criterion stopped. Running it again would do nothing.
 bool is_finished_run(const State& s);

@@ -64,6 +64,26 @@ def test_run_streams_progress_and_continues(tmp_path, capfd):
     assert read_status("no-such-run") is None
 
 
+def test_t_end_means_what_it_means_to_the_program(tmp_path):
+    """run(t_end=...) passes any end time the program takes to it: 0 on a fresh input is the
+    program's one-line refusal (exit 2, naming --t-end), the snapshot's own time a finished run."""
+    exe = _exe()
+    os.chdir(tmp_path)
+    path = _sim("te").write()
+    with pytest.raises(RunError) as e:
+        run(path, backend="cpu", tillsim=exe, quiet=True, t_end=0)
+    assert e.value.returncode == 2 and "--t-end 0 s" in str(e.value) and "later --t-end" in str(e.value)
+    assert snapshot_paths("te") == []  # refused before anything was written
+    snaps = run(path, backend="cpu", tillsim=exe, quiet=True, threads=1)
+    t_last = float(tf.read(snaps[-1])["time/t"])
+    again = run(snaps[-1], backend="cpu", tillsim=exe, quiet=True, t_end=t_last)  # at its end: nothing to do
+    assert again == snaps
+    assert read_status("te")["state"] == "finished (t_end)"
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="^t_end"):
+            run(path, backend="cpu", tillsim=exe, quiet=True, t_end=bad)
+
+
 def test_simulation_run_writes_and_runs(tmp_path):
     exe = _exe()
     os.chdir(tmp_path)

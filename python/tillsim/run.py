@@ -12,6 +12,7 @@ folders of the repository (``build/bin``, ``build-ci/bin``, ``build-cpu/bin``, .
 """
 
 import glob
+import math
 import os
 import pathlib
 import re
@@ -121,9 +122,12 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
         raise ValueError("resume and overwrite exclude each other: carry the earlier series on, or replace it")
     cmd = [os.fspath(exe), "run", os.fspath(input_path), "--backend", backend, "--output-dir", os.fspath(output_dir)]
     if t_end is not None:
+        # The program's rule for --t-end (a finite number >= 0); it checks the value against the
+        # file: at a snapshot's own time the run is finished (nothing to do), on a fresh input it
+        # must leave a step to run.
         t = float(t_end)
-        if not t > 0:
-            raise ValueError(f"t_end must be > 0, not {t_end!r}")
+        if not (math.isfinite(t) and t >= 0):
+            raise ValueError(f"t_end must be a finite number >= 0 (s), not {t_end!r}")
         cmd += ["--t-end", repr(t)]
     if quiet:
         cmd.append("--quiet")
@@ -141,7 +145,9 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
         threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
-    backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing.
+    backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing
+    (``--t-end``: at a snapshot's own time the run is finished and returns at once; on a fresh input
+    it must leave a step to run, else RunError, exit code 2).
     threads: OpenMP threads of the CPU backend (``--threads``; default: OMP_NUM_THREADS, else one per
     core; 1 is much faster than 2 on a busy 2-core machine).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such

@@ -18,24 +18,23 @@ namespace {
 // a run-log row).
 constexpr int64_t kChunk = 200;
 
-bool is_fresh(const State& s) { return s.time.step == 0 && s.time.file_index == 0; }
-
-// Within half a step of t_end: nothing left to run.
-bool at_t_end(const State& s) { return s.time.t >= s.time.t_end - Real(0.5) * s.params.dt; }
-
 // The number of the first snapshot a run of s writes: 0 for a fresh input, else the one after
 // the snapshot's own (OutputSchedule::first_file_index).
 int64_t first_output_index(const State& s) {
-  if (is_fresh(s)) return 0;
+  if (is_fresh_input(s)) return 0;
   return OutputSchedule::first_file_index(s.time.file_index, double(s.time.t), double(s.params.dt),
                                           double(s.time.file_dt));
 }
 
 }  // namespace
 
+bool is_fresh_input(const State& s) { return s.time.step == 0 && s.time.file_index == 0; }
+
+bool at_end_time(const State& s) { return s.time.t >= s.time.t_end - Real(0.5) * s.params.dt; }
+
 bool is_finished_run(const State& s) {
-  if (is_fresh(s)) return false;
-  const bool at_end = at_t_end(s);
+  if (is_fresh_input(s)) return false;
+  const bool at_end = at_end_time(s);
   const bool strain_rate_stop = s.stop.enabled && s.stop.below_since >= 0;
   return at_end || strain_rate_stop;
 }
@@ -49,7 +48,7 @@ Run::Run(const RunOptions& opt) : opt_(opt), s_(load_run_input(opt)) {
   if (opt_.existing == ExistingOutputs::kContinue) continue_from_newest();
   if (is_finished_run(s_)) return;  // execute() says so; nothing is touched
   tell(remove_partial_outputs(opt_.output_dir, s_.name));
-  tell(claim_run_outputs({opt_.output_dir, s_.name, first_output_index(s_), is_fresh(s_), opt_.input, opt_.existing}));
+  tell(claim_run_outputs({opt_.output_dir, s_.name, first_output_index(s_), is_fresh_input(s_), opt_.input, opt_.existing}));
   if (s_.params.fluid.enabled) {
     const std::string w = fluid_stiffness_warning(s_);
     if (!w.empty()) std::cerr << "tillsim: " << w << "\n";
@@ -84,7 +83,7 @@ void Run::continue_from_newest() {
 
 RunSummary Run::execute() {
   if (!status_) {  // (the constructor found a finished run)
-    const bool at_end = at_t_end(s_);
+    const bool at_end = at_end_time(s_);
     sum_.stop_reason = at_end ? "t_end" : "strain rate";
     std::cerr << "tillsim: " << s_.name << " is already finished (" << sum_.stop_reason
               << ") at t = " << double(s_.time.t) << " s: " << opt_.input << "; nothing to do"
@@ -106,7 +105,7 @@ void Run::run_to_end() {
   const double dt = double(s_.params.dt);
   const double file_dt = double(s_.time.file_dt);
   // A fresh run writes its initial state as snapshot 0; a continued run numbers on.
-  if (is_fresh(s_)) snapshots_->write(s_);
+  if (is_fresh_input(s_)) snapshots_->write(s_);
   s_.time.file_index = OutputSchedule::first_file_index(s_.time.file_index, double(s_.time.t), dt, file_dt);
   OutputSchedule schedule(double(s_.time.t), dt, file_dt);
 

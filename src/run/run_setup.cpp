@@ -20,13 +20,20 @@ std::string num(double v) {  // enough digits to tell 0.1 from 0.100000022
 }
 
 // --t-end on a state whose step dt is known: no earlier than the state's time, up to the last
-// step's overshoot (a snapshot taken at the end of a run lies up to one step past its t_end).
+// step's overshoot (a snapshot taken at the end of a run lies up to one step past its t_end),
+// and on a fresh input at least one step after its time.
 void apply_t_end(State& s, double t_end, const std::string& where) {
   const double t = double(s.time.t), dt = double(s.params.dt);
   if (t_end + 1.5 * dt < t)
     throw InputError(where + ": --t-end " + num(t_end) + " s is before the snapshot's time time/t = " + num(t) +
                      " s (by more than a step of " + num(dt) + " s): use a later --t-end");
+  const double file_t_end = double(s.time.t_end);
   s.time.t_end = Real(t_end);
+  // A snapshot at its end is a finished run (nothing to do, exit 0); a fresh input has no end.
+  if (is_fresh_input(s) && at_end_time(s))
+    throw InputError(where + ": --t-end " + num(t_end) + " s leaves no step to run from the input's time time/t = " +
+                     num(t) + " s (dt = " + num(dt) + " s): give a later --t-end (the run's end time, s) or leave it "
+                     "out for the file's time/t_end = " + num(file_t_end) + " s");
 }
 
 }  // namespace
