@@ -14,6 +14,7 @@
 
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
+#include "tillsim/clock_rule.h"
 #include "tillsim/grain_pairs.h"
 #include "tillsim/physics/walls.h"
 #include "tillsim/physics/watchdog.h"
@@ -179,19 +180,24 @@ void check_time(const State& s, const Checker& c) {
                                "file_dt, or bring the clock near 0 (subtract a constant from time/t and time/t_end)");
 }
 
-// The clock t += dt must advance by dt, up to rounding: at t = 1e12 s the spacing of doubles is
-// 1.2e-4 s and t + 1e-6 == t, so a run would never reach t_end. Refused when the step (the file's,
-// or the automatic one) is less than kMinStepInClockSpacings spacings at the largest time.
+// The clock t += dt (in Real, the clock's type) must advance by dt, up to rounding: at t = 1e12 s
+// the spacing of doubles is 1.2e-4 s and t + 1e-6 == t, so a run would never reach t_end; a step
+// of a few spacings is rounded to a whole number of them at every step, a drift of the clock.
+// Refused when a step's error, as the clock's type rounds it over the run, exceeds
+// kMaxClockStepError (clock_rule.h).
 void check_clock(const State& s, const Checker& c) {
   const TimeState& t = s.time;
   const Real dt = s.params.dt > 0 ? s.params.dt : t.dt_eps * critical_time_step(s);
-  const Real big = std::max(std::fabs(t.t), std::fabs(t.t_end));
+  const double error = clock_step_error<Real>(t.t, t.t_end, dt);
+  if (error <= kMaxClockStepError) return;
+  const Real big = std::max(t.t, t.t_end);
   const Real spacing = std::nextafter(big, std::numeric_limits<Real>::infinity()) - big;
-  if (dt >= Real(kMinStepInClockSpacings) * spacing) return;
   c.fail("time/t", "the step dt = " + num(dt) + " s" + (s.params.dt > 0 ? "" : " (automatic)") +
                        " does not advance the clock at t = " + num(big) + " s, where times are " + num(spacing) +
-                       " s apart (t + dt rounds to t or by a large part of dt): bring the clock near 0 (subtract a "
-                       "constant from time/t and time/t_end)");
+                       " s apart (t + dt " +
+                       (std::isinf(error) ? std::string("rounds to t") : "is off by " + pct(error) + " of dt") +
+                       "; at most " + pct(kMaxClockStepError) + "): bring the clock near 0 (subtract a "
+                       "constant from time/t and time/t_end) or use a step of a whole number of spacings");
 }
 
 void check_material_domain(const SimParams& p, const Checker& c) {

@@ -20,9 +20,6 @@ constexpr Real kMaxInitialOverlap = Real(0.05);
 constexpr double kMaxSnapshots = 1e8;
 // Output times k * time/file_dt stay distinct doubles up to this k.
 constexpr double kMaxOutputIndex = 4503599627370496.0;  // 2^52
-// The step must be at least this many spacings of the clock's floating-point values at the
-// largest time of the run, or t + dt rounds to t (or by a large part of dt).
-constexpr int kMinStepInClockSpacings = 8;
 // Grain ids are 32-bit and the top 16 codes name walls in the contact history.
 constexpr uint64_t kMaxGrains = uint64_t(kWallPartnerBase);
 
