@@ -196,7 +196,8 @@ void check_clock(const State& s, const Checker& c) {
                        " does not advance the clock at t = " + num(big) + " s, where times are " + num(spacing) +
                        " s apart (t + dt " +
                        (std::isinf(error) ? std::string("rounds to t") : "is off by " + pct(error) + " of dt") +
-                       "; at most " + pct(kMaxClockStepError) + "): bring the clock near 0 (subtract a "
+                       "; at most " + pct(kMaxClockStepError) +
+                       "): bring the clock near 0 (subtract a "
                        "constant from time/t and time/t_end) or use a step of a whole number of spacings");
 }
 

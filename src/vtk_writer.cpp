@@ -160,7 +160,7 @@ void write_atomically(vtkXMLWriter* w, vtkDataObject* d, const std::string& path
   w->SetInputData(d);
   if (w->Write() != 1 || w->GetErrorCode() != 0) {
     const unsigned long code = w->GetErrorCode();
-    f.fail("VTK's writer", code == vtkErrorCode::OutOfDiskSpaceError  ? "out of disk space or the file-size limit"
+    f.fail("VTK's writer", code == vtkErrorCode::OutOfDiskSpaceError   ? "out of disk space or the file-size limit"
                            : code == vtkErrorCode::CannotOpenFileError ? "cannot open the file"
                                                                        : "VTK error code " + std::to_string(code));
   }

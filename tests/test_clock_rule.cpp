@@ -45,18 +45,17 @@ TEST(ClockRule, EqualsTheErrorOfTheClockStepByStep) {
   expect_exact<float>(0.25f, 0.26f, 3e-8f);
   // Double near 2^40 s (spacings 1.2e-4 and 2.4e-4 s).
   const double t = std::ldexp(1.0, 40);
-  for (double dt : {5e-5, 1e-4, 1.22e-4, 2.44140625e-4 * 3, 1e-3, 1e-2})
-    expect_exact<double>(t - 2.0, t + 3.0, dt);
+  for (double dt : {5e-5, 1e-4, 1.22e-4, 2.44140625e-4 * 3, 1e-3, 1e-2}) expect_exact<double>(t - 2.0, t + 3.0, dt);
 }
 
 TEST(ClockRule, AFloatClockNearOneSecond) {
   // The old rule (8 spacings at t_end) refused any dt below 9.5e-7 s at t_end = 1 s in float.
-  EXPECT_LE(clock_step_error<float>(0, 1, 5e-7f), kMaxClockStepError);        // 8.39 spacings below 1 s: 4.6 %
+  EXPECT_LE(clock_step_error<float>(0, 1, 5e-7f), kMaxClockStepError);              // 8.39 spacings below 1 s: 4.6 %
   EXPECT_LE(clock_step_error<float>(0, 1, 4 * 5.9604645e-8f), kMaxClockStepError);  // exactly 4 spacings: 0
-  EXPECT_GT(clock_step_error<float>(0, 1, 1e-7f), kMaxClockStepError);        // 1.68 spacings: 19 %
+  EXPECT_GT(clock_step_error<float>(0, 1, 1e-7f), kMaxClockStepError);              // 1.68 spacings: 19 %
   EXPECT_EQ(clock_step_error<float>(0, 1, 2e-8f), std::numeric_limits<double>::infinity());  // stops
-  EXPECT_LT(clock_step_error<double>(0, 1, 1e-9), 1e-6);                      // the same run in double
-  EXPECT_EQ(clock_step_error<float>(1, 1, 1e-12f), 0.0);                      // at t_end: no step
+  EXPECT_LT(clock_step_error<double>(0, 1, 1e-9), 1e-6);                                     // the same run in double
+  EXPECT_EQ(clock_step_error<float>(1, 1, 1e-12f), 0.0);                                     // at t_end: no step
 }
 
 // validate_state applies the rule in the type of the build's clock (Real).

@@ -28,13 +28,13 @@ OverlapScan every_pair(const State& s, uint32_t cap, double bound) {
     for (size_t j = i + 1; j < n; ++j) {
       Vec3 d;
       Real d2;
-      if (!pair_touching(Vec3{g.x[i], g.y[i], g.z[i]}, g.radius[i], Vec3{g.x[j], g.y[j], g.z[j]}, g.radius[j], geo,
-                         &d, &d2))
+      if (!pair_touching(Vec3{g.x[i], g.y[i], g.z[i]}, g.radius[i], Vec3{g.x[j], g.y[j], g.z[j]}, g.radius[j], geo, &d,
+                         &d2))
         continue;
       out.partners[i] = std::min(out.partners[i] + 1, cap + 1);
       out.partners[j] = std::min(out.partners[j] + 1, cap + 1);
-      const double ratio =
-          (double(g.radius[i]) + double(g.radius[j]) - std::sqrt(double(d2))) / double(std::min(g.radius[i], g.radius[j]));
+      const double ratio = (double(g.radius[i]) + double(g.radius[j]) - std::sqrt(double(d2))) /
+                           double(std::min(g.radius[i], g.radius[j]));
       if (ratio > bound) ++out.above;
       if (ratio > out.worst) out.worst = ratio, out.worst_i = i, out.worst_j = j;
     }

@@ -568,7 +568,8 @@ TEST(VtkFluid, NoInfinitiesInAsciiOrBinaryFilesOfFreeGrains) {
     for (int a = 0; a < pd->GetNumberOfArrays(); ++a) {
       vtkDataArray* arr = pd->GetArray(a);
       for (vtkIdType i = 0; i < arr->GetNumberOfValues(); ++i)
-        ASSERT_FALSE(std::isinf(arr->GetComponent(i / arr->GetNumberOfComponents(), int(i % arr->GetNumberOfComponents()))))
+        ASSERT_FALSE(
+            std::isinf(arr->GetComponent(i / arr->GetNumberOfComponents(), int(i % arr->GetNumberOfComponents()))))
             << arr->GetName();
     }
   }
@@ -582,18 +583,22 @@ TEST(VtkAtomic, FailedWritesOfEveryKindOfFileAreClean) {
   fluid.nx = 4, fluid.ny = 3, fluid.nz = 5;
   fluid.pressure.assign(fluid.cells(), 1.0);
   const std::vector<std::pair<std::string, test::AtomicWriter>> writers = {
-      {"grains", {[](const std::string& d) { return d + "/g.vtu"; },
-                  [&s](const std::string& d) { write_grains_vtu(s, d + "/g.vtu", VtkOptions{}); }}},
-      {"walls", {[](const std::string& d) { return d + "/w.vtp"; },
-                 [&s](const std::string& d) { write_walls_vtp(s, d + "/w.vtp", VtkOptions{}); }}},
-      {"fluid", {[](const std::string& d) { return d + "/f.vti"; },
-                 [&fluid](const std::string& d) { write_fluid_vti(fluid, d + "/f.vti", VtkOptions{}); }}},
-      {"pvd", {[](const std::string& d) { return d + "/x.grains.pvd"; },
-               [](const std::string& d) {
-                 PvdSeries p(d + "/x.grains.pvd");
-                 p.add(0.5, "x.grains.00001.vtu");
-                 p.write();
-               }}},
+      {"grains",
+       {[](const std::string& d) { return d + "/g.vtu"; },
+        [&s](const std::string& d) { write_grains_vtu(s, d + "/g.vtu", VtkOptions{}); }}},
+      {"walls",
+       {[](const std::string& d) { return d + "/w.vtp"; },
+        [&s](const std::string& d) { write_walls_vtp(s, d + "/w.vtp", VtkOptions{}); }}},
+      {"fluid",
+       {[](const std::string& d) { return d + "/f.vti"; },
+        [&fluid](const std::string& d) { write_fluid_vti(fluid, d + "/f.vti", VtkOptions{}); }}},
+      {"pvd",
+       {[](const std::string& d) { return d + "/x.grains.pvd"; },
+        [](const std::string& d) {
+          PvdSeries p(d + "/x.grains.pvd");
+          p.add(0.5, "x.grains.00001.vtu");
+          p.write();
+        }}},
   };
   const fs::path base = test_dir();
   for (const auto& [kind, w] : writers)

@@ -27,11 +27,16 @@ enum class WriteFailure { kMissingFolder, kParentIsAFile, kReadOnlyFolder, kTarg
 
 inline const char* write_failure_name(WriteFailure f) {
   switch (f) {
-    case WriteFailure::kMissingFolder: return "missing folder";
-    case WriteFailure::kParentIsAFile: return "parent is a file";
-    case WriteFailure::kReadOnlyFolder: return "read-only folder";
-    case WriteFailure::kTargetIsAFolder: return "target is a folder";
-    case WriteFailure::kFileSizeLimit: return "file-size limit";
+    case WriteFailure::kMissingFolder:
+      return "missing folder";
+    case WriteFailure::kParentIsAFile:
+      return "parent is a file";
+    case WriteFailure::kReadOnlyFolder:
+      return "read-only folder";
+    case WriteFailure::kTargetIsAFolder:
+      return "target is a folder";
+    case WriteFailure::kFileSizeLimit:
+      return "file-size limit";
   }
   return "?";
 }
@@ -68,7 +73,9 @@ inline std::string check_write_failure(const AtomicWriter& w, WriteFailure f, co
   std::string dir = (root / "out").string();
   bool old_file = false;  // an earlier, complete file under the final name
   switch (f) {
-    case WriteFailure::kMissingFolder: dir = (root / "missing" / "sub").string(); break;
+    case WriteFailure::kMissingFolder:
+      dir = (root / "missing" / "sub").string();
+      break;
     case WriteFailure::kParentIsAFile:
       std::ofstream(root / "afile") << "x";
       dir = (root / "afile").string();
@@ -122,13 +129,25 @@ inline std::string check_write_failure(const AtomicWriter& w, WriteFailure f, co
   if (fs::exists(dir)) fs::permissions(dir, fs::perms::owner_all, fs::perm_options::add);
   std::string why;
   switch (WEXITSTATUS(status)) {
-    case 0: break;
-    case 11: why = "the write succeeded; "; break;
-    case 12: why = "the message does not name " + path + "; "; break;
-    case 13: why = "the message has more than one line; "; break;
-    case 14: why = "not a RunError; "; break;
-    case 20: why = "could not drop privileges; "; break;
-    default: why = "exit " + std::to_string(WEXITSTATUS(status)) + "; ";
+    case 0:
+      break;
+    case 11:
+      why = "the write succeeded; ";
+      break;
+    case 12:
+      why = "the message does not name " + path + "; ";
+      break;
+    case 13:
+      why = "the message has more than one line; ";
+      break;
+    case 14:
+      why = "not a RunError; ";
+      break;
+    case 20:
+      why = "could not drop privileges; ";
+      break;
+    default:
+      why = "exit " + std::to_string(WEXITSTATUS(status)) + "; ";
   }
   std::error_code ec;
   if (fs::exists(path + ".tmp", ec)) why += "the temporary file " + path + ".tmp is left; ";

@@ -18,8 +18,8 @@ struct OverlapScan {
   // Per grain: its overlapping grains (the backends' pair_touching), counted up to cap + 1 (the
   // walk of a grain stops there, so grains heaped on one point cost O(N cap), not O(N^2)).
   std::vector<uint32_t> partners;
-  double worst = 0;  // largest overlap / smaller radius over the pairs seen
-  size_t worst_i = 0, worst_j = 0;  // its pair, i < j (the lowest pair among equal overlaps)
+  double worst = 0;                  // largest overlap / smaller radius over the pairs seen
+  size_t worst_i = 0, worst_j = 0;   // its pair, i < j (the lowest pair among equal overlaps)
   size_t above = 0;                  // pairs seen with overlap / smaller radius above `bound`
   size_t first_over_cap = SIZE_MAX;  // first grain with more than cap partners (SIZE_MAX: none)
 };

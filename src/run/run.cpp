@@ -48,7 +48,8 @@ Run::Run(const RunOptions& opt) : opt_(opt), s_(load_run_input(opt)) {
   if (opt_.existing == ExistingOutputs::kContinue) continue_from_newest();
   if (is_finished_run(s_)) return;  // execute() says so; nothing is touched
   tell(remove_partial_outputs(opt_.output_dir, s_.name));
-  tell(claim_run_outputs({opt_.output_dir, s_.name, first_output_index(s_), is_fresh_input(s_), opt_.input, opt_.existing}));
+  tell(claim_run_outputs(
+      {opt_.output_dir, s_.name, first_output_index(s_), is_fresh_input(s_), opt_.input, opt_.existing}));
   if (s_.params.fluid.enabled) {
     const std::string w = fluid_stiffness_warning(s_);
     if (!w.empty()) std::cerr << "tillsim: " << w << "\n";

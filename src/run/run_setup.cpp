@@ -31,9 +31,11 @@ void apply_t_end(State& s, double t_end, const std::string& where) {
   s.time.t_end = Real(t_end);
   // A snapshot at its end is a finished run (nothing to do, exit 0); a fresh input has no end.
   if (is_fresh_input(s) && at_end_time(s))
-    throw InputError(where + ": --t-end " + num(t_end) + " s leaves no step to run from the input's time time/t = " +
-                     num(t) + " s (dt = " + num(dt) + " s): give a later --t-end (the run's end time, s) or leave it "
-                     "out for the file's time/t_end = " + num(file_t_end) + " s");
+    throw InputError(where + ": --t-end " + num(t_end) +
+                     " s leaves no step to run from the input's time time/t = " + num(t) + " s (dt = " + num(dt) +
+                     " s): give a later --t-end (the run's end time, s) or leave it "
+                     "out for the file's time/t_end = " +
+                     num(file_t_end) + " s");
 }
 
 }  // namespace
