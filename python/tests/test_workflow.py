@@ -162,8 +162,8 @@ def test_stages_from_a_snapshot(tmp_path):
     assert float(out["domain/length"][2]) == pytest.approx(top + 0.011)
     assert float(out["stop/rate"]) == 1e-2 and float(out["material/gamma_n"]) == 0.3  # damping kept
     tf.write(tmp_path / "cons.bin", out)
-    sh = st.shear(tmp_path / "cons.bin", "shear", profile=([0.02, 0.06], [0.0, 0.01]), t_end=1.0, file_dt=0.1,
-                  driven_depth=0.02, fixed_height=0.02, free=lambda x: x[:, 1] < 0.02,
+    sh = st.shear(tmp_path / "cons.bin", "shear", profile=([0.02, 0.06], [0.0, 1.0]), velocity=1e-3, t_end=1.0,
+                  file_dt=0.1, driven_depth=0.02, fixed_height=0.02, free=lambda x: x[:, 1] < 0.02,
                   fluid=dict(cell=0.025, eta=2e-7))
     out = sh.sections()
     z, y, fl = out["grains/x"][:, 2], out["grains/x"][:, 1], out["grains/flags"]
@@ -171,7 +171,7 @@ def test_stages_from_a_snapshot(tmp_path):
     assert np.all(fl[(z > 0.02) & (z < 0.08)] == 0) and np.all(fl[(z > 0.08) & (y < 0.02)] == 0)
     assert np.all(out["grains/velocity"][fl == FLAG_FIXED] == 0)
     assert list(out["fluid/grid"]) == [3, 3, 4] and int(out["stop/enabled"]) == 0
-    assert float(out["material/gamma_n"]) == 0.0 and list(out["profile/vx"]) == [0.0, 0.01]
+    assert float(out["material/gamma_n"]) == 0.0 and list(out["profile/vx"]) == [0.0, 1e-3]
     settled = Simulation("settle")
     settled.set_domain(length=(0.1, 0.1, 0.3))
     settled.add_random_grains(50, radius_mean=0.01, seed=1)
@@ -179,6 +179,32 @@ def test_stages_from_a_snapshot(tmp_path):
     st.settle(settled, t_end=0.5, file_dt=0.1, damping_ratio=0.2, reference_radius=0.01)
     m, k = 4 / 3 * np.pi * 1e-6 * 2600.0, 1e7 * np.pi * 0.01
     assert settled.gamma_n == pytest.approx(0.4 * np.sqrt(k * m)) and settled.top["mode"] == 0
+
+
+def test_consolidation_with_the_fluid_carries_it_into_the_shear(tmp_path):
+    """consolidate(fluid=...) puts the pore-pressure grid on the consolidation (buoyancy from its start,
+    not switched on at the shear's); shear from a snapshot with a grid keeps that grid and domain, so
+    the consolidated pressure and porosity carry on, whatever cell= and trim_margin say."""
+    p, s = snapshot(tmp_path)
+    cons = st.consolidate(p, "cons", sigma0=1e4, t_end=1.0, file_dt=0.1, stop_rate=1e-2, stop_hold=0.05,
+                          trim_margin=0.01, fluid=dict(cell=0.025, eta=2e-7, beta_f=4.5e-8, n_dem=5))
+    out = cons.sections()
+    assert int(out["fluid/enabled"]) == 1 and float(out["fluid/eta"]) == 2e-7 and int(out["fluid/n_dem"]) == 5
+    assert list(out["fluid/grid"]) == list(cons.fluid_grid(0.025))  # the grid over the trimmed domain
+    assert float(out["domain/length"][2]) == pytest.approx(0.1 + 0.01)  # the wall on the top grain, 1 cm above
+    p2, s2 = snapshot(tmp_path, fluid=(3, 3, 4), name="cons.output00003.bin")  # as the consolidation ends
+    s2["fluid/porosity"] = np.random.default_rng(2).uniform(0.35, 0.45, size=(4, 3, 3))
+    tf.write(p2, s2)
+    sh = st.shear(p2, "shear", profile=([0.02, 0.06], [0.0, 1.0]), t_end=1.0, file_dt=0.1, driven_depth=0.02,
+                  fixed_height=0.02, trim_margin=0.01, fluid=dict(cell=0.04, eta=2e-7, gradient=(-50.0, 0.0)))
+    out = sh.sections()
+    assert list(out["domain/length"]) == list(s2["domain/length"]) and list(out["fluid/grid"]) == [3, 3, 4]
+    for k in ("fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/grain_force"):
+        np.testing.assert_array_equal(out[k], s2[k], err_msg=k)
+    assert list(out["fluid/gradient"]) == [-50.0, 0.0] and float(out["fluid/eta"]) == 2e-7
+    dry = st.shear(p, "dry", profile=([0.02, 0.06], [0.0, 1.0]), t_end=1.0, file_dt=0.1, driven_depth=0.02,
+                   fixed_height=0.02, trim_margin=0.01, fluid=dict(cell=0.04, eta=2e-7)).sections()
+    assert float(dry["domain/length"][2]) < 0.15 and list(dry["fluid/grid"]) == [3, 3, 3]  # a new grid, trimmed
 
 
 RAW = [r"\btf\.write\(", r"_fluid_sections", r"\bs\[\"[a-z_]+/[a-z_/]+\"\]\s*=", r"\.update\(\{\s*\"(walls|stop|time)",

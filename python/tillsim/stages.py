@@ -7,18 +7,20 @@
     cons = st.consolidate(last_snapshot(sim.name), "NAME-consolidate", sigma0=10e3, t_end=1.0, file_dt=0.05,
                           stop_rate=1e-2, stop_hold=0.05)
     cons.run()
-    sh = st.shear(last_snapshot(cons.name), "NAME-shear", profile=([0.0], [0.01]), t_end=1.0, file_dt=0.05,
+    sh = st.shear(last_snapshot(cons.name), "NAME-shear", profile=([0.0], [1.0]), t_end=1.0, file_dt=0.05,
                   driven_depth=0.03, fixed_height=0.024, fluid=dict(cell=0.04, eta=2.08e-7))
-    sh.run()
+    sh.run()                                    # v_x = velocity * u: chosen quasi-static (tillsim.inertia)
 
 consolidate and shear start from a snapshot (Simulation.from_snapshot: grains, contact history,
-wall motion and fluid state carried over; time from 0).
+wall motion and fluid state carried over; time from 0).  consolidate(..., fluid=dict(cell=...))
+consolidates with the pore-pressure grid, which shear then keeps.
 """
 
 import math
 
 import numpy as np
 
+from . import inertia as _inertia
 from .builder import FLAG_DRIVEN, FLAG_FIXED, Simulation, _positive, _non_negative
 
 
@@ -40,12 +42,15 @@ def settle(sim, t_end, file_dt, damping_ratio=0.2, reference_radius=None):
 
 
 def consolidate(snapshot, name, sigma0, t_end, file_dt, stop_rate, stop_hold, wall_gap=0.0, wall_mass=None,
-                trim_margin=None):
+                trim_margin=None, fluid=None):
     """Consolidation to rest from a settled snapshot: a stress-controlled top wall at sigma0 (Pa),
     placed wall_gap (m) above the highest grain, of mass wall_mass (kg; default the grains' mass),
     until the volumetric strain rate stays below stop_rate (1/s) for stop_hold (s), at the latest
-    at t_end (s).  trim_margin (m): lower the domain top to that far above the wall.  Returns the
-    Simulation (the damping of the snapshot is kept)."""
+    at t_end (s).  trim_margin (m): lower the domain top to that far above the wall.  fluid:
+    set_fluid's keywords (cell=(m) for a grid of about that cell size instead of grid=, over the
+    trimmed domain): consolidate with the pore-pressure grid, so that the buoyancy and the drained
+    pore pressure are there from the start and a shear from this snapshot (shear) carries them on
+    instead of switching them on.  Returns the Simulation (the damping of the snapshot is kept)."""
     sim = Simulation.from_snapshot(snapshot, name)
     sim.set_time(t_end=t_end, file_dt=file_dt)
     top = float(np.max(sim.x[:, 2] + sim.radius))
@@ -55,39 +60,85 @@ def consolidate(snapshot, name, sigma0, t_end, file_dt, stop_rate, stop_hold, wa
     sim.set_stop(rate=stop_rate, hold_time=stop_hold)
     if trim_margin is not None:
         sim.trim_domain_top(trim_margin)
+    if fluid is not None:
+        _set_fluid(sim, fluid, keep_grid=False)
     return sim
 
 
-def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, free=None, fluid=None,
+def _set_fluid(sim, fluid, keep_grid):
+    """set_fluid(**fluid) with cell= (m) turned into a grid over the domain, or the grid the
+    simulation has when keep_grid (its carried pressure and porosity belong to it)."""
+    kw = dict(fluid)
+    cell = kw.pop("cell", None)
+    if "grid" not in kw:
+        if keep_grid:
+            kw["grid"] = sim.fluid["grid"]
+        elif cell is None:
+            raise ValueError("fluid: give cell= (m) or grid= (cells along x, y, z)")
+        else:
+            kw["grid"] = sim.fluid_grid(cell)
+    sim.set_fluid(**kw)
+
+
+def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, velocity=None, free=None, fluid=None,
           trim_margin=None):
     """Shear from a consolidated snapshot: grains within driven_depth (m) below the top wall are
-    DRIVEN with v_x(y) of profile = (y, vx) (m, m/s), those within fixed_height (m) of the bottom
-    FIXED (FIXED wins where both apply; earlier flags are cleared), no damping, no stop criterion;
-    the wall is kept.  free: a function of the grain positions [n, 3] giving the grains of the
-    driven layer that stay free (e.g. near a velocity discontinuity).  fluid: set_fluid's keywords,
-    with cell=(m) for a grid of about that cell size instead of grid=; None keeps the snapshot's
-    fluid (none if it had none).  trim_margin (m): lower the domain top to that far above the wall
-    first.  Returns the Simulation."""
+    DRIVEN with v_x(y) = velocity * u(y), profile = (y, u) (m, and a shape with max |u| = 1), those
+    within fixed_height (m) of the bottom FIXED (FIXED wins where both apply; earlier flags are
+    cleared), no damping, no stop criterion; the wall is kept.
+
+    velocity (m/s): None chooses the quasi-static one, inertia number I = gamma_dot d sqrt(rho_s / p)
+    = inertia.INERTIA_TARGET (5e-4) with gamma_dot = velocity * max(steepest |du/dy|, 1 / free
+    height) (tillsim.inertia), d the mean diameter and p the wall's sigma0 (or its load); a given
+    velocity is used as given, with an InertiaWarning when its I >= 1e-3.  free: a function of the
+    grain positions [n, 3] giving the grains of the driven layer that stay free (e.g. near a
+    velocity discontinuity).  fluid: set_fluid's keywords, with cell=(m) for a grid of about that
+    cell size instead of grid=; None keeps the snapshot's fluid (none if it had none).  A snapshot
+    that has a pore-pressure grid (consolidated with the fluid) keeps it: its grid and domain, so
+    that its pressure and porosity carry on (cell= and trim_margin are then not applied; grid=
+    replaces it).  trim_margin (m): lower the domain top to that far above the wall first.  Returns
+    the Simulation."""
     sim = Simulation.from_snapshot(snapshot, name)
     sim.set_time(t_end=t_end, file_dt=file_dt)
     x = sim.x
     z_top = sim.top_wall_z()
+    depth, height = _positive("driven_depth", driven_depth), _positive("fixed_height", fixed_height)
     flags = np.zeros(len(x), dtype=np.uint32)
-    driven = x[:, 2] > z_top - _positive("driven_depth", driven_depth)
+    driven = x[:, 2] > z_top - depth
     if free is not None:
         driven &= ~np.asarray(free(x), dtype=bool)
     flags[driven] = FLAG_DRIVEN
-    flags[x[:, 2] < sim.origin[2] + _positive("fixed_height", fixed_height)] = FLAG_FIXED
+    flags[x[:, 2] < sim.origin[2] + height] = FLAG_FIXED
     sim.set_flags(flags)
-    y, vx = profile
-    sim.set_profile(y, vx)
+    y, u = (np.asarray(a, dtype=float) for a in profile)
+    if not len(u) or not np.max(np.abs(u)) == 1.0:
+        raise ValueError(f"profile: the shape u of v_x = velocity * u must have max |u| = 1, not "
+                         f"{float(np.max(np.abs(u))) if len(u) else 'no points'} (give the speed as velocity=, m/s)")
+    gradient = _inertia.profile_gradient(y, u)
+    free_height = max(z_top - depth - (sim.origin[2] + height), 2.0 * float(np.mean(sim.radius)))
+    d, p = 2.0 * float(np.mean(sim.radius)), _confining_stress(sim)
+    if velocity is None:
+        velocity = _inertia.quasi_static_velocity(gradient, free_height, d, sim.rho_s, p)
+    else:
+        _inertia.check_velocity(_positive("velocity", velocity), gradient, free_height, d, sim.rho_s, p,
+                                who=f"shear({name!r})")
+    sim.set_profile(y, velocity * u)
     sim.set_material(E=sim.E, mu=sim.mu, rho_s=sim.rho_s, gamma_n=0.0)
     sim.remove_stop()
-    if trim_margin is not None:
+    carried = sim.fluid is not None
+    if trim_margin is not None and not carried:
         sim.trim_domain_top(trim_margin)
     if fluid is not None:
-        kw = dict(fluid)
-        if "cell" in kw:
-            kw["grid"] = sim.fluid_grid(kw.pop("cell"))
-        sim.set_fluid(**kw)
+        _set_fluid(sim, fluid, keep_grid=carried)
     return sim
+
+
+def _confining_stress(sim):
+    """The wall's sigma0 (stress mode), else the grains' load on it over the area (Pa)."""
+    if sim.top["mode"] == 2 and sim.top["sigma0"] > 0:
+        return sim.top["sigma0"]
+    force = abs(sim.top_state[1]) if sim.top["mode"] else 0.0
+    if not force > 0:
+        raise ValueError("velocity: the snapshot has no confining stress (a stress wall's sigma0 or a load on the "
+                         "top wall) to choose a quasi-static velocity from: give velocity= (m/s)")
+    return force / (sim.length[0] * sim.length[1])
