@@ -4,7 +4,8 @@
     /usr/bin/python3 python/experiments/pressure_gradient.py [--small] [--gradients G1,G2,...] [--backend ...]
 
 From the consolidated packing of shear_margin.py (made here when it is missing), one shear run per
-imposed gradient magnitude |dp/dx| (Pa/m), all else as in the shear-margin experiment.  The
+imposed gradient magnitude |dp/dx| (Pa/m), all else as in the shear-margin experiment (the shear
+velocity chosen quasi-static unless --v-shear gives one; the table reports the inertia number).  The
 gradient is imposed as dp/dx = -|G| (the background field of the pore-pressure grid), so that the
 seepage force -V grad p drags the grains along +x, the shear direction (seed: "adding a drag
 along x").  Default gradients: 0, 0.5, 1 and 2 G_c with G_c = mu (rho_s - rho_f) g, the gradient at
@@ -53,7 +54,8 @@ def analyse(c, runs, mobilised_threshold=1.0):
     first lasting one with its uncertainty (v/V_sh beyond 1 and beyond the zero-gradient run at that
     depth), friction at the driven layer and at the base under the fast band."""
     rows = []
-    maps = {G: an.velocity_ratio_map(series, sm.V_SH, y_range=sm.fast_range(c), bins=10) for G, series in runs.items()}
+    maps = {G: an.velocity_ratio_map(series, sm.shear_velocity(series.last()), y_range=sm.fast_range(c), bins=10)
+            for G, series in runs.items()}
     ref = maps.get(0.0)
     ref = (ref[1], ref[2]) if ref is not None else None
     band = (c["y_d"], c["Ly"] - c["y_d"])  # the fast band: the FIXED base under it, over its width
@@ -63,6 +65,8 @@ def analyse(c, runs, mobilised_threshold=1.0):
         events = mob.mobilisation_events(t, depth, ratio, ONSET, ref)
         on = an.onset_of_mobilisation(t, depth, ratio, ONSET, ref)
         last = series.last()
+        snaps = list(series)
+        inertia = sm.inertia_summary(c, snaps[len(snaps) // 2:])  # the second half of the shear
         rows.append(dict(dpdx_Pa_per_m=-G, gradient_magnitude=G, gradient_over_critical=mob.gradient_ratio(last, G),
                          mobilised_fraction_last=fr[-1], mobilised_fraction_max=float(np.nanmax(fr)),
                          rattler_fraction_last=mob.rattler_fraction(last),
@@ -73,20 +77,24 @@ def analyse(c, runs, mobilised_threshold=1.0):
                          max_velocity_ratio=float(np.nanmax(ratio)) if np.isfinite(ratio).any() else float("nan"),
                          friction_last=an.friction(last, width=c["fast_width"]),
                          friction_base_last=an.friction(last, y_range=band, layer="fixed"),
-                         fluid=an.has_fluid(last)))
+                         fluid=an.has_fluid(last), shear_velocity_m_s=inertia["shear_velocity_m_s"],
+                         inertia_number=inertia["inertia_number"], inertia_number_err=inertia["inertia_number_err"],
+                         inertia=inertia))
     return rows
 
 
 def write_table(rows, path):
     cols = ["gradient_magnitude", "dpdx_Pa_per_m", "gradient_over_critical", "mobilised_fraction_last",
             "mobilised_fraction_max", "rattler_fraction_last", "onset_time_s", "onset_time_err_s", "onset_depth_m",
-            "onset_depth_err_m", "events", "max_velocity_ratio", "friction_last", "friction_base_last"]
+            "onset_depth_err_m", "events", "max_velocity_ratio", "friction_last", "friction_base_last",
+            "shear_velocity_m_s", "inertia_number", "inertia_number_err"]
     with open(path + ".txt", "w") as f:
         f.write(f"# |dp/dx| (Pa/m), dp/dx, G/G_c, mobilised fraction of the load-bearing free grains (eq. 6 > 1; "
                 f"last, max), rattler fraction, onset of the first lasting cascade (v/V_sh > {ONSET} and above the "
                 "zero-gradient run; time and its error s, depth and its error m below the top; nan: none), number "
                 "of cascades, max v/V_sh, tau/sigma_n' (last; driven layer incl. wall friction, and at the FIXED "
-                "base under the fast band)\n")
+                "base under the fast band), V_sh (m/s), inertia number I = gamma_dot d sqrt(rho_s / N) of the mean "
+                "flow over the second half of the shear and its error\n")
         f.write("\t".join(cols) + "\n")
         for r in rows:
             f.write("\t".join(f"{r[k]:.6g}" for k in cols) + "\n")
@@ -107,9 +115,14 @@ def main(argv=None):
     ap.add_argument("--gradients", default=None, help="comma-separated |dp/dx| values in Pa/m")
     ap.add_argument("--fresh", action="store_true",
                     help="settle and consolidate again, and delete the snapshots of earlier gradient runs")
+    ap.add_argument("--v-shear", type=sm._positive_speed, default=None, metavar="V",
+                    help="the fast band's velocity (m/s; default: chosen quasi-static, I = 5e-4 at the ramp)")
+    ap.add_argument("--dry-consolidation", action="store_true",
+                    help="consolidate without the pore-pressure grid (the fluid and its buoyancy start with the shear)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    c = sm.config(args.small, n=args.grains, t_shear=args.t_shear)
+    c = sm.config(args.small, n=args.grains, t_shear=args.t_shear, v_sh=args.v_shear,
+                  fluid_consolidation=not args.dry_consolidation)
     if args.gradients:
         grads = [abs(float(v)) for v in args.gradients.split(",")]
     else:
@@ -118,7 +131,7 @@ def main(argv=None):
     os.chdir(args.workdir)
     ex = sm.executor(args)
     t0 = time.time()
-    consolidated = sm.prepare(c, ex, args.fresh)
+    consolidated = sm.prepare(c, ex, args.fresh, prog="pressure_gradient")
     base = c["name"].replace("shear_margin", "pressure_gradient")
     runs, walls = {}, {}
     for i, G in enumerate(grads):
@@ -131,10 +144,11 @@ def main(argv=None):
         runs[G] = Series(name)
     figs = os.path.join("output", "figures")
     g_c = mob.critical_gradient(next(iter(runs.values())).last())
-    out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, sm.V_SH, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
+    v_sh = sm.shear_velocity(next(iter(runs.values())).last())
+    out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, v_sh, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
                                     bins=10, g_c=g_c)
     for i, (G, series) in enumerate(runs.items()):
-        out += plots.stress_strain(series, sm.V_SH, os.path.join(figs, f"{base}-stress_strain-G{i}"),
+        out += plots.stress_strain(series, v_sh, os.path.join(figs, f"{base}-stress_strain-G{i}"),
                                    width=c["fast_width"], label=f"|dp/dx| = {G:g} Pa/m")
     rows = analyse(c, runs)
     for r in rows:
@@ -144,7 +158,8 @@ def main(argv=None):
     for r in rows:
         print(f"|dp/dx| = {r['gradient_magnitude']:>9.1f} Pa/m: mobilised {r['mobilised_fraction_last']:.3f} "
               f"(max {r['mobilised_fraction_max']:.3f}), onset t = {r['onset_time_s']:.3g} s at depth "
-              f"{r['onset_depth_m']:.3g} m, max v/V_sh {r['max_velocity_ratio']:.3g}")
+              f"{r['onset_depth_m']:.3g} m, max v/V_sh {r['max_velocity_ratio']:.3g}, "
+              f"I = {r['inertia_number']:.2g} +- {r['inertia_number_err']:.1g} (V_sh = {r['shear_velocity_m_s']:.3g} m/s)")
     print(f"pressure_gradient: {time.time() - t0:.1f} s wall")
     return out
 

@@ -2,17 +2,23 @@
 """The seed's first experiment: flow localisation under an imposed velocity discontinuity (Fig. 2).
 
     /usr/bin/python3 python/experiments/shear_margin.py [--small] [--backend auto|cpu|cuda] [--workdir DIR]
+        [--gradient G] [--v-shear V] [--dry-consolidation]
 
 1. settle: grains of mean diameter 0.02 m (uniform radii, 5 % relative standard deviation, seeded)
    placed at random in a box periodic along x and y fall onto the bottom plane under gravity (with
    a small normal damping for this stage only);
 2. consolidate: a stress-controlled top wall at N until the volumetric strain rate stays below
-   `stop_rate` for `stop_hold` (the engine's stop criterion: `stop/` sections);
-3. shear: the grains in the top layer are DRIVEN with v_x(y) = V_sh = 1.114e-2 m/s in the band
-   L_y/4 < y < 3 L_y/4 and at rest outside it (one-grain-diameter ramps in the profile table): two
-   mirror-image velocity discontinuities in a y-periodic box, no side walls whose friction would
-   load the fast part; the bottom layer is FIXED, the
-   wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s) runs on its grid, until t_shear or, with
+   `stop_rate` for `stop_hold` (the engine's stop criterion: `stop/` sections), with the pore fluid
+   on its grid (buoyancy and drained pore pressure from the start, carried into the shear; a dry
+   consolidation with --dry-consolidation or --no-fluid);
+3. shear: the grains in the top layer are DRIVEN with v_x(y) = V_sh in the band L_y/4 < y < 3 L_y/4
+   and at rest outside it (one-grain-diameter ramps in the profile table): two mirror-image velocity
+   discontinuities in a y-periodic box, no side walls whose friction would load the fast part.  V_sh
+   is chosen quasi-static, an inertia number I = gamma_dot d sqrt(rho_s / N) of 5e-4 at the ramp
+   (tillsim.inertia; the seed's 1.114e-2 m/s gives I ~ 4e-3, with --v-shear 1.114e-2 and a
+   warning).  The bottom layer is FIXED, the wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s)
+   runs on its grid, with --gradient G a background pressure gradient dp/dx = -G (Pa/m) driving
+   water along the margin (as pressure_gradient.py imposes it), until t_shear or, with
    --until-critical, until the critical state: the shear runs in chunks of `critical_check` s, and
    after each chunk the friction of the driven layer and the bulk porosity of the last
    `critical_window` s of snapshots (once the shear is `critical_after` s old) must show no drift
@@ -22,7 +28,8 @@
 Writes WORKDIR/input/NAME-*.bin, WORKDIR/output/NAME-*.output*.bin and, in WORKDIR/output/figures/:
 NAME-fig2.{png,pdf} (the Fig. 2 analogue over the last `--mean-fraction` of the shear stage),
 NAME-stress_strain, NAME-porosity_time, NAME-profiles (depth profiles in the fast part) and
-NAME-summary.txt (shear-zone thickness, porosity contrast, wall time), NAME-wall_time.json and
+NAME-summary.json (shear-zone thickness, porosity contrast, inertia number, permeability and, with
+--gradient, Darcy flux at the margin against the far field, wall time), NAME-wall_time.json and
 NAME-shear_series.json (friction, normal stress and porosity of every shear snapshot ever seen).  NAME is shear_margin, or
 shear_margin_small with --small (a few hundred grains, short times, softer grains: a CPU test).
 """
@@ -40,14 +47,14 @@ sys.path.insert(0, str(ROOT / "python"))
 import numpy as np  # noqa: E402
 
 import tillsim.analysis as an  # noqa: E402
-from tillsim import hydraulics, shear_zone  # noqa: E402
+from tillsim import hydraulics, inertia, shear_zone  # noqa: E402
 import tillsim.format as tf  # noqa: E402
 import tillsim.stages as stages  # noqa: E402
 from tillsim.builder import FLAG_DRIVEN, Simulation  # noqa: E402
 from tillsim.run import last_snapshot, read_status, run, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
-V_SH = 1.114e-2  # m/s, the seed's shear velocity
+V_SH = 1.114e-2  # m/s, the seed's shear velocity (--v-shear; the default is chosen quasi-static)
 ETA = 2.08e-7    # Pa s, the seed's scaled fluid viscosity
 
 # E: "two orders of magnitude below quartz" (7e8 Pa) in the full run.  The small run (a CPU test)
@@ -65,14 +72,17 @@ CONFIGS = {
                  critical_drift_porosity=5e-4),
     "small": dict(name="shear_margin_small", n=300, r=0.01, rel_std=0.05, Lx=0.10, Ly=0.16, E=2e6, mu=0.5,
                   rho_s=2600.0, N=10e3, t_settle=0.35, t_consolidate=0.4, stop_rate=6e-2, stop_hold=0.02,
-                  t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.04, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8,
+                  t_shear=0.6, file_dt=0.05, shear_file_dt=0.05, cell=0.0225, k_c=3.5e-13, n_dem=5, eta=ETA, beta_f=4.5e-8,
                   critical_after=0.1, critical_window=0.2, critical_check=0.1, critical_drift_friction=0.1,
                   critical_drift_porosity=5e-4),
 }
 
 
 def config(small, **overrides):
-    c = dict(CONFIGS["small" if small else "full"])
+    """The run's parameters: CONFIGS with the given overrides (None: the default).  v_sh (m/s) None:
+    chosen by tillsim.stages.shear; gradient (Pa/m): |dp/dx| imposed in the shear stage;
+    fluid_consolidation: consolidate with the pore-pressure grid."""
+    c = dict(CONFIGS["small" if small else "full"], v_sh=None, gradient=0.0, fluid_consolidation=True)
     c.update({k: v for k, v in overrides.items() if v is not None})
     c["d"] = 2 * c["r"]
     c["y_d"] = 0.25 * c["Ly"]  # the velocity discontinuities: y_d and L_y - y_d
@@ -98,10 +108,17 @@ def settle(c, ex):
     return last_snapshot(sim.name)
 
 
+def water(c, gradient=(0.0, 0.0)):
+    """The pore fluid's set_fluid keywords (cell= for the grid), with the background (dp/dx, dp/dy)."""
+    return dict(cell=c["cell"], eta=c["eta"], beta_f=c["beta_f"], k_c=c["k_c"], gradient=gradient,
+                n_dem=c["n_dem"], p_top=0.0)
+
+
 def consolidate(c, settled, ex):
     sim = stages.consolidate(settled, c["name"] + "-consolidate", sigma0=c["N"], t_end=c["t_consolidate"],
                              file_dt=c["file_dt"], stop_rate=c["stop_rate"], stop_hold=c["stop_hold"],
-                             wall_gap=0.05 * c["d"], trim_margin=3 * c["d"])
+                             wall_gap=0.05 * c["d"], trim_margin=3 * c["d"],
+                             fluid=water(c) if c["fluid_consolidation"] else None)
     ex(sim.write(os.path.join("input", sim.name + ".bin")))
     return last_snapshot(sim.name)
 
@@ -121,16 +138,23 @@ def near_discontinuity(c, y):
 
 def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     """The shear-stage input from the consolidated snapshot: DRIVEN top layer (1.5 d) with the v_x(y)
-    step, FIXED bottom layer (1.2 d), pore fluid, no damping, no stop."""
+    step of c["v_sh"] (None: the quasi-static velocity stages.shear chooses), FIXED bottom layer
+    (1.2 d), pore fluid (the consolidation's grid and state when it had one), no damping, no stop."""
     w = 0.5 * c["d"]
     y2 = c["Ly"] - c["y_d"]
-    profile = ([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w], [0.0, V_SH, V_SH, 0.0])
-    water = dict(cell=c["cell"], eta=c["eta"], beta_f=c["beta_f"], k_c=c["k_c"], gradient=gradient,
-                 n_dem=c["n_dem"], p_top=0.0) if fluid else None
+    profile = ([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w], [0.0, 1.0, 1.0, 0.0])
     sim = stages.shear(consolidated, name, profile, t_end=t_end, file_dt=c["shear_file_dt"],
-                       driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"],
-                       free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water, trim_margin=3 * c["d"])
+                       driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"], velocity=c["v_sh"],
+                       free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water(c, gradient) if fluid else None,
+                       trim_margin=3 * c["d"])
+    if not fluid:
+        sim.remove_fluid()  # (a packing consolidated with the fluid)
     return sim.write(os.path.join("input", name + ".bin"))
+
+
+def shear_velocity(s):
+    """V_sh (m/s) of a shear-stage snapshot: the fast band's v_x in its profile table."""
+    return float(np.max(np.abs(s["profile/vx"])))
 
 
 def critical_state(c, rows):
@@ -240,7 +264,7 @@ def record_shear_series(c, shear_name, path):
         if round(t, 9) in rows:  # known: each chunk adds its new snapshots only
             continue
         x = tf.read(p)
-        rows[round(t, 9)] = dict(t=t, strain=V_SH * t / an.layer_height(x),
+        rows[round(t, 9)] = dict(t=t, strain=shear_velocity(x) * t / an.layer_height(x),
                                  friction_driven=float(an.friction(x, width=c["fast_width"])),
                                  friction_base=float(an.friction(x, width=c["fast_width"], layer="fixed")),
                                  normal_stress=float(an.normal_stress(x)), bulk_porosity=float(an.bulk_porosity(x)))
@@ -272,12 +296,20 @@ def executor(args):
     return ex
 
 
-def prepare(c, ex, fresh=False):
+def prepare(c, ex, fresh=False, check=True, prog="shear_margin"):
     """Settled and consolidated packing (reused when its snapshots exist, unless fresh; made again,
-    it replaces the snapshots of an earlier settling and consolidation)."""
+    it replaces the snapshots of an earlier settling and consolidation).  A reused packing
+    consolidated with the fluid when c asks for a dry one, or the other way round, is refused
+    (SystemExit naming --fresh) when check (a new shear stage starts from it)."""
     name = c["name"] + "-consolidate"
     if not fresh and snapshot_paths(name):
-        return last_snapshot(name)
+        path = last_snapshot(name)
+        wet = an.has_fluid(tf.read(path, verify=False))
+        if check and wet != c["fluid_consolidation"]:
+            raise SystemExit(f"{prog}: {os.path.abspath(path)} was consolidated {'with' if wet else 'without'} the "
+                             f"pore fluid, this run asks for a {'dry' if wet else 'wet'} consolidation: add --fresh to "
+                             f"consolidate again (or {'--dry-consolidation' if wet else 'leave out --dry-consolidation'})")
+        return path
     def again(path, **kw):
         return ex(path, overwrite=True, **kw)
     return consolidate(c, settle(c, again), again)
@@ -287,7 +319,8 @@ def summarise(c, shear, mean_fraction):
     """Shear-zone thickness (depth where v_x/V_sh falls below 0.1 in the fast part), porosity across y."""
     n = max(1, int(round(len(shear) * mean_fraction)))
     crit = list(shear[len(shear) - n:])
-    t, depth, ratio = an.velocity_ratio_map(crit, V_SH, y_range=fast_range(c), bins=12, exclude_flagged=False)
+    v_sh = shear_velocity(crit[-1])
+    t, depth, ratio = an.velocity_ratio_map(crit, v_sh, y_range=fast_range(c), bins=12, exclude_flagged=False)
     prof = an.mean_snapshot_quantity(list(ratio.T), lambda r: r)
     thick = an.shear_zone_thickness(depth, prof, 0.1)
     phi_y = an.mean_snapshot_quantity(crit, lambda s: an.porosity_profile(s, "y", bins=8).value)
@@ -304,6 +337,9 @@ def summarise(c, shear, mean_fraction):
             e = hydraulics.margin_enhancement(yc, [fn(s) for s in crit], disc, half, far_distance=0.5 * c["y_d"],
                                               start=fn(shear[0]))
             out[key + "_enhancement"] = dict(over_far_field=[e.far, e.far_err], over_start=[e.start, e.start_err])
+        if np.any(crit[-1]["fluid/gradient"]):
+            out["darcy_flux_margin"] = margin_flux_summary(c, shear, crit)
+    out["inertia"] = inertia_summary(c, crit)
     return dict(**out, shear_zone_thickness_m=thick, shear_zone_thickness_diameters=thick / c["d"],
                 porosity_across_y=[round(float(v), 4) for v in phi_y],
                 porosity_contrast=float(np.max(phi_y) - np.min(phi_y)),
@@ -311,10 +347,62 @@ def summarise(c, shear, mean_fraction):
                 depth_m=[round(float(v), 4) for v in depth], mean_over_snapshots=len(crit))
 
 
+def margin_flux_summary(c, shear, crit):
+    """The Darcy flux along x through the shear margin against the far field under the imposed
+    gradient: the discharge per unit width Q(y) (m^2/s) next to the discontinuities (the fluid cells
+    within one cell of them) and far from them (at least y_d / 2 away), mean and standard error over
+    the snapshots crit; their ratio over the far field and over the start of shearing.  'imposed':
+    T(y) |G| (hydraulics.margin_flux: the packing's transmissivity under G alone); 'solved': the
+    pressure solution's flux (hydraulics.solved_discharge_y: G and the excess pressure's gradient).
+    Also the mean Darcy flux over the layer, q = Q / H (m/s)."""
+    _, yc, _ = an.fluid_cell_centres(crit[-1])
+    disc, half = (c["y_d"], c["Ly"] - c["y_d"]), float(yc[1] - yc[0])
+    H = float(np.mean([an.layer_height(s) for s in crit]))
+    out = dict(gradient_Pa_per_m=float(np.hypot(*crit[-1]["fluid/gradient"][:2])), layer_height_m=H,
+               near_cells_y_m=[round(float(y), 4) for y in yc if min(abs(y - v) for v in disc) <= half],
+               far_cells_y_m=[round(float(y), 4) for y in yc if min(abs(y - v) for v in disc) >= 0.5 * c["y_d"]])
+    for key, fn in (("imposed", lambda s: hydraulics.margin_flux(s)[1]), ("solved", hydraulics.solved_discharge_y)):
+        e = hydraulics.margin_enhancement(yc, [fn(s) for s in crit], disc, half, far_distance=0.5 * c["y_d"],
+                                          start=fn(shear[0]))
+        out[key] = dict(discharge_margin_m2_s=[e.near, e.near_err], discharge_far_m2_s=[e.far_field, e.far_field_err],
+                        darcy_flux_margin_m_s=[e.near / H, e.near_err / H],
+                        darcy_flux_far_m_s=[e.far_field / H, e.far_field_err / H],
+                        margin_over_far_field=[e.far, e.far_err], margin_over_start=[e.start, e.start_err],
+                        snapshots=e.n)
+    return out
+
+
+def inertia_summary(c, crit):
+    """The inertia number I = gamma_dot d sqrt(rho_s / N) of the shear: the estimate the velocity was
+    chosen by (V_sh over the profile's ramp) and the measured one (tillsim.inertia.inertia_report:
+    the largest binned |dv_x/dy| in the driven layer and |dv_x/dz| in the fast band, bins of d)."""
+    s = crit[-1]
+    v = shear_velocity(s)
+    ramp = inertia.profile_gradient(s["profile/y"], np.asarray(s["profile/vx"]) / v)
+    d = 2.0 * float(np.mean(s["grains/radius"]))
+    rep = inertia.inertia_report(crit, top_depth=1.5 * c["d"], y_range=fast_range(c), bin_width=c["d"], p=c["N"])
+    return dict(shear_velocity_m_s=v, ramp_gradient_1_m=ramp,
+                inertia_number_estimate=inertia.inertia_number(v * ramp, d, c["rho_s"], c["N"]), **rep)
+
+
 def _positive(text):
     v = float(text)
     if not v > 0:
         raise argparse.ArgumentTypeError(f"{text}: must be a positive number of seconds")
+    return v
+
+
+def _positive_speed(text):
+    v = float(text)
+    if not v > 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text}: must be a positive speed in m/s")
+    return v
+
+
+def _non_negative(text):
+    v = float(text)
+    if not v >= 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text}: must be a gradient magnitude >= 0 in Pa/m")
     return v
 
 
@@ -332,7 +420,16 @@ def main(argv=None):
                     help="longest consolidation (s; it stops earlier when the strain rate vanishes)")
     ap.add_argument("--fresh", action="store_true",
                     help="settle and consolidate again even if done (and delete an earlier shear stage's snapshots)")
-    ap.add_argument("--no-fluid", action="store_true", help="shear without the pore-pressure grid")
+    ap.add_argument("--no-fluid", action="store_true",
+                    help="consolidate and shear without the pore-pressure grid")
+    ap.add_argument("--dry-consolidation", action="store_true",
+                    help="consolidate without the pore-pressure grid (the fluid and its buoyancy start with the shear)")
+    ap.add_argument("--gradient", type=_non_negative, default=None, metavar="G",
+                    help="impose dp/dx = -G (Pa/m) in the shear stage (water flows along +x, the margin); the "
+                         "summary reports the Darcy flux at the margin against the far field")
+    ap.add_argument("--v-shear", type=_positive_speed, default=None, metavar="V",
+                    help="the fast band's velocity (m/s; default: chosen quasi-static, I = 5e-4 at the ramp; the "
+                         "seed's 1.114e-2 gives I ~ 4e-3 and a warning)")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--shear-max-wall", type=float, default=None,
@@ -352,7 +449,10 @@ def main(argv=None):
                          "plots: figures and summary from the snapshots already in WORKDIR/output")
     args = ap.parse_args(argv)
     c = config(args.small, n=args.grains, t_shear=args.t_shear, t_settle=args.t_settle,
-               t_consolidate=args.t_consolidate, critical_window=args.critical_window)
+               t_consolidate=args.t_consolidate, critical_window=args.critical_window, v_sh=args.v_shear,
+               gradient=args.gradient, fluid_consolidation=not (args.no_fluid or args.dry_consolidation))
+    if args.no_fluid and c["gradient"]:
+        ap.error("--gradient needs the pore fluid: leave out --no-fluid")
     os.makedirs(args.workdir, exist_ok=True)
     os.chdir(args.workdir)
     figs = os.path.join("output", "figures")
@@ -365,16 +465,18 @@ def main(argv=None):
         earlier_shear(shear_name, args.resume, args.fresh)
         ex = executor(args)
         t0 = time.time()
-        consolidated = prepare(c, ex, args.fresh)
+        resuming = args.resume and bool(snapshot_paths(shear_name))
+        consolidated = prepare(c, ex, args.fresh, check=not resuming)
         t1 = time.time()
         earlier = {}
-        if args.resume and snapshot_paths(shear_name):
+        if resuming:
             start = last_snapshot(shear_name)
             if os.path.exists(times_path):
                 with open(times_path) as f:
                     earlier = json.load(f)
         else:
-            start = shear_input(c, consolidated, shear_name, c["t_shear"], fluid=not args.no_fluid)
+            start = shear_input(c, consolidated, shear_name, c["t_shear"], gradient=(-c["gradient"], 0.0),
+                                fluid=not args.no_fluid)
             if os.path.exists(series_path):  # a new shear: the record of an earlier one goes
                 os.remove(series_path)
         stop = {}
@@ -420,16 +522,19 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     bins = (max(4, int(c["Ly"] / c["d"])), max(4, int(H / c["d"])))  # ~5 grains per bin and snapshot
     summ = summarise(c, shear, mean_fraction)
     crit_snaps = list(shear[len(shear) - summ["mean_over_snapshots"]:])  # Fig. 2 averages the summary's
-    out += plots.fig2_shear_margin(crit_snaps, V_SH, os.path.join(figs, c["name"] + "-fig2"),
+    v_sh = shear_velocity(shear.last())
+    out += plots.fig2_shear_margin(crit_snaps, v_sh, os.path.join(figs, c["name"] + "-fig2"),
                                    bins=bins, y_discontinuity=[c["y_d"], c["Ly"] - c["y_d"]])
-    out += plots.stress_strain(shear, V_SH, os.path.join(figs, c["name"] + "-stress_strain"),
+    out += plots.stress_strain(shear, v_sh, os.path.join(figs, c["name"] + "-stress_strain"),
                                width=c["fast_width"], label="driven layer, over the fast band", t0=0.0)
     out += plots.porosity_time({"consolidation": Series(c["name"] + "-consolidate"), "shear": shear},
                                os.path.join(figs, c["name"] + "-porosity_time"))
-    out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=V_SH,
+    out += plots.profiles_with_depth(shear.last(), os.path.join(figs, c["name"] + "-profiles"), v_sh=v_sh,
                                      bins=12, y_range=fast_range(c))
     summ.update(grains=c["n"], fluid=an.has_fluid(shear.last()), **times, t_shear_s=float(shear.last()["time/t"]),
-                shear_strain=V_SH * float(shear.last()["time/t"]) / an.layer_height(shear.last()),
+                shear_velocity_m_s=v_sh, shear_displacement_m=v_sh * float(shear.last()["time/t"]),
+                shear_strain=v_sh * float(shear.last()["time/t"]) / an.layer_height(shear.last()),
+                consolidated_with_fluid=an.has_fluid(tf.read(consolidated)),
                 friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
                 friction_base_mean=float(np.nanmean([an.friction(x, width=c["fast_width"], layer="fixed")
                                                      for x in crit_snaps])),
@@ -439,13 +544,18 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     summ["critical_state_test"] = critical_state(c, rows)
     summ["critical_state"] = summ["critical_state_test"]["critical"]
     summ["critical_state_windows"] = critical_state_history(c, rows)
-    table = os.path.join(figs, c["name"] + "-summary.txt")
+    table = os.path.join(figs, c["name"] + "-summary.json")
     with open(table, "w") as f:
         json.dump(summ, f, indent=1)
         f.write("\n")
     out.append(table)
     print("shear_margin: wrote " + " ".join(out))
-    print(json.dumps({k: summ[k] for k in ("shear_zone_thickness_m", "porosity_contrast", "wall_time_shear_s")}))
+    brief = {k: summ[k] for k in ("shear_zone_thickness_m", "porosity_contrast", "wall_time_shear_s")}
+    brief.update(shear_velocity_m_s=v_sh, inertia_number=summ["inertia"]["inertia_number"],
+                 inertia_number_err=summ["inertia"]["inertia_number_err"])
+    if "darcy_flux_margin" in summ:
+        brief["darcy_flux_margin_over_far_field"] = summ["darcy_flux_margin"]["solved"]["margin_over_far_field"]
+    print(json.dumps(brief))
     return out
 
 

@@ -35,15 +35,47 @@ def small_run(workdir):
 
 def test_shear_margin_small(small_run):
     d, exe, out = small_run
+    import shear_margin
     names = {os.path.basename(p) for p in out}
     for stem in ("fig2", "stress_strain", "porosity_time", "profiles"):
         assert f"shear_margin_small-{stem}.png" in names and f"shear_margin_small-{stem}.pdf" in names
-    summ = json.load(open(d / "output" / "figures" / "shear_margin_small-summary.txt"))
-    assert summ["fluid"] is True and summ["grains"] == 300
+    summ = json.load(open(d / "output" / "figures" / "shear_margin_small-summary.json"))
+    assert summ["fluid"] is True and summ["grains"] == 300 and summ["consolidated_with_fluid"] is True
+    # the shear velocity was chosen quasi-static (I = 5e-4 at the one-diameter ramp), and the measured
+    # inertia number of the mean flow is below 1e-3 (computed from the run's parameters)
+    inr = summ["inertia"]
+    c = shear_margin.config(True)
+    d_mean = inr["mean_diameter_m"]
+    assert inr["inertia_number_estimate"] == pytest.approx(5e-4, rel=1e-9)
+    # V_sh = I / (ramp gradient 1/d_ramp * d * sqrt(rho_s / N)), the ramp one nominal diameter wide
+    assert summ["shear_velocity_m_s"] == pytest.approx(5e-4 * c["d"] / (d_mean * np.sqrt(2600.0 / 1e4)), rel=1e-9)
+    assert inr["quasi_static"] is True and 0 < inr["inertia_number"] < 1e-3
+    assert inr["confining_stress_Pa"] == c["N"] and inr["snapshots"] == summ["mean_over_snapshots"]
+    assert "darcy_flux_margin" not in summ  # no gradient imposed
     assert 0 < summ["shear_zone_thickness_m"] <= 0.2
     assert 0 <= summ["porosity_contrast"] < 0.5
     h = summ["critical_state_windows"]
     assert 0 <= h["passed"] <= h["tested"] and len(h["passed_at"]) == h["passed"]
+
+
+def test_the_consolidated_fluid_state_carries_into_the_shear(small_run):
+    """The small run consolidates with the pore-pressure grid; the shear input holds the consolidated
+    snapshot's pressure, porosity and grid bit for bit (no buoyancy or pressure switched on at the
+    start of shearing)."""
+    d, _, _ = small_run
+    import tillsim.format as tf
+    from tillsim.run import last_snapshot
+    os_cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        cons = tf.read(last_snapshot("shear_margin_small-consolidate"))
+    finally:
+        os.chdir(os_cwd)
+    shear = tf.read(str(d / "input" / "shear_margin_small-shear.bin"))
+    assert int(cons["fluid/enabled"]) == 1 and float(cons["time/t"]) > 0
+    for k in ("fluid/grid", "domain/length", "fluid/pressure", "fluid/porosity", "fluid/dphi_dt", "fluid/grain_force"):
+        np.testing.assert_array_equal(shear[k], cons[k], err_msg=k)
+    assert np.any(cons["fluid/pressure"] != 0)  # a solved field, not the initial p_top
 
 
 def test_shear_margin_driven_grains_never_meet(small_run):
@@ -57,7 +89,8 @@ def test_shear_margin_driven_grains_never_meet(small_run):
     driven = (s["grains/flags"] & shear_margin.FLAG_DRIVEN) != 0
     y, r = s["grains/x"][driven, 1], s["grains/radius"][driven]
     vx = np.interp(y, s["profile/y"], s["profile/vx"])
-    assert driven.sum() > 20 and set(np.round(vx, 12)) == {0.0, round(shear_margin.V_SH, 12)}
+    v_sh = shear_margin.shear_velocity(s)
+    assert driven.sum() > 20 and set(np.round(vx, 12)) == {0.0, round(v_sh, 12)}
     fast, slow = vx > 0, vx == 0
     dy = np.abs(y[fast][:, None] - y[slow][None, :])
     dy = np.minimum(dy, c["Ly"] - dy)
@@ -331,3 +364,52 @@ def test_pressure_gradient_small(small_run):
         pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
                                 "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
     assert json.load(open(d / "output" / "figures" / "pressure_gradient_small-table.json")) == rows
+
+
+def test_shear_margin_with_a_pressure_gradient(small_run, tmp_path):
+    """--gradient G imposes dp/dx = -G in the shear stage (the consolidated fluid state carried on); the
+    summary reports the Darcy flux through the margin and in the far field with errors over snapshots."""
+    d, exe, _ = small_run
+    import shear_margin
+    import tillsim.format as tf
+    import tillsim.hydraulics as hy
+    from tillsim.run import snapshot_paths
+    w = restored_workdir(d, tmp_path / "gradient")
+    from tillsim.series import Series
+    shear_margin.main(small_run_args(exe, w, "--gradient", "2000", "--t-shear", "0.2"))  # (cwd: w)
+    s0 = tf.read(str(w / "input" / "shear_margin_small-shear.bin"))
+    assert list(s0["fluid/gradient"]) == [-2000.0, 0.0]
+    summ = shear_margin.summarise(shear_margin.config(True, gradient=2000.0), Series("shear_margin_small-shear"), 0.5)
+    f = summ["darcy_flux_margin"]
+    assert f["gradient_Pa_per_m"] == 2000.0 and f["near_cells_y_m"] and f["far_cells_y_m"]
+    assert not set(f["near_cells_y_m"]) & set(f["far_cells_y_m"])
+    snaps = snapshot_paths("shear_margin_small-shear", str(w / "output"))
+    crit = [tf.read(p) for p in snaps[len(snaps) - summ["mean_over_snapshots"]:]]
+    _, yc, _ = shear_margin.an.fluid_cell_centres(crit[-1])
+    near = np.isin(np.round(yc, 4), f["near_cells_y_m"])
+    Q = np.array([hy.margin_flux(s)[1][near].mean() for s in crit])  # T |G| next to the margin, per snapshot
+    assert f["imposed"]["discharge_margin_m2_s"] == pytest.approx([Q.mean(), Q.std(ddof=1) / np.sqrt(len(Q))], rel=1e-9)
+    for k in ("imposed", "solved"):
+        g = f[k]
+        assert g["snapshots"] == len(crit) and g["discharge_far_m2_s"][0] > 0 and g["discharge_margin_m2_s"][1] >= 0
+        assert g["darcy_flux_margin_m_s"][0] == pytest.approx(g["discharge_margin_m2_s"][0] / f["layer_height_m"])
+        assert g["margin_over_far_field"][0] == pytest.approx(g["discharge_margin_m2_s"][0] / g["discharge_far_m2_s"][0],
+                                                              rel=0.05)  # (mean of ratios against ratio of means)
+
+
+def test_shear_margin_options_are_checked(small_run, tmp_path, capsys):
+    d, exe, _ = small_run
+    import shear_margin
+    with pytest.raises(SystemExit):
+        shear_margin.main(["--small", "--no-fluid", "--gradient", "100", "--workdir", str(tmp_path / "w")])
+    assert "--gradient needs the pore fluid" in capsys.readouterr().err
+    for bad in ("0", "-1e-3", "inf"):
+        with pytest.raises(SystemExit):
+            shear_margin.main(["--v-shear", bad, "--workdir", str(tmp_path / "w")])
+        assert "--v-shear" in capsys.readouterr().err
+    w = restored_workdir(d, tmp_path / "dry")  # a packing consolidated with the fluid, a dry one asked for
+    with pytest.raises(SystemExit, match=r"^shear_margin: .* was consolidated with the pore fluid, this run asks for "
+                                         r"a dry consolidation: add --fresh"):
+        shear_margin.main(small_run_args(exe, w, "--dry-consolidation", "--t-shear", "0.05"))
+    with pytest.warns(shear_margin.inertia.InertiaWarning, match=r"I = 0\.00567 >= 1e-3"):  # the seed's V_sh at N = 10 kPa
+        shear_margin.main(small_run_args(exe, w, "--v-shear", "1.114e-2", "--t-shear", "0.05"))

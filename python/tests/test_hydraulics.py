@@ -59,6 +59,10 @@ def test_enhancement_at_the_discontinuities_with_its_uncertainty():
     assert e.far == pytest.approx(np.mean(ratios), rel=1e-12)
     assert e.far_err == pytest.approx(np.std(ratios, ddof=1) / math.sqrt(3), rel=1e-9)
     assert e.start == pytest.approx(np.mean(ratios), rel=1e-12)  # the far field did not change here
+    near_T = [kc(p) * 0.1 / 1e-3 for p in (0.44, 0.45, 0.46)]  # the near-bin means themselves, with errors
+    assert e.near == pytest.approx(np.mean(near_T), rel=1e-12)
+    assert e.near_err == pytest.approx(np.std(near_T, ddof=1) / math.sqrt(3), rel=1e-9)
+    assert e.far_field == pytest.approx(kc(0.40) * 0.1 / 1e-3, rel=1e-12) and e.far_field_err == pytest.approx(0.0)
     one = hy.margin_enhancement(yc, snaps[1], (0.04, 0.12), 0.011, far_distance=0.025)
     assert one.far == pytest.approx(kc(0.45) / kc(0.40)) and math.isnan(one.far_err) and math.isnan(one.start)
     with pytest.raises(ValueError, match="^margin_enhancement: no bins near"):
@@ -96,3 +100,17 @@ def test_width_over_snapshots_and_the_cutoffs_it_replaces():
         sz.fit_profile(DEPTH, maps[:, 0], "gauss")
     with pytest.raises(ValueError, match="finite bins"):
         sz.fit_profile(DEPTH[:2], maps[:2, 0])
+
+
+def test_solved_discharge_is_the_imposed_flux_without_excess_pressure_gradients():
+    """Q_x(y) from the pressure solution (imposed gradient and the solved excess pressure): equal to
+    T |G| when the excess pressure varies with depth only (hydrostatic-like), and opposite in sign to
+    the imposed dp/dx (the flux runs down the gradient)."""
+    s, yc, near = _margin()
+    s["fluid/gradient"] = np.array([-500.0, 0.0])
+    s["fluid/pressure"] = np.broadcast_to(np.linspace(100.0, 0.0, 5)[:, None, None], (5, 8, 4)).copy()
+    Q = hy.solved_discharge_y(s)
+    np.testing.assert_allclose(Q, hy.margin_flux(s)[1], rtol=1e-12)
+    assert np.all(Q > 0)
+    s["fluid/gradient"] = np.array([500.0, 0.0])
+    np.testing.assert_allclose(hy.solved_discharge_y(s), -hy.margin_flux(s)[1], rtol=1e-12)

@@ -112,10 +112,14 @@ def test_inertia_report_over_snapshots():
         s["walls/top/sigma0"] = np.float64(1e4)
         snaps.append(s)
     rep = inr.inertia_report(snaps, top_depth=0.04, y_range=(0.0, 0.32), bin_width=0.02)
-    # per snapshot I = V / 0.08 * 0.02 * sqrt(0.26): mean over V = 1, 2, 3 mm/s and its standard error
-    I = np.array([1e-3, 2e-3, 3e-3]) / 0.08 * 0.02 * math.sqrt(0.26)
-    assert rep["inertia_number"] == pytest.approx(I.mean(), rel=1e-9)
+    # the mean flow's rate is 2 mm/s / 0.08 m, its standard error over the snapshots' 1, 2, 3 mm/s / 0.08 m
+    rate = np.array([1e-3, 2e-3, 3e-3]) / 0.08
+    I = rate * 0.02 * math.sqrt(0.26)
+    assert rep["transverse_shear_rate_1_s"] == pytest.approx([rate.mean(), rate.std(ddof=1) / math.sqrt(3)], rel=1e-9)
+    assert rep["inertia_number"] == pytest.approx(I.mean(), rel=1e-9) and rep["inertia_number_from"] == "transverse"
     assert rep["inertia_number_err"] == pytest.approx(I.std(ddof=1) / math.sqrt(3), rel=1e-9)
-    assert rep["inertia_number_max"] == pytest.approx(I.max(), rel=1e-9)
+    assert rep["inertia_number_max_snapshot"] == pytest.approx(I.max(), rel=1e-9)
     assert rep["snapshots"] == 3 and rep["confining_stress_Pa"] == 1e4 and rep["mean_diameter_m"] == 0.02
-    assert rep["quasi_static"] is True  # below 1e-3
+    assert rep["quasi_static"] is True  # 2.5e-4 < 1e-3
+    fast = inr.inertia_report(snaps, top_depth=0.04, y_range=(0.0, 0.32), bin_width=0.02, p=1e2)  # 100 Pa
+    assert fast["inertia_number"] == pytest.approx(10 * I.mean(), rel=1e-9) and fast["quasi_static"] is False

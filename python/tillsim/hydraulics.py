@@ -3,6 +3,8 @@
     permeability_yz    k(y, z) on the fluid grid (Kozeny-Carman of the clamped porosity, as the engine)
     transmissivity_y   T(y) = integral of k dz / eta over the granular layer (m^2 / (Pa s))
     margin_flux        Darcy flux q_x(y, z) = k G / eta and discharge Q(y) = T G (m^2/s) under a gradient G along x
+    solved_discharge_y Q_x(y) (m^2/s) of the pressure solution: the imposed gradient and the solved excess
+                       pressure's (dilation, compaction), mean over x
     Enhancement, margin_enhancement
                        a profile next to the velocity discontinuities over its far field and over the
                        start of shearing, mean and standard error over snapshots
@@ -18,7 +20,8 @@ import numpy as np
 
 from . import analysis as an
 
-__all__ = ["permeability_yz", "transmissivity_y", "margin_flux", "Enhancement", "margin_enhancement"]
+__all__ = ["permeability_yz", "transmissivity_y", "margin_flux", "solved_discharge_y", "Enhancement",
+           "margin_enhancement"]
 
 
 def _harmonic_mean(a, axis):
@@ -52,11 +55,19 @@ def margin_flux(s, gradient=None):
     return permeability_yz(s) * G / eta, transmissivity_y(s) * G
 
 
+def solved_discharge_y(s):
+    """Q_x(y), [Y] (m^2/s): the depth-integrated Darcy flux along x of the snapshot's pressure field
+    (analysis.horizontal_discharge: -k/eta d(p + G x)/dx over the granular layer), mean over x."""
+    Qx, _ = an.horizontal_discharge(s)
+    return Qx.mean(axis=1)
+
+
 @dataclass
 class Enhancement:
     """A profile next to the discontinuities over its far field (far, far_err: mean and standard error
     of the per-snapshot ratios) and over the start of shearing (start, start_err; nan without a
-    start profile); n the number of snapshots; near and far_field: the mean values themselves."""
+    start profile); n the number of snapshots; near and far_field: the mean values themselves over the
+    snapshots, near_err and far_field_err their standard errors."""
     far: float
     far_err: float
     start: float
@@ -64,6 +75,8 @@ class Enhancement:
     n: int
     near: float
     far_field: float
+    near_err: float
+    far_field_err: float
 
 
 def _mean_err(x):
@@ -95,4 +108,6 @@ def margin_enhancement(y, profiles, y_disc, half_width, far_distance=None, start
     ratio_start, err_start = float("nan"), float("nan")
     if start is not None:
         ratio_start, err_start = _mean_err(pn / float(np.mean(np.asarray(start, dtype=float)[near])))
-    return Enhancement(ratio_far, err_far, ratio_start, err_start, int(P.shape[0]), float(pn.mean()), float(pf.mean()))
+    (near_mean, near_err), (far_mean, far_err) = _mean_err(pn), _mean_err(pf)
+    return Enhancement(ratio_far, err_far, ratio_start, err_start, int(P.shape[0]), near_mean, far_mean, near_err,
+                       far_err)

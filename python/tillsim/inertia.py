@@ -7,7 +7,8 @@
     check_velocity          I of a chosen velocity, with an InertiaWarning when I >= INERTIA_MAX
     measured_shear_rates    a snapshot's largest |dv_x/dy| (transverse, near the velocity ramp, in the
                             top layer) and |dv_x/dz| (vertical, in a band) from binned grain velocities
-    inertia_report          I over snapshots: mean, standard error, maximum, and the rates behind it
+    inertia_report          I of the mean flow over snapshots with its standard error, and the rates
+                            behind it
 
 I is the ratio of the time a grain takes to rearrange under p, d sqrt(rho_s / p), to the time of
 shear, 1 / gamma_dot.  Below about 1e-3 dense granular flow is quasi-static (its friction does not
@@ -86,9 +87,21 @@ def confining_stress(s):
     return an.normal_stress(s)
 
 
-def _max_abs(profile):
-    v = np.abs(np.asarray(profile.value, dtype=float))
-    return float(np.nanmax(v)) if np.isfinite(v).any() else float("nan")
+def _rate_profiles(s, top_depth, y_range, bin_width):
+    """The binned |dv_x/dy| (top layer) and |dv_x/dz| (grains of y_range) profiles of a snapshot."""
+    z0, z1 = an.layer_bounds(s)
+    o, L = float(s["domain/origin"][1]), float(s["domain/length"][1])
+    y_edges = np.linspace(o, o + L, max(3, int(round(L / bin_width))) + 1)
+    transverse = an.shear_strain_rate_profile(s, axis="y", bins=y_edges, z_range=(z1 - top_depth, z1)).value
+    nz = max(3, int((z1 - z0) / bin_width))
+    z_edges = z1 - bin_width * np.arange(nz, -1, -1)  # whole bins down from the top
+    vertical = an.shear_strain_rate_profile(s, axis="z", bins=z_edges, y_range=y_range).value
+    return dict(transverse=np.abs(transverse), vertical=np.abs(vertical[::-1]))  # (vertical: by depth)
+
+
+def _nanmax(a):
+    a = np.asarray(a, dtype=float)
+    return float(np.nanmax(a)) if np.isfinite(a).any() else float("nan")
 
 
 def measured_shear_rates(s, top_depth, y_range, bin_width):
@@ -97,14 +110,7 @@ def measured_shear_rates(s, top_depth, y_range, bin_width):
     'transverse' |dv_x/dy| across the box over the grains within top_depth (m) of the top (the
     velocity ramp), 'vertical' |dv_x/dz| over the depth of the layer for the grains of y_range
     (m; e.g. the fast band)."""
-    z0, z1 = an.layer_bounds(s)
-    o, L = float(s["domain/origin"][1]), float(s["domain/length"][1])
-    y_edges = np.linspace(o, o + L, max(3, int(round(L / bin_width))) + 1)
-    transverse = an.shear_strain_rate_profile(s, axis="y", bins=y_edges, z_range=(z1 - top_depth, z1))
-    nz = max(3, int((z1 - z0) / bin_width))
-    z_edges = z1 - bin_width * np.arange(nz, -1, -1)  # whole bins down from the top
-    vertical = an.shear_strain_rate_profile(s, axis="z", bins=z_edges, y_range=y_range)
-    return dict(transverse=_max_abs(transverse), vertical=_max_abs(vertical))
+    return {k: _nanmax(v) for k, v in _rate_profiles(s, top_depth, y_range, bin_width).items()}
 
 
 def _mean_err(x):
@@ -115,12 +121,27 @@ def _mean_err(x):
     return float(np.mean(x)), float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
+def _steepest_mean(profiles):
+    """The largest value of the mean of rate profiles over snapshots, and its standard error from
+    the snapshots' values in that bin."""
+    P = np.array(profiles, dtype=float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # (bins empty in every snapshot stay NaN)
+        mean = np.nanmean(P, axis=0)
+    if not np.isfinite(mean).any():
+        return float("nan"), float("nan")
+    k = int(np.nanargmax(mean))
+    return _mean_err(P[:, k])
+
+
 def inertia_report(snapshots, top_depth, y_range, bin_width, p=None):
-    """I of each snapshot from the larger of its measured_shear_rates, d = twice the mean radius,
-    rho_s of the material and p (Pa; default confining_stress of the first snapshot): mean, standard
-    error (a lower bound: successive snapshots are correlated) and maximum over the snapshots, the
-    rates behind them (1/s, mean and standard error), and whether every snapshot is below
-    INERTIA_MAX.  A dict for a run's summary."""
+    """The inertia number of the mean flow over snapshots: per snapshot the binned shear-rate profiles
+    of measured_shear_rates, their mean over the snapshots, the steepest bin of each and its
+    standard error over the snapshots (a lower bound: successive snapshots are correlated); I of
+    the larger rate with d = twice the mean radius, rho_s of the material and p (Pa; default
+    confining_stress of the first snapshot).  Beside it the largest I of a single snapshot (the
+    fluctuations on top of the mean flow).  quasi_static: I < INERTIA_MAX.  A dict for a run's
+    summary."""
     snaps = list(snapshots)
     if not snaps:
         raise ValueError("snapshots: none given")
@@ -128,14 +149,20 @@ def inertia_report(snapshots, top_depth, y_range, bin_width, p=None):
     d = 2.0 * float(np.mean(first["grains/radius"]))
     rho_s = float(first["material/rho_s"])
     p = confining_stress(first) if p is None else float(p)
-    rates = [measured_shear_rates(s, top_depth, y_range, bin_width) for s in snaps]
-    per = [inertia_number(np.nanmax([r["transverse"], r["vertical"]]), d, rho_s, p) for r in rates]
-    mean, err = _mean_err(per)
-    out = dict(inertia_number=mean, inertia_number_err=err, inertia_number_max=float(np.nanmax(per)),
-               quasi_static=bool(np.nanmax(per) < INERTIA_MAX), snapshots=len(snaps),
-               confining_stress_Pa=p, mean_diameter_m=d, rho_s=rho_s)
+    profiles = [_rate_profiles(s, top_depth, y_range, bin_width) for s in snaps]
+    out = dict(snapshots=len(snaps), confining_stress_Pa=p, mean_diameter_m=d, rho_s=rho_s)
+    rates = {}
     for k in ("transverse", "vertical"):
-        m, e = _mean_err([r[k] for r in rates])
-        out[f"{k}_shear_rate_1_s"] = [m, e]
-        out[f"inertia_number_{k}"] = inertia_number(m, d, rho_s, p) if math.isfinite(m) else float("nan")
+        rates[k] = _steepest_mean([pr[k] for pr in profiles])
+        out[f"{k}_shear_rate_1_s"] = list(rates[k])
+        out[f"inertia_number_{k}"] = inertia_number(rates[k][0], d, rho_s, p) if math.isfinite(rates[k][0]) \
+            else float("nan")
+    key = max(rates, key=lambda k: rates[k][0] if math.isfinite(rates[k][0]) else -1.0)
+    rate, err = rates[key]
+    out.update(inertia_number=inertia_number(rate, d, rho_s, p), inertia_number_err=inertia_number(err, d, rho_s, p)
+               if math.isfinite(err) else float("nan"), inertia_number_from=key)
+    per = [inertia_number(np.nanmax([_nanmax(pr["transverse"]), _nanmax(pr["vertical"])]), d, rho_s, p)
+           for pr in profiles]
+    out["inertia_number_max_snapshot"] = float(np.nanmax(per))
+    out["quasi_static"] = bool(out["inertia_number"] < INERTIA_MAX)
     return out
