@@ -248,6 +248,13 @@ def shear_until_critical(c, ex, start, shear_name, series_path, max_wall=None):
             return "wall limit", verdict  # (tillsim exits non-zero on anything else: RunError)
 
 
+def base_friction(c, s):
+    """tau / sigma_n' at the FIXED base under the fast band: the x-force on its FIXED grains over the
+    band's own area (the base under the slow part carries the seepage drag of its own columns when a
+    gradient is imposed, which is not the shear the fast band transmits)."""
+    return float(an.friction(s, y_range=(c["y_d"], c["Ly"] - c["y_d"]), layer="fixed"))
+
+
 def record_shear_series(c, shear_name, path):
     """Per shear snapshot: t (s), shear strain V_sh t / H, friction of the driven layer and of the
     base, effective normal stress (Pa), bulk porosity, written to `path` (json) and merged with the
@@ -266,7 +273,7 @@ def record_shear_series(c, shear_name, path):
         x = tf.read(p)
         rows[round(t, 9)] = dict(t=t, strain=shear_velocity(x) * t / an.layer_height(x),
                                  friction_driven=float(an.friction(x, width=c["fast_width"])),
-                                 friction_base=float(an.friction(x, width=c["fast_width"], layer="fixed")),
+                                 friction_base=base_friction(c, x),
                                  normal_stress=float(an.normal_stress(x)), bulk_porosity=float(an.bulk_porosity(x)))
     out = [rows[k] for k in sorted(rows)]
     with open(path, "w") as f:
@@ -536,8 +543,7 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
                 shear_strain=v_sh * float(shear.last()["time/t"]) / an.layer_height(shear.last()),
                 consolidated_with_fluid=an.has_fluid(tf.read(consolidated)),
                 friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
-                friction_base_mean=float(np.nanmean([an.friction(x, width=c["fast_width"], layer="fixed")
-                                                     for x in crit_snaps])),
+                friction_base_mean=float(np.nanmean([base_friction(c, x) for x in crit_snaps])),
                 bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
                 bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
     # critical state: the --until-critical test over the last critical_window s of the record

@@ -413,3 +413,19 @@ def test_shear_margin_options_are_checked(small_run, tmp_path, capsys):
         shear_margin.main(small_run_args(exe, w, "--dry-consolidation", "--t-shear", "0.05"))
     with pytest.warns(shear_margin.inertia.InertiaWarning, match=r"I = 0\.00567 >= 1e-3"):  # the seed's V_sh at N = 10 kPa
         shear_margin.main(small_run_args(exe, w, "--v-shear", "1.114e-2", "--t-shear", "0.05"))
+
+
+def test_base_friction_is_the_fast_bands_own():
+    """The base friction of the shear-margin summary and record: the FIXED grains under the fast band
+    over its own area. With a seepage drag on every FIXED grain (a pressure gradient loads the whole
+    base), the whole base over the band's width would count the slow part's drag too (twice the value)."""
+    import shear_margin
+    from synthetic import lattice
+    c = shear_margin.config(True)
+    s = lattice(n=(5, 8, 7))  # y centres 0.01..0.15, the fast band 0.04..0.12; 0.1 x 0.16 x 0.14 m
+    s["grains/flags"][s["grains/x"][:, 2] < 0.02] = shear_margin.tf.FLAG_FIXED
+    s["grains/force"][:, 0] = np.where(s["grains/flags"] != 0, 2.0, 0.0)  # 2 N along x on each FIXED grain
+    s["walls/top/force"] = np.float64(0.1 * 0.16 * 1e4)  # 10 kPa
+    band = (s["grains/x"][:, 1] > 0.04) & (s["grains/x"][:, 1] < 0.12) & (s["grains/flags"] != 0)
+    assert band.sum() == 20
+    assert shear_margin.base_friction(c, s) == pytest.approx(20 * 2.0 / (0.1 * 0.08) / 1e4, rel=1e-12)
