@@ -15,7 +15,7 @@ from synthetic import lattice
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "experiments"))
 
 V_SH = 1.114e-2
-C = dict(Ly=0.16, y_d=0.04, fast_width=0.08)  # lattice (4, 8, 10): L = 0.08 x 0.16 x 0.2 m
+C = dict(Ly=0.16, y_d=0.04, fast_width=0.08, d=0.02, N=1000.0, rho_s=2600.0)  # lattice (4, 8, 10): 0.08 x 0.16 x 0.2 m
 
 
 class Run(list):
@@ -43,6 +43,7 @@ def _record(cascade, spikes, n_t=6, seepage_fx=0.0):
         s["grains/flags"][layer == 0] = 1
         s["grains/force"][layer == 0, 0] = seepage_fx
         s["walls/top/force"] = np.float64(-1000.0 * 0.08 * 0.16)
+        s["profile/y"], s["profile/vx"] = np.array([0.035, 0.045, 0.115, 0.125]), np.array([0.0, V_SH, V_SH, 0.0])
         xc, yc, zc = an.fluid_cell_centres(s)
         Z, Y, X = np.meshgrid(zc, yc, xc, indexing="ij")
         s["fluid/pressure"] = 0.01 * np.sin(2 * np.pi * X / 0.08)
@@ -114,5 +115,9 @@ def test_pressure_gradient_analysis_rows():
     assert r1["onset_time_s"] == 3.0 and r1["onset_time_err_s"] == 1.0
     assert r1["onset_depth_m"] == pytest.approx(0.10) and r1["onset_depth_err_m"] == pytest.approx(0.01)
     assert r1["gradient_over_critical"] == pytest.approx(0.5) and r0["gradient_over_critical"] == 0.0
+    # the inertia number of the mean flow, from the record's V_sh (its profile table) and N = 1 kPa
+    assert r1["shear_velocity_m_s"] == V_SH and r1["inertia"]["confining_stress_Pa"] == 1000.0
+    assert r1["inertia_number"] > 0 and r1["inertia"]["inertia_number_estimate"] == pytest.approx(
+        V_SH / 0.01 * 0.02 * math.sqrt(2600.0 / 1000.0))
     # base stress: 32 FIXED grains x fx over the whole base = the stress under the fast band too
     assert r1["friction_base_last"] == pytest.approx(32 * fx / (0.08 * 0.16) / 1000.0)
