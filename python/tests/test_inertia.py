@@ -82,6 +82,17 @@ def test_the_profile_is_a_shape(tmp_path):
         _shear(p, velocity=0.0)
 
 
+def test_without_a_load_the_velocity_must_be_given(tmp_path):
+    s = lattice(n=(4, 8, 5), top_wall=False)  # no wall: no confining stress to choose a velocity by
+    p = tmp_path / "free.bin"
+    tf.write(p, s)
+    with pytest.raises(ValueError, match=r"^velocity: the snapshot has no confining stress .* give velocity="):
+        _shear(p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing to check it against: used as given, quietly
+        assert float(np.max(_shear(p, velocity=0.01).profile_vx)) == 0.01
+
+
 def test_measured_shear_rates_of_a_known_field():
     """v_x = V clip((y - 0.04) / 0.08, 0, 1) over the top two layers (V in the band y > 0.16) and
     v_x = V (1 - (depth - 0.04) / 0.06) below them: the transverse rate is V / 0.08 m, the vertical

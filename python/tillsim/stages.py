@@ -118,10 +118,15 @@ def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, v
     free_height = max(z_top - depth - (sim.origin[2] + height), 2.0 * float(np.mean(sim.radius)))
     d, p = 2.0 * float(np.mean(sim.radius)), _confining_stress(sim)
     if velocity is None:
+        if p is None:
+            raise ValueError("velocity: the snapshot has no confining stress (a stress wall's sigma0 or a load on "
+                             "the top wall) to choose a quasi-static velocity from: give velocity= (m/s)")
         velocity = _inertia.quasi_static_velocity(gradient, free_height, d, sim.rho_s, p)
-    else:
+    elif p is not None:  # (without a load on the layer there is no quasi-static bound to check)
         _inertia.check_velocity(_positive("velocity", velocity), gradient, free_height, d, sim.rho_s, p,
                                 who=f"shear({name!r})")
+    else:
+        _positive("velocity", velocity)
     sim.set_profile(y, velocity * u)
     sim.set_material(E=sim.E, mu=sim.mu, rho_s=sim.rho_s, gamma_n=0.0)
     sim.remove_stop()
@@ -134,11 +139,9 @@ def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, v
 
 
 def _confining_stress(sim):
-    """The wall's sigma0 (stress mode), else the grains' load on it over the area (Pa)."""
+    """The wall's sigma0 (stress mode), else the grains' load on it over the area (Pa); None without
+    either."""
     if sim.top["mode"] == 2 and sim.top["sigma0"] > 0:
         return sim.top["sigma0"]
     force = abs(sim.top_state[1]) if sim.top["mode"] else 0.0
-    if not force > 0:
-        raise ValueError("velocity: the snapshot has no confining stress (a stress wall's sigma0 or a load on the "
-                         "top wall) to choose a quasi-static velocity from: give velocity= (m/s)")
-    return force / (sim.length[0] * sim.length[1])
+    return force / (sim.length[0] * sim.length[1]) if force > 0 else None
