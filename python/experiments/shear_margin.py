@@ -360,8 +360,10 @@ def margin_flux_summary(c, shear, crit):
     within one cell of them) and far from them (at least y_d / 2 away), mean and standard error over
     the snapshots crit; their ratio over the far field and over the start of shearing.  'imposed':
     T(y) |G| (hydraulics.margin_flux: the packing's transmissivity under G alone); 'solved': the
-    pressure solution's flux (hydraulics.solved_discharge_y: G and the excess pressure's gradient).
-    Also the mean Darcy flux over the layer, q = Q / H (m/s)."""
+    pressure solution's flux (hydraulics.solved_discharge_y: G and the excess pressure's gradient; a
+    cell-centred estimate, whose mean over x runs above the series flow where k varies along x, so
+    compare its near and far values with that in mind).  Also the mean Darcy flux over the layer,
+    q = Q / H (m/s)."""
     _, yc, _ = an.fluid_cell_centres(crit[-1])
     disc, half = (c["y_d"], c["Ly"] - c["y_d"]), float(yc[1] - yc[0])
     H = float(np.mean([an.layer_height(s) for s in crit]))
