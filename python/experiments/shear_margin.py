@@ -40,6 +40,7 @@ import os
 import pathlib
 import sys
 import time
+import warnings
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "python"))
@@ -143,10 +144,17 @@ def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     w = 0.5 * c["d"]
     y2 = c["Ly"] - c["y_d"]
     profile = ([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w], [0.0, 1.0, 1.0, 0.0])
-    sim = stages.shear(consolidated, name, profile, t_end=t_end, file_dt=c["shear_file_dt"],
-                       driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"], velocity=c["v_sh"],
-                       free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water(c, gradient) if fluid else None,
-                       trim_margin=3 * c["d"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", inertia.InertiaWarning)
+        sim = stages.shear(consolidated, name, profile, t_end=t_end, file_dt=c["shear_file_dt"],
+                           driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"], velocity=c["v_sh"],
+                           free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water(c, gradient) if fluid else None,
+                           trim_margin=3 * c["d"])
+    for w in caught:  # a too fast --v-shear: one line on stderr (the run goes on with it)
+        if issubclass(w.category, inertia.InertiaWarning):
+            print(f"warning: {w.message}", file=sys.stderr, flush=True)
+        else:
+            warnings.warn(w.message, w.category)
     if not fluid:
         sim.remove_fluid()  # (a packing consolidated with the fluid)
     return sim.write(os.path.join("input", name + ".bin"))

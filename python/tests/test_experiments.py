@@ -411,8 +411,11 @@ def test_shear_margin_options_are_checked(small_run, tmp_path, capsys):
     with pytest.raises(SystemExit, match=r"^shear_margin: .* was consolidated with the pore fluid, this run asks for "
                                          r"a dry consolidation: add --fresh"):
         shear_margin.main(small_run_args(exe, w, "--dry-consolidation", "--t-shear", "0.05"))
-    with pytest.warns(shear_margin.inertia.InertiaWarning, match=r"I = 0\.00567 >= 1e-3"):  # the seed's V_sh at N = 10 kPa
-        shear_margin.main(small_run_args(exe, w, "--v-shear", "1.114e-2", "--t-shear", "0.05"))
+    capsys.readouterr()
+    shear_margin.main(small_run_args(exe, w, "--v-shear", "1.114e-2", "--t-shear", "0.05"))  # the seed's V_sh
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "inertia number" in ln]
+    assert len(lines) == 1 and lines[0].startswith("warning: shear('shear_margin_small-shear'): velocity = 0.01114 m/s")
+    assert "I = 0.00567 >= 1e-3" in lines[0]
 
 
 def test_base_friction_is_the_fast_bands_own():
