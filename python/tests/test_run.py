@@ -89,3 +89,43 @@ def test_simulation_run_writes_and_runs(tmp_path):
     os.chdir(tmp_path)
     snaps = _sim("sr").run(backend="cpu", tillsim=exe, quiet=True, threads=1)
     assert os.path.exists("input/sr.bin") and len(snaps) == 3 and snaps[-1] == os.path.join("output", "sr.output00002.bin")
+
+
+def test_run_command_passes_the_neighbour_list():
+    """neighbour_list= and skin= become the CPU backend's --neighbour-list and --skin; a name the
+    program does not know, a skin outside (0, 1] or a skin without the Verlet list (which the
+    program would take and ignore) are refused before any command is built."""
+    from tillsim.run import run_command
+    cmd = run_command("t", "input/x.bin", backend="cpu", neighbour_list="verlet", skin=0.25)
+    i = cmd.index("--neighbour-list")
+    assert cmd[i + 1] == "verlet" and cmd[cmd.index("--skin") + 1] == "0.25"
+    cells = run_command("t", ["a.bin", "b.bin"], neighbour_list="cells")
+    assert cells[cells.index("--neighbour-list") + 1] == "cells" and "--skin" not in cells
+    plain = run_command("t", "input/x.bin")
+    assert "--neighbour-list" not in plain and "--skin" not in plain  # the program's default (cells)
+    with pytest.raises(ValueError, match="^neighbour_list must be 'cells' or 'verlet', not 'octree'"):
+        run_command("t", "input/x.bin", neighbour_list="octree")
+    for bad in (0.0, -0.1, 1.5, float("nan"), True, "0.2"):
+        with pytest.raises(ValueError, match=r"^skin must be a fraction of the largest grain diameter in \(0, 1\]"):
+            run_command("t", "input/x.bin", neighbour_list="verlet", skin=bad)
+    for nl in (None, "cells"):
+        with pytest.raises(ValueError, match="^skin: the skin belongs to the Verlet list: add neighbour_list='verlet'"):
+            run_command("t", "input/x.bin", neighbour_list=nl, skin=0.2)
+
+
+def test_run_and_run_ensemble_take_the_neighbour_list(tmp_path, capfd):
+    """run() and run_ensemble() hand neighbour_list/skin to the program: its start line names the
+    Verlet list and the skin, and the snapshots are those of the cell walk's run within round-off."""
+    from tillsim.run import run_ensemble
+    exe = _exe()
+    os.chdir(tmp_path)
+    a, b = _sim("va").write(), _sim("vb").write()
+    snaps = run(a, backend="cpu", tillsim=exe, threads=1, neighbour_list="verlet", skin=0.3)
+    assert "Verlet list with a skin of 0.3 of the largest diameter" in capfd.readouterr().err
+    assert run_ensemble([b], backend="cpu", tillsim=exe, threads=1, neighbour_list="cells", output_dir="cells") == 0
+    assert "Verlet" not in capfd.readouterr().err
+    x_verlet = tf.read(snaps[-1])["grains/x"]
+    x_cells = tf.read(last_snapshot("vb", "cells"))["grains/x"]
+    np.testing.assert_allclose(x_verlet, x_cells, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="^skin"):
+        run_ensemble([a], backend="cpu", tillsim=exe, skin=0.2)

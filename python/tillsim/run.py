@@ -109,14 +109,37 @@ def max_wall_args(max_wall):
 CONTINUE_ARGS = ("--continue",)
 
 
+NEIGHBOUR_LISTS = ("cells", "verlet")  # the CPU backend's contact searches (tillsim run --neighbour-list)
+
+
+def neighbour_list_args(neighbour_list=None, skin=None):
+    """``--neighbour-list NAME [--skin F]`` for the program (none for None: its default, the cell
+    walk).  skin: the Verlet list's skin as a fraction of the largest grain diameter, in (0, 1]
+    (None: the program's 0.1); only with neighbour_list='verlet' (the cell walk has none, and the
+    program would take the flag and ignore it).  ValueError otherwise."""
+    if neighbour_list is not None and neighbour_list not in NEIGHBOUR_LISTS:
+        raise ValueError(f"neighbour_list must be 'cells' or 'verlet', not {neighbour_list!r}")
+    args = [] if neighbour_list is None else ["--neighbour-list", neighbour_list]
+    if skin is None:
+        return args
+    if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not 0 < skin <= 1:
+        raise ValueError(f"skin must be a fraction of the largest grain diameter in (0, 1], not {skin!r}")
+    if neighbour_list != "verlet":
+        raise ValueError(f"skin: the skin belongs to the Verlet list: add neighbour_list='verlet' (not "
+                         f"{neighbour_list!r}), or leave skin out")
+    return args + ["--skin", repr(float(skin))]
+
+
 def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None, quiet=False, vtk=False,
-                max_wall=None, extra_args=(), continuing=False, overwrite=False):
+                max_wall=None, extra_args=(), continuing=False, overwrite=False, *, neighbour_list=None, skin=None):
     """The argument list of one ``tillsim run``: the one place it is built (``run``, ``continue_run``,
     ``run_ensemble``, ``Sweep.run_local`` and the sweep's SLURM script).  input_path: one input, or a
     list of them (an ensemble: the program runs them in one process, each with its own outputs).  continuing: carry on the series of this
     simulation in output_dir from its newest snapshot (``--continue``); overwrite: remove the
-    snapshots of an earlier run of the name first (``--overwrite``).  ValueError on a bad backend,
-    t_end or max_wall, or on both continuing and overwrite."""
+    snapshots of an earlier run of the name first (``--overwrite``).  neighbour_list, skin: the CPU
+    backend's contact search (neighbour_list_args; 'verlet' is CPU only: the program refuses it
+    with --backend cuda and runs --backend auto on the CPU).  ValueError on a bad backend, t_end,
+    max_wall, neighbour_list or skin, or on both continuing and overwrite."""
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
     if continuing and overwrite:
@@ -138,6 +161,7 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
     if vtk:
         cmd.append("--vtk")
     cmd += max_wall_args(max_wall)
+    cmd += neighbour_list_args(neighbour_list, skin)
     if continuing:
         cmd += list(CONTINUE_ARGS)
     elif overwrite:
@@ -146,7 +170,8 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
 
 
 def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
+        threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False, *, neighbour_list=None,
+        skin=None):
     """Run ``tillsim run input_path``; progress lines go to sys.stderr (unless quiet).
 
     backend: 'auto' (GPU when usable), 'cpu' or 'cuda'.  t_end: new end time (s), for continuing
@@ -154,6 +179,10 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     it must leave a step to run, else RunError, exit code 2).
     threads: OpenMP threads of the CPU backend (``--threads``; default: OMP_NUM_THREADS, else one per
     core; 1 is much faster than 2 on a busy 2-core machine).
+    neighbour_list: the CPU backend's contact search, 'cells' (the 27-cell walk every step, the
+    CUDA backend's bits; the program's default) or 'verlet' (a Verlet list rebuilt when a grain has
+    moved half the skin: the same contacts, forces within round-off; CPU only), skin its skin as a
+    fraction of the largest grain diameter in (0, 1] (``--neighbour-list``, ``--skin``).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
     and continue it with ``run(last_snapshot(name), ...)`` or ``run(input_path, resume=True)``.
@@ -167,7 +196,8 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     """
     input_path = os.fspath(input_path)
     cmd, rc, out, tail = _run_program([input_path], backend, tillsim, output_dir, t_end, quiet, vtk, threads,
-                                      extra_args, cwd, max_wall, resume, overwrite)
+                                      extra_args, cwd, max_wall, resume, overwrite,
+                                      dict(neighbour_list=neighbour_list, skin=skin))
     if rc != 0 and not (rc == EXIT_WALL_LIMIT and max_wall is not None):
         raise RunError(cmd, rc, _message(tail, out))
     name = _name_of(input_path)
@@ -175,16 +205,18 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
 
 
 def _run_program(inputs, backend, tillsim, output_dir, t_end, quiet, vtk, threads, extra_args, cwd, max_wall, resume,
-                 overwrite):
+                 overwrite, search):
     """``tillsim run INPUTS...`` with run()'s checks: (cmd, exit status, stdout, the tail of stderr)."""
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
+    neighbour_list_args(**search)  # (bad values before the program is looked for)
     exe = find_tillsim(tillsim)
     base = cwd or os.getcwd()
     for p in inputs:
         if not os.path.isfile(os.path.join(base, p)):
             raise FileNotFoundError(f"input_path: {p} does not exist")
-    cmd = run_command(exe, inputs, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args, resume, overwrite)
+    cmd = run_command(exe, inputs, backend, output_dir, t_end, quiet, vtk, max_wall, extra_args, resume, overwrite,
+                      **search)
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, not {threads!r}")
@@ -197,9 +229,11 @@ EXIT_RUN_FAILED = 3  # tillsim run: the run failed (an ensemble: at least one me
 
 
 def run_ensemble(input_paths, backend="auto", tillsim=None, output_dir="output", t_end=None, quiet=False, vtk=False,
-                 threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False):
+                 threads=None, extra_args=(), cwd=None, max_wall=None, resume=False, overwrite=False, *,
+                 neighbour_list=None, skin=None):
     """``tillsim run A.bin B.bin ...``: several simulations in one process, each with its own
-    snapshots, status file and run log in output_dir (the options as for run(), applied to each).
+    snapshots, status file and run log in output_dir (the options as for run(), applied to each,
+    neighbour_list and skin included).
     Returns the program's exit status: 0 (every one finished), EXIT_WALL_LIMIT (some stopped at
     max_wall, none failed: call again with resume=True to carry on the unfinished ones) or
     EXIT_RUN_FAILED (some failed; the others ran on); each one's status file (read_status) says how
@@ -207,7 +241,7 @@ def run_ensemble(input_paths, backend="auto", tillsim=None, output_dir="output",
     bad input or two of one name, named in the message) or exits otherwise."""
     inputs = [os.fspath(p) for p in input_paths]
     cmd, rc, out, tail = _run_program(inputs, backend, tillsim, output_dir, t_end, quiet, vtk, threads, extra_args,
-                                      cwd, max_wall, resume, overwrite)
+                                      cwd, max_wall, resume, overwrite, dict(neighbour_list=neighbour_list, skin=skin))
     if rc not in (0, EXIT_WALL_LIMIT, EXIT_RUN_FAILED):
         raise RunError(cmd, rc, _message(tail, out))
     return rc
