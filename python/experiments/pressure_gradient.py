@@ -2,10 +2,16 @@
 """The seed's second experiment: grain stability against horizontal pore-pressure gradients (Fig. 3).
 
     /usr/bin/python3 python/experiments/pressure_gradient.py [--small] [--gradients G1,G2,...] [--backend ...]
+        [--max-wall SECONDS] [--resume] [--stage all|run|plots]
 
 From the consolidated packing of shear_margin.py (made here when it is missing), one shear run per
 imposed gradient magnitude |dp/dx| (Pa/m), all else as in the shear-margin experiment (the shear
-velocity chosen quasi-static unless --v-shear gives one; the table reports the inertia number).  The
+velocity chosen quasi-static unless --v-shear gives one; the table reports the inertia number).
+The shear runs are the members of one ensemble, one `tillsim run` of every gradient's input (each
+member's snapshots byte for byte those of its run alone).  --max-wall stops it with a snapshot of
+every unfinished member (exit status 75); the same command with --resume carries those on from
+their snapshots, the finished ones left as they are.  The study's gradients, members and shear time
+are kept in WORKDIR/output/NAME-study.json, which --resume and --stage plots read.  The
 gradient is imposed as dp/dx = -|G| (the background field of the pore-pressure grid), so that the
 seepage force -V grad p drags the grains along +x, the shear direction (seed: "adding a drag
 along x").  Default gradients: 0, 0.5, 1 and 2 G_c with G_c = mu (rho_s - rho_f) g, the gradient at
@@ -16,6 +22,8 @@ Writes, in WORKDIR/output/figures/: NAME-fig3.{png,pdf} (v_grains/V_sh of the fa
 and time, one panel per gradient), NAME-table.{txt,json} (per gradient: mobilised fraction of the
 free grains, eq. 6, in the last snapshot and its maximum over the run; onset time and depth of
 v/V_sh > 1.1 in the fast band), and NAME-stress_strain-G.{png,pdf}.  NAME is pressure_gradient (or _small).
+Exit status: 0 done, 75 stopped at --max-wall (continue with --resume), 3 a member failed (its
+status file says why), 2 refused (one line naming the fix).
 """
 import argparse
 import json
@@ -33,7 +41,7 @@ import numpy as np  # noqa: E402
 import shear_margin as sm  # noqa: E402
 import tillsim.analysis as an  # noqa: E402
 import tillsim.mobilisation as mob  # noqa: E402
-from tillsim import plots  # noqa: E402
+from tillsim.run import EXIT_RUN_FAILED, EXIT_WALL_LIMIT, last_snapshot, read_status, run_ensemble, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
 G_ACC = 9.81
@@ -103,6 +111,159 @@ def write_table(rows, path):
     return [path + ".txt", path + ".json"]
 
 
+PROG = "pressure_gradient"
+RESUME_FIX = "continue it with --resume, or start again with --fresh (which deletes them) or use another --workdir"
+
+
+def study_path(base):
+    """The study's record: its gradients, members, shear time and the shear's wall time (json)."""
+    return os.path.join("output", base + "-study.json")
+
+
+def write_study(base, study):
+    """Write the record whole or not at all (a stopped study's --resume reads it)."""
+    path = study_path(base)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path + ".tmp", "w") as f:
+        json.dump(study, f, indent=1)
+        f.write("\n")
+    os.replace(path + ".tmp", path)
+
+
+def read_study(base, why):
+    """The record of the study in this work dir; SystemExit naming the fix when there is none."""
+    path = study_path(base)
+    if not os.path.exists(path):
+        raise SystemExit(f"{PROG}: {why}: {os.path.abspath(path)} does not exist (no study was started in this "
+                         f"--workdir): run the study first" + (" (without --resume)" if why == "--resume" else ""))
+    with open(path) as f:
+        return json.load(f)
+
+
+def check_same_study(study, args, grads, base, why):
+    """--resume and --stage plots take the recorded study: a --gradients, --t-shear, --grains or
+    --v-shear that differs from it is refused (SystemExit naming both) instead of mixing two studies."""
+    given = dict(gradients=grads if args.gradients else None, t_shear=args.t_shear, grains=args.grains,
+                 v_shear=args.v_shear)
+    for key, value in given.items():
+        if value is not None and value != study[key]:
+            opt = "--" + key.replace("_", "-")
+            raise SystemExit(f"{PROG}: {why}: {opt} {value} differs from the study's {study[key]} "
+                             f"({os.path.abspath(study_path(base))}): leave {opt} out to take the study's, or "
+                             f"start a new study with --fresh or another --workdir")
+
+
+def study_config(study):
+    """The shear-margin parameters of the recorded study (what its analysis measures against)."""
+    return sm.config(study["small"], n=study["grains"], t_shear=study["t_shear"], v_sh=study["v_shear"])
+
+
+def member_inputs(names):
+    """What each member of a resumed study runs from: its input (tillsim --continue carries its
+    series on from the newest snapshot), else its newest snapshot (a work dir restored from
+    output/ alone); SystemExit when a member has neither."""
+    out = []
+    for name in names:
+        path = os.path.join("input", name + ".bin")
+        if os.path.exists(path):
+            out.append(path)
+        elif snapshot_paths(name):
+            out.append(last_snapshot(name))
+        else:
+            raise SystemExit(f"{PROG}: --resume: member {name} has neither {os.path.abspath(path)} nor snapshots in "
+                             f"{os.path.abspath('output')}: start the study again with --fresh")
+    return out
+
+
+def new_study(c, args, base, grads):
+    """Refuse (or with --fresh delete) earlier gradient runs, prepare the packing, write every
+    member's shear input and the study's record.  Returns the inputs."""
+    names = [f"{base}-G{i}" for i in range(len(grads))]
+    for name in names:
+        sm.earlier_shear(name, resume=False, fresh=args.fresh, prog=PROG, fix=RESUME_FIX)
+    consolidated = sm.prepare(c, sm.executor(args), args.fresh, prog=PROG)
+    inputs = [sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)) for name, G in zip(names, grads)]
+    write_study(base, dict(gradients=grads, members=names, t_shear=c["t_shear"], grains=c["n"], v_shear=args.v_shear,
+                           small=args.small, wall_time_shear_s=0.0, wall_time_shear_s_by_backend={}, ensemble_runs=0))
+    return inputs
+
+
+def run_study(c, args, base, grads):
+    """The shear stage: every gradient a member of one `tillsim run` (continued with --resume).
+    Returns the study's record; SystemExit(75) when members stopped at --max-wall, SystemExit(3)
+    when one failed (both after the record is written)."""
+    if args.resume:
+        study = read_study(base, "--resume")
+        check_same_study(study, args, grads, base, "--resume")
+        inputs = member_inputs(study["members"])
+    else:
+        inputs = new_study(c, args, base, grads)
+        study = read_study(base, "the study's record")
+    print(f"+ tillsim run {' '.join(inputs)} --backend {args.backend}" + (" --continue" if args.resume else ""), flush=True)
+    t1 = time.time()
+    rc = run_ensemble(inputs, backend=args.backend, tillsim=args.tillsim, quiet=args.quiet, threads=args.threads,
+                      max_wall=args.max_wall, resume=args.resume)
+    wall = time.time() - t1
+    states = {name: read_status(name) or {} for name in study["members"]}
+    used = next((st["backend"] for st in states.values() if "backend" in st), args.backend)
+    by = study["wall_time_shear_s_by_backend"]
+    by[used] = round(by.get(used, 0.0) + wall, 1)
+    study.update(wall_time_shear_s=round(study["wall_time_shear_s"] + wall, 1), ensemble_runs=study["ensemble_runs"] + 1,
+                 states={name: st.get("state", "not started") for name, st in states.items()})
+    write_study(base, study)
+    if rc == EXIT_RUN_FAILED:
+        failed = [f"{n} ({s})" for n, s in study["states"].items() if s.startswith("failed")]
+        print(f"{PROG}: the shear of {', '.join(failed)} failed (the others ran on): see its status file in "
+              f"{os.path.abspath('output')}", file=sys.stderr)
+        raise SystemExit(EXIT_RUN_FAILED)
+    if rc == EXIT_WALL_LIMIT:
+        left = [n for n, s in study["states"].items() if not s.startswith("finished")]
+        print(f"{PROG}: {len(left)} of {len(inputs)} gradient runs stopped at --max-wall {args.max_wall:g} s "
+              f"({', '.join(left)}): carry them on with the same command and --resume", file=sys.stderr)
+        raise SystemExit(EXIT_WALL_LIMIT)
+    return study
+
+
+def figures(c, base, study, figs):
+    """Figures and table from the members' snapshots (matplotlib from here on); c: study_config.  A member that has
+    not reached t_shear (a stopped study) is analysed as far as it ran, with a note on stderr."""
+    from tillsim import plots
+    runs, ends = {}, {}
+    for name, G in zip(study["members"], study["gradients"]):
+        if not snapshot_paths(name):
+            raise SystemExit(f"{PROG}: --stage plots: no snapshots of {name} in {os.path.abspath('output')}: run the "
+                             f"study (--resume continues it)")
+        runs[G] = Series(name)
+        ends[G] = float(runs[G].last()["time/t"])
+    short = [f"{n} (t = {ends[G]:.4g} s)" for n, G in zip(study["members"], study["gradients"])
+             if not sm.at_t_shear(c, ends[G])]
+    if short:
+        print(f"{PROG}: note: {', '.join(short)} not at t_shear = {study['t_shear']:g} s: the table covers the shear so "
+              f"far (continue with --resume)", file=sys.stderr)
+    os.makedirs(figs, exist_ok=True)
+    first = next(iter(runs.values())).last()
+    g_c = mob.critical_gradient(first)
+    v_sh = sm.shear_velocity(first)
+    out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, v_sh, os.path.join(figs, base + "-fig3"),
+                                    y_range=sm.fast_range(c), bins=10, g_c=g_c)
+    for i, (G, series) in enumerate(runs.items()):
+        out += plots.stress_strain(series, v_sh, os.path.join(figs, f"{base}-stress_strain-G{i}"),
+                                   width=c["fast_width"], label=f"|dp/dx| = {G:g} Pa/m")
+    rows = analyse(c, runs)
+    for r, name in zip(rows, study["members"]):
+        r.update(member=name, t_last_s=ends[r["gradient_magnitude"]],
+                 state=study.get("states", {}).get(name, "unknown"),
+                 ensemble_wall_time_shear_s=study["wall_time_shear_s"])
+    out += write_table(rows, os.path.join(figs, base + "-table"))
+    print(f"{PROG}: wrote " + " ".join(out))
+    for r in rows:
+        print(f"|dp/dx| = {r['gradient_magnitude']:>9.1f} Pa/m: mobilised {r['mobilised_fraction_last']:.3f} "
+              f"(max {r['mobilised_fraction_max']:.3f}), onset t = {r['onset_time_s']:.3g} s at depth "
+              f"{r['onset_depth_m']:.3g} m, max v/V_sh {r['max_velocity_ratio']:.3g}, "
+              f"I = {r['inertia_number']:.2g} +- {r['inertia_number_err']:.1g} (V_sh = {r['shear_velocity_m_s']:.3g} m/s)")
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--small", action="store_true")
@@ -119,50 +280,60 @@ def main(argv=None):
                     help="the fast band's velocity (m/s; default: chosen quasi-static, I = 5e-4 at the ramp)")
     ap.add_argument("--dry-consolidation", action="store_true",
                     help="consolidate without the pore-pressure grid (the fluid and its buoyancy start with the shear)")
+    ap.add_argument("--max-wall", type=sm._positive, default=None, metavar="SECONDS",
+                    help="stop the shear ensemble after this many wall-clock seconds with a snapshot of every "
+                         "unfinished gradient run (exit status 75): continue with the same command and --resume")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the study in --workdir: its unfinished gradient runs carry on from their newest "
+                         "snapshots in one ensemble, the finished ones are left as they are (the gradients and "
+                         "shear time are the study's: output/NAME-study.json)")
+    ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
+                    help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); plots: the table "
+                         "and figures from the snapshots already in WORKDIR/output, running nothing")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    if args.resume and args.fresh:
+        ap.error("--resume and --fresh exclude each other: continue the study, or start it again")
     c = sm.config(args.small, n=args.grains, t_shear=args.t_shear, v_sh=args.v_shear,
                   fluid_consolidation=not args.dry_consolidation)
     if args.gradients:
-        grads = [abs(float(v)) for v in args.gradients.split(",")]
+        try:
+            grads = [abs(float(v)) for v in args.gradients.split(",")]
+        except ValueError:
+            ap.error(f"--gradients {args.gradients}: give comma-separated |dp/dx| values in Pa/m, e.g. 0,3924")
+        if len(set(grads)) != len(grads):
+            ap.error(f"--gradients {args.gradients}: each gradient once (the table has one row per gradient)")
     else:
         grads = default_gradients(c, (0.0, 1.0, 4.0) if args.small else (0.0, 0.5, 1.0, 2.0))
     os.makedirs(args.workdir, exist_ok=True)
     os.chdir(args.workdir)
-    ex = sm.executor(args)
     t0 = time.time()
-    consolidated = sm.prepare(c, ex, args.fresh, prog="pressure_gradient")
-    base = c["name"].replace("shear_margin", "pressure_gradient")
-    runs, walls = {}, {}
-    for i, G in enumerate(grads):
-        name = f"{base}-G{i}"
-        sm.earlier_shear(name, resume=False, fresh=args.fresh, prog="pressure_gradient",
-                         fix="start again with --fresh (which deletes them) or use another --workdir")
-        t1 = time.time()
-        ex(sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)))
-        walls[G] = round(time.time() - t1, 1)
-        runs[G] = Series(name)
-    figs = os.path.join("output", "figures")
-    g_c = mob.critical_gradient(next(iter(runs.values())).last())
-    v_sh = sm.shear_velocity(next(iter(runs.values())).last())
-    out = plots.fig3_velocity_ratio({-G: r for G, r in runs.items()}, v_sh, os.path.join(figs, base + "-fig3"), y_range=sm.fast_range(c),
-                                    bins=10, g_c=g_c)
-    for i, (G, series) in enumerate(runs.items()):
-        out += plots.stress_strain(series, v_sh, os.path.join(figs, f"{base}-stress_strain-G{i}"),
-                                   width=c["fast_width"], label=f"|dp/dx| = {G:g} Pa/m")
-    rows = analyse(c, runs)
-    for r in rows:
-        r["wall_time_s"] = walls[r["gradient_magnitude"]]
-    out += write_table(rows, os.path.join(figs, base + "-table"))
-    print("pressure_gradient: wrote " + " ".join(out))
-    for r in rows:
-        print(f"|dp/dx| = {r['gradient_magnitude']:>9.1f} Pa/m: mobilised {r['mobilised_fraction_last']:.3f} "
-              f"(max {r['mobilised_fraction_max']:.3f}), onset t = {r['onset_time_s']:.3g} s at depth "
-              f"{r['onset_depth_m']:.3g} m, max v/V_sh {r['max_velocity_ratio']:.3g}, "
-              f"I = {r['inertia_number']:.2g} +- {r['inertia_number_err']:.1g} (V_sh = {r['shear_velocity_m_s']:.3g} m/s)")
-    print(f"pressure_gradient: {time.time() - t0:.1f} s wall")
+    base = c["name"].replace("shear_margin", PROG)
+    if args.stage == "plots":
+        study = read_study(base, "--stage plots")
+        check_same_study(study, args, grads, base, "--stage plots")
+    else:
+        study = run_study(c, args, base, grads)
+        if args.stage == "run":
+            print(f"{PROG}: simulations done ({time.time() - t0:.1f} s wall); the table and figures with --stage plots")
+            return []
+    out = figures(study_config(study), base, study, os.path.join("output", "figures"))
+    print(f"{PROG}: {time.time() - t0:.1f} s wall")
     return out
 
 
+def cli(argv=None):
+    """main() as a program: a refusal (SystemExit with a message) is one line on stderr and exit
+    status 2; 75 and 3 pass through."""
+    try:
+        main(argv)
+    except SystemExit as e:
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
+            return 2
+        raise
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(cli())

@@ -344,7 +344,7 @@ def test_critical_window_option(tmp_path, capsys):
     assert shear_margin.critical_state(c, rows)["window_snapshots"] == 41  # 10-20 s
 
 
-def test_pressure_gradient_small(small_run):
+def test_pressure_gradient_small(small_run, monkeypatch):
     d, exe, _ = small_run  # shears the consolidated packing of the small shear-margin run
     import pressure_gradient
     out = pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
@@ -360,9 +360,20 @@ def test_pressure_gradient_small(small_run):
     lines = open(d / "output" / "figures" / "pressure_gradient_small-table.txt").read().splitlines()
     assert lines[1].startswith("gradient_magnitude") and len(lines) == 4
     # run again in the same work dir: refused, the completed runs are kept
-    with pytest.raises(SystemExit, match="earlier shear stage"):
+    with pytest.raises(SystemExit, match="earlier shear stage.*--resume"):
         pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
                                 "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
+    assert json.load(open(d / "output" / "figures" / "pressure_gradient_small-table.json")) == rows
+    # --stage plots makes the table and figures again from the snapshots, running nothing
+    for p in out:
+        os.remove(p)
+    import tillsim.run as tr
+
+    def no_program(*a, **k):
+        raise AssertionError(f"--stage plots ran a program: {a}")
+    monkeypatch.setattr(tr.subprocess, "Popen", no_program)
+    again = pressure_gradient.main(["--small", "--workdir", str(d), "--stage", "plots"])
+    assert sorted(again) == sorted(out) and all(os.path.exists(p) for p in again)
     assert json.load(open(d / "output" / "figures" / "pressure_gradient_small-table.json")) == rows
 
 
@@ -432,3 +443,85 @@ def test_base_friction_is_the_fast_bands_own():
     band = (s["grains/x"][:, 1] > 0.04) & (s["grains/x"][:, 1] < 0.12) & (s["grains/flags"] != 0)
     assert band.sum() == 20
     assert shear_margin.base_friction(c, s) == pytest.approx(20 * 2.0 / (0.1 * 0.08) / 1e4, rel=1e-12)
+
+
+PG_ARGS = ["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--gradients", "0,30000", "--t-shear", "0.03",
+           "--stage", "run"]
+PG_MEMBERS = ("pressure_gradient_small-G0", "pressure_gradient_small-G1")
+
+
+@pytest.fixture(scope="module")
+def pg_ensemble(small_run, tmp_path_factory):
+    """The shear stage of a two-gradient study (0.03 s) from the small run's consolidated packing, in
+    a work dir of its own, with the command lines of every program it started: (work dir, tillsim,
+    [argument lists])."""
+    d, exe, _ = small_run
+    import pressure_gradient
+    import tillsim.run as tr
+    w = restored_workdir(d, tmp_path_factory.mktemp("pg") / "ensemble")
+    started, popen = [], tr.subprocess.Popen
+
+    def counted(cmd, *a, **k):
+        started.append(list(cmd))
+        return popen(cmd, *a, **k)
+    mp = pytest.MonkeyPatch()
+    mp.setattr(tr.subprocess, "Popen", counted)
+    try:
+        assert pressure_gradient.main(PG_ARGS + ["--tillsim", exe, "--workdir", str(w)]) == []
+    finally:
+        mp.undo()
+    return w, exe, started
+
+
+def test_pressure_gradient_shears_every_gradient_in_one_ensemble(pg_ensemble):
+    """One tillsim process runs every gradient (a member each), and each member's snapshots are byte
+    for byte those of running its gradient alone (the sequential study)."""
+    import subprocess
+    from tillsim.run import snapshot_paths
+    w, exe, started = pg_ensemble
+    assert len(started) == 1 and started[0][1] == "run"
+    assert started[0][2:4] == [os.path.join("input", m + ".bin") for m in PG_MEMBERS]
+    study = json.load(open(w / "output" / "pressure_gradient_small-study.json"))
+    assert study["gradients"] == [0.0, 30000.0] and study["members"] == list(PG_MEMBERS)
+    assert study["states"] == {m: "finished (t_end)" for m in PG_MEMBERS} and study["ensemble_runs"] == 1
+    for m in PG_MEMBERS:
+        subprocess.run([exe, "run", os.path.join("input", m + ".bin"), "--backend", "cpu", "--threads", "1", "--quiet",
+                        "--output-dir", "alone"], cwd=w, check=True)
+        ens, alone = snapshot_paths(m, str(w / "output")), snapshot_paths(m, str(w / "alone"))
+        assert len(ens) == 2 and [os.path.basename(p) for p in ens] == [os.path.basename(p) for p in alone]
+        for a, b in zip(ens, alone):
+            assert open(a, "rb").read() == open(b, "rb").read(), (a, b)
+
+
+def test_pressure_gradient_continues_after_a_wall_stop(pg_ensemble, small_run, tmp_path, capsys):
+    """--max-wall stops the ensemble with exit status 75 and a snapshot of each unfinished member;
+    the same command with --resume carries them on, and they end on the state of the uninterrupted
+    study bit for bit.  A resume that names other gradients, or one without a study, is refused."""
+    import pressure_gradient
+    import tillsim.format as tf
+    from tillsim.run import last_snapshot, snapshot_paths
+    d, exe, _ = small_run
+    ref, _, _ = pg_ensemble
+    w = restored_workdir(d, tmp_path / "stopped")
+    cmd = PG_ARGS + ["--tillsim", exe, "--workdir", str(w)]
+    with pytest.raises(SystemExit) as e:
+        pressure_gradient.main(cmd + ["--max-wall", "0.01"])
+    assert e.value.code == 75
+    assert "stopped at --max-wall 0.01 s" in capsys.readouterr().err
+    study = json.load(open(w / "output" / "pressure_gradient_small-study.json"))
+    assert "stopped (wall limit)" in study["states"].values()
+    stopped = {m: len(snapshot_paths(m, str(w / "output"))) for m in PG_MEMBERS}
+    assert pressure_gradient.cli(cmd + ["--resume", "--gradients", "0,1"]) == 2
+    assert "--resume: --gradients [0.0, 1.0] differs from the study's [0.0, 30000.0]" in capsys.readouterr().err
+    assert pressure_gradient.cli(cmd + ["--resume", "--workdir", str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pressure_gradient: --resume: ") and "run the study first" in err and len(err.splitlines()) == 1
+    assert pressure_gradient.main(cmd + ["--resume"]) == []
+    study = json.load(open(w / "output" / "pressure_gradient_small-study.json"))
+    assert study["states"] == {m: "finished (t_end)" for m in PG_MEMBERS} and study["ensemble_runs"] == 2
+    for m in PG_MEMBERS:
+        assert len(snapshot_paths(m, str(w / "output"))) >= stopped[m]  # the stopped series carried on, not redone
+        a, b = tf.read(last_snapshot(m, str(w / "output"))), tf.read(last_snapshot(m, str(ref / "output")))
+        assert a["time/step"] == b["time/step"]
+        for k in ("time/t", "grains/x", "grains/velocity", "grains/angular_velocity", "fluid/pressure", "walls/top/z", "walls/top/vz"):
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"{m} {k}")
