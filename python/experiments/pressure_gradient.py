@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 import shear_margin as sm  # noqa: E402
 import tillsim.analysis as an  # noqa: E402
 import tillsim.mobilisation as mob  # noqa: E402
-from tillsim.run import EXIT_RUN_FAILED, EXIT_WALL_LIMIT, last_snapshot, read_status, run_ensemble, snapshot_paths  # noqa: E402
+from tillsim.run import EXIT_RUN_FAILED, EXIT_WALL_LIMIT, RunError, last_snapshot, read_status, run_ensemble, snapshot_paths  # noqa: E402
 from tillsim.series import Series  # noqa: E402
 
 G_ACC = 9.81
@@ -201,8 +201,13 @@ def run_study(c, args, base, grads):
         study = read_study(base, "the study's record")
     print(f"+ tillsim run {' '.join(inputs)} --backend {args.backend}" + (" --continue" if args.resume else ""), flush=True)
     t1 = time.time()
-    rc = run_ensemble(inputs, backend=args.backend, tillsim=args.tillsim, quiet=args.quiet, threads=args.threads,
-                      max_wall=args.max_wall, resume=args.resume)
+    try:
+        rc = run_ensemble(inputs, backend=args.backend, tillsim=args.tillsim, quiet=args.quiet, threads=args.threads,
+                          max_wall=args.max_wall, resume=args.resume)
+    except RunError as e:  # refused before any member ran (a bad input, a lock held): one line
+        if e.returncode != 2:
+            raise
+        raise SystemExit(f"{PROG}: {e}") from None
     wall = time.time() - t1
     states = {name: read_status(name) or {} for name in study["members"]}
     used = next((st["backend"] for st in states.values() if "backend" in st), args.backend)

@@ -516,6 +516,14 @@ def test_pressure_gradient_continues_after_a_wall_stop(pg_ensemble, small_run, t
     assert pressure_gradient.cli(cmd + ["--resume", "--workdir", str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("pressure_gradient: --resume: ") and "run the study first" in err and len(err.splitlines()) == 1
+    g1 = w / "input" / "pressure_gradient_small-G1.bin"
+    good = g1.read_bytes()
+    g1.write_bytes(b"not a tillsim file" * 8)  # the program refuses the ensemble before any member runs
+    assert pressure_gradient.cli(cmd + ["--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pressure_gradient: tillsim refused the input (exit code 2)") and "G1.bin" in err
+    assert "\n" not in err
+    g1.write_bytes(good)
     assert pressure_gradient.main(cmd + ["--resume"]) == []
     study = json.load(open(w / "output" / "pressure_gradient_small-study.json"))
     assert study["states"] == {m: "finished (t_end)" for m in PG_MEMBERS} and study["ensemble_runs"] == 2
