@@ -572,6 +572,9 @@ void decode_walls(const Decoder& dec, SimParams& p) {
   dec.f64("walls/top/sigma_amp", p.top.sigma_amp, false);
   dec.f64("walls/top/sigma_freq", p.top.sigma_freq, false);
   dec.f64("walls/top/velocity", p.top.velocity, false);
+  // walls/top/mu: the wall's own Coulomb coefficient; absent, the wall has the grains' material/mu.
+  p.top.own_mu = dec.find("walls/top/mu", false) ? 1 : 0;
+  dec.f64("walls/top/mu", p.top.mu, false);
 }
 
 // profile/y and profile/vx: the imposed velocity profile, both or neither, of equal length.
@@ -985,6 +988,7 @@ std::vector<Section> state_to_sections(const State& st) {
   out.push_back(f64_scalar("walls/top/sigma_amp", p.top.sigma_amp));
   out.push_back(f64_scalar("walls/top/sigma_freq", p.top.sigma_freq));
   out.push_back(f64_scalar("walls/top/velocity", p.top.velocity));
+  if (p.top.own_mu) out.push_back(f64_scalar("walls/top/mu", p.top.mu));
   out.push_back(f64_array("profile/y", p.profile.y, size_t(p.profile.n)));
   out.push_back(f64_array("profile/vx", p.profile.vx, size_t(p.profile.n)));
   out.push_back(i32_scalar("stop/enabled", st.stop.enabled));
@@ -1006,6 +1010,7 @@ State state_with_every_section() {
   s.history.partner = {kWallPartnerBase};
   s.history.dx = s.history.dy = s.history.dz = {Real(0)};
   s.history.offset[1] = 1;
+  s.params.top.own_mu = 1;
   s.params.fluid.enabled = 1;
   s.params.fluid.nx = s.params.fluid.ny = s.params.fluid.nz = 1;
   FluidState& f = s.fluid;

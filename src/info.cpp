@@ -7,6 +7,7 @@
 #include "tillsim/fluid.h"
 #include "tillsim/grain_pairs.h"
 #include "tillsim/packing_column.h"
+#include "tillsim/physics/walls.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 
@@ -66,6 +67,11 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
     out << ", sigma0 = " << p.top.sigma0 << " Pa, A = " << p.top.sigma_amp << " Pa, f = " << p.top.sigma_freq
         << " Hz, mass = " << p.top.mass << " kg";
   if (p.top.mode == int32_t(TopWallMode::kVelocity)) out << ", velocity = " << p.top.velocity << " m/s";
+  if (p.top.mode != int32_t(TopWallMode::kNone)) {
+    out << ", friction mu = " << make_walls(p).plane[kWallTop].mu;
+    if (!p.top.own_mu) out << " (the grains')";
+    if (p.top.own_mu && p.top.mu == 0) out << " (frictionless)";
+  }
   out << "\n";
   if (p.profile.n > 0) {
     out << "shear profile  " << p.profile.n << " points, v_x from " << p.profile.vx[0] << " to "

@@ -232,6 +232,10 @@ void check_walls(const SimParams& p, const Checker& c) {
   c.finite("walls/top/sigma_amp", w.sigma_amp);
   c.finite("walls/top/sigma_freq", w.sigma_freq);
   c.finite("walls/top/velocity", w.velocity);
+  if (w.own_mu && !(std::isfinite(w.mu) && w.mu >= 0))
+    c.fail("walls/top/mu", "Coulomb coefficient " + num(w.mu) +
+                               " of the top wall (must be finite and >= 0; 0: frictionless; leave the section out "
+                               "for the grains' material/mu)");
   if (w.mode == int32_t(TopWallMode::kStress) && !(w.mass > 0))
     c.fail("walls/top/mass", "mass " + num(w.mass) + " kg with a stress-controlled top wall (must be > 0)");
   if (w.mode != int32_t(TopWallMode::kNone) && !(w.z > p.domain.origin.z))
@@ -346,6 +350,7 @@ std::vector<FloatSection> floating_sections(const State& s) {
   add_scalars(out, "walls/top/sigma_amp", "Pa", {&p.top.sigma_amp});
   add_scalars(out, "walls/top/sigma_freq", "Hz", {&p.top.sigma_freq});
   add_scalars(out, "walls/top/velocity", "m/s", {&p.top.velocity});
+  if (p.top.own_mu) add_scalars(out, "walls/top/mu", "", {&p.top.mu});
   const size_t np = size_t(std::clamp(p.profile.n, 0, kMaxProfilePoints));
   out.push_back(FloatSection{"profile/y", "point", "y", "m", {p.profile.y}, np});
   out.push_back(FloatSection{"profile/vx", "point", "vx", "m/s", {p.profile.vx}, np});

@@ -273,6 +273,8 @@ void write_walls_vtp(const State& s, const std::string& path, const VtkOptions& 
   stress->SetName("normal_stress");  // the top wall's prescribed stress (stress mode), Pa; 0 elsewhere
   auto force = vtkSmartPointer<vtkDoubleArray>::New();
   force->SetName("grain_force_z");  // z-force of the grains on the top wall, N; 0 elsewhere
+  auto friction = vtkSmartPointer<vtkDoubleArray>::New();
+  friction->SetName("friction");  // Coulomb coefficient of the grain-wall contact, -
 
   for (int k = 0; k < kMaxWalls; ++k) {
     const Plane& pl = ws.plane[k];
@@ -309,6 +311,7 @@ void write_walls_vtp(const State& s, const std::string& path, const VtkOptions& 
     const bool stressed = k == kWallTop && p.top.mode == int32_t(TopWallMode::kStress);
     stress->InsertNextValue(stressed ? double(top_wall_stress(p.top, s.time.t)) : 0.0);
     force->InsertNextValue(k == kWallTop ? double(p.top.force) : 0.0);
+    friction->InsertNextValue(double(pl.mu));
   }
 
   auto poly = vtkSmartPointer<vtkPolyData>::New();
@@ -317,7 +320,7 @@ void write_walls_vtp(const State& s, const std::string& path, const VtkOptions& 
   vtkCellData* cd = poly->GetCellData();
   for (vtkDataArray* a :
        {static_cast<vtkDataArray*>(index), static_cast<vtkDataArray*>(normal), static_cast<vtkDataArray*>(velocity),
-        static_cast<vtkDataArray*>(stress), static_cast<vtkDataArray*>(force)})
+        static_cast<vtkDataArray*>(stress), static_cast<vtkDataArray*>(force), static_cast<vtkDataArray*>(friction)})
     cd->AddArray(a);
   add_time(poly, double(s.time.t));
 

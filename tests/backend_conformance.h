@@ -346,6 +346,60 @@ inline void stress_wall_settles(const std::string& backend) {
   EXPECT_EQ(e.params.top.z, st.top.z);
 }
 
+// One grain pressed against a fixed top wall by gravity pointing up (+z), sliding along x at v0,
+// not spinning, at its equilibrium overlap (normal force N = m g from the first step). own_mu < 0
+// leaves the wall with the grains' friction (no walls/top/mu), else gives it wall_mu.
+inline State grain_under_top_wall(Real v0, Real grain_mu, int own_mu, Real wall_mu) {
+  State s = test::empty_state({0, 0, 0}, {0.1, 0.1, 0.1}, true);
+  const Real r = 0.01, g = 9.81;
+  s.params.material.E = 7e8;
+  s.params.material.mu = grain_mu;
+  s.params.gravity = {0, 0, g};
+  s.params.top.mode = int32_t(TopWallMode::kFixed);
+  s.params.top.z = Real(0.05);
+  s.params.top.own_mu = own_mu;
+  s.params.top.mu = wall_mu;
+  const Real m = grain_mass(r, s.params.material.rho_s);
+  const Real delta = m * g / contact_stiffness(s.params.material.E, r, r);
+  test::add_grain(s, {0.05, 0.05, s.params.top.z - r + delta}, r, {v0, 0, 0});
+  s.params.dt = Real(0.07) * test::time_scale(s);
+  return s;
+}
+
+// The top wall's own Coulomb coefficient (walls/top/mu): a grain sliding under a frictionless wall
+// keeps v_x and does not spin (no tangential force at all); with a wall friction mu_w it slides at
+// the deceleration mu_w g (tangential force mu_w N, N = m g) until rolling (v0 / (3.5 mu_w g));
+// with mu_w equal to the grains' mu it gives the very bits of a wall without its own coefficient.
+inline void top_wall_friction(const std::string& backend) {
+  const Real v0 = 0.1, g = 9.81, mu = 0.4;
+  const int64_t n = 2000;  // 3 ms, before the grain under the slowest wall (mu_w = 0.2) rolls (15 ms)
+  auto run = [&](int own_mu, Real wall_mu) {
+    auto b = test::make_backend_of(backend);
+    return test::run(*b, grain_under_top_wall(v0, mu, own_mu, wall_mu), n);
+  };
+  const State frictionless = run(1, 0);
+  EXPECT_EQ(frictionless.grains.vx[0], v0);
+  EXPECT_EQ(frictionless.grains.fx[0], 0);
+  EXPECT_EQ(frictionless.grains.wy[0], 0);
+  ASSERT_EQ(frictionless.grains.n_contacts[0], 1u);  // in contact all along, pressed by m g
+  EXPECT_EQ(frictionless.history.partner[0], kWallPartnerBase + uint32_t(kWallTop));
+  const State s0 = grain_under_top_wall(v0, mu, 1, 0);
+  const Real t = Real(n) * s0.params.dt, m = test::mass_of(s0, 0);
+  EXPECT_NEAR(frictionless.grains.fz[0], -m * g, 1e-9 * m * g);
+
+  for (Real mu_w : {mu, Real(0.2)}) {
+    const State e = run(1, mu_w);
+    // The spring reaches the Coulomb cap within the first step: at most a step's worth of mu_w g.
+    EXPECT_NEAR(e.grains.vx[0], v0 - mu_w * g * t, 2 * mu_w * g * s0.params.dt) << "mu_w " << mu_w;
+    EXPECT_NEAR(e.grains.fx[0], -mu_w * m * g, 1e-6 * mu_w * m * g) << "mu_w " << mu_w;
+    EXPECT_LT(e.grains.wy[0], 0) << "the wall's friction spins the grain up (rolling along the wall)";
+  }
+  State implied = run(0, Real(0.9));  // (mu is not read without own_mu)
+  EXPECT_EQ(implied.params.top.own_mu, 0);
+  implied.params.top.own_mu = 1, implied.params.top.mu = mu;  // the rest of the run, bit for bit:
+  test::expect_states_equal(implied, run(1, mu), "the grains' friction, implied or given");
+}
+
 // DRIVEN grains follow v_x(y) exactly with z free; FIXED grains do not move.
 inline void driven_and_fixed(const std::string& backend) {
   State s = small_packing(5, 4, 4, 4);

@@ -63,8 +63,9 @@ inline void expect_history_equal(const ContactHistory& a, const ContactHistory& 
 
 inline void expect_top_wall_equal(const TopWall& p, const TopWall& q, const std::string& what) {
   EXPECT_EQ(p.mode, q.mode) << what << ": top wall mode";
+  EXPECT_EQ(p.own_mu, q.own_mu) << what << ": top wall has its own friction";
   for (auto m : {&TopWall::z, &TopWall::vz, &TopWall::mass, &TopWall::force, &TopWall::sigma0, &TopWall::sigma_amp,
-                 &TopWall::sigma_freq, &TopWall::velocity})
+                 &TopWall::sigma_freq, &TopWall::velocity, &TopWall::mu})
     EXPECT_TRUE(same_bits(p.*m, q.*m)) << what << ": top wall " << p.*m << " vs " << q.*m;
 }
 

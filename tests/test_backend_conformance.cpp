@@ -39,6 +39,8 @@ TEST_P(Conformance, StressWallSettles) { conformance::stress_wall_settles(backen
 
 TEST_P(Conformance, DrivenAndFixedGrains) { conformance::driven_and_fixed(backend()); }
 
+TEST_P(Conformance, TopWallFriction) { conformance::top_wall_friction(backend()); }
+
 TEST_P(Conformance, ContactOverflowIsAnError) {
   // A grain overlapping three others with max_contacts = 2.
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);

@@ -115,6 +115,21 @@ class ByGather : public ::testing::TestWithParam<std::string> {
   std::unique_ptr<Backend> gpu() const { return test::gpu(GetParam()); }
 };
 
+// The top wall with its own Coulomb coefficient (walls/top/mu): frictionless and low-friction
+// walls on the DRIVEN top layer (the shear setup) give the CPU's forces, torques and motion.
+TEST_P(ByGather, OwnTopWallFrictionAgreesToRoundOff) {
+  TILLSIM_REQUIRE_GPU();
+  for (Real mu_w : {Real(0), Real(0.1)}) {
+    State s = parity_packing(9, true);
+    s.params.top.own_mu = 1;
+    s.params.top.mu = mu_w;
+    const std::string when = "top wall mu " + std::to_string(double(mu_w));
+    expect_round_off_equal(run_cpu(s, 0), run(*gpu(), s, 0), (when + ", after upload").c_str());
+    expect_round_off_equal(run_cpu(s, 10), run(*gpu(), s, 10), (when + ", after ten steps").c_str());
+    EXPECT_EQ(run(*gpu(), s, 10).params.top.mu, mu_w) << "the download keeps the wall's friction";
+  }
+}
+
 struct BulkStats {
   std::vector<double> vx;  // mean v_x of grains in each z bin, m/s
   double porosity = 0;     // of the bulk slab (between 1/4 and 3/4 of the wall height)

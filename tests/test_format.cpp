@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -98,6 +99,8 @@ State random_state(size_t n, uint64_t seed) {
   p.top.sigma_amp = any();
   p.top.sigma_freq = any();
   p.top.velocity = any();
+  p.top.own_mu = int32_t(seed % 2);  // walls/top/mu written in every other state
+  p.top.mu = p.top.own_mu ? Real(u(rng)) : Real(0);
   p.profile.n = 5;
   for (int k = 0; k < 5; ++k) {
     p.profile.y[k] = p.domain.origin.y + p.domain.length.y * Real((k + 0.5 * u(rng)) / 5);  // inside the domain
@@ -307,6 +310,39 @@ TEST(FormatRoundTrip, MissingOptionalSectionsTakeDefaults) {
   EXPECT_EQ(r.history.offset, std::vector<uint64_t>(11, 0));
   EXPECT_TRUE(r.history.partner.empty());
   std::remove(path.c_str());
+}
+
+// walls/top/mu: written exactly when the top wall has its own friction; absent, read as the
+// grains' (own_mu = 0), and a file without it is written back byte for byte.
+TEST(FormatTopWallFriction, WrittenOnlyWhenTheWallHasItsOwn) {
+  State s = random_state(10, 2);  // even seed: the grains' friction
+  ASSERT_EQ(s.params.top.own_mu, 0);
+  const auto named = [](const std::vector<Section>& secs) {
+    return std::count_if(secs.begin(), secs.end(), [](const Section& x) { return x.name == "walls/top/mu"; });
+  };
+  EXPECT_EQ(named(state_to_sections(s)), 0);
+  const std::string path = temp_path("wall_mu_absent.bin");
+  write_state(s, path);
+  const State r = read_state(path);
+  EXPECT_EQ(r.params.top.own_mu, 0);
+  const std::string path2 = temp_path("wall_mu_absent2.bin");
+  write_state(r, path2);
+  EXPECT_EQ(slurp(path), slurp(path2));
+
+  s.params.top.own_mu = 1;
+  s.params.top.mu = 0;  // frictionless
+  std::vector<Section> secs = state_to_sections(s);
+  ASSERT_EQ(named(secs), 1);
+  const Section* sec = find_section(secs, "walls/top/mu");
+  EXPECT_EQ(sec->dtype, DType::kF64);
+  EXPECT_EQ(sec->ndim, 0);
+  write_state(s, path);
+  const State f = read_state(path);
+  EXPECT_EQ(f.params.top.own_mu, 1);
+  EXPECT_EQ(f.params.top.mu, Real(0));
+  EXPECT_EQ(f.params.material.mu, s.params.material.mu);
+  std::remove(path.c_str());
+  std::remove(path2.c_str());
 }
 
 TEST(FormatRoundTrip, MissingRequiredSectionIsAnError) {
@@ -701,6 +737,17 @@ TEST_F(Validate, TopWall) {
   t.params.top.mass = 0;
   expect_invalid(t, {"section 'walls/top/mass'", "stress"});
   t.params.top.mode = int32_t(TopWallMode::kVelocity);
+  EXPECT_NO_THROW(validate_state(t, "in.bin"));
+  t = s;
+  t.params.top.own_mu = 1;
+  t.params.top.mu = Real(-0.1);
+  expect_invalid(t, {"section 'walls/top/mu'", "-0.1", ">= 0", "frictionless"});
+  t.params.top.mu = std::numeric_limits<Real>::infinity();
+  expect_invalid(t, {"section 'walls/top/mu'", "finite"});
+  t.params.top.mu = 0;
+  EXPECT_NO_THROW(validate_state(t, "in.bin"));
+  t.params.top.own_mu = 0;
+  t.params.top.mu = Real(-0.1);  // not used, not written: the wall has the grains' friction
   EXPECT_NO_THROW(validate_state(t, "in.bin"));
 }
 

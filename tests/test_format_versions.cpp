@@ -18,6 +18,7 @@
 #include "test_support.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
+#include "tillsim/physics/walls.h"
 
 #ifndef TILLSIM_FIXTURE_DIR
 #error "TILLSIM_FIXTURE_DIR (tests/fixtures) must be defined by the build"
@@ -240,6 +241,10 @@ TEST(FormatVersion1, FixtureReadsAndRewritesAsVersion2) {
   EXPECT_EQ(s.params.fluid.enabled, 1);
   EXPECT_EQ(s.params.fluid.nz, 4);
   EXPECT_EQ(s.params.profile.n, 2);
+  // Written before walls/top/mu existed: its stress-controlled top wall has the grains' friction.
+  EXPECT_EQ(s.params.top.mode, int32_t(TopWallMode::kStress));
+  EXPECT_EQ(s.params.top.own_mu, 0);
+  EXPECT_EQ(make_walls(s.params).plane[kWallTop].mu, s.params.material.mu);
 
   const std::string v2 = temp_file("from_v1.bin");
   write_state(s, v2);

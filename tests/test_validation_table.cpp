@@ -118,6 +118,9 @@ std::vector<Rule> rules() {
       {"TopWallBelowBottom", "walls/top/z", "is not above the domain bottom",
        [](S s) { s.params.top.z = Real(-0.01); }},
       {"TopWallStressNaN", "walls/top/sigma0", "is not finite", [](S s) { s.params.top.sigma0 = kNaN; }},
+      {"TopWallFrictionNegative", "walls/top/mu", "must be finite and >= 0; 0: frictionless",
+       [](S s) { s.params.top.own_mu = 1, s.params.top.mu = Real(-0.5); }},
+      {"TopWallFrictionInf", "walls/top/mu", "not finite", [](S s) { s.params.top.own_mu = 1, s.params.top.mu = kInf; }},
       {"ProfileYNaN", "profile/y", "must be finite", [](S s) { s.params.profile.y[1] = kNaN; }},
       {"ProfileVxInf", "profile/vx", "must be finite", [](S s) { s.params.profile.vx[0] = kInf; }},
       {"ProfileNotSorted", "profile/y", "not strictly increasing", [](S s) { s.params.profile.y[1] = Real(0.01); }},
@@ -329,6 +332,7 @@ TEST(ValidationTableBase, BackendFlags) {
 // cell fields and per-grain fields, a profile and a contact history.
 State state_with_every_section() {
   State s = valid_state();
+  s.params.top.own_mu = 1, s.params.top.mu = Real(0.1);  // walls/top/mu
   enable_fluid(s);
   const FluidParams& f = s.params.fluid;
   const size_t nc = size_t(f.nx) * size_t(f.ny) * size_t(f.nz), n = s.grains.size();
@@ -406,7 +410,7 @@ TEST(ValidationTableBase, EveryFloatingSectionIsPoisoned) {
   std::set<std::string> names;
   for (const Poison& p : floating_sections()) names.insert(p.section);
   for (const char* s : {"time/t", "grains/x", "history/delta_t", "fluid/pressure", "fluid/velocity",
-                        "fluid/grain_force", "fluid/grain_load", "profile/y", "walls/top/velocity"})
+                        "fluid/grain_force", "fluid/grain_load", "profile/y", "walls/top/velocity", "walls/top/mu"})
     EXPECT_EQ(names.count(s), 1u) << s;
 }
 

@@ -252,10 +252,12 @@ TEST(VtkWalls, OneQuadPerActiveWallAtItsPlace) {
   vtkDataArray* nrm = array(pd->GetCellData(), "normal", 4, 3);
   vtkDataArray* vel = array(pd->GetCellData(), "velocity", 4, 3);
   vtkDataArray* stress = array(pd->GetCellData(), "normal_stress", 4, 1);
-  ASSERT_TRUE(idx && nrm && vel && stress);
+  vtkDataArray* friction = array(pd->GetCellData(), "friction", 4, 1);
+  ASSERT_TRUE(idx && nrm && vel && stress && friction);
   const int expect_idx[4] = {kWallBottom, kWallTop, kWallYMin, kWallYMax};
   for (vtkIdType c = 0; c < 4; ++c) {
     EXPECT_EQ(int(idx->GetTuple1(c)), expect_idx[c]);
+    EXPECT_EQ(friction->GetTuple1(c), double(s.params.material.mu)) << "wall " << expect_idx[c];
     double b[6];
     pd->GetCell(c)->GetBounds(b);
     EXPECT_EQ(pd->GetCell(c)->GetNumberOfPoints(), 4);
@@ -283,6 +285,15 @@ TEST(VtkWalls, OneQuadPerActiveWallAtItsPlace) {
     EXPECT_EQ(b[2], double(o.y));
     EXPECT_EQ(b[3], double(o.y + L.y));
   }
+  // A top wall with its own Coulomb coefficient shows it; the other walls keep the grains'.
+  s.params.top.own_mu = 1;
+  s.params.top.mu = Real(0.125);
+  write_walls_vtp(s, dir + "/mu.vtp", VtkOptions{});
+  auto rm = read_vtk<vtkXMLPolyDataReader>(dir + "/mu.vtp");
+  vtkDataArray* fm = array(rm->GetOutput()->GetCellData(), "friction", 4, 1);
+  ASSERT_TRUE(fm);
+  for (vtkIdType c = 0; c < 4; ++c)
+    EXPECT_EQ(fm->GetTuple1(c), expect_idx[c] == kWallTop ? 0.125 : double(s.params.material.mu));
   // No walls at all: an empty, still valid file.
   s.params.bottom_wall = 0;
   s.params.top.mode = int32_t(TopWallMode::kNone);

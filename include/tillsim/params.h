@@ -20,7 +20,7 @@ TILLSIM_HD inline bool is_wall_partner(uint32_t p) { return p >= kWallPartnerBas
 
 struct Material {
   Real E = Real(7e8);         // Young's modulus, Pa (two orders below quartz, as the paper)
-  Real mu = Real(0.5);        // Coulomb friction coefficient, grain-grain and grain-wall
+  Real mu = Real(0.5);        // Coulomb friction coefficient, grain-grain and grain-wall (TopWall::mu)
   Real rho_s = Real(2600.0);  // grain material density, kg/m^3
   Real gamma_n = Real(0.0);   // optional normal viscous damping, N s/m (off in the paper's model)
 };
@@ -49,6 +49,8 @@ struct TopWall {
   Real sigma_amp = 0;   // A of sigma0 + A sin(2 pi f t), Pa
   Real sigma_freq = 0;  // f, Hz
   Real velocity = 0;    // prescribed velocity in velocity mode, m/s
+  int32_t own_mu = 0;   // 1: the wall's Coulomb coefficient is `mu`; 0: the grains' Material::mu
+  Real mu = 0;          // the wall's grain-wall Coulomb coefficient when own_mu (0: frictionless)
 };
 
 // Piecewise-linear v_x(y) table for DRIVEN grains; constant beyond the end points.

@@ -119,10 +119,12 @@ def main(argv=None):
                     help="the fast band's velocity (m/s; default: chosen quasi-static, I = 5e-4 at the ramp)")
     ap.add_argument("--dry-consolidation", action="store_true",
                     help="consolidate without the pore-pressure grid (the fluid and its buoyancy start with the shear)")
+    ap.add_argument("--top-wall-mu", type=sm._friction, default=None, metavar="MU",
+                    help="the top wall's Coulomb coefficient in the shear stages (default 0: frictionless)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     c = sm.config(args.small, n=args.grains, t_shear=args.t_shear, v_sh=args.v_shear,
-                  fluid_consolidation=not args.dry_consolidation)
+                  fluid_consolidation=not args.dry_consolidation, top_wall_mu=args.top_wall_mu)
     if args.gradients:
         grads = [abs(float(v)) for v in args.gradients.split(",")]
     else:

@@ -16,7 +16,9 @@
    discontinuities in a y-periodic box, no side walls whose friction would load the fast part.  V_sh
    is chosen quasi-static, an inertia number I = gamma_dot d sqrt(rho_s / N) of 5e-4 at the ramp
    (tillsim.inertia; the seed's 1.114e-2 m/s gives I ~ 4e-3, with --v-shear 1.114e-2 and a
-   warning).  The bottom layer is FIXED, the wall keeps N, and the pore fluid (eta = 2.08e-7 Pa s)
+   warning).  The bottom layer is FIXED, the wall keeps N and is frictionless (--top-wall-mu: its
+   x-fixed plane would rub the driven grains at about mu N, adding that to the driven layer's
+   friction but not to the base's), and the pore fluid (eta = 2.08e-7 Pa s)
    runs on its grid, with --gradient G a background pressure gradient dp/dx = -G (Pa/m) driving
    water along the margin (as pressure_gradient.py imposes it), until t_shear or, with
    --until-critical, until the critical state: the shear runs in chunks of `critical_check` s, and
@@ -82,8 +84,10 @@ CONFIGS = {
 def config(small, **overrides):
     """The run's parameters: CONFIGS with the given overrides (None: the default).  v_sh (m/s) None:
     chosen by tillsim.stages.shear; gradient (Pa/m): |dp/dx| imposed in the shear stage;
-    fluid_consolidation: consolidate with the pore-pressure grid."""
-    c = dict(CONFIGS["small" if small else "full"], v_sh=None, gradient=0.0, fluid_consolidation=True)
+    fluid_consolidation: consolidate with the pore-pressure grid; top_wall_mu: the top wall's
+    Coulomb coefficient in the shear stage (0: frictionless)."""
+    c = dict(CONFIGS["small" if small else "full"], v_sh=None, gradient=0.0, fluid_consolidation=True,
+             top_wall_mu=0.0)
     c.update({k: v for k, v in overrides.items() if v is not None})
     c["d"] = 2 * c["r"]
     c["y_d"] = 0.25 * c["Ly"]  # the velocity discontinuities: y_d and L_y - y_d
@@ -140,7 +144,8 @@ def near_discontinuity(c, y):
 def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
     """The shear-stage input from the consolidated snapshot: DRIVEN top layer (1.5 d) with the v_x(y)
     step of c["v_sh"] (None: the quasi-static velocity stages.shear chooses), FIXED bottom layer
-    (1.2 d), pore fluid (the consolidation's grid and state when it had one), no damping, no stop."""
+    (1.2 d), pore fluid (the consolidation's grid and state when it had one), no damping, no stop,
+    the top wall's friction c["top_wall_mu"]."""
     w = 0.5 * c["d"]
     y2 = c["Ly"] - c["y_d"]
     profile = ([c["y_d"] - w, c["y_d"] + w, y2 - w, y2 + w], [0.0, 1.0, 1.0, 0.0])
@@ -149,7 +154,7 @@ def shear_input(c, consolidated, name, t_end, gradient=(0.0, 0.0), fluid=True):
         sim = stages.shear(consolidated, name, profile, t_end=t_end, file_dt=c["shear_file_dt"],
                            driven_depth=1.5 * c["d"], fixed_height=1.2 * c["d"], velocity=c["v_sh"],
                            free=lambda x: near_discontinuity(c, x[:, 1]), fluid=water(c, gradient) if fluid else None,
-                           trim_margin=3 * c["d"])
+                           trim_margin=3 * c["d"], top_wall_mu=c["top_wall_mu"])
     for w in caught:  # a too fast --v-shear: one line on stderr (the run goes on with it)
         if issubclass(w.category, inertia.InertiaWarning):
             print(f"warning: {w.message}", file=sys.stderr, flush=True)
@@ -261,6 +266,11 @@ def base_friction(c, s):
     band's own area (the base under the slow part carries the seepage drag of its own columns when a
     gradient is imposed, which is not the shear the fast band transmits)."""
     return float(an.friction(s, y_range=(c["y_d"], c["Ly"] - c["y_d"]), layer="fixed"))
+
+
+def top_wall_mu(s):
+    """The top wall's Coulomb coefficient in snapshot s: its own (walls/top/mu), else the grains'."""
+    return float(s["walls/top/mu"] if "walls/top/mu" in s else s["material/mu"])
 
 
 def record_shear_series(c, shear_name, path):
@@ -423,6 +433,13 @@ def _non_negative(text):
     return v
 
 
+def _friction(text):
+    v = float(text)
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text}: must be a Coulomb coefficient >= 0 (0: frictionless)")
+    return v
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--small", action="store_true", help="a few hundred grains, short times (CPU test)")
@@ -447,6 +464,9 @@ def main(argv=None):
     ap.add_argument("--v-shear", type=_positive_speed, default=None, metavar="V",
                     help="the fast band's velocity (m/s; default: chosen quasi-static, I = 5e-4 at the ramp; the "
                          "seed's 1.114e-2 gives I ~ 4e-3 and a warning)")
+    ap.add_argument("--top-wall-mu", type=_friction, default=None, metavar="MU",
+                    help="the top wall's Coulomb coefficient in the shear stage (default 0: frictionless; the "
+                         "grains' 0.5 makes the x-fixed wall rub the driven layer, adding ~0.5 to its friction)")
     ap.add_argument("--mean-fraction", type=float, default=0.5, help="last fraction of the shear stage averaged")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--shear-max-wall", type=float, default=None,
@@ -467,7 +487,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     c = config(args.small, n=args.grains, t_shear=args.t_shear, t_settle=args.t_settle,
                t_consolidate=args.t_consolidate, critical_window=args.critical_window, v_sh=args.v_shear,
-               gradient=args.gradient, fluid_consolidation=not (args.no_fluid or args.dry_consolidation))
+               gradient=args.gradient, fluid_consolidation=not (args.no_fluid or args.dry_consolidation),
+               top_wall_mu=args.top_wall_mu)
     if args.no_fluid and c["gradient"]:
         ap.error("--gradient needs the pore fluid: leave out --no-fluid")
     os.makedirs(args.workdir, exist_ok=True)
@@ -554,6 +575,7 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
                 consolidated_with_fluid=an.has_fluid(tf.read(consolidated)),
                 friction_driven_mean=float(np.nanmean([an.friction(x, width=c["fast_width"]) for x in crit_snaps])),
                 friction_base_mean=float(np.nanmean([base_friction(c, x) for x in crit_snaps])),
+                top_wall_mu=top_wall_mu(shear.last()),
                 bulk_porosity_consolidated=an.bulk_porosity(tf.read(consolidated)),
                 bulk_porosity_sheared=float(np.mean([an.bulk_porosity(x) for x in crit_snaps])))
     # critical state: the --until-critical test over the last critical_window s of the record
@@ -566,7 +588,8 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
         f.write("\n")
     out.append(table)
     print("shear_margin: wrote " + " ".join(out))
-    brief = {k: summ[k] for k in ("shear_zone_thickness_m", "porosity_contrast", "wall_time_shear_s")}
+    brief = {k: summ[k] for k in ("shear_zone_thickness_m", "porosity_contrast", "wall_time_shear_s",
+                                  "friction_driven_mean", "friction_base_mean", "top_wall_mu")}
     brief.update(shear_velocity_m_s=v_sh, inertia_number=summ["inertia"]["inertia_number"],
                  inertia_number_err=summ["inertia"]["inertia_number_err"])
     if "darcy_flux_margin" in summ:

@@ -257,6 +257,7 @@ REAL_PARAMS = [
     ("set_material", "gamma_n", 0.0),
     ("set_top_wall", "z", 0.29), ("set_top_wall", "mass", 1.0), ("set_top_wall", "sigma0", 1e3),
     ("set_top_wall", "sigma_amp", 10.0), ("set_top_wall", "sigma_freq", 1.0), ("set_top_wall", "velocity", 0.0),
+    ("set_top_wall", "mu", 0.0),
     ("set_time", "t_end", 1.0), ("set_time", "file_dt", 0.1), ("set_time", "dt", 1e-6), ("set_time", "dt_eps", 0.07),
     ("fix_grains_below", "z", 0.1), ("drive_grains_above", "z", 0.05),
     ("set_stop", "rate", 1e-3), ("set_stop", "hold_time", 0.1),
@@ -355,6 +356,8 @@ def test_flags_refuse_numbers_and_strings(setter, param):
     ("set_fluid", "phi_max", 1.0, ("1.0", "(0.0, 1.0)")),
     ("set_max_contacts", "n", 0, ("0", "1 .. 256")),
     ("set_top_wall", "sigma_freq", -1.0, ("-1.0", ">= 0")),
+    ("set_top_wall", "mu", -0.1, ("-0.1", ">= 0")),
+    ("set_top_wall_friction", "mu", float("inf"), ("inf", "finite")),
     ("set_profile", "y", [0.05, 0.05], ("y[1]", "0.05", "increasing")),
     ("set_profile", "y", [0.05, 0.5], ("y[1]", "0.5", "[0.0, 0.2]")),      # outside the domain along y
     ("set_profile", "y", [[0.05, 0.1]], ("1-D", "(1, 2)")),                # a 2-D y
@@ -363,6 +366,31 @@ def test_flags_refuse_numbers_and_strings(setter, param):
 ])
 def test_messages_name_the_parameter_the_value_and_the_range(setter, param, bad, pieces):
     _expect_refused(setter, param, bad, *pieces)
+
+
+def test_top_wall_friction_is_written_only_when_given_and_read_back(tmp_path):
+    """walls/top/mu: absent for a wall with the grains' friction (the files of before), written for
+    a wall with its own (0: frictionless), and kept by from_snapshot."""
+    sim = base("wmu")
+    sim.set_material(E=7e8, mu=0.4, rho_s=2600.0)
+    sim.set_top_wall("stress", sigma0=1e3)
+    assert "walls/top/mu" not in tf.read(sim.write(str(tmp_path / "grains.bin")))
+    sim.set_top_wall("stress", sigma0=1e3, mu=0.0)
+    s = tf.read(sim.write(str(tmp_path / "own.bin")))
+    assert s["walls/top/mu"].dtype == np.float64 and s["walls/top/mu"].shape == () and float(s["walls/top/mu"]) == 0.0
+    assert float(s["material/mu"]) == 0.4
+    again = Simulation.from_snapshot(str(tmp_path / "own.bin"), name="again")
+    assert again.top["mu"] == 0.0
+    again.set_time(t_end=1.0, file_dt=0.1)
+    assert float(tf.read(again.write(str(tmp_path / "again.bin")))["walls/top/mu"]) == 0.0
+    # set_top_wall_friction changes the friction only: the wall's mode, load and motion stay
+    again.top_state = (0.01, 5.0)
+    again.set_top_wall_friction(0.25)
+    s = tf.read(again.write(str(tmp_path / "quarter.bin")))
+    assert float(s["walls/top/mu"]) == 0.25 and float(s["walls/top/sigma0"]) == 1e3 and int(s["walls/top/mode"]) == 2
+    assert float(s["walls/top/vz"]) == 0.01 and float(s["walls/top/force"]) == 5.0
+    again.set_top_wall_friction(None)  # back to the grains'
+    assert "walls/top/mu" not in tf.read(again.write(str(tmp_path / "none.bin")))
 
 
 def test_profile_needs_the_domain():

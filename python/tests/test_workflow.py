@@ -172,6 +172,11 @@ def test_stages_from_a_snapshot(tmp_path):
     assert np.all(out["grains/velocity"][fl == FLAG_FIXED] == 0)
     assert list(out["fluid/grid"]) == [3, 3, 4] and int(out["stop/enabled"]) == 0
     assert float(out["material/gamma_n"]) == 0.0 and list(out["profile/vx"]) == [0.0, 1e-3]
+    assert "walls/top/mu" not in s and float(out["walls/top/mu"]) == 0.0  # the shear's wall: frictionless
+    for mu, want in ((0.5, 0.5), (None, None)):
+        o = st.shear(tmp_path / "cons.bin", "shear", profile=([0.02, 0.06], [0.0, 1.0]), velocity=1e-3, t_end=1.0,
+                     file_dt=0.1, driven_depth=0.02, fixed_height=0.02, top_wall_mu=mu).sections()
+        assert (float(o["walls/top/mu"]) if "walls/top/mu" in o else None) == want
     settled = Simulation("settle")
     settled.set_domain(length=(0.1, 0.1, 0.3))
     settled.add_random_grains(50, radius_mean=0.01, seed=1)

@@ -42,7 +42,8 @@ def simulation_from_snapshot(cls, path, name):
     mode = _i(s, "walls/top/mode", 0)
     sim.top = dict(mode=mode, z=_f(s, "walls/top/z", 0.0) if mode else None, mass=_f(s, "walls/top/mass", 1.0),
                    sigma0=_f(s, "walls/top/sigma0", 0.0), sigma_amp=_f(s, "walls/top/sigma_amp", 0.0),
-                   sigma_freq=_f(s, "walls/top/sigma_freq", 0.0), velocity=_f(s, "walls/top/velocity", 0.0))
+                   sigma_freq=_f(s, "walls/top/sigma_freq", 0.0), velocity=_f(s, "walls/top/velocity", 0.0),
+                   mu=_f(s, "walls/top/mu", 0.0) if "walls/top/mu" in s else None)
     sim.top_state = (_f(s, "walls/top/vz", 0.0), _f(s, "walls/top/force", 0.0))
     sim.file_dt = _f(s, "time/file_dt", 0.0)  # t_end stays unset: a new stage calls set_time
     dt = _f(s, "params/dt", 0.0)

@@ -75,7 +75,7 @@ class Simulation:
         self.E, self.mu, self.rho_s, self.gamma_n = 7e8, 0.5, 2600.0, 0.0
         self.gravity = (0.0, 0.0, -9.81)
         self.bottom_wall = True
-        self.top = dict(mode=0, z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0)
+        self.top = dict(mode=0, z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0, mu=None)
         self.t_end = None
         self.file_dt = None
         self.dt = None
@@ -377,9 +377,12 @@ class Simulation:
         self.bottom_wall = _bool("enabled", enabled)
         return self
 
-    def set_top_wall(self, mode="none", z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0):
+    def set_top_wall(self, mode="none", z=None, mass=1.0, sigma0=0.0, sigma_amp=0.0, sigma_freq=0.0, velocity=0.0,
+                     mu=None):
         """Top wall: 'none', 'fixed', 'stress' (sigma0 + sigma_amp sin(2 pi sigma_freq t), Pa, integrated
-        with its mass in kg) or 'velocity' (m/s).  z defaults to just above the highest grain when written."""
+        with its mass in kg) or 'velocity' (m/s).  z defaults to just above the highest grain when written.
+        mu: the wall's own Coulomb coefficient of the grain-wall contact (>= 0, 0: frictionless;
+        walls/top/mu); None: the grains' (set_material's mu, the section is not written)."""
         _checks.choice("mode", mode, tuple(TOP_WALL_MODES))
         zz = None if z is None else _finite("z", z)
         if zz is not None and self.origin is not None and not zz > self.origin[2]:
@@ -389,8 +392,15 @@ class Simulation:
             raise ValueError(f"mass must be > 0 for a stress-controlled wall, not {m}")
         self.top = dict(mode=TOP_WALL_MODES[mode], z=zz, mass=m, sigma0=_finite("sigma0", sigma0),
                         sigma_amp=_finite("sigma_amp", sigma_amp), sigma_freq=_non_negative("sigma_freq", sigma_freq),
-                        velocity=_finite("velocity", velocity))
+                        velocity=_finite("velocity", velocity),
+                        mu=None if mu is None else _non_negative("mu", mu))
         self.top_state = (0.0, 0.0)  # a new wall starts at rest
+        return self
+
+    def set_top_wall_friction(self, mu):
+        """The top wall's own Coulomb coefficient (>= 0, 0: frictionless), keeping the wall's mode,
+        place and motion; None: the grains' (set_material's mu)."""
+        self.top = dict(self.top, mu=None if mu is None else _non_negative("mu", mu))
         return self
 
     def set_time(self, t_end, file_dt, dt=None, dt_eps=0.07):
@@ -633,6 +643,7 @@ class Simulation:
             "walls/top/mass": f64(self.top["mass"]), "walls/top/force": f64(0.0),
             "walls/top/sigma0": f64(self.top["sigma0"]), "walls/top/sigma_amp": f64(self.top["sigma_amp"]),
             "walls/top/sigma_freq": f64(self.top["sigma_freq"]), "walls/top/velocity": f64(self.top["velocity"]),
+            **({} if self.top.get("mu") is None else {"walls/top/mu": f64(self.top["mu"])}),
             "profile/y": np.array(self.profile_y, dtype=f64), "profile/vx": np.array(self.profile_vx, dtype=f64),
             "stop/enabled": i32(1 if self.stop else 0),
             "stop/rate": f64(self.stop[0] if self.stop else 0.0),

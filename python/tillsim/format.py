@@ -82,6 +82,7 @@ SCHEMA = {
     "walls/top/sigma_amp": (_F64, (), False),
     "walls/top/sigma_freq": (_F64, (), False),
     "walls/top/velocity": (_F64, (), False),
+    "walls/top/mu": (_F64, (), False),
     "profile/y": (_F64, ("P",), False),
     "profile/vx": (_F64, ("P",), False),
     "stop/enabled": (_I32, (), False),

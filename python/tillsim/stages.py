@@ -81,11 +81,17 @@ def _set_fluid(sim, fluid, keep_grid):
 
 
 def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, velocity=None, free=None, fluid=None,
-          trim_margin=None):
+          trim_margin=None, top_wall_mu=0.0):
     """Shear from a consolidated snapshot: grains within driven_depth (m) below the top wall are
     DRIVEN with v_x(y) = velocity * u(y), profile = (y, u) (m, and a shape with max |u| = 1), those
     within fixed_height (m) of the bottom FIXED (FIXED wins where both apply; earlier flags are
-    cleared), no damping, no stop criterion; the wall is kept.
+    cleared), no damping, no stop criterion; the wall is kept, frictionless by default.
+
+    top_wall_mu: the top wall's Coulomb coefficient (walls/top/mu; None: the grains' mu).  0 by
+    default: the wall only loads the layer normally, the DRIVEN layer shears it.  The wall does not
+    move along x, so with friction it would rub the driven grains at about mu sigma_n: a force the
+    imposed motion pays (it adds that much to the driven layer's friction, not to the base's) and a
+    brake on the free grains of the top layer, neither of which belongs to the sheared till.
 
     velocity (m/s): None chooses the quasi-static one, inertia number I = gamma_dot d sqrt(rho_s / p)
     = inertia.INERTIA_TARGET (5e-4) with gamma_dot = velocity * max(steepest |du/dy|, 1 / free
@@ -129,6 +135,7 @@ def shear(snapshot, name, profile, t_end, file_dt, driven_depth, fixed_height, v
         _positive("velocity", velocity)
     sim.set_profile(y, velocity * u)
     sim.set_material(E=sim.E, mu=sim.mu, rho_s=sim.rho_s, gamma_n=0.0)
+    sim.set_top_wall_friction(top_wall_mu)
     sim.remove_stop()
     carried = sim.fluid is not None
     if trim_margin is not None and not carried:

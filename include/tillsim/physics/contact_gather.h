@@ -46,12 +46,15 @@ TILLSIM_HD inline bool wall_touching(const Plane& pl, Vec3 xi, Real ri, Real* de
   return !(*delta <= Real(0));
 }
 
-// Contact of grain i with plane pl (same law, k = E pi r_i, contact point on the plane).
+// Contact of grain i with plane pl (same law, k = E pi r_i, contact point on the plane, the
+// plane's Coulomb coefficient).
 TILLSIM_HD inline ContactOutcome evaluate_wall(const Plane& pl, Real delta, Real ri, Vec3 vi, Vec3 wi, Vec3 d_old,
                                                const SimParams& p) {
   const Vec3 n = pl.normal;
   const Vec3 vc = vi - pl.velocity - cross(ri * wi, n);
-  return contact_law(n, delta, contact_stiffness(p.material.E, ri, ri), ri - delta, vc, d_old, p.material, p.dt);
+  Material mat = p.material;
+  mat.mu = pl.mu;
+  return contact_law(n, delta, contact_stiffness(p.material.E, ri, ri), ri - delta, vc, d_old, mat, p.dt);
 }
 
 // Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz

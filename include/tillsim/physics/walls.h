@@ -9,6 +9,7 @@ struct Plane {
   Vec3 normal;    // unit normal pointing into the domain
   Vec3 velocity;  // m/s
   int32_t active;
+  Real mu;        // Coulomb coefficient of the grain-wall contact
 };
 
 struct WallSet {
@@ -16,16 +17,19 @@ struct WallSet {
 };
 
 // The walls of the current step: bottom plane, top wall, and side walls on non-periodic axes.
+// Every wall has the grains' Coulomb coefficient except a top wall with its own (TopWall::own_mu).
 TILLSIM_HD inline WallSet make_walls(const SimParams& p) {
   WallSet w;
   const Vec3 o = p.domain.origin, L = p.domain.length;
   const Vec3 zero{0, 0, 0};
-  w.plane[kWallBottom] = {o, {0, 0, 1}, zero, p.bottom_wall ? 1 : 0};
-  w.plane[kWallTop] = {{o.x, o.y, p.top.z}, {0, 0, -1}, {0, 0, p.top.vz}, p.top.mode != int32_t(TopWallMode::kNone)};
-  w.plane[kWallXMin] = {o, {1, 0, 0}, zero, !p.domain.periodic_x};
-  w.plane[kWallXMax] = {{o.x + L.x, o.y, o.z}, {-1, 0, 0}, zero, !p.domain.periodic_x};
-  w.plane[kWallYMin] = {o, {0, 1, 0}, zero, !p.domain.periodic_y};
-  w.plane[kWallYMax] = {{o.x, o.y + L.y, o.z}, {0, -1, 0}, zero, !p.domain.periodic_y};
+  const Real mu = p.material.mu, mu_top = p.top.own_mu ? p.top.mu : p.material.mu;
+  w.plane[kWallBottom] = {o, {0, 0, 1}, zero, p.bottom_wall ? 1 : 0, mu};
+  w.plane[kWallTop] = {{o.x, o.y, p.top.z}, {0, 0, -1}, {0, 0, p.top.vz}, p.top.mode != int32_t(TopWallMode::kNone),
+                       mu_top};
+  w.plane[kWallXMin] = {o, {1, 0, 0}, zero, !p.domain.periodic_x, mu};
+  w.plane[kWallXMax] = {{o.x + L.x, o.y, o.z}, {-1, 0, 0}, zero, !p.domain.periodic_x, mu};
+  w.plane[kWallYMin] = {o, {0, 1, 0}, zero, !p.domain.periodic_y, mu};
+  w.plane[kWallYMax] = {{o.x, o.y + L.y, o.z}, {0, -1, 0}, zero, !p.domain.periodic_y, mu};
   return w;
 }
 
