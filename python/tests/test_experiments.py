@@ -52,6 +52,10 @@ def test_shear_margin_small(small_run):
     assert inr["quasi_static"] is True and 0 < inr["inertia_number"] < 1e-3
     assert inr["confining_stress_Pa"] == c["N"] and inr["snapshots"] == summ["mean_over_snapshots"]
     assert "darcy_flux_margin" not in summ  # no gradient imposed
+    # the shear stage's top wall is frictionless, and the summary says so beside the two frictions
+    assert summ["top_wall_mu"] == 0.0 and np.isfinite(summ["friction_driven_mean"] + summ["friction_base_mean"])
+    import tillsim.format as tf
+    assert float(tf.read(shear_margin.snapshot_paths("shear_margin_small-shear")[-1])["walls/top/mu"]) == 0.0
     assert 0 < summ["shear_zone_thickness_m"] <= 0.2
     assert 0 <= summ["porosity_contrast"] < 0.5
     h = summ["critical_state_windows"]

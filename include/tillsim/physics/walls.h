@@ -9,7 +9,7 @@ struct Plane {
   Vec3 normal;    // unit normal pointing into the domain
   Vec3 velocity;  // m/s
   int32_t active;
-  Real mu;        // Coulomb coefficient of the grain-wall contact
+  Real mu;  // Coulomb coefficient of the grain-wall contact
 };
 
 struct WallSet {
@@ -24,8 +24,8 @@ TILLSIM_HD inline WallSet make_walls(const SimParams& p) {
   const Vec3 zero{0, 0, 0};
   const Real mu = p.material.mu, mu_top = p.top.own_mu ? p.top.mu : p.material.mu;
   w.plane[kWallBottom] = {o, {0, 0, 1}, zero, p.bottom_wall ? 1 : 0, mu};
-  w.plane[kWallTop] = {{o.x, o.y, p.top.z}, {0, 0, -1}, {0, 0, p.top.vz}, p.top.mode != int32_t(TopWallMode::kNone),
-                       mu_top};
+  w.plane[kWallTop] = {
+      {o.x, o.y, p.top.z}, {0, 0, -1}, {0, 0, p.top.vz}, p.top.mode != int32_t(TopWallMode::kNone), mu_top};
   w.plane[kWallXMin] = {o, {1, 0, 0}, zero, !p.domain.periodic_x, mu};
   w.plane[kWallXMax] = {{o.x + L.x, o.y, o.z}, {-1, 0, 0}, zero, !p.domain.periodic_x, mu};
   w.plane[kWallYMin] = {o, {0, 1, 0}, zero, !p.domain.periodic_y, mu};
