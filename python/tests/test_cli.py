@@ -118,3 +118,23 @@ def test_info_states_the_whole_stop_criterion_and_whole_sweep_counts(tmp_path):
     counts = re.findall(r"~(\S+) sweeps", derived)
     assert len(counts) == 2, derived
     assert all(re.fullmatch(r"\d+", c) for c in counts), derived  # an estimate in whole sweeps
+
+
+def test_info_states_the_top_walls_friction(tmp_path):
+    """The top wall line gives the wall's Coulomb coefficient: the grains' without walls/top/mu, else
+    its own (0: frictionless)."""
+    os.chdir(tmp_path)
+    sim = Simulation("wmu")
+    sim.set_domain(length=(0.1, 0.1, 0.1))
+    sim.add_random_grains(6, radius_mean=0.01, seed=4)
+    sim.set_material(E=7e8, mu=0.4, rho_s=2600.0)
+    sim.set_time(t_end=0.002, file_dt=0.001)
+    lines = {}
+    for mu in (None, 0.0, 0.25):
+        sim.set_top_wall("stress", sigma0=1e3, mu=mu)
+        p = _tillsim("info", sim.write())
+        assert p.returncode == 0, p.stderr
+        lines[mu] = next(line for line in p.stdout.splitlines() if line.startswith("top wall "))
+    assert "friction mu = 0.4 (the grains')" in lines[None], lines[None]
+    assert "friction mu = 0 (frictionless)" in lines[0.0], lines[0.0]
+    assert lines[0.25].endswith("friction mu = 0.25"), lines[0.25]
