@@ -141,12 +141,12 @@ def read_study(base, why):
 
 
 def check_same_study(study, args, grads, base, why):
-    """--resume and --stage plots take the recorded study: a --gradients, --t-shear, --grains or
-    --v-shear that differs from it is refused (SystemExit naming both) instead of mixing two studies."""
+    """--resume and --stage plots take the recorded study: a --gradients, --t-shear, --grains,
+    --v-shear or --top-wall-mu that differs from it is refused (SystemExit naming both) instead of mixing two studies."""
     given = dict(gradients=grads if args.gradients else None, t_shear=args.t_shear, grains=args.grains,
-                 v_shear=args.v_shear)
+                 v_shear=args.v_shear, top_wall_mu=args.top_wall_mu)
     for key, value in given.items():
-        if value is not None and value != study[key]:
+        if value is not None and value != study.get(key):
             opt = "--" + key.replace("_", "-")
             raise SystemExit(f"{PROG}: {why}: {opt} {value} differs from the study's {study[key]} "
                              f"({os.path.abspath(study_path(base))}): leave {opt} out to take the study's, or "
@@ -155,7 +155,8 @@ def check_same_study(study, args, grads, base, why):
 
 def study_config(study):
     """The shear-margin parameters of the recorded study (what its analysis measures against)."""
-    return sm.config(study["small"], n=study["grains"], t_shear=study["t_shear"], v_sh=study["v_shear"])
+    return sm.config(study["small"], n=study["grains"], t_shear=study["t_shear"], v_sh=study["v_shear"],
+                     top_wall_mu=study.get("top_wall_mu"))
 
 
 def member_inputs(names):
@@ -184,7 +185,8 @@ def new_study(c, args, base, grads):
     consolidated = sm.prepare(c, sm.executor(args), args.fresh, prog=PROG)
     inputs = [sm.shear_input(c, consolidated, name, c["t_shear"], gradient=(-G, 0.0)) for name, G in zip(names, grads)]
     write_study(base, dict(gradients=grads, members=names, t_shear=c["t_shear"], grains=c["n"], v_shear=args.v_shear,
-                           small=args.small, wall_time_shear_s=0.0, wall_time_shear_s_by_backend={}, ensemble_runs=0))
+                           top_wall_mu=args.top_wall_mu, small=args.small, wall_time_shear_s=0.0,
+                           wall_time_shear_s_by_backend={}, ensemble_runs=0))
     return inputs
 
 
@@ -295,12 +297,14 @@ def main(argv=None):
     ap.add_argument("--stage", default="all", choices=("all", "run", "plots"),
                     help="run: the simulations only (no matplotlib needed, e.g. on a GPU machine); plots: the table "
                          "and figures from the snapshots already in WORKDIR/output, running nothing")
+    ap.add_argument("--top-wall-mu", type=sm._friction, default=None, metavar="MU",
+                    help="the top wall's Coulomb coefficient in the shear stages (default 0: frictionless)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     if args.resume and args.fresh:
         ap.error("--resume and --fresh exclude each other: continue the study, or start it again")
     c = sm.config(args.small, n=args.grains, t_shear=args.t_shear, v_sh=args.v_shear,
-                  fluid_consolidation=not args.dry_consolidation)
+                  fluid_consolidation=not args.dry_consolidation, top_wall_mu=args.top_wall_mu)
     if args.gradients:
         try:
             grads = [abs(float(v)) for v in args.gradients.split(",")]
