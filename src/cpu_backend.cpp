@@ -10,6 +10,7 @@
 #include "tillsim/limits.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
+#include "tillsim/physics/verlet_pairs.h"
 #include "tillsim/physics/walls.h"
 
 #if defined(_OPENMP)
@@ -58,6 +59,7 @@ void CpuBackend::upload(const State& s) {
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   list_valid_ = false;
+  history_in_list_ = false;
   list_builds_ = 0;
   if (verlet_) {
     // The skin is skin_ x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
@@ -239,6 +241,7 @@ void CpuBackend::fluid_forces() {
 
 void CpuBackend::download(State& s) {
   const OmpThreadScope scope(threads_);
+  store_history();
   g_.store(s);
   s.params.top = params_.top;
   s.time.t = t_;
@@ -335,6 +338,8 @@ void CpuBackend::prepare_contacts(bool force) {
     return;
   }
   if (!force && list_valid_ && !list_too_old()) return;
+  store_history();  // the sort moves the columns; the build reads them
+  history_in_list_ = false;
   sort_and_bin();
   build_list();
 }
@@ -379,8 +384,70 @@ void CpuBackend::build_list() {
   list_x0_.assign(v.x, v.x + n);
   list_y0_.assign(v.y, v.y + n);
   list_z0_.assign(v.z, v.z + n);
+  build_pairs();
   list_valid_ = true;
   ++list_builds_;
+}
+
+// The pairs of the list (verlet_pairs.h): slot s owns its candidates of higher id, a suffix of its
+// list (ascending id); each entry's mirror is the same pair's entry in the partner's list. Then the
+// entries' history rows from the columns (the list holds them until the next build).
+void CpuBackend::build_pairs() {
+  const GrainView v = g_.view();
+  const uint32_t n = v.n;
+  const size_t entries = list_partner_.size();
+  const uint32_t* start = list_start_.data();
+  const uint32_t* partner = list_partner_.data();
+  own_begin_.resize(n);
+  uint32_t* own = own_begin_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    uint32_t k = start[s];
+    while (k < start[s + 1] && v.id[partner[k]] < v.id[s]) ++k;
+    own[s] = k;
+  }
+  mirror_.resize(entries);
+  uint32_t* mirror = mirror_.data();
+  int missing = 0;
+#pragma omp parallel for schedule(static) reduction(|| : missing)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    for (uint32_t k = start[s]; k < start[s + 1]; ++k) {
+      const uint32_t t = partner[k];
+      uint32_t q = start[t];
+      while (q < start[t + 1] && partner[q] != uint32_t(s)) ++q;
+      missing = missing || q == start[t + 1];
+      mirror[k] = q;
+    }
+  }
+  if (missing)  // verlet_candidate is symmetric: a one-sided candidate is a bug, not bad input
+    throw RunError("the Verlet list holds a pair on one side only: use --neighbour-list cells");
+  entry_state_.assign(entries, 0);
+  entry_d_.resize(entries), entry_f_.resize(entries), entry_tq_.resize(entries);
+  wall_state_.assign(size_t(kMaxWalls) * n, 0);
+  wall_d_.resize(size_t(kMaxWalls) * n);
+  if (per_grain_reference_) return;  // the columns stay the history
+  const VerletListView l = list_view();
+  const VerletPairsView pv = pairs_view();
+  const uint32_t maxc = uint32_t(params_.max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) verlet_load_history(uint32_t(s), v, l, pv, maxc);
+  history_in_list_ = true;
+}
+
+VerletPairsView CpuBackend::pairs_view() {
+  return {own_begin_.data(), mirror_.data(),  entry_state_.data(), entry_d_.data(),
+          entry_f_.data(),   entry_tq_.data(), wall_state_.data(),  wall_d_.data()};
+}
+
+// The history columns from the list's entries (before a sort moves them, and for a download).
+void CpuBackend::store_history() {
+  if (!history_in_list_) return;
+  const GrainView v = g_.view();
+  const VerletListView l = list_view();
+  const VerletPairsView pv = pairs_view();
+  const uint32_t maxc = uint32_t(params_.max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_store_history(uint32_t(s), v, l, pv, maxc);
 }
 
 void CpuBackend::compute_contacts(Real dt) {
@@ -390,12 +457,26 @@ void CpuBackend::compute_contacts(Real dt) {
   const GrainView v = g_.view();
   const CellGrid grid = grid_;
   uint32_t max_seen = 0;
-  if (verlet_) {
+  if (verlet_ && per_grain_reference_) {
     const VerletListView l = list_view();
 #pragma omp parallel for schedule(static) reduction(max : max_seen)
     for (int64_t s = 0; s < int64_t(v.n); ++s) {
       gather_contacts_listed(uint32_t(s), v, l, grid, p, walls);
       max_seen = std::max(max_seen, v.n_contacts[s]);
+    }
+  } else if (verlet_) {
+    const VerletListView l = list_view();
+    const VerletPairsView pv = pairs_view();
+#pragma omp parallel
+    {
+#pragma omp for schedule(static)
+      for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_pair_pass(uint32_t(s), v, l, pv, grid, p);
+      // (the implied barrier: every record is written before any grain reads one)
+#pragma omp for schedule(static) reduction(max : max_seen)
+      for (int64_t s = 0; s < int64_t(v.n); ++s) {
+        verlet_gather_pass(uint32_t(s), v, l, pv, p, walls);
+        max_seen = std::max(max_seen, v.n_contacts[s]);
+      }
     }
   } else {
 #pragma omp parallel for schedule(static) reduction(max : max_seen)

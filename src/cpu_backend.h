@@ -5,7 +5,7 @@
 #include "tillsim/backend_options.h"
 #include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
-#include "tillsim/physics/verlet_list.h"
+#include "tillsim/physics/verlet_pairs.h"
 
 namespace tillsim {
 
@@ -61,6 +61,10 @@ class CpuBackend final : public Backend {
 
   // Verlet list builds since upload() (0 with the cell walk).
   int64_t neighbour_list_builds() const { return list_builds_; }
+  // The Verlet list's contacts one grain at a time (gather_contacts_listed, every pair evaluated
+  // by both grains) instead of the two pair passes (verlet_pairs.h): the reference of their bits,
+  // for tests.
+  void use_per_grain_gather(bool on) { per_grain_reference_ = on; }
 
  private:
   uint64_t memory_limit_bytes_ = 0;
@@ -85,6 +89,17 @@ class CpuBackend final : public Backend {
   int64_t list_builds_ = 0;
   std::vector<uint32_t> list_start_, list_partner_;
   std::vector<Real> list_x0_, list_y0_, list_z0_;
+  // The list's pairs and per-entry history (verlet_pairs.h, VerletPairsView), made with the list;
+  // while history_in_list_ the entries hold the history and the columns are written from them
+  // only before a sort and at a download (store_history).
+  void build_pairs();
+  VerletPairsView pairs_view();
+  void store_history();
+  bool per_grain_reference_ = false;
+  bool history_in_list_ = false;
+  std::vector<uint32_t> own_begin_, mirror_;
+  std::vector<uint8_t> entry_state_, wall_state_;
+  std::vector<Vec3> entry_d_, entry_f_, entry_tq_, wall_d_;
   std::vector<Real> wall_fz_by_id_;
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).
