@@ -1,5 +1,7 @@
 #include "cpu_backend.h"
 
+#include "cpu_pair_batch.h"
+
 #include <algorithm>
 #include <cstdint>
 #include <sstream>
@@ -450,6 +452,11 @@ void CpuBackend::store_history() {
   for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_store_history(uint32_t(s), v, l, pv, maxc);
 }
 
+// Pass 1 of the pair gather takes slots in chunks, and the pairs of a chunk in batches of lanes
+// whose roots and quotients the CPU overlaps (any sizes give the same bits).
+constexpr int64_t kPairChunk = 64;
+constexpr int kPairLanes = 8;
+
 void CpuBackend::compute_contacts(Real dt) {
   SimParams p = params_;
   p.dt = dt;
@@ -470,7 +477,9 @@ void CpuBackend::compute_contacts(Real dt) {
 #pragma omp parallel
     {
 #pragma omp for schedule(static)
-      for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_pair_pass(uint32_t(s), v, l, pv, grid, p);
+      for (int64_t c = 0; c < int64_t(v.n); c += kPairChunk)
+        verlet_pair_pass<kPairLanes>(uint32_t(c), uint32_t(std::min<int64_t>(c + kPairChunk, v.n)), v, l, pv, grid, p,
+                                      CpuPairBatch{});
       // (the implied barrier: every record is written before any grain reads one)
 #pragma omp for schedule(static) reduction(max : max_seen)
       for (int64_t s = 0; s < int64_t(v.n); ++s) {

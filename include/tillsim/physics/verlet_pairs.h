@@ -24,11 +24,6 @@
 
 namespace tillsim {
 
-// One side's outcome of a pair (ContactOutcome of gather_contacts_listed for that grain).
-struct PairSide {
-  Vec3 force, torque, delta_t;
-};
-
 // The list's pairs and the per-entry state that replaces the history columns between builds.
 // Entry k of the list (slot s, partner[k] = t) holds s's side of the pair: its history row d[k]
 // (zero when the pair did not touch at the last gather), its force f[k] and torque tq[k] of this
@@ -92,100 +87,78 @@ TILLSIM_HD inline void verlet_store_history(uint32_t s, const GrainView& g, cons
   if (m < maxc) rows.set_partner(m, kNoPartner);
 }
 
-// The per-side part of contact_law after the shared roots: the same operations in the same order.
-struct PairShared {
-  Real dist, inv_dist, delta, k, len_old;
-};
-struct PairSideIn {
-  Vec3 d;       // separation from the partner to this grain (minimum image), m
-  Vec3 vc;      // velocity of this grain's surface relative to the partner's at the contact, m/s
-  Vec3 d_old;   // this side's history row (the step before's tangential displacement), m
-  Real r;       // this grain's radius, m
+// A batch of touching pairs for pass 1: lane l is the pair of list entry k[l] (slot s[l], partner
+// t[l] = list.partner[k[l]]) with separations da (from t to s) and db (from s to t), m. A CPU
+// evaluates a batch's lanes together (cpu_pair_batch: vector registers, overlapping chains of
+// roots); each lane's result is the same whatever the batch.
+template <int B>
+struct PairBatch {
+  int n = 0;
+  uint32_t k[B], s[B], t[B];
+  Vec3 da[B], db[B];
 };
 
-// Both sides of a touching pair: contact_law(n, delta, k, lever, vc, d_old) for i and for j.
-TILLSIM_HD inline void contact_law_both(const PairShared& sh, const PairSideIn& a, const PairSideIn& b,
-                                        const Material& mat, Real dt, PairSide* oa, PairSide* ob) {
-  const PairSideIn* in[2] = {&a, &b};
-  PairSide* out[2] = {oa, ob};
-  Vec3 n[2], t[2], vt[2], d[2], ft[2];
-  Real fn[2];
-  for (int q = 0; q < 2; ++q) {
-    n[q] = sh.inv_dist * in[q]->d;
-    const Real vn = dot(in[q]->vc, n[q]);
-    fn[q] = sh.k * sh.delta - mat.gamma_n * vn;
-    if (fn[q] < Real(0)) fn[q] = Real(0);
-    vt[q] = in[q]->vc - vn * n[q];
-    t[q] = in[q]->d_old - dot(in[q]->d_old, n[q]) * n[q];  // rotate_history
-  }
-  const Real len_new = norm(t[0]);  // the same bits as norm(t[1])
-  const bool rotate = len_new > Real(0);
-  const Real ratio = rotate ? sh.len_old / len_new : Real(0);
-  for (int q = 0; q < 2; ++q) {
-    const Vec3 rot = rotate ? ratio * t[q] : Vec3{0, 0, 0};
-    d[q] = rot + dt * vt[q];
-    ft[q] = -sh.k * d[q];
-  }
-  const Real ft_len = norm(ft[0]);
-  const Real ft_max[2] = {mat.mu * fn[0], mat.mu * fn[1]};
-  const bool slip[2] = {ft_len > ft_max[0], ft_len > ft_max[1]};
-  const Real d_len = slip[0] || slip[1] ? norm(d[0]) : Real(0);  // before the slip rescales d
-  for (int q = 0; q < 2; ++q) {
-    if (slip[q]) {  // the force on the Coulomb cap (contact_law)
-      const Real fmax = ft_max[q];
-      ft[q] = (-fmax / d_len) * d[q];
-      d[q] = (fmax / (sh.k * d_len)) * d[q];
-    }
-    const Real lever = in[q]->r - Real(0.5) * sh.delta;
-    out[q]->force = fn[q] * n[q] + ft[q];
-    out[q]->torque = cross(-lever * n[q], ft[q]);
-    out[q]->delta_t = d[q];
-  }
+// Both sides of lane l: evaluate_pair from each grain, as gather_contacts_listed evaluates it (so
+// the same bits), written to the sides' entries.
+template <int B>
+TILLSIM_HD inline void verlet_pair_lane(const PairBatch<B>& q, int l, const GrainView& g, const VerletPairsView& pv,
+                                        const SimParams& p) {
+  const uint32_t s = q.s[l], t = q.t[l], ka = q.k[l], kb = pv.mirror[ka];
+  const Real ri = g.r[s], rj = g.r[t];
+  const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]}, wi{g.wx[s], g.wy[s], g.wz[s]};
+  const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]}, wj{g.wx[t], g.wy[t], g.wz[t]};
+  const Vec3 da = q.da[l], db = q.db[l];
+  const ContactOutcome a = evaluate_pair(da, dot(da, da), ri, rj, vi, wi, vj, wj, pv.d[ka], p);
+  const ContactOutcome b = evaluate_pair(db, dot(db, db), rj, ri, vj, wj, vi, wi, pv.d[kb], p);
+  pv.f[ka] = a.force, pv.tq[ka] = a.torque, pv.d[ka] = a.delta_t;
+  pv.f[kb] = b.force, pv.tq[kb] = b.torque, pv.d[kb] = b.delta_t;
 }
 
-// Pass 1 for the pairs owned by slot s (its candidates of higher id): both sides' force, torque
-// and new history row into their entries, the touching bits shifted.
-TILLSIM_HD inline void verlet_pair_pass(uint32_t s, const GrainView& g, const VerletListView& list,
-                                        const VerletPairsView& pv, const CellGrid& grid, const SimParams& p) {
-  const Vec3 xi{g.x[s], g.y[s], g.z[s]};
-  const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
-  const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
-  const Real ri = g.r[s];
-  const uint32_t end = list.start[s + 1];
-  for (uint32_t k = pv.own_begin[s]; k < end; ++k) {
-    const uint32_t t = list.partner[k];
-    const uint32_t m = pv.mirror[k];
-    PairSideIn a, b;
-    Real dist2;
-    const Real rj = g.r[t];
-    const Vec3 xj{g.x[t], g.y[t], g.z[t]};
-    const bool touch = pair_touching(xi, ri, xj, rj, grid, &a.d, &dist2);
-    const uint8_t st = uint8_t((touch ? 1 : 0) | ((pv.state[k] & 1) << 1));
-    pv.state[k] = pv.state[m] = st;
-    if (!touch) {  // the rows end: a later contact starts from zero
-      pv.d[k] = pv.d[m] = Vec3{0, 0, 0};
-      continue;
-    }
-    Real dist2_j;
-    pair_touching(xj, rj, xi, ri, grid, &b.d, &dist2_j);  // the same dist2 bits
-    const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
-    const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
-    PairShared sh;
-    sh.dist = sqrt(dist2);
-    sh.inv_dist = Real(1) / sh.dist;
-    sh.delta = (ri + rj) - sh.dist;
-    sh.k = contact_stiffness(p.material.E, ri, rj);
-    a.r = ri, b.r = rj;
-    a.vc = vi - vj - cross(ri * wi + rj * wj, sh.inv_dist * a.d);
-    b.vc = vj - vi - cross(rj * wj + ri * wi, sh.inv_dist * b.d);
-    a.d_old = pv.d[k];
-    b.d_old = pv.d[m];
-    sh.len_old = norm(a.d_old);
-    PairSide oa, ob;
-    contact_law_both(sh, a, b, p.material, p.dt, &oa, &ob);
-    pv.f[k] = oa.force, pv.tq[k] = oa.torque, pv.d[k] = oa.delta_t;
-    pv.f[m] = ob.force, pv.tq[m] = ob.torque, pv.d[m] = ob.delta_t;
+// The batch's lanes one after another (a GPU thread's way; the CPU backend has its own).
+struct VerletPairLanes {
+  template <int B>
+  TILLSIM_HD void operator()(const PairBatch<B>& q, const GrainView& g, const VerletPairsView& pv,
+                             const SimParams& p) const {
+    for (int l = 0; l < q.n; ++l) verlet_pair_lane(q, l, g, pv, p);
   }
+};
+
+// Pass 1 for the slots s0 .. s1: the touching test and the touching bits of every pair they own
+// (their candidates of higher id), the rows of pairs that no longer touch set to zero (a later
+// contact starts from zero), and the contact law of the touching ones in batches of B.
+template <int B, class Eval>
+TILLSIM_HD inline void verlet_pair_pass(uint32_t s0, uint32_t s1, const GrainView& g, const VerletListView& list,
+                                        const VerletPairsView& pv, const CellGrid& grid, const SimParams& p,
+                                        const Eval& eval) {
+  PairBatch<B> q;
+  for (uint32_t s = s0; s < s1; ++s) {
+    const Vec3 xi{g.x[s], g.y[s], g.z[s]};
+    const Real ri = g.r[s];
+    const uint32_t end = list.start[s + 1];
+    for (uint32_t k = pv.own_begin[s]; k < end; ++k) {
+      const uint32_t t = list.partner[k];
+      const uint32_t m = pv.mirror[k];
+      const Real rj = g.r[t];
+      const Vec3 xj{g.x[t], g.y[t], g.z[t]};
+      Vec3 da, db;
+      Real dist2;
+      const bool touch = pair_touching(xi, ri, xj, rj, grid, &da, &dist2);
+      const uint8_t st = uint8_t((touch ? 1 : 0) | ((pv.state[k] & 1) << 1));
+      pv.state[k] = pv.state[m] = st;
+      if (!touch) {
+        pv.d[k] = pv.d[m] = Vec3{0, 0, 0};
+        continue;
+      }
+      pair_touching(xj, rj, xi, ri, grid, &db, &dist2);  // touching too: the same |d|^2 bits
+      const int l = q.n++;
+      q.k[l] = k, q.s[l] = s, q.t[l] = t, q.da[l] = da, q.db[l] = db;
+      if (q.n == B) {
+        eval(q, g, pv, p);
+        q.n = 0;
+      }
+    }
+  }
+  if (q.n > 0) eval(q, g, pv, p);
 }
 
 // Pass 2 for slot s: the sums over its touching candidates' entries (ascending partner id), then
@@ -219,8 +192,7 @@ TILLSIM_HD inline void verlet_gather_pass(uint32_t s, const GrainView& g, const 
     n_old += old;
     Real delta;
     if (!wall_touching(pl, xi, ri, &delta)) {
-      pv.wall_state[e] = 0;
-      pv.wall_d[e] = Vec3{0, 0, 0};
+      if (old) pv.wall_state[e] = 0, pv.wall_d[e] = Vec3{0, 0, 0};  // the row ends
       continue;
     }
     const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, pv.wall_d[e], p);
