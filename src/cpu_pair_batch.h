@@ -4,7 +4,12 @@
 // one of those functions, in their order, on that side's own inputs (IEEE arithmetic is the same
 // in a vector half: the same bits; the selects replace the branches on the same conditions). The
 // batch's pairs go through each stage together, so that the chains of roots and quotients of
-// several pairs overlap. Without SSE2 (or in double precision's absence) the batch runs lane by
+// several pairs overlap, and the roots and quotients of |d|, |d_t old|, |t| and |f_t| are taken
+// for two pairs in one instruction: the two sides' vectors are negatives of each other in value
+// (every operation on them is sign-symmetric, and a pair's two history rows stay negatives, as
+// contact_gather.h says), so their sums of squares are the same bits in both halves (a signed
+// zero squares to +0 either way). The test PairPassesGiveThePerGrainGathersBits holds this path
+// to the per-grain gather's bits. Without SSE2, or in single precision, the batch runs lane by
 // lane (VerletPairLanes).
 #pragma once
 #include "tillsim/physics/verlet_pairs.h"

@@ -1,24 +1,22 @@
-// The Verlet list's gather in two passes, each pair's contact law evaluated once for both grains.
+// The Verlet list's gather in two passes, each pair's contact law evaluated once for both grains,
+// and the list's entries holding the contact history between builds.
 //
-// Pass 1 (verlet_pair_pass): for every pair of candidates i, j (i the one of lower id, the
-// pair's owner), the contact law from both sides at once: each side's outcome (force, torque,
-// new tangential displacement) into its own record. Pass 2 (verlet_gather_pass): every grain
-// sums the records of its touching candidates in the list's order (ascending partner id), then
-// its walls, and rewrites its history column, exactly as gather_contacts_listed does.
-// Pass 2 starts after pass 1 has finished (pass 1 reads the step before's history columns, pass
-// 2 rewrites them). Each record is written by one owner and read by one grain: no atomics, no
-// order that depends on scheduling; on a GPU, one thread per owner grain (or pair) and then one
-// per grain, two kernels.
+// Pass 1 (verlet_pair_pass): for every pair of candidates i, j (i the one of lower id, the pair's
+// owner, so the split is a function of the state, not of the slots), the touching test once and,
+// for a touching pair, evaluate_pair from each side: each side's force, torque and new tangential
+// displacement into that side's list entry (the owner's entry and its mirror in j's list). Pass 2
+// (verlet_gather_pass): every grain sums its touching entries in list order (ascending partner
+// id), then its walls: the sums of gather_contacts_listed, term for term, so the same bits.
+// Pass 2 starts after pass 1 has finished. Every entry is written by its pair's owner alone and
+// read by its grain alone: no atomics and no order that depends on scheduling. On a GPU: one
+// kernel with a thread per owner grain (or per pair), then one with a thread per grain.
 //
-// Why the bits are those of gather_contacts_listed: each side's record is computed by the
-// operations gather_contacts_listed performs for that side, from that side's own inputs
-// (separation x_i - x_j or x_j - x_i, relative velocity, the step before's displacement from its
-// own column). Only the square roots and quotients whose inputs are sums of squares are shared:
-// the two sides' vectors are exact negatives of each other in value (every operation on them is
-// sign-symmetric, and the two history rows of a pair stay negatives), so their squares, and the
-// sums and roots of those, are the same bits on both sides (a signed zero squares to +0 either
-// way). Those are |d| (and 1/|d|, the overlap), |d_t old|, |rotated d_t| (and their ratio), |f_t|
-// and, on slip, |d_t|: four or five roots and two divisions per pair instead of twice that.
+// The history: between builds each entry holds its side's row (zero when the pair did not touch
+// at the last gather), with two touching bits for HistoryColumn's capacity count, and each grain's
+// walls their rows. After a build the entries are read from the history columns
+// (verlet_load_history); before a sort or a download the columns are written from them
+// (verlet_store_history) in the order HistoryColumn leaves them. So the columns' scans leave the
+// step.
 #pragma once
 #include "tillsim/physics/verlet_list.h"
 
