@@ -340,6 +340,10 @@ void CpuBackend::prepare_contacts(bool force) {
     return;
   }
   if (!force && list_valid_ && !list_too_old()) return;
+  rebuild_list();
+}
+
+void CpuBackend::rebuild_list() {
   store_history();  // the sort moves the columns; the build reads them
   history_in_list_ = false;
   sort_and_bin();
@@ -457,7 +461,8 @@ void CpuBackend::store_history() {
 constexpr int64_t kPairChunk = 64;
 constexpr int kPairLanes = 8;
 
-void CpuBackend::compute_contacts(Real dt) {
+void CpuBackend::compute_contacts(Real dt, bool then_kick) {
+  const SimParams step_params = params_;  // finish_kick's (the step's dt)
   SimParams p = params_;
   p.dt = dt;
   const WallSet walls = make_walls(p);
@@ -485,6 +490,7 @@ void CpuBackend::compute_contacts(Real dt) {
       for (int64_t s = 0; s < int64_t(v.n); ++s) {
         verlet_gather_pass(uint32_t(s), v, l, pv, p, walls);
         max_seen = std::max(max_seen, v.n_contacts[s]);
+        if (then_kick) finish_kick(uint32_t(s), v, step_params);
       }
     }
   } else {
@@ -522,14 +528,42 @@ void CpuBackend::integrate_second_half() {
   for (int64_t s = 0; s < int64_t(v.n); ++s) finish_kick(uint32_t(s), v, p);
 }
 
+// The Verlet list's first half: kick and drift of every grain and, in the same loop, whether it has
+// moved more than half the skin (one parallel region instead of two; the same operations).
+bool CpuBackend::integrate_first_half_and_test() {
+  const Real area = params_.domain.length.x * params_.domain.length.y;
+  top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
+  top_wall_drift(params_.top, params_.dt);
+  const GrainView v = g_.view();
+  const SimParams p = params_;
+  const VerletListView l = list_view();
+  const CellGrid grid = grid_;
+  const Real h2 = half_skin_ * half_skin_;
+  int too_far = 0;
+#pragma omp parallel for schedule(static) reduction(|| : too_far)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    kick_drift(uint32_t(s), v, p);
+    too_far = too_far || verlet_moved_too_far(uint32_t(s), v, l, grid, h2);
+  }
+  return too_far != 0;
+}
+
 void CpuBackend::advance(int64_t steps) {
   const OmpThreadScope scope(threads_);
+  // With the Verlet list and no fluid forces to add, each grain's second half kick follows its
+  // force sum in the gather's loop (it needs nothing else); the top wall's follows the wall force.
+  const bool kick_in_gather = verlet_ && !fluid_on_ && !per_grain_reference_;
   for (int64_t k = 0; k < steps; ++k) {
-    integrate_first_half();
     // The fluid's grain -> grid step after this step's contacts reads the cell bins: fresh ones.
     const bool porosity_step = fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
-    prepare_contacts(porosity_step);
-    compute_contacts(params_.dt);
+    if (verlet_ && list_valid_) {
+      const bool too_far = integrate_first_half_and_test();
+      if (porosity_step || too_far) rebuild_list();
+    } else {
+      integrate_first_half();
+      prepare_contacts(porosity_step);
+    }
+    compute_contacts(params_.dt, kick_in_gather);
     ++step_;
     t_ += params_.dt;
     if (fluid_on_) {
@@ -539,7 +573,10 @@ void CpuBackend::advance(int64_t steps) {
       }
       fluid_forces();
     }
-    integrate_second_half();
+    if (kick_in_gather)
+      top_wall_half_kick(params_.top, t_, params_.domain.length.x * params_.domain.length.y, Real(0.5) * params_.dt);
+    else
+      integrate_second_half();
   }
 }
 

@@ -52,7 +52,9 @@ class CpuBackend final : public Backend {
   // Verlet list sorts, bins and rebuilds only when a grain has moved more than half the skin
   // since the last build, when it has no list, or when `force` (physics/verlet_list.h).
   void prepare_contacts(bool force);
-  void compute_contacts(Real dt);
+  // then_kick: each grain's second half kick (finish_kick) right after its force sum, in the
+  // same loop (the Verlet list's pair passes only; the caller kicks the top wall).
+  void compute_contacts(Real dt, bool then_kick = false);
   void integrate_second_half();
   // Fluid stage (params.fluid.enabled), in this order every n_dem steps; fluid_forces every step.
   void fluid_grain_to_grid(bool first);  // porosity, dphi/dt, vbar, k per cell (gather over grains)
@@ -82,6 +84,8 @@ class CpuBackend final : public Backend {
   VerletListView list_view();
   bool list_too_old();
   void build_list();
+  void rebuild_list();                    // sort, bin and build, the history kept
+  bool integrate_first_half_and_test();  // true when some grain has moved more than skin/2
   bool verlet_ = false;
   double skin_ = 0.1;   // fraction of the largest diameter
   Real half_skin_ = 0;  // m
