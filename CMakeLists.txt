@@ -38,6 +38,20 @@ message(STATUS "tillsim: CUDA backend ${TILLSIM_HAVE_CUDA}, precision ${TILLSIM_
 
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(ZLIB REQUIRED)
+# MPI (optional): one simulation decomposed over several processes (docs/parallel.md). Debian's
+# libopenmpi-dev; AUTO builds it when found.
+set(TILLSIM_MPI "AUTO" CACHE STRING "Build the MPI domain decomposition: AUTO (when MPI is found), ON or OFF")
+set_property(CACHE TILLSIM_MPI PROPERTY STRINGS AUTO ON OFF)
+set(TILLSIM_HAVE_MPI OFF)
+if(NOT TILLSIM_MPI STREQUAL "OFF")
+  find_package(MPI COMPONENTS CXX QUIET)
+  if(MPI_CXX_FOUND)
+    set(TILLSIM_HAVE_MPI ON)
+  elseif(TILLSIM_MPI STREQUAL "ON")
+    message(FATAL_ERROR "TILLSIM_MPI=ON but no MPI was found: apt-get install libopenmpi-dev openmpi-bin")
+  endif()
+endif()
+message(STATUS "tillsim: MPI decomposition ${TILLSIM_HAVE_MPI}")
 # VTK output (optional): Debian's libvtk9-dev. Without it the program builds and `tillsim vtk` /
 # `run --vtk` say how to get it. Only the modules the writers need (a bare find_package(VTK) fails
 # on Debian 12 on unrelated modules).
