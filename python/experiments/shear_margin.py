@@ -598,5 +598,18 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     return out
 
 
+def cli(argv=None):
+    """main() as a program: a refusal (SystemExit with a message) is one line on stderr and exit
+    status 2; argparse's usage errors (2) and other exit statuses pass through."""
+    try:
+        main(argv)
+    except SystemExit as e:
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
+            return 2
+        raise
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(cli())

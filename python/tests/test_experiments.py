@@ -537,3 +537,17 @@ def test_pressure_gradient_continues_after_a_wall_stop(pg_ensemble, small_run, t
         assert a["time/step"] == b["time/step"]
         for k in ("time/t", "grains/x", "grains/velocity", "grains/angular_velocity", "fluid/pressure", "walls/top/z", "walls/top/vz"):
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"{m} {k}")
+
+
+def test_a_refusal_of_the_program_is_one_line_and_exit_status_2(tmp_path):
+    """`shear_margin.py` run as a program: a refusal (here an earlier shear stage in its work dir)
+    says so on one line of stderr and exits 2 (bad input), as tillsim itself does."""
+    import subprocess
+    out = tmp_path / "output"
+    out.mkdir()
+    (out / "shear_margin_small-shear.output00000.bin").write_bytes(b"completed output")
+    r = subprocess.run([sys.executable, str(EXP / "shear_margin.py"), "--small", "--workdir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("shear_margin: ") and "--fresh" in lines[0], r.stderr
