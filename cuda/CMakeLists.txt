@@ -5,6 +5,8 @@ add_library(tillsim_cuda STATIC
   gather_lanes.cu     # multi-lane contact gather (8/16/32 lanes per grain) for small systems
   sort_kernels.cu     # (cell, id) radix sort, reorder of grains and history, cell bounds
   reduce.cu           # wall force sum, max contact count (CUB)
+  block_scan.cu       # one-block exclusive scan and zeroing that a device flag can skip
+  verlet_stage.cu     # the Verlet list: rebuild (flag-skipped kernels), gather over the list, wall sum
   fluid_kernels.cu    # pore-pressure kernels: porosity gather, source, Jacobi sweep + residual, gradient, force
   fluid_stage.cu      # the fluid stage: device arrays, sweep batches, convergence accounting, upload/download
   watchdog.cu         # the watchdog's device scan

@@ -1,6 +1,7 @@
-// The CUDA backend: grains stay in device arrays, sorted by cell every step, and every stage of
-// the CPU backend runs as a kernel calling the same TILLSIM_HD physics. advance(n) launches
-// n steps without synchronising and checks for contact overflow once at the end.
+// The CUDA backend: grains stay in device arrays, sorted by cell every step (or, with the Verlet
+// list, only at its rebuilds: verlet_stage.cuh), and every stage of the CPU backend runs as a
+// kernel calling the same TILLSIM_HD physics. advance(n) launches n steps without synchronising
+// and checks for contact (and Verlet list) overflow once at the end.
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -18,6 +19,8 @@
 #include "reduce.cuh"
 #include "sort_kernels.cuh"
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
+#include "verlet_stage.cuh"
 #include "watchdog.cuh"
 
 namespace tillsim {
@@ -57,6 +60,8 @@ class CudaBackend final : public Backend {
         gather_request_(gather_lanes_requested(options.gather)),
         use_graphs_(options.graphs),
         host_watchdog_(options.watchdog_scan == BackendOptions::WatchdogScan::Host),
+        verlet_(options.neighbour_list == BackendOptions::NeighbourList::Verlet),
+        skin_(options.skin),
         fluid_(options.fluid_solve) {
     TILLSIM_CUDA_CHECK(cudaSetDevice(device_));
     TILLSIM_CUDA_CHECK(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking));
@@ -70,7 +75,7 @@ class CudaBackend final : public Backend {
   }
 
   std::string name() const override { return "cuda"; }
-  std::string description() const override { return description_; }
+  std::string description() const override;
   void upload(const State& s) override;
   void download(State& s) override;
   void advance(int64_t steps) override;
@@ -86,6 +91,8 @@ class CudaBackend final : public Backend {
   std::string gather_name() const;
   // Run `steps` steps with an event between stages and return the mean time per stage (a table).
   std::string profile(int64_t steps);
+  // Verlet list builds since upload() (0 with the cell walk; waits for the stream).
+  uint64_t neighbour_list_builds();
 
  private:
   // Stage boundaries of one step, for profile(); null outside profiling.
@@ -104,13 +111,21 @@ class CudaBackend final : public Backend {
   void launch_step(bool joined);
   cudaGraphExec_t graph_of_steps(int size);
   void reset_graphs();
-  static size_t bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells);
   void allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells);
+  // Throws RunError naming the need, what is free and the grains that would fit.
+  [[noreturn]] void out_of_memory(size_t requested, size_t free_b, size_t total_b, size_t held) const;
   GrainView view(int set);
   DeviceScalars* scalars() { return scalars_.data(); }
   // Sort, move the grains into the other set, gather contacts there (each grain updates its
   // history column in place), sum the wall force.
   void sort_and_contacts(const SimParams& p);
+  // The Verlet list's steps 2 and 3 (verlet_stage.cuh): the rebuild its flag asks for, the gather
+  // over the list in set cur_ (which does not change), the wall force.
+  void verlet_contacts(const SimParams& p);
+  // The rebuild, every kernel skipped while the flag is 0: sort, reorder and copy back, counts.
+  void verlet_sort_and_count();
+  void verlet_upload_build();  // the build at upload, with the candidate buffer sized by it
+  void check_list_overflow();
   // Every kHistoryCompactSteps steps: the history columns back in slot order (stream-ordered,
   // between steps or graphs; no host synchronisation).
   void compact_history_after(int64_t steps);
@@ -151,8 +166,22 @@ class CudaBackend final : public Backend {
   bool use_graphs_ = true;
   bool host_watchdog_ = false;           // check(): the host scan of a download instead of the device scan
   cudaEvent_t* stage_events_ = nullptr;  // kStages + 1 events while profiling
-  FluidStage fluid_;                     // the pore-pressure grid and its stage
+  // The Verlet list (BackendOptions::neighbour_list): skin_ of the largest diameter; host_step_
+  // mirrors the device step count (for the fluid's forced rebuilds).
+  bool verlet_ = false;
+  double skin_ = 0.1;
+  Real half_skin_ = 0;  // m
+  int64_t host_step_ = 0;
+  VerletStage list_;
+  FluidStage fluid_;  // the pore-pressure grid and its stage
 };
+
+std::string CudaBackend::description() const {
+  if (!verlet_) return description_;
+  std::ostringstream m;
+  m << description_ << ", Verlet list with a skin of " << skin_ << " of the largest diameter";
+  return m.str();
+}
 
 void CudaBackend::reset_graphs() {
   for (auto& by_set : graphs_)
@@ -171,9 +200,20 @@ void CudaBackend::mark(int stage) {
 void CudaBackend::launch_step(bool joined) {
   mark(kStageIntegrate);
   launch_top_wall(scalars(), params_, joined, true, stream_);
-  launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
-                         stream_);
-  sort_and_contacts(params_);
+  if (verlet_) {
+    launch_kick_drift_keys_check(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(),
+                                 sorter_.slots(), list_.view(), half_skin_ * half_skin_, list_.rebuild_flag(),
+                                 stream_);
+    // The fluid's grain -> grid step after this step's contacts reads the cell bounds: fresh ones.
+    const FluidParams& fp = params_.fluid;
+    if (fluid_.enabled() && !fp.fixed_porosity && (host_step_ + 1) % fp.n_dem == 0) list_.force_rebuild(stream_);
+    verlet_contacts(params_);
+  } else {
+    launch_kick_drift_keys(view(cur_), params_, grid_, sorter_.id_bits(), joined, sorter_.keys(), sorter_.slots(),
+                           stream_);
+    sort_and_contacts(params_);
+  }
+  ++host_step_;
   if (fluid_.enabled()) {
     fluid_.after_contacts(view(cur_), scalars(), stream_, stage_events_ ? stage_events_ + kStageFluidSolve : nullptr);
   } else {
@@ -198,6 +238,59 @@ void CudaBackend::sort_and_contacts(const SimParams& p) {
   mark(kStageFluidGrid);
 }
 
+void CudaBackend::verlet_sort_and_count() {
+  const uint32_t* when = list_.rebuild_flag();
+  sorter_.sort(stream_, when);
+  mark(kStageReorder);
+  sorter_.reorder(view(cur_), view(1 - cur_), stream_, when);
+  sorter_.copy_moved(view(1 - cur_), view(cur_), stream_, when);
+  list_.count(view(cur_), grid_, half_skin_, stream_);
+}
+
+void CudaBackend::verlet_contacts(const SimParams& p) {
+  mark(kStageSort);
+  verlet_sort_and_count();
+  list_.fill(view(cur_), grid_, half_skin_, scalars(), stream_);
+  mark(kStageGather);
+  list_.gather(view(cur_), grid_, p, scalars(), stream_);
+  mark(kStageWallSum);
+  list_.finish_step(scalars(), true, stream_);
+  mark(kStageFluidGrid);
+}
+
+// At upload (the flag is set): the keys at the uploaded positions, the sort and the counts, then
+// the candidate buffer sized from this build (twice its count, at least kVerletRoomPerGrain per
+// grain), then the candidates. Forces at step 0 follow (upload); otherwise they come from the file.
+void CudaBackend::verlet_upload_build() {
+  launch_cell_keys(view(cur_), grid_, sorter_.id_bits(), sorter_.keys(), sorter_.slots(), stream_);
+  verlet_sort_and_count();
+  const uint64_t total = list_.read_total(stream_);
+  const size_t room = std::max<size_t>(2 * total, size_t(kVerletRoomPerGrain) * n_);
+  size_t free_b = 0, total_b = 0;
+  TILLSIM_CUDA_CHECK(cudaMemGetInfo(&free_b, &total_b));
+  const size_t grow = room > list_.capacity() ? (room - list_.capacity()) * sizeof(uint32_t) : 0;
+  if (grow > free_b) out_of_memory(grow, free_b, total_b, 0);
+  try {
+    list_.reserve(room);
+  } catch (const DeviceAllocError& e) {
+    out_of_memory(e.bytes, free_b, total_b, 0);
+  }
+  list_.fill(view(cur_), grid_, half_skin_, scalars(), stream_);
+}
+
+void CudaBackend::check_list_overflow() {
+  if (!verlet_) return;
+  const VerletFlags f = list_.read_flags(stream_);
+  if (f.overflow == 0) return;
+  std::ostringstream m;
+  m << "the Verlet list needed " << f.needed << " candidates at step " << f.over_at << ", room for "
+    << list_.capacity() << " (twice the count at upload): the packing compacted; continue the run from its last "
+    << "snapshot (the list is sized again at upload), or use a smaller --skin";
+  throw RunError(m.str());
+}
+
+uint64_t CudaBackend::neighbour_list_builds() { return verlet_ ? list_.read_flags(stream_).builds : 0; }
+
 void CudaBackend::compact_history_after(int64_t steps) {
   since_compact_ += steps;
   if (since_compact_ < kHistoryCompactSteps) return;
@@ -210,9 +303,10 @@ cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
   // Capture the graph for both starting sets now (an even step count leaves cur_ where it was), so
   // that no later call pays an instantiation inside a timed loop.
   const int start = cur_;
+  const int64_t step = host_step_;  // (capture launches nothing: the step count is the caller's)
   for (int set : {1 - start, start}) {
     cudaGraphExec_t& exec = graphs_[size][set];
-    if (exec) continue;
+    if (exec || (verlet_ && set != start)) continue;  // (the Verlet list stays in one set)
     cur_ = set;
     cudaGraph_t graph = nullptr;
     TILLSIM_CUDA_CHECK(cudaStreamBeginCapture(stream_, cudaStreamCaptureModeThreadLocal));
@@ -222,12 +316,14 @@ cudaGraphExec_t CudaBackend::graph_of_steps(int size) {
       cudaStreamEndCapture(stream_, &graph);
       if (graph) cudaGraphDestroy(graph);
       cur_ = start;
+      host_step_ = step;
       throw;
     }
     TILLSIM_CUDA_CHECK(cudaStreamEndCapture(stream_, &graph));
     const cudaError_t e = cudaGraphInstantiate(&exec, graph, 0);
     cudaGraphDestroy(graph);
     cur_ = start;
+    host_step_ = step;
     TILLSIM_CUDA_CHECK(e);
   }
   return graphs_[size][cur_];
@@ -247,11 +343,18 @@ GrainView CudaBackend::view(int set) {
   return v;
 }
 
-size_t CudaBackend::bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
+}  // namespace
+
+// The grain buffers, history, sort, reduction and scalars for n grains on n_cells contact cells,
+// and the Verlet list's buffers (verlet: its first estimate, kVerletRoomPerGrain candidates each).
+size_t grain_bytes_for(uint32_t n, int32_t max_contacts, uint32_t n_cells, bool verlet) {
   size_t per_grain = size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real)) + sizeof(Real);  // history, scratch
   for (const GrainFieldInfo& f : kGrainFields) per_grain += size_t(grain_buffer_sets(f.sort)) * f.bytes;
-  return per_grain * n + CellSorter::bytes_for(n, n_cells) + Reducer::bytes_for(n) + sizeof(DeviceScalars) + 64;
+  return per_grain * n + CellSorter::bytes_for(n, n_cells) + Reducer::bytes_for(n) + sizeof(DeviceScalars) + 64 +
+         (verlet ? VerletStage::bytes_for(n) : 0);
 }
+
+namespace {
 
 uint64_t CudaBackend::device_bytes() const {
   uint64_t b = 0;
@@ -261,31 +364,35 @@ uint64_t CudaBackend::device_bytes() const {
 #undef TILLSIM_GRAIN_DEVICE_BYTES
   b += h_partner_.bytes() + compact_scratch_.bytes();
   for (const auto& a : h_d_) b += a.bytes();
-  return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes() + fluid_.bytes();
+  return b + sorter_.bytes() + reducer_.bytes() + scalars_.bytes() + max_out_.bytes() + fluid_.bytes() +
+         list_.bytes();
+}
+
+void CudaBackend::out_of_memory(size_t requested, size_t free_b, size_t total_b, size_t held) const {
+  const size_t need = grain_bytes_for(n_, max_contacts_, grid_.n_cells(), verlet_);
+  uint32_t lo = 0, hi = n_;
+  while (lo < hi) {  // largest grain count whose buffers fit in what is free
+    const uint32_t mid = lo + (hi - lo + 1) / 2;
+    if (grain_bytes_for(mid, max_contacts_, grid_.n_cells(), verlet_) <= free_b + held)
+      lo = mid;
+    else
+      hi = mid - 1;
+  }
+  std::ostringstream m;
+  m << "out of device memory: " << n_ << " grains with max_contacts = " << max_contacts_ << " need " << need
+    << " bytes (" << need / std::max<uint32_t>(n_, 1) << " per grain; this request: " << requested << " bytes), "
+    << free_b + held << " of " << total_b << " bytes are free on " << description_ << ": about " << lo
+    << " grains would fit";
+  throw RunError(m.str());
 }
 
 void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
-  const size_t need = bytes_for(n, max_contacts, n_cells);
+  const size_t need = grain_bytes_for(n, max_contacts, n_cells, verlet_);
   size_t free_b = 0, total_b = 0;
   TILLSIM_CUDA_CHECK(cudaMemGetInfo(&free_b, &total_b));
   // Room taken by buffers of an earlier upload counts as free: they are released first.
   const size_t held = device_bytes();
-  auto fail = [&](size_t requested) {
-    uint32_t lo = 0, hi = n;
-    while (lo < hi) {  // largest grain count whose buffers fit in what is free
-      const uint32_t mid = lo + (hi - lo + 1) / 2;
-      if (bytes_for(mid, max_contacts, n_cells) <= free_b + held)
-        lo = mid;
-      else
-        hi = mid - 1;
-    }
-    std::ostringstream m;
-    m << "out of device memory: " << n << " grains with max_contacts = " << max_contacts << " need " << need
-      << " bytes (" << need / std::max<uint32_t>(n, 1) << " per grain; this request: " << requested << " bytes), "
-      << free_b + held << " of " << total_b << " bytes are free on " << description_ << ": about " << lo
-      << " grains would fit";
-    throw RunError(m.str());
-  };
+  auto fail = [&](size_t requested) { out_of_memory(requested, free_b, total_b, held); };
   if (need > free_b + held) fail(need);
   try {
 #define TILLSIM_GRAIN_DEVICE_ALLOCATE(m, v, ...) \
@@ -300,6 +407,10 @@ void CudaBackend::allocate(uint32_t n, int32_t max_contacts, uint32_t n_cells) {
     reducer_.resize(n);
     scalars_.allocate(1);
     max_out_.allocate(1);
+    if (verlet_)
+      list_.resize(n, stream_);
+    else
+      list_ = VerletStage();
   } catch (const DeviceAllocError& e) {
     fail(e.bytes);
   }
@@ -314,7 +425,9 @@ void CudaBackend::upload(const State& s) {
   max_contacts_ = s.params.max_contacts;
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
-  grid_ = make_cell_grid(params_, r_max);
+  half_skin_ = verlet_ ? Real(skin_) * r_max : Real(0);
+  grid_ = make_contact_grid(params_, r_max, verlet_, skin_);
+  host_step_ = s.time.step;
   allocate(n_, max_contacts_, grid_.n_cells());
   gather_lanes_ = choose_gather_lanes();
 
@@ -339,7 +452,18 @@ void CudaBackend::upload(const State& s) {
   sc.overflow = {kNoOverflow, kNoOverflow};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(scalars(), &sc, sizeof sc, cudaMemcpyHostToDevice, stream_));
 
-  if (s.time.step == 0) {
+  if (verlet_) {
+    // The list is built now (its buffer sized by the build), at any step: a list built before the
+    // first drift gives the bits of one built after it (physics/verlet_list.h).
+    verlet_upload_build();
+    if (s.time.step == 0) {
+      SimParams p0 = params_;
+      p0.dt = 0;
+      list_.gather(view(cur_), grid_, p0, scalars(), stream_);
+    }
+    list_.finish_step(scalars(), s.time.step == 0, stream_);  // the build counted, the flag cleared
+    if (s.time.step == 0) check_overflow();
+  } else if (s.time.step == 0) {
     // A fresh input has no forces yet: evaluate them at t = 0 with no tangential increment, so
     // the first half kick uses F(0) and new contacts start with zero history (as the CPU backend).
     launch_cell_keys(view(cur_), grid_, sorter_.id_bits(), sorter_.keys(), sorter_.slots(), stream_);
@@ -384,6 +508,7 @@ int CudaBackend::choose_gather_lanes() const {
 }
 
 std::string CudaBackend::gather_name() const {
+  if (verlet_) return "thread (Verlet list)";
   std::string name = gather_lanes_ > 0 ? "lanes" + std::to_string(gather_lanes_) : "thread";
   if (gather_lanes_ == 32) name = "warp";
   return name + (gather_request_ < 0 ? " (auto)" : " (--gather)");
@@ -393,6 +518,7 @@ void CudaBackend::check_overflow() {
   OverflowRecord r{};
   TILLSIM_CUDA_CHECK(cudaMemcpyAsync(&r, &scalars()->overflow, sizeof r, cudaMemcpyDeviceToHost, stream_));
   TILLSIM_CUDA_CHECK(cudaStreamSynchronize(stream_));
+  check_list_overflow();  // first: a list without room skips the gathers whose counts follow
   if (r.step != kNoOverflow)
     throw RunError(contact_overflow_message(uint32_t(r.id_count >> 32), uint32_t(r.id_count & 0xFFFFFFFFu),
                                             max_contacts_, int64_t(r.step)));
@@ -410,6 +536,7 @@ void CudaBackend::advance(int64_t steps) {
     for (int g = 0; g < kGraphSizes; ++g)
       for (; left >= kGraphSteps[g]; left -= kGraphSteps[g]) {
         TILLSIM_CUDA_CHECK(cudaGraphLaunch(graph_of_steps(g), stream_));
+        host_step_ += kGraphSteps[g];
         compact_history_after(kGraphSteps[g]);
       }
   for (; left > 0; --left) {
@@ -602,6 +729,29 @@ std::unique_ptr<Backend> make_cuda_backend(const BackendOptions& options) {
 std::string cuda_profile_steps(Backend& b, int64_t steps) {
   auto* c = dynamic_cast<gpu::CudaBackend*>(&b);
   return c && steps > 0 ? c->profile(steps) : std::string();
+}
+
+uint64_t cuda_neighbour_list_builds(Backend& b) {
+  auto* c = dynamic_cast<gpu::CudaBackend*>(&b);
+  return c ? c->neighbour_list_builds() : 0;
+}
+
+uint64_t cuda_state_bytes(const State& s, const BackendOptions& o) {
+  const bool verlet = o.neighbour_list == BackendOptions::NeighbourList::Verlet;
+  Real r_max = 0;
+  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const CellGrid grid = make_contact_grid(s.params, r_max, verlet, o.skin);
+  const uint32_t n = uint32_t(s.grains.size());
+  const uint64_t fluid_cells = s.params.fluid.enabled ? make_fluid_grid(s.params).n_cells() : 0;
+  return gpu::grain_bytes_for(n, s.params.max_contacts, grid.n_cells(), verlet) +
+         gpu::FluidStage::bytes_for(n, fluid_cells);
+}
+
+uint64_t cuda_free_bytes(int device) {
+  TILLSIM_CUDA_CHECK(cudaSetDevice(device));
+  size_t free_b = 0, total_b = 0;
+  TILLSIM_CUDA_CHECK(cudaMemGetInfo(&free_b, &total_b));
+  return free_b;
 }
 
 std::string cuda_gather_name(const Backend& b) {

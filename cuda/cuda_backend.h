@@ -19,6 +19,16 @@ std::unique_ptr<Backend> make_cuda_backend(const BackendOptions& options);
 // Bytes of device memory held by `b` when it is a CUDA backend with an uploaded state, else 0.
 uint64_t cuda_device_bytes(const Backend& b);
 
+// Bytes of device memory a CUDA backend with `options` allocates for s at upload (grains, history,
+// sort, the Verlet list's first estimate, the fluid grid): what an ensemble's members need together.
+uint64_t cuda_state_bytes(const State& s, const BackendOptions& options);
+
+// Free bytes on CUDA device `device` now (cudaMemGetInfo).
+uint64_t cuda_free_bytes(int device);
+
+// Verlet list builds of `b` since its upload when it is a CUDA backend with the list, else 0.
+uint64_t cuda_neighbour_list_builds(Backend& b);
+
 // The contact gather a CUDA backend runs for its uploaded state ("thread", "lanes8", "lanes16",
 // "warp", with "(auto)" or "(--gather)" for a forced choice); "" for other backends.
 std::string cuda_gather_name(const Backend& b);

@@ -25,6 +25,12 @@ FluidView FluidStage::view() const {
   return f;
 }
 
+uint64_t FluidStage::bytes_for(uint32_t n_grains, uint64_t n_cells) {
+  if (n_cells == 0) return 0;
+  return uint64_t(kCellArrays) * n_cells * sizeof(Real) + 3 * uint64_t(n_grains) * sizeof(Real) +
+         uint64_t(fluid_blocks(uint32_t(n_cells))) * sizeof(JacobiResidual) + sizeof(FluidScalars);
+}
+
 uint64_t FluidStage::bytes() const {
   uint64_t b = block_res_.bytes() + scalars_.bytes();
   for (const auto& a : cell_) b += a.bytes();

@@ -51,6 +51,8 @@ class FluidStage {
   void set_params(const SimParams& p) { params_ = p; }
   void fill_status(BackendStatus& st) const;
   uint64_t bytes() const;
+  // What upload() allocates for n_grains and a grid of n_cells cells (0: the fluid off).
+  static uint64_t bytes_for(uint32_t n_grains, uint64_t n_cells);
 
  private:
   enum CellArray {

@@ -5,6 +5,7 @@
 #include "grain_kernels.cuh"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
+#include "tillsim/physics/verlet_list.h"
 #include "tillsim/physics/walls.h"
 
 namespace tillsim::gpu {
@@ -26,14 +27,21 @@ __global__ void cell_keys_kernel(GrainView v, CellGrid grid, int32_t id_bits, un
   slots[s] = s;
 }
 
+// kCheck (the Verlet list): also sets *rebuild = 1 when the grain has moved more than half the
+// skin since the list's build (every writer stores 1: order-free, like the CPU's OR).
+template <bool kCheck>
 __global__ void kick_drift_keys_kernel(GrainView v, SimParams p, CellGrid grid, int32_t id_bits, bool finish_first,
-                                       unsigned long long* keys, uint32_t* slots) {
+                                       unsigned long long* keys, uint32_t* slots, VerletListView list,
+                                       Real half_skin2, uint32_t* rebuild) {
   const uint32_t s = blockIdx.x * blockDim.x + threadIdx.x;
   if (s >= v.n) return;
   if (finish_first) finish_kick(s, v, p);
   kick_drift(s, v, p);
   keys[s] = cell_sort_key(cell_of(Vec3{v.x[s], v.y[s], v.z[s]}, grid), v.id[s], id_bits);
   slots[s] = s;
+  if constexpr (kCheck) {
+    if (verlet_moved_too_far(s, v, list, grid, half_skin2)) *rebuild = 1u;
+  }
 }
 
 __global__ void __launch_bounds__(kBlock, TILLSIM_GATHER_MIN_BLOCKS)
@@ -93,7 +101,18 @@ void launch_cell_keys(const GrainView& v, const CellGrid& grid, int32_t id_bits,
 void launch_kick_drift_keys(const GrainView& v, const SimParams& p, const CellGrid& grid, int32_t id_bits,
                             bool finish_first, unsigned long long* keys, uint32_t* slots, cudaStream_t stream) {
   if (v.n == 0) return;
-  kick_drift_keys_kernel<<<blocks_for(v.n), kBlock, 0, stream>>>(v, p, grid, id_bits, finish_first, keys, slots);
+  kick_drift_keys_kernel<false>
+      <<<blocks_for(v.n), kBlock, 0, stream>>>(v, p, grid, id_bits, finish_first, keys, slots, {}, 0, nullptr);
+  TILLSIM_CUDA_CHECK_LAUNCH("kick_drift_keys_kernel");
+}
+
+void launch_kick_drift_keys_check(const GrainView& v, const SimParams& p, const CellGrid& grid, int32_t id_bits,
+                                  bool finish_first, unsigned long long* keys, uint32_t* slots,
+                                  const VerletListView& list, Real half_skin2, uint32_t* rebuild,
+                                  cudaStream_t stream) {
+  if (v.n == 0) return;
+  kick_drift_keys_kernel<true><<<blocks_for(v.n), kBlock, 0, stream>>>(v, p, grid, id_bits, finish_first, keys, slots,
+                                                                       list, half_skin2, rebuild);
   TILLSIM_CUDA_CHECK_LAUNCH("kick_drift_keys_kernel");
 }
 

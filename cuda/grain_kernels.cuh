@@ -5,6 +5,7 @@
 
 #include "device_scalars.cuh"
 #include "tillsim/physics/grain_view.h"
+#include "tillsim/physics/verlet_list.h"
 
 namespace tillsim::gpu {
 
@@ -16,6 +17,13 @@ void launch_cell_keys(const GrainView& v, const CellGrid& grid, int32_t id_bits,
 // this step (kick_drift), then the sort keys at the new positions.
 void launch_kick_drift_keys(const GrainView& v, const SimParams& p, const CellGrid& grid, int32_t id_bits,
                             bool finish_first, unsigned long long* keys, uint32_t* slots, cudaStream_t stream);
+
+// launch_kick_drift_keys, and the Verlet list's rebuild test at the new positions: *rebuild = 1
+// when some grain has moved more than half the skin since the build (|d|^2 > half_skin2, m^2).
+void launch_kick_drift_keys_check(const GrainView& v, const SimParams& p, const CellGrid& grid, int32_t id_bits,
+                                  bool finish_first, unsigned long long* keys, uint32_t* slots,
+                                  const VerletListView& list, Real half_skin2, uint32_t* rebuild,
+                                  cudaStream_t stream);
 
 // Contact forces of every grain (dt = p.dt; 0 when priming), with the planes in sc->walls;
 // records the first max_contacts overflow in sc->overflow. Each grain updates its own history

@@ -27,13 +27,18 @@ class CellSorter {
   const uint32_t* cell_end() const { return cells_.data() + 1; }  // end of cell c = start of c + 1
 
   // Order the grains by key: count grains per cell, scan, scatter, then sort each cell's few
-  // grains by id, which makes the order independent of the atomics.
-  void sort(cudaStream_t stream);
+  // grains by id, which makes the order independent of the atomics. `when`: null, or a device
+  // flag; while it is 0 every kernel of the sort returns at once (the Verlet list sorts only at a
+  // rebuild, from kernels a CUDA graph replays every step), and the cell bounds stay as they were.
+  void sort(cudaStream_t stream, const uint32_t* when = nullptr);
   // Then write slot s of `dst` from slot order[s] of `src` (the Moved fields of grain_fields.h: position, radius,
   // velocities, angles, flags, id, history column); the sort's scan holds the cell bounds. Forces, torques and
   // contact counts are not moved: the contact stage that follows rewrites them. The history table
   // is not moved either: slot s finds its column at h_col[s].
-  void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream);
+  void reorder(const GrainView& src, const GrainView& dst, cudaStream_t stream, const uint32_t* when = nullptr);
+  // Every Moved field of slot s from `src` into slot s of `dst` (the Verlet list keeps its grains
+  // in one set: after a reorder into the other set they come back), skipped as sort() is.
+  void copy_moved(const GrainView& src, const GrainView& dst, cudaStream_t stream, const uint32_t* when);
 
  private:
   uint32_t n_ = 0, n_cells_ = 0;

@@ -1,5 +1,4 @@
-// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable (and not asked
-// for the Verlet list, which only the CPU backend has: "auto" then means the CPU backend).
+// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable.
 #include "cpu_backend.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
@@ -11,8 +10,7 @@ namespace tillsim {
 
 std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
   check_backend_options(kind, options);
-  const bool cpu_only = options.neighbour_list == BackendOptions::NeighbourList::Verlet;
-  if (kind == "cpu" || (kind == "auto" && cpu_only)) return std::make_unique<CpuBackend>(options);
+  if (kind == "cpu") return std::make_unique<CpuBackend>(options);
   if (kind == "cuda" || kind == "auto") {
 #if defined(TILLSIM_HAVE_CUDA)
     std::string why;

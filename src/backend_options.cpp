@@ -79,10 +79,7 @@ void check_backend_options(const std::string& kind, const BackendOptions& o) {
   if (o.neighbour_list != NeighbourList::Verlet) return;
   const std::string why = skin_problem(o.skin);
   if (!why.empty()) throw InputError(why);
-  if (kind == "cuda")
-    throw InputError(
-        "--neighbour-list verlet: the CUDA backend has the cell walk only: use --backend cpu, or --neighbour-list "
-        "cells");
+  (void)kind;  // both backends have the list
 }
 
 }  // namespace tillsim

@@ -36,6 +36,17 @@ CellGrid make_cell_grid(const SimParams& p, Real r_max) {
   return g;
 }
 
+CellGrid make_contact_grid(const SimParams& p, Real r_max, bool verlet, double skin) {
+  if (!verlet) return make_cell_grid(p, r_max);
+  // The skin is skin x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
+  try {
+    return make_cell_grid(p, r_max + Real(skin) * r_max);
+  } catch (const InputError& e) {
+    throw InputError(std::string(e.what()) + " (the Verlet list's cells are 2 r_max (1 + skin) wide: a smaller " +
+                     "--skin, or --neighbour-list cells)");
+  }
+}
+
 std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t max_contacts, int64_t step) {
   std::ostringstream m;
   m << "grain " << grain_id << " has " << count << " contacts at step " << step

@@ -48,8 +48,11 @@ std::string CpuBackend::description() const {
 
 void CpuBackend::upload(const State& s) {
   const OmpThreadScope scope(threads_);
-  check_cpu_memory(
-      s, available_host_memory(memory_limit_bytes_));  // before allocating (RunError with the grains that fit)
+  BackendOptions o;  // the list counts in the memory the backend needs
+  o.neighbour_list = verlet_ ? BackendOptions::NeighbourList::Verlet : BackendOptions::NeighbourList::Cells;
+  o.skin = skin_;
+  check_cpu_memory(s, available_host_memory(memory_limit_bytes_),
+                   o);  // before allocating (RunError with the grains that fit)
   params_ = s.params;
   t_ = s.time.t;
   step_ = s.time.step;
@@ -59,18 +62,8 @@ void CpuBackend::upload(const State& s) {
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   list_valid_ = false;
   list_builds_ = 0;
-  if (verlet_) {
-    // The skin is skin_ x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
-    half_skin_ = Real(skin_) * r_max;
-    try {
-      grid_ = make_cell_grid(params_, r_max + half_skin_);
-    } catch (const InputError& e) {
-      throw InputError(std::string(e.what()) + " (the Verlet list's cells are 2 r_max (1 + skin) wide: a smaller " +
-                       "--skin, or --neighbour-list cells)");
-    }
-  } else {
-    grid_ = make_cell_grid(params_, r_max);
-  }
+  half_skin_ = verlet_ ? Real(skin_) * r_max : Real(0);  // m
+  grid_ = make_contact_grid(params_, r_max, verlet_, skin_);
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
   if (step_ == 0) {
@@ -411,12 +404,16 @@ void CpuBackend::compute_contacts(Real dt) {
         throw RunError(contact_overflow_message(v.id[s], v.n_contacts[s], p.max_contacts, step_));
   }
   // Sum in slot order: deterministic. With the Verlet list the slots are those of the last build,
-  // so the sum runs in id order instead: a function of the state, as the list's force sums are.
+  // so the sum runs in id order instead, in the chunked shape both backends run
+  // (verlet_chunk_sum): a function of the state, as the list's force sums are.
   Real f = 0;
   if (verlet_) {
     wall_fz_by_id_.resize(v.n);
     for (uint32_t s = 0; s < v.n; ++s) wall_fz_by_id_[v.id[s]] = v.wall_fz[s];
-    for (uint32_t i = 0; i < v.n; ++i) f += wall_fz_by_id_[i];
+    const uint32_t chunks = verlet_sum_chunks(v.n);
+    wall_partial_.resize(chunks);
+    for (uint32_t b = 0; b < chunks; ++b) wall_partial_[b] = verlet_chunk_sum(wall_fz_by_id_.data(), v.n, b);
+    f = verlet_sum_of_chunks(wall_partial_.data(), chunks);
   } else {
     for (uint32_t s = 0; s < v.n; ++s) f += v.wall_fz[s];
   }

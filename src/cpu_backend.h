@@ -85,7 +85,7 @@ class CpuBackend final : public Backend {
   int64_t list_builds_ = 0;
   std::vector<uint32_t> list_start_, list_partner_;
   std::vector<Real> list_x0_, list_y0_, list_z0_;
-  std::vector<Real> wall_fz_by_id_;
+  std::vector<Real> wall_fz_by_id_, wall_partial_;  // the wall force's terms by id, chunk sums
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).
   FluidView fluid_view();

@@ -10,6 +10,7 @@
 
 #include "tillsim/error.h"
 #include "tillsim/grain_fields.h"
+#include "tillsim/physics/verlet_list.h"
 
 namespace tillsim {
 
@@ -104,14 +105,22 @@ void rlimit_room(int resource, uint64_t used, const char* name, HostMemory& best
 
 }  // namespace
 
-uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells) {
-  return n * per_grain_bytes(max_contacts) + contact_grid_bytes(contact_cells) + 13 * sizeof(Real) * fluid_cells;
+uint64_t verlet_list_bytes(uint64_t n) {
+  const uint64_t R = sizeof(Real);
+  return (n + 1) * 4 + n * (3 * R + R + uint64_t(kVerletRoomPerGrain) * 4) + verlet_sum_chunks(uint32_t(n)) * R;
 }
 
-uint64_t contact_cell_count(const State& s) {
+uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells,
+                           bool verlet) {
+  return n * per_grain_bytes(max_contacts) + contact_grid_bytes(contact_cells) + 13 * sizeof(Real) * fluid_cells +
+         (verlet ? verlet_list_bytes(n) : 0);
+}
+
+uint64_t contact_cell_count(const State& s, const BackendOptions& o) {
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
-  const double width = std::max(2.0 * double(r_max), 1e-300);
+  const bool verlet = o.neighbour_list == BackendOptions::NeighbourList::Verlet;
+  const double width = std::max(2.0 * double(r_max) * (verlet ? 1.0 + o.skin : 1.0), 1e-300);
   uint64_t cells = 1;
   for (Real L : {s.params.domain.length.x, s.params.domain.length.y, s.params.domain.length.z})
     cells *= uint64_t(std::max(1.0, std::min(std::floor(double(L) / width), 2048.0)));
@@ -145,29 +154,39 @@ HostMemory host_memory_available(uint64_t limit) {
 
 uint64_t available_host_memory(uint64_t limit) { return host_memory_available(limit).bytes; }
 
-void check_cpu_memory(const State& s, uint64_t available) {
-  check_cpu_memory(s, HostMemory{available, "the limit given"}, "");
+void check_cpu_memory(const State& s, uint64_t available, const BackendOptions& o) {
+  check_cpu_memory(s, HostMemory{available, "the limit given"}, "", o);
 }
 
-uint64_t cpu_state_bytes(const State& s) {
-  return cpu_backend_bytes(s.grains.size(), s.params.max_contacts, contact_cell_count(s), fluid_cell_count(s));
+namespace {
+bool verlet_of(const BackendOptions& o) { return o.neighbour_list == BackendOptions::NeighbourList::Verlet; }
+}  // namespace
+
+uint64_t cpu_state_bytes(const State& s, const BackendOptions& o) {
+  return cpu_backend_bytes(s.grains.size(), s.params.max_contacts, contact_cell_count(s, o), fluid_cell_count(s),
+                           verlet_of(o));
 }
 
-void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where) {
+void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where,
+                      const BackendOptions& o) {
   if (available.bytes == 0) return;
   const uint64_t n = s.grains.size();
-  const uint64_t cells = contact_cell_count(s);
+  const bool verlet = verlet_of(o);
+  const uint64_t cells = contact_cell_count(s, o);
   const uint64_t fcells = fluid_cell_count(s);
-  const uint64_t need = cpu_backend_bytes(n, s.params.max_contacts, cells, fcells);
+  const uint64_t need = cpu_backend_bytes(n, s.params.max_contacts, cells, fcells, verlet);
   if (need <= available.bytes) return;
-  const uint64_t fixed = cpu_backend_bytes(0, s.params.max_contacts, cells, fcells);
-  const uint64_t fit = available.bytes > fixed ? (available.bytes - fixed) / per_grain_bytes(s.params.max_contacts) : 0;
+  const uint64_t fixed = cpu_backend_bytes(0, s.params.max_contacts, cells, fcells, verlet);
+  const uint64_t per = cpu_backend_bytes(1, s.params.max_contacts, 0, 0, verlet) - contact_grid_bytes(0);
+  uint64_t fit = available.bytes > fixed ? (available.bytes - fixed) / per : 0;
+  while (fit > 0 && cpu_backend_bytes(fit, s.params.max_contacts, cells, fcells, verlet) > available.bytes) --fit;
   const bool grid_dominates = contact_grid_bytes(cells) > need / 2;
   std::ostringstream m;
   if (!where.empty()) m << where << ": ";
   m << "not enough memory: the CPU backend needs " << gib(need) << " (" << need << " bytes) for " << n
     << " grains (max_contacts " << s.params.max_contacts << ", " << cells << " contact cells"
-    << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << "), but only " << gib(available.bytes) << " ("
+    << (fcells ? ", " + std::to_string(fcells) + " fluid cells" : "") << (verlet ? ", the Verlet list" : "")
+    << "), but only " << gib(available.bytes) << " ("
     << available.bytes << " bytes) are available (" << available.limit << "): ";
   if (grid_dominates)  // the box, not the grain count: fewer grains would not help
     m << "the contact cell grid (cells of 2 r_max over domain/length) takes " << gib(contact_grid_bytes(cells))
@@ -177,23 +196,39 @@ void check_cpu_memory(const State& s, const HostMemory& available, const std::st
   throw RunError(m.str());
 }
 
-void check_cpu_memory_total(const std::vector<MemoryNeed>& members, const HostMemory& available) {
-  if (available.bytes == 0 || members.size() < 2) return;
+namespace {
+
+// The members' total against `available` bytes: `backends` ("CPU backends"), `memory` ("memory"),
+// `where` ("are available (RLIMIT_AS)"), as check_cpu_memory_total's message.
+void check_total(const std::vector<MemoryNeed>& members, uint64_t available, const std::string& memory,
+                 const std::string& backends, const std::string& where) {
+  if (available == 0 || members.size() < 2) return;
   uint64_t total = 0;
   const MemoryNeed* largest = &members.front();
   for (const MemoryNeed& m : members) {
     total += m.bytes;
     if (m.bytes > largest->bytes) largest = &m;
   }
-  if (total <= available.bytes) return;
+  if (total <= available) return;
   // Any k members fit when k times the largest does (each alone fits: checked before).
-  const uint64_t fit = std::max<uint64_t>(available.bytes / std::max<uint64_t>(largest->bytes, 1), 1);
+  const uint64_t fit = std::max<uint64_t>(available / std::max<uint64_t>(largest->bytes, 1), 1);
   std::ostringstream m;
-  m << members.size() << " members (" << members.front().where << ", ...): not enough memory: their CPU backends need "
-    << gib(total) << " (" << total << " bytes) together, but only " << gib(available.bytes) << " (" << available.bytes
-    << " bytes) are available (" << available.limit << "); the largest, " << largest->where << ", needs "
-    << gib(largest->bytes) << ": run fewer members per process (at most " << fit << " of this size)";
+  m << members.size() << " members (" << members.front().where << ", ...): not enough " << memory << ": their "
+    << backends << " need " << gib(total) << " (" << total << " bytes) together, but only " << gib(available) << " ("
+    << available << " bytes) " << where << "; the largest, " << largest->where << ", needs " << gib(largest->bytes)
+    << ": run fewer members per process (at most " << fit << " of this size)";
   throw RunError(m.str());
+}
+
+}  // namespace
+
+void check_cuda_memory_total(const std::vector<MemoryNeed>& members, uint64_t free_bytes, int device) {
+  check_total(members, free_bytes, "device memory", "CUDA backends",
+              "are free on CUDA device " + std::to_string(device) + " (cudaMemGetInfo)");
+}
+
+void check_cpu_memory_total(const std::vector<MemoryNeed>& members, const HostMemory& available) {
+  check_total(members, available.bytes, "memory", "CPU backends", "are available (" + available.limit + ")");
 }
 
 }  // namespace tillsim

@@ -1,6 +1,6 @@
 // Backends of the parameterized suites by name: "cpu", "cuda" (automatic choices),
 // "cuda:GATHER" (the CUDA backend with BackendOptions::gather forced, e.g. "cuda:lanes8") or
-// "cpu:LIST" (the CPU backend with BackendOptions::neighbour_list, e.g. "cpu:verlet").
+// "BACKEND:verlet" (BackendOptions::neighbour_list Verlet: "cpu:verlet", "cuda:verlet").
 #pragma once
 #include <memory>
 #include <string>
@@ -28,11 +28,12 @@ inline BackendOptions gather_options(const std::string& gather) {
   return o;
 }
 
-// The options a spec names: the CUDA gather, or the CPU backend's neighbour list.
+// The options a spec names: a neighbour list ("cpu:verlet", "cuda:verlet"), else the CUDA gather.
 inline BackendOptions spec_options(const std::string& spec) {
-  if (backend_of(spec) != "cpu") return gather_options(gather_of(spec));
+  const std::string what = gather_of(spec);
+  if (backend_of(spec) != "cpu" && what != "verlet") return gather_options(what);
   BackendOptions o;
-  if (!gather_of(spec).empty()) o.neighbour_list = parse_neighbour_list(gather_of(spec));
+  if (!what.empty()) o.neighbour_list = parse_neighbour_list(what);
   return o;
 }
 

@@ -65,7 +65,7 @@ TEST_P(Conformance, ContactOverflowIsAnError) {
 INSTANTIATE_TEST_SUITE_P(Backends, Conformance,
                          ::testing::Values(std::string("cpu"), std::string("cpu:verlet"), std::string("cuda"),
                                            std::string("cuda:thread"), std::string("cuda:lanes8"),
-                                           std::string("cuda:warp")),
+                                           std::string("cuda:warp"), std::string("cuda:verlet")),
                          [](const ::testing::TestParamInfo<std::string>& i) {
                            std::string name = i.param;
                            std::replace(name.begin(), name.end(), ':', '_');

@@ -9,6 +9,7 @@
 #include <omp.h>
 #endif
 
+#include "gpu_test_support.h"
 #include "tillsim/backend.h"
 #include "tillsim/backend_options.h"
 #include "tillsim/error.h"
@@ -133,22 +134,25 @@ TEST(BackendOptions, BadSkinIsRefused) {
   EXPECT_EQ(make_backend("cpu", cells)->name(), "cpu");
 }
 
-// The CUDA backend has no Verlet list: asked for one it refuses by name (before looking for a
-// device); auto means the CPU backend then.
-TEST(BackendOptions, VerletListIsCpuOnly) {
+// Both backends take the Verlet list: the CUDA backend (where there is a usable GPU) says so in its
+// description; in a build without CUDA the refusal is about CUDA, not the list; auto takes it too.
+TEST(BackendOptions, BothBackendsTakeTheVerletList) {
   BackendOptions o;
   o.neighbour_list = NeighbourList::Verlet;
-  try {
-    make_backend("cuda", o);
-    FAIL() << "the CUDA backend took the Verlet list";
-  } catch (const InputError& e) {
-    const std::string m = e.what();
-    EXPECT_TRUE(has(m, "--neighbour-list verlet") && has(m, "CUDA") && has(m, "--backend cpu")) << m;
-    EXPECT_FALSE(has(m, "\n")) << m;
+  std::string why;
+  if (test::gpu_usable(&why)) {
+    const auto b = make_backend("cuda", o);
+    EXPECT_TRUE(has(b->description(), "Verlet list")) << b->description();
+  } else {
+    try {
+      make_backend("cuda", o);
+      FAIL() << "a CUDA backend without a usable GPU";
+    } catch (const RunError& e) {
+      EXPECT_FALSE(has(e.what(), "--neighbour-list")) << e.what();
+    }
   }
-  const auto b = make_backend("auto", o);
-  EXPECT_EQ(b->name(), "cpu");
-  EXPECT_TRUE(has(b->description(), "Verlet list")) << b->description();
+  const auto a = make_backend("auto", o);
+  EXPECT_TRUE(has(a->description(), "Verlet list")) << a->description();
 }
 
 }  // namespace

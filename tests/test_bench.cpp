@@ -4,6 +4,7 @@
 #include <regex>
 #include <sstream>
 
+#include "gpu_test_support.h"
 #include "tillsim/bench.h"
 #include "tillsim/error.h"
 
@@ -72,6 +73,17 @@ TEST(Bench, CopiesRunAsAnEnsembleNextToTheSingleCopy) {
   EXPECT_GT(single_us, 0.0);
   EXPECT_NE(t.find("each ends in the single copy's state"), std::string::npos) << t;
   EXPECT_EQ(bench_output(small()).find("ENSEMBLE"), std::string::npos);  // one copy: the figures as before
+}
+
+// `tillsim bench --backend cuda --neighbour-list verlet`: the CUDA backend with the list (GPU only).
+TEST(Bench, CudaVerletListRuns) {
+  TILLSIM_REQUIRE_GPU();
+  BenchOptions o = small();
+  o.backend = "cuda";
+  o.backend_options.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  const std::string t = bench_output(o);
+  EXPECT_TRUE(std::regex_search(t, std::regex("BENCH cuda (double|float) grains=512 steps=5 us_per_step="))) << t;
+  EXPECT_NE(t.find("Verlet list"), std::string::npos) << t;
 }
 
 TEST(Bench, BadOptionsAreRefused) {

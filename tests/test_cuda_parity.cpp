@@ -19,6 +19,7 @@
 #include "gpu_test_support.h"
 #include "state_compare.h"
 #include "test_support.h"
+#include "cpu_backend.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
 #include "cuda_backend.h"
@@ -312,6 +313,91 @@ TEST(CudaParity, GraphsOnAndOffGiveIdenticalBits) {
   const State without = run(*make_backend("cuda", direct), s, 300);
   expect_identical(with_graphs, without, "graphs vs --no-graphs");
 }
+
+// --- The Verlet list (--neighbour-list verlet) on both backends: the same bits ---
+
+BackendOptions verlet_options(double skin, bool graphs = true) {
+  BackendOptions o;
+  o.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  o.skin = skin;
+  o.graphs = graphs;
+  return o;
+}
+
+// The parity packing with a constant wall stress: the sinusoidal one calls sin(), whose last bit
+// may differ between host and device, and the Verlet cases ask for every bit.
+State verlet_packing(uint64_t seed, bool periodic_y) {
+  State s = parity_packing(seed, periodic_y);
+  s.params.top.sigma_amp = 0;
+  return s;
+}
+
+// Parameter: (periodic y, skin). The small skin rebuilds every few steps, the usual one seldom.
+class VerletParity : public ::testing::TestWithParam<std::tuple<bool, double>> {};
+
+// After upload, 1, 10 and 300 steps the CUDA Verlet list gives the CPU Verlet list's state bit for
+// bit (forces, torques, history, the wall), and rebuilds on the same steps (the same build count).
+TEST_P(VerletParity, SameBitsAndBuildsAsTheCpuVerletList) {
+  TILLSIM_REQUIRE_GPU();
+#if defined(TILLSIM_HAVE_CUDA)
+  const auto [periodic_y, skin] = GetParam();
+  const State s = verlet_packing(periodic_y ? 61 : 62, periodic_y);
+  for (int64_t steps : {0, 1, 10, 300}) {
+    CpuBackend cpu(verlet_options(skin));
+    const State c = run(cpu, s, steps);
+    auto g = make_backend("cuda", verlet_options(skin));
+    const State d = run(*g, s, steps);
+    const std::string when = std::to_string(steps) + " steps, skin " + std::to_string(skin);
+    expect_identical(c, d, when.c_str());
+    EXPECT_EQ(cuda_neighbour_list_builds(*g), uint64_t(cpu.neighbour_list_builds())) << when;
+    std::cout << "[verlet parity] " << when << ": " << cpu.neighbour_list_builds() << " builds\n";
+  }
+  // The small skin must have rebuilt within the 300 steps (the test exercises the rebuild).
+  if (skin < 0.05) {
+    CpuBackend cpu(verlet_options(skin));
+    run(cpu, s, 300);
+    EXPECT_GT(cpu.neighbour_list_builds(), 2) << "no rebuild in 300 steps: the case tests nothing";
+  }
+#endif
+}
+
+INSTANTIATE_TEST_SUITE_P(BoundariesAndSkins, VerletParity,
+                         ::testing::Combine(::testing::Values(true, false), ::testing::Values(0.1, 0.005)),
+                         [](const ::testing::TestParamInfo<std::tuple<bool, double>>& i) {
+                           return (std::get<0>(i.param) ? std::string("PeriodicXY_") : std::string("SideWallsY_")) +
+                                  (std::get<1>(i.param) > 0.05 ? "Skin10" : "Skin05");
+                         });
+
+// Graphs on and off, and a restart from a download, give the same bits with the list.
+TEST(CudaVerletParity, GraphsOffAndRestartGiveTheSameBits) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = verlet_packing(63, true);
+  const State with_graphs = run(*make_backend("cuda", verlet_options(0.01)), s, 300);
+  const State without = run(*make_backend("cuda", verlet_options(0.01, false)), s, 300);
+  expect_identical(with_graphs, without, "graphs vs --no-graphs (Verlet list)");
+  const State mid = run(*make_backend("cuda", verlet_options(0.01)), s, 150);
+  const State restarted = run(*make_backend("cuda", verlet_options(0.01)), mid, 150);
+  expect_identical(with_graphs, restarted, "restart at step 150 (Verlet list)");
+}
+
+#if defined(TILLSIM_HAVE_CUDA)
+// The device memory the estimate promises covers what an upload holds (the ensemble's check
+// relies on it), with and without the list.
+TEST(CudaParity, MemoryEstimateCoversTheUploadedBuffers) {
+  TILLSIM_REQUIRE_GPU();
+  const State s = verlet_packing(65, true);
+  for (const BackendOptions& o : {BackendOptions{}, verlet_options(0.1)}) {
+    auto b = make_backend("cuda", o);
+    b->upload(s);
+    const uint64_t held = cuda_device_bytes(*b), estimate = cuda_state_bytes(s, o);
+    std::cout << "[cuda memory] " << to_string(o.neighbour_list) << ": estimate " << estimate << " B, held " << held
+              << " B\n";
+    EXPECT_GE(estimate, held) << to_string(o.neighbour_list);
+    EXPECT_LE(estimate, held + held / 4) << to_string(o.neighbour_list) << ": the estimate is far above the need";
+  }
+  EXPECT_GT(cuda_free_bytes(0), 0u);
+}
+#endif
 
 TEST(CudaParity, DescriptionNamesTheCard) {
   TILLSIM_REQUIRE_GPU();

@@ -50,7 +50,8 @@ TEST_P(Fluid, Eq6LoadedLayerStaysBelowAndMovesAboveTheFrictionThreshold) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, Fluid,
-                         ::testing::Values(std::string("cpu"), std::string("cpu:verlet"), std::string("cuda")),
+                         ::testing::Values(std::string("cpu"), std::string("cpu:verlet"), std::string("cuda"),
+                                           std::string("cuda:verlet")),
                          [](const ::testing::TestParamInfo<std::string>& i) {
                            std::string name = i.param;
                            std::replace(name.begin(), name.end(), ':', '_');

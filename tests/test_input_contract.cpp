@@ -172,8 +172,8 @@ TEST(InputContract, BadNumericOptionsAreRefused) {
   }
 }
 
-// The contact-search flags: a bad name or skin, the Verlet list asked of the CUDA backend, and a
-// skin whose wider cells do not fit a periodic domain: one line naming the flag, exit 2.
+// The contact-search flags: a bad name or skin, and a skin whose wider cells do not fit a periodic
+// domain: one line naming the flag, exit 2.
 TEST(InputContract, BadNeighbourListFlagsAreRefused) {
   const std::string in = write_input(small_state(), "nlist");
   State narrow = test::empty_state({0, 0, 0}, test::v3(0.07, 0.07, 0.1), true);  // 3 cells of 2 r, 1 of 4 r
@@ -183,8 +183,6 @@ TEST(InputContract, BadNeighbourListFlagsAreRefused) {
   narrow.time.t_end = Real(20) * narrow.params.dt;
   narrow.time.file_dt = Real(10) * narrow.params.dt;
   const std::string narrow_in = write_input(narrow, "narrow");
-  const std::string cuda_run = "run " + q(in) + " --backend cuda --quiet --neighbour-list verlet --output-dir " +
-                               q((work_dir() / "out_nl_cuda").string());
   struct Case {
     std::string args;
     std::vector<std::string> pieces;
@@ -196,8 +194,6 @@ TEST(InputContract, BadNeighbourListFlagsAreRefused) {
       {run_args(in, "nl4", "--neighbour-list verlet --skin 1.5"), {"--skin", "(0, 1]"}},
       {run_args(in, "nl5", "--neighbour-list verlet --skin 0.1x"), {"--skin", "(0, 1]"}},
       {"bench --backend cpu --grains 64 --steps 1 --skin -1", {"--skin", "(0, 1]"}},
-      {cuda_run, {"--neighbour-list verlet", "CUDA", "--backend cpu"}},
-      {"bench --backend cuda --grains 64 --steps 1 --neighbour-list verlet", {"--neighbour-list verlet", "CUDA"}},
       {run_args(narrow_in, "nl6", "--neighbour-list verlet --skin 1"), {"shorter than 3 contact cells", "--skin"}},
   };
   int k = 0;

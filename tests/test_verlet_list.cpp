@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <vector>
 #include <string>
 
 #include "cpu_backend.h"
@@ -332,6 +333,42 @@ TEST(VerletList, CandidatesAreTheGrainsWithinTheSkinInIdOrder) {
   EXPECT_EQ(g.id[out[0]], 1u);
   EXPECT_EQ(g.id[out[1]], 2u);
   EXPECT_EQ(g.id[out[2]], 4u);
+}
+
+}  // namespace
+}  // namespace tillsim
+
+namespace tillsim {
+namespace {
+
+// The wall force's fixed shape (verlet_chunk_sum): power-of-two chunks near sqrt(n), each summed
+// in id order, then the chunk sums in order; the CPU backend's top-wall force is that sum of the
+// grains' terms by id (the CUDA backend runs the same two passes).
+TEST(VerletList, WallForceSumHasTheChunkedShape) {
+  EXPECT_EQ(verlet_sum_chunk(10), 64u);
+  EXPECT_EQ(verlet_sum_chunks(10), 1u);
+  EXPECT_EQ(verlet_sum_chunk(10000), 128u);
+  EXPECT_EQ(verlet_sum_chunks(10000), 79u);
+  EXPECT_EQ(verlet_sum_chunk(1000000), 1024u);
+  EXPECT_EQ(verlet_sum_chunks(1000000), 977u);
+  EXPECT_EQ(verlet_sum_chunks(0), 0u);
+  // Terms whose serial sum and chunked sum differ: 1 after 1e16 is lost serially, kept in its chunk.
+  const uint32_t n = 200;  // chunks of 64: [0, 64), [64, 128), [128, 192), [192, 200)
+  std::vector<Real> t(n, Real(0));
+  t[0] = Real(1e16);
+  t[64] = Real(1);
+  t[65] = Real(1);
+  t[128] = Real(-1e16);
+  Real serial = 0;
+  for (Real x : t) serial += x;
+  std::vector<Real> partial(verlet_sum_chunks(n));
+  for (uint32_t b = 0; b < partial.size(); ++b) partial[b] = verlet_chunk_sum(t.data(), n, b);
+  EXPECT_EQ(partial[1], Real(2));
+  const Real chunked = verlet_sum_of_chunks(partial.data(), uint32_t(partial.size()));
+  if (sizeof(Real) == 8) {
+    EXPECT_EQ(serial, Real(0));  // (1e16 + 1 + 1 rounds back to 1e16)
+    EXPECT_EQ(chunked, Real(2));
+  }
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/limits.h"
+#include "tillsim/physics/verlet_list.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
 #include "tillsim/watchdog.h"
@@ -234,6 +235,52 @@ TEST(Limits, MemoryNeededIsCheckedBeforeAllocating) {
   tight.memory_limit_bytes = 4096;
   EXPECT_THROW(make_backend("cpu", tight)->upload(s), RunError);
   EXPECT_NO_THROW(make_backend("cpu")->upload(s));
+}
+
+// The Verlet list's memory counts in the CPU backend's estimate and check: a limit between the cell
+// walk's need and the list's refuses the list, naming it, and lets the cell walk run.
+TEST(Limits, TheVerletListCountsInTheCpuEstimate) {
+  const State s = test::settling_packing(4);
+  const uint64_t n = s.grains.size();
+  BackendOptions verlet;
+  verlet.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  const uint64_t cells = cpu_state_bytes(s), listed = cpu_state_bytes(s, verlet);
+  EXPECT_GE(listed, cells + n * (kVerletRoomPerGrain * 4 + 4 * sizeof(Real))) << cells << " vs " << listed;
+  EXPECT_EQ(verlet_list_bytes(n) % 4, 0u);
+  const uint64_t limit = (cells + listed) / 2;
+  EXPECT_NO_THROW(check_cpu_memory(s, limit));
+  try {
+    check_cpu_memory(s, limit, verlet);
+    FAIL() << "the list's memory was not counted";
+  } catch (const RunError& e) {
+    EXPECT_TRUE(has(e.what(), "the Verlet list")) << e.what();
+    const std::string m = e.what();
+    const uint64_t fit = std::stoull(m.substr(m.find("at most ") + 8));
+    EXPECT_LT(fit, n);
+  }
+  verlet.memory_limit_bytes = limit;
+  EXPECT_THROW(make_backend("cpu", verlet)->upload(s), RunError);
+  BackendOptions walk;
+  walk.memory_limit_bytes = limit;
+  EXPECT_NO_THROW(make_backend("cpu", walk)->upload(s));
+}
+
+// The CUDA members of an ensemble together against the device's free memory: one line with the
+// total, the free figure and the fix.
+TEST(Limits, CudaMembersTogetherAreCheckedAgainstTheFreeDeviceMemory) {
+  const std::vector<MemoryNeed> members = {{"a.bin", 3000}, {"b.bin", 5000}, {"c.bin", 2000}};
+  EXPECT_NO_THROW(check_cuda_memory_total(members, 10000, 0));
+  EXPECT_NO_THROW(check_cuda_memory_total(members, 0, 0));  // unknown: no check
+  EXPECT_NO_THROW(check_cuda_memory_total({{"a.bin", 9000}}, 1000, 0));  // one member: checked at its upload
+  try {
+    check_cuda_memory_total(members, 9999, 1);
+    FAIL() << "accepted";
+  } catch (const RunError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(has(m, "10000 bytes") && has(m, "9999 bytes") && has(m, "CUDA device 1")) << m;
+    EXPECT_TRUE(has(m, "fewer members per process") && has(m, "at most 1 ") && has(m, "b.bin")) << m;
+    EXPECT_FALSE(has(m, "\n")) << m;
+  }
 }
 
 // `tillsim run --memory-limit` (RunOptions::backend_options) reaches the CPU backend's check.

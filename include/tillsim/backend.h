@@ -66,6 +66,10 @@ std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOpti
 // periodic axis is shorter than three cells.
 CellGrid make_cell_grid(const SimParams& p, Real r_max);
 
+// The contact grid of a backend: make_cell_grid, or with the Verlet list (verlet) cells at least
+// 2 r_max (1 + skin) wide, whose InputError then names --skin and --neighbour-list cells.
+CellGrid make_contact_grid(const SimParams& p, Real r_max, bool verlet, double skin);
+
 // Message for a grain that exceeded max_contacts.
 std::string contact_overflow_message(uint32_t grain_id, uint32_t count, int32_t max_contacts, int64_t step);
 

@@ -18,10 +18,10 @@ struct BackendOptions {
   // Watchdog scan of the CUDA backend: on the device (two words come back), or Host: the
   // reference scan of a full download.
   enum class WatchdogScan { Device, Host };
-  // Contact search of the CPU backend: Cells, the 27-cell walk every step (the reference order,
-  // the CUDA backend's bits), or Verlet, a list of candidates within a skin, rebuilt when a grain
-  // has moved more than half the skin (physics/verlet_list.h; the same contacts, forces within
-  // round-off of the cell walk). The CUDA backend has Cells only.
+  // Contact search of both backends: Cells, the 27-cell walk every step (the reference order), or
+  // Verlet, a list of candidates within a skin, rebuilt when a grain has moved more than half the
+  // skin (physics/verlet_list.h; the same contacts, forces within round-off of the cell walk; the
+  // CPU and CUDA backends give the same bits with either).
   enum class NeighbourList { Cells, Verlet };
 
   int device = 0;  // CUDA device index
@@ -64,7 +64,7 @@ BackendOptions::NeighbourList parse_neighbour_list(const std::string& name);
 std::string skin_problem(double skin);
 
 // Throws InputError (one line, naming the flag and the fix) for options that backend `kind`
-// ("cpu", "cuda" or "auto") cannot take: a bad skin, or the Verlet list on the CUDA backend.
+// ("cpu", "cuda" or "auto") cannot take: a bad skin with the Verlet list.
 void check_backend_options(const std::string& kind, const BackendOptions& o);
 
 }  // namespace tillsim

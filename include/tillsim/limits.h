@@ -5,23 +5,32 @@
 #include <string>
 #include <vector>
 
+#include "tillsim/backend_options.h"
 #include "tillsim/state.h"
 
 namespace tillsim {
 
-// Bytes the CPU backend allocates for n grains with max_contacts history slots each (one history
-// table, sort scratch), the contact cell grid and a fluid grid of fluid_cells cells.
-uint64_t cpu_backend_bytes(uint64_t n_grains, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells);
+// Bytes of the Verlet list of n grains on the CPU backend: offsets, positions at the build, the
+// wall force's terms by id, and kVerletRoomPerGrain candidates per grain (physics/verlet_list.h).
+uint64_t verlet_list_bytes(uint64_t n_grains);
 
-// Cells of the contact grid the backends build for s (make_cell_grid: 2 r_max wide, at most 2048
-// per axis): set by the domain, not by the grain count.
-uint64_t contact_cell_count(const State& s);
+// Bytes the CPU backend allocates for n grains with max_contacts history slots each (one history
+// table, sort scratch), the contact cell grid, a fluid grid of fluid_cells cells and, with
+// `verlet`, the Verlet list.
+uint64_t cpu_backend_bytes(uint64_t n_grains, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells,
+                           bool verlet = false);
+
+// Cells of the contact grid the backends build for s (make_contact_grid: 2 r_max wide, or
+// 2 r_max (1 + skin) with the Verlet list of `o`, at most 2048 per axis): set by the domain, not
+// by the grain count.
+uint64_t contact_cell_count(const State& s, const BackendOptions& o = {});
 
 // Cells of the pore-fluid grid of s (0 when the fluid is off).
 uint64_t fluid_cell_count(const State& s);
 
-// Bytes the CPU backend allocates for s (cpu_backend_bytes of its grains and grids).
-uint64_t cpu_state_bytes(const State& s);
+// Bytes the CPU backend with options `o` allocates for s (cpu_backend_bytes of its grains, grids
+// and list).
+uint64_t cpu_state_bytes(const State& s, const BackendOptions& o = {});
 
 // Memory this process may still allocate and what bounds it.
 struct HostMemory {
@@ -40,8 +49,10 @@ uint64_t available_host_memory(uint64_t limit);  // host_memory_available(limit)
 // 24, ... contact cells), but only 8 GiB (...) are available (RLIMIT_AS (ulimit -v)): at most
 // 32000000 grains fit; ...", with the fix: a smaller domain or larger grains when the contact cell
 // grid takes most of it. `where`: the input file ("" for none).
-void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where);
-void check_cpu_memory(const State& s, uint64_t available);
+// `o`: the backend's options (the Verlet list counts).
+void check_cpu_memory(const State& s, const HostMemory& available, const std::string& where,
+                      const BackendOptions& o = {});
+void check_cpu_memory(const State& s, uint64_t available, const BackendOptions& o = {});
 
 // What one member of an ensemble needs: bytes, and the member (its input file).
 struct MemoryNeed {
@@ -55,5 +66,11 @@ struct MemoryNeed {
 // largest, b.bin, needs 0.6 GiB: run fewer members per process (at most 1 of this size)". Each
 // member alone is checked by check_cpu_memory.
 void check_cpu_memory_total(const std::vector<MemoryNeed>& members, const HostMemory& available);
+
+// The same for the CUDA backends of several members on one device against what is free there:
+// "2 members (a.bin, ...): not enough device memory: their CUDA backends need 90 GiB (...)
+// together, but only 79 GiB (...) are free on CUDA device 0 (cudaMemGetInfo); the largest, ...:
+// run fewer members per process (at most 1 of this size)". free_bytes 0: no check.
+void check_cuda_memory_total(const std::vector<MemoryNeed>& members, uint64_t free_bytes, int device);
 
 }  // namespace tillsim

@@ -9,6 +9,9 @@
 #include "tillsim/error.h"
 #include "tillsim/limits.h"
 #include "tillsim/run.h"
+#if defined(TILLSIM_HAVE_CUDA)
+#include "cuda_backend.h"
+#endif
 
 namespace tillsim {
 
@@ -21,19 +24,30 @@ std::string folder_key(const std::string& dir) {
   return ec ? dir : p.string();
 }
 
-// The members that will run on the CPU backend checked together against the host's memory
-// (each alone was checked when its backend was chosen; nothing is allocated before start()).
-// The CUDA backend checks what is free on its device as each member uploads.
+// The members checked together before anything is allocated (each alone is checked as it
+// uploads): those on the CPU backend against the host's memory, those on the CUDA backend against
+// what is free on their device (cudaMemGetInfo), one device at a time.
 void check_members_memory(const std::vector<RunOptions>& opts, const std::vector<std::unique_ptr<Run>>& runs) {
   std::vector<MemoryNeed> cpu;
+  std::map<int, std::vector<MemoryNeed>> cuda;  // by device
   uint64_t limit = 0;
   for (size_t i = 0; i < runs.size(); ++i) {
-    // (a finished member never uploads)
-    if (runs[i]->backend().name() != "cpu" || is_finished_run(runs[i]->state())) continue;
-    cpu.push_back(MemoryNeed{opts[i].input, cpu_state_bytes(runs[i]->state())});
-    limit = opts[i].backend_options.memory_limit_bytes;
+    if (is_finished_run(runs[i]->state())) continue;  // (a finished member never uploads)
+    const BackendOptions& o = opts[i].backend_options;
+    const std::string kind = runs[i]->backend().name();
+    if (kind == "cpu") {
+      cpu.push_back(MemoryNeed{opts[i].input, cpu_state_bytes(runs[i]->state(), o)});
+      limit = o.memory_limit_bytes;
+    }
+#if defined(TILLSIM_HAVE_CUDA)
+    if (kind == "cuda") cuda[o.device].push_back(MemoryNeed{opts[i].input, cuda_state_bytes(runs[i]->state(), o)});
+#endif
   }
   check_cpu_memory_total(cpu, host_memory_available(limit));
+#if defined(TILLSIM_HAVE_CUDA)
+  for (const auto& [device, members] : cuda)
+    if (members.size() > 1) check_cuda_memory_total(members, cuda_free_bytes(device), device);
+#endif
 }
 
 }  // namespace

@@ -60,7 +60,8 @@ std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s) {
     backend = make_backend("cpu", opt.backend_options);
   }
   if (backend->name() == "cpu")  // before anything is allocated, naming the file and the limit
-    check_cpu_memory(s, host_memory_available(opt.backend_options.memory_limit_bytes), opt.input);
+    check_cpu_memory(s, host_memory_available(opt.backend_options.memory_limit_bytes), opt.input,
+                     opt.backend_options);
   return backend;
 }
 

@@ -14,6 +14,8 @@
 // 3. Gather (gather_contacts_listed): the candidates in list order (ascending partner id), each
 //    tested with pair_touching and evaluated with evaluate_pair and the grain's HistoryColumn
 //    exactly as in gather_contacts, then the walls by index.
+// 4. The top-wall force: the grains' terms in id order, in the fixed chunked shape of
+//    verlet_chunk_sum / verlet_sum_of_chunks (the same bits on every backend).
 // Why it finds every contact: a pair left out at the build was at least r_i + r_j + skin apart;
 // each grain has moved at most skin/2 since, so it is still at least r_i + r_j apart and does not
 // touch. (Round-off of a few ulp of the positions is not covered; it is far below any skin.)
@@ -79,6 +81,39 @@ TILLSIM_HD inline void verlet_fill_candidates(uint32_t s, const GrainView& g, co
     for (; k > 0 && g.id[out[k - 1]] > id; --k) out[k] = out[k - 1];
     out[k] = t;
   });
+}
+
+// The room a backend reserves for the candidates, per grain, when it sizes the list before the
+// first build (memory estimates; the CUDA backend's buffer is at least this or twice the count of
+// its first build). A dense packing with a skin of 0.1 d has some 8 to 20 candidates per grain.
+constexpr uint32_t kVerletRoomPerGrain = 32;
+
+// The top-wall force of the Verlet path: every grain's wall_fz in id order (by_id[0 .. n)), summed
+// in one fixed shape that the CPU runs in two loops and a GPU in two short kernels, with the same
+// bits: chunks of verlet_sum_chunk(n) consecutive ids, each summed in order from +0
+// (verlet_chunk_sum), then the chunk sums in order (verlet_sum_of_chunks). A function of the state
+// alone, as the list's force sums are. The chunk is the power of two >= 64 nearest above sqrt(n),
+// so both passes are short (1e4 grains: 79 chunks of 128; 1e6: 977 of 1024).
+TILLSIM_HD inline uint32_t verlet_sum_chunk(uint32_t n) {
+  uint32_t c = 64;
+  while (c < 65536u && uint64_t(c) * c < n) c *= 2;
+  return c;
+}
+TILLSIM_HD inline uint32_t verlet_sum_chunks(uint32_t n) {
+  const uint32_t c = verlet_sum_chunk(n);
+  return uint32_t((uint64_t(n) + c - 1) / c);
+}
+TILLSIM_HD inline Real verlet_chunk_sum(const Real* by_id, uint32_t n, uint32_t chunk) {
+  const uint32_t c = verlet_sum_chunk(n);
+  const uint64_t b = uint64_t(chunk) * c, e = b + c < n ? b + c : n;
+  Real s = 0;
+  for (uint64_t i = b; i < e; ++i) s += by_id[i];
+  return s;
+}
+TILLSIM_HD inline Real verlet_sum_of_chunks(const Real* partial, uint32_t chunks) {
+  Real s = 0;
+  for (uint32_t b = 0; b < chunks; ++b) s += partial[b];
+  return s;
 }
 
 // Rebuild decision of slot s: true when it has moved more than half the skin since the build
