@@ -136,9 +136,8 @@ def run_command(exe, input_path, backend="auto", output_dir="output", t_end=None
     ``run_ensemble``, ``Sweep.run_local`` and the sweep's SLURM script).  input_path: one input, or a
     list of them (an ensemble: the program runs them in one process, each with its own outputs).  continuing: carry on the series of this
     simulation in output_dir from its newest snapshot (``--continue``); overwrite: remove the
-    snapshots of an earlier run of the name first (``--overwrite``).  neighbour_list, skin: the CPU
-    backend's contact search (neighbour_list_args; 'verlet' is CPU only: the program refuses it
-    with --backend cuda and runs --backend auto on the CPU).  ValueError on a bad backend, t_end,
+    snapshots of an earlier run of the name first (``--overwrite``).  neighbour_list, skin: the
+    contact search of either backend (neighbour_list_args).  ValueError on a bad backend, t_end,
     max_wall, neighbour_list or skin, or on both continuing and overwrite."""
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
@@ -179,9 +178,9 @@ def run(input_path, backend="auto", tillsim=None, output_dir="output", t_end=Non
     it must leave a step to run, else RunError, exit code 2).
     threads: OpenMP threads of the CPU backend (``--threads``; default: OMP_NUM_THREADS, else one per
     core; 1 is much faster than 2 on a busy 2-core machine).
-    neighbour_list: the CPU backend's contact search, 'cells' (the 27-cell walk every step, the
-    CUDA backend's bits; the program's default) or 'verlet' (a Verlet list rebuilt when a grain has
-    moved half the skin: the same contacts, forces within round-off; CPU only), skin its skin as a
+    neighbour_list: the contact search of either backend, 'cells' (the 27-cell walk every step;
+    the program's default) or 'verlet' (a Verlet list rebuilt when a grain has moved half the skin:
+    the same contacts, forces within round-off, the same bits on both backends), skin its skin as a
     fraction of the largest grain diameter in (0, 1] (``--neighbour-list``, ``--skin``).
     max_wall: wall-clock seconds after which the program stops with a snapshot (``--max-wall``); such
     a run returns normally, incomplete: compare the last snapshot's ``time/t`` with ``time/t_end``,
