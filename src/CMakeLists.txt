@@ -5,12 +5,14 @@
 #   tillsim_backends  make_backend(): the CPU backend, or CUDA when compiled in and usable
 #   tillsim_cuda      the CUDA backend (cuda/, only with TILLSIM_CUDA)
 #   tillsim_cpu       the CPU backend, the reference watchdog scan
+#   tillsim_mpi       collective snapshot I/O under MPI (mpi/, only with TILLSIM_HAVE_MPI)
 #   tillsim_model     state, file format, validation, time step, fluid helpers, host grain staging
 #
 # The physics (include/tillsim/physics/) is header-only and shared by every layer.
 
 add_library(tillsim_model STATIC
   atomic_file.cpp
+  section_table.cpp
   state.cpp
   format.cpp
   section_names.cpp
@@ -29,6 +31,10 @@ add_library(tillsim_model STATIC
 )
 target_include_directories(tillsim_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
+
+if(TILLSIM_HAVE_MPI)
+  add_subdirectory(mpi)  # tillsim_mpi: collective snapshot I/O (above the model, beside the backends)
+endif()
 
 add_library(tillsim_cpu STATIC
   cpu_backend.cpp

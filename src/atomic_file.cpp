@@ -23,7 +23,29 @@ std::string parent_folder(const std::string& path) {
 
 }  // namespace
 
-AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp") {
+std::string atomic_temp_path(const std::string& path) { return path + ".tmp"; }
+
+void throw_cannot_write(const std::string& path, const std::string& what, const std::string& reason) {
+  throw RunError(path + ": cannot write: " + what + " failed (" + reason +
+                 "); no file was written under this name (an older one is unchanged)");
+}
+
+void rename_into_place(const std::string& tmp, const std::string& path) {
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    ::unlink(tmp.c_str());
+    throw_cannot_write(path, "rename from " + tmp, std::strerror(err ? err : EIO));
+  }
+  // The rename itself is durable once the folder is synced. Its failure is not an error: the
+  // file is complete under its name; only a power cut could still undo the rename.
+  const int dfd = ::open(parent_folder(path).c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    (void)::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), tmp_(atomic_temp_path(path_)) {
   fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) fail_errno("creating " + tmp_, errno);
   created_ = true;
@@ -40,8 +62,7 @@ void AtomicFile::discard() {
 
 void AtomicFile::fail(const std::string& what, const std::string& reason) {
   discard();
-  throw RunError(path_ + ": cannot write: " + what + " failed (" + reason +
-                 "); no file was written under this name (an older one is unchanged)");
+  throw_cannot_write(path_, what, reason);
 }
 
 void AtomicFile::fail_errno(const std::string& what, int err) { fail(what, std::strerror(err ? err : EIO)); }
@@ -63,15 +84,8 @@ void AtomicFile::commit() {
   if (::fsync(fd_) != 0) fail_errno("fsync", errno);
   const int fd = std::exchange(fd_, -1);
   if (::close(fd) != 0) fail_errno("close", errno);
-  if (std::rename(tmp_.c_str(), path_.c_str()) != 0) fail_errno("rename from " + tmp_, errno);
-  created_ = false;
-  // The rename itself is durable once the folder is synced. Its failure is not an error: the
-  // file is complete under its name; only a power cut could still undo the rename.
-  const int dfd = ::open(parent_folder(path_).c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    (void)::fsync(dfd);
-    ::close(dfd);
-  }
+  created_ = false;  // from here on rename_into_place removes it on failure
+  rename_into_place(tmp_, path_);
 }
 
 void write_file_atomically(const std::string& path, std::string_view data) {

@@ -6,7 +6,6 @@
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <array>
 #include <cerrno>
@@ -22,6 +21,7 @@
 
 #include "tillsim/atomic_file.h"
 #include "tillsim/error.h"
+#include "tillsim/section_table.h"
 #include "tillsim/validate.h"
 
 #if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
@@ -90,33 +90,7 @@ namespace {
 }
 
 // CRC32 (zlib) of n bytes, continuing from crc (start: 0).
-uint32_t crc_of(const unsigned char* p, size_t n, uint32_t crc = 0) {
-  uLong c = crc;
-  while (n > 0) {
-    const uInt k = n > (size_t(1) << 30) ? uInt(1u << 30) : uInt(n);
-    c = crc32(c, p, k);
-    p += k;
-    n -= k;
-  }
-  return uint32_t(c);
-}
-
-void put_u32(unsigned char* p, uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = (unsigned char)(v >> (8 * i));
-}
-void put_u64(unsigned char* p, uint64_t v) {
-  for (int i = 0; i < 8; ++i) p[i] = (unsigned char)(v >> (8 * i));
-}
-uint32_t get_u32(const unsigned char* p) {
-  uint32_t v = 0;
-  for (int i = 0; i < 4; ++i) v |= uint32_t(p[i]) << (8 * i);
-  return v;
-}
-uint64_t get_u64(const unsigned char* p) {
-  uint64_t v = 0;
-  for (int i = 0; i < 8; ++i) v |= uint64_t(p[i]) << (8 * i);
-  return v;
-}
+uint32_t crc_of(const unsigned char* p, size_t n, uint32_t crc = 0) { return payload_crc(p, n, crc); }
 
 std::string hex32(uint32_t v) {
   char b[16];
@@ -742,21 +716,12 @@ FileHeader read_file_header(FileReader& r) {
   if (head < kFileHeaderBytes)
     input_error(r.path, "truncated: the file ends inside its " + std::to_string(kFileHeaderBytes) + "-byte header (" +
                             std::to_string(r.size) + " bytes)");
-  h.version = get_u32(hdr + 8);
-  h.n_sections = get_u32(hdr + 12);
+  h.version = get_le32(hdr + 8);
+  h.n_sections = get_le32(hdr + 12);
   if (h.version < kFormatMinVersion || h.version > kFormatVersion)
     input_error(r.path, "unsupported format version " + std::to_string(h.version) + " (this build of tillsim reads " +
                             readable_versions() + ")");
   return h;
-}
-
-// The CRC32 of the section table as a version-2 writer computes it: the file header with its
-// table-CRC field taken as zero, then each 96-byte section header in file order.
-uint32_t table_crc_start(const unsigned char* file_header) {
-  unsigned char h[kFileHeaderBytes];
-  std::memcpy(h, file_header, kFileHeaderBytes);
-  put_u32(h + kTableCrcOffset, 0);
-  return crc_of(h, kFileHeaderBytes);
 }
 
 // Version 2: walks the section headers (seeking over the payloads) and compares their CRC with the
@@ -773,13 +738,13 @@ void check_section_table(FileReader& r, const FileHeader& h) {
         std::fread(sh, 1, kSectionHeaderBytes, r.f) != kSectionHeaderBytes)
       break;
     crc = crc_of(sh, kSectionHeaderBytes, crc);
-    const uint64_t len = get_u64(sh + 88);
+    const uint64_t len = get_le64(sh + 88);
     const uint64_t padded = len + (8 - len % 8) % 8;
     pos += kSectionHeaderBytes;
     if (padded < len || r.size - pos < padded) break;
     pos += padded;
   }
-  const uint32_t stored = get_u32(h.bytes + kTableCrcOffset);
+  const uint32_t stored = get_le32(h.bytes + kTableCrcOffset);
   if (k == h.n_sections && crc != stored)
     input_error(r.path, "section table checksum mismatch (stored CRC32 " + hex32(stored) + ", computed " + hex32(crc) +
                             "): a section name, dtype, shape or length is damaged");
@@ -806,8 +771,8 @@ uint64_t section_header_layout(const unsigned char* sh, const std::string& path,
   const std::string& name = s.name;
   const uint8_t code = sh[48];
   s.ndim = sh[49];
-  for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_u64(sh + 56 + 8 * d);
-  const uint64_t nbytes = get_u64(sh + 88);
+  for (int d = 0; d < kMaxSectionDims; ++d) s.shape[d] = get_le64(sh + 56 + 8 * d);
+  const uint64_t nbytes = get_le64(sh + 88);
   if (!valid_dtype(code)) section_error(path, name, "unknown dtype code " + std::to_string(code) + " (known: 1..7)");
   s.dtype = DType(code);
   if (s.ndim > kMaxSectionDims)
@@ -885,7 +850,7 @@ std::vector<Section> read_sections(const std::string& path) {
     s.name = section_header_name(sh, path, which);
     if (!seen.insert(s.name).second) section_error(path, s.name, "appears twice");
     const uint64_t nbytes = section_header_layout(sh, path, s);
-    read_section_payload(r, s, nbytes, get_u32(sh + 52), h.version);
+    read_section_payload(r, s, nbytes, get_le32(sh + 52), h.version);
     prev = s.name;
     out.push_back(std::move(s));
   }
@@ -905,36 +870,18 @@ void write_sections(const std::vector<Section>& sections, const std::string& pat
   if (sections.size() > std::numeric_limits<uint32_t>::max())
     throw RunError(path + ": cannot write: too many sections");
 
+  std::vector<SectionHeader> table;
+  table.reserve(sections.size());
+  for (const Section& s : sections) table.push_back(header_of(s));
   AtomicFile f(path);
-  auto put = [&](const void* p, size_t n) { f.write(p, n); };
-
-  // The section headers first: the file header holds their CRC.
-  std::vector<std::array<unsigned char, kSectionHeaderBytes>> headers(sections.size());
-  for (size_t k = 0; k < sections.size(); ++k) {
-    const Section& s = sections[k];
-    unsigned char* sh = headers[k].data();
-    std::memset(sh, 0, kSectionHeaderBytes);
-    std::memcpy(sh, s.name.data(), s.name.size());
-    sh[48] = uint8_t(s.dtype);
-    sh[49] = s.ndim;
-    put_u32(sh + 52, crc_of(s.data.data(), s.data.size()));
-    for (int d = 0; d < s.ndim; ++d) put_u64(sh + 56 + 8 * d, s.shape[d]);
-    put_u64(sh + 88, s.data.size());
-  }
-  unsigned char hdr[kFileHeaderBytes] = {};
-  std::memcpy(hdr, kFormatMagic, 8);
-  put_u32(hdr + 8, kFormatVersion);
-  put_u32(hdr + 12, uint32_t(sections.size()));
-  uint32_t table = table_crc_start(hdr);
-  for (const auto& sh : headers) table = crc_of(sh.data(), sh.size(), table);
-  put_u32(hdr + kTableCrcOffset, table);
-  put(hdr, sizeof hdr);
+  const auto hdr = encode_file_header(table);
+  f.write(hdr.data(), hdr.size());
   static const unsigned char zeros[8] = {};
   for (size_t k = 0; k < sections.size(); ++k) {
-    const Section& s = sections[k];
-    put(headers[k].data(), kSectionHeaderBytes);
-    put(s.data.data(), s.data.size());
-    put(zeros, (8 - s.data.size() % 8) % 8);
+    const auto sh = encode_section_header(table[k]);
+    f.write(sh.data(), sh.size());
+    f.write(sections[k].data.data(), sections[k].data.size());
+    f.write(zeros, section_padding(table[k].bytes));
   }
   f.commit();
 }
@@ -1020,8 +967,8 @@ State state_with_every_section() {
   return s;
 }
 
-State read_state_unvalidated(const std::string& path, std::ostream& warnings) {
-  const std::vector<Section> sections = read_sections(path);
+void warn_near_miss_sections(const std::string& path, const std::vector<Section>& sections,
+                             std::ostream& warnings) {
   static const std::vector<std::string> known = [] {
     std::vector<std::string> names;
     for (const Section& s : state_to_sections(state_with_every_section())) names.push_back(s.name);
@@ -1033,6 +980,15 @@ State read_state_unvalidated(const std::string& path, std::ostream& warnings) {
       warnings << path << ": warning: section '" << s.name << "' is unknown and was skipped; it is one character "
                << "away from '" << near << "' (a misspelt or damaged name?)\n";
   }
+}
+
+State decode_sections(const std::string& path, const std::vector<Section>& sections) {
+  return decode_state(path, sections);
+}
+
+State read_state_unvalidated(const std::string& path, std::ostream& warnings) {
+  const std::vector<Section> sections = read_sections(path);
+  warn_near_miss_sections(path, sections, warnings);
   return decode_state(path, sections);
 }
 

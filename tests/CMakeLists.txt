@@ -133,3 +133,17 @@ target_compile_definitions(test_fuzz_regressions PRIVATE TILLSIM_FUZZ_DIR="${CMA
 if(TILLSIM_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# Collective snapshot I/O under MPI (only with TILLSIM_HAVE_MPI): one binary, run by mpiexec on 1,
+# 2 and 3 ranks (--allow-run-as-root: CI runs as root; --oversubscribe: more ranks than cores).
+if(TILLSIM_HAVE_MPI)
+  add_executable(test_mpi_snapshot mpi/test_mpi_snapshot.cpp)
+  target_include_directories(test_mpi_snapshot PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src/mpi)
+  target_link_libraries(test_mpi_snapshot PRIVATE tillsim_mpi GTest::gtest)
+  foreach(np 1 2 3)
+    add_test(NAME mpi_snapshot_np${np}
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${MPIEXEC_PREFLAGS} --oversubscribe
+                     --allow-run-as-root $<TARGET_FILE:test_mpi_snapshot> ${MPIEXEC_POSTFLAGS})
+    set_tests_properties(mpi_snapshot_np${np} PROPERTIES LABELS mpi TIMEOUT 60 ENVIRONMENT "OMP_NUM_THREADS=1")
+  endforeach()
+endif()

@@ -45,6 +45,15 @@ class AtomicFile {
   bool created_ = false;  // PATH.tmp is ours to remove
 };
 
+// The pieces of AtomicFile, for a writer that writes PATH.tmp through another interface (the
+// collective MPI writer, src/mpi/) and has made it durable itself:
+// PATH.tmp, the temporary name of PATH.
+std::string atomic_temp_path(const std::string& path);
+// Throws the RunError of one line naming PATH, the step that failed and why.
+[[noreturn]] void throw_cannot_write(const std::string& path, const std::string& what, const std::string& reason);
+// Renames tmp over PATH and syncs the folder; on failure removes tmp and throws (as above).
+void rename_into_place(const std::string& tmp, const std::string& path);
+
 // The whole of `data` as PATH, atomically.
 void write_file_atomically(const std::string& path, std::string_view data);
 

@@ -67,6 +67,13 @@ State read_state(const std::string& path, std::ostream& warnings);
 State read_state_unvalidated(const std::string& path);
 State read_state_unvalidated(const std::string& path, std::ostream& warnings);
 
+// The state held by sections read from path (read_sections): dtypes, shapes and counts checked as
+// by read_state_unvalidated, values not. Throws InputError.
+State decode_sections(const std::string& path, const std::vector<Section>& sections);
+// One line on `warnings` for each unknown section one character away from a known name (the
+// warning of read_state).
+void warn_near_miss_sections(const std::string& path, const std::vector<Section>& sections, std::ostream& warnings);
+
 // Write a state atomically: never a half-written file under the final name. Throws RunError.
 void write_state(const State& s, const std::string& path);
 
