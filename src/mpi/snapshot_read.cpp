@@ -76,9 +76,9 @@ struct ReadPart {
   uint64_t crc_skip = 0;  // leading bytes of section.data not part of this rank's CRC piece
 };
 
-// The byte range of the rows [first, first + count) of a split section, and the parts to read.
-std::vector<ReadPart> plan_block(const std::vector<SectionExtent>& ext, IdBlock b, const uint64_t* offsets,
-                                 int rank, std::vector<FilePiece>& pieces) {
+// What this rank reads: the rows of its block of each split section, each shared section whole.
+std::vector<ReadPart> plan_block(const std::string& path, const std::vector<SectionExtent>& ext, IdBlock b,
+                                 const uint64_t* offsets, int rank, std::vector<FilePiece>& pieces) {
   std::vector<ReadPart> parts;
   for (const SectionExtent& e : ext) {
     if (!known_section(e.header.name)) continue;  // skipped by the decoder; rank 0 checked its CRC
@@ -89,6 +89,9 @@ std::vector<ReadPart> plan_block(const std::vector<SectionExtent>& ext, IdBlock 
     if (p.split == SectionSplit::kGrainRows) first_row = b.first, rows = b.count;
     if (p.split == SectionSplit::kOffsetRows) first_row = b.first, rows = b.count + 1, p.crc_skip = rank ? 8 : 0;
     if (p.split == SectionSplit::kContactRows) first_row = offsets[0], rows = offsets[b.count] - offsets[0];
+    if (first_row + rows > e.header.shape[0] && p.split != SectionSplit::kShared)
+      read_failed(path, "section '" + e.header.name + "': the history offsets point past its end (the file changed "
+                        "while it was read)");
     p.section = block_section(e.header, rows);
     if (p.split == SectionSplit::kShared) p.section.data.resize(size_t(e.header.bytes));  // (scalars: no rows)
     const uint64_t at = e.payload_offset + (p.split == SectionSplit::kShared ? 0 : first_row * row_bytes(e.header));
@@ -171,7 +174,7 @@ SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path) {
     pieces.clear();
     on_every_rank(comm, [&] {
       if (offsets[b.count] < offsets[0]) read_failed(path, "section 'history/offset': the file changed while it was read");
-      parts = plan_block(ext, b, offsets.data(), rank, pieces);
+      parts = plan_block(path, ext, b, offsets.data(), rank, pieces);
     });
     error = read_pieces(fh, pieces);
     on_every_rank(comm, [&] {
