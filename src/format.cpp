@@ -967,8 +967,7 @@ State state_with_every_section() {
   return s;
 }
 
-void warn_near_miss_sections(const std::string& path, const std::vector<Section>& sections,
-                             std::ostream& warnings) {
+void warn_near_miss_sections(const std::string& path, const std::vector<Section>& sections, std::ostream& warnings) {
   static const std::vector<std::string> known = [] {
     std::vector<std::string> names;
     for (const Section& s : state_to_sections(state_with_every_section())) names.push_back(s.name);

@@ -48,8 +48,8 @@ std::string transfer_pieces(MPI_File fh, const std::vector<FilePiece>& pieces, c
   const PieceTypes t(pieces);
   // Both calls are collective: a rank whose view failed still takes part in the transfer (moving
   // nothing), so that the other ranks do not wait for it.
-  const int view_rc = MPI_File_set_view(fh, 0, MPI_BYTE, t.file != MPI_DATATYPE_NULL ? t.file : MPI_BYTE, "native",
-                                        MPI_INFO_NULL);
+  const int view_rc =
+      MPI_File_set_view(fh, 0, MPI_BYTE, t.file != MPI_DATATYPE_NULL ? t.file : MPI_BYTE, "native", MPI_INFO_NULL);
   const bool any = view_rc == MPI_SUCCESS && t.file != MPI_DATATYPE_NULL;
   MPI_Status status;
   const int rc = any ? io(fh, MPI_BOTTOM, 1, t.memory, &status) : io(fh, nullptr, 0, MPI_BYTE, &status);

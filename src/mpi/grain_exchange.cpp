@@ -54,7 +54,8 @@ void pack_grain(const State& s, size_t i, uint64_t id, FluidRows rows, unsigned 
   if (rows.load) put(p, s.fluid.grain_load[i]);
   const ContactHistory& h = s.history;
   put(p, uint64_t(h.offset[i + 1] - h.offset[i]));
-  for (uint64_t k = h.offset[i]; k < h.offset[i + 1]; ++k) put(p, h.partner[k]), put(p, h.dx[k]), put(p, h.dy[k]), put(p, h.dz[k]);
+  for (uint64_t k = h.offset[i]; k < h.offset[i + 1]; ++k)
+    put(p, h.partner[k]), put(p, h.dx[k]), put(p, h.dy[k]), put(p, h.dz[k]);
 }
 
 // The first rank of every block and n_total after them: rank r's block is [starts[r], starts[r+1]).
@@ -76,7 +77,8 @@ std::vector<unsigned char> pack_by_block(const State& local, const std::vector<u
   const std::vector<uint64_t> starts = block_starts(n_total, n_ranks);
   std::vector<uint64_t> bytes(size_t(n_ranks), 0);
   for (size_t i = 0; i < ids.size(); ++i)
-    bytes[size_t(rank_of(starts, ids[i]))] += rs.fixed + rs.contact * (local.history.offset[i + 1] - local.history.offset[i]);
+    bytes[size_t(rank_of(starts, ids[i]))] +=
+        rs.fixed + rs.contact * (local.history.offset[i + 1] - local.history.offset[i]);
   std::vector<uint64_t> at(size_t(n_ranks) + 1, 0);
   for (int r = 0; r < n_ranks; ++r) at[size_t(r) + 1] = at[size_t(r)] + bytes[size_t(r)];
   if (at.back() > uint64_t(INT_MAX))
@@ -120,7 +122,8 @@ void unpack_block(const std::vector<unsigned char>& buf, IdBlock b, FluidRows ro
   block.grains.resize(n);
   ContactHistory& h = block.history;
   h.clear_for(n);
-  h.partner.resize(size_t(contacts)), h.dx.resize(size_t(contacts)), h.dy.resize(size_t(contacts)), h.dz.resize(size_t(contacts));
+  h.partner.resize(size_t(contacts)), h.dx.resize(size_t(contacts)), h.dy.resize(size_t(contacts)),
+      h.dz.resize(size_t(contacts));
   FluidState& f = block.fluid;
   f.grain_fx.assign(rows.force ? n : 0, Real(0)), f.grain_fy.assign(rows.force ? n : 0, Real(0));
   f.grain_fz.assign(rows.force ? n : 0, Real(0)), f.grain_load.assign(rows.load ? n : 0, Real(0));
@@ -139,8 +142,8 @@ void unpack_block(const std::vector<unsigned char>& buf, IdBlock b, FluidRows ro
 
 }  // namespace
 
-void check_owned_grains(const std::string& path, const State& local, const std::vector<uint64_t>& ids,
-                        uint64_t n_total, FluidRows rows) {
+void check_owned_grains(const std::string& path, const State& local, const std::vector<uint64_t>& ids, uint64_t n_total,
+                        FluidRows rows) {
   const size_t n = local.grains.size();
   if (n_total > uint64_t(kWallPartnerBase))
     bad_input(path, std::to_string(n_total) + " grains, more than the " + std::to_string(kWallPartnerBase) +
@@ -148,19 +151,21 @@ void check_owned_grains(const std::string& path, const State& local, const std::
   if (ids.size() != n)
     bad_input(path, "a rank passes " + std::to_string(ids.size()) + " ids for " + std::to_string(n) + " grains");
   for_each_grain_field(local.grains, [&](const GrainFieldInfo& f, const auto& a) {
-    if (a.size() != n) bad_input(path, std::string("grains.") + f.member + " has " + std::to_string(a.size()) +
-                                           " entries for " + std::to_string(n) + " grains");
+    if (a.size() != n)
+      bad_input(path, std::string("grains.") + f.member + " has " + std::to_string(a.size()) + " entries for " +
+                          std::to_string(n) + " grains");
   });
   for (uint64_t id : ids)
     if (id >= n_total)
       bad_input(path, "grain id " + std::to_string(id) + " is not below the " + std::to_string(n_total) + " grains");
   const ContactHistory& h = local.history;
   const size_t m = h.partner.size();
-  bool ok = h.offset.size() == n + 1 && h.offset[0] == 0 && h.offset[n] == m && h.dx.size() == m &&
-            h.dy.size() == m && h.dz.size() == m;
+  bool ok = h.offset.size() == n + 1 && h.offset[0] == 0 && h.offset[n] == m && h.dx.size() == m && h.dy.size() == m &&
+            h.dz.size() == m;
   for (size_t i = 0; ok && i < n; ++i) ok = h.offset[i] <= h.offset[i + 1];
-  if (!ok) bad_input(path, "a rank's contact history is not compressed rows over its grains (offsets 0.." +
-                               std::to_string(m) + ", one per grain and one more)");
+  if (!ok)
+    bad_input(path, "a rank's contact history is not compressed rows over its grains (offsets 0.." + std::to_string(m) +
+                        ", one per grain and one more)");
   const FluidState& f = local.fluid;
   for (const auto& [a, present, name] : {std::tuple{&f.grain_fx, rows.force, "fluid.grain_fx"},
                                          {&f.grain_fy, rows.force, "fluid.grain_fy"},

@@ -21,8 +21,8 @@ struct FluidRows {
 
 // Checks this rank's part of the input (sizes, ids below n_total, the history's offsets), throwing
 // RunError naming `path`. Local: no collective calls.
-void check_owned_grains(const std::string& path, const State& local, const std::vector<uint64_t>& ids,
-                        uint64_t n_total, FluidRows rows);
+void check_owned_grains(const std::string& path, const State& local, const std::vector<uint64_t>& ids, uint64_t n_total,
+                        FluidRows rows);
 
 // Collective: the grains of every rank's `local` (rows named by `ids`) arrive at the rank of their
 // id block. `block` gets them in id order: block.grains, block.history (offsets from 0 over the

@@ -90,8 +90,9 @@ std::vector<ReadPart> plan_block(const std::string& path, const std::vector<Sect
     if (p.split == SectionSplit::kOffsetRows) first_row = b.first, rows = b.count + 1, p.crc_skip = rank ? 8 : 0;
     if (p.split == SectionSplit::kContactRows) first_row = offsets[0], rows = offsets[b.count] - offsets[0];
     if (first_row + rows > e.header.shape[0] && p.split != SectionSplit::kShared)
-      read_failed(path, "section '" + e.header.name + "': the history offsets point past its end (the file changed "
-                        "while it was read)");
+      read_failed(path, "section '" + e.header.name +
+                            "': the history offsets point past its end (the file changed "
+                            "while it was read)");
     p.section = block_section(e.header, rows);
     if (p.split == SectionSplit::kShared) p.section.data.resize(size_t(e.header.bytes));  // (scalars: no rows)
     const uint64_t at = e.payload_offset + (p.split == SectionSplit::kShared ? 0 : first_row * row_bytes(e.header));
@@ -126,8 +127,7 @@ void check_crcs(MPI_Comm comm, const std::string& path, const std::vector<ReadPa
       }
       if (crc != h.crc)
         read_failed(path, "section '" + h.name + "': checksum mismatch of the parts the ranks read (stored CRC32 " +
-                              hex32(h.crc) + ", computed " + hex32(crc) +
-                              "): the file changed while it was read");
+                              hex32(h.crc) + ", computed " + hex32(crc) + "): the file changed while it was read");
     }
   });
 }
@@ -173,13 +173,15 @@ SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path) {
     });
     pieces.clear();
     on_every_rank(comm, [&] {
-      if (offsets[b.count] < offsets[0]) read_failed(path, "section 'history/offset': the file changed while it was read");
+      if (offsets[b.count] < offsets[0])
+        read_failed(path, "section 'history/offset': the file changed while it was read");
       parts = plan_block(path, ext, b, offsets.data(), rank, pieces);
     });
     error = read_pieces(fh, pieces);
     on_every_rank(comm, [&] {
-      if (!error.empty()) read_failed(path, "reading the block of grains " + std::to_string(b.first) + ".." +
-                                                std::to_string(b.first + b.count) + ": " + error);
+      if (!error.empty())
+        read_failed(path, "reading the block of grains " + std::to_string(b.first) + ".." +
+                              std::to_string(b.first + b.count) + ": " + error);
     });
     check_crcs(comm, path, parts);
   } catch (...) {

@@ -69,8 +69,9 @@ std::vector<WritePart> match_reference(const std::string& path, const std::vecto
     } else {
       const Section& s = *it->second;
       if (!same_shape(h, s, p.split != SectionSplit::kShared))
-        mismatch(path, "section '" + h.name + "' has another dtype or shape on some rank (the non-grain state must be "
-                       "the same on every rank)");
+        mismatch(path, "section '" + h.name +
+                           "' has another dtype or shape on some rank (the non-grain state must be "
+                           "the same on every rank)");
       p.data = s.data.data();
       p.bytes = s.data.size();
       by_name.erase(it);
@@ -78,8 +79,9 @@ std::vector<WritePart> match_reference(const std::string& path, const std::vecto
     parts.push_back(p);
   }
   if (!by_name.empty())
-    mismatch(path, "section '" + by_name.begin()->first + "' is present on some ranks only (the non-grain state must "
-                   "be the same on every rank)");
+    mismatch(path, "section '" + by_name.begin()->first +
+                       "' is present on some ranks only (the non-grain state must "
+                       "be the same on every rank)");
   return parts;
 }
 
@@ -97,9 +99,11 @@ void agree_on_shared(MPI_Comm comm, const std::string& path, std::vector<WritePa
   MPI_Bcast(rank0.data(), int(rank0.size()), MPI_UINT64_T, 0, comm);
   on_every_rank(comm, [&] {
     for (size_t k = 0; k < parts.size(); ++k)
-      if (parts[k].split == SectionSplit::kShared && (mine[2 * k] != rank0[2 * k] || mine[2 * k + 1] != rank0[2 * k + 1]))
-        mismatch(path, "section '" + parts[k].header.name + "' differs between rank 0 and another rank (the non-grain "
-                       "state must be the same on every rank)");
+      if (parts[k].split == SectionSplit::kShared &&
+          (mine[2 * k] != rank0[2 * k] || mine[2 * k + 1] != rank0[2 * k + 1]))
+        mismatch(path, "section '" + parts[k].header.name +
+                           "' differs between rank 0 and another rank (the non-grain "
+                           "state must be the same on every rank)");
   });
   for (size_t k = 0; k < parts.size(); ++k)
     if (parts[k].split == SectionSplit::kShared) {

@@ -70,8 +70,8 @@ State test_state() {
     g.x[i] = Real(0.1 + 0.2 * double(i % 5)), g.y[i] = Real(0.1 + 0.2 * double((i / 5) % 5));
     g.z[i] = Real(0.1 + 0.2 * double(i / 25) + 0.3 * double(i % 2));
     g.radius[i] = Real(0.04 + 0.005 * (u(rng) + 1));
-    for (auto* a : {&g.vx, &g.vy, &g.vz, &g.wx, &g.wy, &g.wz, &g.ax, &g.ay, &g.az, &g.fx, &g.fy, &g.fz, &g.tx, &g.ty,
-                    &g.tz})
+    for (auto* a :
+         {&g.vx, &g.vy, &g.vz, &g.wx, &g.wy, &g.wz, &g.ax, &g.ay, &g.az, &g.fx, &g.fy, &g.fz, &g.tx, &g.ty, &g.tz})
       (*a)[i] = Real(u(rng));
     g.flags[i] = i % 4 == 0 ? kFlagFixed : kFlagFree;
     g.n_contacts[i] = uint32_t(i % 3);
@@ -207,7 +207,9 @@ TEST(IdBlocks, CoverTheIdsInOrderAndTheLastIsNeverEmpty) {
         next = b.first + b.count;
       }
       EXPECT_EQ(next, n);
-      if (n > 0) { EXPECT_GT(id_block(n, p - 1, p).count, 0u); }
+      if (n > 0) {
+        EXPECT_GT(id_block(n, p - 1, p).count, 0u);
+      }
     }
 }
 
@@ -228,9 +230,15 @@ TEST(SectionSplitTable, EverySectionThatGrowsWithTheGrainsIsSplit) {
     const SectionSplit split = split_of(a[k].name);
     const bool grows = a[k].shape[0] != b[k].shape[0];
     EXPECT_EQ(grows, split != SectionSplit::kShared) << a[k].name;
-    if (split == SectionSplit::kContactRows) { EXPECT_EQ(b[k].shape[0], 3u) << a[k].name; }
-    if (split == SectionSplit::kOffsetRows) { EXPECT_EQ(b[k].shape[0], 3u) << a[k].name; }
-    if (split == SectionSplit::kGrainRows) { EXPECT_EQ(b[k].shape[0], 2u) << a[k].name; }
+    if (split == SectionSplit::kContactRows) {
+      EXPECT_EQ(b[k].shape[0], 3u) << a[k].name;
+    }
+    if (split == SectionSplit::kOffsetRows) {
+      EXPECT_EQ(b[k].shape[0], 3u) << a[k].name;
+    }
+    if (split == SectionSplit::kGrainRows) {
+      EXPECT_EQ(b[k].shape[0], 2u) << a[k].name;
+    }
   }
 }
 
@@ -241,7 +249,9 @@ TEST(MpiSnapshot, CollectiveFileIsTheSerialWritersByteForByte) {
   const std::vector<char> serial = file_bytes_of(serial_file(dir, g));
   for (bool skip_rank0 : {false, true}) {
     const std::vector<uint64_t> ids = scrambled_ids(g.grains.size(), world_rank(), world_size(), skip_rank0);
-    if (skip_rank0 && world_size() > 1) { EXPECT_EQ(ids.empty(), world_rank() == 0); }
+    if (skip_rank0 && world_size() > 1) {
+      EXPECT_EQ(ids.empty(), world_rank() == 0);
+    }
     const std::string path = dir + "/collective.bin";
     write_snapshot_collective(MPI_COMM_WORLD, path, owned_part(g, ids), ids, g.grains.size());
     EXPECT_TRUE(file_bytes_of(path) == serial) << "rank 0 owns no grains: " << skip_rank0;
@@ -258,7 +268,8 @@ TEST(MpiSnapshot, FewerGrainsThanRanksAndNoFluidGrainArrays) {
   g.fluid.grain_load.assign(1, Real(0.5));
   const std::string dir = shared_dir("one");
   const std::vector<char> serial = file_bytes_of(serial_file(dir, g));
-  const std::vector<uint64_t> ids = world_rank() == world_size() / 2 ? std::vector<uint64_t>{0} : std::vector<uint64_t>{};
+  const std::vector<uint64_t> ids =
+      world_rank() == world_size() / 2 ? std::vector<uint64_t>{0} : std::vector<uint64_t>{};
   write_snapshot_collective(MPI_COMM_WORLD, dir + "/c.bin", owned_part(g, ids), ids, 1);
   EXPECT_TRUE(file_bytes_of(dir + "/c.bin") == serial);
   const SnapshotBlock b = read_snapshot_block(MPI_COMM_WORLD, dir + "/c.bin");
@@ -360,7 +371,9 @@ TEST(MpiSnapshot, InconsistentRanksAreRefusedOnEveryRank) {
   if (world_rank() == world_size() - 1) twice.push_back(ids.empty() ? 0 : (ids.front() + 1) % g.grains.size());
   std::string got = message_of<RunError>(
       [&] { write_snapshot_collective(MPI_COMM_WORLD, path, owned_part(g, twice), twice, g.grains.size()); });
-  if (world_size() > 1) { EXPECT_NE(got.find("is owned twice"), std::string::npos) << got; }
+  if (world_size() > 1) {
+    EXPECT_NE(got.find("is owned twice"), std::string::npos) << got;
+  }
   EXPECT_TRUE(world_size() == 1 ? !got.empty() : same_on_every_rank(got)) << got;
 
   std::vector<uint64_t> fewer = ids;
@@ -372,8 +385,7 @@ TEST(MpiSnapshot, InconsistentRanksAreRefusedOnEveryRank) {
 
   State differs = owned_part(g, ids);
   if (world_rank() == world_size() - 1) differs.params.top.force += 1;
-  got = message_of<RunError>(
-      [&] { write_snapshot_collective(MPI_COMM_WORLD, path, differs, ids, g.grains.size()); });
+  got = message_of<RunError>([&] { write_snapshot_collective(MPI_COMM_WORLD, path, differs, ids, g.grains.size()); });
   if (world_size() > 1) {
     EXPECT_NE(got.find("section 'walls/top/force' differs between rank 0 and another rank"), std::string::npos) << got;
     EXPECT_TRUE(same_on_every_rank(got)) << got;
