@@ -16,7 +16,7 @@ using ResidualReduce = cub::BlockReduce<JacobiResidual, kFluidBlock>;
 __global__ void fluid_begin_kernel(FluidGrid g, FluidParams fp, const DeviceScalars* sc, FluidScalars* fs,
                                    Real t_ahead) {
   FluidScalars s{};
-  s.k_top = fluid_top_layer(g, sc->top);
+  s.face = fluid_drained_face(g, sc->top);
   s.p_top = fluid_p_top(fp, sc->t + t_ahead);
   s.residual = 0;
   s.done = 0;
@@ -51,7 +51,7 @@ __global__ void __launch_bounds__(kFluidBlock) fluid_prepare_kernel(FluidGrid g,
                                                                     const FluidScalars* fs, JacobiResidual* block_out) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   JacobiResidual r{};
-  if (c < f.n_cells) r.max_dp = darcy_prepare_cell(c, g, fp, f, dt_f, fs->k_top, fs->p_top);
+  if (c < f.n_cells) r.max_dp = darcy_prepare_cell(c, g, fp, f, dt_f, fs->face, fs->p_top);
   __shared__ typename ResidualReduce::TempStorage temp;
   const JacobiResidual b = ResidualReduce(temp).Reduce(r, CombineResidual{});
   if (threadIdx.x == 0) block_out[blockIdx.x] = b;
@@ -60,7 +60,7 @@ __global__ void __launch_bounds__(kFluidBlock) fluid_prepare_kernel(FluidGrid g,
 __global__ void fluid_dirichlet_kernel(FluidGrid g, FluidView f, const FluidScalars* fs) {
   const uint32_t c = blockIdx.x * blockDim.x + threadIdx.x;
   if (c >= f.n_cells) return;
-  const uint64_t first_dirichlet = uint64_t(fs->k_top) * uint64_t(g.nx) * uint64_t(g.ny);
+  const uint64_t first_dirichlet = uint64_t(fs->face.layer) * uint64_t(g.nx) * uint64_t(g.ny);
   if (uint64_t(c) >= first_dirichlet) f.p[c] = fs->p_top;
 }
 
@@ -93,7 +93,7 @@ __global__ void __launch_bounds__(kFluidBlock)
     if (blockIdx.x == 0 && threadIdx.x == 0) fs->omega[(it + 1) & 1] = sched.next_omega(it, fs->rho2, omega);
   }
   if (c < f.n_cells) {
-    const Real pn = sched.update(darcy_jacobi_update(c, g, f, fs->k_top, fs->p_top), f.p_next[c], omega, it);
+    const Real pn = sched.update(darcy_jacobi_update(c, g, f, fs->face.layer, fs->p_top), f.p_next[c], omega, it);
     if (Check) r = jacobi_cell_residual(pn, f.p[c]);
     f.p_next[c] = pn;
   }
@@ -138,7 +138,7 @@ __global__ void __launch_bounds__(kBlockSolveThreads)
   __shared__ int32_t stop;
   __shared__ Real rho2_shared;
   extern __shared__ __align__(16) unsigned char solve_smem[];
-  const int32_t k_top = fs->k_top;
+  const int32_t k_top = fs->face.layer;
   const Real p_top = fs->p_top;
   const uint32_t n = f.n_cells;
   FluidView w = f;  // the arrays the sweeps use: f's, or their shared-memory copies

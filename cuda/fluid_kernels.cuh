@@ -16,7 +16,7 @@ struct FluidScalars {
   Real residual;       // scaled residual of the last checked sweep
   Real rho2;           // Chebyshev: square of the bound of J's spectrum (launch_chebyshev_begin)
   Real omega[2];       // Chebyshev: omega_m of sweep m in omega[m & 1] (sweep m writes the next)
-  int32_t k_top;       // first Dirichlet cell layer
+  DrainedFace face;    // the drained face of this fluid step: first Dirichlet layer, column, gap
   int32_t done;        // 1 once a checked sweep met the tolerance: later sweeps return at once
   int32_t iterations;  // sweep index of the last checked sweep
   int32_t pad;
@@ -26,7 +26,7 @@ struct FluidScalars {
 constexpr int kFluidBlock = 256;
 inline uint32_t fluid_blocks(uint32_t n) { return (n + kFluidBlock - 1) / kFluidBlock; }
 
-// Start of a fluid step: k_top = fluid_top_layer(grid, sc->top), p_top = fluid_p_top(fp, sc->t +
+// Start of a fluid step: face = fluid_drained_face(grid, sc->top), p_top = fluid_p_top(fp, sc->t +
 // t_ahead) (t_ahead = dt inside a step, whose clock the device advances only in the next kernel;
 // 0 at upload), done = iterations = 0, residual = 0.
 void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceScalars* sc, FluidScalars* fs,
@@ -37,12 +37,12 @@ void launch_fluid_porosity(const GrainView& v, const CellGrid& cg, const FluidGr
                            const FluidView& f, Real dt_f, int32_t first, cudaStream_t stream);
 
 // darcy_prepare_cell of every cell (source, p_old = p, the rows of this fluid step, the Dirichlet
-// layers at and above fs->k_top take fs->p_top); each block writes the max of its cells' Jacobi
+// layers at and above fs->face.layer take fs->p_top); each block writes the max of its cells' Jacobi
 // ratios to block_out[blockIdx.x].max_dp (fluid_blocks entries: the Chebyshev bound's input).
 void launch_fluid_prepare(const FluidGrid& g, const FluidParams& fp, const FluidView& f, Real dt_f,
                           const FluidScalars* fs, JacobiResidual* block_out, cudaStream_t stream);
 
-// Only the Dirichlet layers: p = fs->p_top at and above fs->k_top (the upload of a fresh run).
+// Only the Dirichlet layers: p = fs->p_top at and above fs->face.layer (the upload of a fresh run).
 void launch_fluid_dirichlet(const FluidGrid& g, const FluidView& f, const FluidScalars* fs, cudaStream_t stream);
 
 // Chebyshev (fluid/solver = 1), after launch_fluid_prepare: fs->rho2 = (max of the n_blocks block

@@ -2,7 +2,7 @@
 // arrays and the stage order of CpuBackend (the reference), kernel for loop.
 //
 // One fluid step (every n_dem grain steps, after the contact gather):
-//   begin (1 thread: k_top from the device top wall, p_top at the device clock), porosity
+//   begin (1 thread: the drained face from the device top wall, p_top at the device clock), porosity
 //   (unless fixed_porosity), the rows (source, p_old, coefficients, Dirichlet layers; the
 //   Chebyshev bound's block maxima), then Jacobi sweeps p <-> p_next
 //   enqueued in batches. Every kJacobiCheckEvery-th sweep (and the max_iter-th) writes per-block

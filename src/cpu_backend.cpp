@@ -166,7 +166,8 @@ void CpuBackend::fluid_solve() {
   const FluidParams fp = params_.fluid;
   const FluidGrid fg = fgrid_;
   const Real dt_f = Real(fp.n_dem) * params_.dt;
-  const int32_t k_top = fluid_top_layer(fg, params_.top);
+  const DrainedFace face = fluid_drained_face(fg, params_.top);
+  const int32_t k_top = face.layer;
   const Real pt = fluid_p_top(fp, t_);
   const JacobiSchedule sched = JacobiSchedule::of(fp);
   // Chebyshev: rho^2 of the bound of J's spectrum, omega of the next sweep.
@@ -178,8 +179,8 @@ void CpuBackend::fluid_solve() {
     JacobiResidual rho{};  // max_dp holds the bound
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho =
-          jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, k_top, pt), 0});
+      rho = jacobi_residual_combine(
+          rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, face, pt), 0});
     rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
   bool converged = false;

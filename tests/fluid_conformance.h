@@ -99,6 +99,61 @@ inline void terzaghi_consolidation(const std::string& backend, FluidSolver solve
   }
 }
 
+// Terzaghi under a top wall between cell centres: the drained face is the wall's plane z_w (not
+// the centre of a cell layer), so the series with H = z_w must hold, to second order in h. A
+// rigid frame of uniform porosity (the cells above the wall too) in a column of N + 1 layers
+// with the wall at z_w = (N - 1 + frac) h; D dt/h^2 = 2 fixed, so dt ~ h^2 and the whole error is
+// O(h^2). Returns max |p - p_series| / p0 over the cells below the wall at T = 0.1, 0.3.
+// Measured (1-D model of the same rows): at N = 20 the face at the wall's cell's centre (the old
+// placement) costs 0.9-2.7e-2 of p0 and converges to first order only; at z_w, 3-8e-3, second order.
+inline std::vector<double> terzaghi_under_wall_errors(const std::string& backend, int N, double frac) {
+  const double h = 1.0 / N, phi = 0.3, p0 = 1e4;
+  State s = porous_frame(3, 3, N + 1, h, phi, p0);
+  s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+  s.params.top.mode = int32_t(TopWallMode::kFixed);
+  const double H = (N - 1 + frac) * h;
+  s.params.top.z = Real(H);
+  const double D = double(diffusivity(s, Real(phi)));
+  s.params.dt = Real(2 * h * h / D);
+  auto b = test::make_backend_of(backend);
+  b->upload(s);
+  std::vector<double> out;
+  int64_t done = 0;
+  for (double T : {0.1, 0.3}) {
+    const int64_t target = int64_t(std::llround(T * H * H / D / double(s.params.dt)));
+    b->advance(target - done);
+    done = target;
+    State st = s;
+    b->download(st);
+    EXPECT_EQ(b->status().fluid_unconverged_total, 0);
+    const double Tn = D * double(st.time.t) / (H * H);
+    double worst = 0;
+    for (int k = 0; (k + 0.5) * h < H; ++k) {
+      const double an = terzaghi(p0, H - (k + 0.5) * h, H, Tn);
+      for (int c = 0; c < 9; ++c)
+        worst = std::max(worst, std::fabs(double(st.fluid.p[size_t(k) * 9 + size_t(c)]) - an) / p0);
+    }
+    std::printf("[terzaghi under a wall %s] N = %d, z_w = (N - 1 + %.2f) h, T = %.2f: max |p - p_series| / p0 = %.2e\n",
+                backend.c_str(), N, frac, Tn, worst);
+    out.push_back(worst);
+  }
+  return out;
+}
+
+// The wall 0.75 h above the last unknown centre (the face reaches into the Dirichlet cell) and
+// 0.25 h above it (inside the last unknown cell): below 1 % of p0 at N = 20 (the old placement:
+// up to 2.7e-2) and second order (error ratio >= 3 when h is halved; the old one: ~2).
+inline void terzaghi_under_wall(const std::string& backend) {
+  for (double frac : {0.25, 0.75}) {
+    const std::vector<double> coarse = terzaghi_under_wall_errors(backend, 20, frac);
+    const std::vector<double> fine = terzaghi_under_wall_errors(backend, 40, frac);
+    for (size_t i = 0; i < coarse.size(); ++i) {
+      EXPECT_LT(coarse[i], 1e-2) << "frac " << frac << " time " << i;
+      EXPECT_GE(coarse[i] / fine[i], 3.0) << "frac " << frac << " time " << i << ": not second order";
+    }
+  }
+}
+
 // Steady state with a fixed top pressure and an imposed horizontal gradient over a layered
 // (z-dependent) porosity: p = p_top everywhere to round-off, and q = -(k/eta) G.
 inline void steady_gradient(const std::string& backend, bool periodic) {

@@ -209,6 +209,40 @@ TEST_P(CudaFluidSolverParity, RigidFrameManyStepsAndSweepCounts) {
   expect_fluid_close(oc, og, kRoundOff, "rigid frame, 200 steps");
   EXPECT_EQ(c->status().fluid_unconverged_total, g->status().fluid_unconverged_total);
 }
+// The same layered frame under a fixed top wall between cell centres: the drained face 0.3 h above
+// the centres of the last solved layer (within its cell) and 0.8 h (within the Dirichlet cell, whose
+// permeability enters the face). Bit-identical rows, so the same sweeps and fields to round-off.
+TEST_P(CudaFluidSolverParity, RigidFrameUnderATopWallBetweenCellCentres) {
+  TILLSIM_REQUIRE_GPU();
+  for (double gap : {0.3, 0.8}) {
+    State s = fluid_test::porous_frame(6, 5, 12, 0.01, 0.3, 2e3);
+    for (int k = 0; k < 12; ++k)
+      for (int c = 0; c < 30; ++c) s.fluid.phi[size_t(k) * 30 + size_t(c)] = Real(0.25 + 0.02 * ((k * 7) % 9));
+    s.params.top.mode = int32_t(TopWallMode::kFixed);
+    s.params.top.z = Real((8.5 + gap) * 0.01);  // layers 0..8 solved, 9..11 Dirichlet
+    FluidParams& f = s.params.fluid;
+    f.p_top = Real(100);
+    f.grad_x = Real(150);
+    f.tolerance = Real(1e-11);
+    f.solver = int32_t(GetParam());
+    s.params.dt = Real(2.0 * 1e-4 / double(fluid_test::diffusivity(s, Real(0.3))));
+    const std::string tag = "under a wall, face " + std::to_string(gap) + " h above the last centres";
+    auto c = make_backend("cpu");
+    auto g = gpu();
+    c->upload(s);
+    g->upload(s);
+    for (int chunk = 0; chunk < 10; ++chunk) {
+      c->advance(10);
+      g->advance(10);
+      EXPECT_EQ(c->status().fluid_iterations, g->status().fluid_iterations) << tag << ", " << (chunk + 1) * 10;
+    }
+    State oc = s, og = s;
+    c->download(oc);
+    g->download(og);
+    expect_fluid_close(oc, og, kRoundOff, tag);
+    EXPECT_EQ(fluid_drained_face(make_fluid_grid(s.params), s.params.top).layer, 9) << tag;
+  }
+}
 INSTANTIATE_TEST_SUITE_P(Solvers, CudaFluidSolverParity,
                          ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),
                          [](const auto& param_info) { return std::string(fluid_solver_name(param_info.param)); });

@@ -38,6 +38,7 @@ TEST_P(Fluid, TerzaghiConsolidation) { fluid_test::terzaghi_consolidation(GetPar
 TEST_P(Fluid, TerzaghiConsolidationChebyshev) {
   fluid_test::terzaghi_consolidation(GetParam(), FluidSolver::kChebyshev);
 }
+TEST_P(Fluid, TerzaghiDrainedAtATopWallBetweenCellCentres) { fluid_test::terzaghi_under_wall(GetParam()); }
 TEST_P(Fluid, SteadyStateWithImposedGradientPeriodic) { fluid_test::steady_gradient(GetParam(), true); }
 TEST_P(Fluid, SteadyStateWithImposedGradientFixedPressureSides) { fluid_test::steady_gradient(GetParam(), false); }
 TEST_P(Fluid, LatticePorosityAndPermeability) { fluid_test::lattice_porosity(GetParam()); }
@@ -113,24 +114,72 @@ TEST(FluidPhysics, SourceTermOfALinearPorosityField) {
   f.n_cells = uint32_t(nc);
   f.phi = phi.data(), f.dphi_dt = dphi.data(), f.vx = vx.data(), f.vy = vy.data(), f.vz = vz.data(), f.src = src.data();
   for (uint32_t c = 0; c < nc; ++c) {
-    fluid_cell_source(c, g, p.fluid, f);
+    fluid_cell_source(c, g, p.fluid, f, g.nz);
     const double expect = 2e-3 / (1 - double(phi[c])) * (0.01 + 0.2 * 0.1 + 0.3 * -0.05);
     EXPECT_NEAR(double(src[c]), expect, test::roundoff(1e-12)) << c;
   }
 }
 
+// The drained face: the layers whose centre is at or above the wall are Dirichlet, the face sits
+// at the wall, gap (0, h] above the last solved centre; without a wall the top layer's centre.
+// Its coefficient is 1/(h R) (R = integral of dz/k), continuous in the gap, with the half-cell
+// face 2 k_c/h^2 at gap = h/2 and the inner face's harmonic mean, bit for bit, at gap = h.
+TEST(FluidPhysics, DrainedFaceSitsAtTheWall) {
+  SimParams p;
+  p.domain.length = {Real(0.3), Real(0.3), Real(1.0)};
+  p.fluid.nx = 3, p.fluid.ny = 3, p.fluid.nz = 10;  // h = 0.1 m along z
+  const FluidGrid g = make_fluid_grid(p);
+  DrainedFace d = fluid_drained_face(g, p.top);  // no wall
+  EXPECT_EQ(d.layer, 9);
+  EXPECT_EQ(d.column, 10);
+  EXPECT_EQ(d.gap, g.h.z);
+  p.top.mode = int32_t(TopWallMode::kFixed);
+  const struct {
+    double z;
+    int layer;
+    double gap;
+  } cases[] = {{0.62, 6, 0.07}, {0.68, 7, 0.03}, {0.65, 6, 0.1}, {0.97, 9, 0.1}, {0.02, 0, 0.1}, {0.06, 1, 0.01}};
+  for (const auto& c : cases) {
+    p.top.z = Real(c.z);
+    d = fluid_drained_face(g, p.top);
+    EXPECT_EQ(d.layer, c.layer) << "wall at " << c.z;
+    EXPECT_EQ(d.column, c.layer) << "wall at " << c.z;
+    EXPECT_NEAR(double(d.gap), c.gap, test::roundoff(1e-12)) << "wall at " << c.z;
+  }
+  const Real h = Real(0.1), ih2 = Real(100), kc = Real(2e-10), ku = Real(7e-10);
+  EXPECT_EQ(darcy_drained_face(kc, ku, h, h, ih2), harmonic_mean(kc, ku) * ih2);
+  EXPECT_NEAR(double(darcy_drained_face(kc, ku, Real(0.5) * h, h, ih2)), double(2 * kc * ih2),
+              test::roundoff(1e-12) * double(kc * ih2));
+  EXPECT_NEAR(double(darcy_drained_face(kc, ku, Real(0.25) * h, h, ih2)), double(4 * kc * ih2),
+              test::roundoff(1e-12) * double(kc * ih2));
+  // gap 0.75 h: h/2 in the cell (k_c), h/4 in the Dirichlet cell (k_up)
+  EXPECT_NEAR(double(darcy_drained_face(kc, ku, Real(0.75) * h, h, ih2)),
+              1 / (double(h) * (0.05 / double(kc) + 0.025 / double(ku))), test::roundoff(1e-12) * double(kc * ih2));
+  const Real below = darcy_drained_face(kc, ku, h * Real(1 - 1e-9), h, ih2);
+  EXPECT_NEAR(double(below), double(harmonic_mean(kc, ku) * ih2), test::roundoff(1e-8) * double(kc * ih2));
+}
+
 #if defined(TILLSIM_TEST_HAVE_EIGEN)
 // The Jacobi solution of one implicit step equals a direct sparse solve (Eigen SparseLU) of the
-// same discrete system, assembled here independently, on a random heterogeneous porosity field.
+// same discrete system, assembled here independently, on a random heterogeneous porosity field:
+// without a top wall (variants 0, 1: periodic, fixed-pressure x sides) and under a wall between
+// cell centres (2, 3: the drained face 0.3 h and 0.8 h above the centres of the last solved layer,
+// within its cell and within the Dirichlet cell above).
 class FluidSolverP : public ::testing::TestWithParam<FluidSolver> {};
 
 TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
   const FluidSolver solver = GetParam();
   const char* solver_name = fluid_solver_name(solver);
-  for (int variant = 0; variant < 2; ++variant) {
+  for (int variant = 0; variant < 4; ++variant) {
     const int nx = 5, ny = 4, nz = 7;
     const double h = 0.02;
-    State s = fluid_test::porous_frame(nx, ny, nz, h, 0.3, 0.0, variant == 0);
+    const bool wall = variant >= 2;
+    const double gap = variant == 2 ? 0.3 * h : 0.8 * h;  // under a wall: drained face above layer nz - 3
+    State s = fluid_test::porous_frame(nx, ny, nz, h, 0.3, 0.0, variant != 1);
+    if (wall) {
+      s.params.top.mode = int32_t(TopWallMode::kFixed);
+      s.params.top.z = Real((nz - 2.5) * h + gap);
+    }
     FluidParams& f = s.params.fluid;
     f.p_top = Real(50);
     f.grad_x = Real(400);
@@ -144,7 +193,7 @@ TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
     for (auto& v : s.fluid.phi) v = Real(u(rng));
     for (auto& v : s.fluid.p) v = Real(up(rng));
     s.params.dt = Real(2.0 * h * h / double(fluid_test::diffusivity(s, Real(0.4))));
-    const int k_top = nz - 1;
+    const int k_top = wall ? nz - 2 : nz - 1;
     for (int c = k_top * nx * ny; c < nx * ny * nz; ++c) s.fluid.p[size_t(c)] = f.p_top;
     auto backend = make_backend("cpu");
     backend->upload(s);
@@ -197,7 +246,10 @@ TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
           for (int sgn = -1; sgn <= 1; sgn += 2) {
             const int q = k + sgn;
             if (q < 0) continue;
-            const double a = hm(kc, K(i, j, q)) / (h * h);
+            // the drained face under a wall: 1/(h R), R = integral of dz/k from the centre up
+            const double a = wall && q == k_top ? (gap <= h / 2 ? kc / (h * gap)
+                                                                : 1 / (h * (h / 2 / kc + (gap - h / 2) / K(i, j, q))))
+                                                : hm(kc, K(i, j, q)) / (h * h);
             diag += a;
             if (q >= k_top)
               b += a * double(f.p_top);
@@ -219,8 +271,9 @@ TEST_P(FluidSolverP, EqualsDirectSparseSolve) {
       scale = std::max(scale, std::fabs(x[c]));
     }
     EXPECT_LT(worst / scale, test::roundoff(1e-11)) << solver_name << " variant " << variant;
-    std::printf("[%s vs SparseLU, %s] max |p - p_LU| / max|p| = %.2e after %d sweeps\n", solver_name,
-                variant == 0 ? "periodic" : "fixed-pressure x sides", worst / scale, st.fluid_iterations);
+    const char* what[4] = {"periodic", "fixed-pressure x sides", "face 0.3 h above the centres", "face 0.8 h above"};
+    std::printf("[%s vs SparseLU, %s] max |p - p_LU| / max|p| = %.2e after %d sweeps\n", solver_name, what[variant],
+                worst / scale, st.fluid_iterations);
   }
 }
 INSTANTIATE_TEST_SUITE_P(Solvers, FluidSolverP, ::testing::Values(FluidSolver::kJacobi, FluidSolver::kChebyshev),

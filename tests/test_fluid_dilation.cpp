@@ -3,7 +3,7 @@
 // its rate and the source come from the grain -> grid step, the pressure from the solve.
 //
 // With a uniform dphi/dt = R, no flow at the bottom (z = 0) and p = 0 at the drained top (z = H,
-// the centre of the Dirichlet layer), eq. 5 is the diffusion equation with a uniform source
+// the top wall's plane), eq. 5 is the diffusion equation with a uniform source
 //   dp/dt = D d2p/dz2 + S,  D = k / (beta_f phi eta),  S = -R / (beta_f phi (1 - phi)),
 // with p(z, 0) = 0; its series solution (lambda_m = (2m + 1) pi / (2H)) is
 //   p(z, t) = sum_m 2 S (-1)^m / (D H lambda_m^3) cos(lambda_m z) (1 - exp(-D lambda_m^2 t)),
@@ -14,8 +14,10 @@
 // D dt_f / h^2 held fixed, dt_f ~ h^2 and the whole error is O(h^2): halving h must cut it by 4
 // (more than the halving a first-order error would give). The test asserts the ratio >= 3 and a
 // fine-grid error below the coarse one divided by that ratio, plus an absolute bound: the coarse
-// error (H/h = 20.5, D dt_f/h^2 = 2) is a few 1e-3 of the steady drop, so 1 % bounds it with
-// room for round-off, not for a wrong coupling (a missing 1/(1 - phi) alone is a 60 % error).
+// error (H/h = 20.96, D dt_f/h^2 = 2) is a few 1e-3 of the steady drop, so 1 % bounds it with
+// room for round-off, not for a wrong coupling (a missing 1/(1 - phi) alone is a 60 % error) nor
+// for a drained face at the centre of the wall's cell layer instead of the wall (0.46 h below it:
+// XXX of the drop at H/h = 20.96, and first order).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -34,10 +36,11 @@ using test::v3;
 // in layers 0..n_layers-1; layer k moves up at v_k = (k + 1) h eps_dot, so that every cell's
 // share of solid volume falls by the same h eps_dot t / h (the trilinear weights of neighbouring
 // layers differ by exactly that): dphi/dt = (V_grain / h^3) eps_dot in every cell. The top wall is
-// fixed inside the last grain layer's cell, which makes that layer the drained (Dirichlet) one.
+// fixed inside the last grain layer's cell, just above its grains and 0.46 h above its centre: the
+// drained face (the empty layer above is Dirichlet).
 // Grains are heavy (no gravity, negligible seepage acceleration) so they keep their velocity.
 struct DilationCase {
-  int n_layers;       // grain layers; the drained layer is the last, at z = H = (n_layers - 1/2) h
+  int n_layers;       // grain layers, under the wall at z = H = (n_layers - 0.04) h (the drained face)
   double h = 0.01;    // m
   double r_dt = 2.0;  // D dt_f / h^2
   double eps_dot;     // 1/s
@@ -65,7 +68,7 @@ DilationCase dilation_case(int n_layers, double T_end) {
   s.params.top.z = Real((n_layers - 0.04) * h);  // inside the last layer's cell, above its grains
   const double v_grain = 4.0 / 3.0 * M_PI * r * r * r;
   const double phi = 1 - v_grain / (h * h * h);
-  c.H = (n_layers - 0.5) * h;
+  c.H = double(s.params.top.z);
   c.D = double(kozeny_carman(Real(phi), f.k_c)) / (double(f.beta_f) * phi * double(f.eta));
   const double dt = c.r_dt * h * h / c.D;
   const double t_end = T_end * c.H * c.H / c.D;
@@ -92,7 +95,7 @@ double dilation_series(const DilationCase& c, double z, double t) {
   return p;
 }
 
-// max over the undrained cells |p - p_series| / |p_steady(0)| at the times T = D t / H^2.
+// max over the cells below the wall |p - p_series| / |p_steady(0)| at the times T = D t / H^2.
 std::vector<double> dilation_errors(int n_layers, const std::vector<double>& Ts) {
   DilationCase c = dilation_case(n_layers, Ts.back());
   auto b = test::make_backend_of("cpu");
@@ -108,7 +111,7 @@ std::vector<double> dilation_errors(int n_layers, const std::vector<double>& Ts)
     b->download(st);
     EXPECT_EQ(b->status().fluid_unconverged_total, 0);
     double worst = 0;
-    for (int k = 0; k < n_layers - 1; ++k)
+    for (int k = 0; k < n_layers; ++k)
       for (int q = 0; q < 9; ++q) {
         const double z = (k + 0.5) * c.h;
         const double p = double(st.fluid.p[size_t(k) * 9 + size_t(q)]);
@@ -126,8 +129,8 @@ std::vector<double> dilation_errors(int n_layers, const std::vector<double>& Ts)
 
 TEST(FluidDilation, UniformDilationUnderADrainedTopFollowsTheSeriesWithSecondOrderConvergence) {
   const std::vector<double> Ts{0.05, 0.2, 0.6};
-  const std::vector<double> coarse = dilation_errors(21, Ts);  // H = 20.5 h
-  const std::vector<double> fine = dilation_errors(42, Ts);    // H = 41.5 h: h about halved
+  const std::vector<double> coarse = dilation_errors(21, Ts);  // H = 20.96 h
+  const std::vector<double> fine = dilation_errors(42, Ts);    // H = 41.96 h: h about halved
   for (size_t i = 0; i < Ts.size(); ++i) {
     EXPECT_LT(coarse[i], 1e-2) << "T = " << Ts[i];
     EXPECT_GE(coarse[i] / fine[i], 3.0) << "T = " << Ts[i] << ": not second order";

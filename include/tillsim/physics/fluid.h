@@ -76,6 +76,10 @@ TILLSIM_HD inline Vec3 fluid_centre(int32_t i, int32_t j, int32_t k, const Fluid
           g.origin.z + (Real(k) + Real(0.5)) * g.h.z};
 }
 
+TILLSIM_HD inline Real fluid_centre_z(int32_t k, const FluidGrid& g) {
+  return g.origin.z + (Real(k) + Real(0.5)) * g.h.z;
+}
+
 // Kozeny-Carman: k = k_c phi^3 / (1 - phi)^2, m^2.
 TILLSIM_HD inline Real kozeny_carman(Real phi, Real k_c) {
   const Real s = Real(1) - phi;
@@ -92,11 +96,49 @@ TILLSIM_HD inline Real fluid_p_top(const FluidParams& f, Real t) {
   return f.p_top + f.p_top_amp * sin(Real(2) * kPi * f.p_top_freq * t);
 }
 
-// First cell layer held at p_top: the layer containing the top wall (the top of the granular
-// column), or the top grid layer when there is no top wall. Layers at and above it are Dirichlet.
+// The drained top face, where p = p_top(t). With a top wall it is the wall's plane z_w (the top
+// of the granular column): the cell layers whose centre is at or above z_w are Dirichlet (p =
+// p_top, out of the solve), and the layer below them, k_top - 1, has its upper face at z_w, `gap`
+// above its centre (darcy_drained_face). Without a top wall, or with the wall above the top
+// layer's centre, the top grid layer is Dirichlet and gap = h_z: the face at that layer's centre.
+// The granular column, whose porosity gradient enters the source (fluid_cell_source), is every
+// layer without a top wall, and the solved layers (below k_top) with one.
+struct DrainedFace {
+  int32_t layer;   // k_top: the first Dirichlet cell layer (0: every layer is Dirichlet)
+  int32_t column;  // layers 0 .. column - 1 hold the granular column
+  Real gap;        // z_w minus the centre of layer k_top - 1, m, in (0, h_z]
+};
+TILLSIM_HD inline DrainedFace fluid_drained_face(const FluidGrid& g, const TopWall& top) {
+  DrainedFace d{g.nz - 1, g.nz, g.h.z};
+  if (top.mode == int32_t(TopWallMode::kNone)) return d;
+  int32_t k = cell_coord(top.z, g.origin.z, g.inv_h.z, g.nz);  // the wall's cell
+  if (fluid_centre_z(k, g) < top.z) ++k;                       // its centre lies below the wall: solved
+  if (k > g.nz - 1) k = g.nz - 1;
+  d.layer = k, d.column = k;
+  if (k > 0) {
+    const Real gap = top.z - fluid_centre_z(k - 1, g);
+    d.gap = gap < g.h.z ? gap : g.h.z;
+  }
+  return d;
+}
+
+// First cell layer held at p_top (fluid_drained_face); layers at and above it are Dirichlet.
 TILLSIM_HD inline int32_t fluid_top_layer(const FluidGrid& g, const TopWall& top) {
-  if (top.mode == int32_t(TopWallMode::kNone)) return g.nz - 1;
-  return cell_coord(top.z, g.origin.z, g.inv_h.z, g.nz);
+  return fluid_drained_face(g, top).layer;
+}
+
+// Coefficient (1/s scaled like a_f = k_f/h^2, dimensionless in the row) of the drained face of a
+// cell of layer k_top - 1, whose centre lies `gap` below the face: 1/(h R), R the integral of dz/k
+// from the centre to the face, with the cell's own k_c up to its upper face and k_up (the Dirichlet
+// cell above) beyond. gap <= h/2: k_c/(h gap), the half-cell face of a fixed-pressure side at
+// gap = h/2; gap = h: the inner face's harmonic mean k_f/h^2 (a face at the Dirichlet cell's
+// centre, the same bits as before the face was placed at the wall). Continuous in gap.
+TILLSIM_HD inline Real darcy_drained_face(Real k_c, Real k_up, Real gap, Real h, Real inv_h2) {
+  if (gap >= h) return harmonic_mean(k_c, k_up) * inv_h2;
+  const Real half = Real(0.5) * h;
+  if (gap <= half) return k_c / (h * gap);
+  const Real den = h * (half * k_up + (gap - half) * k_c);
+  return den > Real(0) ? k_c * k_up / den : Real(0);
 }
 
 // Trilinear ("hat") weight along one axis of a grain at u = (x - centre)/h cell widths from a
@@ -240,11 +282,22 @@ TILLSIM_HD inline Vec3 cell_gradient(const Real* a, uint32_t c, int32_t i, int32
 }
 
 // Source term of cell c, once per fluid step after the porosity of every cell is known:
-// src = eta/(1-phi) (dphi/dt + vbar.grad phi).
-TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f) {
+// src = eta/(1-phi) (dphi/dt + vbar.grad phi), Pa. grad phi along z is taken within the granular
+// column, layers 0 .. column - 1 (DrainedFace::column), one-sided on its last layer: a cell above
+// the top wall holds no till, and its porosity (near 1) is no part of the column's gradient.
+// Cells at and above `column` are out of the solve: src = 0.
+TILLSIM_HD inline void fluid_cell_source(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                         int32_t column) {
   int32_t i, j, k;
   fluid_ijk(c, g, i, j, k);
-  const Vec3 gphi = cell_gradient(f.phi, c, i, j, k, g);
+  if (k >= column) {
+    f.src[c] = Real(0);
+    return;
+  }
+  const uint32_t sy = uint32_t(g.nx), sz = uint32_t(g.nx) * uint32_t(g.ny);
+  const Vec3 gphi{axis_difference(f.phi, c, i, g.nx, g.periodic_x, g.inv_h.x, 1),
+                  axis_difference(f.phi, c, j, g.ny, g.periodic_y, g.inv_h.y, sy),
+                  column > 1 ? axis_difference(f.phi, c, k, column, 0, g.inv_h.z, sz) : Real(0)};
   const Real phi = f.phi[c];
   f.src[c] = fp.eta / (Real(1) - phi) * (f.dphi_dt[c] + dot(Vec3{f.vx[c], f.vy[c], f.vz[c]}, gphi));
 }
@@ -303,17 +356,20 @@ TILLSIM_HD inline Real darcy_lateral_row(uint32_t c, int32_t pos, int32_t n, uin
 // pressure plus the background difference G.(x_nb - x_c) (so that a_f (v_f - p_c) is the
 // total-pressure difference). Bottom and no-flow sides: a_f = 0; fixed-pressure sides: a_f =
 // 2 k_c/h^2 with the face value p_top(t) + G.(x_face - x_c); periodic axes wrap; the layer above
-// always exists (k < k_top <= nz - 1). Stored for the sweeps (which then need no division and no
+// always exists (k < k_top <= nz - 1), and on the last solved layer (k = k_top - 1) the upper
+// face is the drained face, face.gap (m) above the centre (darcy_drained_face), its value p_top(t)
+// held by the Dirichlet cell above. Stored for the sweeps (which then need no division and no
 // permeability): face_x/face_y/face_z = the coefficient of the cell's upper face along each axis,
 // b = C p_old - src + the boundary and background terms, inv_diag = 1/(C + sum_f a_f).
 // Cells at and above layer k_top are Dirichlet: p = p_top, zero coefficients. Returns the row's
 // Jacobi ratio sum_f a_f / (C + sum_f a_f) (0 for Dirichlet cells), the Chebyshev bound's term.
 // Reads k and phi of the neighbours, writes only cell c.
 TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
-                                          Real dt_f, int32_t k_top, Real p_top) {
+                                          Real dt_f, const DrainedFace& face, Real p_top) {
   int32_t i, j, k;
   fluid_ijk(c, g, i, j, k);
-  fluid_cell_source(c, g, fp, f);
+  fluid_cell_source(c, g, fp, f, face.column);
+  const int32_t k_top = face.layer;
   f.p_old[c] = f.p[c];
   if (k >= k_top) {
     f.p[c] = p_top;
@@ -331,9 +387,11 @@ TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const 
       darcy_lateral_row(c, i, g.nx, 1, g.periodic_x, fp.side_bc_x, g.h.x, ihx2, fp.grad_x, f.k, p_top, diag, b);
   f.face_y[c] =
       darcy_lateral_row(c, j, g.ny, sy, g.periodic_y, fp.side_bc_y, g.h.y, ihy2, fp.grad_y, f.k, p_top, diag, b);
-  // z faces: no-flow bottom; the layer above always exists.
+  // z faces: no-flow bottom; the layer above always exists, Dirichlet (p_top) above the last
+  // solved layer, whose face is the drained face.
   if (k > 0) diag += harmonic_mean(f.k[c], f.k[c - sz]) * ihz2;
-  const Real a_up = harmonic_mean(f.k[c], f.k[c + sz]) * ihz2;
+  const Real a_up = k + 1 == k_top ? darcy_drained_face(f.k[c], f.k[c + sz], face.gap, g.h.z, ihz2)
+                                   : harmonic_mean(f.k[c], f.k[c + sz]) * ihz2;
   diag += a_up;
   f.face_z[c] = a_up;
   f.b[c] = b;
