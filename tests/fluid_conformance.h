@@ -104,8 +104,9 @@ inline void terzaghi_consolidation(const std::string& backend, FluidSolver solve
 // rigid frame of uniform porosity (the cells above the wall too) in a column of N + 1 layers
 // with the wall at z_w = (N - 1 + frac) h; D dt/h^2 = 2 fixed, so dt ~ h^2 and the whole error is
 // O(h^2). Returns max |p - p_series| / p0 over the cells below the wall at T = 0.1, 0.3.
-// Measured (1-D model of the same rows): at N = 20 the face at the wall's cell's centre (the old
-// placement) costs 0.9-2.7e-2 of p0 and converges to first order only; at z_w, 3-8e-3, second order.
+// Measured (CPU): at N = 20 the face at the centre of the wall's cell layer (the old placement)
+// costs 1.2-2.7e-2 of p0 and halving h only halves it; at z_w 2.9-7.7e-3, and halving h divides
+// it by 4.0-4.1.
 inline std::vector<double> terzaghi_under_wall_errors(const std::string& backend, int N, double frac) {
   const double h = 1.0 / N, phi = 0.3, p0 = 1e4;
   State s = porous_frame(3, 3, N + 1, h, phi, p0);
@@ -142,7 +143,7 @@ inline std::vector<double> terzaghi_under_wall_errors(const std::string& backend
 
 // The wall 0.75 h above the last unknown centre (the face reaches into the Dirichlet cell) and
 // 0.25 h above it (inside the last unknown cell): below 1 % of p0 at N = 20 (the old placement:
-// up to 2.7e-2) and second order (error ratio >= 3 when h is halved; the old one: ~2).
+// up to 2.7e-2) and second order (error ratio >= 3 when h is halved; the old one: 1.8-2.2).
 inline void terzaghi_under_wall(const std::string& backend) {
   for (double frac : {0.25, 0.75}) {
     const std::vector<double> coarse = terzaghi_under_wall_errors(backend, 20, frac);

@@ -17,7 +17,7 @@
 // error (H/h = 20.96, D dt_f/h^2 = 2) is a few 1e-3 of the steady drop, so 1 % bounds it with
 // room for round-off, not for a wrong coupling (a missing 1/(1 - phi) alone is a 60 % error) nor
 // for a drained face at the centre of the wall's cell layer instead of the wall (0.46 h below it:
-// XXX of the drop at H/h = 20.96, and first order).
+// 1.1-3.5e-2 of the drop at H/h = 20.96, converging to first order only; at the wall 1.0-1.7e-3).
 #include <gtest/gtest.h>
 
 #include <cmath>

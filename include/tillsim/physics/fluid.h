@@ -127,7 +127,7 @@ TILLSIM_HD inline int32_t fluid_top_layer(const FluidGrid& g, const TopWall& top
   return fluid_drained_face(g, top).layer;
 }
 
-// Coefficient (1/s scaled like a_f = k_f/h^2, dimensionless in the row) of the drained face of a
+// Coefficient (dimensionless, like a_f = k_f/h^2) of the drained face of a
 // cell of layer k_top - 1, whose centre lies `gap` below the face: 1/(h R), R the integral of dz/k
 // from the centre to the face, with the cell's own k_c up to its upper face and k_up (the Dirichlet
 // cell above) beyond. gap <= h/2: k_c/(h gap), the half-cell face of a fixed-pressure side at
