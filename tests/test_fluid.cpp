@@ -308,6 +308,33 @@ TEST(FluidSolver, ChebyshevNeedsFarFewerSweepsThanJacobi) {
 }
 #endif
 
+// A wall just above a cell centre makes the drained face's coefficient k_c/(h gap) huge; the
+// Chebyshev bound must not follow it to 1 (the face's neighbour is fixed): Terzaghi steps under a
+// wall 0.001 h above the centres take about the sweeps of a wall 0.25 h above them (counting the
+// whole face in the bound took ten times as many).
+TEST(FluidSolver, ChebyshevSweepsStayLowUnderAWallJustAboveACellCentre) {
+  int sweeps[2] = {0, 0};
+  const double gaps[2] = {0.25, 0.001};
+  for (int which = 0; which < 2; ++which) {
+    const int nz = 21;
+    const double h = 0.05;
+    State s = fluid_test::porous_frame(3, 3, nz, h, 0.3, 1e4);
+    s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+    s.params.top.mode = int32_t(TopWallMode::kFixed);
+    s.params.top.z = Real((nz - 1.5 + gaps[which]) * h);
+    s.params.dt = Real(2 * h * h / double(fluid_test::diffusivity(s, Real(0.3))));
+    auto b = make_backend("cpu");
+    b->upload(s);
+    for (int step = 0; step < 5; ++step) {
+      b->advance(1);
+      sweeps[which] += b->status().fluid_iterations;
+    }
+    EXPECT_EQ(b->status().fluid_unconverged_total, 0);
+  }
+  std::printf("[wall above a centre] sweeps of 5 steps: gap 0.25 h %d, gap 0.001 h %d\n", sweeps[0], sweeps[1]);
+  EXPECT_LT(sweeps[1], 2 * sweeps[0]);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Setup checks, format, info
 

@@ -362,7 +362,8 @@ TILLSIM_HD inline Real darcy_lateral_row(uint32_t c, int32_t pos, int32_t n, uin
 // permeability): face_x/face_y/face_z = the coefficient of the cell's upper face along each axis,
 // b = C p_old - src + the boundary and background terms, inv_diag = 1/(C + sum_f a_f).
 // Cells at and above layer k_top are Dirichlet: p = p_top, zero coefficients. Returns the row's
-// Jacobi ratio sum_f a_f / (C + sum_f a_f) (0 for Dirichlet cells), the Chebyshev bound's term.
+// Jacobi ratio sum_f a_f / (C + sum_f a_f) (0 for Dirichlet cells; a drained face counted at most
+// as an inner face), the Chebyshev bound's term.
 // Reads k and phi of the neighbours, writes only cell c.
 TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
                                           Real dt_f, const DrainedFace& face, Real p_top) {
@@ -390,12 +391,16 @@ TILLSIM_HD inline Real darcy_prepare_cell(uint32_t c, const FluidGrid& g, const 
   // z faces: no-flow bottom; the layer above always exists, Dirichlet (p_top) above the last
   // solved layer, whose face is the drained face.
   if (k > 0) diag += harmonic_mean(f.k[c], f.k[c - sz]) * ihz2;
-  const Real a_up = k + 1 == k_top ? darcy_drained_face(f.k[c], f.k[c + sz], face.gap, g.h.z, ihz2)
-                                   : harmonic_mean(f.k[c], f.k[c + sz]) * ihz2;
+  const Real a_in = harmonic_mean(f.k[c], f.k[c + sz]) * ihz2;
+  const Real a_up = k + 1 == k_top ? darcy_drained_face(f.k[c], f.k[c + sz], face.gap, g.h.z, ihz2) : a_in;
   diag += a_up;
   f.face_z[c] = a_up;
   f.b[c] = b;
   f.inv_diag[c] = Real(1) / diag;
+  // The Jacobi ratio counts a drained face at most as the inner face a_in it replaces: its
+  // neighbour is fixed, so any part of it may be left out of the bound, and counting all of it
+  // would take the bound to 1 as gap -> 0 (k_c/(h gap)), slowing Chebyshev ten-fold.
+  if (a_up > a_in) return (diag - C - (a_up - a_in)) / diag;
   return (diag - C) / diag;
 }
 
