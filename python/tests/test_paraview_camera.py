@@ -65,3 +65,47 @@ def test_view_run_options():
     with pytest.raises(SystemExit):
         view_run.parse_args(["output/run", "--view", "top"])
     assert view_run.run_prefix("output/r.grains.pvd") == "output/r"
+
+
+def test_the_slice_goes_through_the_grains_not_the_empty_grid_above_them():
+    grid = (0.0, 0.1, 0.0, 0.1, 0.0, 0.6)       # a tall fluid grid over a settled packing
+    packing = (0.01, 0.09, 0.01, 0.09, 0.0, 0.12)
+    origin, n = cam.slice_plane("z", grid, grains=packing)
+    assert origin == pytest.approx((0.05, 0.05, 0.06)) and n == pytest.approx((0.0, 0.0, 1.0))
+    origin, _ = cam.slice_plane("x", grid, grains=(0.2, 0.3, -0.5, -0.4, 0.0, 0.1))  # a grain outside
+    assert origin == pytest.approx((0.1, 0.0, 0.05))  # clamped into the grid
+
+
+def _pvd(path, times):
+    entries = "".join(f'<DataSet timestep="{t!r}" file="f{i}.vtu"/>' for i, t in enumerate(times))
+    path.write_text(f'<VTKFile type="Collection"><Collection>{entries}</Collection></VTKFile>')
+
+
+def test_frames_are_read_from_the_series_and_a_missing_frame_is_refused(tmp_path, capsys):
+    _pvd(tmp_path / "r.grains.pvd", [0.0, 0.05, 0.1])
+    times = view_run.series_times(str(tmp_path / "r"))
+    assert times == [0.0, 0.05, 0.1]
+    assert view_run.frame_time(times, -1, str(tmp_path / "r")) == 0.1
+    assert view_run.frame_time(times, 1, str(tmp_path / "r")) == 0.05
+    with pytest.raises(SystemExit) as e:
+        view_run.frame_time(times, 3, str(tmp_path / "r"))
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--frame 3" in err and "3 frames" in err and "r.grains.pvd" in err
+
+
+@pytest.mark.parametrize("content, why", [(None, "not found"), ("<VTKFile", "not a .pvd series"),
+                                          ('<VTKFile type="Collection"><Collection/></VTKFile>', "no frames")])
+def test_a_missing_or_broken_series_is_one_line_and_exit_2(tmp_path, capsys, content, why):
+    if content is not None:
+        (tmp_path / "r.grains.pvd").write_text(content)
+    with pytest.raises(SystemExit) as e:
+        view_run.series_times(str(tmp_path / "r"))
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and "\n" not in err and why in err and "r.grains.pvd" in err and "tillsim" in err
+
+
+def test_scalar_bar_titles_use_glyphs_every_paraview_font_has():
+    # Debian's ParaView draws "|v|" as "v": its font has no '|'.
+    for title in (view_run.SPEED_TITLE, view_run.PRESSURE_TITLE):
+        assert set(title) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ()/^-")

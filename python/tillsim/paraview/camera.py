@@ -8,9 +8,9 @@ Views (the direction the camera looks from, towards the centre of the data):
     z    from +z down: the x-y plane, map view
     iso  from (+x, -y, +z): the three faces of the box
 
-The pore-pressure slice is the plane through the centre facing the camera (for iso: the x-z
-plane, normal y); the grains between it and the camera are clipped away, so the slice is drawn in
-front of the grains that remain rather than hidden behind them.
+The pore-pressure slice is the plane through the centre of the packing facing the camera (for
+iso: the x-z plane, normal y); the grains between it and the camera are clipped away, so the slice
+is drawn in front of the grains that remain rather than hidden behind them.
 """
 import math
 
@@ -45,9 +45,11 @@ def camera(view, bounds):
     return position, c, _UP[view]
 
 
-def slice_plane(view, bounds, normal=None):
-    """(origin, normal) of the pressure slice: through the centre of the fluid grid `bounds`, facing
-    the camera of `view` (or the given normal)."""
+def slice_plane(view, bounds, normal=None, grains=None):
+    """(origin, normal) of the pressure slice, facing the camera of `view` (or the given normal):
+    through the centre of the `grains` bounds (clamped into the fluid grid `bounds`), else of the
+    grid. The grid spans the whole domain, often far above a settled packing: a slice through
+    its centre would miss the grains (view z) or cut them off-centre."""
     _check(view)
     n = tuple(float(v) for v in (normal if normal is not None else _SLICE_NORMAL[view]))
     length = math.sqrt(sum(v * v for v in n))
@@ -56,7 +58,10 @@ def slice_plane(view, bounds, normal=None):
     n = tuple(v / length for v in n)
     if sum(n[k] * _TOWARDS_CAMERA[view][k] for k in range(3)) < 0:
         n = tuple(-v for v in n)  # towards the camera, so the clip below keeps the far side
-    return centre(bounds), n
+    if grains is None:
+        return centre(bounds), n
+    c = centre(grains)
+    return tuple(min(max(c[k], bounds[2 * k]), bounds[2 * k + 1]) for k in range(3)), n
 
 
 def kept_by_clip(point, origin, normal):

@@ -15,14 +15,26 @@ In the ParaView GUI: View > Python Shell > Run Script, with the environment vari
 set to output/NAME (the script then only sets up the pipeline).
 """
 import argparse
+import math
 import os
 import sys
+import xml.etree.ElementTree as ET
 
 if not __package__:  # run as a script by pvpython: the tillsim package is two folders up
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 from tillsim.paraview import camera as cam  # noqa: E402
 
 pv = None  # paraview.simple, imported by main (this module imports without ParaView, for its tests)
+
+# Scalar bar titles: Debian's ParaView font has no '|' glyph (it draws "|v|" as "v").
+SPEED_TITLE = "speed (m/s)"
+PRESSURE_TITLE = "p (Pa)"
+
+
+def fail(message):
+    """Bad input: one line on stderr, exit status 2."""
+    print(f"view_run.py: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def _import_paraview():
@@ -31,7 +43,7 @@ def _import_paraview():
         from paraview import simple
     except ImportError:  # plain python: say how to run it
         sys.exit("view_run.py needs ParaView's Python: run it with pvpython or pvbatch "
-                 "(Debian: apt-get install paraview)")
+                 "(tools/paraview-private sets one up beside a tillsim build)")
     pv = simple
 
 
@@ -46,21 +58,41 @@ def run_prefix(arg):
     return arg
 
 
-def setup(prefix, view, direction="y", slice_normal=None, clip=True):
-    """Builds the pipeline in `view` for the camera `direction` (camera.VIEWS); returns the grains
-    reader (its TimestepValues are the times) and the coloured displays (rescale them once the
-    time is set)."""
-    grains_pvd = prefix + ".grains.pvd"
-    if not os.path.exists(grains_pvd):
-        raise SystemExit(f"{grains_pvd} not found: write it with `tillsim run ... --vtk` or "
-                         f"`tillsim vtk {prefix}.output*.bin`")
-    grains = pv.PVDReader(registrationName="grains", FileName=grains_pvd)
+def series_times(prefix):
+    """The frame times (s) of PREFIX.grains.pvd, read before ParaView starts (bad input: exit 2)."""
+    pvd = prefix + ".grains.pvd"
+    fix = f"write it with `tillsim run ... --vtk` or `tillsim vtk {prefix}.output*.bin`"
+    if not os.path.exists(pvd):
+        fail(f"{pvd} not found: {fix}")
+    try:
+        times = [float(d.get("timestep", "0")) for d in ET.parse(pvd).getroot().iter("DataSet")]
+    except (ET.ParseError, ValueError) as e:
+        fail(f"{pvd} is not a .pvd series ({e}): {fix}")
+    if not times:
+        fail(f"{pvd} has no frames: {fix}")
+    return times
+
+
+def frame_time(times, frame, prefix):
+    """The time of frame `frame` (negative: from the end) of the series."""
+    if not -len(times) <= frame < len(times):
+        fail(f"--frame {frame}: {prefix}.grains.pvd has {len(times)} frames (give 0 to {len(times) - 1}, "
+             f"or -1 for the last)")
+    return times[frame]
+
+
+def setup(prefix, view, direction="y", slice_normal=None, clip=True, time=0.0):
+    """Builds the pipeline in `view` for the camera `direction` (camera.VIEWS) at `time` (s);
+    returns the grains reader and the pressure slice's display (None without a fluid grid)."""
+    grains = pv.PVDReader(registrationName="grains", FileName=prefix + ".grains.pvd")
+    grains.UpdatePipeline(time)
     fluid_pvd = prefix + ".fluid.pvd"
     fluid, plane = None, None
     if os.path.exists(fluid_pvd):
         fluid = pv.PVDReader(registrationName="fluid", FileName=fluid_pvd)
-        fluid.UpdatePipeline()
-        plane = cam.slice_plane(direction, fluid.GetDataInformation().GetBounds(), slice_normal)
+        fluid.UpdatePipeline(time)
+        plane = cam.slice_plane(direction, fluid.GetDataInformation().GetBounds(), slice_normal,
+                                grains=grains.GetDataInformation().GetBounds())
     shown = grains
     if plane and clip:  # the grains between the slice and the camera would hide it
         shown = pv.Clip(registrationName="grains behind the slice", Input=grains)
@@ -78,14 +110,13 @@ def setup(prefix, view, direction="y", slice_normal=None, clip=True):
         g.UseScaleFunction = 0          # the radius array is the sphere radius, in m
     g.GaussianRadius = 1.0
     pv.ColorBy(g, ("POINTS", "velocity", "Magnitude"))
-    g.RescaleTransferFunctionToDataRange(True, False)
     g.SetScalarBarVisibility(view, True)
     lut = pv.GetColorTransferFunction("velocity")
     lut.ApplyPreset("Viridis (matplotlib)", True)
+    lut.AutomaticRescaleRangeMode = "Never"  # main sets the range: that of every grain of the frame
     bar = pv.GetScalarBar(lut, view)
-    bar.Title = "|v| (m/s)"
+    bar.Title = SPEED_TITLE
     bar.ComponentTitle = ""
-    coloured = [g]
 
     walls_pvd = prefix + ".walls.pvd"
     if os.path.exists(walls_pvd):
@@ -96,6 +127,7 @@ def setup(prefix, view, direction="y", slice_normal=None, clip=True):
         w.DiffuseColor = [0.7, 0.7, 0.75]
         w.Opacity = 0.15
 
+    s = None
     if fluid is not None:
         cut = pv.Slice(registrationName="pressure slice", Input=fluid)
         cut.SliceType = "Plane"
@@ -103,11 +135,10 @@ def setup(prefix, view, direction="y", slice_normal=None, clip=True):
         cut.SliceType.Normal = list(plane[1])
         s = pv.Show(cut, view)
         pv.ColorBy(s, ("CELLS", "pressure"))
-        s.RescaleTransferFunctionToDataRange(True, False)
         s.SetScalarBarVisibility(view, True)
         s.Opacity = 1.0 if clip else 0.8  # opaque in front of the clipped grains
-        pv.GetScalarBar(pv.GetColorTransferFunction("pressure"), view).Title = "p (Pa)"
-        coloured.append(s)
+        s.Ambient, s.Diffuse = 1.0, 0.0   # unlit: the slice's colours read against the bar from any side
+        pv.GetScalarBar(pv.GetColorTransferFunction("pressure"), view).Title = PRESSURE_TITLE
 
     try:
         t = pv.AnnotateTimeFilter(registrationName="time", Input=grains)
@@ -117,7 +148,25 @@ def setup(prefix, view, direction="y", slice_normal=None, clip=True):
         td.WindowLocation = "Upper Left Corner"
     except Exception:  # older ParaView: another format syntax; the time is optional
         pass
-    return grains, coloured
+    return grains, s
+
+
+def colour_ranges(grains, slice_display):
+    """Sets the colour ranges at the time shown: the speed of every grain of the frame (not only of
+    those the clip keeps, so that a colour is the same speed in every view) and the pressure on the
+    slice. Returns ((speed min, max) m/s, (p min, max) Pa or None)."""
+    speed = tuple(grains.PointData["velocity"].GetRange(-1))  # -1: the magnitude
+    pv.GetColorTransferFunction("velocity").RescaleTransferFunction(*speed)
+    pressure = None
+    if slice_display is not None:
+        slice_display.RescaleTransferFunctionToDataRange(False, True)
+        points = pv.GetColorTransferFunction("pressure").RGBPoints  # x, r, g, b per control point
+        pressure = (points[0], points[-4])
+    for what, (lo, hi) in (("velocity", speed), ("pressure", pressure or (0.0, 0.0))):
+        if not (math.isfinite(lo) and math.isfinite(hi)):  # tillsim writes none: another program's files
+            fail(f"the {what} array holds an infinity ({lo} to {hi}): VTK files for this view hold "
+                 "finite values or NaN; rewrite them with `tillsim vtk`")
+    return speed, pressure
 
 
 def parse_args(argv=None):
@@ -141,6 +190,8 @@ def parse_args(argv=None):
 
 def main(argv=None):
     a = parse_args(argv)
+    prefix = run_prefix(a.run)
+    t = frame_time(series_times(prefix), a.frame, prefix)  # bad input is refused before ParaView starts
     _import_paraview()
 
     try:
@@ -150,16 +201,14 @@ def main(argv=None):
     view = pv.GetActiveViewOrCreate("RenderView")
     view.ViewSize = list(a.size)
     view.OrientationAxesVisibility = 1
-    grains, coloured = setup(run_prefix(a.run), view, a.view, a.slice_normal, clip=not a.no_clip)
+    grains, slice_display = setup(prefix, view, a.view, a.slice_normal, clip=not a.no_clip, time=t)
 
-    times = list(grains.TimestepValues) if grains.TimestepValues else [0.0]
     scene = pv.GetAnimationScene()
     scene.UpdateAnimationUsingDataTimeSteps()
-    scene.AnimationTime = times[a.frame]
-    for d in coloured:
-        d.RescaleTransferFunctionToDataRange(False, True)  # the range of the frame shown
+    scene.AnimationTime = t
+    grains.UpdatePipeline(t)
+    speed, pressure = colour_ranges(grains, slice_display)
     pv.Render(view)  # the first render resets the camera: set it afterwards
-    grains.UpdatePipeline(times[a.frame])
     position, focal, up = cam.camera(a.view, grains.GetDataInformation().GetBounds())
     view.CameraPosition = list(position)
     view.CameraFocalPoint = list(focal)
@@ -168,7 +217,10 @@ def main(argv=None):
     pv.Render(view)
     if a.screenshot:
         pv.SaveScreenshot(a.screenshot, view, ImageResolution=list(a.size))
-        print(f"view_run.py: wrote {a.screenshot} (t = {times[a.frame]:.6g} s)")
+        ranges = f"speed {speed[0]:.9g} to {speed[1]:.9g} m/s"
+        if pressure:
+            ranges += f"; p {pressure[0]:.9g} to {pressure[1]:.9g} Pa"
+        print(f"view_run.py: wrote {a.screenshot} (t = {t:.9g} s; {ranges})")
     elif hasattr(pv, "Interact"):
         pv.Interact(view)
 
