@@ -159,3 +159,23 @@ def test_ascii_and_binary_files_give_the_same_picture(rendered):
     a, b = out["y"], out["y-ascii"]
     assert [a[1][k] for k in ("v0", "v1", "p0", "p1")] == [b[1][k] for k in ("v0", "v1", "p0", "p1")]
     assert np.array_equal(_image(a[0]), _image(b[0]))
+
+
+def _large_colours(a, share=0.005):
+    """The saturated colours covering at least `share` of the image each (the slice's cells; the
+    grains are shaded spheres, the walls and background grey)."""
+    colours, counts = np.unique(a.reshape(-1, 3), axis=0, return_counts=True)
+    keep = (counts >= share * counts.sum()) & (colours.max(axis=1).astype(int) - colours.min(axis=1) > 40)
+    return {tuple(c) for c in colours[keep]}
+
+
+def test_the_slice_has_the_scalar_bars_colours_from_any_side(rendered):
+    pytest.importorskip("matplotlib", reason="reading the PNGs needs matplotlib (apt-get install python3-matplotlib)")
+    _, out = rendered
+    # iso and y show the same slice (normal y, through the packing's centre, the same range); seen
+    # face-on (y) its cells have their colour-map colours, and unlit they keep them seen slantwise.
+    iso, y = _image(out["iso"][0]), _image(out["y"][0])
+    cells = _large_colours(iso)
+    assert len(cells) >= 3, "no slice cells in the iso view"
+    face_on = {tuple(c) for c in np.unique(y.reshape(-1, 3), axis=0)}
+    assert cells <= face_on, f"slice colours of the iso view not in the y view (shaded?): {sorted(cells - face_on)}"

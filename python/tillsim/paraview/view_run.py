@@ -1,10 +1,11 @@
-"""Show a tillsim run in ParaView: grains as spheres scaled by `radius`, coloured by the velocity
-magnitude, the walls as translucent quads and, when the run has a fluid grid, a slice of the pore
-pressure through the centre, facing the camera, with the grains in front of it clipped away.
+"""Show a tillsim run in ParaView: grains as spheres scaled by `radius`, coloured by their speed,
+the walls as translucent quads and, when the run has a fluid grid, a slice of the pore pressure
+through the centre of the packing, facing the camera, with the grains in front of it clipped away.
 Reads the .pvd series that `tillsim run --vtk` or `tillsim vtk` write.
 
     pvpython python/tillsim/paraview/view_run.py output/NAME                       # interactive window
-    pvbatch  python/tillsim/paraview/view_run.py output/NAME --screenshot run.png  # headless PNG
+    pvbatch  python/tillsim/paraview/view_run.py output/NAME --screenshot run.png  # a PNG
+    (headless: xvfb-run -a -s -noreset pvbatch ...; docs/outputs.md)
     pvbatch  python/tillsim/paraview/view_run.py output/NAME.grains.pvd --frame 0 --screenshot first.png
     pvbatch  python/tillsim/paraview/view_run.py output/NAME --view x --screenshot across.png  # across y
 
