@@ -109,3 +109,9 @@ def test_scalar_bar_titles_use_glyphs_every_paraview_font_has():
     # Debian's ParaView draws "|v|" as "v": its font has no '|'.
     for title in (view_run.SPEED_TITLE, view_run.PRESSURE_TITLE):
         assert set(title) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 ()/^-")
+
+
+def test_a_zero_slice_normal_is_refused_before_paraview_starts(capsys):
+    with pytest.raises(SystemExit) as e:
+        view_run.parse_args(["output/run", "--slice-normal", "0", "0", "0"])
+    assert e.value.code == 2 and "--slice-normal" in capsys.readouterr().err

@@ -186,6 +186,11 @@ def parse_args(argv=None):
     a = ap.parse_args(argv)
     if not a.run:
         ap.error("give the run (output/NAME) or set TILLSIM_RUN")
+    if a.slice_normal is not None:
+        try:
+            cam.slice_plane(a.view, (0.0, 1.0, 0.0, 1.0, 0.0, 1.0), a.slice_normal)
+        except ValueError as e:
+            ap.error(f"--slice-normal: {e}")
     return a
 
 
