@@ -42,9 +42,8 @@ def _pvbatch():
 @pytest.fixture(scope="module")
 def display():
     """The X display to render on: $DISPLAY, else a private Xvfb: -displayfd says when it takes
-    connections, -noreset keeps it taking them (by default it resets when its last client
-    disconnects, and pvbatch, which connects more than once, then now and then aborts with
-    "bad X server connection")."""
+    connections; -noreset keeps it from resetting when its last client disconnects (without it,
+    about one pvbatch run in five aborted with "bad X server connection")."""
     if os.environ.get("DISPLAY"):
         yield os.environ["DISPLAY"]
         return
