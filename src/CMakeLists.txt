@@ -32,6 +32,7 @@ target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
 
 add_library(tillsim_cpu STATIC
   cpu_backend.cpp
+  cpu_stages.cpp
   watchdog.cpp
 )
 target_link_libraries(tillsim_cpu PUBLIC tillsim_model OpenMP::OpenMP_CXX)

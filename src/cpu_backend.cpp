@@ -9,7 +9,6 @@
 #include "tillsim/fluid.h"
 #include "tillsim/limits.h"
 #include "tillsim/physics/contact_gather.h"
-#include "tillsim/physics/integrator.h"
 #include "tillsim/physics/walls.h"
 
 #if defined(_OPENMP)
@@ -59,18 +58,8 @@ void CpuBackend::upload(const State& s) {
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   list_valid_ = false;
   list_builds_ = 0;
-  if (verlet_) {
-    // The skin is skin_ x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
-    half_skin_ = Real(skin_) * r_max;
-    try {
-      grid_ = make_cell_grid(params_, r_max + half_skin_);
-    } catch (const InputError& e) {
-      throw InputError(std::string(e.what()) + " (the Verlet list's cells are 2 r_max (1 + skin) wide: a smaller " +
-                       "--skin, or --neighbour-list cells)");
-    }
-  } else {
-    grid_ = make_cell_grid(params_, r_max);
-  }
+  half_skin_ = verlet_ ? Real(skin_) * r_max : Real(0);
+  grid_ = contact_cell_grid(params_, r_max, verlet_, half_skin_);
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
   if (step_ == 0) {
@@ -289,40 +278,13 @@ void CpuBackend::integrate_first_half() {
   const Real area = params_.domain.length.x * params_.domain.length.y;
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
   top_wall_drift(params_.top, params_.dt);
-  const GrainView v = g_.view();
-  const SimParams p = params_;
-#pragma omp parallel for schedule(static)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) kick_drift(uint32_t(s), v, p);
+  kick_drift_grains(g_.view(), params_, SlotMask{});
 }
 
-// Counting sort by cell, visiting grains in id order: slots are ordered by (cell, id), a function
-// of the state alone, so a restarted run sorts exactly as the uninterrupted one.
+// Slots ordered by (cell, id), a function of the state alone, so a restarted run sorts exactly as
+// the uninterrupted one.
 void CpuBackend::sort_and_bin() {
-  const uint32_t n = g_.size();
-  const uint32_t nc = grid_.n_cells();
-  GrainView v = g_.view();
-  cell_of_.resize(n);
-  std::vector<uint32_t> slot_of_id(n);
-  for (uint32_t s = 0; s < n; ++s) {
-    cell_of_[s] = cell_of(Vec3{v.x[s], v.y[s], v.z[s]}, grid_);
-    slot_of_id[v.id[s]] = s;
-  }
-  cursor_.assign(nc + 1, 0);
-  for (uint32_t s = 0; s < n; ++s) ++cursor_[cell_of_[s] + 1];
-  for (uint32_t c = 0; c < nc; ++c) cursor_[c + 1] += cursor_[c];
-  for (uint32_t c = 0; c < nc; ++c) {
-    g_.cell_start[c] = cursor_[c];
-    g_.cell_end[c] = cursor_[c + 1];
-  }
-  order_.resize(n);
-  for (uint32_t i = 0; i < n; ++i) {
-    const uint32_t s = slot_of_id[i];
-    order_[cursor_[cell_of_[s]]++] = s;
-  }
-  // Grains rarely change cell between steps: skip the gather when the order is unchanged.
-  bool identity = true;
-  for (uint32_t k = 0; k < n && identity; ++k) identity = order_[k] == k;
-  if (!identity) g_.reorder(order_);
+  tillsim::sort_and_bin(g_, grid_, true, sort_);
   if (++since_compact_ >= kHistoryCompactSteps) {  // the history columns back in slot order
     g_.compact_history();
     since_compact_ = 0;
@@ -334,51 +296,9 @@ void CpuBackend::prepare_contacts(bool force) {
     sort_and_bin();
     return;
   }
-  if (!force && list_valid_ && !list_too_old()) return;
+  if (!force && list_valid_ && !verlet_list_too_old(g_.view(), list_, grid_, half_skin_, SlotMask{})) return;
   sort_and_bin();
-  build_list();
-}
-
-VerletListView CpuBackend::list_view() {
-  return {list_start_.data(), list_partner_.data(), list_x0_.data(), list_y0_.data(), list_z0_.data()};
-}
-
-// Whether any grain has moved more than half the skin since the build (an OR: exact, any order).
-bool CpuBackend::list_too_old() {
-  const GrainView v = g_.view();
-  const VerletListView l = list_view();
-  const CellGrid grid = grid_;
-  const Real h2 = half_skin_ * half_skin_;
-  int too_far = 0;
-#pragma omp parallel for schedule(static) reduction(|| : too_far)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) too_far = too_far || verlet_moved_too_far(uint32_t(s), v, l, grid, h2);
-  return too_far != 0;
-}
-
-// The candidates of every slot after a fresh bin: count, offsets (prefix sum in slot order), fill.
-void CpuBackend::build_list() {
-  const GrainView v = g_.view();
-  const CellGrid grid = grid_;
-  const Real h = half_skin_;
-  const uint32_t n = v.n;
-  list_start_.assign(size_t(n) + 1, 0);
-  uint32_t* start = list_start_.data();
-#pragma omp parallel for schedule(static)
-  for (int64_t s = 0; s < int64_t(n); ++s) start[s + 1] = verlet_count_candidates(uint32_t(s), v, grid, h);
-  uint64_t total = 0;
-  for (uint32_t s = 0; s < n; ++s) {
-    total += start[s + 1];
-    if (total > UINT32_MAX)
-      throw RunError("the Verlet list has more than 2^32 candidates: use a smaller --skin or --neighbour-list cells");
-    start[s + 1] = uint32_t(total);
-  }
-  list_partner_.resize(total);
-  uint32_t* partner = list_partner_.data();
-#pragma omp parallel for schedule(static)
-  for (int64_t s = 0; s < int64_t(n); ++s) verlet_fill_candidates(uint32_t(s), v, grid, h, partner + start[s]);
-  list_x0_.assign(v.x, v.x + n);
-  list_y0_.assign(v.y, v.y + n);
-  list_z0_.assign(v.z, v.z + n);
+  build_verlet_list(g_.view(), grid_, half_skin_, list_, SlotMask{});
   list_valid_ = true;
   ++list_builds_;
 }
@@ -386,32 +306,14 @@ void CpuBackend::build_list() {
 void CpuBackend::compute_contacts(Real dt) {
   SimParams p = params_;
   p.dt = dt;
-  const WallSet walls = make_walls(p);
   const GrainView v = g_.view();
-  const CellGrid grid = grid_;
-  uint32_t max_seen = 0;
-  if (verlet_) {
-    const VerletListView l = list_view();
-#pragma omp parallel for schedule(static) reduction(max : max_seen)
-    for (int64_t s = 0; s < int64_t(v.n); ++s) {
-      gather_contacts_listed(uint32_t(s), v, l, grid, p, walls);
-      max_seen = std::max(max_seen, v.n_contacts[s]);
-    }
-  } else {
-#pragma omp parallel for schedule(static) reduction(max : max_seen)
-    for (int64_t s = 0; s < int64_t(v.n); ++s) {
-      gather_contacts(uint32_t(s), v, grid, p, walls);
-      max_seen = std::max(max_seen, v.n_contacts[s]);
-    }
-  }
-  max_seen_ = max_seen;
-  if (max_seen > uint32_t(p.max_contacts)) {
-    for (uint32_t s = 0; s < v.n; ++s)
-      if (v.n_contacts[s] > uint32_t(p.max_contacts))
-        throw RunError(contact_overflow_message(v.id[s], v.n_contacts[s], p.max_contacts, step_));
-  }
+  max_seen_ = gather_grain_contacts(v, verlet_ ? &list_ : nullptr, grid_, p, make_walls(p), SlotMask{});
+  uint32_t id = 0, count = 0;
+  if (max_seen_ > uint32_t(p.max_contacts) && first_contact_overflow(v, p.max_contacts, SlotMask{}, &id, &count))
+    throw RunError(contact_overflow_message(id, count, p.max_contacts, step_));
   // Sum in slot order: deterministic. With the Verlet list the slots are those of the last build,
-  // so the sum runs in id order instead: a function of the state, as the list's force sums are.
+  // so the sum runs in id order instead: a function of the state, as the list's force sums are
+  // (and what a decomposed run reproduces, docs/parallel.md).
   Real f = 0;
   if (verlet_) {
     wall_fz_by_id_.resize(v.n);
@@ -426,10 +328,7 @@ void CpuBackend::compute_contacts(Real dt) {
 void CpuBackend::integrate_second_half() {
   const Real area = params_.domain.length.x * params_.domain.length.y;
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
-  const GrainView v = g_.view();
-  const SimParams p = params_;
-#pragma omp parallel for schedule(static)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) finish_kick(uint32_t(s), v, p);
+  finish_kick_grains(g_.view(), params_, SlotMask{});
 }
 
 void CpuBackend::advance(int64_t steps) {

@@ -1,5 +1,6 @@
 // The CPU backend: the reference implementation, OpenMP over grains, same physics functions as CUDA.
 #pragma once
+#include "cpu_stages.h"
 #include "grain_storage.h"
 #include "tillsim/backend.h"
 #include "tillsim/backend_options.h"
@@ -72,19 +73,15 @@ class CpuBackend final : public Backend {
   int64_t step_ = 0;
   uint32_t max_seen_ = 0;
   int64_t since_compact_ = 0;  // sorts since the history was last compacted
-  std::vector<uint32_t> cell_of_, order_, cursor_;
+  CellSort sort_;
 
   // The Verlet list (neighbour_list = verlet): candidates in CSR form, positions at the build.
-  VerletListView list_view();
-  bool list_too_old();
-  void build_list();
   bool verlet_ = false;
   double skin_ = 0.1;   // fraction of the largest diameter
   Real half_skin_ = 0;  // m
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
-  std::vector<uint32_t> list_start_, list_partner_;
-  std::vector<Real> list_x0_, list_y0_, list_z0_;
+  VerletList list_;
   std::vector<Real> wall_fz_by_id_;
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).

@@ -1,0 +1,62 @@
+// The loops of one CPU step, written once: the CPU backend runs them over every slot, the
+// decomposed backend (src/mpi/) over the slots of the grains its rank owns (the others are ghost
+// copies of a neighbour's grains, read by the contact search and never integrated).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "grain_storage.h"
+#include "tillsim/physics/verlet_list.h"
+#include "tillsim/physics/walls.h"
+
+namespace tillsim {
+
+// The slots a stage visits: every slot (on == nullptr), or those with on[s] != 0.
+struct SlotMask {
+  const uint8_t* on = nullptr;
+  bool has(uint32_t s) const { return on == nullptr || on[s] != 0; }
+};
+
+// The cell grid of the contact search: cells 2 r_max wide for the cell walk, 2 (r_max +
+// half_skin) for the Verlet list (skin = 2 half_skin, m), so that the 27 cells hold every
+// candidate. Throws InputError when a periodic axis is shorter than three cells.
+CellGrid contact_cell_grid(const SimParams& p, Real r_max, bool verlet, Real half_skin);
+
+// First half of velocity Verlet for the grains (kick_drift), the top wall not included.
+void kick_drift_grains(const GrainView& v, const SimParams& p, SlotMask m);
+// Second half (finish_kick).
+void finish_kick_grains(const GrainView& v, const SimParams& p, SlotMask m);
+
+// Scratch of the cell sort, kept between steps.
+struct CellSort {
+  std::vector<uint32_t> cell_of, order, cursor, by_id;
+};
+// Counting sort by cell, visiting grains in id order, so that slots are ordered by (cell, id), a
+// function of the state alone; cell_start/end of g filled. Ids are 0..n-1 (dense_ids, one
+// process holding every grain) or any distinct values (a rank's owned and ghost grains). On
+// return sort.order[s] is the slot the grain now in slot s came from (identity when nothing moved).
+void sort_and_bin(GrainStorage& g, const CellGrid& grid, bool dense_ids, CellSort& sort);
+
+// The Verlet list (physics/verlet_list.h) in CSR form and the positions at its build.
+struct VerletList {
+  std::vector<uint32_t> start, partner;
+  std::vector<Real> x0, y0, z0;
+  VerletListView view() { return {start.data(), partner.data(), x0.data(), y0.data(), z0.data()}; }
+};
+// Whether a grain of the mask has moved more than half the skin since the build (an OR: exact,
+// any order). half_skin in m.
+bool verlet_list_too_old(const GrainView& v, VerletList& list, const CellGrid& grid, Real half_skin, SlotMask m);
+// The candidates of every slot of the mask after a fresh bin (none for the other slots): count,
+// offsets (prefix sum in slot order), fill; the positions of every slot kept. Throws RunError
+// past 2^32 candidates.
+void build_verlet_list(const GrainView& v, const CellGrid& grid, Real half_skin, VerletList& list, SlotMask m);
+
+// The contact forces of the slots of the mask (gather_contacts, or gather_contacts_listed over
+// `list` when it is given); the largest contact count found.
+uint32_t gather_grain_contacts(const GrainView& v, VerletList* list, const CellGrid& grid, const SimParams& p,
+                               const WallSet& walls, SlotMask m);
+// The first grain of the mask in slot order whose contacts exceed max_contacts: its id and count;
+// false when none does.
+bool first_contact_overflow(const GrainView& v, int32_t max_contacts, SlotMask m, uint32_t* id, uint32_t* count);
+
+}  // namespace tillsim
