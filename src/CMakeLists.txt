@@ -4,6 +4,7 @@
 #   tillsim_run       run driver, info, bench, VTK output
 #   tillsim_backends  make_backend(): the CPU backend, or CUDA when compiled in and usable
 #   tillsim_cuda      the CUDA backend (cuda/, only with TILLSIM_CUDA)
+#   tillsim_mpi       the decomposed CPU backend over MPI ranks (src/mpi/)
 #   tillsim_cpu       the CPU backend, the reference watchdog scan
 #   tillsim_model     state, file format, validation, time step, fluid helpers, host grain staging
 #
@@ -41,8 +42,20 @@ if(TILLSIM_HAVE_CUDA)
   add_subdirectory(${PROJECT_SOURCE_DIR}/cuda ${PROJECT_BINARY_DIR}/cuda)
 endif()
 
+# The decomposition over MPI ranks (src/mpi/; docs/parallel.md): the slab geometry always, the
+# decomposed backend with MPI only (the only files that include <mpi.h>).
+add_library(tillsim_mpi STATIC mpi/slab_layout.cpp)
+target_link_libraries(tillsim_mpi PUBLIC tillsim_cpu)
+if(TILLSIM_HAVE_MPI)
+  target_sources(tillsim_mpi PRIVATE mpi/comm.cpp mpi/slab_engine.cpp mpi/decomposed_backend.cpp)
+  target_link_libraries(tillsim_mpi PUBLIC MPI::MPI_CXX)
+  target_compile_definitions(tillsim_mpi PUBLIC TILLSIM_HAVE_MPI=1)
+else()
+  target_sources(tillsim_mpi PRIVATE mpi/decomposed_unavailable.cpp)
+endif()
+
 add_library(tillsim_backends STATIC backend_factory.cpp)
-target_link_libraries(tillsim_backends PUBLIC tillsim_cpu)
+target_link_libraries(tillsim_backends PUBLIC tillsim_cpu tillsim_mpi)
 if(TILLSIM_HAVE_CUDA)
   target_link_libraries(tillsim_backends PUBLIC tillsim_cuda)
   target_compile_definitions(tillsim_backends PUBLIC TILLSIM_HAVE_CUDA=1)

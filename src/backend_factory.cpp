@@ -1,6 +1,7 @@
 // Backend selection: the CPU backend, or the CUDA backend when compiled in and usable (and not asked
 // for the Verlet list, which only the CPU backend has: "auto" then means the CPU backend).
 #include "cpu_backend.h"
+#include "mpi/decomposed.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -11,6 +12,7 @@ namespace tillsim {
 
 std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
   check_backend_options(kind, options);
+  if (options.mpi_ranks > 1 && (kind == "cpu" || kind == "auto")) return make_decomposed_backend(options);
   const bool cpu_only = options.neighbour_list == BackendOptions::NeighbourList::Verlet;
   if (kind == "cpu" || (kind == "auto" && cpu_only)) return std::make_unique<CpuBackend>(options);
   if (kind == "cuda" || kind == "auto") {

@@ -76,6 +76,16 @@ std::string skin_problem(double skin) {
 }
 
 void check_backend_options(const std::string& kind, const BackendOptions& o) {
+  if (o.mpi_ranks > 1) {
+    const std::string ranks = std::to_string(o.mpi_ranks) + " MPI ranks";
+    if (kind == "cuda")
+      throw InputError("--backend cuda: the CUDA backend does not run decomposed over " + ranks +
+                       " yet: use --backend cpu, or run on one rank without mpirun");
+    if (o.neighbour_list != NeighbourList::Verlet)
+      throw InputError("a run over " + ranks +
+                       " needs --neighbour-list verlet (its force sums run in grain-id order, which gives the "
+                       "single-rank run's bits): add --neighbour-list verlet");
+  }
   if (o.neighbour_list != NeighbourList::Verlet) return;
   const std::string why = skin_problem(o.skin);
   if (!why.empty()) throw InputError(why);

@@ -246,21 +246,8 @@ void CpuBackend::download(State& s) {
   }
 }
 
-// Parameters that size or shape the uploaded storage (history slots, cell grid, fluid grid) cannot
-// change here: that needs a new upload().
 void CpuBackend::set_params(const SimParams& p) {
-  const Domain& a = params_.domain;
-  const Domain& b = p.domain;
-  const bool same_domain = a.origin.x == b.origin.x && a.origin.y == b.origin.y && a.origin.z == b.origin.z &&
-                           a.length.x == b.length.x && a.length.y == b.length.y && a.length.z == b.length.z &&
-                           a.periodic_x == b.periodic_x && a.periodic_y == b.periodic_y;
-  const FluidParams& fa = params_.fluid;
-  const FluidParams& fb = p.fluid;
-  const bool same_fluid_grid = fa.enabled == fb.enabled && fa.nx == fb.nx && fa.ny == fb.ny && fa.nz == fb.nz;
-  if (p.max_contacts != params_.max_contacts || !same_domain || !same_fluid_grid)
-    throw RunError(
-        "set_params cannot change max_contacts, the domain or the fluid grid of an uploaded state: upload "
-        "the state again");
+  check_params_change(params_, p);
   params_ = p;
 }
 

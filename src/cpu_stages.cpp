@@ -19,6 +19,21 @@ CellGrid contact_cell_grid(const SimParams& p, Real r_max, bool verlet, Real hal
   }
 }
 
+void check_params_change(const SimParams& now, const SimParams& next) {
+  const Domain& a = now.domain;
+  const Domain& b = next.domain;
+  const bool same_domain = a.origin.x == b.origin.x && a.origin.y == b.origin.y && a.origin.z == b.origin.z &&
+                           a.length.x == b.length.x && a.length.y == b.length.y && a.length.z == b.length.z &&
+                           a.periodic_x == b.periodic_x && a.periodic_y == b.periodic_y;
+  const FluidParams& fa = now.fluid;
+  const FluidParams& fb = next.fluid;
+  const bool same_fluid_grid = fa.enabled == fb.enabled && fa.nx == fb.nx && fa.ny == fb.ny && fa.nz == fb.nz;
+  if (next.max_contacts != now.max_contacts || !same_domain || !same_fluid_grid)
+    throw RunError(
+        "set_params cannot change max_contacts, the domain or the fluid grid of an uploaded state: upload "
+        "the state again");
+}
+
 void kick_drift_grains(const GrainView& v, const SimParams& p, SlotMask m) {
 #pragma omp parallel for schedule(static)
   for (int64_t s = 0; s < int64_t(v.n); ++s)

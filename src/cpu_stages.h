@@ -22,6 +22,10 @@ struct SlotMask {
 // candidate. Throws InputError when a periodic axis is shorter than three cells.
 CellGrid contact_cell_grid(const SimParams& p, Real r_max, bool verlet, Real half_skin);
 
+// Throws RunError when `next` changes what sizes or shapes an uploaded storage (max_contacts, the
+// domain, the fluid grid): that needs a new upload.
+void check_params_change(const SimParams& now, const SimParams& next);
+
 // First half of velocity Verlet for the grains (kick_drift), the top wall not included.
 void kick_drift_grains(const GrainView& v, const SimParams& p, SlotMask m);
 // Second half (finish_kick).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstring>
 #include <type_traits>
 
 namespace tillsim {
@@ -76,6 +77,53 @@ void GrainStorage::store(State& s) const {
       h.dz.push_back(h_d_[2][e]);
     }
     h.offset[i + 1] = h.partner.size();
+  }
+}
+
+size_t GrainStorage::record_bytes(int32_t max_contacts) {
+  size_t b = 0;
+#define TILLSIM_GRAIN_BYTES(m, v, T, ...) b += sizeof(T);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_BYTES)
+#undef TILLSIM_GRAIN_BYTES
+  return b + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
+}
+
+void GrainStorage::append_record(uint32_t slot, std::vector<unsigned char>& out) const {
+  const size_t at = out.size();
+  out.resize(at + record_bytes(max_contacts_));
+  unsigned char* p = out.data() + at;
+  auto put = [&p](const void* v, size_t bytes) {
+    std::memcpy(p, v, bytes);
+    p += bytes;
+  };
+#define TILLSIM_GRAIN_PUT(m, v, T, ...) put(&c_.v[slot], sizeof(T));
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_PUT)
+#undef TILLSIM_GRAIN_PUT
+  const uint32_t col = c_.h_col[slot];
+  for (int32_t k = 0; k < max_contacts_; ++k) {
+    const size_t e = size_t(k) * n_ + col;
+    put(&h_partner_[e], sizeof(uint32_t));
+    for (int c = 0; c < 3; ++c) put(&h_d_[c][e], sizeof(Real));
+  }
+}
+
+void GrainStorage::load_records(const unsigned char* records, uint32_t count, int32_t max_contacts) {
+  resize(count, max_contacts);
+  const unsigned char* p = records;
+  auto get = [&p](void* v, size_t bytes) {
+    std::memcpy(v, p, bytes);
+    p += bytes;
+  };
+  for (uint32_t s = 0; s < count; ++s) {
+#define TILLSIM_GRAIN_GET(m, v, T, ...) get(&c_.v[s], sizeof(T));
+    TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_GET)
+#undef TILLSIM_GRAIN_GET
+    c_.h_col[s] = s;
+    for (int32_t k = 0; k < max_contacts; ++k) {
+      const size_t e = size_t(k) * count + s;
+      get(&h_partner_[e], sizeof(uint32_t));
+      for (int c = 0; c < 3; ++c) get(&h_d_[c][e], sizeof(Real));
+    }
   }
 }
 

@@ -25,6 +25,14 @@ class GrainStorage {
   // Move history column h_col[s] to column s for every slot (locality; results do not change).
   void compact_history();
 
+  // A grain as bytes, for moving grains between storages (the decomposed backend's ranks): every
+  // field of the table and the grain's history column, record_bytes(max_contacts) of them.
+  static size_t record_bytes(int32_t max_contacts);
+  void append_record(uint32_t slot, std::vector<unsigned char>& out) const;
+  // The storage made of `count` records, slot k from record k (its history in column k); the
+  // cell bounds are left to the caller's sort.
+  void load_records(const unsigned char* records, uint32_t count, int32_t max_contacts);
+
   std::vector<uint32_t> cell_start, cell_end;
 
  private:

@@ -13,6 +13,7 @@
 #include <new>
 
 #include "backend_flags.h"
+#include "mpi/decomposed.h"
 #include "tillsim/driver.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
@@ -216,6 +217,8 @@ std::vector<std::string> run_inputs(const Commands& c) {
   return in;
 }
 
+std::string subject(const Commands& c);
+
 // `tillsim run` of several inputs: ensemble_exit_status, with a line naming the members stopped
 // at the wall-clock limit and how to continue them.
 int execute_ensemble(const RunOptions& run, const std::vector<std::string>& inputs) {
@@ -256,6 +259,10 @@ int execute_run(Commands& c) {
   // exit 128 + signal (the shell convention) so batch scripts do not take it for finished.
   run.stop_signal = &g_stop_signal;
   const std::vector<std::string> inputs = run_inputs(c);
+  if (inputs.size() > 1 && run.backend_options.mpi_ranks > 1)
+    throw InputError(subject(c) + ": an ensemble of " + std::to_string(inputs.size()) + " inputs does not run over " +
+                     std::to_string(run.backend_options.mpi_ranks) +
+                     " MPI ranks: give one input per mpirun, or run the ensemble without mpirun");
   if (inputs.size() > 1) return execute_ensemble(run, inputs);
   run.input = inputs.front();
   const RunSummary sum = run_simulation(run);
@@ -359,6 +366,9 @@ int report_parse_error(const CLI::App& app, const CLI::ParseError& e) {
 
 int main(int argc, char** argv) {
   catch_stop_signals();
+  // Under mpirun or srun every rank parses the same command line; rank 0 runs the command, the
+  // others serve the backend of a `tillsim run` (docs/parallel.md) and print nothing.
+  MpiSession mpi(&argc, &argv);
   CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();  // --help shows every option's default
@@ -376,7 +386,11 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return report_parse_error(app, e);
+    return mpi.rank() == 0 ? report_parse_error(app, e) : e.get_exit_code();
   }
-  return execute_reporting_errors(commands);
+  if (mpi.rank() != 0) return commands.run->parsed() ? serve_decomposed_backend() : 0;
+  commands.run_options.backend_options.mpi_ranks = mpi.size();
+  const int status = execute_reporting_errors(commands);
+  mpi.release_workers();
+  return status;
 }

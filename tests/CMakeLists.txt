@@ -129,6 +129,17 @@ target_compile_definitions(test_input_contract PRIVATE TILLSIM_BIN="$<TARGET_FIL
 add_dependencies(test_input_contract tillsim)
 tillsim_add_test(test_watchdog GPU_CASES "Watchdog.EveryBackendFindsTheSameProblems")  # CPU and CUDA in one case
 tillsim_add_test(test_fuzz_regressions)
+# The decomposition over MPI ranks: the slab bookkeeping; the program under mpiexec on 2 and 3
+# ranks against one rank, byte for byte (label mpi; --oversubscribe for two cores,
+# --allow-run-as-root for CI).
+tillsim_add_test(test_slab_layout)
+if(TILLSIM_HAVE_MPI)
+  tillsim_add_test(test_mpi_decomposition LABEL mpi)
+  string(JOIN " " _tillsim_mpi_pre ${MPIEXEC_PREFLAGS} --oversubscribe --allow-run-as-root)
+  target_compile_definitions(test_mpi_decomposition PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>"
+    TILLSIM_MPIEXEC="${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG}" TILLSIM_MPIEXEC_PREFLAGS="${_tillsim_mpi_pre}")
+  add_dependencies(test_mpi_decomposition tillsim)
+endif()
 target_compile_definitions(test_fuzz_regressions PRIVATE TILLSIM_FUZZ_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
 if(TILLSIM_FUZZ)
   add_subdirectory(fuzz)

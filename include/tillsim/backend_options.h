@@ -37,6 +37,10 @@ struct BackendOptions {
   NeighbourList neighbour_list = NeighbourList::Cells;
   // Skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1].
   double skin = 0.1;
+  // Processes of the MPI job the run is decomposed over (slabs along x, docs/parallel.md); set by
+  // the program from its MPI session (1 without mpirun). Above 1: the CPU backend with the Verlet
+  // list only, and every rank but 0 serves rank 0's backend (src/mpi/).
+  int mpi_ranks = 1;
 };
 
 // Names as the CLI spells them ("auto", "thread", "warp", "lanes16", "lanes8"; "auto", "shared",
@@ -64,7 +68,8 @@ BackendOptions::NeighbourList parse_neighbour_list(const std::string& name);
 std::string skin_problem(double skin);
 
 // Throws InputError (one line, naming the flag and the fix) for options that backend `kind`
-// ("cpu", "cuda" or "auto") cannot take: a bad skin, or the Verlet list on the CUDA backend.
+// ("cpu", "cuda" or "auto") cannot take: a bad skin, the Verlet list on the CUDA backend, or a run
+// over several MPI ranks on the CUDA backend or without the Verlet list.
 void check_backend_options(const std::string& kind, const BackendOptions& o);
 
 }  // namespace tillsim

@@ -5,6 +5,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/limits.h"
+#include "mpi/slab_layout.h"
 #include "tillsim/run.h"
 #include "tillsim/timestep.h"
 #include "tillsim/validate.h"
@@ -50,6 +51,8 @@ State load_run_input(const RunOptions& opt) {
 }
 
 std::unique_ptr<Backend> choose_backend(const RunOptions& opt, const State& s) {
+  const std::string undecomposable = decomposition_problem(s, opt.backend_options, opt.input);
+  if (!undecomposable.empty()) throw InputError(undecomposable);
   std::unique_ptr<Backend> backend = make_backend(opt.backend, opt.backend_options);
   if (s.params.fluid.enabled && !backend->supports_fluid()) {
     // Both backends have one; a future backend without it falls back to the CPU under auto.

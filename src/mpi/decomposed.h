@@ -1,0 +1,39 @@
+// The program's side of a run decomposed over MPI ranks (docs/parallel.md), without <mpi.h>: the
+// MPI session, rank 0's backend and the loop in which the other ranks serve it. Rank 0 runs the
+// whole program (the Run, every output) with a DecomposedBackend; each of its calls is sent to
+// the other ranks, which run the same call on their slab of the domain.
+#pragma once
+#include <memory>
+
+#include "tillsim/backend.h"
+
+namespace tillsim {
+
+// MPI initialised for the life of the program when an MPI launcher (mpirun, mpiexec, srun) started
+// it; one rank otherwise, and in a build without MPI.
+class MpiSession {
+ public:
+  MpiSession(int* argc, char*** argv);
+  ~MpiSession();
+  MpiSession(const MpiSession&) = delete;
+  MpiSession& operator=(const MpiSession&) = delete;
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+  // Rank 0, once its command has ended (whatever the end): the other ranks stop serving.
+  void release_workers();
+
+ private:
+  int rank_ = 0, size_ = 1;
+  bool active_ = false;  // MPI initialised
+  bool released_ = false;
+};
+
+// Rank 0's backend of a run over o.mpi_ranks ranks (the CPU step with the Verlet list on each
+// slab). Throws RunError in a build without MPI.
+std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o);
+
+// The ranks above 0 of `tillsim run`: run rank 0's backend calls on this rank's slab until rank 0
+// releases them; the exit status (0; errors are reported by rank 0, which meets the same ones).
+int serve_decomposed_backend();
+
+}  // namespace tillsim

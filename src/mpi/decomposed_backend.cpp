@@ -1,0 +1,157 @@
+// Rank 0's DecomposedBackend and the other ranks' serving loop: each Backend call on rank 0 is a
+// command broadcast to all ranks, then the same SlabEngine call on every rank.
+#include <mpi.h>
+
+#include <cstdlib>
+#include <iostream>
+#include <new>
+#include <sstream>
+#include <type_traits>
+
+#include "cpu_backend.h"
+#include "mpi/comm.h"
+#include "mpi/decomposed.h"
+#include "mpi/slab_engine.h"
+#include "tillsim/driver.h"
+
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
+
+namespace tillsim {
+
+namespace {
+
+enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release };
+
+struct Command {
+  int32_t op = 0;
+  int64_t arg = 0;
+};
+
+static_assert(std::is_trivially_copyable_v<BackendOptions>, "BackendOptions is broadcast as bytes");
+
+void send(Op op, int64_t arg = 0) {
+  Command c{int32_t(op), arg};
+  mpi::broadcast(MPI_COMM_WORLD, c);
+}
+
+class DecomposedBackend final : public Backend {
+ public:
+  explicit DecomposedBackend(const BackendOptions& o) : options_(o) {}
+  ~DecomposedBackend() override { send(Op::Release); }
+  std::string name() const override { return "cpu"; }
+  std::string description() const override {
+    const OmpThreadScope scope(options_.threads);
+    int threads = 1;
+#if defined(_OPENMP)
+    threads = omp_get_max_threads();
+#endif
+    std::ostringstream m;
+    m << options_.mpi_ranks << " MPI ranks (slabs along x) of " << threads << " OpenMP thread"
+      << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin << " of the largest diameter";
+    return m.str();
+  }
+  void upload(const State& s) override {
+    send(Op::Upload);
+    BackendOptions o = options_;
+    mpi::broadcast(MPI_COMM_WORLD, o);
+    engine_ = std::make_unique<SlabEngine>(MPI_COMM_WORLD, options_);
+    engine_->upload(&s);
+  }
+  void download(State& s) override {
+    send(Op::Download);
+    engine_->gather(&s);
+  }
+  void advance(int64_t steps) override {
+    send(Op::Advance, steps);
+    engine_->advance(steps);
+  }
+  BackendStatus status() override { return engine_ ? engine_->status() : BackendStatus{}; }
+  void set_params(const SimParams& p) override {
+    send(Op::SetParams);
+    engine_->set_params(p);
+  }
+
+ private:
+  BackendOptions options_;
+  std::unique_ptr<SlabEngine> engine_;
+};
+
+}  // namespace
+
+// Whether an MPI launcher started this process: mpirun/mpiexec (Open MPI, or PMI/PMIx as srun and
+// MPICH's hydra give). A process started alone stays out of MPI: initialising a singleton costs
+// most of a second, and it is one rank anyway.
+bool launched_by_mpi() {
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+    if (std::getenv(v) != nullptr) return true;
+  return false;
+}
+
+MpiSession::MpiSession(int* argc, char*** argv) {
+  if (!launched_by_mpi()) return;
+  active_ = true;
+  int provided = 0;
+  // OpenMP threads run the loops; only the main thread calls MPI.
+  MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
+  rank_ = mpi::rank_of(MPI_COMM_WORLD);
+  size_ = mpi::size_of(MPI_COMM_WORLD);
+}
+
+MpiSession::~MpiSession() {
+  if (!active_) return;
+  release_workers();
+  MPI_Finalize();
+}
+
+void MpiSession::release_workers() {
+  if (released_ || rank_ != 0 || size_ == 1) return;
+  released_ = true;
+  send(Op::Quit);
+}
+
+std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o) {
+  return std::make_unique<DecomposedBackend>(o);
+}
+
+int serve_decomposed_backend() {
+  std::unique_ptr<SlabEngine> engine;
+  for (;;) {
+    Command c;
+    mpi::broadcast(MPI_COMM_WORLD, c);
+    try {
+      switch (Op(c.op)) {
+        case Op::Quit:
+          return 0;
+        case Op::Upload: {
+          BackendOptions o;
+          mpi::broadcast(MPI_COMM_WORLD, o);
+          engine = std::make_unique<SlabEngine>(MPI_COMM_WORLD, o);
+          engine->upload(nullptr);
+          break;
+        }
+        case Op::Download:
+          engine->gather(nullptr);
+          break;
+        case Op::Advance:
+          engine->advance(c.arg);
+          break;
+        case Op::SetParams:
+          engine->set_params(SimParams{});
+          break;
+        case Op::Release:
+          engine.reset();
+          break;
+      }
+    } catch (const InputError&) {  // every rank met it (agree_on_error): rank 0 reports it
+    } catch (const RunError&) {
+    } catch (const std::bad_alloc&) {
+    } catch (const std::exception& e) {  // met here alone: nobody else can report it
+      std::cerr << "tillsim: internal error on MPI rank " << mpi::rank_of(MPI_COMM_WORLD) << ": " << e.what() << "\n";
+      MPI_Abort(MPI_COMM_WORLD, kExitInternal);
+    }
+  }
+}
+
+}  // namespace tillsim

@@ -1,0 +1,17 @@
+// A build without MPI: one rank, and no decomposed backend.
+#include "mpi/decomposed.h"
+#include "tillsim/error.h"
+
+namespace tillsim {
+
+MpiSession::MpiSession(int*, char***) {}
+MpiSession::~MpiSession() = default;
+void MpiSession::release_workers() {}
+
+std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions&) {
+  throw RunError("this tillsim was built without MPI: install libopenmpi-dev and rebuild with -DTILLSIM_MPI=ON");
+}
+
+int serve_decomposed_backend() { return 0; }
+
+}  // namespace tillsim

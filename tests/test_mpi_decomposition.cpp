@@ -1,0 +1,135 @@
+// A run decomposed over MPI ranks (slabs along x) writes the same snapshot bytes as the run on one
+// rank, and a snapshot written by one rank count continues on another with the same bytes.
+// The program runs as TILLSIM_MPIEXEC N TILLSIM_MPIEXEC_PREFLAGS tillsim run ... (the launcher and
+// its rank-count flag, then its other flags).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <string>
+
+#include "test_support.h"
+#include "tillsim/format.h"
+
+#ifndef TILLSIM_BIN
+#error "TILLSIM_BIN (path of the tillsim program) must be defined by the build"
+#endif
+#if !defined(TILLSIM_MPIEXEC) || !defined(TILLSIM_MPIEXEC_PREFLAGS)
+#error "TILLSIM_MPIEXEC (mpiexec and its rank-count flag) and TILLSIM_MPIEXEC_PREFLAGS must be defined by the build"
+#endif
+
+namespace tillsim {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kFileDt = 0.025, kEnd = 4 * kFileDt;  // s: snapshots 0..4
+constexpr int kSnapshots = 5;
+
+// 8 x 4 x 4 grains with walls (bottom plane, y side walls, a stress-controlled top wall) and a
+// periodic x of 0.168 m; the top layer is DRIVEN along x at up to 1 m/s, so that grains cross
+// the faces of the slabs (0.084 m wide for 2 ranks, 0.056 m for 3) and the periodic boundary.
+State crossing_packing() {
+  test::LatticePacking o;
+  o.nx = 8, o.ny = 4, o.nz = 4;
+  o.periodic_y = false;
+  o.layer_step = 1.0;  // touching layers, not pressed together: a valid input file
+  o.jitter = 0.01;
+  o.spacing = 2.1;
+  State s = test::lattice_packing(17, o);
+  s.params.profile.vx[1] = Real(1);
+  s.time.t_end = Real(kEnd);
+  s.time.file_dt = Real(kFileDt);
+  s.name = "slabs";
+  return s;
+}
+
+std::string bytes_of(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec); its exit status (its output printed
+// when that is not 0).
+int run_on(int ranks, const std::string& args) {
+  const std::string program = std::string(TILLSIM_BIN) + " run " + args +
+                              " --backend cpu --neighbour-list verlet --threads 1 --quiet";
+  const std::string cmd =
+      ranks == 1 ? program : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " + program;
+  const fs::path log = fs::temp_directory_path() / ("tillsim_mpi_run_" + std::to_string(::getpid()) + ".txt");
+  const int st = std::system((cmd + " > " + log.string() + " 2>&1").c_str());
+  const int code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  if (code != 0) std::cerr << cmd << ": exit status " << code << "\n" << bytes_of(log);
+  fs::remove(log);
+  return code;
+}
+
+fs::path snapshot(const fs::path& dir, int k) {
+  char b[32];
+  std::snprintf(b, sizeof b, "slabs.output%05d.bin", k);
+  return dir / b;
+}
+
+// Snapshots first..last of two runs, byte for byte.
+void expect_same_snapshots(const fs::path& a, const fs::path& b, int first, int last) {
+  for (int k = first; k <= last; ++k) {
+    const std::string x = bytes_of(snapshot(a, k)), y = bytes_of(snapshot(b, k));
+    ASSERT_FALSE(x.empty()) << snapshot(a, k);
+    EXPECT_TRUE(x == y) << snapshot(a, k) << " and " << snapshot(b, k) << " differ";
+  }
+}
+
+class MpiDecomposition : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
+    write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
+    ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string in() { return (*dir_ / "slabs.bin").string(); }
+  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
+  static fs::path* dir_;
+};
+fs::path* MpiDecomposition::dir_ = nullptr;
+
+TEST_F(MpiDecomposition, TheScenarioCrossesSlabFacesAndThePeriodicBoundary) {
+  const State a = read_state(snapshot(out("one"), 0).string());
+  const State b = read_state(snapshot(out("one"), kSnapshots - 1).string());
+  const Real L = a.params.domain.length.x;
+  size_t wrapped = 0, crossed = 0;
+  for (size_t i = 0; i < a.grains.size(); ++i) {
+    wrapped += b.grains.x[i] < a.grains.x[i] - Real(0.5) * L;  // moved +x past the boundary
+    crossed += int(a.grains.x[i] / (L / 3)) != int(b.grains.x[i] / (L / 3));
+  }
+  EXPECT_GT(wrapped, 3u);
+  EXPECT_GT(crossed, 10u);
+  EXPECT_GT(b.history.partner.size(), b.grains.size());  // contacts with history throughout
+}
+
+TEST_F(MpiDecomposition, TwoAndThreeRanksGiveTheBytesOfOne) {
+  for (int ranks : {2, 3}) {
+    const std::string d = out("ranks" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, in() + " --output-dir " + d), 0) << ranks << " ranks";
+    expect_same_snapshots(out("one"), d, 0, kSnapshots - 1);
+  }
+}
+
+TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
+  const std::string half = out("half2");
+  ASSERT_EQ(run_on(2, in() + " --output-dir " + half + " --t-end " + std::to_string(kSnapshots / 2 * kFileDt)), 0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out("one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+}  // namespace
+}  // namespace tillsim
