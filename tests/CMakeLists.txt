@@ -131,11 +131,12 @@ tillsim_add_test(test_watchdog GPU_CASES "Watchdog.EveryBackendFindsTheSameProbl
 tillsim_add_test(test_fuzz_regressions)
 # The decomposition over MPI ranks: the slab bookkeeping; the program under mpiexec on 2 and 3
 # ranks against one rank, byte for byte (label mpi; --oversubscribe for two cores,
-# --allow-run-as-root for CI).
+# --allow-run-as-root for CI, and ranks that yield the core while they wait, as on a shared
+# machine they must: a busy-waiting rank there slows the run several times).
 tillsim_add_test(test_slab_layout)
 if(TILLSIM_HAVE_MPI)
   tillsim_add_test(test_mpi_decomposition LABEL mpi)
-  string(JOIN " " _tillsim_mpi_pre ${MPIEXEC_PREFLAGS} --oversubscribe --allow-run-as-root)
+  string(JOIN " " _tillsim_mpi_pre ${MPIEXEC_PREFLAGS} --oversubscribe --allow-run-as-root --mca mpi_yield_when_idle 1)
   target_compile_definitions(test_mpi_decomposition PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>"
     TILLSIM_MPIEXEC="${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG}" TILLSIM_MPIEXEC_PREFLAGS="${_tillsim_mpi_pre}")
   add_dependencies(test_mpi_decomposition tillsim)

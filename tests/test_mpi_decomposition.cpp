@@ -25,11 +25,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr double kFileDt = 0.025, kEnd = 4 * kFileDt;  // s: snapshots 0..4
+constexpr double kFileDt = 0.015, kEnd = 4 * kFileDt;  // s: snapshots 0..4
 constexpr int kSnapshots = 5;
 
 // 8 x 4 x 4 grains with walls (bottom plane, y side walls, a stress-controlled top wall) and a
-// periodic x of 0.168 m; the top layer is DRIVEN along x at up to 1 m/s, so that grains cross
+// periodic x of 0.168 m; the top layer is DRIVEN along x at up to 1.5 m/s, so that grains cross
 // the faces of the slabs (0.084 m wide for 2 ranks, 0.056 m for 3) and the periodic boundary.
 State crossing_packing() {
   test::LatticePacking o;
@@ -39,7 +39,7 @@ State crossing_packing() {
   o.jitter = 0.01;
   o.spacing = 2.1;
   State s = test::lattice_packing(17, o);
-  s.params.profile.vx[1] = Real(1);
+  s.params.profile.vx[1] = Real(1.5);
   s.time.t_end = Real(kEnd);
   s.time.file_dt = Real(kFileDt);
   s.name = "slabs";

@@ -1,5 +1,6 @@
 #include "mpi/comm.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace tillsim::mpi {
@@ -67,15 +68,35 @@ std::vector<unsigned char> exchange(MPI_Comm c, const std::vector<std::vector<un
   return in;
 }
 
-std::vector<unsigned char> all_gather(MPI_Comm c, const std::vector<unsigned char>& mine) {
+std::vector<unsigned char> exchange_known(MPI_Comm c, const std::vector<std::vector<unsigned char>>& out,
+                                          size_t elem_bytes, const std::vector<int>& from) {
   const int p = size_of(c);
-  const int n = count_of(mine.size());
+  std::vector<int> send(size_t(p), 0);
+  std::vector<unsigned char> packed;
+  for (int q = 0; q < p; ++q) send[size_t(q)] = count_of(out[size_t(q)].size() / elem_bytes);
+  for (int q = 0; q < p; ++q) packed.insert(packed.end(), out[size_t(q)].begin(), out[size_t(q)].end());
+  size_t n_send = 0, n_recv = 0;
+  const std::vector<int> sd = displacements(send, &n_send), rd = displacements(from, &n_recv);
+  std::vector<unsigned char> in(n_recv * elem_bytes);
+  const Elem e(elem_bytes);
+  MPI_Alltoallv(packed.data(), send.data(), sd.data(), e.t, in.data(), from.data(), rd.data(), e.t, c);
+  return in;
+}
+
+std::vector<unsigned char> all_gather(MPI_Comm c, const std::vector<unsigned char>& mine, uint32_t* value) {
+  const int p = size_of(c);
+  const int32_t mine_meta[2] = {count_of(mine.size()), int32_t(*value)};
+  std::vector<int32_t> meta(2 * size_t(p), 0);
+  MPI_Allgather(mine_meta, 2, MPI_INT32_T, meta.data(), 2, MPI_INT32_T, c);
   std::vector<int> counts(size_t(p), 0);
-  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, c);
+  for (int q = 0; q < p; ++q) {
+    counts[size_t(q)] = meta[2 * size_t(q)];
+    *value = std::max(*value, uint32_t(meta[2 * size_t(q) + 1]));
+  }
   size_t total = 0;
   const std::vector<int> d = displacements(counts, &total);
   std::vector<unsigned char> all(total);
-  MPI_Allgatherv(mine.data(), n, MPI_BYTE, all.data(), counts.data(), d.data(), MPI_BYTE, c);
+  MPI_Allgatherv(mine.data(), mine_meta[0], MPI_BYTE, all.data(), counts.data(), d.data(), MPI_BYTE, c);
   return all;
 }
 
@@ -97,12 +118,6 @@ bool any(MPI_Comm c, bool mine) {
   int v = mine ? 1 : 0, out = 0;
   MPI_Allreduce(&v, &out, 1, MPI_INT, MPI_LOR, c);
   return out != 0;
-}
-
-uint32_t max_of(MPI_Comm c, uint32_t mine) {
-  uint32_t out = 0;
-  MPI_Allreduce(&mine, &out, 1, MPI_UINT32_T, MPI_MAX, c);
-  return out;
 }
 
 uint64_t min_of(MPI_Comm c, uint64_t mine) {

@@ -21,13 +21,17 @@ int size_of(MPI_Comm c);
 // one, concatenated in source-rank order, and the count from each source in *from (if given).
 std::vector<unsigned char> exchange(MPI_Comm c, const std::vector<std::vector<unsigned char>>& out, size_t elem_bytes,
                                     std::vector<int>* from = nullptr);
-// Every rank's bytes on every rank, concatenated in rank order.
-std::vector<unsigned char> all_gather(MPI_Comm c, const std::vector<unsigned char>& mine);
+// The same when this rank already knows how many elements each rank sends it (from[q]): one
+// collective call instead of two.
+std::vector<unsigned char> exchange_known(MPI_Comm c, const std::vector<std::vector<unsigned char>>& out,
+                                          size_t elem_bytes, const std::vector<int>& from);
+// Every rank's bytes on every rank, concatenated in rank order; *value becomes the largest of
+// the ranks' *value (carried by the same call, which saves one).
+std::vector<unsigned char> all_gather(MPI_Comm c, const std::vector<unsigned char>& mine, uint32_t* value);
 // Rank 0 gets every rank's elements (of elem_bytes each), concatenated in rank order.
 std::vector<unsigned char> gather_to_root(MPI_Comm c, const std::vector<unsigned char>& mine, size_t elem_bytes);
 
 bool any(MPI_Comm c, bool mine);
-uint32_t max_of(MPI_Comm c, uint32_t mine);
 uint64_t min_of(MPI_Comm c, uint64_t mine);
 // A trivially copyable value (e.g. SimParams) from rank 0 to every rank.
 template <class T>

@@ -77,6 +77,7 @@ void SlabEngine::upload(const State* s) {
   owned_.assign(n_own_, 1);
   send_.assign(size_t(ranks_), {});
   recv_.clear();
+  recv_from_.assign(static_cast<size_t>(ranks_), 0);
   list_valid_ = false;
   list_builds_ = 0;
   max_seen_ = 0;
@@ -173,7 +174,7 @@ void SlabEngine::redistribute() {
           sent[size_t(q)].push_back(k);
         }
   }
-  const std::vector<unsigned char> ghosts = mpi::exchange(comm_, out, rb);
+  const std::vector<unsigned char> ghosts = mpi::exchange(comm_, out, rb, &recv_from_);
   own.insert(own.end(), ghosts.begin(), ghosts.end());
   const uint32_t n = uint32_t(own.size() / rb);
   g_.load_records(own.data(), n, params_.max_contacts);
@@ -204,7 +205,7 @@ void SlabEngine::refresh_ghosts() {
     for (uint32_t s : send_[q])
       for (const Real* a : {v.x, v.y, v.z, v.vx, v.vy, v.vz, v.wx, v.wy, v.wz}) put(out[q], a[s]);
   }
-  const std::vector<unsigned char> in = mpi::exchange(comm_, out, kGhostReals * sizeof(Real));
+  const std::vector<unsigned char> in = mpi::exchange_known(comm_, out, kGhostReals * sizeof(Real), recv_from_);
   if (in.size() != recv_.size() * kGhostReals * sizeof(Real))
     throw std::logic_error("ghost exchange: " + std::to_string(in.size()) + " bytes for " +
                            std::to_string(recv_.size()) + " ghosts");
@@ -220,7 +221,19 @@ void SlabEngine::compute_contacts(Real dt) {
   SimParams p = params_;
   p.dt = dt;
   const GrainView v = g_.view();
-  max_seen_ = mpi::max_of(comm_, gather_grain_contacts(v, &list_, grid_, p, make_walls(p), mask()));
+  uint32_t max_seen = gather_grain_contacts(v, &list_, grid_, p, make_walls(p), mask());
+  // The top wall's force: every grain's part, summed in id order as one rank sums them. The
+  // grains off the wall are left out: their part is +0, and x + 0 = x for every sum x (the sum,
+  // started at +0, is never -0), so the bits are those of the sum over all grains. The largest
+  // contact count travels with the parts.
+  std::vector<unsigned char> mine;
+  for (uint32_t s = 0; s < v.n; ++s)
+    if (owned_[s] && v.wall_fz[s] != Real(0)) {
+      put(mine, v.id[s]);
+      put(mine, v.wall_fz[s]);
+    }
+  const std::vector<unsigned char> all = mpi::all_gather(comm_, mine, &max_seen);
+  max_seen_ = max_seen;
   if (max_seen_ > uint32_t(p.max_contacts)) {  // the lowest id of the ranks' first overflowing grains
     uint32_t id = 0, count = 0;
     uint64_t key = UINT64_MAX;
@@ -228,16 +241,6 @@ void SlabEngine::compute_contacts(Real dt) {
     key = mpi::min_of(comm_, key);
     throw RunError(contact_overflow_message(uint32_t(key >> 32), uint32_t(key), p.max_contacts, step_));
   }
-  // The top wall's force: every grain's part, summed in id order as one rank sums them. The
-  // grains off the wall are left out: their part is +0, and x + 0 = x for every sum x (the sum,
-  // started at +0, is never -0), so the bits are those of the sum over all grains.
-  std::vector<unsigned char> mine;
-  for (uint32_t s = 0; s < v.n; ++s)
-    if (owned_[s] && v.wall_fz[s] != Real(0)) {
-      put(mine, v.id[s]);
-      put(mine, v.wall_fz[s]);
-    }
-  const std::vector<unsigned char> all = mpi::all_gather(comm_, mine);
   constexpr size_t kPart = sizeof(uint32_t) + sizeof(Real);
   std::vector<std::pair<uint32_t, Real>> parts(all.size() / kPart);
   for (size_t k = 0; k < parts.size(); ++k)

@@ -69,6 +69,7 @@ class SlabEngine {
   // ghost slots filled from what arrives, in arrival order (source rank, then its send order).
   std::vector<std::vector<uint32_t>> send_;
   std::vector<uint32_t> recv_;
+  std::vector<int> recv_from_;  // ghosts from each rank
 };
 
 }  // namespace tillsim
