@@ -151,5 +151,33 @@ TEST(BackendOptions, VerletListIsCpuOnly) {
   EXPECT_TRUE(has(b->description(), "Verlet list")) << b->description();
 }
 
+// A run over several MPI ranks is the CPU backend with the Verlet list: other choices are refused
+// in one line naming the flag and the fix (checked before any rank is asked for anything).
+TEST(BackendOptions, SeveralMpiRanksNeedTheCpuBackendAndTheVerletList) {
+  BackendOptions o;
+  o.mpi_ranks = 2;
+  for (const char* kind : {"cpu", "auto"}) {
+    try {
+      check_backend_options(kind, o);
+      FAIL() << kind << ": the cell walk was taken over 2 ranks";
+    } catch (const InputError& e) {
+      const std::string m = e.what();
+      EXPECT_TRUE(has(m, "2 MPI ranks") && has(m, "add --neighbour-list verlet") && !has(m, "\n")) << m;
+    }
+  }
+  o.neighbour_list = NeighbourList::Verlet;
+  EXPECT_NO_THROW(check_backend_options("cpu", o));
+  try {
+    check_backend_options("cuda", o);
+    FAIL() << "the CUDA backend was taken over 2 ranks";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(has(m, "--backend cuda") && has(m, "--backend cpu") && !has(m, "\n")) << m;
+  }
+  o.mpi_ranks = 1;  // one rank: the choices of one process
+  o.neighbour_list = NeighbourList::Cells;
+  EXPECT_NO_THROW(check_backend_options("cpu", o));
+}
+
 }  // namespace
 }  // namespace tillsim

@@ -9,6 +9,7 @@
 #include <iostream>
 #include <iterator>
 #include <string>
+#include <vector>
 
 #include "test_support.h"
 #include "tillsim/format.h"
@@ -51,19 +52,42 @@ std::string bytes_of(const fs::path& p) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec); its exit status (its output printed
-// when that is not 0).
-int run_on(int ranks, const std::string& args) {
-  const std::string program = std::string(TILLSIM_BIN) + " run " + args +
-                              " --backend cpu --neighbour-list verlet --threads 1 --quiet";
+struct Ran {
+  int code;
+  std::string output;  // stdout and stderr
+};
+
+// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec).
+Ran run_with(int ranks, const std::string& args) {
+  const std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
   const std::string cmd =
       ranks == 1 ? program : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " + program;
   const fs::path log = fs::temp_directory_path() / ("tillsim_mpi_run_" + std::to_string(::getpid()) + ".txt");
   const int st = std::system((cmd + " > " + log.string() + " 2>&1").c_str());
-  const int code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  if (code != 0) std::cerr << cmd << ": exit status " << code << "\n" << bytes_of(log);
+  Ran r{WIFEXITED(st) ? WEXITSTATUS(st) : -1, bytes_of(log)};
   fs::remove(log);
-  return code;
+  r.output = cmd + ": exit status " + std::to_string(r.code) + "\n" + r.output;
+  return r;
+}
+
+// The same with the Verlet list (a decomposed run needs it); the exit status (the output printed
+// when it is not 0).
+int run_on(int ranks, const std::string& args) {
+  const Ran r = run_with(ranks, args + " --neighbour-list verlet");
+  if (r.code != 0) std::cerr << r.output;
+  return r.code;
+}
+
+// The lines of the program's output that it wrote itself (not the launcher's notes).
+std::vector<std::string> tillsim_lines(const std::string& out) {
+  std::vector<std::string> lines;
+  size_t a = 0;
+  while (a < out.size()) {
+    const size_t b = std::min(out.find('\n', a), out.size());
+    if (out.compare(a, 8, "tillsim:") == 0) lines.push_back(out.substr(a, b - a));
+    a = b + 1;
+  }
+  return lines;
 }
 
 fs::path snapshot(const fs::path& dir, int k) {
@@ -129,6 +153,29 @@ TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
     ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
     expect_same_snapshots(out("one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
   }
+}
+
+// Slabs thinner than the contact range are refused in one line with exit status 2, before anything
+// is written (the other refusals: test_backend_options, test_slab_layout).
+TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
+  State thin = crossing_packing();
+  thin.params.domain.length.x = Real(0.063);  // three slabs of 0.021 m; the range is 0.0224 m
+  thin.grains.resize(0);
+  thin.history.clear_for(0);
+  test::add_grain(thin, {Real(0.03), Real(0.04), Real(0.02)}, Real(0.0102));
+  const std::string thin_in = out("thin.bin");
+  write_state(thin, thin_in);
+  const Ran sliced = run_with(3, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
+  EXPECT_EQ(sliced.code, 2) << sliced.output;
+  const std::vector<std::string> a = tillsim_lines(sliced.output);
+  ASSERT_EQ(a.size(), 1u) << sliced.output;
+  EXPECT_NE(a[0].find("3 MPI ranks cut domain/length x = 0.063 m into slabs 0.021 m wide, thinner than the "
+                      "contact range"),
+            std::string::npos)
+      << a[0];
+  EXPECT_NE(a[0].find("use at most 2 ranks"), std::string::npos) << a[0];
+
+  EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
 }
 
 }  // namespace
