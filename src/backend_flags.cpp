@@ -60,7 +60,7 @@ void add_backend_flags(CLI::App& cmd, BackendOptions& o) {
   add_named(cmd, "--neighbour-list", o.neighbour_list, parse_neighbour_list,
             "contact search of the CPU backend: the 27-cell walk every step (the CUDA backend's bits), or a "
             "Verlet list rebuilt when a grain has moved half the skin (the same contacts, forces within "
-            "round-off; CPU only, and auto then means the CPU backend)",
+            "round-off; CPU only, and auto then means the CPU backend; required under mpirun with several ranks)",
             neighbour_list_names());
   cmd.add_option("--skin", o.skin, "skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1]")
       ->check(CLI::Validator(

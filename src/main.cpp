@@ -159,6 +159,12 @@ void add_run_command(CLI::App& app, Commands& c) {
                   "stop after this many wall-clock seconds with a snapshot to continue from (exit status 75)")
       ->check(finite_number(0, true, "s"))
       ->default_str("none");
+  cmd->footer(
+      "Several processes: mpirun -n 4 tillsim run NAME.bin --neighbour-list verlet (or srun --ntasks 4 ...) "
+      "decomposes one run into slabs along x, one per rank, with OpenMP threads (--threads) inside each; its "
+      "files are byte for byte those of one rank with --neighbour-list verlet, which it needs. Not yet under "
+      "several ranks: the pore-pressure stage (fluid/enabled), --backend cuda, ensembles. Each slab must be "
+      "at least 2 r_max (1 + skin) wide. See docs/parallel.md.");
   c.run = cmd;
 }
 
