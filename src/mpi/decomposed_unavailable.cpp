@@ -6,7 +6,7 @@ namespace tillsim {
 
 MpiSession::MpiSession(int*, char***) {}
 MpiSession::~MpiSession() = default;
-void MpiSession::release_workers() {}
+void MpiSession::release_workers() { released_ = active_; }  // (one rank: nobody to release)
 
 std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions&) {
   throw RunError("this tillsim was built without MPI: install libopenmpi-dev and rebuild with -DTILLSIM_MPI=ON");
