@@ -155,6 +155,32 @@ TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
   }
 }
 
+// Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
+// within the skin: at the build the one
+// beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
+// skin, so it must be a ghost there for the two to meet before the next build (each moves less
+// than half the skin before they touch).
+TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
+  State s = test::empty_state({0, 0, 0}, {Real(0.2), Real(0.1), Real(0.1)}, true);
+  const Real r = Real(0.01), half_skin = Real(0.1) * r;  // --skin 0.1 of the diameter 2 r
+  const Real xa = Real(0.0995), xb = xa + 2 * r + Real(1.6) * half_skin;  // the face of 2 ranks: x = 0.1
+  test::add_grain(s, {xa, Real(0.05), Real(0.05)}, r, {Real(0.5), 0, 0});
+  test::add_grain(s, {xb, Real(0.05), Real(0.05)}, r, {Real(-0.5), 0, 0});
+  // The same across the periodic boundary x = 0.2 = 0, the other face of the two slabs.
+  test::add_grain(s, {xa + Real(0.1), Real(0.02), Real(0.05)}, r, {Real(0.5), 0, 0});
+  test::add_grain(s, {xb - Real(0.1), Real(0.02), Real(0.05)}, r, {Real(-0.5), 0, 0});
+  s.time.t_end = Real(0.004);
+  s.time.file_dt = Real(0.004);
+  s.name = "slabs";
+  write_state(s, out("pair.bin"));
+  ASSERT_EQ(run_on(1, out("pair.bin") + " --output-dir " + out("pair1")), 0);
+  ASSERT_EQ(run_on(2, out("pair.bin") + " --output-dir " + out("pair2")), 0);
+  const State one = read_state(snapshot(out("pair1"), 1).string());
+  EXPECT_LT(one.grains.vx[0], Real(0));  // they met and bounced
+  EXPECT_LT(one.grains.vx[2], Real(0));
+  expect_same_snapshots(out("pair1"), out("pair2"), 1, 1);
+}
+
 // Slabs thinner than the contact range are refused in one line with exit status 2, before anything
 // is written (the other refusals: test_backend_options, test_slab_layout).
 TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
