@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstring>
+#include <string_view>
 #include <type_traits>
 
 namespace tillsim {
@@ -86,6 +87,20 @@ size_t GrainStorage::record_bytes(int32_t max_contacts) {
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_BYTES)
 #undef TILLSIM_GRAIN_BYTES
   return b + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
+}
+
+Real GrainStorage::record_x(const unsigned char* record) {
+  // The record's fields are in table order: x is after the fields before it in the table.
+  size_t at = 0;
+  bool found = false;
+#define TILLSIM_GRAIN_OFFSET(m, v, T, ...) \
+  if (!found && std::string_view(#v) == "x") found = true; \
+  if (!found) at += sizeof(T);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_OFFSET)
+#undef TILLSIM_GRAIN_OFFSET
+  Real x;
+  std::memcpy(&x, record + at, sizeof x);
+  return x;
 }
 
 void GrainStorage::append_record(uint32_t slot, std::vector<unsigned char>& out) const {

@@ -1,12 +1,15 @@
 // The slab bookkeeping of a decomposed run (src/mpi/slab_layout.h): who owns a position, which
 // positions a neighbour needs as ghosts (periodic images included), the neighbours of a rank,
-// and the refusals of a decomposition that cannot run.
+// the refusals of a decomposition that cannot run, and the grain records that carry a grain
+// with its contact history between ranks (GrainStorage).
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 
+#include "grain_storage.h"
 #include "mpi/slab_layout.h"
+#include "state_compare.h"
 #include "test_support.h"
 
 namespace tillsim {
@@ -78,6 +81,26 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
   s.params.fluid.enabled = 1;
   const std::string fluid = decomposition_problem(s, o, "in.bin");
   EXPECT_EQ(fluid.rfind("in.bin: fluid/enabled = 1: the pore-pressure stage does not run decomposed", 0), 0u) << fluid;
+}
+
+// Records of every grain, packed in reverse slot order and loaded into a new storage, give back
+// the state (every field, the history rows of each grain in their order); record_x reads x.
+TEST(GrainRecords, ARecordCarriesEveryFieldAndTheHistory) {
+  const State s = test::run_cpu(test::settling_packing(4), 60);
+  ASSERT_GT(s.history.partner.size(), s.grains.size());  // contacts with history
+  GrainStorage a;
+  a.load(s);
+  std::vector<unsigned char> records;
+  for (uint32_t k = a.size(); k-- > 0;) a.append_record(k, records);
+  const size_t rb = GrainStorage::record_bytes(s.params.max_contacts);
+  ASSERT_EQ(records.size(), rb * a.size());
+  for (uint32_t k = 0; k < a.size(); ++k)
+    EXPECT_EQ(GrainStorage::record_x(records.data() + size_t(k) * rb), s.grains.x[a.size() - 1 - k]);
+  GrainStorage b;
+  b.load_records(records.data(), a.size(), s.params.max_contacts);
+  State back = s;
+  b.store(back);
+  test::expect_states_equal(s, back, "through records");
 }
 
 }  // namespace

@@ -150,6 +150,7 @@ void SlabEngine::redistribute() {
   // 1. Migration: each owned grain to the rank of its slab, with its history.
   std::vector<std::vector<unsigned char>> out(P);
   std::vector<unsigned char> own;
+  own.reserve(size_t(g_.size()) * rb);
   {
     const GrainView v = g_.view();
     for (uint32_t k = 0; k < v.n; ++k) {
@@ -161,19 +162,16 @@ void SlabEngine::redistribute() {
   const std::vector<unsigned char> arrived = mpi::exchange(comm_, out, rb);
   own.insert(own.end(), arrived.begin(), arrived.end());
   n_own_ = uint32_t(own.size() / rb);
-  g_.load_records(own.data(), n_own_, params_.max_contacts);
   // 2. Ghosts: a copy of every owned grain within the range of a neighbour's slab, to it.
   std::vector<std::vector<uint32_t>> sent(P);
   for (auto& o : out) o.clear();
-  {
-    const GrainView v = g_.view();
-    for (int q : layout_.neighbours(rank_))
-      for (uint32_t k = 0; k < n_own_; ++k)
-        if (layout_.near(v.x[k], q, range_)) {
-          g_.append_record(k, out[size_t(q)]);
-          sent[size_t(q)].push_back(k);
-        }
-  }
+  for (int q : layout_.neighbours(rank_))
+    for (uint32_t k = 0; k < n_own_; ++k) {
+      const unsigned char* rec = own.data() + size_t(k) * rb;
+      if (!layout_.near(GrainStorage::record_x(rec), q, range_)) continue;
+      out[size_t(q)].insert(out[size_t(q)].end(), rec, rec + rb);
+      sent[size_t(q)].push_back(k);
+    }
   const std::vector<unsigned char> ghosts = mpi::exchange(comm_, out, rb, &recv_from_);
   own.insert(own.end(), ghosts.begin(), ghosts.end());
   const uint32_t n = uint32_t(own.size() / rb);
