@@ -397,6 +397,6 @@ int main(int argc, char** argv) {
   if (mpi.rank() != 0) return commands.run->parsed() ? serve_decomposed_backend() : 0;
   commands.run_options.backend_options.mpi_ranks = mpi.size();
   const int status = execute_reporting_errors(commands);
-  mpi.release_workers();
+  if (commands.run->parsed()) mpi.release_workers();  // (the other commands ran on rank 0 alone)
   return status;
 }

@@ -19,7 +19,8 @@ class MpiSession {
   MpiSession& operator=(const MpiSession&) = delete;
   int rank() const { return rank_; }
   int size() const { return size_; }
-  // Rank 0, once its command has ended (whatever the end): the other ranks stop serving.
+  // Rank 0, once its `tillsim run` has ended (whatever the end): the other ranks, which serve its
+  // backend (serve_decomposed_backend), stop. Only then: for any other command they do nothing.
   void release_workers();
 
  private:

@@ -100,9 +100,7 @@ MpiSession::MpiSession(int* argc, char*** argv) {
 }
 
 MpiSession::~MpiSession() {
-  if (!active_) return;
-  release_workers();
-  MPI_Finalize();
+  if (active_) MPI_Finalize();
 }
 
 void MpiSession::release_workers() {
