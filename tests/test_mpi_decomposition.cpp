@@ -185,21 +185,22 @@ TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
 // is written (the other refusals: test_backend_options, test_slab_layout).
 TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   State thin = crossing_packing();
-  thin.params.domain.length.x = Real(0.063);  // three slabs of 0.021 m; the range is 0.0224 m
+  thin.params.domain.length.x = Real(0.042);  // two slabs of 0.021 m; the range is 0.0224 m
+  thin.params.domain.periodic_x = 0;           // (side walls: a periodic axis needs 3 cells)
   thin.grains.resize(0);
   thin.history.clear_for(0);
-  test::add_grain(thin, {Real(0.03), Real(0.04), Real(0.02)}, Real(0.0102));
+  test::add_grain(thin, {Real(0.021), Real(0.04), Real(0.02)}, Real(0.0102));
   const std::string thin_in = out("thin.bin");
   write_state(thin, thin_in);
-  const Ran sliced = run_with(3, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
+  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
   EXPECT_EQ(sliced.code, 2) << sliced.output;
   const std::vector<std::string> a = tillsim_lines(sliced.output);
   ASSERT_EQ(a.size(), 1u) << sliced.output;
-  EXPECT_NE(a[0].find("3 MPI ranks cut domain/length x = 0.063 m into slabs 0.021 m wide, thinner than the "
+  EXPECT_NE(a[0].find("2 MPI ranks cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than the "
                       "contact range"),
             std::string::npos)
       << a[0];
-  EXPECT_NE(a[0].find("use at most 2 ranks"), std::string::npos) << a[0];
+  EXPECT_NE(a[0].find("run it on one rank"), std::string::npos) << a[0];
 
   EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
 }

@@ -54,13 +54,13 @@ std::string decomposition_problem(const State& s, const BackendOptions& o, const
   const double range = double(decomposition_range(s, o.skin));
   const double width = double(s.params.domain.length.x) / p;
   if (width < range) {
+    const int fit = std::max(1, int(std::floor(double(s.params.domain.length.x) / range)));
     char b[320];
     std::snprintf(b, sizeof b,
                   ": %d MPI ranks cut domain/length x = %.6g m into slabs %.6g m wide, thinner than the contact "
-                  "range 2 r_max (1 + skin) = %.6g m: use at most %d ranks",
-                  p, double(s.params.domain.length.x), width, range,
-                  std::max(1, int(std::floor(double(s.params.domain.length.x) / range))));
-    return file + b;
+                  "range 2 r_max (1 + skin) = %.6g m: ",
+                  p, double(s.params.domain.length.x), width, range);
+    return file + b + (fit > 1 ? "use at most " + std::to_string(fit) + " ranks" : "run it on one rank, without mpirun");
   }
   return {};
 }
