@@ -123,13 +123,18 @@ void GrainStorage::append_record(uint32_t slot, std::vector<unsigned char>& out)
 }
 
 void GrainStorage::load_records(const unsigned char* records, uint32_t count, int32_t max_contacts) {
-  resize(count, max_contacts);
+  load_records_at(records, 0, count, max_contacts);
+}
+
+void GrainStorage::load_records_at(const unsigned char* records, uint32_t first, uint32_t n, int32_t max_contacts) {
+  resize(n, max_contacts);
+  const uint32_t count = n;
   const unsigned char* p = records;
   auto get = [&p](void* v, size_t bytes) {
     std::memcpy(v, p, bytes);
     p += bytes;
   };
-  for (uint32_t s = 0; s < count; ++s) {
+  for (uint32_t s = first; s < n; ++s) {
 #define TILLSIM_GRAIN_GET(m, v, T, ...) get(&c_.v[s], sizeof(T));
     TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_GET)
 #undef TILLSIM_GRAIN_GET
@@ -140,6 +145,25 @@ void GrainStorage::load_records(const unsigned char* records, uint32_t count, in
       for (int c = 0; c < 3; ++c) get(&h_d_[c][e], sizeof(Real));
     }
   }
+}
+
+void GrainStorage::load_kept_and_records(const GrainStorage& from, const std::vector<uint32_t>& keep,
+                                         const unsigned char* records, uint32_t count) {
+  const uint32_t kept = uint32_t(keep.size());
+  load_records_at(records, kept, kept + count, from.max_contacts_);
+#define TILLSIM_GRAIN_KEEP(m, v, ...) \
+  for (uint32_t k = 0; k < kept; ++k) c_.v[k] = from.c_.v[keep[k]];
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_KEEP)
+#undef TILLSIM_GRAIN_KEEP
+  for (int32_t r = 0; r < max_contacts_; ++r) {
+    const size_t row = size_t(r) * n_, from_row = size_t(r) * from.n_;
+    for (uint32_t k = 0; k < kept; ++k) {
+      const size_t e = from_row + from.c_.h_col[keep[k]];
+      h_partner_[row + k] = from.h_partner_[e];
+      for (int c = 0; c < 3; ++c) h_d_[c][row + k] = from.h_d_[c][e];
+    }
+  }
+  for (uint32_t k = 0; k < kept; ++k) c_.h_col[k] = k;
 }
 
 void GrainStorage::reorder(const std::vector<uint32_t>& order) {

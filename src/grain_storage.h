@@ -34,10 +34,18 @@ class GrainStorage {
   // The storage made of `count` records, slot k from record k (its history in column k); the
   // cell bounds are left to the caller's sort.
   void load_records(const unsigned char* records, uint32_t count, int32_t max_contacts);
+  // The storage made of the grains of `from` in slots keep[0..] (slot k from keep[k], with its
+  // history), then `count` records: what load_records of their records gives, without packing
+  // the kept grains.
+  void load_kept_and_records(const GrainStorage& from, const std::vector<uint32_t>& keep,
+                             const unsigned char* records, uint32_t count);
 
   std::vector<uint32_t> cell_start, cell_end;
 
  private:
+  // A storage of n grains, slots [first, n) from the records (the others zero, for the caller).
+  void load_records_at(const unsigned char* records, uint32_t first, uint32_t n, int32_t max_contacts);
+
   uint32_t n_ = 0;
   int32_t max_contacts_ = 0;
   // One vector per field of the table (grain_fields.h), named as in GrainView: the SoA layout.

@@ -84,23 +84,43 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
 }
 
 // Records of every grain, packed in reverse slot order and loaded into a new storage, give back
-// the state (every field, the history rows of each grain in their order); record_x reads x.
+// the state (every field, the history rows of each grain in their order); record_x reads x; a
+// storage of kept grains and records is the one of all their records.
 TEST(GrainRecords, ARecordCarriesEveryFieldAndTheHistory) {
   const State s = test::run_cpu(test::settling_packing(4), 60);
   ASSERT_GT(s.history.partner.size(), s.grains.size());  // contacts with history
   GrainStorage a;
   a.load(s);
+  std::vector<uint32_t> reversed(a.size());  // slots no longer ids, history columns not slots
+  for (uint32_t k = 0; k < a.size(); ++k) reversed[k] = a.size() - 1 - k;
+  a.reorder(reversed);
   std::vector<unsigned char> records;
   for (uint32_t k = a.size(); k-- > 0;) a.append_record(k, records);
   const size_t rb = GrainStorage::record_bytes(s.params.max_contacts);
   ASSERT_EQ(records.size(), rb * a.size());
   for (uint32_t k = 0; k < a.size(); ++k)
-    EXPECT_EQ(GrainStorage::record_x(records.data() + size_t(k) * rb), s.grains.x[a.size() - 1 - k]);
+    EXPECT_EQ(GrainStorage::record_x(records.data() + size_t(k) * rb), s.grains.x[k]);  // (slot a.size()-1-k)
   GrainStorage b;
   b.load_records(records.data(), a.size(), s.params.max_contacts);
   State back = s;
   b.store(back);
   test::expect_states_equal(s, back, "through records");
+
+  // The even slots kept in place, the odd ones as records: the storage of all of them as records.
+  std::vector<uint32_t> keep;
+  std::vector<unsigned char> odd, all;
+  for (uint32_t k = 0; k < a.size(); k += 2) keep.push_back(k);
+  for (uint32_t k : keep) a.append_record(k, all);
+  for (uint32_t k = 1; k < a.size(); k += 2) a.append_record(k, odd);
+  all.insert(all.end(), odd.begin(), odd.end());
+  GrainStorage mixed, packed;
+  mixed.load_kept_and_records(a, keep, odd.data(), uint32_t(odd.size() / rb));
+  packed.load_records(all.data(), a.size(), s.params.max_contacts);
+  State from_mixed = s, from_packed = s;
+  mixed.store(from_mixed);
+  packed.store(from_packed);
+  test::expect_states_equal(from_packed, from_mixed, "kept and records");
+  test::expect_states_equal(s, from_mixed, "kept and records against the state");
 }
 
 }  // namespace

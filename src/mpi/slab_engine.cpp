@@ -147,35 +147,46 @@ void SlabEngine::step() {
 void SlabEngine::redistribute() {
   const size_t rb = GrainStorage::record_bytes(params_.max_contacts);
   const size_t P = size_t(ranks_);
-  // 1. Migration: each owned grain to the rank of its slab, with its history.
+  // 1. Migration: each owned grain that has left the slab to the rank of its slab, with its
+  // history; the others stay where they are (keep).
   std::vector<std::vector<unsigned char>> out(P);
-  std::vector<unsigned char> own;
-  own.reserve(size_t(g_.size()) * rb);
-  {
-    const GrainView v = g_.view();
-    for (uint32_t k = 0; k < v.n; ++k) {
-      if (!owned_[k]) continue;
-      const int q = layout_.owner(v.x[k]);
-      g_.append_record(k, q == rank_ ? own : out[size_t(q)]);
-    }
+  std::vector<uint32_t> keep;
+  keep.reserve(n_own_);
+  const GrainView v = g_.view();
+  for (uint32_t k = 0; k < v.n; ++k) {
+    if (!owned_[k]) continue;
+    const int q = layout_.owner(v.x[k]);
+    if (q == rank_)
+      keep.push_back(k);
+    else
+      g_.append_record(k, out[size_t(q)]);
   }
-  const std::vector<unsigned char> arrived = mpi::exchange(comm_, out, rb);
-  own.insert(own.end(), arrived.begin(), arrived.end());
-  n_own_ = uint32_t(own.size() / rb);
-  // 2. Ghosts: a copy of every owned grain within the range of a neighbour's slab, to it.
+  std::vector<unsigned char> arrived = mpi::exchange(comm_, out, rb);
+  const uint32_t n_kept = uint32_t(keep.size());
+  n_own_ = n_kept + uint32_t(arrived.size() / rb);
+  // 2. Ghosts: a copy of every owned grain (kept ones k < n_kept, then the arrived ones) within
+  // the range of a neighbour's slab, to it.
   std::vector<std::vector<uint32_t>> sent(P);
   for (auto& o : out) o.clear();
   for (int q : layout_.neighbours(rank_))
     for (uint32_t k = 0; k < n_own_; ++k) {
-      const unsigned char* rec = own.data() + size_t(k) * rb;
-      if (!layout_.near(GrainStorage::record_x(rec), q, range_)) continue;
-      out[size_t(q)].insert(out[size_t(q)].end(), rec, rec + rb);
+      const unsigned char* rec = k < n_kept ? nullptr : arrived.data() + size_t(k - n_kept) * rb;
+      const Real x = rec ? GrainStorage::record_x(rec) : v.x[keep[k]];
+      if (!layout_.near(x, q, range_)) continue;
+      if (rec)
+        out[size_t(q)].insert(out[size_t(q)].end(), rec, rec + rb);
+      else
+        g_.append_record(keep[k], out[size_t(q)]);
       sent[size_t(q)].push_back(k);
     }
   const std::vector<unsigned char> ghosts = mpi::exchange(comm_, out, rb, &recv_from_);
-  own.insert(own.end(), ghosts.begin(), ghosts.end());
-  const uint32_t n = uint32_t(own.size() / rb);
-  g_.load_records(own.data(), n, params_.max_contacts);
+  arrived.insert(arrived.end(), ghosts.begin(), ghosts.end());
+  GrainStorage next;
+  next.load_kept_and_records(g_, keep, arrived.data(), uint32_t(arrived.size() / rb));
+  next.cell_start.swap(g_.cell_start);
+  next.cell_end.swap(g_.cell_end);
+  g_ = std::move(next);
+  const uint32_t n = g_.size();
   // 3. Sort and bin all of them; who owns which slot, and the slots of the ghost exchange.
   sort_and_bin(g_, grid_, false, sort_);
   std::vector<uint32_t> slot_of(n);
