@@ -4,6 +4,7 @@
 #   tillsim_run       run driver, info, bench, VTK output
 #   tillsim_backends  make_backend(): the CPU backend, or CUDA when compiled in and usable
 #   tillsim_cuda      the CUDA backend (cuda/, only with TILLSIM_CUDA)
+#   tillsim_mpi       the decomposed CPU backend over MPI ranks (src/mpi/)
 #   tillsim_cpu       the CPU backend, the reference watchdog scan
 #   tillsim_mpi       collective snapshot I/O under MPI (mpi/, only with TILLSIM_HAVE_MPI)
 #   tillsim_model     state, file format, validation, time step, fluid helpers, host grain staging
@@ -32,12 +33,9 @@ add_library(tillsim_model STATIC
 target_include_directories(tillsim_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_model PUBLIC tillsim_options ZLIB::ZLIB)
 
-if(TILLSIM_HAVE_MPI)
-  add_subdirectory(mpi)  # tillsim_mpi: collective snapshot I/O (above the model, beside the backends)
-endif()
-
 add_library(tillsim_cpu STATIC
   cpu_backend.cpp
+  cpu_stages.cpp
   watchdog.cpp
 )
 target_link_libraries(tillsim_cpu PUBLIC tillsim_model OpenMP::OpenMP_CXX)
@@ -46,8 +44,10 @@ if(TILLSIM_HAVE_CUDA)
   add_subdirectory(${PROJECT_SOURCE_DIR}/cuda ${PROJECT_BINARY_DIR}/cuda)
 endif()
 
+add_subdirectory(mpi)  # tillsim_mpi: the decomposition over MPI ranks, collective snapshot I/O
+
 add_library(tillsim_backends STATIC backend_factory.cpp)
-target_link_libraries(tillsim_backends PUBLIC tillsim_cpu)
+target_link_libraries(tillsim_backends PUBLIC tillsim_cpu tillsim_mpi)
 if(TILLSIM_HAVE_CUDA)
   target_link_libraries(tillsim_backends PUBLIC tillsim_cuda)
   target_compile_definitions(tillsim_backends PUBLIC TILLSIM_HAVE_CUDA=1)

@@ -1,5 +1,7 @@
-// Backend selection: the CPU backend, or the CUDA backend when compiled in and usable.
+// Backend selection: the CPU backend (decomposed over the ranks of an MPI launch), or the CUDA
+// backend when compiled in and usable.
 #include "cpu_backend.h"
+#include "mpi/decomposed.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
 #if defined(TILLSIM_HAVE_CUDA)
@@ -10,6 +12,7 @@ namespace tillsim {
 
 std::unique_ptr<Backend> make_backend(const std::string& kind, const BackendOptions& options) {
   check_backend_options(kind, options);
+  if (options.mpi_ranks > 1 && (kind == "cpu" || kind == "auto")) return make_decomposed_backend(options);
   if (kind == "cpu") return std::make_unique<CpuBackend>(options);
   if (kind == "cuda" || kind == "auto") {
 #if defined(TILLSIM_HAVE_CUDA)

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstring>
+#include <string_view>
 #include <type_traits>
 
 namespace tillsim {
@@ -77,6 +79,91 @@ void GrainStorage::store(State& s) const {
     }
     h.offset[i + 1] = h.partner.size();
   }
+}
+
+size_t GrainStorage::record_bytes(int32_t max_contacts) {
+  size_t b = 0;
+#define TILLSIM_GRAIN_BYTES(m, v, T, ...) b += sizeof(T);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_BYTES)
+#undef TILLSIM_GRAIN_BYTES
+  return b + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
+}
+
+Real GrainStorage::record_x(const unsigned char* record) {
+  // The record's fields are in table order: x is after the fields before it in the table.
+  size_t at = 0;
+  bool found = false;
+#define TILLSIM_GRAIN_OFFSET(m, v, T, ...) \
+  if (!found && std::string_view(#v) == "x") found = true; \
+  if (!found) at += sizeof(T);
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_OFFSET)
+#undef TILLSIM_GRAIN_OFFSET
+  Real x;
+  std::memcpy(&x, record + at, sizeof x);
+  return x;
+}
+
+void GrainStorage::append_record(uint32_t slot, std::vector<unsigned char>& out) const {
+  const size_t at = out.size();
+  out.resize(at + record_bytes(max_contacts_));
+  unsigned char* p = out.data() + at;
+  auto put = [&p](const void* v, size_t bytes) {
+    std::memcpy(p, v, bytes);
+    p += bytes;
+  };
+#define TILLSIM_GRAIN_PUT(m, v, T, ...) put(&c_.v[slot], sizeof(T));
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_PUT)
+#undef TILLSIM_GRAIN_PUT
+  const uint32_t col = c_.h_col[slot];
+  for (int32_t k = 0; k < max_contacts_; ++k) {
+    const size_t e = size_t(k) * n_ + col;
+    put(&h_partner_[e], sizeof(uint32_t));
+    for (int c = 0; c < 3; ++c) put(&h_d_[c][e], sizeof(Real));
+  }
+}
+
+void GrainStorage::load_records(const unsigned char* records, uint32_t count, int32_t max_contacts) {
+  load_records_at(records, 0, count, max_contacts);
+}
+
+void GrainStorage::load_records_at(const unsigned char* records, uint32_t first, uint32_t n, int32_t max_contacts) {
+  resize(n, max_contacts);
+  const uint32_t count = n;
+  const unsigned char* p = records;
+  auto get = [&p](void* v, size_t bytes) {
+    std::memcpy(v, p, bytes);
+    p += bytes;
+  };
+  for (uint32_t s = first; s < n; ++s) {
+#define TILLSIM_GRAIN_GET(m, v, T, ...) get(&c_.v[s], sizeof(T));
+    TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_GET)
+#undef TILLSIM_GRAIN_GET
+    c_.h_col[s] = s;
+    for (int32_t k = 0; k < max_contacts; ++k) {
+      const size_t e = size_t(k) * count + s;
+      get(&h_partner_[e], sizeof(uint32_t));
+      for (int c = 0; c < 3; ++c) get(&h_d_[c][e], sizeof(Real));
+    }
+  }
+}
+
+void GrainStorage::load_kept_and_records(const GrainStorage& from, const std::vector<uint32_t>& keep,
+                                         const unsigned char* records, uint32_t count) {
+  const uint32_t kept = uint32_t(keep.size());
+  load_records_at(records, kept, kept + count, from.max_contacts_);
+#define TILLSIM_GRAIN_KEEP(m, v, ...) \
+  for (uint32_t k = 0; k < kept; ++k) c_.v[k] = from.c_.v[keep[k]];
+  TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_KEEP)
+#undef TILLSIM_GRAIN_KEEP
+  for (int32_t r = 0; r < max_contacts_; ++r) {
+    const size_t row = size_t(r) * n_, from_row = size_t(r) * from.n_;
+    for (uint32_t k = 0; k < kept; ++k) {
+      const size_t e = from_row + from.c_.h_col[keep[k]];
+      h_partner_[row + k] = from.h_partner_[e];
+      for (int c = 0; c < 3; ++c) h_d_[c][row + k] = from.h_d_[c][e];
+    }
+  }
+  for (uint32_t k = 0; k < kept; ++k) c_.h_col[k] = k;
 }
 
 void GrainStorage::reorder(const std::vector<uint32_t>& order) {

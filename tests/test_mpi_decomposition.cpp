@@ -1,0 +1,209 @@
+// A run decomposed over MPI ranks (slabs along x) writes the same snapshot bytes as the run on one
+// rank, and a snapshot written by one rank count continues on another with the same bytes.
+// The program runs as TILLSIM_MPIEXEC N TILLSIM_MPIEXEC_PREFLAGS tillsim run ... (the launcher and
+// its rank-count flag, then its other flags).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "test_support.h"
+#include "tillsim/format.h"
+
+#ifndef TILLSIM_BIN
+#error "TILLSIM_BIN (path of the tillsim program) must be defined by the build"
+#endif
+#if !defined(TILLSIM_MPIEXEC) || !defined(TILLSIM_MPIEXEC_PREFLAGS)
+#error "TILLSIM_MPIEXEC (mpiexec and its rank-count flag) and TILLSIM_MPIEXEC_PREFLAGS must be defined by the build"
+#endif
+
+namespace tillsim {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kFileDt = 0.015, kEnd = 4 * kFileDt;  // s: snapshots 0..4
+constexpr int kSnapshots = 5;
+
+// 8 x 4 x 4 grains with walls (bottom plane, y side walls, a stress-controlled top wall) and a
+// periodic x of 0.168 m; the top layer is DRIVEN along x at up to 1.5 m/s, so that grains cross
+// the faces of the slabs (0.084 m wide for 2 ranks, 0.056 m for 3) and the periodic boundary.
+State crossing_packing() {
+  test::LatticePacking o;
+  o.nx = 8, o.ny = 4, o.nz = 4;
+  o.periodic_y = false;
+  o.layer_step = 1.0;  // touching layers, not pressed together: a valid input file
+  o.jitter = 0.01;
+  o.spacing = 2.1;
+  State s = test::lattice_packing(17, o);
+  s.params.profile.vx[1] = Real(1.5);
+  s.time.t_end = Real(kEnd);
+  s.time.file_dt = Real(kFileDt);
+  s.name = "slabs";
+  return s;
+}
+
+std::string bytes_of(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+struct Ran {
+  int code;
+  std::string output;  // stdout and stderr
+};
+
+// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec).
+Ran run_with(int ranks, const std::string& args) {
+  const std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
+  const std::string cmd =
+      ranks == 1 ? program : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " + program;
+  const fs::path log = fs::temp_directory_path() / ("tillsim_mpi_run_" + std::to_string(::getpid()) + ".txt");
+  const int st = std::system((cmd + " > " + log.string() + " 2>&1").c_str());
+  Ran r{WIFEXITED(st) ? WEXITSTATUS(st) : -1, bytes_of(log)};
+  fs::remove(log);
+  r.output = cmd + ": exit status " + std::to_string(r.code) + "\n" + r.output;
+  return r;
+}
+
+// The same with the Verlet list (a decomposed run needs it); the exit status (the output printed
+// when it is not 0).
+int run_on(int ranks, const std::string& args) {
+  const Ran r = run_with(ranks, args + " --neighbour-list verlet");
+  if (r.code != 0) std::cerr << r.output;
+  return r.code;
+}
+
+// The lines of the program's output that it wrote itself (not the launcher's notes).
+std::vector<std::string> tillsim_lines(const std::string& out) {
+  std::vector<std::string> lines;
+  size_t a = 0;
+  while (a < out.size()) {
+    const size_t b = std::min(out.find('\n', a), out.size());
+    if (out.compare(a, 8, "tillsim:") == 0) lines.push_back(out.substr(a, b - a));
+    a = b + 1;
+  }
+  return lines;
+}
+
+fs::path snapshot(const fs::path& dir, int k) {
+  char b[32];
+  std::snprintf(b, sizeof b, "slabs.output%05d.bin", k);
+  return dir / b;
+}
+
+// Snapshots first..last of two runs, byte for byte.
+void expect_same_snapshots(const fs::path& a, const fs::path& b, int first, int last) {
+  for (int k = first; k <= last; ++k) {
+    const std::string x = bytes_of(snapshot(a, k)), y = bytes_of(snapshot(b, k));
+    ASSERT_FALSE(x.empty()) << snapshot(a, k);
+    EXPECT_TRUE(x == y) << snapshot(a, k) << " and " << snapshot(b, k) << " differ";
+  }
+}
+
+class MpiDecomposition : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
+    write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
+    ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string in() { return (*dir_ / "slabs.bin").string(); }
+  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
+  static fs::path* dir_;
+};
+fs::path* MpiDecomposition::dir_ = nullptr;
+
+TEST_F(MpiDecomposition, TheScenarioCrossesSlabFacesAndThePeriodicBoundary) {
+  const State a = read_state(snapshot(out("one"), 0).string());
+  const State b = read_state(snapshot(out("one"), kSnapshots - 1).string());
+  const Real L = a.params.domain.length.x;
+  size_t wrapped = 0, crossed = 0;
+  for (size_t i = 0; i < a.grains.size(); ++i) {
+    wrapped += b.grains.x[i] < a.grains.x[i] - Real(0.5) * L;  // moved +x past the boundary
+    crossed += int(a.grains.x[i] / (L / 3)) != int(b.grains.x[i] / (L / 3));
+  }
+  EXPECT_GT(wrapped, 3u);
+  EXPECT_GT(crossed, 10u);
+  EXPECT_GT(b.history.partner.size(), b.grains.size());  // contacts with history throughout
+}
+
+TEST_F(MpiDecomposition, TwoAndThreeRanksGiveTheBytesOfOne) {
+  for (int ranks : {2, 3}) {
+    const std::string d = out("ranks" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, in() + " --output-dir " + d), 0) << ranks << " ranks";
+    expect_same_snapshots(out("one"), d, 0, kSnapshots - 1);
+  }
+}
+
+TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
+  const std::string half = out("half2");
+  ASSERT_EQ(run_on(2, in() + " --output-dir " + half + " --t-end " + std::to_string(kSnapshots / 2 * kFileDt)), 0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out("one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+// Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
+// within the skin: at the build the one
+// beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
+// skin, so it must be a ghost there for the two to meet before the next build (each moves less
+// than half the skin before they touch).
+TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
+  State s = test::empty_state({0, 0, 0}, {Real(0.2), Real(0.1), Real(0.1)}, true);
+  const Real r = Real(0.01), half_skin = Real(0.1) * r;  // --skin 0.1 of the diameter 2 r
+  const Real xa = Real(0.0995), xb = xa + 2 * r + Real(1.6) * half_skin;  // the face of 2 ranks: x = 0.1
+  test::add_grain(s, {xa, Real(0.05), Real(0.05)}, r, {Real(0.5), 0, 0});
+  test::add_grain(s, {xb, Real(0.05), Real(0.05)}, r, {Real(-0.5), 0, 0});
+  // The same across the periodic boundary x = 0.2 = 0, the other face of the two slabs.
+  test::add_grain(s, {xa + Real(0.1), Real(0.02), Real(0.05)}, r, {Real(0.5), 0, 0});
+  test::add_grain(s, {xb - Real(0.1), Real(0.02), Real(0.05)}, r, {Real(-0.5), 0, 0});
+  s.time.t_end = Real(0.004);
+  s.time.file_dt = Real(0.004);
+  s.name = "slabs";
+  write_state(s, out("pair.bin"));
+  ASSERT_EQ(run_on(1, out("pair.bin") + " --output-dir " + out("pair1")), 0);
+  ASSERT_EQ(run_on(2, out("pair.bin") + " --output-dir " + out("pair2")), 0);
+  const State one = read_state(snapshot(out("pair1"), 1).string());
+  EXPECT_LT(one.grains.vx[0], Real(0));  // they met and bounced
+  EXPECT_LT(one.grains.vx[2], Real(0));
+  expect_same_snapshots(out("pair1"), out("pair2"), 1, 1);
+}
+
+// Slabs thinner than the contact range are refused in one line with exit status 2, before anything
+// is written (the other refusals: test_backend_options, test_slab_layout).
+TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
+  State thin = crossing_packing();
+  thin.params.domain.length.x = Real(0.042);  // two slabs of 0.021 m; the range is 0.0224 m
+  thin.params.domain.periodic_x = 0;           // (side walls: a periodic axis needs 3 cells)
+  thin.grains.resize(0);
+  thin.history.clear_for(0);
+  test::add_grain(thin, {Real(0.021), Real(0.04), Real(0.02)}, Real(0.0102));
+  const std::string thin_in = out("thin.bin");
+  write_state(thin, thin_in);
+  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
+  EXPECT_EQ(sliced.code, 2) << sliced.output;
+  const std::vector<std::string> a = tillsim_lines(sliced.output);
+  ASSERT_EQ(a.size(), 1u) << sliced.output;
+  EXPECT_NE(a[0].find("2 MPI ranks cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than the "
+                      "contact range"),
+            std::string::npos)
+      << a[0];
+  EXPECT_NE(a[0].find("run it on one rank"), std::string::npos) << a[0];
+
+  EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
+}
+
+}  // namespace
+}  // namespace tillsim
