@@ -89,8 +89,12 @@ endif()
 # No floating-point contraction: a fused multiply-add rounds `a*b + c*d` differently from
 # `c*d + a*b`, which would break the exact antisymmetry of a contact's two history copies and
 # CPU-GPU agreement (docs/physics.md).
+# -fno-math-errno (sqrt is the instruction alone: no call to set errno for a negative argument,
+# which nothing reads) and -fno-trapping-math (no floating-point trap is ever enabled, so an
+# operation whose result is then not selected may run anyway) let loops of square roots and
+# selects run in vector registers: the same IEEE operations, no value changes.
 target_compile_options(tillsim_options INTERFACE
-  $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off>
+  $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off -fno-math-errno -fno-trapping-math>
   $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
   $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)

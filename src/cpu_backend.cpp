@@ -1,5 +1,7 @@
 #include "cpu_backend.h"
 
+#include "cpu_pair_batch.h"
+
 #include <algorithm>
 #include <cstdint>
 #include <sstream>
@@ -10,6 +12,7 @@
 #include "tillsim/limits.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
+#include "tillsim/physics/verlet_pairs.h"
 #include "tillsim/physics/walls.h"
 
 #if defined(_OPENMP)
@@ -58,6 +61,7 @@ void CpuBackend::upload(const State& s) {
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   list_valid_ = false;
+  history_in_list_ = false;
   list_builds_ = 0;
   if (verlet_) {
     // The skin is skin_ x 2 r_max; cells of 2 r_max + skin hold every candidate in the 27 cells.
@@ -239,6 +243,7 @@ void CpuBackend::fluid_forces() {
 
 void CpuBackend::download(State& s) {
   const OmpThreadScope scope(threads_);
+  store_history();
   g_.store(s);
   s.params.top = params_.top;
   s.time.t = t_;
@@ -335,6 +340,12 @@ void CpuBackend::prepare_contacts(bool force) {
     return;
   }
   if (!force && list_valid_ && !list_too_old()) return;
+  rebuild_list();
+}
+
+void CpuBackend::rebuild_list() {
+  store_history();  // the sort moves the columns; the build reads them
+  history_in_list_ = false;
   sort_and_bin();
   build_list();
 }
@@ -379,23 +390,108 @@ void CpuBackend::build_list() {
   list_x0_.assign(v.x, v.x + n);
   list_y0_.assign(v.y, v.y + n);
   list_z0_.assign(v.z, v.z + n);
+  build_pairs();
   list_valid_ = true;
   ++list_builds_;
 }
 
-void CpuBackend::compute_contacts(Real dt) {
+// The pairs of the list (verlet_pairs.h): slot s owns its candidates of higher id, a suffix of its
+// list (ascending id); each entry's mirror is the same pair's entry in the partner's list. Then the
+// entries' history rows from the columns (the list holds them until the next build).
+void CpuBackend::build_pairs() {
+  const GrainView v = g_.view();
+  const uint32_t n = v.n;
+  const size_t entries = list_partner_.size();
+  const uint32_t* start = list_start_.data();
+  const uint32_t* partner = list_partner_.data();
+  own_begin_.resize(n);
+  uint32_t* own = own_begin_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    uint32_t k = start[s];
+    while (k < start[s + 1] && v.id[partner[k]] < v.id[s]) ++k;
+    own[s] = k;
+  }
+  mirror_.resize(entries);
+  uint32_t* mirror = mirror_.data();
+  int missing = 0;
+#pragma omp parallel for schedule(static) reduction(|| : missing)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    for (uint32_t k = start[s]; k < start[s + 1]; ++k) {
+      const uint32_t t = partner[k];
+      uint32_t q = start[t];
+      while (q < start[t + 1] && partner[q] != uint32_t(s)) ++q;
+      missing = missing || q == start[t + 1];
+      mirror[k] = q;
+    }
+  }
+  if (missing)  // verlet_candidate is symmetric: a one-sided candidate is a bug, not bad input
+    throw RunError("the Verlet list holds a pair on one side only: use --neighbour-list cells");
+  entry_state_.assign(entries, 0);
+  entry_d_.resize(entries), entry_f_.resize(entries), entry_tq_.resize(entries);
+  wall_state_.assign(size_t(kMaxWalls) * n, 0);
+  wall_d_.resize(size_t(kMaxWalls) * n);
+  if (per_grain_reference_) return;  // the columns stay the history
+  const VerletListView l = list_view();
+  const VerletPairsView pv = pairs_view();
+  const uint32_t maxc = uint32_t(params_.max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) verlet_load_history(uint32_t(s), v, l, pv, maxc);
+  history_in_list_ = true;
+}
+
+VerletPairsView CpuBackend::pairs_view() {
+  return {own_begin_.data(), mirror_.data(),  entry_state_.data(), entry_d_.data(),
+          entry_f_.data(),   entry_tq_.data(), wall_state_.data(),  wall_d_.data()};
+}
+
+// The history columns from the list's entries (before a sort moves them, and for a download).
+void CpuBackend::store_history() {
+  if (!history_in_list_) return;
+  const GrainView v = g_.view();
+  const VerletListView l = list_view();
+  const VerletPairsView pv = pairs_view();
+  const uint32_t maxc = uint32_t(params_.max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_store_history(uint32_t(s), v, l, pv, maxc);
+}
+
+// Pass 1 of the pair gather takes slots in chunks, and the pairs of a chunk in batches of lanes
+// whose roots and quotients the CPU overlaps (any sizes give the same bits).
+constexpr int64_t kPairChunk = 64;
+constexpr int kPairLanes = 8;
+
+void CpuBackend::compute_contacts(Real dt, bool then_kick) {
+  const SimParams step_params = params_;  // finish_kick's (the step's dt)
   SimParams p = params_;
   p.dt = dt;
   const WallSet walls = make_walls(p);
   const GrainView v = g_.view();
   const CellGrid grid = grid_;
   uint32_t max_seen = 0;
-  if (verlet_) {
+  if (verlet_ && per_grain_reference_) {
     const VerletListView l = list_view();
 #pragma omp parallel for schedule(static) reduction(max : max_seen)
     for (int64_t s = 0; s < int64_t(v.n); ++s) {
       gather_contacts_listed(uint32_t(s), v, l, grid, p, walls);
       max_seen = std::max(max_seen, v.n_contacts[s]);
+    }
+  } else if (verlet_) {
+    const VerletListView l = list_view();
+    const VerletPairsView pv = pairs_view();
+#pragma omp parallel
+    {
+#pragma omp for schedule(static)
+      for (int64_t c = 0; c < int64_t(v.n); c += kPairChunk)
+        verlet_pair_pass<kPairLanes>(uint32_t(c), uint32_t(std::min<int64_t>(c + kPairChunk, v.n)), v, l, pv, grid, p,
+                                      CpuPairBatch{});
+      // (the implied barrier: every record is written before any grain reads one)
+#pragma omp for schedule(static) reduction(max : max_seen)
+      for (int64_t s = 0; s < int64_t(v.n); ++s) {
+        verlet_gather_pass(uint32_t(s), v, l, pv, p, walls);
+        max_seen = std::max(max_seen, v.n_contacts[s]);
+        if (then_kick) finish_kick(uint32_t(s), v, step_params);
+      }
     }
   } else {
 #pragma omp parallel for schedule(static) reduction(max : max_seen)
@@ -432,14 +528,42 @@ void CpuBackend::integrate_second_half() {
   for (int64_t s = 0; s < int64_t(v.n); ++s) finish_kick(uint32_t(s), v, p);
 }
 
+// The Verlet list's first half: kick and drift of every grain and, in the same loop, whether it has
+// moved more than half the skin (one parallel region instead of two; the same operations).
+bool CpuBackend::integrate_first_half_and_test() {
+  const Real area = params_.domain.length.x * params_.domain.length.y;
+  top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
+  top_wall_drift(params_.top, params_.dt);
+  const GrainView v = g_.view();
+  const SimParams p = params_;
+  const VerletListView l = list_view();
+  const CellGrid grid = grid_;
+  const Real h2 = half_skin_ * half_skin_;
+  int too_far = 0;
+#pragma omp parallel for schedule(static) reduction(|| : too_far)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    kick_drift(uint32_t(s), v, p);
+    too_far = too_far || verlet_moved_too_far(uint32_t(s), v, l, grid, h2);
+  }
+  return too_far != 0;
+}
+
 void CpuBackend::advance(int64_t steps) {
   const OmpThreadScope scope(threads_);
+  // With the Verlet list and no fluid forces to add, each grain's second half kick follows its
+  // force sum in the gather's loop (it needs nothing else); the top wall's follows the wall force.
+  const bool kick_in_gather = verlet_ && !fluid_on_ && !per_grain_reference_;
   for (int64_t k = 0; k < steps; ++k) {
-    integrate_first_half();
     // The fluid's grain -> grid step after this step's contacts reads the cell bins: fresh ones.
     const bool porosity_step = fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
-    prepare_contacts(porosity_step);
-    compute_contacts(params_.dt);
+    if (verlet_ && list_valid_) {
+      const bool too_far = integrate_first_half_and_test();
+      if (porosity_step || too_far) rebuild_list();
+    } else {
+      integrate_first_half();
+      prepare_contacts(porosity_step);
+    }
+    compute_contacts(params_.dt, kick_in_gather);
     ++step_;
     t_ += params_.dt;
     if (fluid_on_) {
@@ -449,7 +573,10 @@ void CpuBackend::advance(int64_t steps) {
       }
       fluid_forces();
     }
-    integrate_second_half();
+    if (kick_in_gather)
+      top_wall_half_kick(params_.top, t_, params_.domain.length.x * params_.domain.length.y, Real(0.5) * params_.dt);
+    else
+      integrate_second_half();
   }
 }
 

@@ -5,7 +5,7 @@
 #include "tillsim/backend_options.h"
 #include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
-#include "tillsim/physics/verlet_list.h"
+#include "tillsim/physics/verlet_pairs.h"
 
 namespace tillsim {
 
@@ -52,7 +52,9 @@ class CpuBackend final : public Backend {
   // Verlet list sorts, bins and rebuilds only when a grain has moved more than half the skin
   // since the last build, when it has no list, or when `force` (physics/verlet_list.h).
   void prepare_contacts(bool force);
-  void compute_contacts(Real dt);
+  // then_kick: each grain's second half kick (finish_kick) right after its force sum, in the
+  // same loop (the Verlet list's pair passes only; the caller kicks the top wall).
+  void compute_contacts(Real dt, bool then_kick = false);
   void integrate_second_half();
   // Fluid stage (params.fluid.enabled), in this order every n_dem steps; fluid_forces every step.
   void fluid_grain_to_grid(bool first);  // porosity, dphi/dt, vbar, k per cell (gather over grains)
@@ -61,6 +63,10 @@ class CpuBackend final : public Backend {
 
   // Verlet list builds since upload() (0 with the cell walk).
   int64_t neighbour_list_builds() const { return list_builds_; }
+  // The Verlet list's contacts one grain at a time (gather_contacts_listed, every pair evaluated
+  // by both grains) instead of the two pair passes (verlet_pairs.h): the reference of their bits,
+  // for tests.
+  void use_per_grain_gather(bool on) { per_grain_reference_ = on; }
 
  private:
   uint64_t memory_limit_bytes_ = 0;
@@ -78,6 +84,8 @@ class CpuBackend final : public Backend {
   VerletListView list_view();
   bool list_too_old();
   void build_list();
+  void rebuild_list();                    // sort, bin and build, the history kept
+  bool integrate_first_half_and_test();  // true when some grain has moved more than skin/2
   bool verlet_ = false;
   double skin_ = 0.1;   // fraction of the largest diameter
   Real half_skin_ = 0;  // m
@@ -85,6 +93,17 @@ class CpuBackend final : public Backend {
   int64_t list_builds_ = 0;
   std::vector<uint32_t> list_start_, list_partner_;
   std::vector<Real> list_x0_, list_y0_, list_z0_;
+  // The list's pairs and per-entry history (verlet_pairs.h, VerletPairsView), made with the list;
+  // while history_in_list_ the entries hold the history and the columns are written from them
+  // only before a sort and at a download (store_history).
+  void build_pairs();
+  VerletPairsView pairs_view();
+  void store_history();
+  bool per_grain_reference_ = false;
+  bool history_in_list_ = false;
+  std::vector<uint32_t> own_begin_, mirror_;
+  std::vector<uint8_t> entry_state_, wall_state_;
+  std::vector<Vec3> entry_d_, entry_f_, entry_tq_, wall_d_;
   std::vector<Real> wall_fz_by_id_;
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).

@@ -260,6 +260,24 @@ TEST(VerletList, OneAndTwoThreadsGiveTheSameBits) {
   test::expect_states_equal(a, b, "1 vs 2 threads");
 }
 
+// The pair passes (verlet_pairs.h: each pair's contact law once, for both grains) give the bits of
+// the per-grain gather over the same list (gather_contacts_listed, each grain evaluating its pairs
+// itself), through contacts that form and end and several rebuilds, at one and two threads.
+TEST(VerletList, PairPassesGiveThePerGrainGathersBits) {
+  const State s = test::settling_packing(13);
+  CpuBackend per_grain(verlet_options(0.01, 1)), pairs(verlet_options(0.01, 1)), pairs2(verlet_options(0.01, 2));
+  per_grain.use_per_grain_gather(true);
+  const State a = test::run(per_grain, s, 800);
+  const State b = test::run(pairs, s, 800);
+  const State c = test::run(pairs2, s, 800);
+  EXPECT_GT(pairs.neighbour_list_builds(), 3);
+  size_t changed = 0;  // grains whose contact count changed: contacts formed or ended
+  for (size_t i = 0; i < s.grains.size(); ++i) changed += a.grains.n_contacts[i] != s.grains.n_contacts[i];
+  EXPECT_GT(changed, 0u);
+  test::expect_states_equal(a, b, "per-grain gather vs pair passes");
+  test::expect_states_equal(a, c, "per-grain gather vs pair passes at 2 threads");
+}
+
 // With the pore-pressure grid the grain -> grid gather reads the cell bins: the list is rebuilt on
 // each of its steps (every n_dem steps), so the bins are those of the current positions. The
 // porosity of such a step is then the cell walk's from the same state, up to the order of its sum

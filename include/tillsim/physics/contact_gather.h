@@ -27,15 +27,19 @@ TILLSIM_HD inline bool pair_touching(Vec3 xi, Real ri, Vec3 xj, Real rj, const C
 
 // Contact of grain i (radius ri, velocity vi, angular velocity wi) with grain j at separation d
 // (dist2 = |d|^2, from pair_touching), with the tangential history d_old of the step before.
-TILLSIM_HD inline ContactOutcome evaluate_pair(Vec3 d, Real dist2, Real ri, Real rj, Vec3 vi, Vec3 wi, Vec3 vj, Vec3 wj,
-                                               Vec3 d_old, const SimParams& p) {
-  const Real rsum = ri + rj;
-  const Real dist = sqrt(dist2);
-  const Vec3 n = (Real(1) / dist) * d;
-  const Real delta = rsum - dist;
-  const Vec3 vc = vi - vj - cross(ri * wi + rj * wj, n);
-  return contact_law(n, delta, contact_stiffness(p.material.E, ri, rj), ri - Real(0.5) * delta, vc, d_old, p.material,
-                     p.dt);
+// For a number type T as contact_law (Real unless named: a lane type evaluates several contacts).
+template <class T = Real>
+TILLSIM_HD inline ContactOutcomeT<T> evaluate_pair(NoDeduceT<Vec3T<T>> d, NoDeduceT<T> dist2, NoDeduceT<T> ri,
+                                                   NoDeduceT<T> rj, NoDeduceT<Vec3T<T>> vi, NoDeduceT<Vec3T<T>> wi,
+                                                   NoDeduceT<Vec3T<T>> vj, NoDeduceT<Vec3T<T>> wj,
+                                                   NoDeduceT<Vec3T<T>> d_old, const SimParams& p) {
+  const T rsum = ri + rj;
+  const T dist = sqrt(dist2);
+  const Vec3T<T> n = (Real(1) / dist) * d;
+  const T delta = rsum - dist;
+  const Vec3T<T> vc = vi - vj - cross(ri * wi + rj * wj, n);
+  return contact_law<T>(n, delta, contact_stiffness<T>(p.material.E, ri, rj), ri - Real(0.5) * delta, vc, d_old,
+                        p.material, p.dt);
 }
 
 // Overlap *delta (m) of grain i with plane pl; true when the plane is active and they touch.
