@@ -12,6 +12,9 @@
 #include "tillsim/real.h"
 
 namespace tillsim {
+// A namespace of its own, so that its sqrt (found by argument-dependent lookup for Lanes) does not
+// hide the Real sqrt from the law's text in namespace tillsim.
+namespace cpu_lanes {
 
 struct LaneMask {
   std::experimental::native_simd_mask<Real> m;
@@ -61,4 +64,8 @@ inline Vec3T<Lanes> lanes_from(F&& f) {
 }
 inline Vec3 lane(const Vec3T<Lanes>& a, int i) { return {a.x[i], a.y[i], a.z[i]}; }
 
+}  // namespace cpu_lanes
+using cpu_lanes::lane;
+using cpu_lanes::Lanes;
+using cpu_lanes::lanes_from;
 }  // namespace tillsim

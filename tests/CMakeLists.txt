@@ -60,6 +60,7 @@ endfunction()
 set(TILLSIM_CUDA_CASES "*/cuda:*/cuda_*")
 
 tillsim_add_test(test_contact_law)
+tillsim_add_test(test_contact_lanes)
 tillsim_add_test(test_history_column)
 tillsim_add_test(test_cell_grid)
 tillsim_add_test(test_collision)
