@@ -28,6 +28,7 @@ struct Lanes {
   Lanes() = default;
   Lanes(Real a) : v(a) {}  // NOLINT: implicit, a Real of the law's text is that value in every lane
   explicit Lanes(V a) : v(a) {}
+  static_assert(V::size() % 2 == 0, "the two sides of a pair share a register");
   // Lane i from f(i), i = 0 .. size - 1.
   template <class F>
   static Lanes from(F&& f) {
@@ -56,6 +57,13 @@ inline Vec3T<Lanes> lane_select(LaneMask c, Vec3T<Lanes> a, Vec3T<Lanes> b) {
   return {lane_select(c, a.x, b.x), lane_select(c, a.y, b.y), lane_select(c, a.z, b.z)};
 }
 
+// Lane i from lane i ^ 1 (neighbouring lanes exchanged; the width is even): a data move, no
+// arithmetic.
+inline Lanes swap_neighbours(Lanes a) { return Lanes::from([&](int i) { return a[i ^ 1]; }); }
+inline Vec3T<Lanes> swap_neighbours(const Vec3T<Lanes>& a) {
+  return {swap_neighbours(a.x), swap_neighbours(a.y), swap_neighbours(a.z)};
+}
+
 // Vector lane i from f(i) (a Vec3).
 template <class F>
 inline Vec3T<Lanes> lanes_from(F&& f) {
@@ -68,4 +76,5 @@ inline Vec3 lane(const Vec3T<Lanes>& a, int i) { return {a.x[i], a.y[i], a.z[i]}
 using cpu_lanes::lane;
 using cpu_lanes::Lanes;
 using cpu_lanes::lanes_from;
+using cpu_lanes::swap_neighbours;
 }  // namespace tillsim

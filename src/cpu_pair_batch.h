@@ -15,33 +15,23 @@ namespace tillsim {
 struct CpuPairBatch {
   template <int B>
   void operator()(const PairBatch<B>& q, const GrainView& g, const VerletPairsView& pv, const SimParams& p) const {
-    // Side e of the batch: pair e / 2 seen from its owner (e even) or its partner (e odd): the
-    // grain `own[e]`, its partner `other[e]`, its list entry, its separation (from the partner).
-    const int sides = 2 * q.n;
-    uint32_t own[2 * B], other[2 * B], entry[2 * B];
-    Vec3 sep[2 * B];
-    for (int l = 0; l < q.n; ++l) {
-      own[2 * l] = other[2 * l + 1] = q.s[l];
-      own[2 * l + 1] = other[2 * l] = q.t[l];
-      entry[2 * l] = q.k[l];
-      entry[2 * l + 1] = pv.mirror[q.k[l]];
-      sep[2 * l] = q.da[l];
-      sep[2 * l + 1] = q.db[l];
-    }
-    for (int c = 0; c < sides; c += Lanes::size) {
-      // A short last group repeats its last side in the lanes past the end (not stored).
-      auto e = [&](int i) { return std::min(c + i, sides - 1); };
-      auto v_of = [&](uint32_t s) { return Vec3{g.vx[s], g.vy[s], g.vz[s]}; };
-      auto w_of = [&](uint32_t s) { return Vec3{g.wx[s], g.wy[s], g.wz[s]}; };
-      const Vec3T<Lanes> d = lanes_from([&](int i) { return sep[e(i)]; });
-      const ContactOutcomeT<Lanes> o = evaluate_pair<Lanes>(
-          d, dot(d, d), Lanes::from([&](int i) { return g.r[own[e(i)]]; }),
-          Lanes::from([&](int i) { return g.r[other[e(i)]]; }), lanes_from([&](int i) { return v_of(own[e(i)]); }),
-          lanes_from([&](int i) { return w_of(own[e(i)]); }), lanes_from([&](int i) { return v_of(other[e(i)]); }),
-          lanes_from([&](int i) { return w_of(other[e(i)]); }), lanes_from([&](int i) { return pv.d[entry[e(i)]]; }),
-          p);
-      for (int i = 0; i < Lanes::size && c + i < sides; ++i) {
-        const uint32_t k = entry[c + i];
+    constexpr int pairs_per_group = Lanes::size / 2;
+    for (int c = 0; c < q.n; c += pairs_per_group) {
+      // Lane i: pair c + i / 2 seen from its owner (i even) or its partner (i odd), so the two
+      // sides of a pair sit in neighbouring lanes and the partner's radius and velocities are the
+      // owner's lanes exchanged. A short last group repeats its last pair (not stored).
+      auto pair = [&](int i) { return std::min(c + i / 2, q.n - 1); };
+      auto own = [&](int i) { return (i & 1) ? q.t[pair(i)] : q.s[pair(i)]; };
+      auto entry = [&](int i) { return (i & 1) ? pv.mirror[q.k[pair(i)]] : q.k[pair(i)]; };
+      const Vec3T<Lanes> d = lanes_from([&](int i) { return (i & 1) ? q.db[pair(i)] : q.da[pair(i)]; });
+      const Lanes r = Lanes::from([&](int i) { return g.r[own(i)]; });
+      const Vec3T<Lanes> v = lanes_from([&](int i) { return Vec3{g.vx[own(i)], g.vy[own(i)], g.vz[own(i)]}; });
+      const Vec3T<Lanes> w = lanes_from([&](int i) { return Vec3{g.wx[own(i)], g.wy[own(i)], g.wz[own(i)]}; });
+      const Vec3T<Lanes> d_old = lanes_from([&](int i) { return pv.d[entry(i)]; });
+      const ContactOutcomeT<Lanes> o = evaluate_pair<Lanes>(d, dot(d, d), r, swap_neighbours(r), v, w,
+                                                            swap_neighbours(v), swap_neighbours(w), d_old, p);
+      for (int i = 0; i < Lanes::size && c + i / 2 < q.n; ++i) {
+        const uint32_t k = entry(i);
         pv.f[k] = lane(o.force, i);
         pv.tq[k] = lane(o.torque, i);
         pv.d[k] = lane(o.delta_t, i);
