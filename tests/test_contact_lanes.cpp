@@ -118,6 +118,28 @@ TEST(ContactLanes, EveryLaneHasTheBitsOfTheRealLaw) {
   }
 }
 
+// The two sides of each contact in neighbouring lanes, as the CPU pair pass evaluates them (the
+// partner's side: the separation, the history and the roles of the grains reversed): their roots
+// and quotients have the same inputs, which a lane type may take once for both (cpu_lanes.h).
+TEST(ContactLanes, TheTwoSidesOfAContactHaveTheBitsOfTheRealLaw) {
+  std::mt19937_64 rng(99);
+  std::uniform_int_distribution<int> pick(0, int(Case::kCount) - 1);
+  Counts counts;
+  std::vector<PairInput> in;
+  for (int k = 0; k < 2000; ++k) {
+    const PairInput a = make_input(Case(pick(rng)), rng, &counts);
+    PairInput b = a;
+    b.d = -a.d, b.d_old = -a.d_old;
+    b.ri = a.rj, b.rj = a.ri, b.vi = a.vj, b.vj = a.vi, b.wi = a.wj, b.wj = a.wi;
+    in.push_back(a);
+    in.push_back(b);
+  }
+  SimParams p;
+  p.dt = 1e-6;
+  p.material.gamma_n = 50;
+  expect_lanes_equal_real(in, p);
+}
+
 // The cases above do reach the branches: the Real law slips, clamps and skips the rotation on them.
 TEST(ContactLanes, TheCasesTakeTheLawsBranches) {
   std::mt19937_64 rng(7);
