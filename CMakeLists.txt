@@ -7,7 +7,6 @@ set(TILLSIM_PRECISION "double" CACHE STRING "Floating-point precision of the eng
 set_property(CACHE TILLSIM_PRECISION PROPERTY STRINGS double float)
 option(TILLSIM_BUILD_TESTS "Build the test suite" ON)
 option(TILLSIM_WERROR "Treat compiler warnings as errors" OFF)
-option(TILLSIM_CPU_AVX2 "Compile the host code for processors with AVX2 (the CPU pair pass: four contact sides a register)" OFF)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -94,11 +93,8 @@ endif()
 # which nothing reads) and -fno-trapping-math (no floating-point trap is ever enabled, so an
 # operation whose result is then not selected may run anyway) let loops of square roots and
 # selects run in vector registers: the same IEEE operations, no value changes.
-# TILLSIM_CPU_AVX2: -mavx2 alone (no -mfma, and contraction is off): the same IEEE operations, a
-# binary for processors with AVX2.
 target_compile_options(tillsim_options INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-ffp-contract=off -fno-math-errno -fno-trapping-math>
-  $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_CPU_AVX2}>>:-mavx2>
   $<$<COMPILE_LANGUAGE:CUDA>:--fmad=false>
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow>
   $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<BOOL:${TILLSIM_WERROR}>>:-Werror>)

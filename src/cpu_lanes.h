@@ -9,11 +9,6 @@
 #pragma once
 #include <experimental/simd>
 
-#if defined(__AVX2__) && !defined(TILLSIM_SINGLE_PRECISION)
-#include <immintrin.h>
-#define TILLSIM_CPU_LANES_PAIRED_ROOTS 1
-#endif
-
 #include "tillsim/real.h"
 
 namespace tillsim {
@@ -45,40 +40,12 @@ struct Lanes {
 inline Lanes operator+(Lanes a, Lanes b) { return Lanes(a.v + b.v); }
 inline Lanes operator-(Lanes a, Lanes b) { return Lanes(a.v - b.v); }
 inline Lanes operator*(Lanes a, Lanes b) { return Lanes(a.v * b.v); }
-#if defined(TILLSIM_CPU_LANES_PAIRED_ROOTS)
-// Four doubles (AVX2). When lanes 0, 1 and lanes 2, 3 hold the same bits (the two sides of a
-// contact have the same |d|^2, |d_t|^2, |f_t|^2 and stiffness, so the same roots and quotients:
-// contact_gather.h), a root or quotient takes one two-lane instruction for both pairs instead of
-// a four-lane one: the divider, the step's bottleneck, does half the work, and each lane has the
-// bits of its own operation (the same operation on the same bits).
-inline bool pairs_equal(__m256d x) {
-  const __m256i a = _mm256_castpd_si256(x), b = _mm256_castpd_si256(_mm256_permute_pd(x, 0x5));
-  return _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_cmpeq_epi64(a, b))) == 0xF;
-}
-inline __m128d even_lanes(__m256d x) {  // (x0, x2)
-  return _mm_unpacklo_pd(_mm256_castpd256_pd128(x), _mm256_extractf128_pd(x, 1));
-}
-inline Lanes paired(__m128d r) {  // (r0, r0, r1, r1)
-  return Lanes(Lanes::V(_mm256_permute4x64_pd(_mm256_castpd128_pd256(r), 0x50)));
-}
-inline Lanes operator/(Lanes a, Lanes b) {
-  const __m256d x = static_cast<__m256d>(a.v), y = static_cast<__m256d>(b.v);
-  if (pairs_equal(x) && pairs_equal(y)) return paired(_mm_div_pd(even_lanes(x), even_lanes(y)));
-  return Lanes(a.v / b.v);
-}
-inline Lanes sqrt(Lanes a) {
-  const __m256d x = static_cast<__m256d>(a.v);
-  if (pairs_equal(x)) return paired(_mm_sqrt_pd(even_lanes(x)));
-  return Lanes(std::experimental::sqrt(a.v));
-}
-#else
 inline Lanes operator/(Lanes a, Lanes b) { return Lanes(a.v / b.v); }
-inline Lanes sqrt(Lanes a) { return Lanes(std::experimental::sqrt(a.v)); }
-#endif
 inline Lanes operator-(Lanes a) { return Lanes(-a.v); }
 inline Lanes& operator+=(Lanes& a, Lanes b) { return a = a + b; }
 inline LaneMask operator<(Lanes a, Lanes b) { return {a.v < b.v}; }
 inline LaneMask operator>(Lanes a, Lanes b) { return {a.v > b.v}; }
+inline Lanes sqrt(Lanes a) { return Lanes(std::experimental::sqrt(a.v)); }
 
 inline bool any_lane(LaneMask c) { return std::experimental::any_of(c.m); }
 inline Lanes lane_select(LaneMask c, Lanes a, Lanes b) {

@@ -120,7 +120,7 @@ TEST(ContactLanes, EveryLaneHasTheBitsOfTheRealLaw) {
 
 // The two sides of each contact in neighbouring lanes, as the CPU pair pass evaluates them (the
 // partner's side: the separation, the history and the roles of the grains reversed): their roots
-// and quotients have the same inputs, which a lane type may take once for both (cpu_lanes.h).
+// and quotients have the same inputs.
 TEST(ContactLanes, TheTwoSidesOfAContactHaveTheBitsOfTheRealLaw) {
   std::mt19937_64 rng(99);
   std::uniform_int_distribution<int> pick(0, int(Case::kCount) - 1);
