@@ -97,7 +97,7 @@ void expect_lanes_equal_real(const std::vector<PairInput>& in, const SimParams& 
 }
 
 TEST(ContactLanes, EveryLaneHasTheBitsOfTheRealLaw) {
-  std::mt19937_64 rng(20261218);
+  std::mt19937_64 rng(4242);
   std::uniform_int_distribution<int> pick(0, int(Case::kCount) - 1);
   Counts counts;
   std::vector<PairInput> in;
