@@ -60,6 +60,7 @@ void CpuBackend::upload(const State& s) {
   Real r_max = 0;
   for (Real r : s.grains.radius) r_max = std::max(r_max, r);
   list_valid_ = false;
+  pairs_.history_in_list = false;
   list_builds_ = 0;
   half_skin_ = verlet_ ? Real(skin_) * r_max : Real(0);  // m
   grid_ = make_contact_grid(params_, r_max, verlet_, skin_);
@@ -171,8 +172,7 @@ void CpuBackend::fluid_solve() {
     JacobiResidual rho{};  // max_dp holds the bound
 #pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
     for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho = jacobi_residual_combine(
-          rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, face, pt), 0});
+      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, face, pt), 0});
     rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
   bool converged = false;
@@ -232,6 +232,7 @@ void CpuBackend::fluid_forces() {
 
 void CpuBackend::download(State& s) {
   const OmpThreadScope scope(threads_);
+  store_history();
   g_.store(s);
   s.params.top = params_.top;
   s.time.t = t_;
@@ -265,10 +266,14 @@ BackendStatus CpuBackend::status() {
   return st;
 }
 
-void CpuBackend::integrate_first_half() {
+void CpuBackend::top_wall_first_half() {
   const Real area = params_.domain.length.x * params_.domain.length.y;
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
   top_wall_drift(params_.top, params_.dt);
+}
+
+void CpuBackend::integrate_first_half() {
+  top_wall_first_half();
   kick_drift_grains(g_.view(), params_, SlotMask{});
 }
 
@@ -288,17 +293,32 @@ void CpuBackend::prepare_contacts(bool force) {
     return;
   }
   if (!force && list_valid_ && !verlet_list_too_old(g_.view(), list_, grid_, half_skin_, SlotMask{})) return;
+  rebuild_list();
+}
+
+void CpuBackend::rebuild_list() {
+  store_history();  // the sort moves the columns; the build reads them
+  pairs_.history_in_list = false;
   sort_and_bin();
   build_verlet_list(g_.view(), grid_, half_skin_, list_, SlotMask{});
+  // The pairs' entries take the history from the columns; the per-grain reference keeps it there.
+  if (!per_grain_reference_) build_verlet_pairs(g_.view(), list_, pairs_, params_.max_contacts);
   list_valid_ = true;
   ++list_builds_;
 }
 
-void CpuBackend::compute_contacts(Real dt) {
+void CpuBackend::store_history() { store_verlet_pair_history(g_.view(), list_, pairs_, params_.max_contacts); }
+
+void CpuBackend::compute_contacts(Real dt, bool then_kick) {
+  const SimParams step_params = params_;  // finish_kick's (the step's dt)
   SimParams p = params_;
   p.dt = dt;
   const GrainView v = g_.view();
-  max_seen_ = gather_grain_contacts(v, verlet_ ? &list_ : nullptr, grid_, p, make_walls(p), SlotMask{});
+  const WallSet walls = make_walls(p);
+  if (verlet_ && !per_grain_reference_)
+    max_seen_ = gather_pair_contacts(v, list_, pairs_, grid_, p, walls, then_kick ? &step_params : nullptr);
+  else
+    max_seen_ = gather_grain_contacts(v, verlet_ ? &list_ : nullptr, grid_, p, walls, SlotMask{});
   uint32_t id = 0, count = 0;
   if (max_seen_ > uint32_t(p.max_contacts) && first_contact_overflow(v, p.max_contacts, SlotMask{}, &id, &count))
     throw RunError(contact_overflow_message(id, count, p.max_contacts, step_));
@@ -327,12 +347,22 @@ void CpuBackend::integrate_second_half() {
 
 void CpuBackend::advance(int64_t steps) {
   const OmpThreadScope scope(threads_);
+  // With the Verlet list and no fluid forces to add, each grain's second half kick follows its
+  // force sum in the gather's loop (it needs nothing else); the top wall's follows the wall force.
+  const bool kick_in_gather = verlet_ && !fluid_on_ && !per_grain_reference_;
   for (int64_t k = 0; k < steps; ++k) {
-    integrate_first_half();
     // The fluid's grain -> grid step after this step's contacts reads the cell bins: fresh ones.
     const bool porosity_step = fluid_on_ && !params_.fluid.fixed_porosity && (step_ + 1) % params_.fluid.n_dem == 0;
-    prepare_contacts(porosity_step);
-    compute_contacts(params_.dt);
+    if (verlet_ && list_valid_) {
+      // The first half and the rebuild test in one loop (the same operations).
+      top_wall_first_half();
+      const bool too_far = kick_drift_and_test(g_.view(), params_, list_, grid_, half_skin_, SlotMask{});
+      if (porosity_step || too_far) rebuild_list();
+    } else {
+      integrate_first_half();
+      prepare_contacts(porosity_step);
+    }
+    compute_contacts(params_.dt, kick_in_gather);
     ++step_;
     t_ += params_.dt;
     if (fluid_on_) {
@@ -342,7 +372,10 @@ void CpuBackend::advance(int64_t steps) {
       }
       fluid_forces();
     }
-    integrate_second_half();
+    if (kick_in_gather)
+      top_wall_half_kick(params_.top, t_, params_.domain.length.x * params_.domain.length.y, Real(0.5) * params_.dt);
+    else
+      integrate_second_half();
   }
 }
 

@@ -6,7 +6,7 @@
 #include "tillsim/backend_options.h"
 #include "tillsim/fluid_solve_log.h"
 #include "tillsim/physics/fluid.h"
-#include "tillsim/physics/verlet_list.h"
+#include "tillsim/physics/verlet_pairs.h"
 
 namespace tillsim {
 
@@ -53,7 +53,9 @@ class CpuBackend final : public Backend {
   // Verlet list sorts, bins and rebuilds only when a grain has moved more than half the skin
   // since the last build, when it has no list, or when `force` (physics/verlet_list.h).
   void prepare_contacts(bool force);
-  void compute_contacts(Real dt);
+  // then_kick: each grain's second half kick (finish_kick) right after its force sum, in the
+  // same loop (the Verlet list's pair passes only; the caller kicks the top wall).
+  void compute_contacts(Real dt, bool then_kick = false);
   void integrate_second_half();
   // Fluid stage (params.fluid.enabled), in this order every n_dem steps; fluid_forces every step.
   void fluid_grain_to_grid(bool first);  // porosity, dphi/dt, vbar, k per cell (gather over grains)
@@ -62,6 +64,10 @@ class CpuBackend final : public Backend {
 
   // Verlet list builds since upload() (0 with the cell walk).
   int64_t neighbour_list_builds() const { return list_builds_; }
+  // The Verlet list's contacts one grain at a time (gather_contacts_listed, every pair evaluated
+  // by both grains, the history in the columns) instead of the two pair passes (verlet_pairs.h):
+  // the reference of their bits, for tests; set before upload().
+  void use_per_grain_gather(bool on) { per_grain_reference_ = on; }
 
  private:
   uint64_t memory_limit_bytes_ = 0;
@@ -82,6 +88,14 @@ class CpuBackend final : public Backend {
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
   VerletList list_;
+  // The list's pairs and per-entry history (the pair passes, VerletPairs), made with the list;
+  // while pairs_.history_in_list the entries hold the history and the columns are written from
+  // them only before a sort and at a download (store_history).
+  VerletPairs pairs_;
+  bool per_grain_reference_ = false;
+  void rebuild_list();                              // the history to the columns, sort, bin and build
+  void store_history();                             // the columns from the entries (nothing when they hold it)
+  void top_wall_first_half();                       // the top wall's half kick and drift
   std::vector<Real> wall_fz_by_id_, wall_partial_;  // the wall force's terms by id, chunk sums
 
   // Fluid grid (cells in C order [nz][ny][nx]) and per-grain fluid force (slot order).

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <string>
 
+#include "cpu_pair_batch.h"
 #include "tillsim/backend.h"
 #include "tillsim/error.h"
 #include "tillsim/physics/integrator.h"
@@ -118,6 +119,98 @@ uint32_t gather_grain_contacts(const GrainView& v, VerletList* list, const CellG
       if (!m.has(uint32_t(s))) continue;
       gather_contacts(uint32_t(s), v, grid, p, walls);
       max_seen = std::max(max_seen, v.n_contacts[s]);
+    }
+  }
+  return max_seen;
+}
+
+bool kick_drift_and_test(const GrainView& v, const SimParams& p, VerletList& list, const CellGrid& grid, Real half_skin,
+                         SlotMask m) {
+  const VerletListView l = list.view();
+  const Real h2 = half_skin * half_skin;
+  int too_far = 0;
+#pragma omp parallel for schedule(static) reduction(|| : too_far)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    if (!m.has(uint32_t(s))) continue;
+    kick_drift(uint32_t(s), v, p);
+    too_far = too_far || verlet_moved_too_far(uint32_t(s), v, l, grid, h2);
+  }
+  return too_far != 0;
+}
+
+// A slot owns its candidates of higher id, a suffix of its list (ascending id); each entry's
+// mirror is the same pair's entry in the partner's list.
+void build_verlet_pairs(const GrainView& v, VerletList& list, VerletPairs& pairs, int32_t max_contacts) {
+  const uint32_t n = v.n;
+  const size_t entries = list.partner.size();
+  const uint32_t* start = list.start.data();
+  const uint32_t* partner = list.partner.data();
+  pairs.own_begin.resize(n);
+  uint32_t* own = pairs.own_begin.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    uint32_t k = start[s];
+    while (k < start[s + 1] && v.id[partner[k]] < v.id[s]) ++k;
+    own[s] = k;
+  }
+  pairs.mirror.resize(entries);
+  uint32_t* mirror = pairs.mirror.data();
+  int missing = 0;
+#pragma omp parallel for schedule(static) reduction(|| : missing)
+  for (int64_t s = 0; s < int64_t(n); ++s) {
+    for (uint32_t k = start[s]; k < start[s + 1]; ++k) {
+      const uint32_t t = partner[k];
+      uint32_t q = start[t];
+      while (q < start[t + 1] && partner[q] != uint32_t(s)) ++q;
+      missing = missing || q == start[t + 1];
+      mirror[k] = q;
+    }
+  }
+  if (missing)  // verlet_candidate is symmetric: a one-sided candidate is a bug, not bad input
+    throw RunError("the Verlet list holds a pair on one side only: use --neighbour-list cells");
+  pairs.state.assign(entries, 0);
+  pairs.d.resize(entries), pairs.f.resize(entries), pairs.tq.resize(entries);
+  pairs.wall_state.assign(size_t(kMaxWalls) * n, 0);
+  pairs.wall_d.resize(size_t(kMaxWalls) * n);
+  const VerletListView l = list.view();
+  const VerletPairsView pv = pairs.view();
+  const uint32_t maxc = uint32_t(max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(n); ++s) verlet_load_history(uint32_t(s), v, l, pv, maxc);
+  pairs.history_in_list = true;
+}
+
+void store_verlet_pair_history(const GrainView& v, VerletList& list, VerletPairs& pairs, int32_t max_contacts) {
+  if (!pairs.history_in_list) return;
+  const VerletListView l = list.view();
+  const VerletPairsView pv = pairs.view();
+  const uint32_t maxc = uint32_t(max_contacts);
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) verlet_store_history(uint32_t(s), v, l, pv, maxc);
+}
+
+// Pass 1 takes slots in chunks, and the pairs of a chunk in batches of lanes whose roots and
+// quotients the CPU overlaps (any sizes give the same bits).
+constexpr int64_t kPairChunk = 64;
+constexpr int kPairLanes = 8;
+
+uint32_t gather_pair_contacts(const GrainView& v, VerletList& list, VerletPairs& pairs, const CellGrid& grid,
+                              const SimParams& p, const WallSet& walls, const SimParams* kick) {
+  const VerletListView l = list.view();
+  const VerletPairsView pv = pairs.view();
+  uint32_t max_seen = 0;
+#pragma omp parallel
+  {
+#pragma omp for schedule(static)
+    for (int64_t c = 0; c < int64_t(v.n); c += kPairChunk)
+      verlet_pair_pass<kPairLanes>(uint32_t(c), uint32_t(std::min<int64_t>(c + kPairChunk, v.n)), v, l, pv, grid, p,
+                                   CpuPairBatch{});
+      // (the implied barrier: every entry is written before any grain reads one)
+#pragma omp for schedule(static) reduction(max : max_seen)
+    for (int64_t s = 0; s < int64_t(v.n); ++s) {
+      verlet_gather_pass(uint32_t(s), v, l, pv, p, walls);
+      max_seen = std::max(max_seen, v.n_contacts[s]);
+      if (kick != nullptr) finish_kick(uint32_t(s), v, *kick);
     }
   }
   return max_seen;
