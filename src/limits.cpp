@@ -107,7 +107,12 @@ void rlimit_room(int resource, uint64_t used, const char* name, HostMemory& best
 
 uint64_t verlet_list_bytes(uint64_t n) {
   const uint64_t R = sizeof(Real);
-  return (n + 1) * 4 + n * (3 * R + R + uint64_t(kVerletRoomPerGrain) * 4) + verlet_sum_chunks(uint32_t(n)) * R;
+  // Per candidate: partner and mirror, the pair passes' touching bits, history row, force, torque.
+  const uint64_t per_candidate = 4 + 4 + 1 + 3 * sizeof(Vec3);
+  // Per grain: x0, the wall term by id, the owned suffix, the walls' touching bits and rows.
+  const uint64_t per_grain = 3 * R + R + 4 + uint64_t(kMaxWalls) * (1 + sizeof(Vec3));
+  return (n + 1) * 4 + n * (per_grain + uint64_t(kVerletRoomPerGrain) * per_candidate) +
+         verlet_sum_chunks(uint32_t(n)) * R;
 }
 
 uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_cells, uint64_t fluid_cells,

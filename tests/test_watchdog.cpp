@@ -265,6 +265,16 @@ TEST(Limits, TheVerletListCountsInTheCpuEstimate) {
   EXPECT_NO_THROW(make_backend("cpu", walk)->upload(s));
 }
 
+// The pair passes' arrays count in the CPU estimate of the list: per candidate its partner and
+// mirror, its touching bits and its history row, force and torque; per grain its owned suffix and
+// its walls' touching bits and rows.
+TEST(Limits, TheVerletPairEntriesCountInTheCpuEstimate) {
+  const uint64_t n = 1000;
+  const uint64_t per_candidate = 2 * sizeof(uint32_t) + sizeof(uint8_t) + 3 * sizeof(Vec3);
+  const uint64_t per_grain = sizeof(uint32_t) + uint64_t(kMaxWalls) * (sizeof(uint8_t) + sizeof(Vec3));
+  EXPECT_GE(verlet_list_bytes(n), n * (uint64_t(kVerletRoomPerGrain) * per_candidate + per_grain));
+}
+
 // The CUDA members of an ensemble together against the device's free memory: one line with the
 // total, the free figure and the fix.
 TEST(Limits, CudaMembersTogetherAreCheckedAgainstTheFreeDeviceMemory) {

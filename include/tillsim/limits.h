@@ -11,7 +11,8 @@
 namespace tillsim {
 
 // Bytes of the Verlet list of n grains on the CPU backend: offsets, positions at the build, the
-// wall force's terms by id, and kVerletRoomPerGrain candidates per grain (physics/verlet_list.h).
+// wall force's terms by id, the pair passes' per-grain wall rows and kVerletRoomPerGrain
+// candidates per grain with their pair entries (physics/verlet_list.h, verlet_pairs.h).
 uint64_t verlet_list_bytes(uint64_t n_grains);
 
 // Bytes the CPU backend allocates for n grains with max_contacts history slots each (one history
