@@ -1,8 +1,10 @@
 cmake_minimum_required(VERSION 3.25)
 project(tillsim VERSION 0.1.0 LANGUAGES CXX)
 
-set(TILLSIM_CUDA "AUTO" CACHE STRING "Build the CUDA backend: AUTO (when nvcc is found), ON or OFF")
-set_property(CACHE TILLSIM_CUDA PROPERTY STRINGS AUTO ON OFF)
+# The CUDA backend is built on request (the gpu preset, or AUTO/ON here), and a CUDA build is checked
+# on its card by the GPU suites (`ctest -L gpu`: CPU-GPU parity, the CUDA cases of every suite).
+set(TILLSIM_CUDA "OFF" CACHE STRING "Build the CUDA backend: OFF (default), ON (the gpu preset) or AUTO (when nvcc is found)")
+set_property(CACHE TILLSIM_CUDA PROPERTY STRINGS OFF ON AUTO)
 set(TILLSIM_PRECISION "double" CACHE STRING "Floating-point precision of the engine: double or float")
 set_property(CACHE TILLSIM_PRECISION PROPERTY STRINGS double float)
 option(TILLSIM_BUILD_TESTS "Build the test suite" ON)
