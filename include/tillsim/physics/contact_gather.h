@@ -61,66 +61,97 @@ TILLSIM_HD inline ContactOutcome evaluate_wall(const Plane& pl, Real delta, Real
   return contact_law(n, delta, contact_stiffness(p.material.E, ri, ri), ri - delta, vc, d_old, mat, p.dt);
 }
 
-// Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz
-// and updates the history of slot s in place (its column h_col[s], HistoryColumn).
-// Order of the sums: the 27 cells in neighbour_cell order, slots ascending within a cell, then
-// the walls by index. The CUDA multi-lane gather (cuda/gather_lanes.cu) keeps this order.
-TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const CellGrid& grid, const SimParams& p,
-                                       const WallSet& walls) {
-  const Vec3 xi{g.x[s], g.y[s], g.z[s]};
-  const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
-  const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
-  const Real ri = g.r[s];
-  HistoryColumn hist(g, g.h_col[s], p.max_contacts);
-  GatherAccumulator acc;
-  Real wall_fz = 0;
-
-  const int32_t cx = cell_coord(xi.x, grid.origin.x, grid.inv_size.x, grid.nx);
-  const int32_t cy = cell_coord(xi.y, grid.origin.y, grid.inv_size.y, grid.ny);
-  const int32_t cz = cell_coord(xi.z, grid.origin.z, grid.inv_size.z, grid.nz);
-  for (int32_t nc = 0; nc < kNeighbourCells; ++nc) {
-    uint32_t c = 0;
-    if (!neighbour_cell(nc, cx, cy, cz, grid, &c)) continue;
-    const uint32_t end = g.cell_end[c];
-    for (uint32_t t = g.cell_start[c]; t < end; ++t) {
-      if (t == s) continue;
-      Vec3 d;
-      Real dist2;
-      const Real rj = g.r[t];
-      if (!pair_touching(xi, ri, Vec3{g.x[t], g.y[t], g.z[t]}, rj, grid, &d, &dist2)) continue;
-      const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
-      const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
-      const uint32_t idj = g.id[t];
-      const Vec3 d_old = hist.take(idj);
-      const ContactOutcome o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, d_old, p);
-      acc.force += o.force;
-      acc.torque += o.torque;
-      hist.put(idj, o.delta_t);
-    }
-  }
-
-  for (int32_t w = 0; w < kMaxWalls; ++w) {
-    const Plane& pl = walls.plane[w];
-    Real delta;
-    if (!wall_touching(pl, xi, ri, &delta)) continue;
-    const uint32_t code = kWallPartnerBase + uint32_t(w);
-    const Vec3 d_old = hist.take(code);
-    const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, d_old, p);
-    acc.force += o.force;
-    acc.torque += o.torque;
-    if (w == kWallTop) wall_fz -= o.force.z;
-    hist.put(code, o.delta_t);
-  }
-
-  hist.close();
+// Slot s's contact outputs: the force and torque sums, the contact count (n_contacts, or the
+// overflow count) and its part of the top wall's force.
+TILLSIM_HD inline void store_contact_sums(uint32_t s, const GrainView& g, const GatherAccumulator& acc, Real wall_fz,
+                                          uint32_t n_contacts) {
   g.fx[s] = acc.force.x;
   g.fy[s] = acc.force.y;
   g.fz[s] = acc.force.z;
   g.tx[s] = acc.torque.x;
   g.ty[s] = acc.torque.y;
   g.tz[s] = acc.torque.z;
-  g.n_contacts[s] = contact_count_or_overflow(hist.contacts, hist.needed(), p.max_contacts);
+  g.n_contacts[s] = n_contacts;
   g.wall_fz[s] = wall_fz;
+}
+
+// One grain's gather over its history column, whatever yields its candidates (the 27-cell walk,
+// the Verlet list): its own values, the column and the sums. Each candidate goes through
+// candidate(), then walls() and store() once, so every search sums the same terms the same way.
+struct GrainGather {
+  uint32_t s;
+  Vec3 xi, vi, wi;
+  Real ri;
+  HistoryColumn hist;
+  GatherAccumulator acc;
+  Real wall_fz = 0;  // N: this grain's push on the top wall (+z up)
+
+  TILLSIM_HD GrainGather(uint32_t slot, const GrainView& g, int32_t max_contacts)
+      : s(slot),
+        xi{g.x[slot], g.y[slot], g.z[slot]},
+        vi{g.vx[slot], g.vy[slot], g.vz[slot]},
+        wi{g.wx[slot], g.wy[slot], g.wz[slot]},
+        ri(g.r[slot]),
+        hist(g, g.h_col[slot], max_contacts) {}
+
+  // Candidate slot t: the pair's force and torque when the two touch, its history row kept.
+  TILLSIM_HD void candidate(uint32_t t, const GrainView& g, const CellGrid& grid, const SimParams& p) {
+    Vec3 d;
+    Real dist2;
+    const Real rj = g.r[t];
+    if (!pair_touching(xi, ri, Vec3{g.x[t], g.y[t], g.z[t]}, rj, grid, &d, &dist2)) return;
+    const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
+    const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
+    const uint32_t idj = g.id[t];
+    const Vec3 d_old = hist.take(idj);
+    const ContactOutcome o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, d_old, p);
+    acc.force += o.force;
+    acc.torque += o.torque;
+    hist.put(idj, o.delta_t);
+  }
+
+  // The walls, by index.
+  TILLSIM_HD void walls(const WallSet& walls, const SimParams& p) {
+    for (int32_t w = 0; w < kMaxWalls; ++w) {
+      const Plane& pl = walls.plane[w];
+      Real delta;
+      if (!wall_touching(pl, xi, ri, &delta)) continue;
+      const uint32_t code = kWallPartnerBase + uint32_t(w);
+      const Vec3 d_old = hist.take(code);
+      const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, d_old, p);
+      acc.force += o.force;
+      acc.torque += o.torque;
+      if (w == kWallTop) wall_fz -= o.force.z;
+      hist.put(code, o.delta_t);
+    }
+  }
+
+  // Closes the history column and writes the outputs of slot s.
+  TILLSIM_HD void store(const GrainView& g, const SimParams& p) {
+    hist.close();
+    store_contact_sums(s, g, acc, wall_fz, contact_count_or_overflow(hist.contacts, hist.needed(), p.max_contacts));
+  }
+};
+
+// Contact forces on slot s at the current positions; writes force, torque, n_contacts, wall_fz
+// and updates the history of slot s in place (its column h_col[s], HistoryColumn).
+// Order of the sums: the 27 cells in neighbour_cell order, slots ascending within a cell, then
+// the walls by index. The CUDA multi-lane gather (cuda/gather_lanes.cu) keeps this order.
+TILLSIM_HD inline void gather_contacts(uint32_t s, const GrainView& g, const CellGrid& grid, const SimParams& p,
+                                       const WallSet& walls) {
+  GrainGather gg(s, g, p.max_contacts);
+  const int32_t cx = cell_coord(gg.xi.x, grid.origin.x, grid.inv_size.x, grid.nx);
+  const int32_t cy = cell_coord(gg.xi.y, grid.origin.y, grid.inv_size.y, grid.ny);
+  const int32_t cz = cell_coord(gg.xi.z, grid.origin.z, grid.inv_size.z, grid.nz);
+  for (int32_t nc = 0; nc < kNeighbourCells; ++nc) {
+    uint32_t c = 0;
+    if (!neighbour_cell(nc, cx, cy, cz, grid, &c)) continue;
+    const uint32_t end = g.cell_end[c];
+    for (uint32_t t = g.cell_start[c]; t < end; ++t)
+      if (t != s) gg.candidate(t, g, grid, p);
+  }
+  gg.walls(walls, p);
+  gg.store(g, p);
 }
 
 }  // namespace tillsim

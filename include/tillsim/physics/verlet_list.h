@@ -129,53 +129,11 @@ TILLSIM_HD inline bool verlet_moved_too_far(uint32_t s, const GrainView& g, cons
 // candidates in ascending partner id, then the walls by index.
 TILLSIM_HD inline void gather_contacts_listed(uint32_t s, const GrainView& g, const VerletListView& list,
                                               const CellGrid& grid, const SimParams& p, const WallSet& walls) {
-  const Vec3 xi{g.x[s], g.y[s], g.z[s]};
-  const Vec3 vi{g.vx[s], g.vy[s], g.vz[s]};
-  const Vec3 wi{g.wx[s], g.wy[s], g.wz[s]};
-  const Real ri = g.r[s];
-  HistoryColumn hist(g, g.h_col[s], p.max_contacts);
-  GatherAccumulator acc;
-  Real wall_fz = 0;
-
+  GrainGather gg(s, g, p.max_contacts);
   const uint32_t end = list.start[s + 1];
-  for (uint32_t k = list.start[s]; k < end; ++k) {
-    const uint32_t t = list.partner[k];
-    Vec3 d;
-    Real dist2;
-    const Real rj = g.r[t];
-    if (!pair_touching(xi, ri, Vec3{g.x[t], g.y[t], g.z[t]}, rj, grid, &d, &dist2)) continue;
-    const Vec3 vj{g.vx[t], g.vy[t], g.vz[t]};
-    const Vec3 wj{g.wx[t], g.wy[t], g.wz[t]};
-    const uint32_t idj = g.id[t];
-    const Vec3 d_old = hist.take(idj);
-    const ContactOutcome o = evaluate_pair(d, dist2, ri, rj, vi, wi, vj, wj, d_old, p);
-    acc.force += o.force;
-    acc.torque += o.torque;
-    hist.put(idj, o.delta_t);
-  }
-
-  for (int32_t w = 0; w < kMaxWalls; ++w) {
-    const Plane& pl = walls.plane[w];
-    Real delta;
-    if (!wall_touching(pl, xi, ri, &delta)) continue;
-    const uint32_t code = kWallPartnerBase + uint32_t(w);
-    const Vec3 d_old = hist.take(code);
-    const ContactOutcome o = evaluate_wall(pl, delta, ri, vi, wi, d_old, p);
-    acc.force += o.force;
-    acc.torque += o.torque;
-    if (w == kWallTop) wall_fz -= o.force.z;
-    hist.put(code, o.delta_t);
-  }
-
-  hist.close();
-  g.fx[s] = acc.force.x;
-  g.fy[s] = acc.force.y;
-  g.fz[s] = acc.force.z;
-  g.tx[s] = acc.torque.x;
-  g.ty[s] = acc.torque.y;
-  g.tz[s] = acc.torque.z;
-  g.n_contacts[s] = contact_count_or_overflow(hist.contacts, hist.needed(), p.max_contacts);
-  g.wall_fz[s] = wall_fz;
+  for (uint32_t k = list.start[s]; k < end; ++k) gg.candidate(list.partner[k], g, grid, p);
+  gg.walls(walls, p);
+  gg.store(g, p);
 }
 
 }  // namespace tillsim

@@ -203,14 +203,7 @@ TILLSIM_HD inline void verlet_gather_pass(uint32_t s, const GrainView& g, const 
     n_new += old ? 0 : 1;
   }
 
-  g.fx[s] = acc.force.x;
-  g.fy[s] = acc.force.y;
-  g.fz[s] = acc.force.z;
-  g.tx[s] = acc.torque.x;
-  g.ty[s] = acc.torque.y;
-  g.tz[s] = acc.torque.z;
-  g.n_contacts[s] = contact_count_or_overflow(contacts, n_old + n_new, p.max_contacts);
-  g.wall_fz[s] = wall_fz;
+  store_contact_sums(s, g, acc, wall_fz, contact_count_or_overflow(contacts, n_old + n_new, p.max_contacts));
 }
 
 }  // namespace tillsim
