@@ -332,16 +332,8 @@ def main(argv=None):
 
 
 def cli(argv=None):
-    """main() as a program: a refusal (SystemExit with a message) is one line on stderr and exit
-    status 2; 75 and 3 pass through."""
-    try:
-        main(argv)
-    except SystemExit as e:
-        if isinstance(e.code, str):
-            print(e.code, file=sys.stderr)
-            return 2
-        raise
-    return 0
+    """main() as a program: a refusal is one line on stderr and exit status 2; 75 and 3 pass through."""
+    return sm.as_program(main, argv)
 
 
 if __name__ == "__main__":

@@ -598,17 +598,22 @@ def figures(c, shear_name, consolidated, times, mean_fraction, figs, rows):
     return out
 
 
-def cli(argv=None):
-    """main() as a program: a refusal (SystemExit with a message) is one line on stderr and exit
-    status 2; argparse's usage errors (2) and other exit statuses pass through."""
+def as_program(run_main, argv=None):
+    """run_main(argv) as a program (this script's and pressure_gradient.py's): a refusal (SystemExit
+    with a message) is one line on stderr and exit status 2; argparse's usage errors (2) and the
+    other exit statuses (75, 3) pass through."""
     try:
-        main(argv)
+        run_main(argv)
     except SystemExit as e:
         if isinstance(e.code, str):
             print(e.code, file=sys.stderr)
             return 2
         raise
     return 0
+
+
+def cli(argv=None):
+    return as_program(main, argv)
 
 
 if __name__ == "__main__":
