@@ -5,10 +5,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <vector>
 #include <string>
+#include <utility>
 
 #include "cpu_backend.h"
 #include "state_compare.h"
@@ -387,6 +389,12 @@ TEST(VerletList, WallForceSumHasTheChunkedShape) {
     EXPECT_EQ(serial, Real(0));  // (1e16 + 1 + 1 rounds back to 1e16)
     EXPECT_EQ(chunked, Real(2));
   }
+  // The nonzero terms alone, by id (a decomposed run's gathered parts), give the same bits.
+  std::vector<std::pair<uint32_t, Real>> parts;
+  for (uint32_t i = 0; i < n; ++i)
+    if (t[i] != Real(0)) parts.emplace_back(i, t[i]);
+  const Real sparse = verlet_sum_of_nonzero_terms(parts.data(), parts.size(), n);
+  EXPECT_EQ(std::memcmp(&sparse, &chunked, sizeof(Real)), 0) << sparse << " against " << chunked;
 }
 
 }  // namespace

@@ -234,11 +234,9 @@ void SlabEngine::compute_contacts(Real dt) {
   p.dt = dt;
   const GrainView v = g_.view();
   uint32_t max_seen = gather_grain_contacts(v, &list_, grid_, p, make_walls(p), mask());
-  // The top wall's force: every grain's part, summed in id order in the chunked shape one rank
-  // runs (verlet_sum_chunk: chunks of consecutive ids summed from +0, then the chunk sums in
-  // order). The grains off the wall are left out: their part is +0, and x + 0 = x for every sum x
-  // (a sum started at +0 is never -0), so the bits are those of the sum over all grains, and an
-  // empty chunk adds nothing. The largest contact count travels with the parts.
+  // The top wall's force: the grains' nonzero parts, summed in the chunked id-order shape one
+  // rank runs (verlet_sum_of_nonzero_terms), so the bits of the sum over all grains. The largest
+  // contact count travels with the parts.
   std::vector<unsigned char> mine;
   for (uint32_t s = 0; s < v.n; ++s)
     if (owned_[s] && v.wall_fz[s] != Real(0)) {
@@ -259,16 +257,7 @@ void SlabEngine::compute_contacts(Real dt) {
   for (size_t k = 0; k < parts.size(); ++k)
     parts[k] = {get<uint32_t>(all.data() + k * kPart), get<Real>(all.data() + k * kPart + sizeof(uint32_t))};
   std::sort(parts.begin(), parts.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  const uint32_t chunk = verlet_sum_chunk(n_total_);
-  Real f = 0, partial = 0;
-  for (size_t k = 0; k < parts.size(); ++k) {
-    partial += parts[k].second;
-    if (k + 1 == parts.size() || parts[k + 1].first / chunk != parts[k].first / chunk) {
-      f += partial;  // the chunk's sum, in chunk order
-      partial = 0;
-    }
-  }
-  params_.top.force = f;
+  params_.top.force = verlet_sum_of_nonzero_terms(parts.data(), parts.size(), n_total_);
 }
 
 }  // namespace tillsim

@@ -115,6 +115,22 @@ TILLSIM_HD inline Real verlet_sum_of_chunks(const Real* partial, uint32_t chunks
   for (uint32_t b = 0; b < chunks; ++b) s += partial[b];
   return s;
 }
+// The same sum from the nonzero terms alone (host), as (id, term) pairs in ascending id, as a
+// decomposed run gathers them: a zero term changes no bit (x + 0 = x, and a sum begun at +0 is
+// never -0), and an empty chunk adds +0.
+template <class IdTerm>
+inline Real verlet_sum_of_nonzero_terms(const IdTerm* parts, size_t count, uint32_t n) {
+  const uint32_t c = verlet_sum_chunk(n);
+  Real s = 0, partial = 0;
+  for (size_t k = 0; k < count; ++k) {
+    partial += parts[k].second;
+    if (k + 1 == count || parts[k + 1].first / c != parts[k].first / c) {
+      s += partial;  // the chunk's sum, in chunk order
+      partial = 0;
+    }
+  }
+  return s;
+}
 
 // Rebuild decision of slot s: true when it has moved more than half the skin since the build
 // (squared, so no square root; NaN counts as too far). half_skin2 = (skin/2)^2, m^2.
