@@ -54,21 +54,26 @@ void GrainStorage::load(const State& s) {
 }
 
 void GrainStorage::store(State& s) const {
+  std::vector<uint32_t> slot_of(n_);
+  for (uint32_t sl = 0; sl < n_; ++sl) slot_of[c_.id[sl]] = sl;
+  store_rows(slot_of, s);
+}
+
+void GrainStorage::store_rows(const std::vector<uint32_t>& slots, State& s) const {
   GrainArrays& g = s.grains;
-  g.resize(n_);
-  for (uint32_t sl = 0; sl < n_; ++sl) {
-    const uint32_t i = c_.id[sl];
+  const size_t n = slots.size();
+  g.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t sl = slots[i];
 #define TILLSIM_GRAIN_STORE(m, v, ...) g.m[i] = c_.v[sl];
     TILLSIM_GRAIN_STATE_FIELDS(TILLSIM_GRAIN_STORE)
 #undef TILLSIM_GRAIN_STORE
   }
-  // History in id order, compressed rows.
-  std::vector<uint32_t> slot_of(n_);
-  for (uint32_t sl = 0; sl < n_; ++sl) slot_of[c_.id[sl]] = sl;
+  // History in row order, compressed rows.
   ContactHistory& h = s.history;
-  h.clear_for(n_);
-  for (uint32_t i = 0; i < n_; ++i) {
-    const uint32_t col = c_.h_col[slot_of[i]];
+  h.clear_for(n);
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t col = c_.h_col[slots[i]];
     for (int32_t k = 0; k < max_contacts_; ++k) {
       const size_t e = size_t(k) * n_ + col;
       if (h_partner_[e] == kNoPartner) break;

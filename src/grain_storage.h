@@ -18,6 +18,9 @@ class GrainStorage {
   // Fill from a state (id order, slot == id) and write back into a state in id order.
   void load(const State& s);
   void store(State& s) const;
+  // The grains of slots[0..] into s.grains and s.history, row i from slot slots[i] (partners stay
+  // global ids): store() is this over every slot in id order.
+  void store_rows(const std::vector<uint32_t>& slots, State& s) const;
 
   // Reorder every per-grain array so that slot s holds what was in slot order[s]. The history
   // stays where it is: its column index h_col moves with the grain.

@@ -159,4 +159,15 @@ if(TILLSIM_HAVE_MPI)
                      --allow-run-as-root $<TARGET_FILE:test_mpi_snapshot> ${MPIEXEC_POSTFLAGS})
     set_tests_properties(mpi_snapshot_np${np} PROPERTIES LABELS mpi TIMEOUT 60 ENVIRONMENT "OMP_NUM_THREADS=1")
   endforeach()
+  # The run's snapshot writer over the decomposed backend: rank 0 runs the tests, the others serve.
+  add_executable(test_decomposed_snapshot mpi/test_decomposed_snapshot.cpp)
+  target_include_directories(test_decomposed_snapshot PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(test_decomposed_snapshot PRIVATE tillsim_core GTest::gtest)
+  foreach(np 2 3)
+    add_test(NAME decomposed_snapshot_np${np}
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${MPIEXEC_PREFLAGS} --oversubscribe
+                     --allow-run-as-root --mca mpi_yield_when_idle 1 $<TARGET_FILE:test_decomposed_snapshot>
+                     ${MPIEXEC_POSTFLAGS})
+    set_tests_properties(decomposed_snapshot_np${np} PROPERTIES LABELS mpi TIMEOUT 60 ENVIRONMENT "OMP_NUM_THREADS=1")
+  endforeach()
 endif()

@@ -39,6 +39,14 @@ class Backend {
   virtual void upload(const State& s) = 0;
   virtual void download(State& s) = 0;
 
+  // The backend's state as the snapshot file `path`, written atomically: the bytes write_state
+  // writes for the state download() gives. The grains and their history come from the backend,
+  // everything else from `s`, whose top wall and clock are first set as download() sets them (its
+  // grains may be left as they were). Throws RunError naming `path` when the file cannot be
+  // written. The default downloads into `s` and calls write_state; a backend whose grains are
+  // spread over processes writes them from where they are, without gathering them in one place.
+  virtual void write_snapshot(State& s, const std::string& path);
+
   // Advance `steps` time steps. Throws RunError when a grain exceeds max_contacts.
   virtual void advance(int64_t steps) = 0;
   virtual BackendStatus status() = 0;

@@ -14,6 +14,7 @@ if(TILLSIM_HAVE_MPI)
     grain_exchange.cpp
     id_block.cpp
     section_split.cpp
+    shared_state.cpp
     snapshot_read.cpp
     snapshot_write.cpp
     write_table.cpp

@@ -3,6 +3,7 @@
 // whole program (the Run, every output) with a DecomposedBackend; each of its calls is sent to
 // the other ranks, which run the same call on their slab of the domain.
 #pragma once
+#include <cstdint>
 #include <memory>
 
 #include "tillsim/backend.h"
@@ -32,6 +33,10 @@ class MpiSession {
 // Rank 0's backend of a run over o.mpi_ranks ranks (the CPU step with the Verlet list on each
 // slab). Throws RunError in a build without MPI.
 std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o);
+
+// The whole states rank 0's decomposed backend `b` has gathered to rank 0 (its downloads) since
+// its last upload; -1 when `b` is not a decomposed backend. For tests.
+int64_t decomposed_gathers(const Backend& b);
 
 // The ranks above 0 of `tillsim run`: run rank 0's backend calls on this rank's slab until rank 0
 // releases them; the exit status (0; errors are reported by rank 0, which meets the same ones).

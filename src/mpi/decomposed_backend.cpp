@@ -22,7 +22,7 @@ namespace tillsim {
 
 namespace {
 
-enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release };
+enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release, WriteSnapshot };
 
 struct Command {
   int32_t op = 0;
@@ -63,11 +63,21 @@ class DecomposedBackend final : public Backend {
     send(Op::Download);
     engine_->gather(&s);
   }
+  // Every rank writes its own grains into the one file; rank 0 gathers none of them.
+  void write_snapshot(State& s, const std::string& path) override {
+    send(Op::WriteSnapshot);
+    const BackendStatus st = engine_->status();  // what download() would bring
+    s.params.top = st.top;
+    s.time.t = st.t;
+    s.time.step = st.step;
+    engine_->write_snapshot(&s, path);
+  }
   void advance(int64_t steps) override {
     send(Op::Advance, steps);
     engine_->advance(steps);
   }
   BackendStatus status() override { return engine_ ? engine_->status() : BackendStatus{}; }
+  int64_t gathers() const { return engine_ ? engine_->gathers() : 0; }
   void set_params(const SimParams& p) override {
     send(Op::SetParams);
     engine_->set_params(p);
@@ -113,6 +123,11 @@ std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o) {
   return std::make_unique<DecomposedBackend>(o);
 }
 
+int64_t decomposed_gathers(const Backend& b) {
+  const auto* d = dynamic_cast<const DecomposedBackend*>(&b);
+  return d ? d->gathers() : -1;
+}
+
 int serve_decomposed_backend() {
   std::unique_ptr<SlabEngine> engine;
   for (;;) {
@@ -134,6 +149,9 @@ int serve_decomposed_backend() {
           break;
         case Op::Advance:
           engine->advance(c.arg);
+          break;
+        case Op::WriteSnapshot:
+          engine->write_snapshot(nullptr, std::string());
           break;
         case Op::SetParams:
           engine->set_params(SimParams{});

@@ -7,6 +7,8 @@
 
 #include "cpu_backend.h"
 #include "mpi/comm.h"
+#include "mpi/shared_state.h"
+#include "tillsim/mpi/snapshot_io.h"
 #include "tillsim/physics/walls.h"
 
 namespace tillsim {
@@ -98,6 +100,7 @@ void SlabEngine::gather(State* s) {
   for (uint32_t k = 0; k < g_.size(); ++k)
     if (owned_[k]) g_.append_record(k, mine);
   const std::vector<unsigned char> all = mpi::gather_to_root(comm_, mine, rb);
+  ++gathers_;
   if (rank_ != 0) return;
   GrainStorage every;  // ids 0..n-1: store() writes them in id order
   every.load_records(all.data(), uint32_t(all.size() / rb), params_.max_contacts);
@@ -105,6 +108,28 @@ void SlabEngine::gather(State* s) {
   s->params.top = params_.top;
   s->time.t = t_;
   s->time.step = step_;
+}
+
+void SlabEngine::write_snapshot(const State* s, std::string path) {
+  mpi::broadcast_elements(comm_, path);
+  State local;
+  if (rank_ == 0) local = mpi::shared_part(*s);
+  mpi::broadcast_shared_part(comm_, local);
+  local.params.top = params_.top;  // as gather: the engine's wall and clock
+  local.time.t = t_;
+  local.time.step = step_;
+  std::vector<uint64_t> ids;
+  mpi::collectively(comm_, [&] {
+    std::vector<uint32_t> slots;
+    slots.reserve(n_own_);
+    const GrainView v = g_.view();
+    for (uint32_t k = 0; k < v.n; ++k)
+      if (owned_[k]) slots.push_back(k);
+    g_.store_rows(slots, local);
+    ids.reserve(slots.size());
+    for (uint32_t k : slots) ids.push_back(v.id[k]);
+  });
+  mpi::write_snapshot_collective(comm_, path, local, ids, n_total_);
 }
 
 void SlabEngine::advance(int64_t steps) {

@@ -6,6 +6,7 @@
 #include <mpi.h>
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "cpu_stages.h"
@@ -25,6 +26,11 @@ class SlabEngine {
   // Rank 0's `s` gets every grain and its history in id order, the top wall and the clock
   // (the other ranks pass nullptr).
   void gather(State* s);
+  // Snapshot `path` of the state, written by every rank: its own grains, in one collective write
+  // (write_snapshot_collective), so that no rank holds the whole state. The shared parts (params,
+  // clock, stop, name) are rank 0's `s` with the top wall and clock of this engine; the others
+  // pass nullptr and any path. Throws RunError on every rank when the write fails.
+  void write_snapshot(const State* s, std::string path);
   void advance(int64_t steps);
   // The same on every rank (the top wall, the clock and the contact count are agreed each step).
   BackendStatus status() const;
@@ -33,6 +39,8 @@ class SlabEngine {
 
   // Verlet list builds since upload (all ranks build together).
   int64_t list_builds() const { return list_builds_; }
+  // Whole states gathered to rank 0 (gather) since this engine was made.
+  int64_t gathers() const { return gathers_; }
   // Grains this rank owns / holds as ghosts now.
   uint32_t owned() const { return n_own_; }
   uint32_t ghosts() const { return g_.size() - n_own_; }
@@ -66,6 +74,7 @@ class SlabEngine {
   VerletList list_;
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
+  int64_t gathers_ = 0;
   // Between builds: the slots whose x, v, w each rank q gets from this one (send_[q]), and the
   // ghost slots filled from what arrives, in arrival order (source rank, then its send order).
   std::vector<std::vector<uint32_t>> send_;

@@ -7,6 +7,7 @@
 #include "collective_error.h"
 #include "file_pieces.h"
 #include "grain_exchange.h"
+#include "shared_state.h"
 #include "tillsim/atomic_file.h"
 #include "tillsim/mpi/snapshot_io.h"
 #include "write_table.h"
@@ -14,21 +15,6 @@
 namespace tillsim::mpi {
 
 namespace {
-
-// Everything of `local` but its grains, history and per-grain fluid arrays.
-State shared_part(const State& local) {
-  State s;
-  s.params = local.params;
-  s.time = local.time;
-  s.stop = local.stop;
-  s.seed = local.seed;
-  s.name = local.name;
-  const FluidState& f = local.fluid;
-  s.fluid.p = f.p, s.fluid.phi = f.phi, s.fluid.dphi_dt = f.dphi_dt, s.fluid.k = f.k;
-  s.fluid.vx = f.vx, s.fluid.vy = f.vy, s.fluid.vz = f.vz;
-  s.fluid.unconverged = f.unconverged;
-  return s;
-}
 
 // The same grain count and per-grain fluid arrays on every rank.
 FluidRows agree_on_counts(MPI_Comm comm, const std::string& path, const State& local, uint64_t n_total) {

@@ -28,12 +28,20 @@ SnapshotWriter::SnapshotWriter(Backend& backend, const StatusFile& status, const
 SnapshotWriter::~SnapshotWriter() = default;
 
 void SnapshotWriter::write(State& s) {
-  backend_.download(s);
-  if (s.params.fluid.enabled) s.fluid.grain_load = vertical_contact_load(s);  // eq. 6 (derived)
   const int64_t index = s.time.file_index;
   const std::string path = snapshot_path(output_dir_, s.name, index);
+  // The VTK frames and eq. 6's derived load need every grain here; otherwise the backend writes
+  // the file from where its grains are (over MPI: every rank its own).
+  const bool on_host = vtk_ || s.params.fluid.enabled;
+  if (on_host) {
+    backend_.download(s);
+    if (s.params.fluid.enabled) s.fluid.grain_load = vertical_contact_load(s);  // eq. 6 (derived)
+  }
   s.time.file_index += 1;  // the file records the index of the next snapshot to write
-  write_state(s, path);
+  if (on_host)
+    write_state(s, path);
+  else
+    backend_.write_snapshot(s, path);
   if (vtk_) vtk_->write(s, index);
   last_file_ = path;
   last_step_ = s.time.step;

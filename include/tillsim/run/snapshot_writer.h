@@ -19,8 +19,10 @@ class SnapshotWriter {
   // continued one, for the VTK series). The backend and status file must outlive the writer.
   SnapshotWriter(Backend& backend, const StatusFile& status, const RunOptions& opt, const State& s);
   ~SnapshotWriter();
-  // Downloads the backend's state into `s` and writes it as snapshot s.time.file_index (which it
-  // counts on: the file records the index of the next snapshot to write).
+  // Writes the backend's state as snapshot s.time.file_index (which it counts on: the file records
+  // the index of the next snapshot to write), through Backend::write_snapshot; with VTK frames or
+  // the pore pressure the state is downloaded into `s` and written here. Either way the top wall
+  // and clock of `s` become the backend's.
   void write(State& s);
   // The newest snapshot written, empty before the first.
   const std::string& last_file() const { return last_file_; }

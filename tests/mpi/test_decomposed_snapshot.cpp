@@ -1,0 +1,121 @@
+// The snapshots of a decomposed run (docs/parallel.md), run under mpiexec on 2 and 3 ranks: rank 0
+// runs the run's SnapshotWriter over its DecomposedBackend, the other ranks serve the backend.
+// Every rank writes its own grains into the one file (MPI-IO): rank 0 gathers no grains for a
+// snapshot, the file is write_state's of the downloaded state byte for byte, and a failed write is
+// one line, after which every rank still serves the run.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+
+#include "mpi/decomposed.h"
+#include "test_support.h"
+#include "tillsim/error.h"
+#include "tillsim/format.h"
+#include "tillsim/run.h"
+
+namespace tillsim {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string bytes_of(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// 8 x 4 x 4 grains in a periodic x of 0.168 m (slabs of 0.084 m on 2 ranks, 0.056 m on 3), the
+// top layer DRIVEN, so that contacts and their histories span the slab faces.
+State packing() {
+  test::LatticePacking o;
+  o.nx = 8, o.ny = 4, o.nz = 4;
+  o.periodic_y = false;
+  o.layer_step = 0.98;
+  o.spacing = 2.1;
+  State s = test::lattice_packing(23, o);
+  s.params.profile.vx[1] = Real(1.5);
+  s.name = "written";
+  return s;
+}
+
+class DecomposedSnapshot : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test::fresh_dir("decomposed_snapshot");
+    s_ = packing();
+    BackendOptions o;
+    o.mpi_ranks = mpi_ranks;
+    o.threads = 1;
+    o.neighbour_list = BackendOptions::NeighbourList::Verlet;
+    backend_ = make_decomposed_backend(o);
+    backend_->upload(s_);
+    backend_->advance(40);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  fs::path dir_;
+  State s_;
+  std::unique_ptr<Backend> backend_;
+
+ public:
+  static int mpi_ranks;
+};
+int DecomposedSnapshot::mpi_ranks = 1;
+
+TEST_F(DecomposedSnapshot, EveryRankWritesItsGrainsAndRankZeroGathersNone) {
+  RunOptions opt;
+  opt.output_dir = dir_.string();
+  const StatusFile status(opt.output_dir, s_.name, "cpu");
+  SnapshotWriter writer(*backend_, status, opt, s_);
+  State run_state = s_;
+  run_state.time.file_index = 3;
+  writer.write(run_state);
+  EXPECT_EQ(decomposed_gathers(*backend_), 0);
+  EXPECT_EQ(writer.last_file(), snapshot_path(opt.output_dir, s_.name, 3));
+  EXPECT_EQ(run_state.time.file_index, 4);
+  EXPECT_EQ(run_state.time.step, 40);  // the clock of the backend, as a download gives it
+
+  State whole = s_;
+  backend_->download(whole);
+  whole.time.file_index = 4;
+  const fs::path serial = dir_ / "serial.bin";
+  write_state(whole, serial.string());
+  const std::string a = bytes_of(writer.last_file()), b = bytes_of(serial);
+  ASSERT_FALSE(a.empty());
+  EXPECT_TRUE(a == b) << "the collective snapshot differs from write_state's";
+  EXPECT_NE(bytes_of(status.path()).find(writer.last_file()), std::string::npos);
+}
+
+TEST_F(DecomposedSnapshot, AFailedWriteIsOneLineAndEveryRankServesOn) {
+  RunOptions opt;
+  opt.output_dir = (dir_ / "missing").string();
+  const StatusFile status(dir_.string(), s_.name, "cpu");
+  SnapshotWriter writer(*backend_, status, opt, s_);
+  State run_state = s_;
+  try {
+    writer.write(run_state);
+    ADD_FAILURE() << "the write into a missing folder succeeded";
+  } catch (const RunError& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+    EXPECT_NE(m.find(snapshot_path(opt.output_dir, s_.name, 0)), std::string::npos) << m;
+  }
+  EXPECT_TRUE(writer.last_file().empty());
+  backend_->advance(5);  // every rank left the failed write together
+  EXPECT_EQ(backend_->status().step, 45);
+}
+
+}  // namespace
+}  // namespace tillsim
+
+int main(int argc, char** argv) {
+  tillsim::MpiSession mpi(&argc, &argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  if (mpi.rank() != 0) return tillsim::serve_decomposed_backend();
+  tillsim::DecomposedSnapshot::mpi_ranks = mpi.size();
+  const int rc = RUN_ALL_TESTS();
+  mpi.release_workers();
+  return rc;
+}
