@@ -57,11 +57,15 @@ struct Ran {
   std::string output;  // stdout and stderr
 };
 
-// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec).
-Ran run_with(int ranks, const std::string& args) {
-  const std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
+// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec); `launcher` adds flags of mpiexec, and
+// each rank runs the shell commands `before` first.
+Ran run_with(int ranks, const std::string& args, const std::string& launcher = "", const std::string& before = "") {
+  std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
+  if (!before.empty()) program = "sh -c '" + before + "exec " + program + "'";
   const std::string cmd =
-      ranks == 1 ? program : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " + program;
+      ranks == 1 ? program
+                 : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " +
+                       launcher + " " + program;
   const fs::path log = fs::temp_directory_path() / ("tillsim_mpi_run_" + std::to_string(::getpid()) + ".txt");
   const int st = std::system((cmd + " > " + log.string() + " 2>&1").c_str());
   Ran r{WIFEXITED(st) ? WEXITSTATUS(st) : -1, bytes_of(log)};
@@ -203,6 +207,29 @@ TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   EXPECT_NE(a[0].find("run it on one rank"), std::string::npos) << a[0];
 
   EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
+}
+
+// A snapshot that cannot be written (past a file-size limit, as on a full disk: the limit holds
+// for the whole job, and the program ignores SIGXFSZ) ends the run on two ranks as on one: one
+// line naming the file, exit status 3, no temporary file left, and no rank left waiting.
+TEST_F(MpiDecomposition, ASnapshotPastAFullDiskEndsTheRunInOneLineOnEveryRankCount) {
+  const std::string snapshot_zero = "slabs.output00000.bin";
+  for (int ranks : {1, 2}) {
+    const std::string d = out("full" + std::to_string(ranks));
+    fs::create_directories(d);
+    // 16 KiB: the lock, status and log files fit, the snapshot of 128 grains (about 40 KiB) does
+    // not. The ranks only have the limit (the launcher's shared memory would not fit it), and talk
+    // over TCP (so would theirs).
+    const Ran r =
+        run_with(ranks, in() + " --neighbour-list verlet --output-dir " + d, "--mca btl self,tcp", "ulimit -f 32; ");
+    EXPECT_EQ(r.code, 3) << r.output;
+    const std::vector<std::string> lines = tillsim_lines(r.output);
+    ASSERT_EQ(lines.size(), 1u) << r.output;
+    EXPECT_NE(lines[0].find(snapshot_zero + ": cannot write"), std::string::npos) << lines[0];
+    EXPECT_FALSE(fs::exists(fs::path(d) / (snapshot_zero + ".tmp"))) << ranks << " ranks";
+    EXPECT_FALSE(fs::exists(fs::path(d) / snapshot_zero)) << ranks << " ranks";
+    EXPECT_NE(bytes_of(fs::path(d) / "slabs.status").find("failed: "), std::string::npos) << ranks << " ranks";
+  }
 }
 
 }  // namespace
