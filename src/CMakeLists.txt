@@ -37,7 +37,7 @@ add_library(tillsim_cpu STATIC
   cpu_backend.cpp
   cpu_stages.cpp
   watchdog.cpp
-  backend_snapshot.cpp
+  backend_files.cpp
 )
 target_link_libraries(tillsim_cpu PUBLIC tillsim_model OpenMP::OpenMP_CXX)
 

@@ -33,13 +33,13 @@ GrainView GrainStorage::view() {
   return v;
 }
 
-void GrainStorage::load(const State& s) {
+void GrainStorage::load(const State& s, uint32_t first_id) {
   const GrainArrays& g = s.grains;
   resize(uint32_t(g.size()), s.params.max_contacts);
 #define TILLSIM_GRAIN_LOAD(m, v, ...) c_.v = g.m;
   TILLSIM_GRAIN_STATE_FIELDS(TILLSIM_GRAIN_LOAD)
 #undef TILLSIM_GRAIN_LOAD
-  for (uint32_t i = 0; i < n_; ++i) c_.id[i] = i;  // (and h_col[i] = i from resize)
+  for (uint32_t i = 0; i < n_; ++i) c_.id[i] = first_id + i;  // (and h_col[i] = i from resize)
   const ContactHistory& h = s.history;
   for (uint32_t i = 0; i < n_; ++i) {
     const uint64_t b = h.offset[i], e = h.offset[i + 1];

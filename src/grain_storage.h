@@ -15,8 +15,9 @@ class GrainStorage {
 
   GrainView view();
 
-  // Fill from a state (id order, slot == id) and write back into a state in id order.
-  void load(const State& s);
+  // Fill from a state (id order, slot == id; the grain of row i has id first_id + i) and write
+  // back into a state in id order.
+  void load(const State& s, uint32_t first_id = 0);
   void store(State& s) const;
   // The grains of slots[0..] into s.grains and s.history, row i from slot slots[i] (partners stay
   // global ids): store() is this over every slot in id order.

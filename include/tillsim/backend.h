@@ -39,6 +39,12 @@ class Backend {
   virtual void upload(const State& s) = 0;
   virtual void download(State& s) = 0;
 
+  // upload(s) of a state read from the file `path` (load_run_input): its grains and history are
+  // the file's, its other parts may carry the run's options (the time step, the end time). The
+  // default uploads `s`; a backend whose grains are spread over processes has each of them read
+  // its own grains from the file.
+  virtual void upload_from_file(const State& s, const std::string& path);
+
   // The backend's state as the snapshot file `path`, written atomically: the bytes write_state
   // writes for the state download() gives. The grains and their history come from the backend,
   // everything else from `s`, whose top wall and clock are first set as download() sets them (its

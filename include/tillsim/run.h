@@ -45,7 +45,8 @@ class Run {
   // nothing but the lock and removes nothing but the partial (.tmp) files of a killed run of the
   // name: the outputs are touched first by start().
   explicit Run(const RunOptions& opt);
-  // The same with the input already read and checked (load_run_input(opt)).
+  // The same with the input already read and checked: load_run_input(opt), whose grains the
+  // backend may read again from opt.input (Backend::upload_from_file).
   Run(const RunOptions& opt, State input);
   ~Run();
   Run(const Run&) = delete;

@@ -34,9 +34,14 @@ class MpiSession {
 // slab). Throws RunError in a build without MPI.
 std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o);
 
-// The whole states rank 0's decomposed backend `b` has gathered to rank 0 (its downloads) since
-// its last upload; -1 when `b` is not a decomposed backend. For tests.
-int64_t decomposed_gathers(const Backend& b);
+// Whole states that rank 0's decomposed backend `b` has moved through rank 0 since its last
+// upload (for tests): gathered to it (its downloads), and spread from it (1 when the upload sent
+// every grain from rank 0, 0 when each rank read its own from the file); -1 and -1 when `b` is not
+// a decomposed backend.
+struct DecomposedTraffic {
+  int64_t gathers = -1, spreads = -1;
+};
+DecomposedTraffic decomposed_traffic(const Backend& b);
 
 // The ranks above 0 of `tillsim run`: run rank 0's backend calls on this rank's slab until rank 0
 // releases them; the exit status (0; errors are reported by rank 0, which meets the same ones).

@@ -22,7 +22,7 @@ namespace tillsim {
 
 namespace {
 
-enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release, WriteSnapshot };
+enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release, WriteSnapshot, UploadFile };
 
 struct Command {
   int32_t op = 0;
@@ -54,10 +54,14 @@ class DecomposedBackend final : public Backend {
   }
   void upload(const State& s) override {
     send(Op::Upload);
-    BackendOptions o = options_;
-    mpi::broadcast(MPI_COMM_WORLD, o);
-    engine_ = std::make_unique<SlabEngine>(MPI_COMM_WORLD, options_);
+    new_engine();
     engine_->upload(&s);
+  }
+  // Every rank reads its own block of the file; rank 0 sends no grains.
+  void upload_from_file(const State& s, const std::string& path) override {
+    send(Op::UploadFile);
+    new_engine();
+    engine_->upload_from_file(&s, path);
   }
   void download(State& s) override {
     send(Op::Download);
@@ -77,13 +81,22 @@ class DecomposedBackend final : public Backend {
     engine_->advance(steps);
   }
   BackendStatus status() override { return engine_ ? engine_->status() : BackendStatus{}; }
-  int64_t gathers() const { return engine_ ? engine_->gathers() : 0; }
+  DecomposedTraffic traffic() const {
+    return engine_ ? DecomposedTraffic{engine_->gathers(), engine_->spreads()} : DecomposedTraffic{0, 0};
+  }
   void set_params(const SimParams& p) override {
     send(Op::SetParams);
     engine_->set_params(p);
   }
 
  private:
+  // The options to every rank, and an engine on each for the upload that follows.
+  void new_engine() {
+    BackendOptions o = options_;
+    mpi::broadcast(MPI_COMM_WORLD, o);
+    engine_ = std::make_unique<SlabEngine>(MPI_COMM_WORLD, options_);
+  }
+
   BackendOptions options_;
   std::unique_ptr<SlabEngine> engine_;
 };
@@ -123,9 +136,9 @@ std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o) {
   return std::make_unique<DecomposedBackend>(o);
 }
 
-int64_t decomposed_gathers(const Backend& b) {
+DecomposedTraffic decomposed_traffic(const Backend& b) {
   const auto* d = dynamic_cast<const DecomposedBackend*>(&b);
-  return d ? d->gathers() : -1;
+  return d ? d->traffic() : DecomposedTraffic{};
 }
 
 int serve_decomposed_backend() {
@@ -137,11 +150,15 @@ int serve_decomposed_backend() {
       switch (Op(c.op)) {
         case Op::Quit:
           return 0;
-        case Op::Upload: {
+        case Op::Upload:
+        case Op::UploadFile: {
           BackendOptions o;
           mpi::broadcast(MPI_COMM_WORLD, o);
           engine = std::make_unique<SlabEngine>(MPI_COMM_WORLD, o);
-          engine->upload(nullptr);
+          if (Op(c.op) == Op::Upload)
+            engine->upload(nullptr);
+          else
+            engine->upload_from_file(nullptr, std::string());
           break;
         }
         case Op::Download:

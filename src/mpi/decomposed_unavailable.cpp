@@ -12,7 +12,7 @@ std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions&) {
   throw RunError("this tillsim was built without MPI: install libopenmpi-dev and rebuild with -DTILLSIM_MPI=ON");
 }
 
-int64_t decomposed_gathers(const Backend&) { return -1; }
+DecomposedTraffic decomposed_traffic(const Backend&) { return {}; }
 
 int serve_decomposed_backend() { return 0; }
 

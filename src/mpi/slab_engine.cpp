@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cstring>
+#include <sstream>
+#include <stdexcept>
+#include <string>
 #include <type_traits>
 #include <utility>
 
@@ -48,8 +51,38 @@ SlabEngine::SlabEngine(MPI_Comm comm, const BackendOptions& o)
     : comm_(comm), rank_(mpi::rank_of(comm)), ranks_(mpi::size_of(comm)), options_(o) {}
 
 void SlabEngine::upload(const State* s) {
-  UploadHeader h;
+  begin_upload(s);
   std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
+  mpi::collectively(comm_, [&] {
+    if (rank_ != 0) return;
+    GrainStorage all;
+    all.load(*s);
+    to_owners(all, out);
+  });
+  ++spreads_;
+  end_upload(out);
+}
+
+void SlabEngine::upload_from_file(const State* s, std::string path) {
+  begin_upload(s);
+  mpi::broadcast_elements(comm_, path);
+  std::ostringstream warned;  // (rank 0 printed the file's warnings when it read the file)
+  const mpi::SnapshotBlock b = mpi::read_snapshot_block(comm_, path, warned);
+  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
+  mpi::collectively(comm_, [&] {
+    if (b.n_total != n_total_ || b.state.time.step != step_ || b.state.params.max_contacts != params_.max_contacts)
+      throw std::logic_error(path + ": not the file of the uploaded state (" + std::to_string(b.n_total) +
+                             " grains at step " + std::to_string(b.state.time.step) + ", the state " +
+                             std::to_string(n_total_) + " at step " + std::to_string(step_) + ")");
+    GrainStorage mine;
+    mine.load(b.state, uint32_t(b.first));
+    to_owners(mine, out);
+  });
+  end_upload(out);
+}
+
+void SlabEngine::begin_upload(const State* s) {
+  UploadHeader h;
   if (rank_ == 0) {
     params_ = s->params;
     h.t = s->time.t;
@@ -65,15 +98,16 @@ void SlabEngine::upload(const State* s) {
   half_skin_ = Real(options_.skin) * h.r_max;
   range_ = Real(2) * (h.r_max + half_skin_);
   layout_ = SlabLayout(params_.domain, ranks_);
+  mpi::collectively(comm_, [&] { grid_ = make_contact_grid(params_, h.r_max, true, options_.skin); });
+}
+
+void SlabEngine::to_owners(GrainStorage& from, std::vector<std::vector<unsigned char>>& out) const {
+  const GrainView v = from.view();
+  for (uint32_t k = 0; k < v.n; ++k) from.append_record(k, out[size_t(layout_.owner(v.x[k]))]);
+}
+
+void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out) {
   const size_t rb = GrainStorage::record_bytes(params_.max_contacts);
-  mpi::collectively(comm_, [&] {
-    grid_ = make_contact_grid(params_, h.r_max, true, options_.skin);
-    if (rank_ != 0) return;
-    GrainStorage all;
-    all.load(*s);
-    const GrainView v = all.view();
-    for (uint32_t k = 0; k < v.n; ++k) all.append_record(k, out[size_t(layout_.owner(v.x[k]))]);
-  });
   const std::vector<unsigned char> mine = mpi::exchange(comm_, out, rb);
   n_own_ = uint32_t(mine.size() / rb);
   g_.load_records(mine.data(), n_own_, params_.max_contacts);

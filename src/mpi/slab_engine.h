@@ -23,6 +23,10 @@ class SlabEngine {
   // The state of rank 0's `s` (read there only; the others pass nullptr) spread over the ranks:
   // parameters and clock to all, each grain to the rank of its slab.
   void upload(const State* s);
+  // The same for rank 0's `s` read from the file `path` (the others pass nullptr and any path): the
+  // parameters and clock from `s`, the grains read by every rank, its id block of the file
+  // (read_snapshot_block), and sent on to the ranks of their slabs.
+  void upload_from_file(const State* s, std::string path);
   // Rank 0's `s` gets every grain and its history in id order, the top wall and the clock
   // (the other ranks pass nullptr).
   void gather(State* s);
@@ -39,13 +43,21 @@ class SlabEngine {
 
   // Verlet list builds since upload (all ranks build together).
   int64_t list_builds() const { return list_builds_; }
-  // Whole states gathered to rank 0 (gather) since this engine was made.
+  // Whole states gathered to rank 0 (gather) / spread from rank 0 (upload) since this engine was
+  // made.
   int64_t gathers() const { return gathers_; }
+  int64_t spreads() const { return spreads_; }
   // Grains this rank owns / holds as ghosts now.
   uint32_t owned() const { return n_own_; }
   uint32_t ghosts() const { return g_.size() - n_own_; }
 
  private:
+  // The parameters, clock and sizes of rank 0's `s` on every rank; the slabs and the grid.
+  void begin_upload(const State* s);
+  // Each grain of `from` as a record for the rank of its slab (out[rank]).
+  void to_owners(GrainStorage& from, std::vector<std::vector<unsigned char>>& out) const;
+  // The records of out sent to their ranks; the received ones are this rank's grains.
+  void end_upload(const std::vector<std::vector<unsigned char>>& out);
   void step();
   // Migration, ghost selection, sort and bin, list build: after it each rank owns the grains in
   // its slab and holds every grain of the others within the range as a ghost.
@@ -74,7 +86,7 @@ class SlabEngine {
   VerletList list_;
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
-  int64_t gathers_ = 0;
+  int64_t gathers_ = 0, spreads_ = 0;
   // Between builds: the slots whose x, v, w each rank q gets from this one (send_[q]), and the
   // ghost slots filled from what arrives, in arrival order (source rank, then its send order).
   std::vector<std::vector<uint32_t>> send_;

@@ -32,9 +32,9 @@ std::string hex32(uint32_t v) {
 }
 
 // The whole file read and validated as read_state does; its section table.
-std::vector<SectionHeader> validated_table(const std::string& path) {
+std::vector<SectionHeader> validated_table(const std::string& path, std::ostream& warnings) {
   const std::vector<Section> secs = read_sections(path);
-  warn_near_miss_sections(path, secs, std::cerr);
+  warn_near_miss_sections(path, secs, warnings);
   validate_state(decode_sections(path, secs), path);
   std::vector<SectionHeader> table;
   for (const Section& s : secs) table.push_back(header_of(s));
@@ -141,12 +141,16 @@ const SectionExtent* find(const std::vector<SectionExtent>& ext, const char* nam
 }  // namespace
 
 SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path) {
+  return read_snapshot_block(comm, path, std::cerr);
+}
+
+SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path, std::ostream& warnings) {
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
   std::vector<SectionHeader> table;
   on_every_rank(comm, [&] {
-    if (rank == 0) table = validated_table(path);
+    if (rank == 0) table = validated_table(path, warnings);
   });
   const std::vector<SectionExtent> ext = lay_out_sections(broadcast_table(comm, table));
   const SectionExtent* gx = find(ext, "grains/x");  // present: rank 0 validated the file

@@ -2,7 +2,8 @@
 // runs the run's SnapshotWriter over its DecomposedBackend, the other ranks serve the backend.
 // Every rank writes its own grains into the one file (MPI-IO): rank 0 gathers no grains for a
 // snapshot, the file is write_state's of the downloaded state byte for byte, and a failed write is
-// one line, after which every rank still serves the run.
+// one line, after which every rank still serves the run. A run of a file has every rank read its
+// own grains from it.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -26,14 +27,13 @@ std::string bytes_of(const fs::path& p) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-// 8 x 4 x 4 grains in a periodic x of 0.168 m (slabs of 0.084 m on 2 ranks, 0.056 m on 3), the
-// top layer DRIVEN, so that contacts and their histories span the slab faces.
+// 8 x 4 x 4 grains pressed slightly together in a periodic x of 0.16 m (slabs of 0.08 m on 2
+// ranks, 0.053 m on 3), the top layer DRIVEN, so that contacts and their histories span the slab
+// faces.
 State packing() {
   test::LatticePacking o;
   o.nx = 8, o.ny = 4, o.nz = 4;
   o.periodic_y = false;
-  o.layer_step = 0.98;
-  o.spacing = 2.1;
   State s = test::lattice_packing(23, o);
   s.params.profile.vx[1] = Real(1.5);
   s.name = "written";
@@ -45,13 +45,16 @@ class DecomposedSnapshot : public ::testing::Test {
   void SetUp() override {
     dir_ = test::fresh_dir("decomposed_snapshot");
     s_ = packing();
+    backend_ = make_decomposed_backend(options());
+    backend_->upload(s_);
+    backend_->advance(40);
+  }
+  static BackendOptions options() {
     BackendOptions o;
     o.mpi_ranks = mpi_ranks;
     o.threads = 1;
     o.neighbour_list = BackendOptions::NeighbourList::Verlet;
-    backend_ = make_decomposed_backend(o);
-    backend_->upload(s_);
-    backend_->advance(40);
+    return o;
   }
   void TearDown() override { fs::remove_all(dir_); }
 
@@ -72,7 +75,7 @@ TEST_F(DecomposedSnapshot, EveryRankWritesItsGrainsAndRankZeroGathersNone) {
   State run_state = s_;
   run_state.time.file_index = 3;
   writer.write(run_state);
-  EXPECT_EQ(decomposed_gathers(*backend_), 0);
+  EXPECT_EQ(decomposed_traffic(*backend_).gathers, 0);
   EXPECT_EQ(writer.last_file(), snapshot_path(opt.output_dir, s_.name, 3));
   EXPECT_EQ(run_state.time.file_index, 4);
   EXPECT_EQ(run_state.time.step, 40);  // the clock of the backend, as a download gives it
@@ -105,6 +108,47 @@ TEST_F(DecomposedSnapshot, AFailedWriteIsOneLineAndEveryRankServesOn) {
   EXPECT_TRUE(writer.last_file().empty());
   backend_->advance(5);  // every rank left the failed write together
   EXPECT_EQ(backend_->status().step, 45);
+}
+
+// A run of a file (here a snapshot taken after 40 steps, so that contacts carry history) has
+// every rank read its own grains: rank 0 spreads none, and the run's snapshots are the bytes of
+// the upload from rank 0's state.
+TEST_F(DecomposedSnapshot, ARunFromAFileHasEveryRankReadItsOwnGrains) {
+  State mid = s_;
+  backend_->download(mid);
+  backend_.reset();
+  mid.time.t_end = mid.time.t + 30 * mid.params.dt;
+  mid.time.file_dt = 10 * mid.params.dt;
+  mid.time.file_index = 1;
+  const fs::path input = dir_ / "mid.bin";
+  write_state(mid, input.string());
+  ASSERT_GT(mid.history.partner.size(), mid.grains.size());
+
+  RunOptions opt;
+  opt.input = input.string();
+  opt.output_dir = (dir_ / "from_file").string();
+  opt.backend = "cpu";
+  opt.backend_options = options();
+  opt.quiet = true;
+  std::string last;
+  {
+    tillsim::Run run(opt);
+    const RunSummary sum = run.execute();
+    EXPECT_EQ(decomposed_traffic(run.backend()).spreads, 0);
+    last = sum.last_file;
+  }
+  // The same steps from rank 0's state.
+  const std::unique_ptr<Backend> spread = make_decomposed_backend(options());
+  State uploaded = read_state(input.string());
+  spread->upload(uploaded);
+  EXPECT_EQ(decomposed_traffic(*spread).spreads, 1);
+  spread->advance(read_state(last).time.step - mid.time.step);
+  State end = uploaded;
+  spread->download(end);
+  end.time.file_index = read_state(last).time.file_index;
+  const fs::path reference = dir_ / "reference.bin";
+  write_state(end, reference.string());
+  EXPECT_TRUE(bytes_of(last) == bytes_of(reference)) << last << " differs from the run uploaded from rank 0";
 }
 
 }  // namespace

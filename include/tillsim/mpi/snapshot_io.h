@@ -11,6 +11,7 @@
 #include <mpi.h>
 
 #include <cstdint>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -61,5 +62,8 @@ struct SnapshotBlock {
 // all ranks together cover each grain and history section). Throws InputError (exit code 2) with
 // read_state's one-line message, the same on every rank.
 SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path);
+// The same with rank 0's one-line warnings of unknown sections one character from a known name on
+// `warnings` (the first form: on stderr), as read_state's.
+SnapshotBlock read_snapshot_block(MPI_Comm comm, const std::string& path, std::ostream& warnings);
 
 }  // namespace tillsim::mpi
