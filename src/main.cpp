@@ -375,6 +375,10 @@ int main(int argc, char** argv) {
   // Under mpirun or srun every rank parses the same command line; rank 0 runs the command, the
   // others serve the backend of a `tillsim run` (docs/parallel.md) and print nothing.
   MpiSession mpi(&argc, &argv);
+  if (!mpi.refusal().empty()) {  // every process refuses; rank 0 says why
+    if (mpi.rank() == 0) std::cerr << "tillsim: error: " << mpi.refusal() << "\n";
+    return kExitBadInput;
+  }
   CLI::App app{"tillsim: DEM of water-saturated glacial till with a Darcy pore-pressure solver"};
   app.require_subcommand(1);
   app.option_defaults()->always_capture_default();  // --help shows every option's default

@@ -135,6 +135,9 @@ tillsim_add_test(test_fuzz_regressions)
 # --allow-run-as-root for CI, and ranks that yield the core while they wait, as on a shared
 # machine they must: a busy-waiting rank there slows the run several times).
 tillsim_add_test(test_slab_layout)
+tillsim_add_test(test_mpi_launch)
+target_compile_definitions(test_mpi_launch PRIVATE TILLSIM_BIN="$<TARGET_FILE:tillsim>")
+add_dependencies(test_mpi_launch tillsim)
 if(TILLSIM_HAVE_MPI)
   tillsim_add_test(test_mpi_decomposition LABEL mpi)
   string(JOIN " " _tillsim_mpi_pre ${MPIEXEC_PREFLAGS} --oversubscribe --allow-run-as-root --mca mpi_yield_when_idle 1)

@@ -1,7 +1,8 @@
-# tillsim_mpi: one run over several MPI ranks (docs/parallel.md). The slab geometry always; with
+# tillsim_mpi: one run over several MPI ranks (docs/parallel.md). The slab geometry and the
+# launcher's variables always; with
 # MPI the decomposed backend and the collective snapshot I/O (include/tillsim/mpi/snapshot_io.h),
 # the only files that include <mpi.h>.
-add_library(tillsim_mpi STATIC slab_layout.cpp)
+add_library(tillsim_mpi STATIC slab_layout.cpp launch.cpp)
 target_include_directories(tillsim_mpi PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_mpi PUBLIC tillsim_cpu)
 if(TILLSIM_HAVE_MPI)

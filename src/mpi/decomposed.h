@@ -5,6 +5,7 @@
 #pragma once
 #include <cstdint>
 #include <memory>
+#include <string>
 
 #include "tillsim/backend.h"
 
@@ -20,6 +21,9 @@ class MpiSession {
   MpiSession& operator=(const MpiSession&) = delete;
   int rank() const { return rank_; }
   int size() const { return size_; }
+  // Why this process must not run at all (one line; empty: it may): a build without MPI started
+  // by an MPI launcher as several processes. rank() is then the launcher's rank.
+  const std::string& refusal() const { return refusal_; }
   // Rank 0, once its `tillsim run` has ended (whatever the end): the other ranks, which serve its
   // backend (serve_decomposed_backend), stop. Only then: for any other command they do nothing.
   void release_workers();
@@ -28,6 +32,7 @@ class MpiSession {
   int rank_ = 0, size_ = 1;
   bool active_ = false;  // MPI initialised
   bool released_ = false;
+  std::string refusal_;
 };
 
 // Rank 0's backend of a run over o.mpi_ranks ranks (the CPU step with the Verlet list on each

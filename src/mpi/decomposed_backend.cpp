@@ -11,6 +11,7 @@
 #include "cpu_backend.h"
 #include "mpi/comm.h"
 #include "mpi/decomposed.h"
+#include "mpi/launch.h"
 #include "mpi/slab_engine.h"
 #include "tillsim/driver.h"
 
@@ -103,17 +104,10 @@ class DecomposedBackend final : public Backend {
 
 }  // namespace
 
-// Whether an MPI launcher started this process: mpirun/mpiexec (Open MPI, or PMI/PMIx as srun and
-// MPICH's hydra give). A process started alone stays out of MPI: initialising a singleton costs
-// most of a second, and it is one rank anyway.
-bool launched_by_mpi() {
-  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
-    if (std::getenv(v) != nullptr) return true;
-  return false;
-}
-
 MpiSession::MpiSession(int* argc, char*** argv) {
-  if (!launched_by_mpi()) return;
+  // A process started alone stays out of MPI: initialising a singleton costs most of a second,
+  // and it is one rank anyway.
+  if (!launch_from_environment().by_launcher) return;
   active_ = true;
   int provided = 0;
   // OpenMP threads run the loops; only the main thread calls MPI.

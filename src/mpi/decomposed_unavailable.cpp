@@ -1,10 +1,16 @@
 // A build without MPI: one rank, and no decomposed backend.
 #include "mpi/decomposed.h"
+#include "mpi/launch.h"
 #include "tillsim/error.h"
 
 namespace tillsim {
 
-MpiSession::MpiSession(int*, char***) {}
+// No MPI: a start as several processes is refused (main reports refusal()); rank 0 of them says so.
+MpiSession::MpiSession(int*, char***) {
+  const Launch l = launch_from_environment();
+  refusal_ = refusal_without_mpi(l);
+  if (!refusal_.empty()) rank_ = l.rank;
+}
 MpiSession::~MpiSession() = default;
 void MpiSession::release_workers() { released_ = active_; }  // (one rank: nobody to release)
 
