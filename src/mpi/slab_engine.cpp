@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cstring>
 #include <sstream>
-#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -11,6 +10,7 @@
 #include "cpu_backend.h"
 #include "mpi/comm.h"
 #include "mpi/shared_state.h"
+#include "tillsim/error.h"
 #include "tillsim/mpi/snapshot_io.h"
 #include "tillsim/physics/walls.h"
 
@@ -71,9 +71,9 @@ void SlabEngine::upload_from_file(const State* s, std::string path) {
   std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
   mpi::collectively(comm_, [&] {
     if (b.n_total != n_total_ || b.state.time.step != step_ || b.state.params.max_contacts != params_.max_contacts)
-      throw std::logic_error(path + ": not the file of the uploaded state (" + std::to_string(b.n_total) +
-                             " grains at step " + std::to_string(b.state.time.step) + ", the state " +
-                             std::to_string(n_total_) + " at step " + std::to_string(step_) + ")");
+      throw InputError(path + ": the file changed while the run read it (" + std::to_string(n_total_) +
+                       " grains at step " + std::to_string(step_) + " first, " + std::to_string(b.n_total) +
+                       " at step " + std::to_string(b.state.time.step) + " then); leave it alone while a run starts");
     GrainStorage mine;
     mine.load(b.state, uint32_t(b.first));
     to_owners(mine, out);
