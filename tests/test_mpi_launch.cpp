@@ -75,9 +75,8 @@ TEST(MpiLaunch, ABuildWithoutMpiStartedAsTwoProcessesRefusesToRun) {
   write_state(s, in);
   for (int rank : {0, 1}) {
     const fs::path log = dir / ("rank" + std::to_string(rank) + ".txt");
-    const std::string cmd = "OMPI_COMM_WORLD_SIZE=2 OMPI_COMM_WORLD_RANK=" + std::to_string(rank) + " " +
-                            TILLSIM_BIN + " run " + in + " --output-dir " + (dir / "out").string() + " > " +
-                            log.string() + " 2>&1";
+    const std::string cmd = "OMPI_COMM_WORLD_SIZE=2 OMPI_COMM_WORLD_RANK=" + std::to_string(rank) + " " + TILLSIM_BIN +
+                            " run " + in + " --output-dir " + (dir / "out").string() + " > " + log.string() + " 2>&1";
     const int st = std::system(cmd.c_str());
     ASSERT_TRUE(WIFEXITED(st)) << cmd;
     EXPECT_EQ(WEXITSTATUS(st), 2) << cmd;

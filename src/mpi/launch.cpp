@@ -11,8 +11,8 @@ namespace tillsim {
 namespace {
 
 // The value of the first of `names` that is set and a whole number >= `least`; `fallback` if none.
-int number_of(const std::function<const char*(const char*)>& get, std::initializer_list<const char*> names,
-              int least, int fallback) {
+int number_of(const std::function<const char*(const char*)>& get, std::initializer_list<const char*> names, int least,
+              int fallback) {
   for (const char* name : names) {
     const char* v = get(name);
     if (v == nullptr || *v == '\0') continue;
