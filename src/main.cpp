@@ -85,6 +85,7 @@ void release_stop_signals() {
 // one Commands lives in main for the whole parse and run.
 struct Commands {
   CLI::App* run = nullptr;
+  BackendFlags run_flags;
   RunOptions run_options;  // of every input (each one's own input file)
   std::vector<std::string> run_files;
   std::string run_list;  // --inputs: a file naming more inputs
@@ -103,6 +104,7 @@ struct Commands {
 
 #if defined(TILLSIM_HAVE_BENCH)
   CLI::App* bench = nullptr;
+  BackendFlags bench_flags;
   BenchOptions bench_options;
 #endif
 };
@@ -123,10 +125,11 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->callback([&c] {
     if (c.run_files.empty() && c.run_list.empty())
       throw CLI::RequiredError("an input file (input/NAME.bin, several, or --inputs LIST)");
+    check_backend_flags(c.run_flags, c.run_options.backend, c.run_options.backend_options);
   });
   cmd->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  add_backend_flags(*cmd, run.backend_options);
+  c.run_flags = add_backend_flags(*cmd, run.backend_options);
   cmd->add_option("--output-dir", run.output_dir, "where the snapshots, status file, run log and lock go");
   c.t_end_option = cmd->add_option("--t-end", c.t_end, "new end time in s (continue a run beyond its old end)")
                        ->check(finite_number(0, false, "s"))
@@ -201,13 +204,21 @@ void add_bench_command(CLI::App& app, Commands& c) {
   cmd->add_option("--steps", bench.steps, "timed steps")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd->add_option("--warmup", bench.warmup, "untimed steps first")->check(CLI::Range(int64_t(0), int64_t(1) << 40));
   cmd->add_option("--backend", bench.backend, "cpu, cuda or auto")->check(CLI::IsMember({"cpu", "cuda", "auto"}));
-  add_backend_flags(*cmd, bench.backend_options);
+  c.bench_flags = add_backend_flags(*cmd, bench.backend_options);
   cmd->add_flag("--fluid", bench.fluid, "add the pore-pressure grid (the seed's scaled fluid)");
-  cmd->add_option("--fluid-cell", bench.fluid_cell, "fluid cell edge in grain diameters")
-      ->check(finite_number(0, true, "grain diameters"));
-  cmd->add_option("--fluid-every", bench.fluid_every, "fluid step every N grain steps")->check(CLI::Range(1, 1 << 20));
-  cmd->add_option("--fluid-solver", bench.fluid_solver, "chebyshev or jacobi")
-      ->check(CLI::IsMember({"chebyshev", "jacobi"}));
+  CLI::Option* fluid_settings[] = {
+      cmd->add_option("--fluid-cell", bench.fluid_cell, "with --fluid: fluid cell edge in grain diameters")
+          ->check(finite_number(0, true, "grain diameters")),
+      cmd->add_option("--fluid-every", bench.fluid_every, "with --fluid: fluid step every N grain steps")
+          ->check(CLI::Range(1, 1 << 20)),
+      cmd->add_option("--fluid-solver", bench.fluid_solver, "with --fluid: chebyshev or jacobi")
+          ->check(CLI::IsMember({"chebyshev", "jacobi"}))};
+  cmd->callback([&c, fluid_settings] {
+    check_backend_flags(c.bench_flags, c.bench_options.backend, c.bench_options.backend_options);
+    for (const CLI::Option* f : fluid_settings)
+      if (f->count() > 0 && !c.bench_options.fluid)
+        throw CLI::ValidationError(orphan_flag_message(*f, "--fluid", "a setting of the bench's pore-pressure grid"));
+  });
   cmd->add_option("--copies", bench.copies,
                   "also time this many copies of the packing as an ensemble (one process, advanced in turn)")
       ->check(CLI::Range(1, 4096));

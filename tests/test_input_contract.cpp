@@ -210,6 +210,49 @@ TEST(InputContract, BadNeighbourListFlagsAreRefused) {
   EXPECT_EQ(run_program(run_args(narrow_in, "nl_ok2", "--neighbour-list verlet --skin 0.1"), "nl_ok2").code, 0);
 }
 
+// An option that means something only beside another (the skin with the Verlet list, the CUDA
+// backend's choices, the CPU backend's threads, the bench's fluid settings with --fluid) is refused
+// when given without it, in one line naming both options and the fix, exit 2: never silently
+// ignored. With --backend auto the backend is not known yet, so both backends' flags are accepted.
+TEST(InputContract, OptionsWithoutTheOptionTheyBelongToAreRefused) {
+  const std::string in = write_input(small_state(), "orphan");
+  struct Case {
+    std::string args;
+    std::vector<std::string> pieces;
+  };
+  const std::string bench = "bench --grains 64 --steps 1 --warmup 0 ";
+  const Case cases[] = {
+      {run_args(in, "or1", "--skin 0.2"), {"--skin", "--neighbour-list verlet"}},
+      {run_args(in, "or2", "--neighbour-list cells --skin 0.1"), {"--skin", "--neighbour-list verlet"}},
+      {bench + "--backend cpu --skin 0.2", {"--skin", "--neighbour-list verlet"}},
+      {run_args(in, "or3", "--gather warp"), {"--gather", "--backend cpu", "--backend cuda"}},
+      {run_args(in, "or4", "--fluid-solve block"), {"--fluid-solve", "--backend cpu", "--backend cuda"}},
+      {run_args(in, "or5", "--no-graphs"), {"--no-graphs", "--backend cpu", "--backend cuda"}},
+      {run_args(in, "or6", "--watchdog-scan host"), {"--watchdog-scan", "--backend cpu", "--backend cuda"}},
+      {run_args(in, "or7", "--device 1"), {"--device", "--backend cpu", "--backend cuda"}},
+      {bench + "--backend cpu --gather lanes8", {"--gather", "--backend cpu", "--backend cuda"}},
+      {"run " + q(in) + " --backend cuda --threads 2 --quiet", {"--threads", "--backend cuda", "--backend cpu"}},
+      {bench + "--backend cpu --fluid-cell 3", {"--fluid-cell", "--fluid"}},
+      {bench + "--backend cpu --fluid-every 2", {"--fluid-every", "--fluid"}},
+      {bench + "--backend cpu --fluid-solver jacobi", {"--fluid-solver", "--fluid"}},
+  };
+  int k = 0;
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.args);
+    const Outcome o = run_program(c.args, "orphan" + std::to_string(k++));
+    EXPECT_EQ(o.code, 2) << o.err;
+    expect_one_line(o, {});
+    for (const std::string& p : c.pieces)
+      EXPECT_NE(o.err.find(p), std::string::npos) << "'" << p << "' missing in: " << o.err;
+  }
+  // Beside the option they belong to (or under --backend auto) they run.
+  EXPECT_EQ(run_program(run_args(in, "or_ok1", "--neighbour-list verlet --skin 0.2"), "orphan_ok1").code, 0);
+  const std::string auto_run = "run " + q(in) + " --backend auto --quiet --threads 1 --gather warp --output-dir " +
+                               q((work_dir() / "out_or_ok2").string());
+  EXPECT_EQ(run_program(auto_run, "orphan_ok2").code, 0);
+  EXPECT_EQ(run_program(bench + "--backend cpu --fluid --fluid-cell 3 --fluid-solver jacobi", "orphan_ok3").code, 0);
+}
+
 // A snapshot a rounding error past the new end time: nothing to do, not "0.100000 is before 0.100000".
 TEST(InputContract, TEndWithinAStepOfTheSnapshotIsAccepted) {
   State s = small_state();

@@ -304,8 +304,9 @@ INSTANTIATE_TEST_SUITE_P(Rules, ValidationTable, ::testing::ValuesIn(rules()),
                          [](const ::testing::TestParamInfo<Rule>& i) { return std::string(i.param.name); });
 
 // The backend flags of `tillsim run`: a bad name is a usage error naming the flag and the accepted
-// values; --memory-limit reaches the CPU backend's memory check; the CPU backend accepts (and
-// ignores) the CUDA backend's choices.
+// values; --memory-limit reaches the CPU backend's memory check; --backend auto accepts the CUDA
+// backend's choices (the CPU backend it falls back to ignores them; --backend cpu refuses them:
+// InputContract.OptionsWithoutTheOptionTheyBelongToAreRefused).
 TEST(ValidationTableBase, BackendFlags) {
   const auto file = work_dir() / "flags.bin";
   write_state(valid_state(), file.string());
@@ -322,7 +323,9 @@ TEST(ValidationTableBase, BackendFlags) {
   const Outcome tight = run_program(run + "--memory-limit 4096", "flags_memory");
   EXPECT_EQ(tight.code, 3) << tight.err;
   EXPECT_NE(tight.err.find("not enough memory"), std::string::npos) << tight.err;
-  const Outcome all = run_program(run +
+  const std::string run_auto = "run '" + file.string() + "' --backend auto --quiet --output-dir '" +
+                               (work_dir() / "out_flags_auto").string() + "' ";
+  const Outcome all = run_program(run_auto +
                                       "--gather warp --fluid-solve sweeps --no-graphs --watchdog-scan host "
                                       "--memory-limit 1000000000 --device 0",
                                   "flags_all");

@@ -129,3 +129,14 @@ def test_run_and_run_ensemble_take_the_neighbour_list(tmp_path, capfd):
     np.testing.assert_allclose(x_verlet, x_cells, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="^skin"):
         run_ensemble([a], backend="cpu", tillsim=exe, skin=0.2)
+
+
+def test_threads_with_the_cuda_backend_are_refused(tmp_path):
+    """threads= sets the CPU backend's OpenMP threads: with backend='cuda' (which the program refuses
+    in one line) it is refused before the program is looked for; 'auto' may run the CPU backend."""
+    from tillsim.run import run_ensemble
+    os.chdir(tmp_path)
+    a = _sim("tc").write()
+    for call in (run, lambda *p, **k: run_ensemble([p[0]], **k)):
+        with pytest.raises(ValueError, match="^threads: the CPU backend's OpenMP threads; backend='cuda'"):
+            call(a, backend="cuda", tillsim="/nonexistent/tillsim", threads=2)

@@ -209,6 +209,9 @@ def _run_program(inputs, backend, tillsim, output_dir, t_end, quiet, vtk, thread
     if backend not in ("auto", "cpu", "cuda"):
         raise ValueError(f"backend must be 'auto', 'cpu' or 'cuda', not {backend!r}")
     neighbour_list_args(**search)  # (bad values before the program is looked for)
+    if threads is not None and backend == "cuda":
+        raise ValueError("threads: the CPU backend's OpenMP threads; backend='cuda' does not run it: use "
+                         "backend='cpu' or 'auto', or leave threads out")
     exe = find_tillsim(tillsim)
     base = cwd or os.getcwd()
     for p in inputs:
