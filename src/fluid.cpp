@@ -66,7 +66,51 @@ Real representative_porosity(const State& s) {
   return std::clamp(Real(phi), f.phi_min, f.phi_max);
 }
 
+// v rounded down to 3 significant digits, for a limit the user may copy into the input.
+std::string floor3(Real v) {
+  if (!(v > 0) || !std::isfinite(v)) return num(v);
+  const double scale = std::pow(10.0, std::floor(std::log10(double(v))) - 2);
+  std::ostringstream m;
+  m.precision(3);
+  m << std::floor(double(v) / scale * (1 + 1e-12)) * scale;
+  return m.str();
+}
+
 }  // namespace
+
+Real fluid_coupling_porosity(const FluidParams& f) { return std::max(kDensestPorosity, f.phi_min); }
+
+FluidCoupling fluid_coupling(const State& s, Real phi) {
+  const FluidParams& f = s.params.fluid;
+  const FluidGrid g = make_fluid_grid(s.params);
+  FluidCoupling c;
+  c.phi = phi;
+  Real r_max = 0;
+  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real v = Real(4) / Real(3) * kPi * r_max * r_max * r_max;  // m^3
+  const Real v_cell = g.h.x * g.h.y * g.h.z;
+  const Real h_min = std::min({g.h.x, g.h.y, g.h.z});
+  c.omega = std::sqrt(v / (s.params.material.rho_s * v_cell * h_min * h_min * f.beta_f * c.phi * (1 - c.phi)));
+  const Real d = kozeny_carman(c.phi, f.k_c) / (f.beta_f * c.phi * f.eta);  // m^2/s
+  c.drainage = d * (g.inv_h.x * g.inv_h.x + g.inv_h.y * g.inv_h.y + g.inv_h.z * g.inv_h.z);
+  c.number = c.omega / c.drainage;
+  c.eta_max = f.eta * kFluidCouplingLimit / c.number;
+  return c;
+}
+
+void check_fluid_coupling(const State& s, const std::string& where, bool force) {
+  const FluidParams& f = s.params.fluid;
+  if (!f.enabled || f.fixed_porosity || s.grains.size() == 0 || force) return;  // a rigid frame: the porosity does not answer
+  const FluidCoupling c = fluid_coupling(s, fluid_coupling_porosity(f));
+  if (c.number <= kFluidCouplingLimit) return;
+  std::ostringstream m;
+  m.precision(3);
+  m << "value " << f.eta << " Pa s couples the grains and the pore pressure unstably (coupling number "
+    << c.number << " > 2/3 at porosity " << c.phi << ": the undrained pressure's spring, " << c.omega
+    << " 1/s, outpaces drainage, " << c.drainage << " 1/s; docs/physics.md): the largest stable fluid/eta is "
+    << floor3(c.eta_max) << " Pa s (or raise fluid/k_c, lower fluid/beta_f, use coarser cells, or --force)";
+  fail(where, "fluid/eta", m.str());
+}
 
 void validate_fluid(const State& s, const std::string& where) {
   const FluidParams& f = s.params.fluid;

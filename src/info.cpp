@@ -123,6 +123,11 @@ void print_info(const State& s, const std::string& path, std::ostream& out) {
       << ", Jacobi convergence factor ~ " << fn.jacobi_rho << " (~" << std::llround(double(fn.jacobi_sweeps))
       << " sweeps per step), Chebyshev factor ~ " << fn.chebyshev_factor << " (~"
       << std::llround(double(fn.chebyshev_sweeps)) << " sweeps)\n";
+  if (!f.fixed_porosity && s.grains.size() > 0) {
+    const FluidCoupling c = fluid_coupling(s, fluid_coupling_porosity(f));
+    out << "fluid coupling number " << c.number << " at porosity " << c.phi << " (stable up to 2/3; tillsim run "
+        << "refuses more), largest stable eta " << c.eta_max << " Pa s (docs/physics.md)\n";
+  }
   const std::string warn = fluid_stiffness_warning(s);
   if (!warn.empty()) out << "fluid warning  " << warn << "\n";
 }

@@ -10,6 +10,7 @@
 
 #include "backend_conformance.h"
 #include "fluid_conformance.h"
+#include "tillsim/fluid.h"
 #include "tillsim/format.h"
 #include "tillsim/info.h"
 #include "tillsim/validate.h"
@@ -391,6 +392,85 @@ TEST(FluidSetup, BadSetupsRefusedWithOneLine) {
   s = checked_setup();
   s.time.step = 10;
   expect_refused(s, "fluid/pressure", "continued run");
+}
+
+// The README's settling box with water's viscosity (eta = 1e-3 Pa s): the run is refused in one
+// line naming fluid/eta and the largest stable value, which is accepted, as is the seed's scaled
+// viscosity; --force, or a porosity held fixed, runs it.
+void expect_coupling_refused(const State& s, const std::string& words) {
+  try {
+    check_fluid_coupling(s, "in.bin", false);
+    ADD_FAILURE() << "accepted; expected an error naming fluid/eta";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("in.bin: section 'fluid/eta'"), std::string::npos) << m;
+    EXPECT_NE(m.find(words), std::string::npos) << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  }
+}
+
+TEST(FluidSetup, UnstableCouplingRefusedNamingTheLargestStableEta) {
+  State s = test::empty_state({0, 0, 0}, v3(0.16, 0.16, 0.9), true);
+  s.params.material.E = Real(7e8);
+  s.params.material.rho_s = Real(2600);
+  s.params.bottom_wall = 1;
+  test::add_grain(s, v3(0.08, 0.08, 0.05), Real(0.0105));
+  s.params.dt = Real(1.3e-6);
+  s.time.t_end = 1, s.time.file_dt = Real(0.1);
+  FluidParams& f = s.params.fluid;
+  f.enabled = 1;
+  f.nx = 7, f.ny = 7, f.nz = 15;
+  f.eta = Real(1e-3), f.beta_f = Real(4.5e-10), f.k_c = Real(3.5e-13), f.rho_f = Real(1000);
+  EXPECT_NO_THROW(validate_state(s, "in.bin"));  // a well-formed file (tillsim info reads it)
+  expect_coupling_refused(s, "the largest stable fluid/eta is ");
+  const FluidCoupling c = fluid_coupling(s, fluid_coupling_porosity(f));
+  EXPECT_GT(c.number, 10 * kFluidCouplingLimit);
+  EXPECT_NO_THROW(check_fluid_coupling(s, "in.bin", true));  // --force
+  f.eta = Real(0.999) * c.eta_max;                           // (the message rounds the limit down)
+  EXPECT_NO_THROW(check_fluid_coupling(s, "in.bin", false));
+  f.eta = Real(1.01) * c.eta_max;
+  expect_coupling_refused(s, "coupling number");
+  f.eta = Real(2.08e-7);  // the seed's scaled viscosity (README)
+  EXPECT_NO_THROW(check_fluid_coupling(s, "in.bin", false));
+  f.eta = Real(1e-3), f.fixed_porosity = 1;  // a rigid porous frame
+  EXPECT_NO_THROW(check_fluid_coupling(s, "in.bin", false));
+}
+
+// The coupling's limit on a lattice of one free grain per fluid cell (at the centres, no contacts,
+// no gravity) whose grains move along x in alternate columns (5 of them, periodic: an even count
+// would be the odd-even pattern the centred gradient does not see): the kinetic energy only
+// decays at the largest stable eta, and grows tenfold within 2000 steps at 2.5 times it, with no
+// source of energy: the instability the limit guards against. Porosity 0.65, cells of 0.0229 m.
+TEST(FluidCoupling, EnergyGrowsAboveTheLimitAndNotBelow) {
+  const int n = 5;
+  const double h = 0.16 / 7;
+  State s = test::empty_state({0, 0, 0}, v3(n * h, n * h, n * h), true);
+  s.params.material.E = Real(7e8);
+  s.params.material.rho_s = Real(2600);
+  s.params.bottom_wall = 1;
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i)
+        test::add_grain(s, v3((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h), Real(0.01),
+                        v3(i % 2 ? -0.01 : 0.01, 0, 0));
+  s.params.dt = Real(1.3e-6);
+  s.time.t_end = 1, s.time.file_dt = 1;
+  FluidParams& f = s.params.fluid;
+  f.enabled = 1;
+  f.nx = f.ny = f.nz = n;
+  f.eta = Real(1e-3), f.beta_f = Real(4.5e-10), f.k_c = Real(3.5e-13), f.rho_f = Real(1000);
+  const Real phi = 1 - Real(4.0 / 3.0 * M_PI * 1e-6 / (h * h * h));  // one grain per cell
+  const Real eta_max = fluid_coupling(s, phi).eta_max;
+  const Real e0 = test::kinetic_energy(s);
+  BackendOptions one_thread;
+  one_thread.threads = 1;
+  auto energy_after = [&](double factor) {
+    f.eta = Real(factor) * eta_max;
+    auto b = make_backend("cpu", one_thread);
+    return test::kinetic_energy(test::run(*b, s, 2000)) / e0;
+  };
+  EXPECT_LT(energy_after(1.0), 1.0);   // (0.60: the drag's first decay; 1.5 times the limit gives 1.8)
+  EXPECT_GT(energy_after(2.5), 10.0);  // (about 1200)
 }
 
 TEST(FluidFormat, RoundTripAndOldFilesStayReadable) {

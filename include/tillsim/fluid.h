@@ -34,6 +34,35 @@ struct FluidNumbers {
 };
 FluidNumbers fluid_numbers(const State& s);
 
+// The grains and the pore pressure as a coupled pair (docs/physics.md, "Stability of the
+// grain-pressure coupling"). A grain moving within its cell changes the cells' porosity; the
+// undrained pressure answers like a spring of angular frequency
+//   omega_u = sqrt(V / (rho_s V_cell h_min^2 beta_f phi (1 - phi)))   (1/s, V the largest grain),
+// and drainage relaxes it at the rate D sum_a h_a^-2 (1/s, D = k(phi) / (beta_f phi eta)). The
+// seepage force, the cell-centre gradient interpolated to the grain, is not the exact reaction of
+// the porosity gather, so that spring is not conservative: its energy grows (with any time step)
+// unless drainage outpaces it. Measured on lattices (tests/test_fluid.cpp): stable while
+// number = omega_u / (D sum_a h_a^-2) <= kFluidCouplingLimit, growing from about 1.5 times that.
+// Evaluated at the densest porosity a packing reaches (kDensestPorosity, or phi_min when larger):
+// number is proportional to eta, so eta_max = eta limit / number.
+constexpr Real kFluidCouplingLimit = Real(2) / Real(3);
+constexpr Real kDensestPorosity = Real(0.36);  // random close packing of spheres, -
+struct FluidCoupling {
+  Real phi = 0;       // porosity it is evaluated at, -
+  Real omega = 0;     // omega_u, 1/s
+  Real drainage = 0;  // D sum_a h_a^-2, 1/s
+  Real number = 0;    // omega / drainage, -
+  Real eta_max = 0;   // the largest eta with number <= kFluidCouplingLimit, Pa s
+};
+// Of a state with the fluid enabled and at least one grain, at porosity phi.
+FluidCoupling fluid_coupling(const State& s, Real phi);
+// The porosity the run's check evaluates it at: kDensestPorosity, or phi_min when larger.
+Real fluid_coupling_porosity(const FluidParams& f);
+// Before a run (like the time step's bound): InputError naming `where`, fluid/eta and the largest
+// stable eta when the coupling number at fluid_coupling_porosity exceeds kFluidCouplingLimit,
+// unless `force` or the porosity is held fixed (fluid/fixed_porosity: it does not answer).
+void check_fluid_coupling(const State& s, const std::string& where, bool force);
+
 // A warning (one line, no trailing newline) when the settings make the Jacobi solve stiff
 // (expected sweeps above max_iter, or D dt_f/h^2 > 1e3); empty when fine.
 std::string fluid_stiffness_warning(const State& s);

@@ -114,3 +114,34 @@ def test_run_writes_fluid_snapshots_and_reports_nonconvergence(tmp_path):
     assert r.returncode == 3, r.stderr
     assert "did not converge" in r.stderr
     assert "consecutive fluid steps" in r.stderr.splitlines()[-1]
+
+
+def test_the_readme_settling_box_with_water_viscosity_is_refused_naming_the_largest_stable_eta(tmp_path):
+    """The README's fluid settings with water's viscosity (1e-3 Pa s, the builder's default) couple
+    grains and pressure unstably (a grain of a settling run was thrown out through the top): the
+    run is refused at once in one line naming fluid/eta and the largest stable value, exit 2; that
+    value runs, and so does the README's scaled viscosity."""
+    import re
+    exe = _tool("TILLSIM_BIN")
+
+    def box(eta):
+        sim = Simulation("wet")
+        sim.set_domain(length=(0.16, 0.16, 0.9), periodic=(True, True))
+        sim.add_random_grains(200, radius_mean=0.01, radius_rel_std=0.05, seed=1)
+        sim.set_material(E=7e8, mu=0.5, rho_s=2600.0)
+        sim.set_bottom_wall(True)
+        sim.set_fluid(grid=(7, 7, 15), eta=eta, beta_f=4.5e-10, k_c=3.5e-13, p_top=0.0, gradient=(-500.0, 0.0))
+        sim.set_time(t_end=2e-5, file_dt=1e-5)
+        return sim.write(tmp_path / "wet.bin")
+
+    def run(eta):
+        return subprocess.run([exe, "run", str(box(eta)), "--backend", "cpu", "--threads", "1", "--quiet",
+                               "--overwrite", "--output-dir", str(tmp_path / "out")], capture_output=True, text=True)
+    r = run(1e-3)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "section 'fluid/eta'" in r.stderr and "wet.bin" in r.stderr, r.stderr
+    eta_max = float(re.search(r"the largest stable fluid/eta is (\S+) Pa s", r.stderr).group(1))
+    assert 1e-6 < eta_max < 1e-4, r.stderr
+    for eta in (eta_max, 2.08e-7):
+        ok = run(eta)
+        assert ok.returncode == 0, ok.stderr

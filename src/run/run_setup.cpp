@@ -3,6 +3,7 @@
 #include <string>
 
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
 #include "tillsim/format.h"
 #include "tillsim/limits.h"
 #include "mpi/slab_layout.h"
@@ -45,6 +46,7 @@ State load_run_input(const RunOptions& opt) {
   State s = read_state_unvalidated(opt.input);
   validate_state(s, opt.input);  // first: a bad radius is named as such, not as a bad automatic dt
   choose_time_step(s, opt.force, opt.input);
+  check_fluid_coupling(s, opt.input, opt.force);
   if (opt.t_end) apply_t_end(s, *opt.t_end, opt.input);
   validate_state(s, opt.input);
   return s;
