@@ -31,7 +31,7 @@ def test_a_run_writes_the_log_that_read_log_and_run_log_use(tmp_path, capfd):
     sim.add_random_grains(20, radius_mean=0.008, seed=2)
     sim.set_bottom_wall(True)
     sim.set_top_wall(mode="stress", sigma0=1e3, mass=0.1)
-    sim.set_fluid(grid=(3, 3, 6), eta=2.08e-7, beta_f=4.5e-10, k_c=3.5e-16, p_top=0.0)  # a few sweeps a step
+    sim.set_fluid(grid=(3, 3, 6), eta=2.08e-7, beta_f=4.5e-10, k_c=5e-15, p_top=0.0)  # a few sweeps a step
     sim.set_time(t_end=0.0006, file_dt=0.0003)
     snaps = run(sim.write(), backend="cpu", tillsim=exe, threads=1,
                 extra_args=["--log-every", "100"])

@@ -106,7 +106,7 @@ def test_fluid_run_writes_vti_and_grain_fluid_arrays(tmp_path):
     sim.set_domain(length=(0.12, 0.12, 0.3), periodic=(True, True))
     sim.add_random_grains(150, radius_mean=0.01, seed=1)
     sim.set_top_wall(mode="fixed")
-    sim.set_fluid((3, 3, 5), p_top=1000.0)
+    sim.set_fluid((3, 3, 5), eta=2.08e-7, p_top=1000.0)  # (water's 1e-3 Pa s couples unstably to 1 cm grains)
     sim.set_time(t_end=0.002, file_dt=0.002)
     inp = sim.write(str(tmp_path / "input" / "meshio-fluid.bin"))
     out = tmp_path / "out"
