@@ -349,10 +349,12 @@ def test_critical_window_option(tmp_path, capsys):
 
 
 def test_pressure_gradient_small(small_run, monkeypatch):
-    d, exe, _ = small_run  # shears the consolidated packing of the small shear-margin run
+    # Shears the consolidated packing of the small shear-margin run for 0.1 s (3 snapshots): the
+    # mobilisation of eq. 6 follows the imposed gradient at once, so a longer shear adds no claim.
+    d, exe, _ = small_run
     import pressure_gradient
     out = pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                                  "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
+                                  "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.1"])
     names = {os.path.basename(p) for p in out}
     assert {"pressure_gradient_small-fig3.png", "pressure_gradient_small-fig3.pdf",
             "pressure_gradient_small-table.txt"} <= names
@@ -366,7 +368,7 @@ def test_pressure_gradient_small(small_run, monkeypatch):
     # run again in the same work dir: refused, the completed runs are kept
     with pytest.raises(SystemExit, match="earlier shear stage.*--resume"):
         pressure_gradient.main(["--small", "--backend", "cpu", "--threads", "1", "--quiet", "--tillsim", exe,
-                                "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.3"])
+                                "--workdir", str(d), "--gradients", "0,30000", "--t-shear", "0.1"])
     assert json.load(open(d / "output" / "figures" / "pressure_gradient_small-table.json")) == rows
     # --stage plots makes the table and figures again from the snapshots, running nothing
     for p in out:
