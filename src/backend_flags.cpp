@@ -32,7 +32,8 @@ CLI::Option* add_named(CLI::App& cmd, const std::string& flag, E& target, Parse 
 
 BackendFlags add_backend_flags(CLI::App& cmd, BackendOptions& o) {
   BackendFlags f;
-  f.device = cmd.add_option("--device", o.device, "CUDA device index")->check(CLI::Range(0, 1023))->capture_default_str();
+  f.device =
+      cmd.add_option("--device", o.device, "CUDA device index")->check(CLI::Range(0, 1023))->capture_default_str();
   f.gather = add_named(cmd, "--gather", o.gather, parse_gather,
             "contact gather of the CUDA backend, all with the same bits: auto by grain count, one thread "
             "per grain, or N lanes per grain",
@@ -63,7 +64,8 @@ BackendFlags add_backend_flags(CLI::App& cmd, BackendOptions& o) {
             "half the skin (the same contacts, forces within round-off; the CPU and CUDA backends give the "
             "same bits with either; required under mpirun with several ranks)",
             neighbour_list_names());
-  f.skin = cmd.add_option("--skin", o.skin, "skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1]")
+  f.skin = cmd.add_option("--skin", o.skin,
+                          "skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1]")
       ->check(CLI::Validator(
           [](std::string& v) -> std::string {
             try {
@@ -77,9 +79,9 @@ BackendFlags add_backend_flags(CLI::App& cmd, BackendOptions& o) {
       ->capture_default_str()
       ->type_name("FRACTION");
   f.threads = cmd.add_option("--threads", o.threads,
-                             "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core, fewer while the machine is "
-                             "busy; N: exactly N, whose waits at each barrier spin: on a shared machine give 1 or run with "
-                             "OMP_WAIT_POLICY=passive)")
+                             "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core, fewer "
+                             "while the machine is busy; N: exactly N, whose waits at each barrier spin: on a "
+                             "shared machine give 1 or run with OMP_WAIT_POLICY=passive)")
                   ->check(CLI::NonNegativeNumber)
                   ->capture_default_str();
   return f;
@@ -96,7 +98,8 @@ std::string orphan_flag_message(const CLI::Option& flag, const std::string& need
 void check_backend_flags(const BackendFlags& f, const std::string& backend, const BackendOptions& o) {
   if (f.skin->count() > 0 && o.neighbour_list != BackendOptions::NeighbourList::Verlet)
     throw CLI::ValidationError(orphan_flag_message(
-        *f.skin, "--neighbour-list verlet", "the skin of the Verlet list; this run has the cell walk, --neighbour-list cells"));
+        *f.skin, "--neighbour-list verlet",
+        "the skin of the Verlet list; this run has the cell walk, --neighbour-list cells"));
   if (backend == "cpu")
     for (const CLI::Option* cuda : {f.device, f.gather, f.fluid_solve, f.no_graphs, f.watchdog_scan})
       if (cuda->count() > 0)

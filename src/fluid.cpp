@@ -100,15 +100,16 @@ FluidCoupling fluid_coupling(const State& s, Real phi) {
 
 void check_fluid_coupling(const State& s, const std::string& where, bool force) {
   const FluidParams& f = s.params.fluid;
-  if (!f.enabled || f.fixed_porosity || s.grains.size() == 0 || force) return;  // a rigid frame: the porosity does not answer
+  // (A rigid frame, fixed_porosity: the porosity does not answer the grains.)
+  if (!f.enabled || f.fixed_porosity || s.grains.size() == 0 || force) return;
   const FluidCoupling c = fluid_coupling(s, fluid_coupling_porosity(f));
   if (c.number <= kFluidCouplingLimit) return;
   std::ostringstream m;
   m.precision(3);
-  m << "value " << f.eta << " Pa s couples the grains and the pore pressure unstably (coupling number "
-    << c.number << " > 2/3 at porosity " << c.phi << ": the undrained pressure's spring, " << c.omega
-    << " 1/s, outpaces drainage, " << c.drainage << " 1/s; docs/physics.md): the largest stable fluid/eta is "
-    << floor3(c.eta_max) << " Pa s (or raise fluid/k_c, lower fluid/beta_f, use coarser cells, or --force)";
+  m << "value " << f.eta << " Pa s couples the grains and the pore pressure unstably (coupling number " << c.number
+    << " > 2/3 at porosity " << c.phi << ": the undrained pressure's spring, " << c.omega << " 1/s, outpaces drainage, "
+    << c.drainage << " 1/s; docs/physics.md): the largest stable fluid/eta is " << floor3(c.eta_max)
+    << " Pa s (or raise fluid/k_c, lower fluid/beta_f, use coarser cells, or --force)";
   fail(where, "fluid/eta", m.str());
 }
 

@@ -135,7 +135,8 @@ void add_run_command(CLI::App& app, Commands& c) {
                        ->check(finite_number(0, false, "s"))
                        ->default_str("the file's");
   cmd->add_flag("--quiet", run.quiet, "no progress lines");
-  cmd->add_flag("--force", run.force, "accept a time step above the stability bound");
+  cmd->add_flag("--force", run.force,
+                "accept a time step above the stability bound, or a grain-pressure coupling above its limit");
   cmd->add_flag("--vtk", run.vtk, "also write VTK files for ParaView beside each snapshot (.vtu, .vtp, .pvd)");
   cmd->add_flag("--vtk-ascii", run.vtk_ascii, "VTK data as ASCII instead of compressed binary (debugging)");
   cmd->add_option("--log-every", run.log_every, "steps between rows of the run log OUTPUT_DIR/NAME.log.tsv (0: no log)")
