@@ -4,6 +4,8 @@
 // its rank-count flag, then its other flags).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -47,6 +49,26 @@ State crossing_packing() {
   return s;
 }
 
+// The same packing saturated: a fluid grid of 7 x 3 x 5 cells (0.024 m along x: slabs of 4 and 3
+// cells on 2 ranks, 2, 2 and 3 on 3), a background gradient along the periodic x, fixed-pressure
+// y sides, an oscillating top pressure and a permeability that needs tens of sweeps a fluid step,
+// a fluid step every 4 grain steps. `chebyshev`: the accelerated solver.
+State saturated_packing(bool chebyshev) {
+  State s = crossing_packing();
+  FluidParams& f = s.params.fluid;
+  f.enabled = 1;
+  f.nx = 7, f.ny = 3, f.nz = 5;
+  f.k_c = Real(3e-11);
+  f.n_dem = 4;
+  f.grad_x = Real(2000);
+  f.side_bc_y = int32_t(FluidSideBC::kFixedPressure);
+  f.p_top = Real(100), f.p_top_amp = Real(50), f.p_top_freq = Real(20);
+  f.tolerance = Real(1e-9);
+  f.solver = int32_t(chebyshev ? FluidSolver::kChebyshev : FluidSolver::kJacobi);
+  s.name = "slabs";
+  return s;
+}
+
 std::string bytes_of(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -62,10 +84,9 @@ struct Ran {
 Ran run_with(int ranks, const std::string& args, const std::string& launcher = "", const std::string& before = "") {
   std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
   if (!before.empty()) program = "sh -c '" + before + "exec " + program + "'";
-  const std::string cmd =
-      ranks == 1 ? program
-                 : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " + TILLSIM_MPIEXEC_PREFLAGS + " " +
-                       launcher + " " + program;
+  const std::string cmd = ranks == 1 ? program
+                                     : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " +
+                                           TILLSIM_MPIEXEC_PREFLAGS + " " + launcher + " " + program;
   const fs::path log = fs::temp_directory_path() / ("tillsim_mpi_run_" + std::to_string(::getpid()) + ".txt");
   const int st = std::system((cmd + " > " + log.string() + " 2>&1").c_str());
   Ran r{WIFEXITED(st) ? WEXITSTATUS(st) : -1, bytes_of(log)};
@@ -115,7 +136,15 @@ class MpiDecomposition : public ::testing::Test {
     dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
     write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
     ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
+    for (bool chebyshev : {false, true}) {
+      write_state(saturated_packing(chebyshev), wet_in(chebyshev));
+      ASSERT_EQ(run_on(1, wet_in(chebyshev) + " --output-dir " + out(wet("one", chebyshev))), 0);
+    }
   }
+  static std::string wet(const std::string& name, bool chebyshev) {
+    return name + (chebyshev ? "_chebyshev" : "_jacobi");
+  }
+  static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
     delete dir_;
@@ -159,6 +188,82 @@ TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
   }
 }
 
+// The saturated packing's grains cross the slab faces and the periodic boundary, the pressure
+// field varies along x, the solves take more than one check of sweeps, and the fluid pushes the
+// grains: the decomposed fluid step has something to get wrong.
+TEST_F(MpiDecomposition, TheSaturatedScenarioExercisesTheFluidAcrossTheSlabs) {
+  for (bool chebyshev : {false, true}) {
+    const State a = read_state(snapshot(out(wet("one", chebyshev)), 0).string());
+    const State b = read_state(snapshot(out(wet("one", chebyshev)), kSnapshots - 1).string());
+    const Real L = a.params.domain.length.x;
+    size_t wrapped = 0, crossed = 0;
+    for (size_t i = 0; i < a.grains.size(); ++i) {
+      wrapped += b.grains.x[i] < a.grains.x[i] - Real(0.5) * L;
+      crossed += int(a.grains.x[i] / (L / 3)) != int(b.grains.x[i] / (L / 3));
+    }
+    EXPECT_GT(wrapped, 1u);
+    EXPECT_GT(crossed, 10u);
+    const FluidState& f = b.fluid;
+    ASSERT_EQ(f.p.size(), size_t(7 * 3 * 5));
+    const auto [lo, hi] = std::minmax_element(f.p.begin(), f.p.begin() + 7);  // the bottom row along x
+    EXPECT_GT(*hi - *lo, Real(1)) << "Pa";
+    ASSERT_EQ(f.grain_fx.size(), b.grains.size());
+    EXPECT_NE(f.grain_fx[0], Real(0));
+    EXPECT_NE(f.phi[0], f.phi[3]);
+  }
+  // The Jacobi solves need more than one check (4 sweeps): the stop test decides. Column 11 of
+  // the run log is the last solve's sweep count.
+  std::ifstream log(fs::path(out(wet("one", false))) / "slabs.log.tsv");
+  int most = 0, rows = 0;
+  for (std::string line; std::getline(log, line);) {
+    if (line.empty() || !std::isdigit(static_cast<unsigned char>(line[0]))) continue;
+    size_t at = 0;
+    for (int column = 1; column < 11; ++column) at = line.find('\t', at) + 1;
+    most = std::max(most, std::stoi(line.substr(at)));
+    ++rows;
+  }
+  EXPECT_GT(rows, 0);
+  EXPECT_GT(most, 8);
+}
+
+// A saturated run on 2 and 3 ranks writes the bytes of one rank in every snapshot: the porosity,
+// the solve, its stop test and the fluid forces of the decomposed fluid step are those of one
+// rank (Jacobi here; Chebyshev in the restart below, on 2 and 3 ranks).
+TEST_F(MpiDecomposition, ASaturatedRunOnTwoAndThreeRanksGivesTheBytesOfOne) {
+  for (int ranks : {2, 3}) {
+    const std::string d = out(wet("ranks" + std::to_string(ranks), false));
+    ASSERT_EQ(run_on(ranks, wet_in(false) + " --output-dir " + d), 0) << ranks << " ranks";
+    expect_same_snapshots(out(wet("one", false)), d, 0, kSnapshots - 1);
+  }
+}
+
+// A saturated snapshot of 2 ranks continued on 3 and on 1 gives the bytes of the uninterrupted run
+// (Chebyshev: the bound of its weights reduced over the ranks too).
+TEST_F(MpiDecomposition, ASaturatedRestartOnAnotherRankCountGivesTheSameBytes) {
+  const std::string half = out("wet_half2");
+  ASSERT_EQ(run_on(2, wet_in(true) + " --output-dir " + half + " --t-end " + std::to_string(kSnapshots / 2 * kFileDt)),
+            0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("wet_cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out(wet("one", true)), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+// Cells wider than twice the contact range (3 cells of 0.056 m along x; the range is 0.0224 m):
+// a cell's trilinear weights reach half a cell beyond its slab, farther than the contact
+// ghosts, so the porosity is right on 2 ranks only because the ghosts reach half a cell.
+TEST_F(MpiDecomposition, ASaturatedRunOnCellsWiderThanTheContactRangeGivesTheBytesOfOne) {
+  State s = saturated_packing(false);
+  s.params.fluid.nx = 3;
+  s.time.t_end = Real(2 * kFileDt);
+  write_state(s, out("coarse.bin"));
+  ASSERT_EQ(run_on(1, out("coarse.bin") + " --output-dir " + out("coarse1")), 0);
+  ASSERT_EQ(run_on(2, out("coarse.bin") + " --output-dir " + out("coarse2")), 0);
+  expect_same_snapshots(out("coarse1"), out("coarse2"), 0, 2);
+}
+
 // Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
 // within the skin: at the build the one
 // beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
@@ -166,7 +271,7 @@ TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
 // than half the skin before they touch).
 TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
   State s = test::empty_state({0, 0, 0}, {Real(0.2), Real(0.1), Real(0.1)}, true);
-  const Real r = Real(0.01), half_skin = Real(0.1) * r;  // --skin 0.1 of the diameter 2 r
+  const Real r = Real(0.01), half_skin = Real(0.1) * r;                   // --skin 0.1 of the diameter 2 r
   const Real xa = Real(0.0995), xb = xa + 2 * r + Real(1.6) * half_skin;  // the face of 2 ranks: x = 0.1
   test::add_grain(s, {xa, Real(0.05), Real(0.05)}, r, {Real(0.5), 0, 0});
   test::add_grain(s, {xb, Real(0.05), Real(0.05)}, r, {Real(-0.5), 0, 0});
@@ -190,7 +295,7 @@ TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
 TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   State thin = crossing_packing();
   thin.params.domain.length.x = Real(0.042);  // two slabs of 0.021 m; the range is 0.0224 m
-  thin.params.domain.periodic_x = 0;           // (side walls: a periodic axis needs 3 cells)
+  thin.params.domain.periodic_x = 0;          // (side walls: a periodic axis needs 3 cells)
   thin.grains.resize(0);
   thin.history.clear_for(0);
   test::add_grain(thin, {Real(0.021), Real(0.04), Real(0.02)}, Real(0.0102));

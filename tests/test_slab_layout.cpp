@@ -36,6 +36,38 @@ TEST(SlabLayout, OwnerIsTheSlabHoldingX) {
   EXPECT_EQ(l.owner(std::numeric_limits<Real>::quiet_NaN()), 0);
 }
 
+// With a fluid grid the slabs are whole cell columns: 7 columns of 4/7 m over 3 ranks are
+// [0, 2), [2, 4), [4, 7), and a grain belongs to the slab of its cell.
+TEST(SlabLayout, WithAFluidGridTheSlabsAreWholeCells) {
+  const SlabLayout l(domain(true), 3, 7), b(domain(false), 3, 7);
+  EXPECT_EQ(l.first_cell(0), 0);
+  EXPECT_EQ(l.first_cell(1), 2);
+  EXPECT_EQ(l.first_cell(2), 4);
+  EXPECT_EQ(l.first_cell(3), 7);
+  const Real h = Real(4) / Real(7);
+  EXPECT_EQ(l.owner(Real(-1)), 0);
+  EXPECT_EQ(l.owner(Real(-1) + Real(1.99) * h), 0);
+  EXPECT_EQ(l.owner(Real(-1) + Real(2.01) * h), 1);
+  EXPECT_EQ(l.owner(Real(-1) + Real(3.99) * h), 1);
+  EXPECT_EQ(l.owner(Real(-1) + Real(4.01) * h), 2);
+  EXPECT_EQ(l.owner(Real(2.999)), 2);
+  EXPECT_EQ(b.owner(Real(-1.2)), 0);
+  EXPECT_EQ(b.owner(Real(3.2)), 2);
+  EXPECT_EQ(l.owner(std::numeric_limits<Real>::quiet_NaN()), 0);
+  // Ghosts are measured from the cell faces: slab 1 is [-1 + 2h, -1 + 4h).
+  EXPECT_TRUE(l.near(Real(-1) + Real(4.2) * h, 1, Real(0.25) * h));
+  EXPECT_FALSE(l.near(Real(-1) + Real(4.3) * h, 1, Real(0.25) * h));
+  EXPECT_TRUE(l.near(Real(-1) + Real(1.8) * h, 1, Real(0.25) * h));
+  EXPECT_FALSE(l.near(Real(-1) + Real(1.7) * h, 1, Real(0.25) * h));
+  // Every cell centre belongs to the slab of its column, on any rank count up to the columns.
+  for (int p = 1; p <= 7; ++p) {
+    const SlabLayout q(domain(false), p, 7);
+    for (int q_ = 0; q_ < p; ++q_)
+      for (int32_t i = q.first_cell(q_); i < q.first_cell(q_ + 1); ++i)
+        EXPECT_EQ(q.owner(Real(-1) + (Real(i) + Real(0.5)) * h), q_) << p << " ranks, column " << i;
+  }
+}
+
 TEST(SlabLayout, GhostsAreTheGrainsWithinTheRangeOfASlabByTheMinimumImage) {
   const SlabLayout p(domain(true), 4), b(domain(false), 4);
   const Real range = Real(0.25);
@@ -77,10 +109,45 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
       << thin;
   EXPECT_NE(thin.find("use at most 5 ranks"), std::string::npos) << thin;
   EXPECT_EQ(thin.find('\n'), std::string::npos);
-  o.mpi_ranks = 2;
+}
+
+// With the fluid the slabs are whole cells: 5 cells of 0.024 m along 0.12 m run on up to 5 ranks
+// (one cell is wider than the range 0.0224 m); 6 ranks would leave a slab without a cell.
+TEST(SlabLayout, AFluidDecompositionThatCannotRunIsRefusedInOneLine) {
+  State s = test::settling_packing(1, 6, 6, 3);  // x: 0.12 m, r about 0.01 m
   s.params.fluid.enabled = 1;
-  const std::string fluid = decomposition_problem(s, o, "in.bin");
-  EXPECT_EQ(fluid.rfind("in.bin: fluid/enabled = 1: the pore-pressure stage does not run decomposed", 0), 0u) << fluid;
+  s.params.fluid.nx = 5, s.params.fluid.ny = 5, s.params.fluid.nz = 3;
+  BackendOptions o;
+  o.skin = 0.1;
+  for (int p : {1, 2, 3, 5}) {
+    o.mpi_ranks = p;
+    EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "") << p << " ranks";
+  }
+  o.mpi_ranks = 6;
+  const std::string none = decomposition_problem(s, o, "in.bin");
+  EXPECT_EQ(none.rfind("in.bin: 6 MPI ranks cut the 5 fluid cells along x (fluid/grid, 0.024 m each) into slabs of "
+                       "whole cells, the thinnest 0 cells = 0 m wide",
+                       0),
+            0u)
+      << none;
+  EXPECT_NE(none.find("use at most 5 ranks"), std::string::npos) << none;
+  EXPECT_EQ(none.find('\n'), std::string::npos);
+  // 4 cells of 0.03 m over 3 ranks: slabs of 1, 1 and 2 cells, 0.03 m; a range of 0.033 m (skin
+  // 0.65) needs 2 cells a slab: at most 2 ranks.
+  s.params.fluid.nx = 4;
+  o.mpi_ranks = 3;
+  o.skin = 0.65;
+  const std::string thin = decomposition_problem(s, o, "in.bin");
+  EXPECT_NE(thin.find("the thinnest 1 cells = 0.03 m wide, thinner than the contact range"), std::string::npos) << thin;
+  EXPECT_NE(thin.find("use at most 2 ranks"), std::string::npos) << thin;
+  // A skin of the whole diameter on cells of one diameter: a grain drifts half a cell.
+  s.params.fluid.nx = 6;  // 0.02 m, about 2 r_max
+  for (Real& r : s.grains.radius) r = Real(0.01);
+  o.skin = 1;
+  o.mpi_ranks = 2;
+  const std::string drift = decomposition_problem(s, o, "in.bin");
+  EXPECT_EQ(drift.rfind("in.bin: --skin 1 lets a grain drift 0.01 m between list builds, half a fluid cell", 0), 0u)
+      << drift;
 }
 
 // Records of every grain, packed in reverse slot order and loaded into a new storage, give back

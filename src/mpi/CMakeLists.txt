@@ -9,6 +9,7 @@ if(TILLSIM_HAVE_MPI)
   target_sources(tillsim_mpi PRIVATE
     comm.cpp
     slab_engine.cpp
+    slab_fluid.cpp
     decomposed_backend.cpp
     collective_error.cpp
     file_pieces.cpp

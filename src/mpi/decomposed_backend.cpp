@@ -42,6 +42,7 @@ class DecomposedBackend final : public Backend {
   explicit DecomposedBackend(const BackendOptions& o) : options_(o) {}
   ~DecomposedBackend() override { send(Op::Release); }
   std::string name() const override { return "cpu"; }
+  bool supports_fluid() const override { return true; }
   std::string description() const override {
     const OmpThreadScope scope(options_.threads);
     int threads = 1;

@@ -30,6 +30,8 @@ struct UploadHeader {
 
 // What a ghost needs between builds (the rest of it does not change): x, v, w.
 constexpr size_t kGhostReals = 9;
+// A grain's fluid force as it travels at an upload and a gather: fx, fy, fz.
+constexpr size_t kForceBytes = 3 * sizeof(Real);
 
 template <class T>
 void put(std::vector<unsigned char>& out, const T& v) {
@@ -52,15 +54,15 @@ SlabEngine::SlabEngine(MPI_Comm comm, const BackendOptions& o)
 
 void SlabEngine::upload(const State* s) {
   begin_upload(s);
-  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
+  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_)), forces(out.size());
   mpi::collectively(comm_, [&] {
     if (rank_ != 0) return;
     GrainStorage all;
     all.load(*s);
-    to_owners(all, out);
+    to_owners(all, s->fluid, out, forces);
   });
   ++spreads_;
-  end_upload(out);
+  end_upload(out, forces);
 }
 
 void SlabEngine::upload_from_file(const State* s, std::string path) {
@@ -68,7 +70,7 @@ void SlabEngine::upload_from_file(const State* s, std::string path) {
   mpi::broadcast_elements(comm_, path);
   std::ostringstream warned;  // (rank 0 printed the file's warnings when it read the file)
   const mpi::SnapshotBlock b = mpi::read_snapshot_block(comm_, path, warned);
-  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
+  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_)), forces(out.size());
   mpi::collectively(comm_, [&] {
     if (b.n_total != n_total_ || b.state.time.step != step_ || b.state.params.max_contacts != params_.max_contacts)
       throw InputError(path + ": the file changed while the run read it (" + std::to_string(n_total_) +
@@ -76,9 +78,9 @@ void SlabEngine::upload_from_file(const State* s, std::string path) {
                        " at step " + std::to_string(b.state.time.step) + " then); leave it alone while a run starts");
     GrainStorage mine;
     mine.load(b.state, uint32_t(b.first));
-    to_owners(mine, out);
+    to_owners(mine, b.state.fluid, out, forces);
   });
-  end_upload(out);
+  end_upload(out, forces);
 }
 
 void SlabEngine::begin_upload(const State* s) {
@@ -97,20 +99,65 @@ void SlabEngine::begin_upload(const State* s) {
   n_total_ = h.n;
   half_skin_ = Real(options_.skin) * h.r_max;
   range_ = Real(2) * (h.r_max + half_skin_);
-  layout_ = SlabLayout(params_.domain, ranks_);
+  layout_ = slab_layout_of(params_, ranks_);
+  fluid_on_ = params_.fluid.enabled != 0;
+  // The grains of every fluid cell within half a cell of its centre (its trilinear weights) are on
+  // the cell's rank at a porosity step, which always rebuilds: owned, or ghosts.
+  ghost_range_ = fluid_on_ ? std::max(range_, Real(0.5) * make_fluid_grid(params_).h.x) : range_;
   mpi::collectively(comm_, [&] { grid_ = make_contact_grid(params_, h.r_max, true, options_.skin); });
+  if (fluid_on_) begin_fluid(s);
 }
 
-void SlabEngine::to_owners(GrainStorage& from, std::vector<std::vector<unsigned char>>& out) const {
+void SlabEngine::begin_fluid(const State* s) {
+  FluidArrays a;
+  int32_t unconverged = 0;
+  if (rank_ == 0) {
+    a = stage_fluid_arrays(*s, make_fluid_grid(params_));
+    unconverged = s->fluid.unconverged;
+  }
+  for (std::vector<Real>* v : {&a.p, &a.phi, &a.dphi_dt, &a.k, &a.vx, &a.vy, &a.vz}) mpi::broadcast_elements(comm_, *v);
+  mpi::broadcast(comm_, unconverged);
+  fluid_.begin(comm_, params_, layout_, std::move(a), unconverged);
+}
+
+// CpuBackend::upload's first fluid state: the Dirichlet layers, the porosity of the packing, the
+// gradients, the fluid forces joining F(0).
+void SlabEngine::first_fluid_state() {
+  fluid_.set_top_layers(params_.top, t_);
+  if (!params_.fluid.fixed_porosity) fluid_.grain_to_grid(g_.view(), grid_, params_.dt, true);
+  fluid_.gradients();
+  fluid_.forces(g_.view(), params_.gravity, mask(), ffx_, ffy_, ffz_);
+}
+
+void SlabEngine::to_owners(GrainStorage& from, const FluidState& fluid, std::vector<std::vector<unsigned char>>& out,
+                           std::vector<std::vector<unsigned char>>& forces) const {
   const GrainView v = from.view();
-  for (uint32_t k = 0; k < v.n; ++k) from.append_record(k, out[size_t(layout_.owner(v.x[k]))]);
+  const bool rows = fluid.grain_fx.size() == v.n;
+  for (uint32_t k = 0; k < v.n; ++k) {
+    const size_t q = size_t(layout_.owner(v.x[k]));
+    from.append_record(k, out[q]);
+    if (!fluid_on_) continue;
+    for (Real f :
+         {rows ? fluid.grain_fx[k] : Real(0), rows ? fluid.grain_fy[k] : Real(0), rows ? fluid.grain_fz[k] : Real(0)})
+      put(forces[q], f);
+  }
 }
 
-void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out) {
+void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out,
+                            const std::vector<std::vector<unsigned char>>& forces) {
   const size_t rb = GrainStorage::record_bytes(params_.max_contacts);
-  const std::vector<unsigned char> mine = mpi::exchange(comm_, out, rb);
+  std::vector<int> from;
+  const std::vector<unsigned char> mine = mpi::exchange(comm_, out, rb, &from);
   n_own_ = uint32_t(mine.size() / rb);
   g_.load_records(mine.data(), n_own_, params_.max_contacts);
+  if (fluid_on_) {  // slot k is the k-th record, whose force came in the same place
+    const std::vector<unsigned char> f = mpi::exchange_known(comm_, forces, kForceBytes, from);
+    ffx_.resize(n_own_), ffy_.resize(n_own_), ffz_.resize(n_own_);
+    for (uint32_t k = 0; k < n_own_; ++k) {
+      const unsigned char* at = f.data() + size_t(k) * kForceBytes;
+      ffx_[k] = get<Real>(at), ffy_[k] = get<Real>(at + sizeof(Real)), ffz_[k] = get<Real>(at + 2 * sizeof(Real));
+    }
+  }
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
   owned_.assign(n_own_, 1);
@@ -120,20 +167,38 @@ void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out) 
   list_valid_ = false;
   list_builds_ = 0;
   max_seen_ = 0;
+  const OmpThreadScope scope(options_.threads);
   if (step_ == 0) {  // the forces at t = 0, as CpuBackend::upload
-    const OmpThreadScope scope(options_.threads);
     redistribute();
     compute_contacts(Real(0));
+    if (fluid_on_) first_fluid_state();
+  } else if (fluid_on_) {
+    fluid_.gradients();  // a function of p alone: the bits of the solve that wrote p
   }
+}
+
+std::vector<unsigned char> SlabEngine::owned_fluid_forces(const std::vector<uint32_t>& slots) const {
+  std::vector<unsigned char> out;
+  out.reserve(slots.size() * kForceBytes);
+  for (uint32_t k : slots)
+    for (Real f : {ffx_[k], ffy_[k], ffz_[k]}) put(out, f);
+  return out;
 }
 
 void SlabEngine::gather(State* s) {
   const size_t rb = GrainStorage::record_bytes(params_.max_contacts);
   std::vector<unsigned char> mine;
   mine.reserve(size_t(n_own_) * rb);
+  std::vector<uint32_t> slots;
   for (uint32_t k = 0; k < g_.size(); ++k)
-    if (owned_[k]) g_.append_record(k, mine);
+    if (owned_[k]) g_.append_record(k, mine), slots.push_back(k);
   const std::vector<unsigned char> all = mpi::gather_to_root(comm_, mine, rb);
+  std::vector<unsigned char> forces;
+  FluidState cells;
+  if (fluid_on_) {  // the forces in the records' order; the cells on every rank (cheap: few)
+    forces = mpi::gather_to_root(comm_, owned_fluid_forces(slots), kForceBytes);
+    fluid_.whole(cells);
+  }
   ++gathers_;
   if (rank_ != 0) return;
   GrainStorage every;  // ids 0..n-1: store() writes them in id order
@@ -142,6 +207,19 @@ void SlabEngine::gather(State* s) {
   s->params.top = params_.top;
   s->time.t = t_;
   s->time.step = step_;
+  if (!fluid_on_) return;
+  FluidState& f = s->fluid;
+  f.p = std::move(cells.p), f.phi = std::move(cells.phi), f.dphi_dt = std::move(cells.dphi_dt);
+  f.k = std::move(cells.k), f.vx = std::move(cells.vx), f.vy = std::move(cells.vy), f.vz = std::move(cells.vz);
+  f.unconverged = cells.unconverged;
+  const GrainView v = every.view();
+  f.grain_fx.assign(v.n, 0), f.grain_fy.assign(v.n, 0), f.grain_fz.assign(v.n, 0);
+  for (uint32_t k = 0; k < v.n; ++k) {
+    const unsigned char* at = forces.data() + size_t(k) * kForceBytes;
+    const uint32_t i = v.id[k];
+    f.grain_fx[i] = get<Real>(at), f.grain_fy[i] = get<Real>(at + sizeof(Real));
+    f.grain_fz[i] = get<Real>(at + 2 * sizeof(Real));
+  }
 }
 
 void SlabEngine::write_snapshot(const State* s, std::string path) {
@@ -162,7 +240,13 @@ void SlabEngine::write_snapshot(const State* s, std::string path) {
     g_.store_rows(slots, local);
     ids.reserve(slots.size());
     for (uint32_t k : slots) ids.push_back(v.id[k]);
+    if (!fluid_on_) return;
+    FluidState& f = local.fluid;  // the rows of `slots`; the derived grain_load is not written
+    f.grain_fx.clear(), f.grain_fy.clear(), f.grain_fz.clear(), f.grain_load.clear();
+    for (uint32_t k : slots)
+      f.grain_fx.push_back(ffx_[k]), f.grain_fy.push_back(ffy_[k]), f.grain_fz.push_back(ffz_[k]);
   });
+  if (fluid_on_) fluid_.whole(local.fluid);
   mpi::write_snapshot_collective(comm_, path, local, ids, n_total_);
 }
 
@@ -177,6 +261,7 @@ BackendStatus SlabEngine::status() const {
   st.t = t_;
   st.step = step_;
   st.max_contacts_seen = max_seen_;
+  if (fluid_on_) fluid_.fill(st);
   return st;
 }
 
@@ -193,8 +278,12 @@ void SlabEngine::step() {
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
   top_wall_drift(params_.top, params_.dt);
   kick_drift_grains(g_.view(), params_, mask());
-  const bool rebuild =
-      !list_valid_ || mpi::any(comm_, verlet_list_too_old(g_.view(), list_, grid_, half_skin_, mask()));
+  // The fluid's grain -> grid step after this step's contacts reads fresh bins and ghosts: a
+  // porosity step rebuilds, as on one rank (the same on every rank: no reduction).
+  const FluidParams& fp = params_.fluid;
+  const bool porosity_step = fluid_on_ && !fp.fixed_porosity && (step_ + 1) % fp.n_dem == 0;
+  const bool rebuild = !list_valid_ || porosity_step ||
+                       mpi::any(comm_, verlet_list_too_old(g_.view(), list_, grid_, half_skin_, mask()));
   if (rebuild)
     redistribute();
   else
@@ -202,6 +291,13 @@ void SlabEngine::step() {
   compute_contacts(params_.dt);
   ++step_;
   t_ += params_.dt;
+  if (fluid_on_) {
+    if (step_ % fp.n_dem == 0) {
+      if (!fp.fixed_porosity) fluid_.grain_to_grid(g_.view(), grid_, params_.dt, false);
+      fluid_.solve(params_.top, t_, params_.dt, step_);
+    }
+    fluid_.forces(g_.view(), params_.gravity, mask(), ffx_, ffy_, ffz_);
+  }
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
   finish_kick_grains(g_.view(), params_, mask());
 }
@@ -234,7 +330,7 @@ void SlabEngine::redistribute() {
     for (uint32_t k = 0; k < n_own_; ++k) {
       const unsigned char* rec = k < n_kept ? nullptr : arrived.data() + size_t(k - n_kept) * rb;
       const Real x = rec ? GrainStorage::record_x(rec) : v.x[keep[k]];
-      if (!layout_.near(x, q, range_)) continue;
+      if (!layout_.near(x, q, ghost_range_)) continue;
       if (rec)
         out[size_t(q)].insert(out[size_t(q)].end(), rec, rec + rb);
       else

@@ -11,6 +11,7 @@
 
 #include "cpu_stages.h"
 #include "grain_storage.h"
+#include "mpi/slab_fluid.h"
 #include "mpi/slab_layout.h"
 #include "tillsim/backend.h"
 
@@ -54,10 +55,18 @@ class SlabEngine {
  private:
   // The parameters, clock and sizes of rank 0's `s` on every rank; the slabs and the grid.
   void begin_upload(const State* s);
-  // Each grain of `from` as a record for the rank of its slab (out[rank]).
-  void to_owners(GrainStorage& from, std::vector<std::vector<unsigned char>>& out) const;
+  // Each grain of `from` as a record for the rank of its slab (out[rank]); with the fluid its
+  // fluid force (rows of `fluid`, empty: 0) in the same order (forces[rank]).
+  void to_owners(GrainStorage& from, const FluidState& fluid, std::vector<std::vector<unsigned char>>& out,
+                 std::vector<std::vector<unsigned char>>& forces) const;
   // The records of out sent to their ranks; the received ones are this rank's grains.
-  void end_upload(const std::vector<std::vector<unsigned char>>& out);
+  void end_upload(const std::vector<std::vector<unsigned char>>& out,
+                  const std::vector<std::vector<unsigned char>>& forces);
+  // The fluid stage at an upload: the grid to every rank, and at step 0 its first state.
+  void begin_fluid(const State* s);
+  void first_fluid_state();
+  // The fluid forces of the owned grains, as bytes in slot order (3 Reals each).
+  std::vector<unsigned char> owned_fluid_forces(const std::vector<uint32_t>& slots) const;
   void step();
   // Migration, ghost selection, sort and bin, list build: after it each rank owns the grains in
   // its slab and holds every grain of the others within the range as a ghost.
@@ -72,15 +81,16 @@ class SlabEngine {
   BackendOptions options_;
   SimParams params_{};
   SlabLayout layout_{Domain{}, 1};
-  CellGrid grid_{};  // the whole domain's grid: the cell walk and minimum images of one rank
+  CellGrid grid_{};                 // the whole domain's grid: the cell walk and minimum images of one rank
   Real half_skin_ = 0, range_ = 0;  // m
+  Real ghost_range_ = 0;            // m: range_, or half a fluid cell along x when wider (the porosity's reach)
   Real t_ = 0;
   int64_t step_ = 0;
   uint32_t n_total_ = 0;  // grains of the whole simulation (the wall sum's chunk shape)
   uint32_t max_seen_ = 0;
 
-  GrainStorage g_;               // slot order of the last sort; owned and ghost grains mixed
-  std::vector<uint8_t> owned_;   // per slot: 1 for a grain of this slab
+  GrainStorage g_;              // slot order of the last sort; owned and ghost grains mixed
+  std::vector<uint8_t> owned_;  // per slot: 1 for a grain of this slab
   uint32_t n_own_ = 0;
   CellSort sort_;
   VerletList list_;
@@ -92,6 +102,12 @@ class SlabEngine {
   std::vector<std::vector<uint32_t>> send_;
   std::vector<uint32_t> recv_;
   std::vector<int> recv_from_;  // ghosts from each rank
+
+  // The pore-pressure stage (params.fluid.enabled): the cells of this slab, and each slot's
+  // fluid force (owned slots; written every step).
+  bool fluid_on_ = false;
+  SlabFluid fluid_;
+  std::vector<Real> ffx_, ffy_, ffz_;
 };
 
 }  // namespace tillsim

@@ -1,0 +1,72 @@
+// One rank's part of a decomposed run's pore-pressure stage (docs/parallel.md): the fluid cell
+// columns of its slab (SlabLayout with the fluid grid: the slab faces are cell faces) and one
+// ghost column on each side, exchanged with the neighbours whenever a stage has written what the
+// next one reads of them (the porosity and permeability, the rows, every sweep's pressures, the
+// gradients). The cells are those of CpuBackend's fluid stage, computed by the same functions of
+// physics/fluid.h; each rank holds arrays of the whole grid (indexed as one rank does) and keeps
+// its columns and ghost columns up to date. Every member function is collective.
+#pragma once
+#include <mpi.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "cpu_stages.h"
+#include "mpi/slab_layout.h"
+#include "tillsim/fluid.h"
+#include "tillsim/fluid_solve_log.h"
+#include "tillsim/physics/fluid.h"
+
+namespace tillsim {
+
+class SlabFluid {
+ public:
+  // The grid of p over `layout` (made with the fluid grid), this rank's columns, the arrays of
+  // `staged` (stage_fluid_arrays: the same on every rank), the solve count of the file.
+  void begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged, int32_t unconverged);
+  // The Dirichlet layers at p_top(t) (a fresh run's first fluid state, every cell of the grid).
+  void set_top_layers(const TopWall& top, Real t);
+  // The grain -> grid step of the owned cells from the owned and ghost grains (binned), then the
+  // ghost columns' porosity and permeability.
+  void grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, bool first);
+  // The pressure solve of a fluid step at time t (the top wall `top`), then the gradients; the
+  // stop test on the max over every rank of the residual. Throws RunError (on every rank) after
+  // fluid/max_unconverged unconverged steps.
+  void solve(const TopWall& top, Real t, Real dt, int64_t step);
+  // grad p of the owned cells and then of the ghost columns.
+  void gradients();
+  // The fluid force of each slot of the mask added to its force, and kept in fx/fy/fz (slot order,
+  // resized to the view).
+  void forces(const GrainView& v, const Vec3& gravity, SlotMask m, std::vector<Real>& fx, std::vector<Real>& fy,
+              std::vector<Real>& fz);
+  // The whole grid's p, phi, dphi_dt, k and v on every rank (each column from its owner), and the
+  // count of unconverged steps, into f.
+  void whole(FluidState& f) const;
+  void fill(BackendStatus& st) const { log_.fill(st); }
+
+ private:
+  FluidView view();
+  // The ghost columns of each array of `fields` from their owners (one exchange).
+  void exchange(std::initializer_list<std::vector<Real>*> fields);
+  template <class F>
+  void for_owned(F&& f) const;  // f(c) for each owned cell
+  template <class F>
+  JacobiResidual max_over_owned(F&& f) const;  // the max of f(c) over the owned cells
+
+  MPI_Comm comm_ = MPI_COMM_NULL;
+  int rank_ = 0, ranks_ = 1;
+  FluidGrid grid_{};
+  FluidParams fp_{};
+  int32_t lo_ = 0, hi_ = 0;     // owned columns [lo_, hi_)
+  std::vector<int32_t> first_;  // first column of each rank, and nx
+  // Columns this rank sends to each rank / receives from each rank, ascending (ghost columns of
+  // the receiver that the sender owns).
+  std::vector<std::vector<int32_t>> give_, take_;
+  std::vector<int> take_cells_;  // cells received from each rank per exchange
+  std::vector<uint32_t> owned_;  // the owned cells, in index order
+  std::vector<Real> p_, p_next_, p_old_, phi_, dphi_, k_, vx_, vy_, vz_, src_, gx_, gy_, gz_;
+  std::vector<Real> face_x_, face_y_, face_z_, b_, inv_diag_;
+  FluidSolveLog log_;
+};
+
+}  // namespace tillsim
