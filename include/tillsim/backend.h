@@ -49,8 +49,10 @@ class Backend {
   // writes for the state download() gives. The grains and their history come from the backend,
   // everything else from `s`, whose top wall and clock are first set as download() sets them (its
   // grains may be left as they were). Throws RunError naming `path` when the file cannot be
-  // written. The default downloads into `s` and calls write_state; a backend whose grains are
-  // spread over processes writes them from where they are, without gathering them in one place.
+  // written. With the fluid the file holds each grain's vertical contact load (fluid/grain_load,
+  // vertical_contact_load). The default downloads into `s` and calls write_state; a backend whose
+  // grains are spread over processes writes them from where they are, without gathering them in
+  // one place.
   virtual void write_snapshot(State& s, const std::string& path);
 
   // Advance `steps` time steps. Throws RunError when a grain exceeds max_contacts.

@@ -10,6 +10,7 @@
 #include "cpu_backend.h"
 #include "mpi/comm.h"
 #include "mpi/shared_state.h"
+#include "tillsim/contact_load.h"
 #include "tillsim/error.h"
 #include "tillsim/mpi/snapshot_io.h"
 #include "tillsim/physics/walls.h"
@@ -97,6 +98,7 @@ void SlabEngine::begin_upload(const State* s) {
   t_ = h.t;
   step_ = h.step;
   n_total_ = h.n;
+  r_max_ = h.r_max;
   half_skin_ = Real(options_.skin) * h.r_max;
   range_ = Real(2) * (h.r_max + half_skin_);
   layout_ = slab_layout_of(params_, ranks_);
@@ -231,6 +233,8 @@ void SlabEngine::write_snapshot(const State* s, std::string path) {
   local.time.t = t_;
   local.time.step = step_;
   std::vector<uint64_t> ids;
+  std::vector<Real> load;
+  if (fluid_on_) load = owned_contact_load();
   mpi::collectively(comm_, [&] {
     std::vector<uint32_t> slots;
     slots.reserve(n_own_);
@@ -241,13 +245,44 @@ void SlabEngine::write_snapshot(const State* s, std::string path) {
     ids.reserve(slots.size());
     for (uint32_t k : slots) ids.push_back(v.id[k]);
     if (!fluid_on_) return;
-    FluidState& f = local.fluid;  // the rows of `slots`; the derived grain_load is not written
-    f.grain_fx.clear(), f.grain_fy.clear(), f.grain_fz.clear(), f.grain_load.clear();
+    FluidState& f = local.fluid;  // the rows of `slots`
+    f.grain_fx.clear(), f.grain_fy.clear(), f.grain_fz.clear();
     for (uint32_t k : slots)
       f.grain_fx.push_back(ffx_[k]), f.grain_fy.push_back(ffy_[k]), f.grain_fz.push_back(ffz_[k]);
+    f.grain_load = std::move(load);
   });
   if (fluid_on_) fluid_.whole(local.fluid);
   mpi::write_snapshot_collective(comm_, path, local, ids, n_total_);
+}
+
+std::vector<Real> SlabEngine::owned_contact_load() {
+  // The partners of an owned grain's contacts are owned or ghosts (they are on its list); the
+  // ghosts' velocities of the second half kick come from their owners first. Without a list (an
+  // upload of a step > 0, no step yet) the ghosts are chosen now, and the list is built again at
+  // the next step, as on one rank.
+  const bool had_list = list_valid_;
+  if (had_list)
+    refresh_ghosts();
+  else
+    redistribute();
+  list_valid_ = had_list;
+  std::vector<Real> load;
+  mpi::collectively(comm_, [&] {
+    // Rows: the owned slots in slot order (the order of write_snapshot's rows), then the ghosts.
+    const GrainView v = g_.view();
+    std::vector<uint32_t> slots;
+    slots.reserve(v.n);
+    for (int own = 1; own >= 0; --own)
+      for (uint32_t k = 0; k < v.n; ++k)
+        if (owned_[k] == own) slots.push_back(k);
+    State rows;
+    rows.params = params_;
+    g_.store_rows(slots, rows);
+    std::vector<uint32_t> ids(slots.size());
+    for (size_t q = 0; q < slots.size(); ++q) ids[q] = v.id[slots[q]];
+    load = vertical_contact_load(rows, n_own_, ids, r_max_);
+  });
+  return load;
 }
 
 void SlabEngine::advance(int64_t steps) {
@@ -353,6 +388,7 @@ void SlabEngine::redistribute() {
     slot_of[sort_.order[k]] = k;
     owned_[k] = sort_.order[k] < n_own_ ? 1 : 0;
   }
+  if (fluid_on_) keep_fluid_forces(keep);
   send_.assign(P, {});
   for (size_t q = 0; q < P; ++q)
     for (uint32_t k : sent[q]) send_[q].push_back(slot_of[k]);
@@ -362,6 +398,21 @@ void SlabEngine::redistribute() {
   mpi::collectively(comm_, [&] { build_verlet_list(g_.view(), grid_, half_skin_, list_, mask()); });
   list_valid_ = true;
   ++list_builds_;
+}
+
+// A kept grain's fluid force follows it to its new slot; an arrived one has none (0) until the
+// step's fluid_.forces, which every step runs after its build. (A build before any step, of an
+// upload at step > 0, has no arrivals among the owned grains: the upload put each on its slab's
+// rank, so every file value stays.)
+void SlabEngine::keep_fluid_forces(const std::vector<uint32_t>& keep) {
+  const uint32_t n = g_.size();
+  std::vector<Real> fx(n, 0), fy(n, 0), fz(n, 0);
+  for (uint32_t k = 0; k < n; ++k) {
+    const uint32_t from = sort_.order[k];  // index among the kept grains, then the records
+    if (from >= keep.size()) continue;
+    fx[k] = ffx_[keep[from]], fy[k] = ffy_[keep[from]], fz[k] = ffz_[keep[from]];
+  }
+  ffx_.swap(fx), ffy_.swap(fy), ffz_.swap(fz);
 }
 
 void SlabEngine::refresh_ghosts() {

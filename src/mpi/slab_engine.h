@@ -65,12 +65,16 @@ class SlabEngine {
   // The fluid stage at an upload: the grid to every rank, and at step 0 its first state.
   void begin_fluid(const State* s);
   void first_fluid_state();
+  // The vertical contact load (fluid/grain_load) of each owned grain, in slot order.
+  std::vector<Real> owned_contact_load();
   // The fluid forces of the owned grains, as bytes in slot order (3 Reals each).
   std::vector<unsigned char> owned_fluid_forces(const std::vector<uint32_t>& slots) const;
   void step();
   // Migration, ghost selection, sort and bin, list build: after it each rank owns the grains in
   // its slab and holds every grain of the others within the range as a ghost.
   void redistribute();
+  // The fluid forces of the kept grains (slots `keep` before the build) to their new slots.
+  void keep_fluid_forces(const std::vector<uint32_t>& keep);
   // The ghosts' positions and velocities from their owners (between builds).
   void refresh_ghosts();
   void compute_contacts(Real dt);
@@ -82,6 +86,7 @@ class SlabEngine {
   SimParams params_{};
   SlabLayout layout_{Domain{}, 1};
   CellGrid grid_{};                 // the whole domain's grid: the cell walk and minimum images of one rank
+  Real r_max_ = 0;                  // m, of every grain
   Real half_skin_ = 0, range_ = 0;  // m
   Real ghost_range_ = 0;            // m: range_, or half a fluid cell along x when wider (the porosity's reach)
   Real t_ = 0;

@@ -30,9 +30,9 @@ SnapshotWriter::~SnapshotWriter() = default;
 void SnapshotWriter::write(State& s) {
   const int64_t index = s.time.file_index;
   const std::string path = snapshot_path(output_dir_, s.name, index);
-  // The VTK frames and eq. 6's derived load need every grain here; otherwise the backend writes
-  // the file from where its grains are (over MPI: every rank its own).
-  const bool on_host = vtk_ || s.params.fluid.enabled;
+  // The VTK frames need every grain here; otherwise the backend writes the file, eq. 6's derived
+  // load included, from where its grains are (over MPI: every rank its own).
+  const bool on_host = vtk_ != nullptr;
   if (on_host) {
     backend_.download(s);
     if (s.params.fluid.enabled) s.fluid.grain_load = vertical_contact_load(s);  // eq. 6 (derived)

@@ -6,6 +6,7 @@
 // own grains from it.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -13,6 +14,7 @@
 
 #include "mpi/decomposed.h"
 #include "test_support.h"
+#include "tillsim/contact_load.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/run.h"
@@ -108,6 +110,71 @@ TEST_F(DecomposedSnapshot, AFailedWriteIsOneLineAndEveryRankServesOn) {
   EXPECT_TRUE(writer.last_file().empty());
   backend_->advance(5);  // every rank left the failed write together
   EXPECT_EQ(backend_->status().step, 45);
+}
+
+// The same packing saturated: 6 x 3 x 5 fluid cells (slabs of 3 cells on 2 ranks, 2 on 3).
+State saturated() {
+  State s = packing();
+  s.params.fluid.enabled = 1;
+  s.params.fluid.nx = 6, s.params.fluid.ny = 3, s.params.fluid.nz = 5;
+  s.params.fluid.grad_x = Real(2000);
+  s.params.fluid.k_c = Real(3e-11);
+  return s;
+}
+
+// The snapshot of the run's state with what the run adds with the fluid: eq. 6's contact load.
+std::string serial_bytes(Backend& b, State whole, const fs::path& path, int64_t file_index) {
+  b.download(whole);
+  whole.fluid.grain_load = vertical_contact_load(whole);
+  whole.time.file_index = file_index;
+  write_state(whole, path.string());
+  return bytes_of(path);
+}
+
+// With the fluid too every rank writes its grains, their fluid forces and contact loads, and the
+// grid's cells (each column from its rank): rank 0 gathers nothing, and the file is the serial
+// one of the downloaded state with its contact loads.
+TEST_F(DecomposedSnapshot, ASaturatedSnapshotIsWrittenByEveryRankWithTheFluidRows) {
+  s_ = saturated();
+  backend_ = make_decomposed_backend(options());
+  backend_->upload(s_);
+  backend_->advance(40);
+  RunOptions opt;
+  opt.output_dir = dir_.string();
+  const StatusFile status(opt.output_dir, s_.name, "cpu");
+  SnapshotWriter writer(*backend_, status, opt, s_);
+  State run_state = s_;
+  writer.write(run_state);
+  EXPECT_EQ(decomposed_traffic(*backend_).gathers, 0);
+  const State written = read_state(writer.last_file());
+  ASSERT_EQ(written.fluid.grain_load.size(), written.grains.size());
+  EXPECT_GT(*std::max_element(written.fluid.grain_load.begin(), written.fluid.grain_load.end()), Real(0));
+  EXPECT_TRUE(bytes_of(writer.last_file()) == serial_bytes(*backend_, s_, dir_ / "serial.bin", 1))
+      << "the collective snapshot differs from write_state's";
+}
+
+// An upload at step > 0 written before any step (no list, no ghosts yet) writes the state's own
+// fluid forces, here values no step would give, and the loads from every partner.
+TEST_F(DecomposedSnapshot, ASaturatedUploadWrittenBeforeAnyStepKeepsItsFluidForces) {
+  s_ = saturated();
+  backend_ = make_decomposed_backend(options());
+  backend_->upload(s_);
+  backend_->advance(40);
+  State mid = s_;
+  backend_->download(mid);
+  for (size_t i = 0; i < mid.grains.size(); ++i) mid.fluid.grain_fx[i] = Real(i) + Real(0.25);
+  backend_ = make_decomposed_backend(options());
+  backend_->upload(mid);
+  RunOptions opt;
+  opt.output_dir = dir_.string();
+  const StatusFile status(opt.output_dir, s_.name, "cpu");
+  SnapshotWriter writer(*backend_, status, opt, mid);
+  State run_state = mid;
+  writer.write(run_state);
+  const State written = read_state(writer.last_file());
+  EXPECT_EQ(written.fluid.grain_fx, mid.fluid.grain_fx);
+  EXPECT_EQ(written.fluid.grain_load, vertical_contact_load(mid));
+  EXPECT_TRUE(bytes_of(writer.last_file()) == serial_bytes(*backend_, mid, dir_ / "serial.bin", 1));
 }
 
 // A run of a file (here a snapshot taken after 40 steps, so that contacts carry history) has
