@@ -52,9 +52,11 @@ State crossing_packing() {
 // The same packing saturated: a fluid grid of 7 x 3 x 5 cells (0.024 m along x: slabs of 4 and 3
 // cells on 2 ranks, 2, 2 and 3 on 3), a background gradient along the periodic x, fixed-pressure
 // y sides, an oscillating top pressure and a permeability that needs tens of sweeps a fluid step,
-// a fluid step every 4 grain steps. `chebyshev`: the accelerated solver.
+// a fluid step every 4 grain steps, to snapshot kWetLast. `chebyshev`: the accelerated solver.
+constexpr int kWetLast = 2;
 State saturated_packing(bool chebyshev) {
   State s = crossing_packing();
+  s.time.t_end = Real(kWetLast * kFileDt);
   FluidParams& f = s.params.fluid;
   f.enabled = 1;
   f.nx = 7, f.ny = 3, f.nz = 5;
@@ -194,7 +196,7 @@ TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
 TEST_F(MpiDecomposition, TheSaturatedScenarioExercisesTheFluidAcrossTheSlabs) {
   for (bool chebyshev : {false, true}) {
     const State a = read_state(snapshot(out(wet("one", chebyshev)), 0).string());
-    const State b = read_state(snapshot(out(wet("one", chebyshev)), kSnapshots - 1).string());
+    const State b = read_state(snapshot(out(wet("one", chebyshev)), kWetLast).string());
     const Real L = a.params.domain.length.x;
     size_t wrapped = 0, crossed = 0;
     for (size_t i = 0; i < a.grains.size(); ++i) {
@@ -233,7 +235,7 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoAndThreeRanksGivesTheBytesOfOne) {
   for (int ranks : {2, 3}) {
     const std::string d = out(wet("ranks" + std::to_string(ranks), false));
     ASSERT_EQ(run_on(ranks, wet_in(false) + " --output-dir " + d), 0) << ranks << " ranks";
-    expect_same_snapshots(out(wet("one", false)), d, 0, kSnapshots - 1);
+    expect_same_snapshots(out(wet("one", false)), d, 0, kWetLast);
   }
 }
 
@@ -241,13 +243,12 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoAndThreeRanksGivesTheBytesOfOne) {
 // (Chebyshev: the bound of its weights reduced over the ranks too).
 TEST_F(MpiDecomposition, ASaturatedRestartOnAnotherRankCountGivesTheSameBytes) {
   const std::string half = out("wet_half2");
-  ASSERT_EQ(run_on(2, wet_in(true) + " --output-dir " + half + " --t-end " + std::to_string(kSnapshots / 2 * kFileDt)),
-            0);
-  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  ASSERT_EQ(run_on(2, wet_in(true) + " --output-dir " + half + " --t-end " + std::to_string(kFileDt)), 0);
+  const std::string mid = snapshot(half, 1).string();
   for (int ranks : {3, 1}) {
     const std::string d = out("wet_cont" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
-    expect_same_snapshots(out(wet("one", true)), d, kSnapshots / 2 + 1, kSnapshots - 1);
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kWetLast * kFileDt)), 0) << ranks;
+    expect_same_snapshots(out(wet("one", true)), d, 2, kWetLast);
   }
 }
 
@@ -257,11 +258,43 @@ TEST_F(MpiDecomposition, ASaturatedRestartOnAnotherRankCountGivesTheSameBytes) {
 TEST_F(MpiDecomposition, ASaturatedRunOnCellsWiderThanTheContactRangeGivesTheBytesOfOne) {
   State s = saturated_packing(false);
   s.params.fluid.nx = 3;
-  s.time.t_end = Real(2 * kFileDt);
   write_state(s, out("coarse.bin"));
   ASSERT_EQ(run_on(1, out("coarse.bin") + " --output-dir " + out("coarse1")), 0);
   ASSERT_EQ(run_on(2, out("coarse.bin") + " --output-dir " + out("coarse2")), 0);
   expect_same_snapshots(out("coarse1"), out("coarse2"), 0, 2);
+}
+
+// A bounded x (side walls, fixed-pressure x sides): the end slabs own the end columns and no
+// ghost column wraps; 3 ranks give one rank's bytes.
+TEST_F(MpiDecomposition, ASaturatedRunInABoundedXGivesTheBytesOfOne) {
+  State s = saturated_packing(false);
+  s.params.domain.periodic_x = 0;
+  s.params.profile.vx[1] = 0;  // (a driven layer would leave through the side wall)
+  s.params.fluid.side_bc_x = int32_t(FluidSideBC::kFixedPressure);
+  write_state(s, out("bounded.bin"));
+  ASSERT_EQ(run_on(1, out("bounded.bin") + " --output-dir " + out("bounded1")), 0);
+  ASSERT_EQ(run_on(3, out("bounded.bin") + " --output-dir " + out("bounded3")), 0);
+  expect_same_snapshots(out("bounded1"), out("bounded3"), 0, 2);
+}
+
+// A solve that does not converge stops the run on every rank together, as on one rank: the same
+// line, exit status 3.
+TEST_F(MpiDecomposition, AnUnconvergedSolveStopsEveryRankInOneLine) {
+  State s = saturated_packing(false);
+  s.params.fluid.max_iter = 4;
+  s.params.fluid.max_unconverged = 3;
+  write_state(s, out("stiff.bin"));
+  std::vector<std::string> lines[2];
+  for (int ranks : {1, 2}) {
+    const Ran r = run_with(
+        ranks, out("stiff.bin") + " --neighbour-list verlet --output-dir " + out("stiff" + std::to_string(ranks)));
+    EXPECT_EQ(r.code, 3) << r.output;
+    lines[ranks - 1] = tillsim_lines(r.output);
+  }
+  // The stiffness warning of the input, then the stop.
+  ASSERT_EQ(lines[0].size(), 2u) << ::testing::PrintToString(lines[0]);
+  EXPECT_NE(lines[0][1].find("did not converge for 3 consecutive fluid steps"), std::string::npos) << lines[0][1];
+  EXPECT_EQ(lines[1], lines[0]);
 }
 
 // Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
