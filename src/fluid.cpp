@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include "tillsim/error.h"
@@ -113,6 +114,23 @@ void check_fluid_coupling(const State& s, const std::string& where, bool force) 
   fail(where, "fluid/eta", m.str());
 }
 
+// A single-precision Chebyshev solve asked for a residual below its round-off floor
+// (FluidNumbers::chebyshev_floor) would sweep to max_iter in every step and stop the run as
+// unconverged. Double precision's floor (~1e-14) is left to max_iter, as before.
+static void check_chebyshev_floor(const State& s, const std::string& where) {
+  const FluidParams& f = s.params.fluid;
+  if (std::numeric_limits<Real>::digits >= std::numeric_limits<double>::digits) return;
+  if (f.solver != int32_t(FluidSolver::kChebyshev)) return;
+  const FluidNumbers n = fluid_numbers(s);
+  if (!(f.tolerance < n.chebyshev_floor)) return;
+  std::ostringstream m;
+  m.precision(3);
+  m << "value " << f.tolerance << " is below what Chebyshev sweeps reach in this single-precision build (round-off "
+    << "keeps max|dp|/max|p| near eps/(1 - r), r = " << n.chebyshev_factor << " per sweep): use fluid/tolerance >= "
+    << n.chebyshev_floor << ", fluid/solver 0 (Jacobi), or a double-precision build";
+  fail(where, "fluid/tolerance", m.str());
+}
+
 void validate_fluid(const State& s, const std::string& where) {
   const FluidParams& f = s.params.fluid;
   flag01(where, "fluid/enabled", f.enabled);
@@ -187,6 +205,7 @@ void validate_fluid(const State& s, const std::string& where) {
     fail(where, fs.p.empty() ? "fluid/pressure" : "fluid/porosity",
          "is missing at time/step = " + std::to_string(s.time.step) +
              " > 0 (a continued run needs the fluid state of its snapshot; start from step 0 to begin a fluid run)");
+  check_chebyshev_floor(s, where);
 }
 
 FluidNumbers fluid_numbers(const State& s) {
@@ -223,6 +242,8 @@ FluidNumbers fluid_numbers(const State& s) {
                            ? Real(std::log(double(f.tolerance)) / std::log(double(n.chebyshev_factor)))
                            : 1;
   n.sweeps = f.solver == int32_t(FluidSolver::kChebyshev) ? n.chebyshev_sweeps : n.jacobi_sweeps;
+  n.chebyshev_floor = n.chebyshev_factor < 1 ? Real(4) * std::numeric_limits<Real>::epsilon() / (1 - n.chebyshev_factor)
+                                             : Real(1);
   return n;
 }
 

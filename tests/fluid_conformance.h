@@ -3,6 +3,7 @@
 #pragma once
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -47,6 +48,14 @@ inline Real diffusivity(const State& s, Real phi) {
   return kozeny_carman(phi, f.k_c) / (f.beta_f * phi * f.eta);
 }
 
+// A solve tolerance of `wanted`, or the Chebyshev round-off floor of s (FluidNumbers) where
+// that is higher: a single-precision build refuses a tolerance below it, which the sweeps would
+// never reach (double's floor is far below the tests' tolerances).
+inline double chebyshev_tolerance(State s, double wanted) {
+  s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+  return std::max(wanted, double(fluid_numbers(s).chebyshev_floor));
+}
+
 // Terzaghi: p(zeta, T) = sum 4 p0/((2m+1) pi) sin((2m+1) pi zeta/(2H)) exp(-(2m+1)^2 pi^2 T/4),
 // zeta = H - z the distance from the drained top, T = D t / H^2.
 inline double terzaghi(double p0, double zeta, double H, double T) {
@@ -73,6 +82,7 @@ inline void terzaghi_consolidation(const std::string& backend, FluidSolver solve
   const double T_end = 0.5;
   const int64_t steps_total = 2000;
   s.params.dt = Real(T_end * H * H / D / double(steps_total));
+  if (solver == FluidSolver::kChebyshev) s.params.fluid.tolerance = Real(chebyshev_tolerance(s, 1e-12));
   auto b = test::make_backend_of(backend);
   b->upload(s);
   int64_t done = 0;
@@ -116,6 +126,7 @@ inline std::vector<double> terzaghi_under_wall_errors(const std::string& backend
   s.params.top.z = Real(H);
   const double D = double(diffusivity(s, Real(phi)));
   s.params.dt = Real(2 * h * h / D);
+  s.params.fluid.tolerance = Real(chebyshev_tolerance(s, 1e-12));
   auto b = test::make_backend_of(backend);
   b->upload(s);
   std::vector<double> out;

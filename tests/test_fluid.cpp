@@ -7,6 +7,8 @@
 
 #include <cstdio>
 #include <sstream>
+#include <type_traits>
+#include <limits>
 
 #include "backend_conformance.h"
 #include "fluid_conformance.h"
@@ -285,15 +287,18 @@ INSTANTIATE_TEST_SUITE_P(Solvers, FluidSolverP, ::testing::Values(FluidSolver::k
 TEST(FluidSolver, ChebyshevNeedsFarFewerSweepsThanJacobi) {
   int sweeps[2] = {0, 0};
   std::vector<Real> p[2];
+  // 1e-10, or the Chebyshev round-off floor where that is higher (single precision), for both.
+  double tolerance = 0;
   for (int which = 0; which < 2; ++which) {
     State s = fluid_test::porous_frame(6, 5, 12, 0.02, 0.35, 0.0);
     s.params.fluid.p_top = Real(100);
-    s.params.fluid.tolerance = Real(1e-10);
     s.params.fluid.solver = int32_t(which ? FluidSolver::kChebyshev : FluidSolver::kJacobi);
     std::mt19937_64 rng(9);
     std::uniform_real_distribution<double> u(0.25, 0.45);
     for (auto& v : s.fluid.phi) v = Real(u(rng));
     s.params.dt = Real(20 * 0.02 * 0.02 / double(fluid_test::diffusivity(s, Real(0.35))));
+    if (which == 0) tolerance = fluid_test::chebyshev_tolerance(s, 1e-10);
+    s.params.fluid.tolerance = Real(tolerance);
     auto b = make_backend("cpu");
     b->upload(s);
     b->advance(1);
@@ -306,7 +311,9 @@ TEST(FluidSolver, ChebyshevNeedsFarFewerSweepsThanJacobi) {
   for (size_t c = 0; c < p[0].size(); ++c) worst = std::max(worst, std::fabs(double(p[0][c] - p[1][c])));
   std::printf("[stiff step] jacobi %d sweeps, chebyshev %d sweeps, max |dp| %.2e Pa\n", sweeps[0], sweeps[1], worst);
   EXPECT_LT(sweeps[1] * 4, sweeps[0]);
-  EXPECT_LT(worst, 1e-5);  // both within ~1e-8 relative of the 100 Pa solution
+  // Both within ~1e-8 relative of the 100 Pa solution at tolerance 1e-10: a stop test's error is
+  // proportional to its tolerance.
+  EXPECT_LT(worst, 1e-5 * tolerance / 1e-10);
 }
 #endif
 
@@ -392,6 +399,30 @@ TEST(FluidSetup, BadSetupsRefusedWithOneLine) {
   s = checked_setup();
   s.time.step = 10;
   expect_refused(s, "fluid/pressure", "continued run");
+}
+
+// A Chebyshev solve asking a residual below its round-off floor (FluidNumbers::chebyshev_floor)
+// could only sweep to max_iter every step: a single-precision build refuses it in one line
+// naming the floor and the ways out; the floor itself is accepted, and so is Jacobi (which
+// settles on its fixed point). A double build's floor is ~1e-15: the default 1e-8 runs there.
+TEST(FluidSetup, ChebyshevToleranceBelowTheRoundOffFloorRefusedInSinglePrecision) {
+  State s = checked_setup();
+  s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+  s.params.fluid.tolerance = FluidParams{}.tolerance;  // the default, 1e-8
+  const Real floor = fluid_numbers(s).chebyshev_floor;
+  EXPECT_GT(floor, 4 * std::numeric_limits<Real>::epsilon());
+  EXPECT_LT(floor, Real(1e-4));
+  if (std::is_same_v<Real, float>) {
+    expect_refused(s, "fluid/tolerance", "below what Chebyshev sweeps reach in this single-precision build");
+    expect_refused(s, "fluid/tolerance", "fluid/solver 0 (Jacobi), or a double-precision build");
+  } else {
+    EXPECT_NO_THROW(validate_state(s, "in.bin"));
+  }
+  s.params.fluid.tolerance = floor;
+  EXPECT_NO_THROW(validate_state(s, "in.bin"));
+  s.params.fluid.tolerance = FluidParams{}.tolerance;
+  s.params.fluid.solver = int32_t(FluidSolver::kJacobi);
+  EXPECT_NO_THROW(validate_state(s, "in.bin"));
 }
 
 // The README's settling box with water's viscosity (eta = 1e-3 Pa s): the run is refused in one

@@ -2,9 +2,11 @@
 // the rest tests (wall and grains still).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "run_support.h"
 #include "test_support.h"
@@ -111,7 +113,7 @@ TEST(StopCriterion, ASettledRecordStopsOnceTheWindowSpansTheHoldTime) {
   StopRules rules(s, RunOptions{}, t0);
   int asked = 0;
   const auto still = [&asked](double h) {
-    EXPECT_NEAR(h, 0.4, 1e-12);
+    EXPECT_NEAR(h, double(Real(0.4)), 1e-12);  // the height the samples carry, 0.4 m as a Real
     ++asked;
     return 1e-6;  // 1/s: grains at rest
   };
@@ -159,10 +161,16 @@ TEST(StopCriterion, GrainRestRateIsTheRmsSpeedOfTheFreeGrainsOverH) {
   test::add_grain(s, test::v3(0.2, 0.5, 0.5), Real(0.01), test::v3(3e-3, 0, 0));
   test::add_grain(s, test::v3(0.6, 0.5, 0.5), Real(0.01), test::v3(0, 0, -3e-3));
   test::add_grain(s, test::v3(0.8, 0.5, 0.5), Real(0.01), test::v3(5, 0, 0), kFlagDriven);  // prescribed: left out
-  EXPECT_NEAR(grain_rest_rate(s, 0.5), 3e-3 / 0.5, 1e-15);
-  // spin: 1/2 I w^2 with I = 2/5 m r^2 adds (2/5) r^2 w^2 / 2 per grain to v_rms^2 (two grains)
+  // The speeds and the radius as the grains hold them (3e-3 m/s and 0.01 m rounded to a Real).
+  const double v = double(Real(3e-3)), r = double(Real(0.01));
+  EXPECT_NEAR(grain_rest_rate(s, 0.5), v / 0.5, 1e-15);
+  // spin: 1/2 I w^2 with I = 2/5 m r^2 adds (2/5) r^2 w^2 / 2 per grain to v_rms^2 (two grains).
+  // m and I are Reals (grain_mass, grain_inertia: a few roundings each), so I/m carries a few
+  // epsilons of Real; 8 of them bound the result (the double tolerance stands where it is larger).
   s.grains.wz[0] = Real(1.0);
-  EXPECT_NEAR(grain_rest_rate(s, 0.5), std::sqrt(9e-6 + 0.4 * 1e-4 * 1.0 / 2) / 0.5, 1e-15);
+  const double spun = std::sqrt(v * v + 0.4 * r * r * 1.0 / 2) / 0.5;
+  const double eps = double(std::numeric_limits<Real>::epsilon());
+  EXPECT_NEAR(grain_rest_rate(s, 0.5), spun, std::max(1e-15, 8 * eps * spun));
 }
 
 // End to end through the driver: a 4 x 4 x 4 simple-cubic column under a stress-controlled top

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -84,7 +85,10 @@ TEST(Watchdog, GrainSpinningTooFast) {
   const WatchdogReport r = b->check(s.params, {});
   ASSERT_EQ(r.code, kWatchSpin) << watchdog_message(r, s.params);
   EXPECT_EQ(r.grain, 7u);
-  EXPECT_NEAR(double(r.value), 1e9 * double(s.params.dt), 1e-9 * 1e9 * double(s.params.dt));
+  // |w| dt in Real: the squared norm, its root and the product with dt round once each (< 2
+  // epsilons of Real in all); 4 of them, or the double tolerance where that is larger.
+  const double spin = 1e9 * double(s.params.dt), eps = double(std::numeric_limits<Real>::epsilon());
+  EXPECT_NEAR(double(r.value), spin, std::max(1e-9, 4 * eps) * spin);
   const std::string m = watchdog_message(r, s.params);
   EXPECT_TRUE(has(m, "rad per step") && has(m, "grains/angular_velocity")) << m;
   EXPECT_EQ(m.find('\n'), std::string::npos);

@@ -29,6 +29,11 @@ struct FluidNumbers {
   // Chebyshev (fluid/solver = 1): the bound rho_hat of J's spectrum it uses (the row-sum norm, at
   // phi), its per-sweep factor r = rho_hat / (1 + sqrt(1 - rho_hat^2)), and ln(tol)/ln(r).
   Real chebyshev_rho = 0, chebyshev_factor = 0, chebyshev_sweeps = 0;
+  // The round-off floor of the Chebyshev residual: near its fixed point every sweep rounds each
+  // cell by about an epsilon of Real, and the extrapolation carries that noise on for ~1/(1 - r)
+  // sweeps, so max|dp|/max|p| stalls near eps/(1 - r) (Jacobi settles on its fixed point, dp = 0).
+  // 4 eps/(1 - r): measured stalls reach 0.9 eps/(1 - r) in single precision.
+  Real chebyshev_floor = 0;
   Real sweeps = 0;        // of the chosen solver
   int32_t top_layer = 0;  // first Dirichlet cell layer
 };
