@@ -117,8 +117,9 @@ void check_fluid_coupling(const State& s, const std::string& where, bool force) 
 // A single-precision Chebyshev solve asked for a residual below its round-off floor
 // (FluidNumbers::chebyshev_floor) would sweep to max_iter in every step and stop the run as
 // unconverged. Double precision's floor (~1e-14) is left to max_iter, as before.
-static void check_chebyshev_floor(const State& s, const std::string& where) {
+void check_chebyshev_floor(const State& s, const std::string& where) {
   const FluidParams& f = s.params.fluid;
+  if (!f.enabled) return;
   if (std::numeric_limits<Real>::digits >= std::numeric_limits<double>::digits) return;
   if (f.solver != int32_t(FluidSolver::kChebyshev)) return;
   const FluidNumbers n = fluid_numbers(s);
@@ -205,7 +206,6 @@ void validate_fluid(const State& s, const std::string& where) {
     fail(where, fs.p.empty() ? "fluid/pressure" : "fluid/porosity",
          "is missing at time/step = " + std::to_string(s.time.step) +
              " > 0 (a continued run needs the fluid state of its snapshot; start from step 0 to begin a fluid run)");
-  check_chebyshev_floor(s, where);
 }
 
 FluidNumbers fluid_numbers(const State& s) {

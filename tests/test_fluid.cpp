@@ -402,9 +402,23 @@ TEST(FluidSetup, BadSetupsRefusedWithOneLine) {
 }
 
 // A Chebyshev solve asking a residual below its round-off floor (FluidNumbers::chebyshev_floor)
-// could only sweep to max_iter every step: a single-precision build refuses it in one line
+// could only sweep to max_iter every step: a single-precision run refuses it in one line (the file
+// itself stays readable)
 // naming the floor and the ways out; the floor itself is accepted, and so is Jacobi (which
 // settles on its fixed point). A double build's floor is ~1e-15: the default 1e-8 runs there.
+void expect_floor_refused(const State& s, const std::string& words) {
+  EXPECT_NO_THROW(validate_state(s, "in.bin"));  // the file stays readable (info, convert)
+  try {
+    check_chebyshev_floor(s, "in.bin");
+    ADD_FAILURE() << "accepted; expected an error naming fluid/tolerance";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("in.bin: section 'fluid/tolerance'"), std::string::npos) << m;
+    EXPECT_NE(m.find(words), std::string::npos) << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  }
+}
+
 TEST(FluidSetup, ChebyshevToleranceBelowTheRoundOffFloorRefusedInSinglePrecision) {
   State s = checked_setup();
   s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
@@ -413,16 +427,16 @@ TEST(FluidSetup, ChebyshevToleranceBelowTheRoundOffFloorRefusedInSinglePrecision
   EXPECT_GT(floor, 4 * std::numeric_limits<Real>::epsilon());
   EXPECT_LT(floor, Real(1e-4));
   if (std::is_same_v<Real, float>) {
-    expect_refused(s, "fluid/tolerance", "below what Chebyshev sweeps reach in this single-precision build");
-    expect_refused(s, "fluid/tolerance", "fluid/solver 0 (Jacobi), or a double-precision build");
+    expect_floor_refused(s, "below what Chebyshev sweeps reach in this single-precision build");
+    expect_floor_refused(s, "fluid/solver 0 (Jacobi), or a double-precision build");
   } else {
-    EXPECT_NO_THROW(validate_state(s, "in.bin"));
+    EXPECT_NO_THROW(check_chebyshev_floor(s, "in.bin"));
   }
   s.params.fluid.tolerance = floor;
-  EXPECT_NO_THROW(validate_state(s, "in.bin"));
+  EXPECT_NO_THROW(check_chebyshev_floor(s, "in.bin"));
   s.params.fluid.tolerance = FluidParams{}.tolerance;
   s.params.fluid.solver = int32_t(FluidSolver::kJacobi);
-  EXPECT_NO_THROW(validate_state(s, "in.bin"));
+  EXPECT_NO_THROW(check_chebyshev_floor(s, "in.bin"));
 }
 
 // The README's settling box with water's viscosity (eta = 1e-3 Pa s): the run is refused in one

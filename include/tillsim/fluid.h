@@ -38,6 +38,9 @@ struct FluidNumbers {
   int32_t top_layer = 0;  // first Dirichlet cell layer
 };
 FluidNumbers fluid_numbers(const State& s);
+// Before a run (not when a file is read, which stays readable): a single-precision build refuses
+// a Chebyshev fluid/tolerance below chebyshev_floor in one line (InputError naming `where`).
+void check_chebyshev_floor(const State& s, const std::string& where);
 
 // The grains and the pore pressure as a coupled pair (docs/physics.md, "Stability of the
 // grain-pressure coupling"). A grain moving within its cell changes the cells' porosity; the

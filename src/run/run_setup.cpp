@@ -47,6 +47,7 @@ State load_run_input(const RunOptions& opt) {
   validate_state(s, opt.input);  // first: a bad radius is named as such, not as a bad automatic dt
   choose_time_step(s, opt.force, opt.input);
   check_fluid_coupling(s, opt.input, opt.force);
+  check_chebyshev_floor(s, opt.input);
   if (opt.t_end) apply_t_end(s, *opt.t_end, opt.input);
   validate_state(s, opt.input);
   return s;
