@@ -346,13 +346,24 @@ inline void stress_wall_settles(const std::string& backend) {
   EXPECT_EQ(e.params.top.z, st.top.z);
 }
 
+// The Young's modulus of the grain under the top wall (at height z): its weight presses it m g / k
+// into the wall, with E = 7e8 5e-9 m, ~1.3 single-precision spacings of a 4 cm height, too few for
+// N = m g. Where Real cannot resolve it, the grain is soft enough for the overlap to span
+// kOverlapSpacings spacings (a double build keeps E = 7e8).
+constexpr double kOverlapSpacings = 4096;
+inline Real top_wall_grain_E(Real r, Real rho, Real g, Real z) {
+  const double spacing = double(z) * double(std::numeric_limits<Real>::epsilon());
+  const double E_resolved = double(grain_mass(r, rho) * g) / (kOverlapSpacings * spacing * double(kPi) * double(r));
+  return Real(std::min(7e8, E_resolved));
+}
+
 // One grain pressed against a fixed top wall by gravity pointing up (+z), sliding along x at v0,
 // not spinning, at its equilibrium overlap (normal force N = m g from the first step). own_mu < 0
 // leaves the wall with the grains' friction (no walls/top/mu), else gives it wall_mu.
 inline State grain_under_top_wall(Real v0, Real grain_mu, int own_mu, Real wall_mu) {
   State s = test::empty_state({0, 0, 0}, {0.1, 0.1, 0.1}, true);
   const Real r = 0.01, g = 9.81;
-  s.params.material.E = 7e8;
+  s.params.material.E = top_wall_grain_E(r, s.params.material.rho_s, g, Real(0.05));
   s.params.material.mu = grain_mu;
   s.params.gravity = {0, 0, g};
   s.params.top.mode = int32_t(TopWallMode::kFixed);
@@ -372,7 +383,10 @@ inline State grain_under_top_wall(Real v0, Real grain_mu, int own_mu, Real wall_
 // with mu_w equal to the grains' mu it gives the very bits of a wall without its own coefficient.
 inline void top_wall_friction(const std::string& backend) {
   const Real v0 = 0.1, g = 9.81, mu = 0.4;
-  const int64_t n = 2000;  // 3 ms, before the grain under the slowest wall (mu_w = 0.2) rolls (15 ms)
+  // 3 ms, before the grain under the slowest wall (mu_w = 0.2) rolls (15 ms): 2000 steps at
+  // E = 7e8, as many fewer as a softer grain's step is longer (dt ~ E^-1/2).
+  const double E = double(grain_under_top_wall(v0, mu, 1, 0).params.material.E);
+  const int64_t n = std::llround(2000 * std::sqrt(E / 7e8));
   auto run = [&](int own_mu, Real wall_mu) {
     auto b = test::make_backend_of(backend);
     return test::run(*b, grain_under_top_wall(v0, mu, own_mu, wall_mu), n);
@@ -385,13 +399,18 @@ inline void top_wall_friction(const std::string& backend) {
   EXPECT_EQ(frictionless.history.partner[0], kWallPartnerBase + uint32_t(kWallTop));
   const State s0 = grain_under_top_wall(v0, mu, 1, 0);
   const Real t = Real(n) * s0.params.dt, m = test::mass_of(s0, 0);
-  EXPECT_NEAR(frictionless.grains.fz[0], -m * g, 1e-9 * m * g);
+  // The grain's centre sits on the spacing of its height z = 0.04 m (at most z eps): within half
+  // of it of the balance, the force within k z eps / 2 of m g (the double tolerance where larger).
+  const double k = double(contact_stiffness(s0.params.material.E, Real(0.01), Real(0.01)));
+  const double half_spacing_force = k * 0.04 * double(std::numeric_limits<Real>::epsilon()) / 2;
+  EXPECT_NEAR(frictionless.grains.fz[0], -m * g, std::max(1e-9 * double(m * g), half_spacing_force));
 
   for (Real mu_w : {mu, Real(0.2)}) {
     const State e = run(1, mu_w);
     // The spring reaches the Coulomb cap within the first step: at most a step's worth of mu_w g.
     EXPECT_NEAR(e.grains.vx[0], v0 - mu_w * g * t, 2 * mu_w * g * s0.params.dt) << "mu_w " << mu_w;
-    EXPECT_NEAR(e.grains.fx[0], -mu_w * m * g, 1e-6 * mu_w * m * g) << "mu_w " << mu_w;
+    EXPECT_NEAR(e.grains.fx[0], -mu_w * m * g, std::max(1e-6 * double(mu_w * m * g), double(mu_w) * half_spacing_force))
+        << "mu_w " << mu_w;
     EXPECT_LT(e.grains.wy[0], 0) << "the wall's friction spins the grain up (rolling along the wall)";
   }
   State implied = run(0, Real(0.9));  // (mu is not read without own_mu)
