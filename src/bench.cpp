@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "tillsim/backend.h"
+#include "tillsim/fluid.h"
 #include "tillsim/error.h"
 #include "tillsim/physics/contact_law.h"
 #include "tillsim/physics/integrator.h"
@@ -45,6 +46,9 @@ void add_fluid(State& s, double cell_d, int32_t every, const std::string& solver
   if (!jacobi && solver != fluid_solver_name(FluidSolver::kChebyshev))
     throw InputError("bench --fluid-solver '" + solver + "': use chebyshev or jacobi");
   f.solver = int32_t(jacobi ? FluidSolver::kJacobi : FluidSolver::kChebyshev);
+  // The bench's own setup: a tolerance its Chebyshev sweeps reach in this precision (the default
+  // 1e-8 is below their round-off floor in single precision, far above it in double).
+  if (!jacobi) f.tolerance = std::max(f.tolerance, fluid_numbers(s).chebyshev_floor);
 }
 
 State bench_packing(uint64_t n_target, int32_t max_contacts) {
