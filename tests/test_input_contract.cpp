@@ -16,6 +16,7 @@
 #include <iterator>
 #include <sstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "format_image.h"
@@ -267,6 +268,30 @@ TEST(InputContract, TEndWithinAStepOfTheSnapshotIsAccepted) {
   const Outcome early = run_program(run_args(in, "tend2", "--t-end 0.09"), "tend_early");
   EXPECT_EQ(early.code, 2) << early.err;
   expect_one_line(early, {"--t-end 0.09", "0.100000022", in});
+}
+
+// A Chebyshev pore-pressure solve at the default tolerance (1e-8): a single-precision build
+// cannot reach it (below the sweeps' round-off floor) and refuses the run in one line before any
+// step, naming the file, fluid/tolerance and the ways out; the file stays readable (info). A
+// double build runs it.
+TEST(InputContract, ChebyshevToleranceBelowTheRoundOffFloorIsRefusedBeforeTheRun) {
+  State s = small_state();
+  FluidParams& f = s.params.fluid;
+  f.enabled = 1, f.nx = 3, f.ny = 3, f.nz = 3;
+  f.eta = Real(1e-3), f.beta_f = Real(4.5e-10), f.k_c = Real(1e-10), f.rho_f = Real(1000);
+  f.fixed_porosity = 1;
+  f.solver = int32_t(FluidSolver::kChebyshev);
+  s.fluid.phi.assign(27, Real(0.4));
+  s.fluid.p.assign(27, Real(0));
+  const std::string in = write_input(s, "cheb_floor");
+  EXPECT_EQ(run_program("info " + q(in), "cheb_floor_info").code, 0);
+  const Outcome o = run_program(run_args(in, "cheb_floor"), "cheb_floor");
+  if (std::is_same_v<Real, float>) {
+    EXPECT_EQ(o.code, 2) << o.err;
+    expect_one_line(o, {in, "fluid/tolerance", "below what Chebyshev sweeps reach", "fluid/solver 0 (Jacobi)"});
+  } else {
+    EXPECT_EQ(o.code, 0) << o.err;
+  }
 }
 
 // --t-end on a fresh input that leaves no step to take computes nothing: refused, naming the
