@@ -79,9 +79,9 @@ BackendFlags add_backend_flags(CLI::App& cmd, BackendOptions& o) {
       ->capture_default_str()
       ->type_name("FRACTION");
   f.threads = cmd.add_option("--threads", o.threads,
-                             "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core, fewer "
-                             "while the machine is busy; N: exactly N, whose waits at each barrier spin: on a "
-                             "shared machine give 1 or run with OMP_WAIT_POLICY=passive)")
+                             "OpenMP threads of the CPU backend (0: OMP_NUM_THREADS, else one per core; "
+                             "waiting threads spin at each barrier: on a shared machine give 1 or run with "
+                             "OMP_WAIT_POLICY=passive)")
                   ->check(CLI::NonNegativeNumber)
                   ->capture_default_str();
   return f;

@@ -19,8 +19,6 @@ namespace tillsim {
 
 OmpThreadScope::OmpThreadScope(int threads) {
 #if defined(_OPENMP)
-  saved_dynamic_ = omp_get_dynamic();
-  omp_set_dynamic(threads <= 0 ? 1 : 0);
   if (threads <= 0) return;
   saved_ = omp_get_max_threads();
   omp_set_num_threads(threads);
@@ -32,7 +30,6 @@ OmpThreadScope::OmpThreadScope(int threads) {
 OmpThreadScope::~OmpThreadScope() {
 #if defined(_OPENMP)
   if (saved_ > 0) omp_set_num_threads(saved_);
-  if (saved_dynamic_ >= 0) omp_set_dynamic(saved_dynamic_);
 #endif
 }
 
@@ -43,8 +40,7 @@ std::string CpuBackend::description() const {
 #if defined(_OPENMP)
   threads = omp_get_max_threads();
 #endif
-  m << (threads_ <= 0 ? "up to " : "") << threads << " OpenMP thread" << (threads == 1 ? "" : "s")
-    << (threads_ <= 0 ? " (fewer while the machine is busy)" : "");
+  m << threads << " OpenMP thread" << (threads == 1 ? "" : "s");
   if (verlet_) m << ", Verlet list with a skin of " << skin_ << " of the largest diameter";
   return m.str();
 }

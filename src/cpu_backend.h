@@ -10,11 +10,9 @@
 
 namespace tillsim {
 
-// The OpenMP thread count of the calling thread's parallel regions set to `threads` exactly, or
-// for 0 left as it is with OpenMP's dynamic adjustment on (fewer threads while the machine is
-// loaded: a thread waiting at a barrier spins, so on a busy machine every barrier waits for a
-// descheduled thread; docs/performance.md), while the scope lasts, so that a backend's choice
-// does not leak into the rest of the program. The results do not depend on the thread count.
+// The OpenMP thread count of the calling thread's parallel regions set to `threads` (0: left as
+// it is) while the scope lasts, so that a backend's choice does not leak into the rest of the
+// program.
 class OmpThreadScope {
  public:
   explicit OmpThreadScope(int threads);
@@ -23,14 +21,13 @@ class OmpThreadScope {
   OmpThreadScope& operator=(const OmpThreadScope&) = delete;
 
  private:
-  int saved_ = 0;           // the count before, 0 when unchanged
-  int saved_dynamic_ = -1;  // omp_get_dynamic() before, -1 when unchanged
+  int saved_ = 0;  // the count before, 0 when unchanged
 };
 
 class CpuBackend final : public Backend {
  public:
   // memory_limit_bytes: host memory upload() may allocate (0: MemAvailable of /proc/meminfo);
-  // threads: OpenMP threads of its loops (0: OpenMP's default, fewer while the machine is busy).
+  // threads: OpenMP threads of its loops (0: OpenMP's default).
   explicit CpuBackend(uint64_t memory_limit_bytes = 0, int threads = 0)
       : memory_limit_bytes_(memory_limit_bytes), threads_(threads) {}
   // memory_limit_bytes, threads, neighbour_list and skin of `o` (check_backend_options first).

@@ -9,7 +9,6 @@
 #include <omp.h>
 #endif
 
-#include "cpu_backend.h"
 #include "gpu_test_support.h"
 #include "tillsim/backend.h"
 #include "tillsim/backend_options.h"
@@ -98,38 +97,9 @@ TEST(BackendOptions, ThreadsReachTheCpuBackendOnly) {
   const auto b = make_backend("cpu", o);
   EXPECT_EQ(b->description(), std::to_string(before + 2) + " OpenMP threads");
   EXPECT_EQ(omp_get_max_threads(), before);
-  o.threads = 0;  // OpenMP's own choice, fewer on a busy machine
+  o.threads = 0;  // OpenMP's own choice
   EXPECT_EQ(make_backend("cpu", o)->description(),
-            "up to " + std::to_string(before) + " OpenMP thread" + (before == 1 ? "" : "s") +
-                " (fewer while the machine is busy)");
-#else
-  GTEST_SKIP() << "built without OpenMP";
-#endif
-}
-
-// The default thread count (0) lets OpenMP run fewer threads while the machine is loaded (its
-// dynamic adjustment: waiting threads spin at every barrier, so two threads on a busy two-core
-// machine ran 10x slower than one; docs/performance.md); a given count is kept exactly. Either
-// way the program's setting is restored afterwards.
-TEST(BackendOptions, DefaultThreadsAdjustToALoadedMachineAndAGivenCountIsKept) {
-#if defined(_OPENMP)
-  const int dynamic_before = omp_get_dynamic(), max_before = omp_get_max_threads();
-  omp_set_dynamic(0);
-  {
-    const OmpThreadScope scope(0);
-    EXPECT_TRUE(omp_get_dynamic());
-    EXPECT_EQ(omp_get_max_threads(), max_before);
-  }
-  EXPECT_FALSE(omp_get_dynamic());
-  omp_set_dynamic(1);
-  {
-    const OmpThreadScope scope(2);
-    EXPECT_FALSE(omp_get_dynamic());
-    EXPECT_EQ(omp_get_max_threads(), 2);
-  }
-  EXPECT_TRUE(omp_get_dynamic());
-  EXPECT_EQ(omp_get_max_threads(), max_before);
-  omp_set_dynamic(dynamic_before);
+            std::to_string(before) + " OpenMP thread" + (before == 1 ? "" : "s"));
 #else
   GTEST_SKIP() << "built without OpenMP";
 #endif
