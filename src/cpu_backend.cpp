@@ -83,12 +83,7 @@ void CpuBackend::upload(const State& s) {
   fgrid_ = make_fluid_grid(params_);
   const size_t nc = fgrid_.n_cells();
   FluidArrays staged = stage_fluid_arrays(s, fgrid_);
-  cell_p_ = std::move(staged.p), cell_phi_ = std::move(staged.phi), cell_dphi_ = std::move(staged.dphi_dt);
-  cell_k_ = std::move(staged.k), cell_vx_ = std::move(staged.vx), cell_vy_ = std::move(staged.vy),
-  cell_vz_ = std::move(staged.vz);
-  for (auto* a : {&cell_p_next_, &cell_p_old_, &cell_src_, &cell_gx_, &cell_gy_, &cell_gz_, &cell_face_x_,
-                  &cell_face_y_, &cell_face_z_, &cell_b_, &cell_inv_diag_})
-    a->assign(nc, 0);
+  cells_.take(std::move(staged), nc);
   const uint32_t n = g_.size();
   auto grain = [&](const std::vector<Real>& src, std::vector<Real>& dst) {
     if (src.size() == n)
@@ -104,7 +99,7 @@ void CpuBackend::upload(const State& s) {
     // the fluid force joins F(0).
     const int32_t k_top = fluid_top_layer(fgrid_, params_.top);
     const Real pt = fluid_p_top(fp, t_);
-    for (size_t c = size_t(k_top) * size_t(fgrid_.nx) * size_t(fgrid_.ny); c < nc; ++c) cell_p_[c] = pt;
+    for (size_t c = size_t(k_top) * size_t(fgrid_.nx) * size_t(fgrid_.ny); c < nc; ++c) cells_.p[c] = pt;
     if (!fp.fixed_porosity) fluid_grain_to_grid(true);
     fluid_gradients();
     fluid_forces();
@@ -121,18 +116,7 @@ void CpuBackend::upload(const State& s) {
     initializer(omp_priv = JacobiResidual{})
 constexpr uint32_t kFluidParallelCells = 4096;
 
-FluidView CpuBackend::fluid_view() {
-  FluidView f;
-  f.n_cells = fgrid_.n_cells();
-  f.p = cell_p_.data(), f.p_next = cell_p_next_.data(), f.p_old = cell_p_old_.data();
-  f.phi = cell_phi_.data(), f.dphi_dt = cell_dphi_.data(), f.k = cell_k_.data();
-  f.vx = cell_vx_.data(), f.vy = cell_vy_.data(), f.vz = cell_vz_.data();
-  f.src = cell_src_.data();
-  f.gx = cell_gx_.data(), f.gy = cell_gy_.data(), f.gz = cell_gz_.data();
-  f.face_x = cell_face_x_.data(), f.face_y = cell_face_y_.data(), f.face_z = cell_face_z_.data(), f.b = cell_b_.data(),
-  f.inv_diag = cell_inv_diag_.data();
-  return f;
-}
+FluidView CpuBackend::fluid_view() { return cells_.view(fgrid_.n_cells()); }
 
 void CpuBackend::fluid_grain_to_grid(bool first) {
   const GrainView v = g_.view();
@@ -199,7 +183,7 @@ void CpuBackend::fluid_solve() {
       for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
     }
     omega = sched.next_omega(it, rho2, omega);
-    cell_p_.swap(cell_p_next_);  // (the buffers alternate as JacobiSchedule::read_buffer)
+    cells_.p.swap(cells_.p_next);  // (the buffers alternate as JacobiSchedule::read_buffer)
     if (check) {
       residual = jacobi_scaled_residual(res);
       if (sched.converged(residual)) {
@@ -239,8 +223,8 @@ void CpuBackend::download(State& s) {
   s.time.step = step_;
   if (fluid_on_) {
     FluidState& f = s.fluid;
-    f.p = cell_p_, f.phi = cell_phi_, f.dphi_dt = cell_dphi_, f.k = cell_k_;
-    f.vx = cell_vx_, f.vy = cell_vy_, f.vz = cell_vz_;
+    f.p = cells_.p, f.phi = cells_.phi, f.dphi_dt = cells_.dphi_dt, f.k = cells_.k;
+    f.vx = cells_.vx, f.vy = cells_.vy, f.vz = cells_.vz;
     f.unconverged = fluid_log_.unconverged_run;
     const GrainView v = g_.view();
     f.grain_fx.assign(v.n, 0), f.grain_fy.assign(v.n, 0), f.grain_fz.assign(v.n, 0);

@@ -1,6 +1,7 @@
 // The CPU backend: the reference implementation, OpenMP over grains, same physics functions as CUDA.
 #pragma once
 #include "cpu_stages.h"
+#include "fluid_cells.h"
 #include "grain_storage.h"
 #include "tillsim/backend.h"
 #include "tillsim/backend_options.h"
@@ -103,10 +104,7 @@ class CpuBackend final : public Backend {
   void fluid_gradients();
   bool fluid_on_ = false;
   FluidGrid fgrid_{};
-  std::vector<Real> cell_p_, cell_p_next_, cell_p_old_, cell_phi_, cell_dphi_, cell_k_, cell_vx_, cell_vy_, cell_vz_,
-      cell_src_, cell_gx_, cell_gy_, cell_gz_;
-  std::vector<Real> cell_face_x_, cell_face_y_, cell_face_z_, cell_b_,
-      cell_inv_diag_;  // the rows of the current fluid step
+  FluidCells cells_;
   std::vector<Real> ffx_, ffy_, ffz_;
   FluidSolveLog fluid_log_;
 };

@@ -67,26 +67,11 @@ void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layou
   for (int32_t k = 0; k < grid_.nz; ++k)
     for (int32_t j = 0; j < grid_.ny; ++j)
       for (int32_t i = lo_; i < hi_; ++i) owned_.push_back(fluid_index(i, j, k, grid_));
-  p_ = std::move(staged.p), phi_ = std::move(staged.phi), dphi_ = std::move(staged.dphi_dt);
-  k_ = std::move(staged.k), vx_ = std::move(staged.vx), vy_ = std::move(staged.vy), vz_ = std::move(staged.vz);
-  const size_t nc = grid_.n_cells();
-  for (auto* a : {&p_next_, &p_old_, &src_, &gx_, &gy_, &gz_, &face_x_, &face_y_, &face_z_, &b_, &inv_diag_})
-    a->assign(nc, 0);
+  c_.take(std::move(staged), grid_.n_cells());
   log_.reset(unconverged);
 }
 
-FluidView SlabFluid::view() {
-  FluidView f;
-  f.n_cells = grid_.n_cells();
-  f.p = p_.data(), f.p_next = p_next_.data(), f.p_old = p_old_.data();
-  f.phi = phi_.data(), f.dphi_dt = dphi_.data(), f.k = k_.data();
-  f.vx = vx_.data(), f.vy = vy_.data(), f.vz = vz_.data();
-  f.src = src_.data();
-  f.gx = gx_.data(), f.gy = gy_.data(), f.gz = gz_.data();
-  f.face_x = face_x_.data(), f.face_y = face_y_.data(), f.face_z = face_z_.data(), f.b = b_.data();
-  f.inv_diag = inv_diag_.data();
-  return f;
-}
+FluidView SlabFluid::view() { return c_.view(grid_.n_cells()); }
 
 // As CpuBackend's fluid loops: one thread below kFluidParallelCells owned cells (a parallel region
 // per sweep costs more than it saves), except the grain -> grid gather.
@@ -147,7 +132,7 @@ void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields) {
 void SlabFluid::set_top_layers(const TopWall& top, Real t) {
   const int32_t k_top = fluid_top_layer(grid_, top);
   const Real pt = fluid_p_top(fp_, t);
-  for (size_t c = size_t(k_top) * size_t(grid_.nx) * size_t(grid_.ny); c < p_.size(); ++c) p_[c] = pt;
+  for (size_t c = size_t(k_top) * size_t(grid_.nx) * size_t(grid_.ny); c < c_.p.size(); ++c) c_.p[c] = pt;
 }
 
 void SlabFluid::grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, bool first) {
@@ -158,7 +143,7 @@ void SlabFluid::grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, b
   // Each cell gathers the grains of its contact cells: parallel even on small grids.
 #pragma omp parallel for schedule(dynamic, 16)
   for (int64_t q = 0; q < n; ++q) fluid_cell_porosity(owned_[size_t(q)], v, cg, grid_, fp_, f, dt_f, fst);
-  exchange({&phi_, &k_});  // the source's porosity gradient and the rows' face permeabilities
+  exchange({&c_.phi, &c_.k});  // the source's porosity gradient and the rows' face permeabilities
 }
 
 namespace {
@@ -199,7 +184,7 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
   }
   // A sweep of an edge cell reads the lower neighbour's upper face and both neighbours' pressures
   // (the Dirichlet layers now at p_top(t)).
-  exchange({&face_x_, &p_});
+  exchange({&c_.face_x, &c_.p});
   bool converged = false;
   Real residual = 0;
   int32_t it = 0;
@@ -221,8 +206,8 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
     else
       for_owned([&](uint32_t c) { f.p_next[c] = update(c); });
     omega = sched.next_omega(it, rho2, omega);
-    p_.swap(p_next_);
-    exchange({&p_});
+    c_.p.swap(c_.p_next);
+    exchange({&c_.p});
     if (check) {
       residual = jacobi_scaled_residual(residual_over_ranks(comm_, res));
       if (sched.converged(residual)) {
@@ -238,7 +223,7 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
 void SlabFluid::gradients() {
   const FluidView f = view();
   for_owned([&](uint32_t c) { fluid_cell_gradient(c, grid_, f); });
-  exchange({&gx_, &gy_, &gz_});  // a grain near a slab face reads the cell beyond it
+  exchange({&c_.gx, &c_.gy, &c_.gz});  // a grain near a slab face reads the cell beyond it
 }
 
 void SlabFluid::forces(const GrainView& v, const Vec3& gravity, SlotMask m, std::vector<Real>& fx,
@@ -257,7 +242,7 @@ void SlabFluid::forces(const GrainView& v, const Vec3& gravity, SlotMask m, std:
 }
 
 void SlabFluid::whole(FluidState& out) const {
-  const std::vector<const std::vector<Real>*> fields = {&p_, &phi_, &dphi_, &k_, &vx_, &vy_, &vz_};
+  const std::vector<const std::vector<Real>*> fields = {&c_.p, &c_.phi, &c_.dphi_dt, &c_.k, &c_.vx, &c_.vy, &c_.vz};
   const size_t elem = fields.size() * sizeof(Real);
   std::vector<unsigned char> mine;
   mine.reserve(size_t(hi_ - lo_) * size_t(grid_.ny * grid_.nz) * elem);

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "cpu_stages.h"
+#include "fluid_cells.h"
 #include "mpi/slab_layout.h"
 #include "tillsim/fluid.h"
 #include "tillsim/fluid_solve_log.h"
@@ -64,8 +65,7 @@ class SlabFluid {
   std::vector<std::vector<int32_t>> give_, take_;
   std::vector<int> take_cells_;  // cells received from each rank per exchange
   std::vector<uint32_t> owned_;  // the owned cells, in index order
-  std::vector<Real> p_, p_next_, p_old_, phi_, dphi_, k_, vx_, vy_, vz_, src_, gx_, gy_, gz_;
-  std::vector<Real> face_x_, face_y_, face_z_, b_, inv_diag_;
+  FluidCells c_;                 // the whole grid's arrays; this rank computes its columns
   FluidSolveLog log_;
 };
 
