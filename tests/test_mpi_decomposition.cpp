@@ -147,6 +147,14 @@ class MpiDecomposition : public ::testing::Test {
     return name + (chebyshev ? "_chebyshev" : "_jacobi");
   }
   static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
+  // s written as NAME.bin and run on one rank and on `ranks`: snapshots 0..2 byte for byte.
+  static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks) {
+    const std::string many = name + std::to_string(ranks);
+    write_state(s, out(name + ".bin"));
+    ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
+    ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many)), 0);
+    expect_same_snapshots(out(name + "1"), out(many), 0, 2);
+  }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
     delete dir_;
@@ -258,10 +266,7 @@ TEST_F(MpiDecomposition, ASaturatedRestartOnAnotherRankCountGivesTheSameBytes) {
 TEST_F(MpiDecomposition, ASaturatedRunOnCellsWiderThanTheContactRangeGivesTheBytesOfOne) {
   State s = saturated_packing(false);
   s.params.fluid.nx = 3;
-  write_state(s, out("coarse.bin"));
-  ASSERT_EQ(run_on(1, out("coarse.bin") + " --output-dir " + out("coarse1")), 0);
-  ASSERT_EQ(run_on(2, out("coarse.bin") + " --output-dir " + out("coarse2")), 0);
-  expect_same_snapshots(out("coarse1"), out("coarse2"), 0, 2);
+  expect_the_bytes_of_one_rank(s, "coarse", 2);
 }
 
 // A bounded x (side walls, fixed-pressure x sides): the end slabs own the end columns and no
@@ -271,10 +276,7 @@ TEST_F(MpiDecomposition, ASaturatedRunInABoundedXGivesTheBytesOfOne) {
   s.params.domain.periodic_x = 0;
   s.params.profile.vx[1] = 0;  // (a driven layer would leave through the side wall)
   s.params.fluid.side_bc_x = int32_t(FluidSideBC::kFixedPressure);
-  write_state(s, out("bounded.bin"));
-  ASSERT_EQ(run_on(1, out("bounded.bin") + " --output-dir " + out("bounded1")), 0);
-  ASSERT_EQ(run_on(3, out("bounded.bin") + " --output-dir " + out("bounded3")), 0);
-  expect_same_snapshots(out("bounded1"), out("bounded3"), 0, 2);
+  expect_the_bytes_of_one_rank(s, "bounded", 3);
 }
 
 // A solve that does not converge stops the run on every rank together, as on one rank: the same
