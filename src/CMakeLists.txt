@@ -26,6 +26,8 @@ add_library(tillsim_model STATIC
   cell_grid.cpp
   grain_pairs.cpp
   packing_column.cpp
+  exact_sum.cpp
+  grain_sums.cpp
   grain_storage.cpp
   schema.cpp
   backend_options.cpp
@@ -38,6 +40,7 @@ add_library(tillsim_cpu STATIC
   cpu_stages.cpp
   watchdog.cpp
   backend_files.cpp
+  backend_sums.cpp
 )
 target_link_libraries(tillsim_cpu PUBLIC tillsim_model OpenMP::OpenMP_CXX)
 

@@ -3,8 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "tillsim/physics/integrator.h"
-#include "tillsim/state.h"
+#include "tillsim/grain_sums.h"
 
 namespace tillsim {
 
@@ -33,19 +32,10 @@ double StrainRateWindow::max_wall_rate() const {
   return m;
 }
 
-double grain_rest_rate(const State& s, double h) {
-  const GrainArrays& g = s.grains;
-  const Real rho = s.params.material.rho_s;
-  const auto at = [](const std::vector<Real>& a, size_t i) { return i < a.size() ? double(a[i]) : 0.0; };
-  double two_e = 0, mass = 0;  // 2 E_kin (J), M (kg)
-  for (size_t i = 0; i < g.size(); ++i) {
-    if (i < g.flags.size() && g.flags[i] != 0) continue;  // FIXED or DRIVEN: prescribed motion
-    const double m = double(grain_mass(g.radius[i], rho)), I = double(grain_inertia(g.radius[i], rho));
-    const double v2 = at(g.vx, i) * at(g.vx, i) + at(g.vy, i) * at(g.vy, i) + at(g.vz, i) * at(g.vz, i);
-    const double w2 = at(g.wx, i) * at(g.wx, i) + at(g.wy, i) * at(g.wy, i) + at(g.wz, i) * at(g.wz, i);
-    two_e += m * v2 + I * w2;
-    mass += m;
-  }
+double grain_rest_rate(const State& s, double h) { return grain_rest_rate(grain_sums(s), h); }
+
+double grain_rest_rate(const GrainSums& g, double h) {
+  const double two_e = g.free_two_e.value(), mass = g.free_mass.value();  // 2 E_kin (J), M (kg)
   if (!(mass > 0) || !(h > 0)) return 0;
   return std::sqrt(two_e / mass) / h;
 }

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "cpu_backend.h"
+#include "watchdog_scan.h"
 #include "tillsim/backend.h"
 
 namespace tillsim {
@@ -22,6 +23,72 @@ void fill_grain(WatchdogReport& r, const GrainView& v, uint32_t s) {
 
 }  // namespace
 
+uint64_t watchdog_first_grain_problem(const GrainView& v, const SimParams& p, const WatchdogLimits& lim, SlotMask m) {
+  // The lowest code, then the lowest id: deterministic whatever the threads or the split.
+  uint64_t best = kNoWatchKey;
+#pragma omp parallel for schedule(static) reduction(min : best)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    if (!m.has(uint32_t(s))) continue;
+    const uint32_t code = watchdog_grain(uint32_t(s), v, p, lim);
+    if (code != kWatchOk) best = std::min(best, (uint64_t(code) << 32) | v.id[s]);
+  }
+  return best;
+}
+
+void watchdog_grain_report(WatchdogReport& r, uint64_t key, const GrainView& v, uint32_t s, const SimParams& p,
+                           const WatchdogLimits& lim) {
+  r.code = uint32_t(key >> 32);
+  fill_grain(r, v, s);
+  if (r.code == kWatchTooFast) {
+    r.value = norm(r.v) * p.dt / r.radius;
+    r.limit = lim.step_fraction;
+  }
+  if (r.code == kWatchSpin) {  // rad per step
+    r.value = norm(Vec3{v.wx[s], v.wy[s], v.wz[s]}) * p.dt;
+    r.limit = lim.step_fraction;
+  }
+}
+
+Real watchdog_worst_overlap(const GrainView& v, const CellGrid& grid, const WallSet& walls, SlotMask m) {
+  Real worst = 0;
+#pragma omp parallel for schedule(static) reduction(max : worst)
+  for (int64_t s = 0; s < int64_t(v.n); ++s) {
+    if (!m.has(uint32_t(s))) continue;
+    uint32_t q;
+    worst = std::max(worst, watchdog_overlap(uint32_t(s), v, grid, walls, &q));
+  }
+  return worst;
+}
+
+uint64_t watchdog_first_overlap(const GrainView& v, const CellGrid& grid, const WallSet& walls, SlotMask m,
+                                Real worst) {
+  for (uint32_t s = 0; s < v.n; ++s) {  // slots in (cell, id) order: the first is the lowest key
+    uint32_t q;
+    if (!m.has(s) || watchdog_overlap(s, v, grid, walls, &q) != worst) continue;
+    // The cell of slot s: the first whose bin ends after it (the bins are consecutive).
+    const uint32_t cell = uint32_t(std::upper_bound(v.cell_end, v.cell_end + grid.n_cells(), s) - v.cell_end);
+    return (uint64_t(cell) << 32) | v.id[s];
+  }
+  return kNoWatchKey;
+}
+
+void watchdog_overlap_report(WatchdogReport& r, const GrainView& v, uint32_t s, const CellGrid& grid,
+                             const WallSet& walls, Real worst, const WatchdogLimits& lim) {
+  uint32_t q;
+  watchdog_overlap(s, v, grid, walls, &q);
+  r.code = kWatchOverlap;
+  fill_grain(r, v, s);
+  r.partner = q;
+  r.value = worst;
+  r.limit = lim.overlap_fraction;
+}
+
+uint32_t slot_of_id(const GrainView& v, uint32_t id, SlotMask m) {
+  for (uint32_t s = 0; s < v.n; ++s)
+    if (m.has(s) && v.id[s] == id) return s;
+  return v.n;
+}
+
 WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& lim) {
   const OmpThreadScope scope(threads_);
   const GrainView v = g_.view();
@@ -29,29 +96,9 @@ WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& l
   WatchdogReport r;
   r.step = step_;
   r.t = t_;
-  // Grain problems: the lowest code, then the lowest id (deterministic whatever the threads).
-  uint64_t best = UINT64_MAX;
-#pragma omp parallel for schedule(static) reduction(min : best)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) {
-    const uint32_t code = watchdog_grain(uint32_t(s), v, p, lim);
-    if (code != kWatchOk) best = std::min(best, (uint64_t(code) << 32) | v.id[s]);
-  }
-  if (best != UINT64_MAX) {
-    r.code = uint32_t(best >> 32);
-    const uint32_t id = uint32_t(best & 0xFFFFFFFFu);
-    for (uint32_t s = 0; s < v.n; ++s)
-      if (v.id[s] == id) {
-        fill_grain(r, v, s);
-        if (r.code == kWatchTooFast) {
-          r.value = norm(r.v) * p.dt / r.radius;
-          r.limit = lim.step_fraction;
-        }
-        if (r.code == kWatchSpin) {  // rad per step
-          r.value = norm(Vec3{v.wx[s], v.wy[s], v.wz[s]}) * p.dt;
-          r.limit = lim.step_fraction;
-        }
-        break;
-      }
+  const uint64_t key = watchdog_first_grain_problem(v, p, lim, SlotMask{});
+  if (key != kNoWatchKey) {
+    watchdog_grain_report(r, key, v, slot_of_id(v, uint32_t(key), SlotMask{}), p, lim);
     return r;
   }
   if (watchdog_top_wall(p.top, p.domain) != kWatchOk) {
@@ -63,25 +110,10 @@ WatchdogReport CpuBackend::check(const SimParams& /*p*/, const WatchdogLimits& l
   // second half kick moves no grain). Before the first step of a restart there are none.
   if (step_ == 0 || g_.cell_start.size() != grid_.n_cells()) return r;
   const WallSet walls = make_walls(p);
-  const CellGrid grid = grid_;
-  Real worst = 0;
-#pragma omp parallel for schedule(static) reduction(max : worst)
-  for (int64_t s = 0; s < int64_t(v.n); ++s) {
-    uint32_t q;
-    worst = std::max(worst, watchdog_overlap(uint32_t(s), v, grid, walls, &q));
-  }
+  const Real worst = watchdog_worst_overlap(v, grid_, walls, SlotMask{});
   if (worst > lim.overlap_fraction) {
-    for (uint32_t s = 0; s < v.n; ++s) {
-      uint32_t q;
-      if (watchdog_overlap(s, v, grid, walls, &q) == worst) {
-        r.code = kWatchOverlap;
-        fill_grain(r, v, s);
-        r.partner = q;
-        r.value = worst;
-        r.limit = lim.overlap_fraction;
-        break;
-      }
-    }
+    const uint64_t first = watchdog_first_overlap(v, grid_, walls, SlotMask{}, worst);
+    watchdog_overlap_report(r, v, slot_of_id(v, uint32_t(first), SlotMask{}), grid_, walls, worst, lim);
   }
   return r;
 }

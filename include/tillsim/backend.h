@@ -5,6 +5,7 @@
 #include <string>
 
 #include "tillsim/backend_options.h"
+#include "tillsim/grain_sums.h"
 #include "tillsim/physics/cell_grid.h"
 #include "tillsim/state.h"
 #include "tillsim/watchdog.h"
@@ -68,6 +69,12 @@ class Backend {
   // overlaps above lim.overlap_fraction, the top wall outside the domain); the first problem, or
   // an ok() report. `p` are the run's parameters. The default downloads and scans on the host.
   virtual WatchdogReport check(const SimParams& p, const WatchdogLimits& lim);
+
+  // The sums over the grains that the run log and the stop criterion's rest test report
+  // (GrainSums: exact, so of any order the same bits); `p` are the run's parameters. The default
+  // downloads and sums on the host; a backend whose grains are spread over processes sums each
+  // process's own and adds the sums, gathering no grain.
+  virtual GrainSums grain_sums(const SimParams& p);
 
   // Change the end-of-run independent parameters of an uploaded state (e.g. top-wall mode).
   virtual void set_params(const SimParams& p) = 0;

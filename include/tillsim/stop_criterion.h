@@ -17,6 +17,7 @@
 namespace tillsim {
 
 struct State;
+struct GrainSums;
 
 // The rest tests, in units of stop/rate (typed options of RunOptions; `tillsim run
 // --stop-wall-factor`, `--stop-grain-factor`). Defaults 1: at rest means no motion faster than
@@ -51,5 +52,7 @@ class StrainRateWindow {
 // The free grains' (neither FIXED nor DRIVEN) rms speed over the packing height h (m):
 // sqrt(2 E_kin / M) / h, 1/s, with E_kin = sum 1/2 (m v^2 + I w^2); 0 without free grains.
 double grain_rest_rate(const State& s, double h);
+// The same from the sums over the grains (GrainSums: their free_two_e and free_mass).
+double grain_rest_rate(const GrainSums& g, double h);
 
 }  // namespace tillsim

@@ -8,7 +8,9 @@ target_link_libraries(tillsim_mpi PUBLIC tillsim_cpu)
 if(TILLSIM_HAVE_MPI)
   target_sources(tillsim_mpi PRIVATE
     comm.cpp
+    rank_reductions.cpp
     slab_engine.cpp
+    slab_reductions.cpp
     slab_fluid.cpp
     decomposed_backend.cpp
     collective_error.cpp

@@ -23,7 +23,18 @@ namespace tillsim {
 
 namespace {
 
-enum class Op : int32_t { Quit = 0, Upload, Download, Advance, SetParams, Release, WriteSnapshot, UploadFile };
+enum class Op : int32_t {
+  Quit = 0,
+  Upload,
+  Download,
+  Advance,
+  SetParams,
+  Release,
+  WriteSnapshot,
+  UploadFile,
+  GrainSums,
+  Check
+};
 
 struct Command {
   int32_t op = 0;
@@ -83,6 +94,15 @@ class DecomposedBackend final : public Backend {
     engine_->advance(steps);
   }
   BackendStatus status() override { return engine_ ? engine_->status() : BackendStatus{}; }
+  // Each rank sums or scans its own grains; rank 0 gathers none of them.
+  GrainSums grain_sums(const SimParams& /*p*/) override {
+    send(Op::GrainSums);
+    return engine_->grain_sums();
+  }
+  WatchdogReport check(const SimParams& /*p*/, const WatchdogLimits& lim) override {
+    send(Op::Check);
+    return engine_->check(lim);
+  }
   DecomposedTraffic traffic() const {
     return engine_ ? DecomposedTraffic{engine_->gathers(), engine_->spreads()} : DecomposedTraffic{0, 0};
   }
@@ -167,6 +187,12 @@ int serve_decomposed_backend() {
           break;
         case Op::SetParams:
           engine->set_params(SimParams{});
+          break;
+        case Op::GrainSums:
+          engine->grain_sums();
+          break;
+        case Op::Check:
+          engine->check(WatchdogLimits{});
           break;
         case Op::Release:
           engine.reset();

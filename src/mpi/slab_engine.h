@@ -42,6 +42,14 @@ class SlabEngine {
   // Rank 0's p to every rank (the others pass anything).
   void set_params(const SimParams& p);
 
+  // What the run reports between snapshots, from each rank's own grains reduced over the ranks
+  // (src/mpi/slab_reductions.cpp): no grain moves. The sums over the grains (Backend::grain_sums),
+  // the same bits on every rank as one rank's.
+  GrainSums grain_sums();
+  // The watchdog scan (Backend::check) of rank 0's limits `lim`: each rank scans its own grains,
+  // and the ranks' findings reduce to the problem, grain and partner one rank's scan reports.
+  WatchdogReport check(const WatchdogLimits& lim);
+
   // Verlet list builds since upload (all ranks build together).
   int64_t list_builds() const { return list_builds_; }
   // Whole states gathered to rank 0 (gather) / spread from rank 0 (upload) since this engine was

@@ -55,35 +55,25 @@ std::string format_run_log_row(const RunLogRow& r) {
 }
 
 RunLogRow measure_run_log_row(const State& s, const BackendStatus& st) {
+  return measure_run_log_row(grain_sums(s), s.params, st);
+}
+
+RunLogRow measure_run_log_row(const GrainSums& g, const SimParams& p, const BackendStatus& st) {
   RunLogRow r;
   r.step = st.step;
   r.t = double(st.t);
-  const GrainArrays& g = s.grains;
-  const double rho = double(s.params.material.rho_s);
-  for (size_t i = 0; i < g.size(); ++i) {
-    const double rad = double(g.radius[i]);
-    const double vol = 4.0 / 3.0 * M_PI * rad * rad * rad;
-    const double m = rho * vol;
-    const double v2 = double(g.vx[i]) * double(g.vx[i]) + double(g.vy[i]) * double(g.vy[i]) +
-                      double(g.vz[i]) * double(g.vz[i]);
-    const double w2 = double(g.wx[i]) * double(g.wx[i]) + double(g.wy[i]) * double(g.wy[i]) +
-                      double(g.wz[i]) * double(g.wz[i]);
-    r.ke_translational += 0.5 * m * v2;
-    r.ke_rotational += 0.5 * (0.4 * m * rad * rad) * w2;
-  }
-  const Domain& d = s.params.domain;
+  r.ke_translational = g.ke_translational.value();
+  r.ke_rotational = g.ke_rotational.value();
+  const Domain& d = p.domain;
   const double area = double(d.length.x) * double(d.length.y);
   const bool wall = st.top.mode != int32_t(TopWallMode::kNone);
   r.wall_z = wall ? double(st.top.z) : kNaN;
   r.wall_vz = wall ? double(st.top.vz) : kNaN;
   r.wall_force = wall ? double(st.top.force) : kNaN;
   r.wall_stress = wall ? double(st.top.force) / area : kNaN;
-  r.porosity = packing_column(g, d, st.top).porosity();
-  uint64_t contacts = 0;
-  for (uint32_t p : s.history.partner)
-    if (!is_wall_partner(p)) ++contacts;
-  r.coordination = g.size() > 0 ? double(contacts) / double(g.size()) : 0.0;
-  if (s.params.fluid.enabled) {
+  r.porosity = packing_column(g.volume.value(), g.highest, d, st.top).porosity();
+  r.coordination = g.grains > 0 ? double(g.contacts) / double(g.grains) : 0.0;
+  if (p.fluid.enabled) {
     r.fluid_sweeps = st.fluid_iterations;
     r.fluid_residual = double(st.fluid_residual);
   }
@@ -153,8 +143,7 @@ bool RunLog::write_if_due(Backend& backend, State& s, const BackendStatus& st, R
   if (!enabled()) return false;
   const bool written = rows_ > 0 && last_.step == st.step;
   if (written || !(rows_ == 0 || st.step % every_ == 0 || force)) return false;
-  backend.download(s);
-  RunLogRow r = measure_run_log_row(s, st);
+  RunLogRow r = measure_run_log_row(backend.grain_sums(s.params), s.params, st);
   r.wall_s_per_step = rows_ > 0 && r.step > last_.step
                           ? std::chrono::duration<double>(now - last_wall_).count() / double(r.step - last_.step)
                           : kNaN;

@@ -218,6 +218,35 @@ TEST_F(DecomposedSnapshot, ARunFromAFileHasEveryRankReadItsOwnGrains) {
   EXPECT_TRUE(bytes_of(last) == bytes_of(reference)) << last << " differs from the run uploaded from rank 0";
 }
 
+// A run of several chunks (the watchdog after each, a run-log row at each, the stop criterion's
+// rest test of the grains at the last) gathers no grain to rank 0: every figure is reduced over
+// the ranks. Without --vtk only the snapshots touch the grains, and every rank writes its own.
+TEST_F(DecomposedSnapshot, ARunOfSeveralChunksGathersNoGrainsToRankZero) {
+  State s = s_;  // after 40 steps: contacts with history, and an input the run takes as it is
+  backend_->download(s);
+  s.time.t_end = 800 * s.params.dt;  // chunks ending at steps 200, 400, 600, 800
+  s.time.file_dt = s.time.t_end;
+  s.time.file_index = 1;
+  s.stop.enabled = 1;
+  s.stop.rate = Real(1e9);  // "at rest" at once: the grains' rest test runs at the first check past the hold
+  s.stop.hold_time = 300 * s.params.dt;
+  const fs::path input = dir_ / "chunks.bin";
+  write_state(s, input.string());
+  RunOptions opt;
+  opt.input = input.string();
+  opt.output_dir = (dir_ / "chunks").string();
+  opt.backend = "cpu";
+  opt.backend_options = options();
+  opt.quiet = true;
+  opt.log_every = 200;
+  opt.stop_rest.grain_factor = 1e9;
+  tillsim::Run run(opt);
+  const RunSummary sum = run.execute();
+  EXPECT_EQ(sum.stop_reason, "strain rate");
+  EXPECT_EQ(sum.steps, 600 - 40);
+  EXPECT_EQ(decomposed_traffic(run.backend()).gathers, 0);
+}
+
 }  // namespace
 }  // namespace tillsim
 

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "tillsim/backend.h"
+#include "tillsim/grain_sums.h"
 #include "tillsim/run/progress.h"
 #include "tillsim/state.h"
 
@@ -40,6 +41,8 @@ std::string format_run_log_row(const RunLogRow& r);
 // The bulk numbers of a downloaded state `s` (grains in id order) with the backend status st;
 // wall_s_per_step is left for the caller.
 RunLogRow measure_run_log_row(const State& s, const BackendStatus& st);
+// The same from the sums over the grains (Backend::grain_sums) and the run's parameters p.
+RunLogRow measure_run_log_row(const GrainSums& g, const SimParams& p, const BackendStatus& st);
 
 // The steps between rows when none is given: a multiple of the run's 200-step chunks giving at
 // most about 500 rows from t = 0 to t_end.
