@@ -10,6 +10,7 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -132,6 +133,31 @@ void expect_same_snapshots(const fs::path& a, const fs::path& b, int first, int 
   }
 }
 
+// The lines of `text` with each line's last tab-separated field cut off (the run log's wall-clock
+// seconds per step) and every `dir` + "/" taken out (the status file's last_file).
+std::string without_clock_and_dir(const std::string& text, const fs::path& dir, bool cut_last_field) {
+  std::string out, line;
+  std::istringstream in(text);
+  const std::string prefix = dir.string() + "/";
+  while (std::getline(in, line)) {
+    if (cut_last_field) line = line.substr(0, line.rfind('\t'));
+    for (size_t at; (at = line.find(prefix)) != std::string::npos;) line.erase(at, prefix.size());
+    out += line + "\n";
+  }
+  return out;
+}
+
+// The run log (but its wall-clock column) and the status file (but the folder) of two runs, byte
+// for byte.
+void expect_same_log_and_status(const fs::path& a, const fs::path& b) {
+  const std::string la = bytes_of(a / "slabs.log.tsv"), lb = bytes_of(b / "slabs.log.tsv");
+  ASSERT_GT(std::count(la.begin(), la.end(), '\n'), 2) << a;
+  EXPECT_EQ(without_clock_and_dir(la, a, true), without_clock_and_dir(lb, b, true)) << a << " and " << b;
+  const std::string sa = bytes_of(a / "slabs.status"), sb = bytes_of(b / "slabs.status");
+  ASSERT_NE(sa.find("last_file "), std::string::npos) << a;
+  EXPECT_EQ(without_clock_and_dir(sa, a, false), without_clock_and_dir(sb, b, false)) << a << " and " << b;
+}
+
 class MpiDecomposition : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -154,6 +180,7 @@ class MpiDecomposition : public ::testing::Test {
     ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
     ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many)), 0);
     expect_same_snapshots(out(name + "1"), out(many), 0, 2);
+    expect_same_log_and_status(out(name + "1"), out(many));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
@@ -184,6 +211,7 @@ TEST_F(MpiDecomposition, TwoAndThreeRanksGiveTheBytesOfOne) {
     const std::string d = out("ranks" + std::to_string(ranks));
     ASSERT_EQ(run_on(ranks, in() + " --output-dir " + d), 0) << ranks << " ranks";
     expect_same_snapshots(out("one"), d, 0, kSnapshots - 1);
+    expect_same_log_and_status(out("one"), d);
   }
 }
 
@@ -244,6 +272,7 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoAndThreeRanksGivesTheBytesOfOne) {
     const std::string d = out(wet("ranks" + std::to_string(ranks), false));
     ASSERT_EQ(run_on(ranks, wet_in(false) + " --output-dir " + d), 0) << ranks << " ranks";
     expect_same_snapshots(out(wet("one", false)), d, 0, kWetLast);
+    expect_same_log_and_status(out(wet("one", false)), d);
   }
 }
 

@@ -18,6 +18,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/run.h"
+#include "tillsim/watchdog.h"
 
 namespace tillsim {
 namespace {
@@ -245,6 +246,60 @@ TEST_F(DecomposedSnapshot, ARunOfSeveralChunksGathersNoGrainsToRankZero) {
   EXPECT_EQ(sum.stop_reason, "strain rate");
   EXPECT_EQ(sum.steps, 600 - 40);
   EXPECT_EQ(decomposed_traffic(run.backend()).gathers, 0);
+}
+
+// The watchdog scans each rank's grains and reduces their findings: the report (problem, grain,
+// partner, values) and its message are those of one rank's CPU backend with the Verlet list.
+void expect_one_ranks_report(Backend& many, Backend& one, const WatchdogLimits& lim, const SimParams& p) {
+  const WatchdogReport a = many.check(p, lim), b = one.check(p, lim);
+  EXPECT_FALSE(b.ok());
+  EXPECT_EQ(a.code, b.code);
+  EXPECT_EQ(a.grain, b.grain);
+  EXPECT_EQ(a.partner, b.partner);
+  EXPECT_EQ(a.value, b.value);
+  EXPECT_EQ(a.step, b.step);
+  EXPECT_EQ(watchdog_message(a, p), watchdog_message(b, p));
+  EXPECT_EQ(decomposed_traffic(many).gathers, 0);
+}
+
+std::unique_ptr<Backend> one_rank(const State& s) {
+  BackendOptions o;
+  o.threads = 1;
+  o.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  std::unique_ptr<Backend> b = make_backend("cpu", o);
+  b->upload(s);
+  return b;
+}
+
+TEST_F(DecomposedSnapshot, TheWatchdogReportsTheOverlapOneRankReports) {
+  const std::unique_ptr<Backend> one = one_rank(s_);
+  one->advance(40);
+  WatchdogLimits lim;
+  lim.overlap_fraction = 0;  // the worst pair of the packing: two grains with one ratio, the first by (cell, id)
+  expect_one_ranks_report(*backend_, *one, lim, s_.params);
+  EXPECT_EQ(one->check(s_.params, lim).code, kWatchOverlap);
+}
+
+TEST_F(DecomposedSnapshot, TheWatchdogReportsAGrainOfAnotherRankAsOneRankDoes) {
+  State s = s_;
+  backend_->download(s);
+  // The grain of the highest x, which the last rank owns, too fast, and grain 0 spinning: the
+  // lower code (too fast) wins over the lower id.
+  const auto by_x = [&](size_t a, size_t b) { return s.grains.x[a] < s.grains.x[b]; };
+  std::vector<size_t> ids(s.grains.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = i;
+  const size_t far = *std::max_element(ids.begin(), ids.end(), by_x);
+  ASSERT_GT(far, 0u);
+  s.grains.vz[far] = Real(-40);
+  s.grains.wy[0] = Real(1e6);
+  backend_->upload(s);
+  const std::unique_ptr<Backend> one = one_rank(s);
+  expect_one_ranks_report(*backend_, *one, WatchdogLimits{}, s.params);
+  EXPECT_EQ(one->check(s.params, WatchdogLimits{}).grain, uint32_t(far));
+  EXPECT_EQ(one->check(s.params, WatchdogLimits{}).code, kWatchTooFast);
+  backend_->advance(2);  // and after steps, with the list
+  one->advance(2);
+  expect_one_ranks_report(*backend_, *one, WatchdogLimits{}, s.params);
 }
 
 }  // namespace
