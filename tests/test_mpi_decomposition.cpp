@@ -151,7 +151,7 @@ std::string without_clock_and_dir(const std::string& text, const fs::path& dir, 
 // for byte.
 void expect_same_log_and_status(const fs::path& a, const fs::path& b) {
   const std::string la = bytes_of(a / "slabs.log.tsv"), lb = bytes_of(b / "slabs.log.tsv");
-  ASSERT_GT(std::count(la.begin(), la.end(), '\n'), 2) << a;
+  ASSERT_GE(std::count(la.begin(), la.end(), '\n'), 2) << a;  // the header and a row at least
   EXPECT_EQ(without_clock_and_dir(la, a, true), without_clock_and_dir(lb, b, true)) << a << " and " << b;
   const std::string sa = bytes_of(a / "slabs.status"), sb = bytes_of(b / "slabs.status");
   ASSERT_NE(sa.find("last_file "), std::string::npos) << a;
@@ -398,6 +398,38 @@ TEST_F(MpiDecomposition, ASnapshotPastAFullDiskEndsTheRunInOneLineOnEveryRankCou
     EXPECT_FALSE(fs::exists(fs::path(d) / (snapshot_zero + ".tmp"))) << ranks << " ranks";
     EXPECT_FALSE(fs::exists(fs::path(d) / snapshot_zero)) << ranks << " ranks";
     EXPECT_NE(bytes_of(fs::path(d) / "slabs.status").find("failed: "), std::string::npos) << ranks << " ranks";
+  }
+}
+
+// A run the watchdog stops (a grain launched upwards at 300 m/s, owned by the last rank) ends on
+// 2 ranks as on one: the same one-line message, exit status 3, the same crash file (the
+// state at the failure, gathered once) and status file.
+TEST_F(MpiDecomposition, AWatchdogStopIsOneRanksMessageAndCrashFile) {
+  State s = crossing_packing();
+  size_t far = 0;
+  for (size_t i = 0; i < s.grains.size(); ++i)
+    if (s.grains.x[i] > s.grains.x[far]) far = i;
+  s.grains.vz[far] = Real(300);
+  write_state(s, out("launched.bin"));
+  std::string message, crash;
+  for (int ranks : {1, 2}) {
+    const std::string d = out("launched" + std::to_string(ranks));
+    const Ran r = run_with(ranks, out("launched.bin") + " --neighbour-list verlet --output-dir " + d);
+    EXPECT_EQ(r.code, 3) << r.output;
+    const std::vector<std::string> lines = tillsim_lines(r.output);
+    ASSERT_EQ(lines.size(), 1u) << r.output;
+    std::string line = lines[0];
+    for (size_t at; (at = line.find(d)) != std::string::npos;) line.erase(at, d.size());  // (the folder)
+    const std::string bytes = bytes_of(fs::path(d) / "slabs.crash.bin");
+    ASSERT_FALSE(bytes.empty()) << d;
+    if (ranks == 1) {
+      EXPECT_NE(line.find("watchdog: grain " + std::to_string(far)), std::string::npos) << line;
+      message = line, crash = bytes;
+      continue;
+    }
+    EXPECT_EQ(line, message) << ranks << " ranks";
+    EXPECT_TRUE(bytes == crash) << ranks << " ranks: the crash files differ";
+    expect_same_log_and_status(out("launched1"), d);
   }
 }
 
