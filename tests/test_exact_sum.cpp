@@ -25,8 +25,8 @@ double exact(const std::vector<double>& terms) {
 
 TEST(ExactSum, RoundsTheExactSumOnce) {
   EXPECT_EQ(exact({}), 0.0);
-  EXPECT_EQ(exact({1e100, 1.0, -1e100}), 1.0);  // a running sum gives 0
-  EXPECT_EQ(exact({0.1, 0.2, 0.3}), 0.6);       // (0.1 + 0.2) + 0.3 is 0.6000000000000001
+  EXPECT_EQ(exact({1e100, 1.0, -1e100}), 1.0);         // a running sum gives 0
+  EXPECT_EQ(exact({0.1, 0.2, 0.3}), 0.6);              // (0.1 + 0.2) + 0.3 is 0.6000000000000001
   EXPECT_EQ(exact({1.0, std::ldexp(1.0, -53)}), 1.0);  // a tie: to even
   EXPECT_EQ(exact({1.0, std::ldexp(1.0, -53), std::ldexp(1.0, -105)}), 1.0 + std::ldexp(1.0, -52));  // past it
   EXPECT_EQ(exact({1.0 + std::ldexp(1.0, -52), std::ldexp(1.0, -53)}), 1.0 + std::ldexp(1.0, -51));  // tie, odd

@@ -67,7 +67,9 @@ class Backend {
   // Watchdog (src/watchdog.cpp): a cheap health scan of the current state (non-finite values,
   // grains outside the domain or moving more than lim.step_fraction of their radius per step,
   // overlaps above lim.overlap_fraction, the top wall outside the domain); the first problem, or
-  // an ok() report. `p` are the run's parameters. The default downloads and scans on the host.
+  // an ok() report. `p` are the run's parameters. The default downloads and scans on the host; a
+  // backend whose grains are spread over processes scans each process's own and reduces their
+  // findings to the report one process gives (src/watchdog_scan.h).
   virtual WatchdogReport check(const SimParams& p, const WatchdogLimits& lim);
 
   // The sums over the grains that the run log and the stop criterion's rest test report

@@ -27,7 +27,7 @@ struct GrainSums {
   ExactSum volume;                           // sum of 4/3 pi r^3, m^3
   ExactSum free_two_e, free_mass;            // free grains: sum of m v^2 + I w^2 (J) and of m (kg), in Real's m and I
   double highest = -std::numeric_limits<double>::infinity();  // m, the largest z + r (NaN ignored)
-  uint64_t contacts = 0;                     // grain-grain history rows
+  uint64_t contacts = 0;                                      // grain-grain history rows
   uint64_t grains = 0;
 
   // Grain g's terms, with the grains' density rho (kg/m^3).

@@ -138,7 +138,7 @@ int64_t RunLog::steps_to_next_row(int64_t step) const {
   return every_ - step % every_;
 }
 
-bool RunLog::write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
+bool RunLog::write_if_due(Backend& backend, const State& s, const BackendStatus& st, RunClock::time_point now,
                           bool force) {
   if (!enabled()) return false;
   const bool written = rows_ > 0 && last_.step == st.step;

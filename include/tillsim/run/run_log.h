@@ -38,7 +38,7 @@ std::string run_log_header();
 // (small changes of large values), the others with 9.
 std::string format_run_log_row(const RunLogRow& r);
 
-// The bulk numbers of a downloaded state `s` (grains in id order) with the backend status st;
+// The bulk numbers of a downloaded state `s` (grain_sums of it) with the backend status st;
 // wall_s_per_step is left for the caller.
 RunLogRow measure_run_log_row(const State& s, const BackendStatus& st);
 // The same from the sums over the grains (Backend::grain_sums) and the run's parameters p.
@@ -67,10 +67,11 @@ class RunLog {
   // a chunk there.
   int64_t steps_to_next_row(int64_t step) const;
   // A row when `step` (the backend's step, status st) is due: the first row, a multiple of
-  // `every`, or `force` (the end of the run) unless that step has its row already. Downloads the
-  // backend's state into `s` (the run's own host state: no second copy of the grains).
+  // `every`, or `force` (the end of the run) unless that step has its row already. The grains'
+  // figures are the backend's sums over them (Backend::grain_sums: no grain gathered in one place
+  // by a decomposed backend); `s` gives the parameters.
   // Returns whether it wrote a row.
-  bool write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
+  bool write_if_due(Backend& backend, const State& s, const BackendStatus& st, RunClock::time_point now,
                     bool force = false);
   // The last row written (valid once rows() > 0) and the count of rows this run wrote.
   const RunLogRow& last_row() const { return last_; }
