@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 
 #include "mpi/decomposed.h"
@@ -246,6 +247,19 @@ TEST_F(DecomposedSnapshot, ARunOfSeveralChunksGathersNoGrainsToRankZero) {
   EXPECT_EQ(sum.stop_reason, "strain rate");
   EXPECT_EQ(sum.steps, 600 - 40);
   EXPECT_EQ(decomposed_traffic(run.backend()).gathers, 0);
+  // One rank's run (the others wait meanwhile) writes the same rows, but for the wall clock.
+  opt.output_dir = (dir_ / "chunks1").string();
+  opt.backend_options.mpi_ranks = 1;
+  EXPECT_EQ(tillsim::Run(opt).execute().steps, sum.steps);
+  const auto rows = [](const fs::path& dir) {
+    std::istringstream in(bytes_of(dir / "written.log.tsv"));
+    std::string all;
+    for (std::string line; std::getline(in, line);) all += line.substr(0, line.rfind('\t')) + "\n";
+    return all;
+  };
+  const std::string many = rows(dir_ / "chunks");
+  EXPECT_EQ(std::count(many.begin(), many.end(), '\n'), 1 + 4);  // the header, steps 40, 200, 400, 600
+  EXPECT_EQ(many, rows(dir_ / "chunks1"));
 }
 
 // The watchdog scans each rank's grains and reduces their findings: the report (problem, grain,
