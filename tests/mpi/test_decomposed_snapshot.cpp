@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 
 #include "mpi/decomposed.h"
@@ -18,6 +19,7 @@
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/run.h"
+#include "tillsim/watchdog.h"
 
 namespace tillsim {
 namespace {
@@ -216,6 +218,102 @@ TEST_F(DecomposedSnapshot, ARunFromAFileHasEveryRankReadItsOwnGrains) {
   const fs::path reference = dir_ / "reference.bin";
   write_state(end, reference.string());
   EXPECT_TRUE(bytes_of(last) == bytes_of(reference)) << last << " differs from the run uploaded from rank 0";
+}
+
+// A run of several chunks (the watchdog after each, a run-log row at each, the stop criterion's
+// rest test of the grains at the last) gathers no grain to rank 0: every figure is reduced over
+// the ranks. Without --vtk only the snapshots touch the grains, and every rank writes its own.
+TEST_F(DecomposedSnapshot, ARunOfSeveralChunksGathersNoGrainsToRankZero) {
+  State s = s_;  // after 40 steps: contacts with history, and an input the run takes as it is
+  backend_->download(s);
+  s.time.t_end = 800 * s.params.dt;  // chunks ending at steps 200, 400, 600, 800
+  s.time.file_dt = s.time.t_end;
+  s.time.file_index = 1;
+  s.stop.enabled = 1;
+  s.stop.rate = Real(1e9);  // "at rest" at once: the grains' rest test runs at the first check past the hold
+  s.stop.hold_time = 300 * s.params.dt;
+  const fs::path input = dir_ / "chunks.bin";
+  write_state(s, input.string());
+  RunOptions opt;
+  opt.input = input.string();
+  opt.output_dir = (dir_ / "chunks").string();
+  opt.backend = "cpu";
+  opt.backend_options = options();
+  opt.quiet = true;
+  opt.log_every = 200;
+  opt.stop_rest.grain_factor = 1e9;
+  tillsim::Run run(opt);
+  const RunSummary sum = run.execute();
+  EXPECT_EQ(sum.stop_reason, "strain rate");
+  EXPECT_EQ(sum.steps, 600 - 40);
+  EXPECT_EQ(decomposed_traffic(run.backend()).gathers, 0);
+  // One rank's run (the others wait meanwhile) writes the same rows, but for the wall clock.
+  opt.output_dir = (dir_ / "chunks1").string();
+  opt.backend_options.mpi_ranks = 1;
+  EXPECT_EQ(tillsim::Run(opt).execute().steps, sum.steps);
+  const auto rows = [](const fs::path& dir) {
+    std::istringstream in(bytes_of(dir / "written.log.tsv"));
+    std::string all;
+    for (std::string line; std::getline(in, line);) all += line.substr(0, line.rfind('\t')) + "\n";
+    return all;
+  };
+  const std::string many = rows(dir_ / "chunks");
+  EXPECT_EQ(std::count(many.begin(), many.end(), '\n'), 1 + 4);  // the header, steps 40, 200, 400, 600
+  EXPECT_EQ(many, rows(dir_ / "chunks1"));
+}
+
+// The watchdog scans each rank's grains and reduces their findings: the report (problem, grain,
+// partner, values) and its message are those of one rank's CPU backend with the Verlet list.
+void expect_one_ranks_report(Backend& many, Backend& one, const WatchdogLimits& lim, const SimParams& p) {
+  const WatchdogReport a = many.check(p, lim), b = one.check(p, lim);
+  EXPECT_FALSE(b.ok());
+  EXPECT_EQ(a.code, b.code);
+  EXPECT_EQ(a.grain, b.grain);
+  EXPECT_EQ(a.partner, b.partner);
+  EXPECT_EQ(a.value, b.value);
+  EXPECT_EQ(a.step, b.step);
+  EXPECT_EQ(watchdog_message(a, p), watchdog_message(b, p));
+  EXPECT_EQ(decomposed_traffic(many).gathers, 0);
+}
+
+std::unique_ptr<Backend> one_rank(const State& s) {
+  BackendOptions o;
+  o.threads = 1;
+  o.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  std::unique_ptr<Backend> b = make_backend("cpu", o);
+  b->upload(s);
+  return b;
+}
+
+TEST_F(DecomposedSnapshot, TheWatchdogReportsTheOverlapOneRankReports) {
+  const std::unique_ptr<Backend> one = one_rank(s_);
+  one->advance(40);
+  WatchdogLimits lim;
+  lim.overlap_fraction = 0;  // the worst pair of the packing: two grains with one ratio, the first by (cell, id)
+  expect_one_ranks_report(*backend_, *one, lim, s_.params);
+  EXPECT_EQ(one->check(s_.params, lim).code, kWatchOverlap);
+}
+
+TEST_F(DecomposedSnapshot, TheWatchdogReportsAGrainOfAnotherRankAsOneRankDoes) {
+  State s = s_;
+  backend_->download(s);
+  // The grain of the highest x, which the last rank owns, too fast, and grain 0 spinning: the
+  // lower code (too fast) wins over the lower id.
+  const auto by_x = [&](size_t a, size_t b) { return s.grains.x[a] < s.grains.x[b]; };
+  std::vector<size_t> ids(s.grains.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = i;
+  const size_t far = *std::max_element(ids.begin(), ids.end(), by_x);
+  ASSERT_GT(far, 0u);
+  s.grains.vz[far] = Real(-40);
+  s.grains.wy[0] = Real(1e6);
+  backend_->upload(s);
+  const std::unique_ptr<Backend> one = one_rank(s);
+  expect_one_ranks_report(*backend_, *one, WatchdogLimits{}, s.params);
+  EXPECT_EQ(one->check(s.params, WatchdogLimits{}).grain, uint32_t(far));
+  EXPECT_EQ(one->check(s.params, WatchdogLimits{}).code, kWatchTooFast);
+  backend_->advance(2);  // and after steps, with the list
+  one->advance(2);
+  expect_one_ranks_report(*backend_, *one, WatchdogLimits{}, s.params);
 }
 
 }  // namespace
