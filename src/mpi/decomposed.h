@@ -22,7 +22,8 @@ class MpiSession {
   int rank() const { return rank_; }
   int size() const { return size_; }
   // Why this process must not run at all (one line; empty: it may): a build without MPI started
-  // by an MPI launcher as several processes. rank() is then the launcher's rank.
+  // by an MPI launcher as several processes, or either build started by srun as several tasks
+  // without PMI or PMIx. rank() is then the launcher's rank (SLURM_PROCID).
   const std::string& refusal() const { return refusal_; }
   // Rank 0, once its `tillsim run` has ended (whatever the end): the other ranks, which serve its
   // backend (serve_decomposed_backend), stop. Only then: for any other command they do nothing.

@@ -107,8 +107,13 @@ class DecomposedBackend final : public Backend {
 
 MpiSession::MpiSession(int* argc, char*** argv) {
   // A process started alone stays out of MPI: initialising a singleton costs most of a second,
-  // and it is one rank anyway.
-  if (!launch_from_environment().by_launcher) return;
+  // and it is one rank anyway. One of several copies that srun started without PMI refuses.
+  const Launch l = launch_from_environment();
+  if (!l.by_launcher) {
+    refusal_ = refusal_without_pmi(l);
+    if (!refusal_.empty()) rank_ = l.rank;
+    return;
+  }
   active_ = true;
   int provided = 0;
   // OpenMP threads run the loops; only the main thread calls MPI.
