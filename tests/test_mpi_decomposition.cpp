@@ -6,7 +6,9 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -366,6 +368,7 @@ TEST_F(MpiDecomposition, ASnapshotPastAFullDiskEndsTheRunInOneLineOnEveryRankCou
     const std::vector<std::string> lines = tillsim_lines(r.output);
     ASSERT_EQ(lines.size(), 1u) << r.output;
     EXPECT_NE(lines[0].find(snapshot_zero + ": cannot write"), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find(std::strerror(EFBIG)), std::string::npos) << ranks << " ranks: " << lines[0];
     EXPECT_FALSE(fs::exists(fs::path(d) / (snapshot_zero + ".tmp"))) << ranks << " ranks";
     EXPECT_FALSE(fs::exists(fs::path(d) / snapshot_zero)) << ranks << " ranks";
     EXPECT_NE(bytes_of(fs::path(d) / "slabs.status").find("failed: "), std::string::npos) << ranks << " ranks";

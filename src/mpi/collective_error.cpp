@@ -1,5 +1,6 @@
 #include "collective_error.h"
 
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -28,14 +29,16 @@ std::pair<int, std::string> describe(std::exception_ptr e) {
 
 }  // namespace
 
-void throw_if_any_rank_failed(MPI_Comm comm, std::exception_ptr local_failure) {
+void throw_if_any_rank_failed(MPI_Comm comm, std::exception_ptr local_failure, Detail detail) {
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
-  const int mine = local_failure ? rank : size;
-  int first = size;
-  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm);
-  if (first == size) return;
+  // The least key wins: specific failures by rank, then generic ones by rank, then none.
+  const int mine = !local_failure ? 2 * size : detail == Detail::kGeneric ? size + rank : rank;
+  int least = 2 * size;
+  MPI_Allreduce(&mine, &least, 1, MPI_INT, MPI_MIN, comm);
+  if (least == 2 * size) return;
+  const int first = least % size;
   std::pair<int, std::string> f{kRun, ""};
   if (rank == first) f = describe(local_failure);
   int head[2] = {f.first, int(f.second.size())};
@@ -53,6 +56,20 @@ std::string mpi_error_text(int code) {
   int len = 0;
   if (MPI_Error_string(code, text, &len) != MPI_SUCCESS) return "MPI error " + std::to_string(code);
   return std::string(text, size_t(len));
+}
+
+MpiFailure mpi_failure(int code, const std::function<int()>& probe) {
+  MpiFailure f{mpi_error_text(code), Detail::kSpecific};
+  int cls = MPI_ERR_UNKNOWN;
+  if (MPI_Error_class(code, &cls) != MPI_SUCCESS) cls = MPI_ERR_UNKNOWN;
+  if (cls != MPI_ERR_OTHER && cls != MPI_ERR_UNKNOWN && cls != MPI_ERR_INTERN && cls != MPI_ERR_IO) return f;
+  const int err = probe ? probe() : 0;
+  if (err == 0) {
+    f.detail = Detail::kGeneric;
+    return f;
+  }
+  f.text = std::string(std::strerror(err)) + "; " + f.text;
+  return f;
 }
 
 }  // namespace tillsim::mpi

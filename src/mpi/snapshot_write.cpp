@@ -1,8 +1,11 @@
 // write_snapshot_collective: the grains moved to their id blocks, the table agreed, then one
 // collective write of every rank's pieces into PATH.tmp, synced, and renamed by rank 0.
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <array>
+#include <cerrno>
+#include <functional>
 
 #include "collective_error.h"
 #include "file_pieces.h"
@@ -82,6 +85,15 @@ void lay_out(const std::vector<WritePart>& parts, bool rank0, FileImage& img) {
   }
 }
 
+// The errno of opening and syncing `file` (0: both worked).
+int fsync_errno(const std::string& file) {
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd < 0) return errno;
+  const int err = ::fsync(fd) == 0 ? 0 : errno;
+  ::close(fd);
+  return err;
+}
+
 // PATH.tmp written, synced and renamed to PATH; on failure PATH.tmp is removed on every rank's
 // word and every rank throws the same RunError.
 void write_image(MPI_Comm comm, const std::string& path, const FileImage& img) {
@@ -96,15 +108,24 @@ void write_image(MPI_Comm comm, const std::string& path, const FileImage& img) {
   auto check = [&](int rc, const char* what) {
     if (rc != MPI_SUCCESS) throw_cannot_write(path, what, mpi_error_text(rc));
   };
+  // A failed call's reason, with the errno of the same thing done in POSIX where MPI's says none.
+  auto check_why = [&](int rc, const char* what, const std::function<int()>& probe) {
+    const MpiFailure why = rc == MPI_SUCCESS ? MpiFailure{} : mpi_failure(rc, probe);
+    on_every_rank(
+        comm, [&] {
+          if (rc != MPI_SUCCESS) throw_cannot_write(path, what, why.text);
+        },
+        why.detail);
+  };
   try {
     const int size_rc = MPI_File_set_size(fh, MPI_Offset(img.bytes));  // also drops an older PATH.tmp's tail
-    on_every_rank(comm, [&] { check(size_rc, "MPI_File_set_size"); });
+    check_why(size_rc, "MPI_File_set_size", [&] { return ::truncate(tmp.c_str(), off_t(img.bytes)) == 0 ? 0 : errno; });
     const std::string write_error = write_pieces(fh, img.pieces);
     on_every_rank(comm, [&] {
       if (!write_error.empty()) throw_cannot_write(path, "writing " + tmp, write_error);
     });
     const int sync_rc = MPI_File_sync(fh);
-    on_every_rank(comm, [&] { check(sync_rc, "MPI_File_sync"); });
+    check_why(sync_rc, "MPI_File_sync", [&] { return fsync_errno(tmp); });
   } catch (...) {
     MPI_File_close(&fh);
     if (rank == 0) ::unlink(tmp.c_str());

@@ -4,9 +4,13 @@
 // every failure is the same one line on every rank.
 #include <gtest/gtest.h>
 #include <mpi.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <csignal>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -15,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "collective_error.h"
 #include "section_split.h"
 #include "state_compare.h"
 #include "tillsim/error.h"
@@ -359,6 +364,51 @@ TEST(MpiSnapshot, WriteFailureIsOneLineOnEveryRankAndLeavesNoFile) {
   EXPECT_EQ(got.find('\n'), std::string::npos) << got;
   EXPECT_TRUE(same_on_every_rank(got)) << got;
   EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+}
+
+// A file-size limit below the snapshot (as a full disk would stop it) on every rank: MPI_File_set_size
+// fails with a code whose text says nothing (Open MPI: MPI_ERR_OTHER), and the one line every rank
+// throws carries the system's reason, strerror(EFBIG), as a run on one process says it.
+TEST(MpiSnapshot, AWriteStoppedByAFileSizeLimitSaysWhyOnEveryRank) {
+  const State g = test_state();
+  const std::string dir = shared_dir("fsize");
+  const std::string path = dir + "/snap.bin";
+  const std::vector<uint64_t> ids = scrambled_ids(g.grains.size(), world_rank(), world_size(), false);
+  rlimit before{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
+  rlimit low = before;
+  low.rlim_cur = 512;  // bytes; the file is several KiB
+  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);  // (as the program does)
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &low), 0);
+  const std::string got = message_of<RunError>(
+      [&] { write_snapshot_collective(MPI_COMM_WORLD, path, owned_part(g, ids), ids, g.grains.size()); });
+  setrlimit(RLIMIT_FSIZE, &before);
+  std::signal(SIGXFSZ, old_handler);
+  EXPECT_EQ(got.rfind(path + ": cannot write: ", 0), 0u) << got;
+  EXPECT_NE(got.find(std::strerror(EFBIG)), std::string::npos) << got;
+  EXPECT_EQ(got.find('\n'), std::string::npos) << got;
+  EXPECT_TRUE(same_on_every_rank(got)) << got;
+  MPI_Barrier(MPI_COMM_WORLD);
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+}
+
+// Every rank throws the lowest failing rank's error, unless it says nothing specific (an MPI code
+// like MPI_ERR_OTHER) and a later rank's does: then the lowest specific one.
+TEST(CollectiveError, TheLowestRanksSpecificReasonWinsOverAGenericOne) {
+  const int rank = world_rank(), size = world_size();
+  auto outcome = [&](bool fails, Detail detail) {
+    return message_of<RunError>([&] {
+      throw_if_any_rank_failed(
+          MPI_COMM_WORLD, fails ? std::make_exception_ptr(RunError("rank " + std::to_string(rank))) : nullptr, detail);
+    });
+  };
+  const std::string last = "rank " + std::to_string(size - 1);
+  EXPECT_EQ(outcome(true, rank == size - 1 ? Detail::kSpecific : Detail::kGeneric), last);
+  EXPECT_EQ(outcome(true, Detail::kGeneric), "rank 0");
+  EXPECT_EQ(outcome(true, Detail::kSpecific), "rank 0");
+  EXPECT_EQ(outcome(rank == size - 1, Detail::kGeneric), last);
+  EXPECT_EQ(outcome(rank == size - 1 || rank == 0, rank == 0 ? Detail::kGeneric : Detail::kSpecific), last);
+  EXPECT_EQ(outcome(false, Detail::kSpecific), "");
 }
 
 // Grains owned twice or by nobody, and ranks whose shared state differs: refused on every rank.
