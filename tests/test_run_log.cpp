@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "run_support.h"
@@ -81,16 +82,21 @@ TEST(RunLog, RowOfKnownGrains) {
   st.top.force = Real(100);
   const RunLogRow r = measure_run_log_row(s, st);
   const double m0 = 1000 * 4.0 / 3.0 * M_PI * 1e-3;
+  // Measured in double from the stored Reals; the radii 0.1 and 0.2 m are within eps/2 of their
+  // decimal values (relative; the other inputs are exact), so r^3 within 3 eps/2 and r^5 within
+  // 5 eps/2; double's own rounding adds a few of its epsilons.
+  const double eps = std::numeric_limits<Real>::epsilon(), eps_d = std::numeric_limits<double>::epsilon();
+  const double ke = 0.5 * m0 * 9.0, ke_rot = 0.5 * 0.4 * m0 * 0.01 * 9.0;
   EXPECT_EQ(r.step, 42);
   EXPECT_DOUBLE_EQ(r.t, 0.5);
-  EXPECT_NEAR(r.ke_translational, 0.5 * m0 * 9.0, 1e-12);
-  EXPECT_NEAR(r.ke_rotational, 0.5 * 0.4 * m0 * 0.01 * 9.0, 1e-12);
+  EXPECT_NEAR(r.ke_translational, ke, ke * (1.5 * eps + 8 * eps_d));
+  EXPECT_NEAR(r.ke_rotational, ke_rot, ke_rot * (2.5 * eps + 10 * eps_d));
   EXPECT_DOUBLE_EQ(r.wall_z, 2);
   EXPECT_DOUBLE_EQ(r.wall_vz, -0.25);
   EXPECT_DOUBLE_EQ(r.wall_force, 100);
   EXPECT_DOUBLE_EQ(r.wall_stress, 50);  // 100 N on 1 m x 2 m
   const double v = 4.0 / 3.0 * M_PI * (1e-3 + 8e-3);
-  EXPECT_NEAR(r.porosity, 1 - v / (2 * 2), 1e-12);  // box below the wall: 1 x 2 x 2 m
+  EXPECT_NEAR(r.porosity, 1 - v / (2 * 2), v / (2 * 2) * (1.5 * eps + 12 * eps_d));  // box below the wall: 1 x 2 x 2 m
   EXPECT_DOUBLE_EQ(r.coordination, 1.0);            // two grain-grain history entries over two grains
   EXPECT_EQ(r.fluid_sweeps, 0);
   st.top.mode = int32_t(TopWallMode::kNone);
