@@ -19,6 +19,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 
@@ -517,9 +518,11 @@ TEST(VtkFluid, FrameOfAStateWithTheFluidGrid) {
   img->GetSpacing(sp);
   img->GetOrigin(org);
   const Vec3 o = s.params.domain.origin, L = s.params.domain.length;
-  EXPECT_DOUBLE_EQ(sp[0], double(L.x) / 2);
-  EXPECT_DOUBLE_EQ(sp[1], double(L.y) / 3);
-  EXPECT_DOUBLE_EQ(sp[2], double(L.z) / 4);
+  // The cell size of the solver's grid, L / n computed in Real: within eps/2 of it (relative).
+  const double half_eps = std::numeric_limits<Real>::epsilon() / 2;
+  EXPECT_NEAR(sp[0], double(L.x) / 2, double(L.x) / 2 * half_eps);
+  EXPECT_NEAR(sp[1], double(L.y) / 3, double(L.y) / 3 * half_eps);
+  EXPECT_NEAR(sp[2], double(L.z) / 4, double(L.z) / 4 * half_eps);
   EXPECT_EQ(org[0], double(o.x));
   EXPECT_EQ(org[1], double(o.y));
   EXPECT_EQ(org[2], double(o.z));
