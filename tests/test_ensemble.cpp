@@ -18,7 +18,6 @@
 #include "tillsim/run.h"
 #include "tillsim/run/ensemble.h"
 #include "tillsim/run/input_list.h"
-#include "tillsim/timestep.h"
 
 namespace tillsim {
 namespace {
@@ -91,7 +90,7 @@ std::vector<RunOptions> write_members(const std::vector<State>& states, const fs
     o.backend = backend;
     o.output_dir = out.string();
     o.quiet = true;
-    o.force = true;  // (the failing member's step is 5x the bound; the others are below it)
+    o.force = true;  // (each member runs as written: no check of its step or fluid coupling)
     opts.push_back(o);
   }
   return opts;
@@ -126,10 +125,24 @@ TEST_P(EnsembleOn, EveryMemberGivesTheBytesOfItsRunAloneAndAFailureStopsOnlyItsM
   State fluid = member("wet", 3, 5, 5, 4, 600, 250);
   fluid.params.fluid.enabled = 1;
   fluid.params.fluid.nx = 3, fluid.params.fluid.ny = 3, fluid.params.fluid.nz = 5;
+  // The failing member: without its top wall, one more grain thrown up from above the packing
+  // leaves the domain near step 300 (a flight that rounding cannot move by 100 steps, unlike the
+  // moment a run at too large a step first moves too fast at a check); the watchdog, which looks
+  // every 200 steps, stops it at step 400, after the snapshot of step 200.
   State diverging = member("bad", 4, 6, 6, 5, 4000, 200);
-  diverging.params.dt = 5 * max_stable_time_step(diverging);  // the watchdog stops it at step 400, after a snapshot
-  diverging.time.file_dt = 200 * diverging.params.dt;
-  diverging.time.t_end = 4000 * diverging.params.dt;
+  diverging.params.top.mode = int32_t(TopWallMode::kNone);
+  {
+    const GrainArrays& g = diverging.grains;
+    Real top = 0;
+    for (size_t i = 0; i < g.size(); ++i) top = std::max(top, g.z[i] + g.radius[i]);
+    const Real r = g.radius[0], z = top + 2 * r;
+    const Domain& d = diverging.params.domain;
+    const double t = 300 * double(diverging.params.dt), rise = double(d.origin.z + d.length.z - z);
+    const double v = (rise + 0.5 * 9.81 * t * t) / t;  // m/s up: at the top at t
+    ASSERT_LT(v * double(diverging.params.dt), 0.1 * double(r)) << "too fast for the watchdog's motion limit";
+    test::add_grain(diverging, test::v3(d.origin.x + d.length.x / 2, d.origin.y + d.length.y / 2, z), r,
+                    test::v3(0, 0, v));
+  }
   const std::vector<State> states = {member("small", 1, 4, 4, 3, 1000, 200), diverging,
                                      member("large", 2, 7, 6, 5, 700, 300), fluid};
   // Alone, one after another.
