@@ -77,7 +77,7 @@ void CpuBackend::upload(const State& s) {
 
   // Fluid grid: arrays from the file, or p = p_top(t) and the porosity of the grains at step 0.
   fluid_on_ = params_.fluid.enabled != 0;
-  fluid_log_.reset(s.fluid.unconverged);
+  fluid_log_.reset(s.fluid.unconverged, fluid_on_ ? fluid_numbers(s).round_off_floor : Real(0));
   if (!fluid_on_) return;
   const FluidParams& fp = params_.fluid;
   fgrid_ = make_fluid_grid(params_);

@@ -244,6 +244,8 @@ FluidNumbers fluid_numbers(const State& s) {
   n.sweeps = f.solver == int32_t(FluidSolver::kChebyshev) ? n.chebyshev_sweeps : n.jacobi_sweeps;
   n.chebyshev_floor = n.chebyshev_factor < 1 ? Real(4) * std::numeric_limits<Real>::epsilon() / (1 - n.chebyshev_factor)
                                              : Real(1);
+  n.jacobi_floor = Real(4) * std::numeric_limits<Real>::epsilon();
+  n.round_off_floor = f.solver == int32_t(FluidSolver::kChebyshev) ? n.chebyshev_floor : n.jacobi_floor;
   return n;
 }
 
@@ -263,13 +265,23 @@ std::string fluid_stiffness_warning(const State& s) {
 }
 
 std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual, int32_t iterations,
-                                      const FluidParams& f) {
+                                      const FluidParams& f, Real round_off_floor) {
+  const char* solver = f.solver == int32_t(FluidSolver::kChebyshev) ? "Chebyshev" : "Jacobi";
   std::ostringstream m;
   m << "fluid pressure solve did not converge for " << count
     << " consecutive fluid steps (fluid/max_unconverged = " << f.max_unconverged << "): at step " << step
-    << " the scaled residual is " << residual << " after " << iterations << " Jacobi sweeps (fluid/tolerance "
-    << f.tolerance << ", fluid/max_iter " << f.max_iter
-    << "); raise fluid/max_iter, reduce n_dem or dt, or coarsen the fluid grid";
+    << " the scaled residual is " << residual << " after " << iterations << " " << solver
+    << " sweeps (fluid/tolerance " << f.tolerance << ", fluid/max_iter " << f.max_iter << "); ";
+  if (f.tolerance < round_off_floor) {
+    const bool single = std::numeric_limits<Real>::digits < std::numeric_limits<double>::digits;
+    m.precision(3);
+    m << "fluid/tolerance is below the round-off floor of " << solver << " sweeps in this "
+      << (single ? "single" : "double") << "-precision build (rounding alone keeps max|dp|/max|p| near it, "
+      << "whatever fluid/max_iter): use fluid/tolerance >= " << round_off_floor
+      << (single ? " or a double-precision build" : "");
+  } else {
+    m << "raise fluid/max_iter, reduce n_dem or dt, or coarsen the fluid grid";
+  }
   return m.str();
 }
 
@@ -336,9 +348,10 @@ FluidArrays stage_fluid_arrays(const State& s, const FluidGrid& g) {
   return a;
 }
 
-void FluidSolveLog::reset(int32_t unconverged_from_file) {
+void FluidSolveLog::reset(int32_t unconverged_from_file, Real floor) {
   *this = FluidSolveLog{};
   unconverged_run = unconverged_from_file;
+  round_off_floor = floor;
 }
 
 void FluidSolveLog::record(bool converged, int32_t sweeps, Real scaled_residual, int64_t step, const FluidParams& fp) {
@@ -352,7 +365,7 @@ void FluidSolveLog::record(bool converged, int32_t sweeps, Real scaled_residual,
   ++unconverged_total;
   ++unconverged_run;
   if (unconverged_run >= fp.max_unconverged)
-    throw RunError(fluid_unconverged_message(unconverged_run, step, residual, iterations, fp));
+    throw RunError(fluid_unconverged_message(unconverged_run, step, residual, iterations, fp, round_off_floor));
 }
 
 void FluidSolveLog::fill(BackendStatus& st) const {

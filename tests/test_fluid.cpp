@@ -439,6 +439,67 @@ TEST(FluidSetup, ChebyshevToleranceBelowTheRoundOffFloorRefusedInSinglePrecision
   EXPECT_NO_THROW(check_chebyshev_floor(s, "in.bin"));
 }
 
+// The round-off floor of each solver: Jacobi's rounding of one update (b + six neighbour terms,
+// times the inverse diagonal: eight roundings of at most eps/2 of max|p|) is 4 eps; Chebyshev's is
+// that carried on by its extrapolation, 4 eps/(1 - r). round_off_floor is the chosen solver's.
+TEST(FluidNumbers, RoundOffFloorOfEachSolver) {
+  State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
+  const Real eps = std::numeric_limits<Real>::epsilon();
+  s.params.fluid.solver = int32_t(FluidSolver::kJacobi);
+  FluidNumbers n = fluid_numbers(s);
+  EXPECT_EQ(n.jacobi_floor, 4 * eps);
+  EXPECT_EQ(n.round_off_floor, n.jacobi_floor);
+  s.params.fluid.solver = int32_t(FluidSolver::kChebyshev);
+  n = fluid_numbers(s);
+  EXPECT_GT(n.chebyshev_floor, n.jacobi_floor);
+  EXPECT_EQ(n.round_off_floor, n.chebyshev_floor);
+}
+
+// A solve stopped for want of convergence with fluid/tolerance below its round-off floor: no
+// number of sweeps reaches it (measured in single precision: Jacobi stalls with max|dp| at 2 to 3
+// units in the last place of max|p|, a scaled residual of 1.6e-7 to 3.1e-7, at p_top >= 3e3 Pa),
+// so the one line names fluid/tolerance and the floor instead of fluid/max_iter. Above the floor
+// the advice is as before.
+std::string unconverged_stop(State s) {
+  s.params.fluid.max_unconverged = 1;
+  auto b = test::make_backend_of("cpu");
+  b->upload(s);
+  try {
+    b->advance(3);
+  } catch (const RunError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(FluidSolve, AStopBelowTheRoundOffFloorNamesTheFloorAndFluidTolerance) {
+  for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+    State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
+    s.params.fluid.solver = int32_t(solver);
+    s.params.fluid.max_iter = 8;
+    const Real floor = fluid_numbers(s).round_off_floor;
+    s.params.fluid.tolerance = floor / 10;
+    std::string m = unconverged_stop(s);
+    const std::string name = solver == FluidSolver::kJacobi ? "Jacobi" : "Chebyshev";
+    EXPECT_NE(m.find("did not converge for 1 consecutive"), std::string::npos) << m;
+    EXPECT_NE(m.find("after 8 " + name + " sweeps"), std::string::npos) << m;
+    EXPECT_NE(m.find("fluid/tolerance is below the round-off floor of " + name + " sweeps"), std::string::npos) << m;
+    std::ostringstream f;
+    f.precision(3);
+    f << floor;
+    EXPECT_NE(m.find("use fluid/tolerance >= " + f.str()), std::string::npos) << m;
+    EXPECT_EQ(m.find("raise fluid/max_iter"), std::string::npos) << m;
+    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+
+    s.params.fluid.tolerance = 2 * floor;  // above it: more sweeps would do
+    s.params.fluid.max_iter = 1;
+    m = unconverged_stop(s);
+    EXPECT_NE(m.find("did not converge for 1 consecutive"), std::string::npos) << m;
+    EXPECT_NE(m.find("raise fluid/max_iter"), std::string::npos) << m;
+    EXPECT_EQ(m.find("round-off floor"), std::string::npos) << m;
+  }
+}
+
 // The README's settling box with water's viscosity (eta = 1e-3 Pa s): the run is refused in one
 // line naming fluid/eta and the largest stable value, which is accepted, as is the seed's scaled
 // viscosity; --force, or a porosity held fixed, runs it.

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "test_support.h"
+#include "tillsim/fluid.h"
 #include "tillsim/format.h"
 
 #ifndef TILLSIM_BIN
@@ -298,6 +299,28 @@ TEST_F(MpiDecomposition, AnUnconvergedSolveStopsEveryRankInOneLine) {
   // The stiffness warning of the input, then the stop.
   ASSERT_EQ(lines[0].size(), 2u) << ::testing::PrintToString(lines[0]);
   EXPECT_NE(lines[0][1].find("did not converge for 3 consecutive fluid steps"), std::string::npos) << lines[0][1];
+  EXPECT_EQ(lines[1], lines[0]);
+}
+
+// Below the solver's round-off floor the stop names fluid/tolerance and the floor (of the whole
+// state's porosity) on every rank count alike.
+TEST_F(MpiDecomposition, AnUnconvergedSolveBelowTheRoundOffFloorNamesItOnEveryRank) {
+  State s = saturated_packing(false);
+  s.params.fluid.max_iter = 4;
+  s.params.fluid.max_unconverged = 1;
+  s.params.fluid.solver = int32_t(FluidSolver::kJacobi);  // (never refused before the run)
+  s.params.fluid.tolerance = fluid_numbers(s).round_off_floor / 10;
+  write_state(s, out("floor.bin"));
+  std::vector<std::string> lines[2];
+  for (int ranks : {1, 2}) {
+    const Ran r = run_with(
+        ranks, out("floor.bin") + " --neighbour-list verlet --output-dir " + out("floor" + std::to_string(ranks)));
+    EXPECT_EQ(r.code, 3) << r.output;
+    lines[ranks - 1] = tillsim_lines(r.output);
+  }
+  ASSERT_FALSE(lines[0].empty());
+  EXPECT_NE(lines[0].back().find("fluid/tolerance is below the round-off floor of Jacobi sweeps"), std::string::npos)
+      << lines[0].back();
   EXPECT_EQ(lines[1], lines[0]);
 }
 

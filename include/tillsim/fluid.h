@@ -34,7 +34,13 @@ struct FluidNumbers {
   // sweeps, so max|dp|/max|p| stalls near eps/(1 - r) (Jacobi settles on its fixed point, dp = 0).
   // 4 eps/(1 - r): measured stalls reach 0.9 eps/(1 - r) in single precision.
   Real chebyshev_floor = 0;
-  Real sweeps = 0;        // of the chosen solver
+  // Jacobi's: one update rounds b + six neighbour terms and its product with the inverse diagonal,
+  // eight roundings of at most eps/2 of max|p|, so the rounded iteration may cycle within 4 eps of
+  // max|p| instead of settling (measured in single precision: 1.3 to 2.6 eps where p ~ 1e3..1e5
+  // Pa; where it settles, max|dp| = 0). Not a sure stall, unlike Chebyshev's.
+  Real jacobi_floor = 0;
+  Real round_off_floor = 0;  // of the chosen solver
+  Real sweeps = 0;           // of the chosen solver
   int32_t top_layer = 0;  // first Dirichlet cell layer
 };
 FluidNumbers fluid_numbers(const State& s);
@@ -75,9 +81,11 @@ void check_fluid_coupling(const State& s, const std::string& where, bool force);
 // (expected sweeps above max_iter, or D dt_f/h^2 > 1e3); empty when fine.
 std::string fluid_stiffness_warning(const State& s);
 
-// RunError text after `count` consecutive unconverged fluid steps.
+// RunError text after `count` consecutive unconverged fluid steps. With fluid/tolerance below
+// `round_off_floor` (FluidNumbers::round_off_floor; 0: not known) it names fluid/tolerance and the
+// floor, which no number of sweeps gets below, instead of fluid/max_iter.
 std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual, int32_t iterations,
-                                      const FluidParams& f);
+                                      const FluidParams& f, Real round_off_floor = 0);
 
 // Derived fields of a state with the fluid enabled and its arrays present.
 struct FluidDerivedFields {

@@ -12,6 +12,7 @@
 #include "mpi/shared_state.h"
 #include "tillsim/contact_load.h"
 #include "tillsim/error.h"
+#include "tillsim/fluid.h"
 #include "tillsim/mpi/snapshot_io.h"
 #include "tillsim/physics/walls.h"
 
@@ -113,13 +114,16 @@ void SlabEngine::begin_upload(const State* s) {
 void SlabEngine::begin_fluid(const State* s) {
   FluidArrays a;
   int32_t unconverged = 0;
+  Real floor = 0;  // (of the whole state's porosity, as on one rank)
   if (rank_ == 0) {
     a = stage_fluid_arrays(*s, make_fluid_grid(params_));
     unconverged = s->fluid.unconverged;
+    floor = fluid_numbers(*s).round_off_floor;
   }
   for (std::vector<Real>* v : {&a.p, &a.phi, &a.dphi_dt, &a.k, &a.vx, &a.vy, &a.vz}) mpi::broadcast_elements(comm_, *v);
   mpi::broadcast(comm_, unconverged);
-  fluid_.begin(comm_, params_, layout_, std::move(a), unconverged);
+  mpi::broadcast(comm_, floor);
+  fluid_.begin(comm_, params_, layout_, std::move(a), unconverged, floor);
 }
 
 // CpuBackend::upload's first fluid state: the Dirichlet layers, the porosity of the packing, the

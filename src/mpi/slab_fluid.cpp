@@ -41,7 +41,7 @@ std::vector<int32_t> ghost_columns(const std::vector<int32_t>& first, int q, boo
 }  // namespace
 
 void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged,
-                      int32_t unconverged) {
+                      int32_t unconverged, Real round_off_floor) {
   comm_ = comm;
   rank_ = mpi::rank_of(comm);
   ranks_ = mpi::size_of(comm);
@@ -68,7 +68,7 @@ void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layou
     for (int32_t j = 0; j < grid_.ny; ++j)
       for (int32_t i = lo_; i < hi_; ++i) owned_.push_back(fluid_index(i, j, k, grid_));
   c_.take(std::move(staged), grid_.n_cells());
-  log_.reset(unconverged);
+  log_.reset(unconverged, round_off_floor);
 }
 
 FluidView SlabFluid::view() { return c_.view(grid_.n_cells()); }

@@ -23,8 +23,10 @@ namespace tillsim {
 class SlabFluid {
  public:
   // The grid of p over `layout` (made with the fluid grid), this rank's columns, the arrays of
-  // `staged` (stage_fluid_arrays: the same on every rank), the solve count of the file.
-  void begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged, int32_t unconverged);
+  // `staged` (stage_fluid_arrays: the same on every rank), the solve count of the file and the
+  // solver's round-off floor (FluidNumbers::round_off_floor of the whole state).
+  void begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged, int32_t unconverged,
+             Real round_off_floor);
   // The Dirichlet layers at p_top(t) (a fresh run's first fluid state, every cell of the grid).
   void set_top_layers(const TopWall& top, Real t);
   // The grain -> grid step of the owned cells from the owned and ghost grains (binned), then the
