@@ -456,8 +456,8 @@ TEST(FluidNumbers, RoundOffFloorOfEachSolver) {
 }
 
 // A solve stopped for want of convergence with fluid/tolerance below its round-off floor: no
-// number of sweeps reaches it (measured in single precision: Jacobi stalls with max|dp| at 2 to 3
-// units in the last place of max|p|, a scaled residual of 1.6e-7 to 3.1e-7, at p_top >= 3e3 Pa),
+// number of sweeps reaches it (measured in single precision: Jacobi stalls at scaled residuals of
+// 1.6e-7 to 3.8e-7 with p_top from 3e3 to 7.7e6 Pa),
 // so the one line names fluid/tolerance and the floor instead of fluid/max_iter. Above the floor
 // the advice is as before.
 std::string unconverged_stop(State s) {

@@ -36,8 +36,8 @@ struct FluidNumbers {
   Real chebyshev_floor = 0;
   // Jacobi's: one update rounds b + six neighbour terms and its product with the inverse diagonal,
   // eight roundings of at most eps/2 of max|p|, so the rounded iteration may cycle within 4 eps of
-  // max|p| instead of settling (measured in single precision: 1.3 to 2.6 eps where p ~ 1e3..1e5
-  // Pa; where it settles, max|dp| = 0). Not a sure stall, unlike Chebyshev's.
+  // max|p| instead of settling (measured in single precision: 1.3 to 3.2 eps with p_top from 3e3
+  // to 7.7e6 Pa; with p_top = 0 it settled, max|dp| = 0). Not a sure stall, unlike Chebyshev's.
   Real jacobi_floor = 0;
   Real round_off_floor = 0;  // of the chosen solver
   Real sweeps = 0;           // of the chosen solver
