@@ -126,8 +126,10 @@ TEST(RunLog, ARunWritesARowEveryNStepsAndAContinuedRunAppendsWithoutDuplicates) 
   EXPECT_EQ(steps_of(lines), (std::vector<int64_t>{0, 150, 300, 450, 600, 750, 900, 1000}));
   const std::vector<std::string> row = fields(lines[2]);
   EXPECT_NEAR(std::stod(row[1]), 150 * double(s.params.dt), 1e-13 * 150 * double(s.params.dt));
-  EXPECT_DOUBLE_EQ(std::stod(row[4]), double(s.params.top.z));  // the fixed wall
-  EXPECT_GT(std::stod(row[2]), 0.0);                            // the grain falls
+  // The fixed wall, written with 15 significant digits (%.15g: within 5e-15 of it, relative; a
+  // float's double value has more digits than that).
+  EXPECT_NEAR(std::stod(row[4]), double(s.params.top.z), 5e-15 * std::fabs(double(s.params.top.z)));
+  EXPECT_GT(std::stod(row[2]), 0.0);  // the grain falls
 
   // Continue from the last snapshot to twice the end time: the rows go on from step 1000.
   opt.input = first.last_file;
