@@ -73,26 +73,29 @@ TEST(MpiLaunch, SrunWithoutPmiIsRefusedOnEveryTask) {
   EXPECT_FALSE(copies.by_launcher);
   EXPECT_EQ(copies.rank, 3);
   EXPECT_EQ(copies.srun_tasks, 4);
-  const std::string why = refusal_without_pmi(copies);
-  EXPECT_EQ(why.find('\n'), std::string::npos) << why;
-  EXPECT_NE(why.find("as one of 4 tasks"), std::string::npos) << why;
-  EXPECT_NE(why.find("no PMI or PMIx"), std::string::npos) << why;
-  EXPECT_NE(why.find("srun --mpi=pmix"), std::string::npos) << why;
-  EXPECT_NE(why.find("srun --ntasks 1"), std::string::npos) << why;
+  for (bool mpi : {true, false}) {
+    const std::string why = refusal_without_pmi(copies, mpi);
+    EXPECT_EQ(why.find('\n'), std::string::npos) << why;
+    EXPECT_NE(why.find("as one of 4 tasks"), std::string::npos) << why;
+    EXPECT_NE(why.find("no PMI or PMIx"), std::string::npos) << why;
+    EXPECT_NE(why.find("srun --mpi=pmix"), std::string::npos) << why;
+    EXPECT_NE(why.find("srun --ntasks 1"), std::string::npos) << why;
+    EXPECT_EQ(why.find("rebuild with -DTILLSIM_MPI=ON") != std::string::npos, !mpi) << why;
+  }
   const Launch batch = launch_of({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "0"}, {"SLURM_JOB_ID", "7"}});
   EXPECT_EQ(batch.srun_tasks, 0);
-  EXPECT_EQ(refusal_without_pmi(batch), "");
-  EXPECT_EQ(refusal_without_pmi(launch_of({{"SLURM_STEP_NUM_TASKS", "1"}, {"SLURM_PROCID", "0"}})), "");
-  EXPECT_EQ(refusal_without_pmi(launch_of({{"SLURM_STEP_NUM_TASKS", "4x"}, {"SLURM_PROCID", "0"}})), "");
+  EXPECT_EQ(refusal_without_pmi(batch, true), "");
+  EXPECT_EQ(refusal_without_pmi(launch_of({{"SLURM_STEP_NUM_TASKS", "1"}, {"SLURM_PROCID", "0"}}), true), "");
+  EXPECT_EQ(refusal_without_pmi(launch_of({{"SLURM_STEP_NUM_TASKS", "4x"}, {"SLURM_PROCID", "0"}}), true), "");
   const Launch pmix = launch_of({{"PMIX_RANK", "1"}, {"SLURM_STEP_NUM_TASKS", "4"}, {"SLURM_PROCID", "1"}});
   EXPECT_TRUE(pmix.by_launcher);
   EXPECT_EQ(pmix.srun_tasks, 0);
-  EXPECT_EQ(refusal_without_pmi(pmix), "");
+  EXPECT_EQ(refusal_without_pmi(pmix, true), "");
   const Launch pmi2 = launch_of({{"PMI_RANK", "1"}, {"PMI_SIZE", "4"}, {"SLURM_STEP_NUM_TASKS", "4"}});
-  EXPECT_EQ(refusal_without_pmi(pmi2), "");
+  EXPECT_EQ(refusal_without_pmi(pmi2, true), "");
   const Launch unnumbered = launch_of({{"SLURM_STEP_NUM_TASKS", "2"}});  // no SLURM_PROCID: every copy says why
   EXPECT_EQ(unnumbered.rank, 0);
-  EXPECT_NE(refusal_without_pmi(unnumbered), "");
+  EXPECT_NE(refusal_without_pmi(unnumbered, true), "");
 }
 
 // Runs `copies` copies of `tillsim run` on one input and output folder at once, each with the
@@ -142,6 +145,11 @@ TEST(MpiLaunch, SrunWithoutPmiStartedAsThreeTasksRefusesToRun) {
     EXPECT_EQ(rc, 2) << "copy " << copy << ": " << out;
     if (copy == 0) {
       EXPECT_EQ(out.rfind("tillsim: error: srun started this tillsim as one of 3 tasks", 0), 0u) << out;
+#if defined(TILLSIM_HAVE_MPI)
+      EXPECT_EQ(out.find("built without MPI"), std::string::npos) << out;
+#else
+      EXPECT_NE(out.find("built without MPI: rebuild with -DTILLSIM_MPI=ON"), std::string::npos) << out;
+#endif
     }
     EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), copy == 0 ? 1 : 0) << "copy " << copy << ": " << out;
   }

@@ -110,7 +110,7 @@ MpiSession::MpiSession(int* argc, char*** argv) {
   // and it is one rank anyway. One of several copies that srun started without PMI refuses.
   const Launch l = launch_from_environment();
   if (!l.by_launcher) {
-    refusal_ = refusal_without_pmi(l);
+    refusal_ = refusal_without_pmi(l, true);
     if (!refusal_.empty()) rank_ = l.rank;
     return;
   }

@@ -8,7 +8,7 @@ namespace tillsim {
 // No MPI: a start as several processes is refused (main reports refusal()); rank 0 of them says so.
 MpiSession::MpiSession(int*, char***) {
   const Launch l = launch_from_environment();
-  refusal_ = l.by_launcher ? refusal_without_mpi(l) : refusal_without_pmi(l);
+  refusal_ = l.by_launcher ? refusal_without_mpi(l) : refusal_without_pmi(l, false);
   if (!refusal_.empty()) rank_ = l.rank;
 }
 MpiSession::~MpiSession() = default;

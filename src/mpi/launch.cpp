@@ -55,13 +55,16 @@ std::string refusal_without_mpi(const Launch& l) {
          "-DTILLSIM_MPI=ON (Debian: libopenmpi-dev) or run one process";
 }
 
-std::string refusal_without_pmi(const Launch& l) {
+std::string refusal_without_pmi(const Launch& l, bool built_with_mpi) {
   if (l.by_launcher || l.srun_tasks <= 1) return {};
+  const std::string fix = built_with_mpi ? "launch it with srun --mpi=pmix (srun --mpi=list shows the plugins; the one "
+                                           "of the MPI this tillsim was built with)"
+                                         : "this tillsim was built without MPI: rebuild with -DTILLSIM_MPI=ON "
+                                           "(Debian: libopenmpi-dev) and launch it with srun --mpi=pmix";
   return "srun started this tillsim as one of " + std::to_string(l.srun_tasks) +
          " tasks with no PMI or PMIx variables (srun --mpi=none, or this cluster's default MPI plugin), so each would "
-         "run the whole command alone as one rank and write the same outputs: launch it with srun --mpi=pmix "
-         "(srun --mpi=list shows the plugins; the one of the MPI this tillsim was built with), or run one task "
-         "(srun --ntasks 1)";
+         "run the whole command alone as one rank and write the same outputs: " +
+         fix + ", or run one task (srun --ntasks 1)";
 }
 
 }  // namespace tillsim

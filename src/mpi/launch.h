@@ -31,7 +31,8 @@ std::string refusal_without_mpi(const Launch& l);
 
 // Empty unless srun started this process as one of several tasks without PMI or PMIx (srun
 // --mpi=none, or a cluster whose default MPI plugin sets nothing): then the one-line refusal, as
-// each task would run the whole command as one rank. Either build.
-std::string refusal_without_pmi(const Launch& l);
+// each task would run the whole command as one rank. Either build: the fix named is srun's PMIx
+// plugin, with MPI, or a build with MPI first.
+std::string refusal_without_pmi(const Launch& l, bool built_with_mpi);
 
 }  // namespace tillsim
