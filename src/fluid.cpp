@@ -270,8 +270,8 @@ std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual
   std::ostringstream m;
   m << "fluid pressure solve did not converge for " << count
     << " consecutive fluid steps (fluid/max_unconverged = " << f.max_unconverged << "): at step " << step
-    << " the scaled residual is " << residual << " after " << iterations << " " << solver
-    << " sweeps (fluid/tolerance " << f.tolerance << ", fluid/max_iter " << f.max_iter << "); ";
+    << " the scaled residual is " << residual << " after " << iterations << " " << solver << " sweeps (fluid/tolerance "
+    << f.tolerance << ", fluid/max_iter " << f.max_iter << "); ";
   if (f.tolerance < round_off_floor) {
     const bool single = std::numeric_limits<Real>::digits < std::numeric_limits<double>::digits;
     m.precision(3);

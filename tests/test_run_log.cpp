@@ -97,7 +97,7 @@ TEST(RunLog, RowOfKnownGrains) {
   EXPECT_DOUBLE_EQ(r.wall_stress, 50);  // 100 N on 1 m x 2 m
   const double v = 4.0 / 3.0 * M_PI * (1e-3 + 8e-3);
   EXPECT_NEAR(r.porosity, 1 - v / (2 * 2), v / (2 * 2) * (1.5 * eps + 12 * eps_d));  // box below the wall: 1 x 2 x 2 m
-  EXPECT_DOUBLE_EQ(r.coordination, 1.0);            // two grain-grain history entries over two grains
+  EXPECT_DOUBLE_EQ(r.coordination, 1.0);  // two grain-grain history entries over two grains
   EXPECT_EQ(r.fluid_sweeps, 0);
   st.top.mode = int32_t(TopWallMode::kNone);
   EXPECT_TRUE(std::isnan(measure_run_log_row(s, st).wall_z));

@@ -41,7 +41,7 @@ struct FluidNumbers {
   Real jacobi_floor = 0;
   Real round_off_floor = 0;  // of the chosen solver
   Real sweeps = 0;           // of the chosen solver
-  int32_t top_layer = 0;  // first Dirichlet cell layer
+  int32_t top_layer = 0;     // first Dirichlet cell layer
 };
 FluidNumbers fluid_numbers(const State& s);
 // Before a run (not when a file is read, which stays readable): a single-precision build refuses

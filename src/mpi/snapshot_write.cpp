@@ -111,11 +111,10 @@ void write_image(MPI_Comm comm, const std::string& path, const FileImage& img) {
   // A failed call's reason, with the errno of the same thing done in POSIX where MPI's says none.
   auto check_why = [&](int rc, const char* what, const std::function<int()>& probe) {
     const MpiFailure why = rc == MPI_SUCCESS ? MpiFailure{} : mpi_failure(rc, probe);
-    on_every_rank(
-        comm, [&] {
-          if (rc != MPI_SUCCESS) throw_cannot_write(path, what, why.text);
-        },
-        why.detail);
+    auto step = [&] {
+      if (rc != MPI_SUCCESS) throw_cannot_write(path, what, why.text);
+    };
+    on_every_rank(comm, step, why.detail);
   };
   try {
     const int size_rc = MPI_File_set_size(fh, MPI_Offset(img.bytes));  // also drops an older PATH.tmp's tail

@@ -378,7 +378,8 @@ TEST(MpiSnapshot, AWriteStoppedByAFileSizeLimitSaysWhyOnEveryRank) {
   ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
   rlimit low = before;
   low.rlim_cur = 512;  // bytes; the file is several KiB
-  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);  // (as the program does)
+  // A write past the limit fails with EFBIG instead of raising SIGXFSZ, as in the program.
+  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);
   ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &low), 0);
   const std::string got = message_of<RunError>(
       [&] { write_snapshot_collective(MPI_COMM_WORLD, path, owned_part(g, ids), ids, g.grains.size()); });
