@@ -6,7 +6,9 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -15,6 +17,7 @@
 #include <vector>
 
 #include "test_support.h"
+#include "tillsim/fluid.h"
 #include "tillsim/format.h"
 
 #ifndef TILLSIM_BIN
@@ -328,6 +331,28 @@ TEST_F(MpiDecomposition, AnUnconvergedSolveStopsEveryRankInOneLine) {
   EXPECT_EQ(lines[1], lines[0]);
 }
 
+// Below the solver's round-off floor the stop names fluid/tolerance and the floor (of the whole
+// state's porosity) on every rank count alike.
+TEST_F(MpiDecomposition, AnUnconvergedSolveBelowTheRoundOffFloorNamesItOnEveryRank) {
+  State s = saturated_packing(false);
+  s.params.fluid.max_iter = 4;
+  s.params.fluid.max_unconverged = 1;
+  s.params.fluid.solver = int32_t(FluidSolver::kJacobi);  // (never refused before the run)
+  s.params.fluid.tolerance = fluid_numbers(s).round_off_floor / 10;
+  write_state(s, out("floor.bin"));
+  std::vector<std::string> lines[2];
+  for (int ranks : {1, 2}) {
+    const Ran r = run_with(
+        ranks, out("floor.bin") + " --neighbour-list verlet --output-dir " + out("floor" + std::to_string(ranks)));
+    EXPECT_EQ(r.code, 3) << r.output;
+    lines[ranks - 1] = tillsim_lines(r.output);
+  }
+  ASSERT_FALSE(lines[0].empty());
+  EXPECT_NE(lines[0].back().find("fluid/tolerance is below the round-off floor of Jacobi sweeps"), std::string::npos)
+      << lines[0].back();
+  EXPECT_EQ(lines[1], lines[0]);
+}
+
 // Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
 // within the skin: at the build the one
 // beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
@@ -395,6 +420,7 @@ TEST_F(MpiDecomposition, ASnapshotPastAFullDiskEndsTheRunInOneLineOnEveryRankCou
     const std::vector<std::string> lines = tillsim_lines(r.output);
     ASSERT_EQ(lines.size(), 1u) << r.output;
     EXPECT_NE(lines[0].find(snapshot_zero + ": cannot write"), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find(std::strerror(EFBIG)), std::string::npos) << ranks << " ranks: " << lines[0];
     EXPECT_FALSE(fs::exists(fs::path(d) / (snapshot_zero + ".tmp"))) << ranks << " ranks";
     EXPECT_FALSE(fs::exists(fs::path(d) / snapshot_zero)) << ranks << " ranks";
     EXPECT_NE(bytes_of(fs::path(d) / "slabs.status").find("failed: "), std::string::npos) << ranks << " ranks";
