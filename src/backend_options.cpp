@@ -68,6 +68,29 @@ FluidSolve parse_fluid_solve(const std::string& name) { return parse(kFluidSolve
 WatchdogScan parse_watchdog_scan(const std::string& name) { return parse(kWatchdogScans, name, "--watchdog-scan"); }
 NeighbourList parse_neighbour_list(const std::string& name) { return parse(kNeighbourLists, name, "--neighbour-list"); }
 
+RankGrid parse_rank_grid(const std::string& text) {
+  const size_t x = text.find('x');
+  auto count = [&](const std::string& part) {
+    if (part.empty() || part.size() > 6 || part.find_first_not_of("0123456789") != std::string::npos) return 0;
+    return std::stoi(part);
+  };
+  const RankGrid g = x == std::string::npos ? RankGrid{} : RankGrid{count(text.substr(0, x)), count(text.substr(x + 1))};
+  if (!g.given())
+    throw InputError("--ranks-xy '" + text +
+                     "': give the MPI ranks along x and along y as PXxPY, each 1 or more, e.g. 2x2 for 4 ranks");
+  return g;
+}
+
+std::string to_string(RankGrid g) { return std::to_string(g.x) + "x" + std::to_string(g.y); }
+
+std::string rank_grid_problem(const BackendOptions& o) {
+  if (!o.ranks_xy.given() || o.ranks_xy.ranks() == o.mpi_ranks) return {};
+  const std::string n = std::to_string(o.ranks_xy.ranks());
+  return "--ranks-xy " + to_string(o.ranks_xy) + " makes " + n + " bricks, but the run has " +
+         std::to_string(o.mpi_ranks) + " MPI rank" + (o.mpi_ranks == 1 ? "" : "s") + ": give px x py = " +
+         std::to_string(o.mpi_ranks) + ", or launch " + n + " ranks (mpirun -n " + n + ")";
+}
+
 std::string skin_problem(double skin) {
   if (skin > 0 && skin <= 1) return {};  // (false for NaN)
   std::ostringstream m;
@@ -86,6 +109,8 @@ void check_backend_options(const std::string& kind, const BackendOptions& o) {
                        " needs --neighbour-list verlet (its force sums run in grain-id order, which gives the "
                        "single-rank run's bits): add --neighbour-list verlet");
   }
+  const std::string grid = rank_grid_problem(o);
+  if (!grid.empty()) throw InputError(grid);
   if (o.neighbour_list != NeighbourList::Verlet) return;
   const std::string why = skin_problem(o.skin);
   if (!why.empty()) throw InputError(why);

@@ -94,19 +94,27 @@ size_t GrainStorage::record_bytes(int32_t max_contacts) {
   return b + size_t(max_contacts) * (sizeof(uint32_t) + 3 * sizeof(Real));
 }
 
-Real GrainStorage::record_x(const unsigned char* record) {
-  // The record's fields are in table order: x is after the fields before it in the table.
+namespace {
+
+// A position field of a record: its fields are in table order, so `name` is after the fields
+// before it in the table.
+Real record_field(const unsigned char* record, std::string_view name) {
   size_t at = 0;
   bool found = false;
-#define TILLSIM_GRAIN_OFFSET(m, v, T, ...) \
-  if (!found && std::string_view(#v) == "x") found = true; \
+#define TILLSIM_GRAIN_OFFSET(m, v, T, ...)                   \
+  if (!found && std::string_view(#v) == name) found = true; \
   if (!found) at += sizeof(T);
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_OFFSET)
 #undef TILLSIM_GRAIN_OFFSET
-  Real x;
-  std::memcpy(&x, record + at, sizeof x);
-  return x;
+  Real u;
+  std::memcpy(&u, record + at, sizeof u);
+  return u;
 }
+
+}  // namespace
+
+Real GrainStorage::record_x(const unsigned char* record) { return record_field(record, "x"); }
+Real GrainStorage::record_y(const unsigned char* record) { return record_field(record, "y"); }
 
 void GrainStorage::append_record(uint32_t slot, std::vector<unsigned char>& out) const {
   const size_t at = out.size();

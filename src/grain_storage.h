@@ -33,8 +33,9 @@ class GrainStorage {
   // field of the table and the grain's history column, record_bytes(max_contacts) of them.
   static size_t record_bytes(int32_t max_contacts);
   void append_record(uint32_t slot, std::vector<unsigned char>& out) const;
-  // The x coordinate held by a record (m), read without unpacking it.
+  // The x and y coordinates held by a record (m), read without unpacking it.
   static Real record_x(const unsigned char* record);
+  static Real record_y(const unsigned char* record);
   // The storage made of `count` records, slot k from record k (its history in column k); the
   // cell bounds are left to the caller's sort.
   void load_records(const unsigned char* records, uint32_t count, int32_t max_contacts);

@@ -130,6 +130,19 @@ void add_run_command(CLI::App& app, Commands& c) {
   cmd->add_option("--backend", run.backend, "cpu, cuda or auto (GPU when usable)")
       ->check(CLI::IsMember({"cpu", "cuda", "auto"}));
   c.run_flags = add_backend_flags(*cmd, run.backend_options);
+  cmd->add_option_function<std::string>(
+         "--ranks-xy",
+         [&run](const std::string& v) {
+           try {
+             run.backend_options.ranks_xy = parse_rank_grid(v);
+           } catch (const InputError& e) {
+             throw CLI::ValidationError(e.what());
+           }
+         },
+         "under mpirun: the grid of MPI ranks over x and y, px x py = the rank count (e.g. 2x2; 4x1: slabs "
+         "along x)")
+      ->default_str("chosen for the least ghost surface")
+      ->type_name("PXxPY");
   cmd->add_option("--output-dir", run.output_dir, "where the snapshots, status file, run log and lock go");
   c.t_end_option = cmd->add_option("--t-end", c.t_end, "new end time in s (continue a run beyond its old end)")
                        ->check(finite_number(0, false, "s"))
@@ -165,10 +178,10 @@ void add_run_command(CLI::App& app, Commands& c) {
       ->default_str("none");
   cmd->footer(
       "Several processes: mpirun -n 4 tillsim run NAME.bin --neighbour-list verlet (or srun --ntasks 4 ...) "
-      "decomposes one run into slabs along x, one per rank, with OpenMP threads (--threads) inside each; its "
-      "files are byte for byte those of one rank with --neighbour-list verlet, which it needs. Not yet under "
-      "several ranks: the pore-pressure stage (fluid/enabled), --backend cuda, ensembles. Each slab must be "
-      "at least 2 r_max (1 + skin) wide. See docs/parallel.md.");
+      "decomposes one run into a grid of bricks along x and y (--ranks-xy, else chosen), one per rank, with "
+      "OpenMP threads (--threads) inside each; its files are byte for byte those of one rank with "
+      "--neighbour-list verlet, which it needs. Not yet under several ranks: --backend cuda, ensembles. Each "
+      "brick must be at least 2 r_max (1 + skin) wide (with the fluid: of whole cells). See docs/parallel.md.");
   c.run = cmd;
 }
 

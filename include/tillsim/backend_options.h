@@ -8,6 +8,14 @@
 
 namespace tillsim {
 
+// A grid of MPI ranks over x and y (docs/parallel.md): x parts along x times y along y; 0 x 0:
+// none given (the program chooses).
+struct RankGrid {
+  int x = 0, y = 0;
+  int ranks() const { return x * y; }
+  bool given() const { return x > 0 && y > 0; }
+};
+
 struct BackendOptions {
   // Contact gather of the CUDA backend: Auto picks lanes8 for small systems and one thread per
   // grain for large ones (CudaBackend::choose_gather_lanes); Thread, or N lanes per grain.
@@ -37,10 +45,12 @@ struct BackendOptions {
   NeighbourList neighbour_list = NeighbourList::Cells;
   // Skin of the Verlet list, a fraction of the largest grain diameter, in (0, 1].
   double skin = 0.1;
-  // Processes of the MPI job the run is decomposed over (slabs along x, docs/parallel.md); set by
-  // the program from its MPI session (1 without mpirun). Above 1: the CPU backend with the Verlet
-  // list only, and every rank but 0 serves rank 0's backend (src/mpi/).
+  // Processes of the MPI job the run is decomposed over (bricks along x and y, docs/parallel.md);
+  // set by the program from its MPI session (1 without mpirun). Above 1: the CPU backend with the
+  // Verlet list only, and every rank but 0 serves rank 0's backend (src/mpi/).
   int mpi_ranks = 1;
+  // The rank grid px x py (px py = mpi_ranks) when given (--ranks-xy); else chosen for the domain.
+  RankGrid ranks_xy{};
 };
 
 // Names as the CLI spells them ("auto", "thread", "warp", "lanes16", "lanes8"; "auto", "shared",
@@ -63,13 +73,21 @@ BackendOptions::FluidSolve parse_fluid_solve(const std::string& name);
 BackendOptions::WatchdogScan parse_watchdog_scan(const std::string& name);
 BackendOptions::NeighbourList parse_neighbour_list(const std::string& name);
 
+// "PXxPY" (e.g. "2x3", each part count 1 or more) as a grid; throws InputError naming --ranks-xy
+// and the form.
+RankGrid parse_rank_grid(const std::string& text);
+std::string to_string(RankGrid g);  // "2x3"
+// Empty unless o.ranks_xy is given for another rank count than o.mpi_ranks; then the one line.
+std::string rank_grid_problem(const BackendOptions& o);
+
 // Empty when `skin` is a usable Verlet skin (finite, in (0, 1]), else why not, e.g. "--skin 2: the
 // skin is a fraction of the largest grain diameter in (0, 1], e.g. 0.1".
 std::string skin_problem(double skin);
 
 // Throws InputError (one line, naming the flag and the fix) for options that backend `kind`
-// ("cpu", "cuda" or "auto") cannot take: a bad skin with the Verlet list, or a run over several MPI
-// ranks on the CUDA backend or without the Verlet list.
+// ("cpu", "cuda" or "auto") cannot take: a bad skin with the Verlet list, a run over several MPI
+// ranks on the CUDA backend or without the Verlet list, or a rank grid (ranks_xy) of another
+// rank count than the job's.
 void check_backend_options(const std::string& kind, const BackendOptions& o);
 
 }  // namespace tillsim

@@ -50,7 +50,9 @@ class DecomposedBackend final : public Backend {
     threads = omp_get_max_threads();
 #endif
     std::ostringstream m;
-    m << options_.mpi_ranks << " MPI ranks (slabs along x) of " << threads << " OpenMP thread"
+    m << options_.mpi_ranks << " MPI ranks ("
+      << (options_.ranks_xy.given() ? "bricks of " + to_string(options_.ranks_xy) : "bricks along x and y")
+      << ") of " << threads << " OpenMP thread"
       << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin << " of the largest diameter";
     return m.str();
   }

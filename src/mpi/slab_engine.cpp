@@ -101,11 +101,14 @@ void SlabEngine::begin_upload(const State* s) {
   r_max_ = h.r_max;
   half_skin_ = Real(options_.skin) * h.r_max;
   range_ = Real(2) * (h.r_max + half_skin_);
-  layout_ = slab_layout_of(params_, ranks_);
+  BackendOptions grid = options_;  // (mpi_ranks is this communicator's)
+  grid.mpi_ranks = ranks_;
+  mpi::collectively(comm_, [&] { layout_ = slab_layout_of(params_, h.r_max, grid); });
   fluid_on_ = params_.fluid.enabled != 0;
   // The grains of every fluid cell within half a cell of its centre (its trilinear weights) are on
   // the cell's rank at a porosity step, which always rebuilds: owned, or ghosts.
-  ghost_range_ = fluid_on_ ? std::max(range_, Real(0.5) * make_fluid_grid(params_).h.x) : range_;
+  ghost_range_x_ = fluid_on_ ? std::max(range_, Real(0.5) * make_fluid_grid(params_).h.x) : range_;
+  ghost_range_y_ = fluid_on_ ? std::max(range_, Real(0.5) * make_fluid_grid(params_).h.y) : range_;
   mpi::collectively(comm_, [&] { grid_ = make_contact_grid(params_, h.r_max, true, options_.skin); });
   if (fluid_on_) begin_fluid(s);
 }
@@ -136,7 +139,7 @@ void SlabEngine::to_owners(GrainStorage& from, const FluidState& fluid, std::vec
   const GrainView v = from.view();
   const bool rows = fluid.grain_fx.size() == v.n;
   for (uint32_t k = 0; k < v.n; ++k) {
-    const size_t q = size_t(layout_.owner(v.x[k]));
+    const size_t q = size_t(layout_.owner(v.x[k], v.y[k]));
     from.append_record(k, out[q]);
     if (!fluid_on_) continue;
     for (Real f :
@@ -340,7 +343,7 @@ void SlabEngine::step() {
 void SlabEngine::redistribute() {
   const size_t rb = GrainStorage::record_bytes(params_.max_contacts);
   const size_t P = size_t(ranks_);
-  // 1. Migration: each owned grain that has left the slab to the rank of its slab, with its
+  // 1. Migration: each owned grain that has left the brick to the rank of its brick, with its
   // history; the others stay where they are (keep).
   std::vector<std::vector<unsigned char>> out(P);
   std::vector<uint32_t> keep;
@@ -348,7 +351,7 @@ void SlabEngine::redistribute() {
   const GrainView v = g_.view();
   for (uint32_t k = 0; k < v.n; ++k) {
     if (!owned_[k]) continue;
-    const int q = layout_.owner(v.x[k]);
+    const int q = layout_.owner(v.x[k], v.y[k]);
     if (q == rank_)
       keep.push_back(k);
     else
@@ -358,14 +361,15 @@ void SlabEngine::redistribute() {
   const uint32_t n_kept = uint32_t(keep.size());
   n_own_ = n_kept + uint32_t(arrived.size() / rb);
   // 2. Ghosts: a copy of every owned grain (kept ones k < n_kept, then the arrived ones) within
-  // the range of a neighbour's slab, to it.
+  // the range of a neighbour's brick along x and along y (faces, edges and corners), to it.
   std::vector<std::vector<uint32_t>> sent(P);
   for (auto& o : out) o.clear();
   for (int q : layout_.neighbours(rank_))
     for (uint32_t k = 0; k < n_own_; ++k) {
       const unsigned char* rec = k < n_kept ? nullptr : arrived.data() + size_t(k - n_kept) * rb;
       const Real x = rec ? GrainStorage::record_x(rec) : v.x[keep[k]];
-      if (!layout_.near(x, q, ghost_range_)) continue;
+      const Real y = rec ? GrainStorage::record_y(rec) : v.y[keep[k]];
+      if (!layout_.near(x, y, q, ghost_range_x_, ghost_range_y_)) continue;
       if (rec)
         out[size_t(q)].insert(out[size_t(q)].end(), rec, rec + rb);
       else
@@ -402,7 +406,7 @@ void SlabEngine::redistribute() {
 
 // A kept grain's fluid force follows it to its new slot; an arrived one has none (0) until the
 // step's fluid_.forces, which every step runs after its build. (A build before any step, of an
-// upload at step > 0, has no arrivals among the owned grains: the upload put each on its slab's
+// upload at step > 0, has no arrivals among the owned grains: the upload put each on its brick's
 // rank, so every file value stays.)
 void SlabEngine::keep_fluid_forces(const std::vector<uint32_t>& keep) {
   const uint32_t n = g_.size();

@@ -1,5 +1,6 @@
-// One rank's part of a decomposed run (docs/parallel.md): the grains of its slab along x, ghost
-// copies of its neighbours' grains within the contact range of the slab, the Verlet list over
+// One rank's part of a decomposed run (docs/parallel.md): the grains of its brick in x and y (a
+// slab along x when the rank grid is P x 1), ghost copies of the grains of the up to 8 bricks
+// around it within the contact range of the brick, the Verlet list over
 // both, and the step of the CPU backend (src/cpu_stages.h) over the grains it owns. Every member
 // function is collective over the communicator: all ranks call it, in the same order.
 #pragma once
@@ -22,11 +23,11 @@ class SlabEngine {
   SlabEngine(MPI_Comm comm, const BackendOptions& o);
 
   // The state of rank 0's `s` (read there only; the others pass nullptr) spread over the ranks:
-  // parameters and clock to all, each grain to the rank of its slab.
+  // parameters and clock to all, each grain to the rank of its brick.
   void upload(const State* s);
   // The same for rank 0's `s` read from the file `path` (the others pass nullptr and any path): the
   // parameters and clock from `s`, the grains read by every rank, its id block of the file
-  // (read_snapshot_block), and sent on to the ranks of their slabs.
+  // (read_snapshot_block), and sent on to the ranks of their bricks.
   void upload_from_file(const State* s, std::string path);
   // Rank 0's `s` gets every grain and its history in id order, the top wall and the clock
   // (the other ranks pass nullptr).
@@ -53,9 +54,9 @@ class SlabEngine {
   uint32_t ghosts() const { return g_.size() - n_own_; }
 
  private:
-  // The parameters, clock and sizes of rank 0's `s` on every rank; the slabs and the grid.
+  // The parameters, clock and sizes of rank 0's `s` on every rank; the bricks and the grid.
   void begin_upload(const State* s);
-  // Each grain of `from` as a record for the rank of its slab (out[rank]); with the fluid its
+  // Each grain of `from` as a record for the rank of its brick (out[rank]); with the fluid its
   // fluid force (rows of `fluid`, empty: 0) in the same order (forces[rank]).
   void to_owners(GrainStorage& from, const FluidState& fluid, std::vector<std::vector<unsigned char>>& out,
                  std::vector<std::vector<unsigned char>>& forces) const;
@@ -71,7 +72,7 @@ class SlabEngine {
   std::vector<unsigned char> owned_fluid_forces(const std::vector<uint32_t>& slots) const;
   void step();
   // Migration, ghost selection, sort and bin, list build: after it each rank owns the grains in
-  // its slab and holds every grain of the others within the range as a ghost.
+  // its brick and holds every grain of the others within the range as a ghost.
   void redistribute();
   // The fluid forces of the kept grains (slots `keep` before the build) to their new slots.
   void keep_fluid_forces(const std::vector<uint32_t>& keep);
@@ -88,14 +89,15 @@ class SlabEngine {
   CellGrid grid_{};                 // the whole domain's grid: the cell walk and minimum images of one rank
   Real r_max_ = 0;                  // m, of every grain
   Real half_skin_ = 0, range_ = 0;  // m
-  Real ghost_range_ = 0;            // m: range_, or half a fluid cell along x when wider (the porosity's reach)
+  // m, along x and y: range_, or half a fluid cell along the axis when wider (the porosity's reach)
+  Real ghost_range_x_ = 0, ghost_range_y_ = 0;
   Real t_ = 0;
   int64_t step_ = 0;
   uint32_t n_total_ = 0;  // grains of the whole simulation (the wall sum's chunk shape)
   uint32_t max_seen_ = 0;
 
   GrainStorage g_;              // slot order of the last sort; owned and ghost grains mixed
-  std::vector<uint8_t> owned_;  // per slot: 1 for a grain of this slab
+  std::vector<uint8_t> owned_;  // per slot: 1 for a grain of this brick
   uint32_t n_own_ = 0;
   CellSort sort_;
   VerletList list_;
@@ -108,7 +110,7 @@ class SlabEngine {
   std::vector<uint32_t> recv_;
   std::vector<int> recv_from_;  // ghosts from each rank
 
-  // The pore-pressure stage (params.fluid.enabled): the cells of this slab, and each slot's
+  // The pore-pressure stage (params.fluid.enabled): the cells of this brick, and each slot's
   // fluid force (owned slots; written every step).
   bool fluid_on_ = false;
   SlabFluid fluid_;

@@ -13,29 +13,55 @@ namespace tillsim {
 
 namespace {
 
-// Column i wrapped onto the grid of n columns (periodic), or -1 beyond a bounded end.
-int32_t column_or_none(int32_t i, int32_t n, bool periodic) {
+// Index i wrapped onto an axis of n cells (periodic), or -1 beyond a bounded end.
+int32_t wrapped_or_none(int32_t i, int32_t n, bool periodic) {
   if (i >= 0 && i < n) return i;
   if (!periodic) return -1;
   return (i + n) % n;
 }
 
-// The rank whose columns [first[q], first[q + 1]) hold column i.
-int column_owner(const std::vector<int32_t>& first, int32_t i) {
-  int q = 0;
-  while (first[size_t(q) + 1] <= i) ++q;
-  return q;
+// The rank whose brick holds column (i, j).
+int column_owner(const SlabLayout& l, int32_t i, int32_t j) {
+  return l.rank(l.x().part_of_cell(i), l.y().part_of_cell(j));
 }
 
-// The ghost columns of rank q: the column below its first and the one above its last.
-std::vector<int32_t> ghost_columns(const std::vector<int32_t>& first, int q, bool periodic) {
-  const int32_t n = first.back();
-  std::vector<int32_t> out;
-  for (int32_t i :
-       {column_or_none(first[size_t(q)] - 1, n, periodic), column_or_none(first[size_t(q) + 1], n, periodic)})
-    if (i >= 0 && column_owner(first, i) != q && (out.empty() || out[0] != i)) out.push_back(i);
+// The columns (i, j) of brick q: x in [i0, i1), y in [j0, j1).
+struct BrickColumns {
+  int32_t i0, i1, j0, j1;
+};
+BrickColumns columns_of(const SlabLayout& l, int q) {
+  const int a = l.part_x(q), b = l.part_y(q);
+  return {l.x().first_cell(a), l.x().first_cell(a + 1), l.y().first_cell(b), l.y().first_cell(b + 1)};
+}
+
+// The ghost columns of rank q, as i + nx j, ascending: the columns of other ranks next to one of
+// its own across a face, and with `corners` across an edge (diagonally) too, wrapped on a
+// periodic axis.
+std::vector<uint32_t> ghost_columns(const SlabLayout& l, const FluidGrid& g, int q, bool corners) {
+  const BrickColumns b = columns_of(l, q);
+  std::vector<uint32_t> out;
+  for (int32_t j = b.j0; j < b.j1; ++j)
+    for (int32_t i = b.i0; i < b.i1; ++i)
+      for (int32_t dj = -1; dj <= 1; ++dj)
+        for (int32_t di = -1; di <= 1; ++di) {
+          if ((di == 0 && dj == 0) || (!corners && di != 0 && dj != 0)) continue;
+          const int32_t ni = wrapped_or_none(i + di, g.nx, g.periodic_x != 0);
+          const int32_t nj = wrapped_or_none(j + dj, g.ny, g.periodic_y != 0);
+          if (ni < 0 || nj < 0 || column_owner(l, ni, nj) == q) continue;
+          out.push_back(uint32_t(ni) + uint32_t(g.nx) * uint32_t(nj));
+        }
   std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
+}
+
+// f(c) for each cell of brick q: its columns (j, then i ascending), each bottom to top.
+template <class F>
+void for_brick_cells(const SlabLayout& l, const FluidGrid& g, int q, F&& f) {
+  const BrickColumns b = columns_of(l, q);
+  for (int32_t j = b.j0; j < b.j1; ++j)
+    for (int32_t i = b.i0; i < b.i1; ++i)
+      for (int32_t k = 0; k < g.nz; ++k) f(fluid_index(i, j, k, g));
 }
 
 }  // namespace
@@ -47,26 +73,26 @@ void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layou
   ranks_ = mpi::size_of(comm);
   grid_ = make_fluid_grid(p);
   fp_ = p.fluid;
-  first_.resize(size_t(ranks_) + 1);
-  for (int q = 0; q <= ranks_; ++q) first_[size_t(q)] = layout.first_cell(q);
-  lo_ = first_[size_t(rank_)], hi_ = first_[size_t(rank_) + 1];
-  // What each rank needs of this one, and this one of each rank.
-  const bool periodic = grid_.periodic_x != 0;
-  give_.assign(size_t(ranks_), {});
-  take_.assign(size_t(ranks_), {});
-  take_cells_.assign(size_t(ranks_), 0);
-  const int cells_per_column = grid_.ny * grid_.nz;
-  for (int q = 0; q < ranks_; ++q)
-    for (int32_t i : ghost_columns(first_, q, periodic)) {
-      const int owner = column_owner(first_, i);
-      if (owner == rank_) give_[size_t(q)].push_back(i);
-      if (q == rank_) take_[size_t(owner)].push_back(i);
-    }
-  for (int q = 0; q < ranks_; ++q) take_cells_[size_t(q)] = int(take_[size_t(q)].size()) * cells_per_column;
+  layout_ = layout;
+  // What each rank needs of this one, and this one of each rank, for both kinds of exchange.
+  const uint32_t nx = uint32_t(grid_.nx);
+  for (int w : {kFaces, kFacesAndCorners}) {
+    give_[w].assign(size_t(ranks_), {});
+    take_[w].assign(size_t(ranks_), {});
+    take_cells_[w].assign(size_t(ranks_), 0);
+    for (int q = 0; q < ranks_; ++q)
+      for (uint32_t c : ghost_columns(layout_, grid_, q, w == kFacesAndCorners)) {
+        const int owner = column_owner(layout_, int32_t(c % nx), int32_t(c / nx));
+        if (owner == rank_) give_[w][size_t(q)].push_back(c);
+        if (q == rank_) take_[w][size_t(owner)].push_back(c);
+      }
+    for (int q = 0; q < ranks_; ++q) take_cells_[w][size_t(q)] = int(take_[w][size_t(q)].size()) * grid_.nz;
+  }
+  const BrickColumns b = columns_of(layout_, rank_);
   owned_.clear();
   for (int32_t k = 0; k < grid_.nz; ++k)
-    for (int32_t j = 0; j < grid_.ny; ++j)
-      for (int32_t i = lo_; i < hi_; ++i) owned_.push_back(fluid_index(i, j, k, grid_));
+    for (int32_t j = b.j0; j < b.j1; ++j)
+      for (int32_t i = b.i0; i < b.i1; ++i) owned_.push_back(fluid_index(i, j, k, grid_));
   c_.take(std::move(staged), grid_.n_cells());
   log_.reset(unconverged);
 }
@@ -96,36 +122,35 @@ JacobiResidual SlabFluid::max_over_owned(F&& f) const {
   return r;
 }
 
-void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields) {
+void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields, Ghosts which) {
   if (ranks_ == 1) return;
   const size_t elem = fields.size() * sizeof(Real);
+  const uint32_t layer = uint32_t(grid_.nx) * uint32_t(grid_.ny);
   std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
   for (int q = 0; q < ranks_; ++q) {
     std::vector<unsigned char>& o = out[size_t(q)];
-    o.reserve(give_[size_t(q)].size() * size_t(grid_.ny * grid_.nz) * elem);
-    for (int32_t i : give_[size_t(q)])
-      for (int32_t k = 0; k < grid_.nz; ++k)
-        for (int32_t j = 0; j < grid_.ny; ++j) {
-          const uint32_t c = fluid_index(i, j, k, grid_);
-          for (const std::vector<Real>* a : fields) {
-            const size_t at = o.size();
-            o.resize(at + sizeof(Real));
-            std::memcpy(o.data() + at, &(*a)[c], sizeof(Real));
-          }
+    o.reserve(give_[which][size_t(q)].size() * size_t(grid_.nz) * elem);
+    for (uint32_t column : give_[which][size_t(q)])
+      for (int32_t k = 0; k < grid_.nz; ++k) {
+        const uint32_t c = column + uint32_t(k) * layer;
+        for (const std::vector<Real>* a : fields) {
+          const size_t at = o.size();
+          o.resize(at + sizeof(Real));
+          std::memcpy(o.data() + at, &(*a)[c], sizeof(Real));
         }
+      }
   }
-  const std::vector<unsigned char> in = mpi::exchange_known(comm_, out, elem, take_cells_);
+  const std::vector<unsigned char> in = mpi::exchange_known(comm_, out, elem, take_cells_[which]);
   const unsigned char* at = in.data();
   for (int q = 0; q < ranks_; ++q)
-    for (int32_t i : take_[size_t(q)])
-      for (int32_t k = 0; k < grid_.nz; ++k)
-        for (int32_t j = 0; j < grid_.ny; ++j) {
-          const uint32_t c = fluid_index(i, j, k, grid_);
-          for (std::vector<Real>* a : fields) {
-            std::memcpy(&(*a)[c], at, sizeof(Real));
-            at += sizeof(Real);
-          }
+    for (uint32_t column : take_[which][size_t(q)])
+      for (int32_t k = 0; k < grid_.nz; ++k) {
+        const uint32_t c = column + uint32_t(k) * layer;
+        for (std::vector<Real>* a : fields) {
+          std::memcpy(&(*a)[c], at, sizeof(Real));
+          at += sizeof(Real);
         }
+      }
   if (at != in.data() + in.size()) throw std::logic_error("fluid ghost exchange: unexpected byte count");
 }
 
@@ -182,9 +207,9 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
     });
     rho2 = JacobiSchedule::chebyshev_rho2(residual_over_ranks(comm_, rho));
   }
-  // A sweep of an edge cell reads the lower neighbour's upper face and both neighbours' pressures
-  // (the Dirichlet layers now at p_top(t)).
-  exchange({&c_.face_x, &c_.p});
+  // A sweep of an edge cell reads the lower neighbours' upper faces along x and y and the face
+  // neighbours' pressures (the Dirichlet layers now at p_top(t)).
+  exchange({&c_.face_x, &c_.face_y, &c_.p});
   bool converged = false;
   Real residual = 0;
   int32_t it = 0;
@@ -223,7 +248,8 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
 void SlabFluid::gradients() {
   const FluidView f = view();
   for_owned([&](uint32_t c) { fluid_cell_gradient(c, grid_, f); });
-  exchange({&c_.gx, &c_.gy, &c_.gz});  // a grain near a slab face reads the cell beyond it
+  // A grain near a brick face reads the cells beyond it; near a corner, the diagonal column's.
+  exchange({&c_.gx, &c_.gy, &c_.gz}, kFacesAndCorners);
 }
 
 void SlabFluid::forces(const GrainView& v, const Vec3& gravity, SlotMask m, std::vector<Real>& fx,
@@ -245,13 +271,8 @@ void SlabFluid::whole(FluidState& out) const {
   const std::vector<const std::vector<Real>*> fields = {&c_.p, &c_.phi, &c_.dphi_dt, &c_.k, &c_.vx, &c_.vy, &c_.vz};
   const size_t elem = fields.size() * sizeof(Real);
   std::vector<unsigned char> mine;
-  mine.reserve(size_t(hi_ - lo_) * size_t(grid_.ny * grid_.nz) * elem);
-  auto cells_of = [&](int32_t a, int32_t b, auto&& f) {
-    for (int32_t i = a; i < b; ++i)
-      for (int32_t k = 0; k < grid_.nz; ++k)
-        for (int32_t j = 0; j < grid_.ny; ++j) f(fluid_index(i, j, k, grid_));
-  };
-  cells_of(lo_, hi_, [&](uint32_t c) {
+  mine.reserve(owned_.size() * elem);
+  for_brick_cells(layout_, grid_, rank_, [&](uint32_t c) {
     for (const std::vector<Real>* a : fields) {
       const size_t at = mine.size();
       mine.resize(at + sizeof(Real));
@@ -264,12 +285,14 @@ void SlabFluid::whole(FluidState& out) const {
   std::vector<Real>* dst[] = {&out.p, &out.phi, &out.dphi_dt, &out.k, &out.vx, &out.vy, &out.vz};
   for (std::vector<Real>* a : dst) a->assign(nc, 0);
   const unsigned char* at = all.data();
-  cells_of(0, grid_.nx, [&](uint32_t c) {  // the ranks' columns in rank order: ascending
-    for (std::vector<Real>* a : dst) {
-      std::memcpy(&(*a)[c], at, sizeof(Real));
-      at += sizeof(Real);
-    }
-  });
+  for (int q = 0; q < ranks_; ++q)  // the ranks' bricks in rank order, each as it packed them
+    for_brick_cells(layout_, grid_, q, [&](uint32_t c) {
+      for (std::vector<Real>* a : dst) {
+        std::memcpy(&(*a)[c], at, sizeof(Real));
+        at += sizeof(Real);
+      }
+    });
+  if (at != all.data() + all.size()) throw std::logic_error("fluid cells gather: unexpected byte count");
   out.unconverged = log_.unconverged_run;
 }
 

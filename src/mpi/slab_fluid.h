@@ -1,8 +1,12 @@
 // One rank's part of a decomposed run's pore-pressure stage (docs/parallel.md): the fluid cell
-// columns of its slab (SlabLayout with the fluid grid: the slab faces are cell faces) and one
-// ghost column on each side, exchanged with the neighbours whenever a stage has written what the
-// next one reads of them (the porosity and permeability, the rows, every sweep's pressures, the
-// gradients). The cells are those of CpuBackend's fluid stage, computed by the same functions of
+// columns (i, j) of its brick (SlabLayout with the fluid grid: the brick faces are cell faces)
+// and one layer of ghost columns around it, exchanged with the neighbours whenever a stage has
+// written what the next one reads of them (the porosity and permeability, the rows, every
+// sweep's pressures, the gradients). The 7-point stencils (the rows, the sweeps, the gradients,
+// the porosity gradient of the source) read the face neighbours only, so those exchanges carry
+// the face columns; a grain's fluid force interpolates the 2 x 2 x 2 cells around it, which near
+// a brick corner include the diagonal column, so the gradients' exchange carries the corner
+// columns too. The cells are those of CpuBackend's fluid stage, computed by the same functions of
 // physics/fluid.h; each rank holds arrays of the whole grid (indexed as one rank does) and keeps
 // its columns and ghost columns up to date. Every member function is collective.
 #pragma once
@@ -28,13 +32,13 @@ class SlabFluid {
   // The Dirichlet layers at p_top(t) (a fresh run's first fluid state, every cell of the grid).
   void set_top_layers(const TopWall& top, Real t);
   // The grain -> grid step of the owned cells from the owned and ghost grains (binned), then the
-  // ghost columns' porosity and permeability.
+  // ghost face columns' porosity and permeability.
   void grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, bool first);
   // The pressure solve of a fluid step at time t (the top wall `top`), then the gradients; the
   // stop test on the max over every rank of the residual. Throws RunError (on every rank) after
   // fluid/max_unconverged unconverged steps.
   void solve(const TopWall& top, Real t, Real dt, int64_t step);
-  // grad p of the owned cells and then of the ghost columns.
+  // grad p of the owned cells and then of the ghost columns, corners included.
   void gradients();
   // The fluid force of each slot of the mask added to its force, and kept in fx/fy/fz (slot order,
   // resized to the view).
@@ -47,8 +51,10 @@ class SlabFluid {
 
  private:
   FluidView view();
+  // Which ghost columns an exchange fills: the face neighbours', or the corners' too.
+  enum Ghosts { kFaces = 0, kFacesAndCorners = 1 };
   // The ghost columns of each array of `fields` from their owners (one exchange).
-  void exchange(std::initializer_list<std::vector<Real>*> fields);
+  void exchange(std::initializer_list<std::vector<Real>*> fields, Ghosts which = kFaces);
   template <class F>
   void for_owned(F&& f) const;  // f(c) for each owned cell
   template <class F>
@@ -58,13 +64,13 @@ class SlabFluid {
   int rank_ = 0, ranks_ = 1;
   FluidGrid grid_{};
   FluidParams fp_{};
-  int32_t lo_ = 0, hi_ = 0;     // owned columns [lo_, hi_)
-  std::vector<int32_t> first_;  // first column of each rank, and nx
-  // Columns this rank sends to each rank / receives from each rank, ascending (ghost columns of
-  // the receiver that the sender owns).
-  std::vector<std::vector<int32_t>> give_, take_;
-  std::vector<int> take_cells_;  // cells received from each rank per exchange
-  std::vector<uint32_t> owned_;  // the owned cells, in index order
+  SlabLayout layout_{Domain{}, 1};
+  // Columns (i, j), as fluid_index(i, j, 0) = i + nx j, that this rank sends to each rank /
+  // receives from each rank, ascending (ghost columns of the receiver that the sender owns), for
+  // each kind of exchange (Ghosts).
+  std::vector<std::vector<uint32_t>> give_[2], take_[2];
+  std::vector<int> take_cells_[2];  // cells received from each rank per exchange
+  std::vector<uint32_t> owned_;     // the owned cells, in index order
   FluidCells c_;                 // the whole grid's arrays; this rank computes its columns
   FluidSolveLog log_;
 };
