@@ -93,61 +93,168 @@ TEST(SlabLayout, NeighboursEachOnce) {
   EXPECT_EQ(b4.neighbours(3), (std::vector<int>{2}));
   EXPECT_EQ(p2.neighbours(0), (std::vector<int>{1}));  // left and right are the same rank
   EXPECT_TRUE(one.neighbours(0).empty());
+  // Bricks: faces, edges and corners, each rank once, wrapped on a periodic axis.
+  Domain d = domain(true);
+  d.periodic_y = 1;
+  const SlabLayout g22(d, RankGrid{2, 2}), g33(d, RankGrid{3, 3});
+  EXPECT_EQ(g22.neighbours(0), (std::vector<int>{3, 2, 1}));
+  EXPECT_EQ(g33.neighbours(4), (std::vector<int>{0, 1, 2, 3, 5, 6, 7, 8}));
+  EXPECT_EQ(g33.neighbours(0), (std::vector<int>{8, 6, 7, 2, 1, 5, 3, 4}));
+  d.periodic_x = 0, d.periodic_y = 0;
+  EXPECT_EQ(SlabLayout(d, RankGrid{3, 3}).neighbours(0), (std::vector<int>{1, 3, 4}));
 }
 
+// A grain is a ghost of a brick when it is within the range of it along x and along y: beyond a
+// corner too, by the minimum image on each periodic axis.
+TEST(SlabLayout, BrickGhostsAreWithinTheRangeAlongBothAxes) {
+  Domain d = domain(true);  // x in [-1, 3), y in [0, 1), both periodic
+  d.periodic_y = 1;
+  const SlabLayout l(d, RankGrid{2, 2});  // brick 0: x in [-1, 1), y in [0, 0.5)
+  EXPECT_EQ(l.owner(Real(1.5), Real(0.7)), 3);
+  EXPECT_TRUE(l.near(Real(1.2), Real(0.6), 0, Real(0.25), Real(0.25)));   // beyond its corner
+  EXPECT_FALSE(l.near(Real(1.3), Real(0.6), 0, Real(0.25), Real(0.25)));  // too far along x
+  EXPECT_FALSE(l.near(Real(1.2), Real(0.8), 0, Real(0.25), Real(0.1)));   // too far along y
+  EXPECT_TRUE(l.near(Real(2.9), Real(0.95), 0, Real(0.25), Real(0.1)));   // across both periodic boundaries
+  EXPECT_TRUE(l.near(Real(0.5), Real(0.95), 0, Real(0.25), Real(0.1)));
+  EXPECT_FALSE(l.near(Real(0.5), Real(0.85), 0, Real(0.25), Real(0.1)));
+}
+
+// 6 x 6 grains over 0.12 m x 0.12 m (both periodic), the range 2 r_max 1.1 = 0.0224 m: slabs
+// of 5 ranks fit; 6 ranks do not as slabs (0.02 m) but do as 3 x 2 bricks; 31 ranks (prime) fit
+// no grid.
 TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
   State s = test::settling_packing(1, 6, 6, 3);  // x: 0.12 m, r about 0.01 m
   BackendOptions o;
   o.skin = 0.1;
   o.mpi_ranks = 1;
   EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "");
-  o.mpi_ranks = 5;  // 0.024 m slabs, the range 2 r_max 1.1 = 0.0224 m
+  o.mpi_ranks = 5;  // 0.024 m slabs
   EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "");
-  o.mpi_ranks = 6;  // 0.02 m slabs
+  o.mpi_ranks = 6;
+  EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "");
+  o.ranks_xy = {6, 1};  // 0.02 m slabs, given
   const std::string thin = decomposition_problem(s, o, "in.bin");
-  EXPECT_NE(thin.find("in.bin: 6 MPI ranks cut domain/length x = 0.12 m into slabs 0.02 m wide"), std::string::npos)
+  EXPECT_EQ(thin.rfind("in.bin: --ranks-xy 6x1 would cut domain/length x = 0.12 m into slabs 0.02 m wide, thinner "
+                       "than the contact range 2 r_max (1 + skin) = 0.0224",
+                       0),
+            0u)
       << thin;
-  EXPECT_NE(thin.find("use at most 5 ranks"), std::string::npos) << thin;
+  EXPECT_NE(thin.find("at most 5 ranks fit along x; leave --ranks-xy out for 3x2, which fits"), std::string::npos)
+      << thin;
   EXPECT_EQ(thin.find('\n'), std::string::npos);
+  o.ranks_xy = {2, 6};  // 12 bricks for 6 ranks
+  EXPECT_EQ(decomposition_problem(s, o, "in.bin"),
+            "in.bin: --ranks-xy 2x6 makes 12 bricks, but the run has 6 MPI ranks: give px x py = 6, or launch 12 "
+            "ranks (mpirun -n 12)");
+  o.ranks_xy = {};
+  o.mpi_ranks = 31;  // 31 x 1 and 1 x 31 are both too thin
+  const std::string none = decomposition_problem(s, o, "in.bin");
+  EXPECT_EQ(none,
+            "in.bin: 31 MPI ranks fit no grid of px x py bricks at least the contact range 2 r_max (1 + skin) = "
+            "0.022439 m wide (x takes at most 5, y at most 5): use at most 25 ranks (5x5)")
+      << none;
+  // A y that cannot be cut (walls 0.03 m apart): the slabs' reason.
+  s.params.domain.length.y = Real(0.03);
+  s.params.domain.periodic_y = 0;
+  o.mpi_ranks = 6;
+  const std::string slabs = decomposition_problem(s, o, "in.bin");
+  EXPECT_EQ(slabs,
+            "in.bin: 6 MPI ranks cut domain/length x = 0.12 m into slabs 0.02 m wide, thinner than the contact range "
+            "2 r_max (1 + skin) = 0.022439 m: use at most 5 ranks (5x1)")
+      << slabs;
 }
 
-// With the fluid the slabs are whole cells: 5 cells of 0.024 m along 0.12 m run on up to 5 ranks
-// (one cell is wider than the range 0.0224 m); 6 ranks would leave a slab without a cell.
+// The grid with the least ghost surface (cut x faces times L_y plus cut y faces times L_x), a tie
+// to more parts along x; a given grid is taken as it is.
+TEST(SlabLayout, TheRankGridHasTheLeastGhostSurface) {
+  State s = test::settling_packing(1, 6, 6, 3);  // 0.12 m x 0.12 m, periodic x and y
+  BackendOptions o;
+  o.skin = 0.1;
+  auto grid = [&](int ranks) {
+    o.mpi_ranks = ranks;
+    const RankGridChoice c = choose_rank_grid(s.params, Real(0.0102), o);
+    EXPECT_EQ(c.problem, "") << ranks;
+    return to_string(c.grid);
+  };
+  EXPECT_EQ(grid(1), "1x1");
+  EXPECT_EQ(grid(2), "2x1");  // a tie: slabs
+  EXPECT_EQ(grid(4), "4x1");  // 4 L vs 2 L + 2 L: a tie
+  EXPECT_EQ(grid(9), "3x3");  // 6 L against 9 L
+  EXPECT_EQ(grid(6), "3x2");  // 6 x 1 is too thin; 3 x 2 and 2 x 3 tie
+  s.params.domain.length.y = Real(0.3);  // a long y: cut it first
+  EXPECT_EQ(grid(2), "1x2");
+  EXPECT_EQ(grid(4), "1x4");
+  // Walls along y 0.09 m apart: 2 x 2 cuts 2 faces of 0.09 m along x and 1 of 0.12 m along y
+  // (0.30 m), 4 x 1 four of 0.09 m (0.36 m), 1 x 4 three of 0.12 m (0.36 m).
+  s.params.domain.periodic_y = 0;
+  s.params.domain.length.y = Real(0.09);
+  EXPECT_EQ(grid(4), "2x2");
+  o.ranks_xy = {2, 2};
+  EXPECT_EQ(grid(4), "2x2");
+  // The layout of a grid: rank q = qx + px qy, and each of its bricks' neighbours.
+  const SlabLayout l(s.params.domain, RankGrid{2, 2});
+  EXPECT_EQ(l.owner(Real(0.01), Real(0.01)), 0);
+  EXPECT_EQ(l.owner(Real(0.07), Real(0.01)), 1);
+  EXPECT_EQ(l.owner(Real(0.01), Real(0.08)), 2);
+  EXPECT_EQ(l.owner(Real(0.07), Real(0.08)), 3);
+  EXPECT_EQ(l.owner(Real(0.07), Real(0.2)), 3);  // beyond the bounded y: the end row
+}
+
+// With the fluid the bricks are whole cells: 5 x 5 cells of 0.024 m over 0.12 m x 0.12 m run as
+// slabs on up to 5 ranks (one cell is wider than the range 0.0224 m); 6 ranks as slabs would leave
+// one without a cell, as 3 x 2 bricks they fit.
 TEST(SlabLayout, AFluidDecompositionThatCannotRunIsRefusedInOneLine) {
   State s = test::settling_packing(1, 6, 6, 3);  // x: 0.12 m, r about 0.01 m
   s.params.fluid.enabled = 1;
   s.params.fluid.nx = 5, s.params.fluid.ny = 5, s.params.fluid.nz = 3;
   BackendOptions o;
   o.skin = 0.1;
-  for (int p : {1, 2, 3, 5}) {
+  for (int p : {1, 2, 3, 5, 6}) {
     o.mpi_ranks = p;
     EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "") << p << " ranks";
   }
-  o.mpi_ranks = 6;
+  o.ranks_xy = {6, 1};
   const std::string none = decomposition_problem(s, o, "in.bin");
-  EXPECT_EQ(none.rfind("in.bin: 6 MPI ranks cut the 5 fluid cells along x (fluid/grid, 0.024 m each) into slabs of "
-                       "whole cells, the thinnest 0 cells = 0 m wide",
+  EXPECT_EQ(none.rfind("in.bin: --ranks-xy 6x1 would cut the 5 fluid cells along x (fluid/grid, 0.024 m each) into "
+                       "slabs of whole cells, the thinnest 0 cells = 0 m wide",
                        0),
             0u)
       << none;
-  EXPECT_NE(none.find("use at most 5 ranks"), std::string::npos) << none;
+  EXPECT_NE(none.find("at most 5 ranks fit along x; leave --ranks-xy out for 3x2, which fits"), std::string::npos)
+      << none;
   EXPECT_EQ(none.find('\n'), std::string::npos);
-  // 4 cells of 0.03 m over 3 ranks: slabs of 1, 1 and 2 cells, 0.03 m; a range of 0.033 m (skin
-  // 0.65) needs 2 cells a slab: at most 2 ranks.
-  s.params.fluid.nx = 4;
+  o.ranks_xy = {};
+  // 4 cells of 0.03 m over 3 ranks, one cell along y: slabs of 1, 1 and 2 cells, 0.03 m; a range
+  // of 0.033 m (skin 0.65) needs 2 cells a slab: at most 2 ranks.
+  s.params.fluid.nx = 4, s.params.fluid.ny = 1;
   o.mpi_ranks = 3;
   o.skin = 0.65;
   const std::string thin = decomposition_problem(s, o, "in.bin");
-  EXPECT_NE(thin.find("the thinnest 1 cells = 0.03 m wide, thinner than the contact range"), std::string::npos) << thin;
-  EXPECT_NE(thin.find("use at most 2 ranks"), std::string::npos) << thin;
-  // A skin of the whole diameter on cells of one diameter: a grain drifts half a cell.
-  s.params.fluid.nx = 6;  // 0.02 m, about 2 r_max
+  EXPECT_NE(thin.find("in.bin: 3 MPI ranks cut the 4 fluid cells along x (fluid/grid, 0.03 m each) into slabs of "
+                      "whole cells, the thinnest 1 cells = 0.03 m wide, thinner than the contact range"),
+            std::string::npos)
+      << thin;
+  EXPECT_NE(thin.find("use at most 2 ranks (2x1)"), std::string::npos) << thin;
+  // The y bricks are whole cells too: 3 cells of 0.04 m along y make 1 x 3 bricks wider than the
+  // range; 4 cells along x make at most 2.
+  s.params.fluid.ny = 3;
+  EXPECT_EQ(decomposition_problem(s, o, "in.bin"), "");
+  o.ranks_xy = {3, 1};
+  const std::string given = decomposition_problem(s, o, "in.bin");
+  EXPECT_NE(given.find("at most 2 ranks fit along x; leave --ranks-xy out for 1x3, which fits"), std::string::npos)
+      << given;
+  o.ranks_xy = {};
+  // A skin of the whole diameter on cells of one diameter: a grain drifts half a cell, along x
+  // and along y.
+  s.params.fluid.nx = 6, s.params.fluid.ny = 6;  // 0.02 m, about 2 r_max
   for (Real& r : s.grains.radius) r = Real(0.01);
   o.skin = 1;
   o.mpi_ranks = 2;
   const std::string drift = decomposition_problem(s, o, "in.bin");
   EXPECT_EQ(drift.rfind("in.bin: --skin 1 lets a grain drift 0.01 m between list builds, half a fluid cell", 0), 0u)
       << drift;
+  o.ranks_xy = {1, 2};
+  EXPECT_NE(decomposition_problem(s, o, "in.bin").find("(fluid/grid: 6 cells of 0.02 m along y)"), std::string::npos);
 }
 
 // Records of every grain, packed in reverse slot order and loaded into a new storage, give back
