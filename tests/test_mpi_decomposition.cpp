@@ -49,6 +49,20 @@ State crossing_packing() {
   return s;
 }
 
+// The packing periodic along y as well, for 2 x 2 bricks (0.084 m x 0.042 m): the free grains
+// start at 1.2 m/s along y and a gravity along y of 4 m/s^2 keeps them sliding under the driven
+// layer, so that grains cross the brick faces along both axes, their corners and both periodic
+// boundaries.
+State brick_packing() {
+  State s = crossing_packing();
+  s.params.domain.periodic_y = 1;
+  s.params.gravity.y = Real(4);
+  for (size_t i = 0; i < s.grains.size(); ++i)
+    if (!(s.grains.flags[i] & kFlagDriven)) s.grains.vy[i] += Real(1.2);
+  s.name = "slabs";
+  return s;
+}
+
 // The same packing saturated: a fluid grid of 7 x 3 x 5 cells (0.024 m along x: slabs of 4 and 3
 // cells on 2 ranks, 2, 2 and 3 on 3), a background gradient along the periodic x, fixed-pressure
 // y sides, an oscillating top pressure and a permeability that needs tens of sweeps a fluid step,
@@ -138,6 +152,8 @@ class MpiDecomposition : public ::testing::Test {
     dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
     write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
     ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
+    write_state(brick_packing(), bricks_in());
+    ASSERT_EQ(run_on(1, bricks_in() + " --output-dir " + out("bricks_one")), 0);
     for (bool chebyshev : {false, true}) {
       write_state(saturated_packing(chebyshev), wet_in(chebyshev));
       ASSERT_EQ(run_on(1, wet_in(chebyshev) + " --output-dir " + out(wet("one", chebyshev))), 0);
@@ -160,6 +176,7 @@ class MpiDecomposition : public ::testing::Test {
     delete dir_;
   }
   static std::string in() { return (*dir_ / "slabs.bin").string(); }
+  static std::string bricks_in() { return (*dir_ / "bricks.bin").string(); }
   static std::string out(const std::string& name) { return (*dir_ / name).string(); }
   static fs::path* dir_;
 };
@@ -299,6 +316,85 @@ TEST_F(MpiDecomposition, AnUnconvergedSolveStopsEveryRankInOneLine) {
   EXPECT_EQ(lines[1], lines[0]);
 }
 
+// The brick scenario's grains cross the faces of 2 x 2 bricks along x and along y, their corners
+// (both at once) and both periodic boundaries, with contacts throughout.
+TEST_F(MpiDecomposition, TheBrickScenarioCrossesFacesCornersAndBothPeriodicBoundaries) {
+  const State a = read_state(snapshot(out("bricks_one"), 0).string());
+  const State b = read_state(snapshot(out("bricks_one"), kSnapshots - 1).string());
+  const Real Lx = a.params.domain.length.x, Ly = a.params.domain.length.y;
+  size_t wrapped_x = 0, wrapped_y = 0, crossed_x = 0, crossed_y = 0, corners = 0;
+  for (size_t i = 0; i < a.grains.size(); ++i) {
+    wrapped_x += b.grains.x[i] < a.grains.x[i] - Real(0.5) * Lx;
+    wrapped_y += b.grains.y[i] < a.grains.y[i] - Real(0.5) * Ly;
+    const bool bx = int(a.grains.x[i] / (Lx / 2)) != int(b.grains.x[i] / (Lx / 2));
+    const bool by = int(a.grains.y[i] / (Ly / 2)) != int(b.grains.y[i] / (Ly / 2));
+    crossed_x += bx, crossed_y += by, corners += bx && by;
+  }
+  EXPECT_GT(wrapped_x, 3u);
+  EXPECT_GT(wrapped_y, 3u);
+  EXPECT_GT(crossed_x, 10u);
+  EXPECT_GT(crossed_y, 10u);
+  EXPECT_GT(corners, 5u);
+  EXPECT_GT(b.history.partner.size(), b.grains.size() / 4);  // (the sliding bed keeps fewer contacts)
+}
+
+// Four ranks as 2 x 2 bricks (--ranks-xy; the grid chosen for this domain is 4 x 1, the least
+// ghost surface) write the bytes of one rank in every snapshot.
+TEST_F(MpiDecomposition, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
+  const std::string d = out("bricks4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + d), 0);
+  expect_same_snapshots(out("bricks_one"), d, 0, kSnapshots - 1);
+}
+
+// A snapshot of 2 x 2 bricks continued on 3 ranks (3 x 1) and on 1 gives the bytes of the
+// uninterrupted run.
+TEST_F(MpiDecomposition, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGivesTheSameBytes) {
+  const std::string half = out("bricks_half4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + half + " --t-end " +
+                          std::to_string(kSnapshots / 2 * kFileDt)),
+            0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("bricks_cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out("bricks_one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+// A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
+// 0 and 1-2 along y, fixed-pressure y sides) gives one rank's bytes: the ghost columns along both
+// axes, the corner columns of the gradients and the porosity's ghosts along y.
+TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
+  const std::string d = out(wet("bricks4", false));
+  ASSERT_EQ(run_on(4, wet_in(false) + " --ranks-xy 2x2 --output-dir " + d), 0);
+  expect_same_snapshots(out(wet("one", false)), d, 0, kWetLast);
+}
+
+// A grid that does not fit the domain or the job is refused in one line, exit status 2, before
+// anything is written: 1 x 4 bricks would be 0.021 m along y, thinner than the range; 2 x 2 are
+// 4 bricks for the one rank of a run without mpirun.
+TEST_F(MpiDecomposition, ARankGridThatDoesNotFitIsRefusedInOneLine) {
+  const Ran thin = run_with(4, bricks_in() + " --neighbour-list verlet --ranks-xy 1x4 --output-dir " + out("y_thin"));
+  EXPECT_EQ(thin.code, 2) << thin.output;
+  const std::vector<std::string> a = tillsim_lines(thin.output);
+  ASSERT_EQ(a.size(), 1u) << thin.output;
+  EXPECT_NE(a[0].find("bricks.bin: --ranks-xy 1x4 would cut domain/length y = 0.084 m into slabs 0.021 m wide"),
+            std::string::npos)
+      << a[0];
+  EXPECT_NE(a[0].find("at most 3 ranks fit along y; leave --ranks-xy out for 4x1, which fits"), std::string::npos)
+      << a[0];
+  const Ran odd = run_with(1, bricks_in() + " --neighbour-list verlet --ranks-xy 2x2 --output-dir " + out("odd"));
+  EXPECT_EQ(odd.code, 2) << odd.output;
+  const std::vector<std::string> b = tillsim_lines(odd.output);
+  ASSERT_EQ(b.size(), 1u) << odd.output;
+  EXPECT_NE(b[0].find("--ranks-xy 2x2 makes 4 bricks, but the run has 1 MPI rank: give px x py = 1, or launch 4 "
+                      "ranks (mpirun -n 4)"),
+            std::string::npos)
+      << b[0];
+  EXPECT_FALSE(fs::exists(out("y_thin") + "/slabs.output00000.bin"));
+  EXPECT_FALSE(fs::exists(out("odd") + "/slabs.output00000.bin"));
+}
+
 // Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
 // within the skin: at the build the one
 // beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
@@ -326,7 +422,8 @@ TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
 }
 
 // Slabs thinner than the contact range are refused in one line with exit status 2, before anything
-// is written (the other refusals: test_backend_options, test_slab_layout).
+// is written (the other refusals: test_backend_options, test_slab_layout; the domain's y, 0.084 m
+// between walls, takes 1 x 2 bricks, the choice without --ranks-xy).
 TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   State thin = crossing_packing();
   thin.params.domain.length.x = Real(0.042);  // two slabs of 0.021 m; the range is 0.0224 m
@@ -336,15 +433,16 @@ TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   test::add_grain(thin, {Real(0.021), Real(0.04), Real(0.02)}, Real(0.0102));
   const std::string thin_in = out("thin.bin");
   write_state(thin, thin_in);
-  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
+  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --ranks-xy 2x1 --output-dir " + out("thin"));
   EXPECT_EQ(sliced.code, 2) << sliced.output;
   const std::vector<std::string> a = tillsim_lines(sliced.output);
   ASSERT_EQ(a.size(), 1u) << sliced.output;
-  EXPECT_NE(a[0].find("2 MPI ranks cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than the "
-                      "contact range"),
+  EXPECT_NE(a[0].find("--ranks-xy 2x1 would cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than "
+                      "the contact range"),
             std::string::npos)
       << a[0];
-  EXPECT_NE(a[0].find("run it on one rank"), std::string::npos) << a[0];
+  EXPECT_NE(a[0].find("at most 1 ranks fit along x; leave --ranks-xy out for 1x2, which fits"), std::string::npos)
+      << a[0];
 
   EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
 }
