@@ -164,11 +164,13 @@ class MpiDecomposition : public ::testing::Test {
   }
   static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
   // s written as NAME.bin and run on one rank and on `ranks`: snapshots 0..2 byte for byte.
-  static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks) {
+  // `flags`: more flags of the run on `ranks`.
+  static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks,
+                                           const std::string& flags = "") {
     const std::string many = name + std::to_string(ranks);
     write_state(s, out(name + ".bin"));
     ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
-    ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many)), 0);
+    ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many) + " " + flags), 0);
     expect_same_snapshots(out(name + "1"), out(many), 0, 2);
   }
   static void TearDownTestSuite() {
@@ -368,6 +370,19 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
   const std::string d = out(wet("bricks4", false));
   ASSERT_EQ(run_on(4, wet_in(false) + " --ranks-xy 2x2 --output-dir " + d), 0);
   expect_same_snapshots(out(wet("one", false)), d, 0, kWetLast);
+}
+
+// The brick packing saturated, periodic along y too (background gradients along x and along y, no
+// y sides): Chebyshev on 2 x 2 bricks, whose ghost columns wrap across both periodic boundaries,
+// gives one rank's bytes.
+TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheBytesOfOne) {
+  State s = brick_packing();
+  const State wet = saturated_packing(true);
+  s.params.fluid = wet.params.fluid;
+  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+  s.params.fluid.grad_y = Real(1500);
+  s.time.t_end = wet.time.t_end;
+  expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
 }
 
 // A grid that does not fit the domain or the job is refused in one line, exit status 2, before
