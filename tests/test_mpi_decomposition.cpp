@@ -49,13 +49,21 @@ State crossing_packing() {
   return s;
 }
 
-// The packing periodic along y as well, for 2 x 2 bricks (0.084 m x 0.042 m): the free grains
-// start at 1.2 m/s along y and a gravity along y of 4 m/s^2 keeps them sliding under the driven
-// layer, so that grains cross the brick faces along both axes, their corners and both periodic
-// boundaries.
+// 8 x 6 x 4 grains periodic along x and y, for 2 x 2 bricks of 0.084 m x 0.063 m (each wider
+// than twice the contact range, so that no rank holds every grain of an axis as ghosts): the
+// free grains start at 1.2 m/s along y and a gravity along y of 4 m/s^2 keeps them sliding under
+// the driven layer, so that grains cross the brick faces along both axes, their corners and both
+// periodic boundaries.
 State brick_packing() {
-  State s = crossing_packing();
-  s.params.domain.periodic_y = 1;
+  test::LatticePacking o;
+  o.nx = 8, o.ny = 6, o.nz = 4;
+  o.layer_step = 1.0;
+  o.jitter = 0.01;
+  o.spacing = 2.1;
+  State s = test::lattice_packing(17, o);
+  s.params.profile.vx[1] = Real(1.5);
+  s.time.t_end = Real(kEnd);
+  s.time.file_dt = Real(kFileDt);
   s.params.gravity.y = Real(4);
   for (size_t i = 0; i < s.grains.size(); ++i)
     if (!(s.grains.flags[i] & kFlagDriven)) s.grains.vy[i] += Real(1.2);
@@ -341,7 +349,7 @@ TEST_F(MpiDecomposition, TheBrickScenarioCrossesFacesCornersAndBothPeriodicBound
 }
 
 // Four ranks as 2 x 2 bricks (--ranks-xy; the grid chosen for this domain is 4 x 1, the least
-// ghost surface) write the bytes of one rank in every snapshot.
+// ghost surface: 4 faces of 0.126 m against 2 of 0.126 m and 2 of 0.168 m) write the bytes of one rank in every snapshot.
 TEST_F(MpiDecomposition, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
   const std::string d = out("bricks4");
   ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + d), 0);
@@ -385,19 +393,10 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheByt
   expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
 }
 
-// A grid that does not fit the domain or the job is refused in one line, exit status 2, before
-// anything is written: 1 x 4 bricks would be 0.021 m along y, thinner than the range; 2 x 2 are
-// 4 bricks for the one rank of a run without mpirun.
-TEST_F(MpiDecomposition, ARankGridThatDoesNotFitIsRefusedInOneLine) {
-  const Ran thin = run_with(4, bricks_in() + " --neighbour-list verlet --ranks-xy 1x4 --output-dir " + out("y_thin"));
-  EXPECT_EQ(thin.code, 2) << thin.output;
-  const std::vector<std::string> a = tillsim_lines(thin.output);
-  ASSERT_EQ(a.size(), 1u) << thin.output;
-  EXPECT_NE(a[0].find("bricks.bin: --ranks-xy 1x4 would cut domain/length y = 0.084 m into slabs 0.021 m wide"),
-            std::string::npos)
-      << a[0];
-  EXPECT_NE(a[0].find("at most 3 ranks fit along y; leave --ranks-xy out for 4x1, which fits"), std::string::npos)
-      << a[0];
+// A grid of another rank count than the job's is refused in one line, exit status 2, before
+// anything is written (here 2 x 2 for the one rank of a run without mpirun; a grid too thin for
+// the domain: SlabsThinnerThanTheRangeAreRefusedInOneLine, test_slab_layout).
+TEST_F(MpiDecomposition, ARankGridOfAnotherRankCountIsRefusedInOneLine) {
   const Ran odd = run_with(1, bricks_in() + " --neighbour-list verlet --ranks-xy 2x2 --output-dir " + out("odd"));
   EXPECT_EQ(odd.code, 2) << odd.output;
   const std::vector<std::string> b = tillsim_lines(odd.output);
@@ -406,7 +405,6 @@ TEST_F(MpiDecomposition, ARankGridThatDoesNotFitIsRefusedInOneLine) {
                       "ranks (mpirun -n 4)"),
             std::string::npos)
       << b[0];
-  EXPECT_FALSE(fs::exists(out("y_thin") + "/slabs.output00000.bin"));
   EXPECT_FALSE(fs::exists(out("odd") + "/slabs.output00000.bin"));
 }
 
