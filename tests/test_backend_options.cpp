@@ -183,5 +183,39 @@ TEST(BackendOptions, SeveralMpiRanksNeedTheCpuBackendAndTheVerletList) {
   EXPECT_NO_THROW(check_backend_options("cpu", o));
 }
 
+// --ranks-xy PXxPY: two counts of 1 or more; anything else is refused naming the flag and the
+// form; a grid of another rank count than the job's is refused in one line.
+TEST(BackendOptions, RankGridsParseAndMustMatchTheRankCount) {
+  const RankGrid g = parse_rank_grid("2x3");
+  EXPECT_EQ(g.x, 2);
+  EXPECT_EQ(g.y, 3);
+  EXPECT_EQ(to_string(g), "2x3");
+  EXPECT_EQ(to_string(parse_rank_grid("16x1")), "16x1");
+  for (const char* bad : {"", "x", "2", "2x", "x2", "0x4", "2x0", "2X2", "2x2x1", "-1x2", "2 x 2", "1234567x1"}) {
+    try {
+      parse_rank_grid(bad);
+      FAIL() << "'" << bad << "' was taken";
+    } catch (const InputError& e) {
+      const std::string m = e.what();
+      EXPECT_TRUE(has(m, std::string("--ranks-xy '") + bad + "'") && has(m, "PXxPY") && !has(m, "\n")) << m;
+    }
+  }
+  BackendOptions o;
+  o.neighbour_list = NeighbourList::Verlet;
+  o.mpi_ranks = 6;
+  o.ranks_xy = {3, 2};
+  EXPECT_NO_THROW(check_backend_options("cpu", o));
+  EXPECT_EQ(rank_grid_problem(o), "");
+  o.ranks_xy = {2, 2};
+  try {
+    check_backend_options("cpu", o);
+    FAIL() << "2x2 was taken for 6 ranks";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(),
+                 "--ranks-xy 2x2 makes 4 bricks, but the run has 6 MPI ranks: give px x py = 6, or launch 4 ranks "
+                 "(mpirun -n 4)");
+  }
+}
+
 }  // namespace
 }  // namespace tillsim
