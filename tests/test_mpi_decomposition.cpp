@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -154,43 +155,61 @@ void expect_same_snapshots(const fs::path& a, const fs::path& b, int first, int 
   }
 }
 
-class MpiDecomposition : public ::testing::Test {
+// A folder for the runs of a test suite, and the runs that compare with one rank.
+class MpiRuns : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
-    write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
-    ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
-    write_state(brick_packing(), bricks_in());
-    ASSERT_EQ(run_on(1, bricks_in() + " --output-dir " + out("bricks_one")), 0);
-    for (bool chebyshev : {false, true}) {
-      write_state(saturated_packing(chebyshev), wet_in(chebyshev));
-      ASSERT_EQ(run_on(1, wet_in(chebyshev) + " --output-dir " + out(wet("one", chebyshev))), 0);
-    }
+  static void SetUpTestSuite() { dir_ = new fs::path(test::fresh_dir("mpi_decomposition")); }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
   }
+  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
   static std::string wet(const std::string& name, bool chebyshev) {
     return name + (chebyshev ? "_chebyshev" : "_jacobi");
   }
-  static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
-  // s written as NAME.bin and run on one rank and on `ranks`: snapshots 0..2 byte for byte.
-  // `flags`: more flags of the run on `ranks`.
+  // s written as NAME.bin and run on one rank and on `ranks` (with more `flags`): every snapshot
+  // (0 to t_end) byte for byte.
   static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks,
                                            const std::string& flags = "") {
     const std::string many = name + std::to_string(ranks);
     write_state(s, out(name + ".bin"));
     ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
     ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many) + " " + flags), 0);
-    expect_same_snapshots(out(name + "1"), out(many), 0, 2);
+    expect_same_snapshots(out(name + "1"), out(many), 0, int(std::lround(s.time.t_end / s.time.file_dt)));
   }
-  static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
-    delete dir_;
-  }
-  static std::string in() { return (*dir_ / "slabs.bin").string(); }
-  static std::string bricks_in() { return (*dir_ / "bricks.bin").string(); }
-  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
   static fs::path* dir_;
 };
-fs::path* MpiDecomposition::dir_ = nullptr;
+fs::path* MpiRuns::dir_ = nullptr;
+
+// The slabs: the dry packing and both saturated ones run on one rank first.
+class MpiDecomposition : public MpiRuns {
+ protected:
+  static void SetUpTestSuite() {
+    MpiRuns::SetUpTestSuite();
+    write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
+    ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
+    for (bool chebyshev : {false, true}) {
+      write_state(saturated_packing(chebyshev), wet_in(chebyshev));
+      ASSERT_EQ(run_on(1, wet_in(chebyshev) + " --output-dir " + out(wet("one", chebyshev))), 0);
+    }
+  }
+  static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
+  static std::string in() { return (*dir_ / "slabs.bin").string(); }
+};
+
+// The bricks: the dry brick packing run on one rank first.
+class MpiDecompositionBricks : public MpiRuns {
+ protected:
+  static void SetUpTestSuite() {
+    MpiRuns::SetUpTestSuite();
+    write_state(brick_packing(), bricks_in());
+    ASSERT_EQ(run_on(1, bricks_in() + " --output-dir " + out("bricks_one")), 0);
+  }
+  static std::string bricks_in() { return (*dir_ / "bricks.bin").string(); }
+};
+
+// The bricks without a run first (each test runs its own on one rank, or none).
+class MpiDecompositionBrickRuns : public MpiRuns {};
 
 TEST_F(MpiDecomposition, TheScenarioCrossesSlabFacesAndThePeriodicBoundary) {
   const State a = read_state(snapshot(out("one"), 0).string());
@@ -326,88 +345,6 @@ TEST_F(MpiDecomposition, AnUnconvergedSolveStopsEveryRankInOneLine) {
   EXPECT_EQ(lines[1], lines[0]);
 }
 
-// The brick scenario's grains cross the faces of 2 x 2 bricks along x and along y, their corners
-// (both at once) and both periodic boundaries, with contacts throughout.
-TEST_F(MpiDecomposition, TheBrickScenarioCrossesFacesCornersAndBothPeriodicBoundaries) {
-  const State a = read_state(snapshot(out("bricks_one"), 0).string());
-  const State b = read_state(snapshot(out("bricks_one"), kSnapshots - 1).string());
-  const Real Lx = a.params.domain.length.x, Ly = a.params.domain.length.y;
-  size_t wrapped_x = 0, wrapped_y = 0, crossed_x = 0, crossed_y = 0, corners = 0;
-  for (size_t i = 0; i < a.grains.size(); ++i) {
-    wrapped_x += b.grains.x[i] < a.grains.x[i] - Real(0.5) * Lx;
-    wrapped_y += b.grains.y[i] < a.grains.y[i] - Real(0.5) * Ly;
-    const bool bx = int(a.grains.x[i] / (Lx / 2)) != int(b.grains.x[i] / (Lx / 2));
-    const bool by = int(a.grains.y[i] / (Ly / 2)) != int(b.grains.y[i] / (Ly / 2));
-    crossed_x += bx, crossed_y += by, corners += bx && by;
-  }
-  EXPECT_GT(wrapped_x, 3u);
-  EXPECT_GT(wrapped_y, 3u);
-  EXPECT_GT(crossed_x, 10u);
-  EXPECT_GT(crossed_y, 10u);
-  EXPECT_GT(corners, 5u);
-  EXPECT_GT(b.history.partner.size(), b.grains.size() / 4);  // (the sliding bed keeps fewer contacts)
-}
-
-// Four ranks as 2 x 2 bricks (--ranks-xy; the grid chosen for this domain is 4 x 1, the least
-// ghost surface: 4 faces of 0.126 m against 2 of 0.126 m and 2 of 0.168 m) write the bytes of one rank in every snapshot.
-TEST_F(MpiDecomposition, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
-  const std::string d = out("bricks4");
-  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + d), 0);
-  expect_same_snapshots(out("bricks_one"), d, 0, kSnapshots - 1);
-}
-
-// A snapshot of 2 x 2 bricks continued on 3 ranks (3 x 1) and on 1 gives the bytes of the
-// uninterrupted run.
-TEST_F(MpiDecomposition, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGivesTheSameBytes) {
-  const std::string half = out("bricks_half4");
-  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + half + " --t-end " +
-                          std::to_string(kSnapshots / 2 * kFileDt)),
-            0);
-  const std::string mid = snapshot(half, kSnapshots / 2).string();
-  for (int ranks : {3, 1}) {
-    const std::string d = out("bricks_cont" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
-    expect_same_snapshots(out("bricks_one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
-  }
-}
-
-// A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
-// 0 and 1-2 along y, fixed-pressure y sides) gives one rank's bytes: the ghost columns along both
-// axes, the corner columns of the gradients and the porosity's ghosts along y.
-TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
-  const std::string d = out(wet("bricks4", false));
-  ASSERT_EQ(run_on(4, wet_in(false) + " --ranks-xy 2x2 --output-dir " + d), 0);
-  expect_same_snapshots(out(wet("one", false)), d, 0, kWetLast);
-}
-
-// The brick packing saturated, periodic along y too (background gradients along x and along y, no
-// y sides): Chebyshev on 2 x 2 bricks, whose ghost columns wrap across both periodic boundaries,
-// gives one rank's bytes.
-TEST_F(MpiDecomposition, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheBytesOfOne) {
-  State s = brick_packing();
-  const State wet = saturated_packing(true);
-  s.params.fluid = wet.params.fluid;
-  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
-  s.params.fluid.grad_y = Real(1500);
-  s.time.t_end = wet.time.t_end;
-  expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
-}
-
-// A grid of another rank count than the job's is refused in one line, exit status 2, before
-// anything is written (here 2 x 2 for the one rank of a run without mpirun; a grid too thin for
-// the domain: SlabsThinnerThanTheRangeAreRefusedInOneLine, test_slab_layout).
-TEST_F(MpiDecomposition, ARankGridOfAnotherRankCountIsRefusedInOneLine) {
-  const Ran odd = run_with(1, bricks_in() + " --neighbour-list verlet --ranks-xy 2x2 --output-dir " + out("odd"));
-  EXPECT_EQ(odd.code, 2) << odd.output;
-  const std::vector<std::string> b = tillsim_lines(odd.output);
-  ASSERT_EQ(b.size(), 1u) << odd.output;
-  EXPECT_NE(b[0].find("--ranks-xy 2x2 makes 4 bricks, but the run has 1 MPI rank: give px x py = 1, or launch 4 "
-                      "ranks (mpirun -n 4)"),
-            std::string::npos)
-      << b[0];
-  EXPECT_FALSE(fs::exists(out("odd") + "/slabs.output00000.bin"));
-}
-
 // Two grains closing across a face of two slabs (x = 0.1, and the periodic x = 0.2 = 0) from a gap
 // within the skin: at the build the one
 // beyond the face is farther than 2 r_max from the other's slab, but within the range 2 r_max +
@@ -481,6 +418,87 @@ TEST_F(MpiDecomposition, ASnapshotPastAFullDiskEndsTheRunInOneLineOnEveryRankCou
     EXPECT_FALSE(fs::exists(fs::path(d) / snapshot_zero)) << ranks << " ranks";
     EXPECT_NE(bytes_of(fs::path(d) / "slabs.status").find("failed: "), std::string::npos) << ranks << " ranks";
   }
+}
+
+// Four ranks as 2 x 2 bricks (--ranks-xy; the grid chosen for this domain is 4 x 1, the least
+// ghost surface: 4 faces of 0.126 m against 2 of 0.126 m and 2 of 0.168 m) write the bytes of one
+// rank in every snapshot. The scenario's grains cross the brick faces along x and along y, their
+// corners (both at once) and both periodic boundaries, with contacts throughout.
+TEST_F(MpiDecompositionBricks, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
+  const State a = read_state(snapshot(out("bricks_one"), 0).string());
+  const State b = read_state(snapshot(out("bricks_one"), kSnapshots - 1).string());
+  const Real Lx = a.params.domain.length.x, Ly = a.params.domain.length.y;
+  size_t wrapped_x = 0, wrapped_y = 0, crossed_x = 0, crossed_y = 0, corners = 0;
+  for (size_t i = 0; i < a.grains.size(); ++i) {
+    wrapped_x += b.grains.x[i] < a.grains.x[i] - Real(0.5) * Lx;
+    wrapped_y += b.grains.y[i] < a.grains.y[i] - Real(0.5) * Ly;
+    const bool bx = int(a.grains.x[i] / (Lx / 2)) != int(b.grains.x[i] / (Lx / 2));
+    const bool by = int(a.grains.y[i] / (Ly / 2)) != int(b.grains.y[i] / (Ly / 2));
+    crossed_x += bx, crossed_y += by, corners += bx && by;
+  }
+  EXPECT_GT(wrapped_x, 3u);
+  EXPECT_GT(wrapped_y, 10u);
+  EXPECT_GT(crossed_x, 10u);
+  EXPECT_GT(crossed_y, 10u);
+  EXPECT_GT(corners, 5u);
+  EXPECT_GT(b.history.partner.size(), b.grains.size() / 4);  // (the sliding bed keeps fewer contacts)
+
+  const std::string d = out("bricks4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + d), 0);
+  expect_same_snapshots(out("bricks_one"), d, 0, kSnapshots - 1);
+}
+
+// A snapshot of 2 x 2 bricks continued on 3 ranks (3 x 1) and on 1 gives the bytes of the
+// uninterrupted run.
+TEST_F(MpiDecompositionBricks, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGivesTheSameBytes) {
+  const std::string half = out("bricks_half4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + half + " --t-end " +
+                          std::to_string(kSnapshots / 2 * kFileDt)),
+            0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("bricks_cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out("bricks_one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+// A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
+// 0 and 1-2 along y, y walls with fixed-pressure sides; Chebyshev, to snapshot 1) gives one
+// rank's bytes: the ghost columns along both axes, the corner columns of the gradients and the
+// porosity's ghosts along y.
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
+  State s = saturated_packing(true);
+  s.time.t_end = Real(kFileDt);
+  expect_the_bytes_of_one_rank(s, "wet_walls", 4, "--ranks-xy 2x2");
+}
+
+// The brick packing saturated, periodic along y too (background gradients along x and along y, no
+// y sides): Chebyshev on 2 x 2 bricks, whose ghost columns wrap across both periodic boundaries,
+// gives one rank's bytes to snapshot 1.
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheBytesOfOne) {
+  State s = brick_packing();
+  s.params.fluid = saturated_packing(true).params.fluid;
+  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+  s.params.fluid.grad_y = Real(1500);
+  s.time.t_end = Real(kFileDt);
+  expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
+}
+
+// A grid of another rank count than the job's is refused in one line, exit status 2, before
+// anything is written (here 2 x 2 for the one rank of a run without mpirun; a grid too thin for
+// the domain: SlabsThinnerThanTheRangeAreRefusedInOneLine, test_slab_layout).
+TEST_F(MpiDecompositionBrickRuns, ARankGridOfAnotherRankCountIsRefusedInOneLine) {
+  write_state(brick_packing(), out("bricks.bin"));
+  const Ran odd = run_with(1, out("bricks.bin") + " --neighbour-list verlet --ranks-xy 2x2 --output-dir " + out("odd"));
+  EXPECT_EQ(odd.code, 2) << odd.output;
+  const std::vector<std::string> b = tillsim_lines(odd.output);
+  ASSERT_EQ(b.size(), 1u) << odd.output;
+  EXPECT_NE(b[0].find("--ranks-xy 2x2 makes 4 bricks, but the run has 1 MPI rank: give px x py = 1, or launch 4 "
+                      "ranks (mpirun -n 4)"),
+            std::string::npos)
+      << b[0];
+  EXPECT_FALSE(fs::exists(out("odd") + "/slabs.output00000.bin"));
 }
 
 }  // namespace

@@ -54,6 +54,7 @@ SlabLayout::SlabLayout(const Domain& d, RankGrid grid, int32_t cells_x, int32_t 
       ay_(d.origin.y, d.length.y, d.periodic_y != 0, grid.y, cells_y) {}
 
 bool SlabLayout::near(Real x, Real y, int q, Real range_x, Real range_y) const {
+  if (!(x == x) || !(y == y)) return true;  // (a NaN grain is everyone's: the watchdog names it)
   return ax_.near(x, part_x(q), range_x) && ay_.near(y, part_y(q), range_y);
 }
 
