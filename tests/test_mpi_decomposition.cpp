@@ -55,9 +55,9 @@ State crossing_packing() {
 // free grains start at 1.2 m/s along y and a gravity along y of 4 m/s^2 keeps them sliding under
 // the driven layer, so that grains cross the brick faces along both axes, their corners and both
 // periodic boundaries.
-State brick_packing() {
+State brick_packing(int nx = 8, int ny = 6) {
   test::LatticePacking o;
-  o.nx = 8, o.ny = 6, o.nz = 4;
+  o.nx = nx, o.ny = ny, o.nz = 4;
   o.layer_step = 1.0;
   o.jitter = 0.01;
   o.spacing = 2.1;
@@ -483,6 +483,19 @@ TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGi
   s.params.fluid.grad_y = Real(1500);
   s.time.t_end = Real(kFileDt);
   expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
+}
+
+// Cells wider than twice the contact range along y (4 x 8 x 4 grains, 3 cells of 0.056 m along y;
+// the range is 0.0224 m) on 1 x 2 bricks (--ranks-xy): a cell's trilinear weights reach half a
+// cell beyond its brick along y, so the porosity is right only because the ghosts reach half a
+// cell along y too.
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnCellsWiderThanTheContactRangeAlongYGivesTheBytesOfOne) {
+  State s = brick_packing(4, 8);
+  s.params.fluid = saturated_packing(true).params.fluid;
+  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+  s.params.fluid.nx = 4, s.params.fluid.ny = 3;
+  s.time.t_end = Real(kFileDt);
+  expect_the_bytes_of_one_rank(s, "coarse_y", 2, "--ranks-xy 1x2");
 }
 
 // A grid of another rank count than the job's is refused in one line, exit status 2, before
