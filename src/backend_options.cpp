@@ -74,7 +74,8 @@ RankGrid parse_rank_grid(const std::string& text) {
     if (part.empty() || part.size() > 6 || part.find_first_not_of("0123456789") != std::string::npos) return 0;
     return std::stoi(part);
   };
-  const RankGrid g = x == std::string::npos ? RankGrid{} : RankGrid{count(text.substr(0, x)), count(text.substr(x + 1))};
+  const RankGrid g =
+      x == std::string::npos ? RankGrid{} : RankGrid{count(text.substr(0, x)), count(text.substr(x + 1))};
   if (!g.given())
     throw InputError("--ranks-xy '" + text +
                      "': give the MPI ranks along x and along y as PXxPY, each 1 or more, e.g. 2x2 for 4 ranks");
@@ -87,8 +88,8 @@ std::string rank_grid_problem(const BackendOptions& o) {
   if (!o.ranks_xy.given() || o.ranks_xy.ranks() == o.mpi_ranks) return {};
   const std::string n = std::to_string(o.ranks_xy.ranks());
   return "--ranks-xy " + to_string(o.ranks_xy) + " makes " + n + " bricks, but the run has " +
-         std::to_string(o.mpi_ranks) + " MPI rank" + (o.mpi_ranks == 1 ? "" : "s") + ": give px x py = " +
-         std::to_string(o.mpi_ranks) + ", or launch " + n + " ranks (mpirun -n " + n + ")";
+         std::to_string(o.mpi_ranks) + " MPI rank" + (o.mpi_ranks == 1 ? "" : "s") +
+         ": give px x py = " + std::to_string(o.mpi_ranks) + ", or launch " + n + " ranks (mpirun -n " + n + ")";
 }
 
 std::string skin_problem(double skin) {

@@ -101,7 +101,7 @@ namespace {
 Real record_field(const unsigned char* record, std::string_view name) {
   size_t at = 0;
   bool found = false;
-#define TILLSIM_GRAIN_OFFSET(m, v, T, ...)                   \
+#define TILLSIM_GRAIN_OFFSET(m, v, T, ...)                  \
   if (!found && std::string_view(#v) == name) found = true; \
   if (!found) at += sizeof(T);
   TILLSIM_GRAIN_FIELDS(TILLSIM_GRAIN_OFFSET)

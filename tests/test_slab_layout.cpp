@@ -177,10 +177,10 @@ TEST(SlabLayout, TheRankGridHasTheLeastGhostSurface) {
     return to_string(c.grid);
   };
   EXPECT_EQ(grid(1), "1x1");
-  EXPECT_EQ(grid(2), "2x1");  // a tie: slabs
-  EXPECT_EQ(grid(4), "4x1");  // 4 L vs 2 L + 2 L: a tie
-  EXPECT_EQ(grid(9), "3x3");  // 6 L against 9 L
-  EXPECT_EQ(grid(6), "3x2");  // 6 x 1 is too thin; 3 x 2 and 2 x 3 tie
+  EXPECT_EQ(grid(2), "2x1");             // a tie: slabs
+  EXPECT_EQ(grid(4), "4x1");             // 4 L vs 2 L + 2 L: a tie
+  EXPECT_EQ(grid(9), "3x3");             // 6 L against 9 L
+  EXPECT_EQ(grid(6), "3x2");             // 6 x 1 is too thin; 3 x 2 and 2 x 3 tie
   s.params.domain.length.y = Real(0.3);  // a long y: cut it first
   EXPECT_EQ(grid(2), "1x2");
   EXPECT_EQ(grid(4), "1x4");

@@ -51,9 +51,9 @@ class DecomposedBackend final : public Backend {
 #endif
     std::ostringstream m;
     m << options_.mpi_ranks << " MPI ranks ("
-      << (options_.ranks_xy.given() ? "bricks of " + to_string(options_.ranks_xy) : "bricks along x and y")
-      << ") of " << threads << " OpenMP thread"
-      << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin << " of the largest diameter";
+      << (options_.ranks_xy.given() ? "bricks of " + to_string(options_.ranks_xy) : "bricks along x and y") << ") of "
+      << threads << " OpenMP thread" << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin
+      << " of the largest diameter";
     return m.str();
   }
   void upload(const State& s) override {

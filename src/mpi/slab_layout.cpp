@@ -116,7 +116,9 @@ Spec spec_of(const SimParams& p, Real r_max, double skin) {
 
 // With the fluid, a grain's drift between list builds (half the skin) must stay below half a cell
 // along a cut axis, so that the eight cells of its fluid force lie within one ghost layer.
-bool drifts_too_far(const AxisSpec& a, const Spec& s) { return a.cells > 0 && !(s.half_skin < 0.5 * a.h() * (1 - 1e-9)); }
+bool drifts_too_far(const AxisSpec& a, const Spec& s) {
+  return a.cells > 0 && !(s.half_skin < 0.5 * a.h() * (1 - 1e-9));
+}
 
 std::string drift_problem(const AxisSpec& a, const Spec& s, double skin) {
   char b[400];
