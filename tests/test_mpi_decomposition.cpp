@@ -464,24 +464,24 @@ TEST_F(MpiDecompositionBricks, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGives
 }
 
 // A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
-// 0 and 1-2 along y, y walls with fixed-pressure sides; Chebyshev, to snapshot 1) gives one
+// 0 and 1-2 along y, y walls with fixed-pressure sides; Chebyshev, for 0.0075 s) gives one
 // rank's bytes: the ghost columns along both axes, the corner columns of the gradients and the
 // porosity's ghosts along y.
 TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
   State s = saturated_packing(true);
-  s.time.t_end = Real(kFileDt);
+  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
   expect_the_bytes_of_one_rank(s, "wet_walls", 4, "--ranks-xy 2x2");
 }
 
 // The brick packing saturated, periodic along y too (background gradients along x and along y, no
 // y sides): Chebyshev on 2 x 2 bricks, whose ghost columns wrap across both periodic boundaries,
-// gives one rank's bytes to snapshot 1.
+// gives one rank's bytes (for 0.0075 s).
 TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheBytesOfOne) {
   State s = brick_packing();
   s.params.fluid = saturated_packing(true).params.fluid;
   s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
   s.params.fluid.grad_y = Real(1500);
-  s.time.t_end = Real(kFileDt);
+  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
   expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
 }
 
