@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -49,6 +50,28 @@ State crossing_packing() {
   s.params.profile.vx[1] = Real(1.5);
   s.time.t_end = Real(kEnd);
   s.time.file_dt = Real(kFileDt);
+  s.name = "slabs";
+  return s;
+}
+
+// 8 x 6 x 4 grains periodic along x and y, for 2 x 2 bricks of 0.084 m x 0.063 m (each wider
+// than twice the contact range, so that no rank holds every grain of an axis as ghosts): the
+// free grains start at 1.2 m/s along y and a gravity along y of 4 m/s^2 keeps them sliding under
+// the driven layer, so that grains cross the brick faces along both axes, their corners and both
+// periodic boundaries.
+State brick_packing(int nx = 8, int ny = 6) {
+  test::LatticePacking o;
+  o.nx = nx, o.ny = ny, o.nz = 4;
+  o.layer_step = 1.0;
+  o.jitter = 0.01;
+  o.spacing = 2.1;
+  State s = test::lattice_packing(17, o);
+  s.params.profile.vx[1] = Real(1.5);
+  s.time.t_end = Real(kEnd);
+  s.time.file_dt = Real(kFileDt);
+  s.params.gravity.y = Real(4);
+  for (size_t i = 0; i < s.grains.size(); ++i)
+    if (!(s.grains.flags[i] & kFlagDriven)) s.grains.vy[i] += Real(1.2);
   s.name = "slabs";
   return s;
 }
@@ -152,19 +175,47 @@ std::string without_clock_and_dir(const std::string& text, const fs::path& dir, 
 
 // The run log (but its wall-clock column) and the status file (but the folder) of two runs, byte
 // for byte.
-void expect_same_log_and_status(const fs::path& a, const fs::path& b) {
-  const std::string la = bytes_of(a / "slabs.log.tsv"), lb = bytes_of(b / "slabs.log.tsv");
+void expect_same_log_and_status(const fs::path& a, const fs::path& b, const std::string& name = "slabs") {
+  const std::string la = bytes_of(a / (name + ".log.tsv")), lb = bytes_of(b / (name + ".log.tsv"));
   ASSERT_GE(std::count(la.begin(), la.end(), '\n'), 2) << a;  // the header and a row at least
   EXPECT_EQ(without_clock_and_dir(la, a, true), without_clock_and_dir(lb, b, true)) << a << " and " << b;
-  const std::string sa = bytes_of(a / "slabs.status"), sb = bytes_of(b / "slabs.status");
+  const std::string sa = bytes_of(a / (name + ".status")), sb = bytes_of(b / (name + ".status"));
   ASSERT_NE(sa.find("last_file "), std::string::npos) << a;
   EXPECT_EQ(without_clock_and_dir(sa, a, false), without_clock_and_dir(sb, b, false)) << a << " and " << b;
 }
 
-class MpiDecomposition : public ::testing::Test {
+// A folder for the runs of a test suite, and the runs that compare with one rank.
+class MpiRuns : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { dir_ = new fs::path(test::fresh_dir("mpi_decomposition")); }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
+  static std::string wet(const std::string& name, bool chebyshev) {
+    return name + (chebyshev ? "_chebyshev" : "_jacobi");
+  }
+  // s written as NAME.bin and run on one rank and on `ranks` (with more `flags`): every snapshot
+  // (0 to t_end) byte for byte, and the run log (but its wall-clock column) and the status file.
+  static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks,
+                                           const std::string& flags = "") {
+    const std::string many = name + std::to_string(ranks);
+    write_state(s, out(name + ".bin"));
+    ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
+    ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many) + " " + flags), 0);
+    expect_same_snapshots(out(name + "1"), out(many), 0, int(std::lround(s.time.t_end / s.time.file_dt)));
+    expect_same_log_and_status(out(name + "1"), out(many), s.name);
+  }
+  static fs::path* dir_;
+};
+fs::path* MpiRuns::dir_ = nullptr;
+
+// The slabs: the dry packing and both saturated ones run on one rank first.
+class MpiDecomposition : public MpiRuns {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(test::fresh_dir("mpi_decomposition"));
+    MpiRuns::SetUpTestSuite();
     write_state(crossing_packing(), (*dir_ / "slabs.bin").string());
     ASSERT_EQ(run_on(1, in() + " --output-dir " + out("one")), 0);
     for (bool chebyshev : {false, true}) {
@@ -172,28 +223,23 @@ class MpiDecomposition : public ::testing::Test {
       ASSERT_EQ(run_on(1, wet_in(chebyshev) + " --output-dir " + out(wet("one", chebyshev))), 0);
     }
   }
-  static std::string wet(const std::string& name, bool chebyshev) {
-    return name + (chebyshev ? "_chebyshev" : "_jacobi");
-  }
   static std::string wet_in(bool chebyshev) { return out(wet("wet", chebyshev) + ".bin"); }
-  // s written as NAME.bin and run on one rank and on `ranks`: snapshots 0..2 byte for byte.
-  static void expect_the_bytes_of_one_rank(const State& s, const std::string& name, int ranks) {
-    const std::string many = name + std::to_string(ranks);
-    write_state(s, out(name + ".bin"));
-    ASSERT_EQ(run_on(1, out(name + ".bin") + " --output-dir " + out(name + "1")), 0);
-    ASSERT_EQ(run_on(ranks, out(name + ".bin") + " --output-dir " + out(many)), 0);
-    expect_same_snapshots(out(name + "1"), out(many), 0, 2);
-    expect_same_log_and_status(out(name + "1"), out(many));
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
-    delete dir_;
-  }
   static std::string in() { return (*dir_ / "slabs.bin").string(); }
-  static std::string out(const std::string& name) { return (*dir_ / name).string(); }
-  static fs::path* dir_;
 };
-fs::path* MpiDecomposition::dir_ = nullptr;
+
+// The bricks: the dry brick packing run on one rank first.
+class MpiDecompositionBricks : public MpiRuns {
+ protected:
+  static void SetUpTestSuite() {
+    MpiRuns::SetUpTestSuite();
+    write_state(brick_packing(), bricks_in());
+    ASSERT_EQ(run_on(1, bricks_in() + " --output-dir " + out("bricks_one")), 0);
+  }
+  static std::string bricks_in() { return (*dir_ / "bricks.bin").string(); }
+};
+
+// The bricks without a run first (each test runs its own on one rank, or none).
+class MpiDecompositionBrickRuns : public MpiRuns {};
 
 TEST_F(MpiDecomposition, TheScenarioCrossesSlabFacesAndThePeriodicBoundary) {
   const State a = read_state(snapshot(out("one"), 0).string());
@@ -380,7 +426,8 @@ TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
 }
 
 // Slabs thinner than the contact range are refused in one line with exit status 2, before anything
-// is written (the other refusals: test_backend_options, test_slab_layout).
+// is written (the other refusals: test_backend_options, test_slab_layout; the domain's y, 0.084 m
+// between walls, takes 1 x 2 bricks, the choice without --ranks-xy).
 TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   State thin = crossing_packing();
   thin.params.domain.length.x = Real(0.042);  // two slabs of 0.021 m; the range is 0.0224 m
@@ -390,15 +437,16 @@ TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
   test::add_grain(thin, {Real(0.021), Real(0.04), Real(0.02)}, Real(0.0102));
   const std::string thin_in = out("thin.bin");
   write_state(thin, thin_in);
-  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --output-dir " + out("thin"));
+  const Ran sliced = run_with(2, thin_in + " --neighbour-list verlet --ranks-xy 2x1 --output-dir " + out("thin"));
   EXPECT_EQ(sliced.code, 2) << sliced.output;
   const std::vector<std::string> a = tillsim_lines(sliced.output);
   ASSERT_EQ(a.size(), 1u) << sliced.output;
-  EXPECT_NE(a[0].find("2 MPI ranks cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than the "
-                      "contact range"),
+  EXPECT_NE(a[0].find("--ranks-xy 2x1 would cut domain/length x = 0.042 m into slabs 0.021 m wide, thinner than "
+                      "the contact range"),
             std::string::npos)
       << a[0];
-  EXPECT_NE(a[0].find("run it on one rank"), std::string::npos) << a[0];
+  EXPECT_NE(a[0].find("at most 1 ranks fit along x; leave --ranks-xy out for 1x2, which fits"), std::string::npos)
+      << a[0];
 
   EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));
 }
@@ -457,6 +505,101 @@ TEST_F(MpiDecomposition, AWatchdogStopIsOneRanksMessageAndCrashFile) {
     EXPECT_TRUE(bytes == crash) << ranks << " ranks: the crash files differ";
     expect_same_log_and_status(out("launched1"), d);
   }
+}
+
+
+// Four ranks as 2 x 2 bricks (--ranks-xy; the grid chosen for this domain is 4 x 1, the least
+// ghost surface: 4 faces of 0.126 m against 2 of 0.126 m and 2 of 0.168 m) write the bytes of one
+// rank in every snapshot. The scenario's grains cross the brick faces along x and along y, their
+// corners (both at once) and both periodic boundaries, with contacts throughout.
+TEST_F(MpiDecompositionBricks, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
+  const State a = read_state(snapshot(out("bricks_one"), 0).string());
+  const State b = read_state(snapshot(out("bricks_one"), kSnapshots - 1).string());
+  const Real Lx = a.params.domain.length.x, Ly = a.params.domain.length.y;
+  size_t wrapped_x = 0, wrapped_y = 0, crossed_x = 0, crossed_y = 0, corners = 0;
+  for (size_t i = 0; i < a.grains.size(); ++i) {
+    wrapped_x += b.grains.x[i] < a.grains.x[i] - Real(0.5) * Lx;
+    wrapped_y += b.grains.y[i] < a.grains.y[i] - Real(0.5) * Ly;
+    const bool bx = int(a.grains.x[i] / (Lx / 2)) != int(b.grains.x[i] / (Lx / 2));
+    const bool by = int(a.grains.y[i] / (Ly / 2)) != int(b.grains.y[i] / (Ly / 2));
+    crossed_x += bx, crossed_y += by, corners += bx && by;
+  }
+  EXPECT_GT(wrapped_x, 3u);
+  EXPECT_GT(wrapped_y, 10u);
+  EXPECT_GT(crossed_x, 10u);
+  EXPECT_GT(crossed_y, 10u);
+  EXPECT_GT(corners, 5u);
+  EXPECT_GT(b.history.partner.size(), b.grains.size() / 4);  // (the sliding bed keeps fewer contacts)
+
+  const std::string d = out("bricks4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + d), 0);
+  expect_same_snapshots(out("bricks_one"), d, 0, kSnapshots - 1);
+}
+
+// A snapshot of 2 x 2 bricks continued on 3 ranks (3 x 1) and on 1 gives the bytes of the
+// uninterrupted run.
+TEST_F(MpiDecompositionBricks, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGivesTheSameBytes) {
+  const std::string half = out("bricks_half4");
+  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + half + " --t-end " +
+                          std::to_string(kSnapshots / 2 * kFileDt)),
+            0);
+  const std::string mid = snapshot(half, kSnapshots / 2).string();
+  for (int ranks : {3, 1}) {
+    const std::string d = out("bricks_cont" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
+    expect_same_snapshots(out("bricks_one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
+  }
+}
+
+// A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
+// 0 and 1-2 along y, y walls with fixed-pressure sides; Chebyshev, for 0.0075 s) gives one
+// rank's bytes: the ghost columns along both axes, the corner columns of the gradients and the
+// porosity's ghosts along y.
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
+  State s = saturated_packing(true);
+  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
+  expect_the_bytes_of_one_rank(s, "wet_walls", 4, "--ranks-xy 2x2");
+}
+
+// The brick packing saturated, periodic along y too (background gradients along x and along y, no
+// y sides): Chebyshev on 2 x 2 bricks, whose ghost columns wrap across both periodic boundaries,
+// gives one rank's bytes (for 0.0075 s).
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGivesTheBytesOfOne) {
+  State s = brick_packing();
+  s.params.fluid = saturated_packing(true).params.fluid;
+  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+  s.params.fluid.grad_y = Real(1500);
+  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
+  expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
+}
+
+// Cells wider than twice the contact range along y (4 x 8 x 4 grains, 3 cells of 0.056 m along y;
+// the range is 0.0224 m) on 1 x 2 bricks (--ranks-xy): a cell's trilinear weights reach half a
+// cell beyond its brick along y, so the porosity is right only because the ghosts reach half a
+// cell along y too.
+TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnCellsWiderThanTheContactRangeAlongYGivesTheBytesOfOne) {
+  State s = brick_packing(4, 8);
+  s.params.fluid = saturated_packing(true).params.fluid;
+  s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
+  s.params.fluid.nx = 4, s.params.fluid.ny = 3;
+  s.time.t_end = Real(kFileDt);
+  expect_the_bytes_of_one_rank(s, "coarse_y", 2, "--ranks-xy 1x2");
+}
+
+// A grid of another rank count than the job's is refused in one line, exit status 2, before
+// anything is written (here 2 x 2 for the one rank of a run without mpirun; a grid too thin for
+// the domain: SlabsThinnerThanTheRangeAreRefusedInOneLine, test_slab_layout).
+TEST_F(MpiDecompositionBrickRuns, ARankGridOfAnotherRankCountIsRefusedInOneLine) {
+  write_state(brick_packing(), out("bricks.bin"));
+  const Ran odd = run_with(1, out("bricks.bin") + " --neighbour-list verlet --ranks-xy 2x2 --output-dir " + out("odd"));
+  EXPECT_EQ(odd.code, 2) << odd.output;
+  const std::vector<std::string> b = tillsim_lines(odd.output);
+  ASSERT_EQ(b.size(), 1u) << odd.output;
+  EXPECT_NE(b[0].find("--ranks-xy 2x2 makes 4 bricks, but the run has 1 MPI rank: give px x py = 1, or launch 4 "
+                      "ranks (mpirun -n 4)"),
+            std::string::npos)
+      << b[0];
+  EXPECT_FALSE(fs::exists(out("odd") + "/slabs.output00000.bin"));
 }
 
 }  // namespace
