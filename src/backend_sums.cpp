@@ -1,12 +1,10 @@
-// The Backend interface's default sums over the grains: the whole state downloaded and summed on
-// the host.
+// The Backend interface's default sums over the grains: the whole state downloaded into the run's
+// state and summed on the host.
 #include "tillsim/backend.h"
 
 namespace tillsim {
 
-GrainSums Backend::grain_sums(const SimParams& p) {
-  State s;
-  s.params = p;
+GrainSums Backend::grain_sums(State& s) {
   download(s);
   return tillsim::grain_sums(s);
 }

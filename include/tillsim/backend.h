@@ -73,10 +73,11 @@ class Backend {
   virtual WatchdogReport check(const SimParams& p, const WatchdogLimits& lim);
 
   // The sums over the grains that the run log and the stop criterion's rest test report
-  // (GrainSums: exact, so of any order the same bits); `p` are the run's parameters. The default
-  // downloads and sums on the host; a backend whose grains are spread over processes sums each
-  // process's own and adds the sums, gathering no grain.
-  virtual GrainSums grain_sums(const SimParams& p);
+  // (GrainSums: exact, so of any order the same bits); `s` is the run's state, whose parameters
+  // they use. The default downloads into `s` (no second copy of the grains: a run's state holds
+  // them anyway) and sums on the host; a backend whose grains are spread over processes sums each
+  // process's own and adds the sums, gathering no grain and leaving `s` as it is.
+  virtual GrainSums grain_sums(State& s);
 
   // Change the end-of-run independent parameters of an uploaded state (e.g. top-wall mode).
   virtual void set_params(const SimParams& p) = 0;

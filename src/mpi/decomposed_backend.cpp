@@ -97,7 +97,7 @@ class DecomposedBackend final : public Backend {
   }
   BackendStatus status() override { return engine_ ? engine_->status() : BackendStatus{}; }
   // Each rank sums or scans its own grains; rank 0 gathers none of them.
-  GrainSums grain_sums(const SimParams& /*p*/) override {
+  GrainSums grain_sums(State& /*s*/) override {
     send(Op::GrainSums);
     return engine_->grain_sums();
   }

@@ -175,7 +175,7 @@ void Run::end_chunk() {
     if (log_->write_if_due(*backend_, s_, st, now)) progress_->set_detail(log_->progress_text());
     // The grain rest test sums over the grains (where they are: no download), only at a check
     // where the strain rate and the wall have already come to rest.
-    const auto grain_rate = [this](double h) { return grain_rest_rate(backend_->grain_sums(s_.params), h); };
+    const auto grain_rate = [this](double h) { return grain_rest_rate(backend_->grain_sums(s_), h); };
     const std::optional<StopRequest> stop = rules_->after_chunk(s_, st, now, grain_rate);
     progress_->update(now, t_, double(s_.time.t_end), double(s_.params.dt), step_);
     if (stop || stretch_left_ == 0) end_stretch(stop);

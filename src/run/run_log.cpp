@@ -138,12 +138,13 @@ int64_t RunLog::steps_to_next_row(int64_t step) const {
   return every_ - step % every_;
 }
 
-bool RunLog::write_if_due(Backend& backend, const State& s, const BackendStatus& st, RunClock::time_point now,
+bool RunLog::write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
                           bool force) {
   if (!enabled()) return false;
   const bool written = rows_ > 0 && last_.step == st.step;
   if (written || !(rows_ == 0 || st.step % every_ == 0 || force)) return false;
-  RunLogRow r = measure_run_log_row(backend.grain_sums(s.params), s.params, st);
+  const GrainSums sums = backend.grain_sums(s);  // (first: it may download into s)
+  RunLogRow r = measure_run_log_row(sums, s.params, st);
   r.wall_s_per_step = rows_ > 0 && r.step > last_.step
                           ? std::chrono::duration<double>(now - last_wall_).count() / double(r.step - last_.step)
                           : kNaN;

@@ -69,9 +69,9 @@ class RunLog {
   // A row when `step` (the backend's step, status st) is due: the first row, a multiple of
   // `every`, or `force` (the end of the run) unless that step has its row already. The grains'
   // figures are the backend's sums over them (Backend::grain_sums: no grain gathered in one place
-  // by a decomposed backend); `s` gives the parameters.
+  // by a decomposed backend); `s` is the run's state (Backend::grain_sums may download into it).
   // Returns whether it wrote a row.
-  bool write_if_due(Backend& backend, const State& s, const BackendStatus& st, RunClock::time_point now,
+  bool write_if_due(Backend& backend, State& s, const BackendStatus& st, RunClock::time_point now,
                     bool force = false);
   // The last row written (valid once rows() > 0) and the count of rows this run wrote.
   const RunLogRow& last_row() const { return last_; }
