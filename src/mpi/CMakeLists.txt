@@ -2,7 +2,7 @@
 # launcher's variables always; with
 # MPI the decomposed backend and the collective snapshot I/O (include/tillsim/mpi/snapshot_io.h),
 # the only files that include <mpi.h>.
-add_library(tillsim_mpi STATIC slab_layout.cpp launch.cpp)
+add_library(tillsim_mpi STATIC slab_layout.cpp launch.cpp fluid_window.cpp)
 target_include_directories(tillsim_mpi PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tillsim_mpi PUBLIC tillsim_cpu)
 if(TILLSIM_HAVE_MPI)

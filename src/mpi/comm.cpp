@@ -68,6 +68,23 @@ std::vector<unsigned char> exchange(MPI_Comm c, const std::vector<std::vector<un
   return in;
 }
 
+std::vector<std::vector<unsigned char>> exchange_with(MPI_Comm c, const std::vector<int>& to,
+                                                      const std::vector<std::vector<unsigned char>>& out,
+                                                      const std::vector<int>& from,
+                                                      const std::vector<size_t>& in_bytes) {
+  constexpr int kTag = 7;  // the fluid's ghost columns (the only point-to-point messages)
+  std::vector<std::vector<unsigned char>> in(from.size());
+  std::vector<MPI_Request> req(from.size() + to.size(), MPI_REQUEST_NULL);
+  for (size_t i = 0; i < from.size(); ++i) {
+    in[i].resize(in_bytes[i]);
+    MPI_Irecv(in[i].data(), count_of(in_bytes[i]), MPI_BYTE, from[i], kTag, c, &req[i]);
+  }
+  for (size_t i = 0; i < to.size(); ++i)
+    MPI_Isend(out[i].data(), count_of(out[i].size()), MPI_BYTE, to[i], kTag, c, &req[from.size() + i]);
+  MPI_Waitall(int(req.size()), req.data(), MPI_STATUSES_IGNORE);
+  return in;
+}
+
 std::vector<unsigned char> exchange_known(MPI_Comm c, const std::vector<std::vector<unsigned char>>& out,
                                           size_t elem_bytes, const std::vector<int>& from) {
   const int p = size_of(c);

@@ -25,6 +25,13 @@ std::vector<unsigned char> exchange(MPI_Comm c, const std::vector<std::vector<un
 // collective call instead of two.
 std::vector<unsigned char> exchange_known(MPI_Comm c, const std::vector<std::vector<unsigned char>>& out,
                                           size_t elem_bytes, const std::vector<int>& from);
+// Point to point with the neighbours only: out[i] goes to rank to[i], and in[i] (of in_bytes[i]
+// bytes, known to both sides) comes from rank from[i]. Each pair of ranks sends at most one
+// message each way; no rank waits on a rank it exchanges nothing with.
+std::vector<std::vector<unsigned char>> exchange_with(MPI_Comm c, const std::vector<int>& to,
+                                                      const std::vector<std::vector<unsigned char>>& out,
+                                                      const std::vector<int>& from,
+                                                      const std::vector<size_t>& in_bytes);
 // Every rank's bytes on every rank, concatenated in rank order; *value becomes the largest of
 // the ranks' *value (carried by the same call, which saves one).
 std::vector<unsigned char> all_gather(MPI_Comm c, const std::vector<unsigned char>& mine, uint32_t* value);

@@ -123,7 +123,6 @@ void SlabEngine::begin_fluid(const State* s) {
     unconverged = s->fluid.unconverged;
     floor = fluid_numbers(*s).round_off_floor;
   }
-  for (std::vector<Real>* v : {&a.p, &a.phi, &a.dphi_dt, &a.k, &a.vx, &a.vy, &a.vz}) mpi::broadcast_elements(comm_, *v);
   mpi::broadcast(comm_, unconverged);
   mpi::broadcast(comm_, floor);
   fluid_.begin(comm_, params_, layout_, std::move(a), unconverged, floor);

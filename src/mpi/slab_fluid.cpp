@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "mpi/comm.h"
+#include "mpi/shared_state.h"
 #include "tillsim/error.h"
 
 namespace tillsim {
@@ -74,30 +75,66 @@ void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layou
   grid_ = make_fluid_grid(p);
   fp_ = p.fluid;
   layout_ = layout;
-  // What each rank needs of this one, and this one of each rank, for both kinds of exchange.
-  const uint32_t nx = uint32_t(grid_.nx);
-  for (int w : {kFaces, kFacesAndCorners}) {
-    give_[w].assign(size_t(ranks_), {});
-    take_[w].assign(size_t(ranks_), {});
-    take_cells_[w].assign(size_t(ranks_), 0);
-    for (int q = 0; q < ranks_; ++q)
-      for (uint32_t c : ghost_columns(layout_, grid_, q, w == kFacesAndCorners)) {
-        const int owner = column_owner(layout_, int32_t(c % nx), int32_t(c / nx));
-        if (owner == rank_) give_[w][size_t(q)].push_back(c);
-        if (q == rank_) take_[w][size_t(owner)].push_back(c);
-      }
-    for (int q = 0; q < ranks_; ++q) take_cells_[w][size_t(q)] = int(take_[w][size_t(q)].size()) * grid_.nz;
-  }
   const BrickColumns b = columns_of(layout_, rank_);
-  owned_.clear();
+  win_ = FluidWindow(grid_, layout_.x().parts(), layout_.y().parts(), b.i0, b.i1, b.j0, b.j1);
+  // What each rank needs of this one, and this one of each rank, for both kinds of exchange: the
+  // columns of today's all-to-all, now to and from the neighbours that have any.
+  const uint32_t nx = uint32_t(grid_.nx);
+  const FluidGrid& lg = win_.grid();
+  // Every local column by its global index (a column held twice comes twice).
+  std::vector<std::pair<uint32_t, uint32_t>> by_global;
+  for (int32_t lj = 0; lj < lg.ny; ++lj)
+    for (int32_t li = 0; li < lg.nx; ++li)
+      by_global.emplace_back(uint32_t(win_.x().global[size_t(li)]) + nx * uint32_t(win_.y().global[size_t(lj)]),
+                             uint32_t(li) + uint32_t(lg.nx) * uint32_t(lj));
+  std::sort(by_global.begin(), by_global.end());
+  for (int w : {kFaces, kFacesAndCorners}) {
+    Peers& pe = peers_[w];
+    pe = Peers{};
+    const std::vector<uint32_t> mine = ghost_columns(layout_, grid_, rank_, w == kFacesAndCorners);
+    for (int q = 0; q < ranks_; ++q) {
+      if (q == rank_) continue;
+      std::vector<uint32_t> give, take;
+      for (uint32_t c : ghost_columns(layout_, grid_, q, w == kFacesAndCorners))
+        if (column_owner(layout_, int32_t(c % nx), int32_t(c / nx)) == rank_)
+          give.push_back(uint32_t(win_.column(int32_t(c % nx), int32_t(c / nx))));
+      for (uint32_t c : mine)
+        if (column_owner(layout_, int32_t(c % nx), int32_t(c / nx)) == q) take.push_back(c);
+      if (!give.empty()) pe.to.push_back(q), pe.give.push_back(std::move(give));
+      if (take.empty()) continue;
+      std::vector<std::pair<uint32_t, uint32_t>> fills;  // (place in the message, local column)
+      for (size_t r = 0; r < take.size(); ++r) {
+        auto it = std::lower_bound(by_global.begin(), by_global.end(), std::make_pair(take[r], uint32_t(0)));
+        for (; it != by_global.end() && it->first == take[r]; ++it) fills.emplace_back(uint32_t(r), it->second);
+      }
+      pe.from.push_back(q), pe.take.push_back(std::move(fills)), pe.take_columns.push_back(take.size());
+    }
+  }
+  owned_.clear(), owned_global_.clear();
   for (int32_t k = 0; k < grid_.nz; ++k)
     for (int32_t j = b.j0; j < b.j1; ++j)
-      for (int32_t i = b.i0; i < b.i1; ++i) owned_.push_back(fluid_index(i, j, k, grid_));
-  c_.take(std::move(staged), grid_.n_cells());
+      for (int32_t i = b.i0; i < b.i1; ++i) {
+        owned_.push_back(win_.cell(i, j, k));
+        owned_global_.push_back(fluid_index(i, j, k, grid_));
+      }
+  // The staged arrays, one at a time from rank 0, each cut to the window (ghost columns too: the
+  // first stencils after an upload read them before any exchange).
+  const uint32_t held = win_.n_cells();
+  auto cut = [&](std::vector<Real>& whole) {
+    mpi::broadcast_elements(comm_, whole);
+    std::vector<Real> mine(held);
+    for (uint32_t c = 0; c < held; ++c) mine[c] = whole[win_.global_cell(c, grid_)];
+    std::vector<Real>().swap(whole);
+    return mine;
+  };
+  FluidArrays local;
+  local.p = cut(staged.p), local.phi = cut(staged.phi), local.dphi_dt = cut(staged.dphi_dt);
+  local.k = cut(staged.k), local.vx = cut(staged.vx), local.vy = cut(staged.vy), local.vz = cut(staged.vz);
+  c_.take(std::move(local), held);
   log_.reset(unconverged, round_off_floor);
 }
 
-FluidView SlabFluid::view() { return c_.view(grid_.n_cells()); }
+FluidView SlabFluid::view() { return c_.view(win_.n_cells()); }
 
 // As CpuBackend's fluid loops: one thread below kFluidParallelCells owned cells (a parallel region
 // per sweep costs more than it saves), except the grain -> grid gather.
@@ -123,41 +160,41 @@ JacobiResidual SlabFluid::max_over_owned(F&& f) const {
 }
 
 void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields, Ghosts which) {
-  if (ranks_ == 1) return;
+  const Peers& pe = peers_[which];
   const size_t elem = fields.size() * sizeof(Real);
-  const uint32_t layer = uint32_t(grid_.nx) * uint32_t(grid_.ny);
-  std::vector<std::vector<unsigned char>> out(static_cast<size_t>(ranks_));
-  for (int q = 0; q < ranks_; ++q) {
-    std::vector<unsigned char>& o = out[size_t(q)];
-    o.reserve(give_[which][size_t(q)].size() * size_t(grid_.nz) * elem);
-    for (uint32_t column : give_[which][size_t(q)])
-      for (int32_t k = 0; k < grid_.nz; ++k) {
-        const uint32_t c = column + uint32_t(k) * layer;
+  const size_t nz = size_t(grid_.nz);
+  const uint32_t layer = uint32_t(win_.grid().nx) * uint32_t(win_.grid().ny);
+  std::vector<std::vector<unsigned char>> out(pe.to.size());
+  for (size_t i = 0; i < pe.to.size(); ++i) {  // each column bottom to top, the fields of each cell
+    std::vector<unsigned char>& o = out[i];
+    o.resize(pe.give[i].size() * nz * elem);
+    unsigned char* at = o.data();
+    for (uint32_t column : pe.give[i])
+      for (size_t k = 0; k < nz; ++k)
         for (const std::vector<Real>* a : fields) {
-          const size_t at = o.size();
-          o.resize(at + sizeof(Real));
-          std::memcpy(o.data() + at, &(*a)[c], sizeof(Real));
-        }
-      }
-  }
-  const std::vector<unsigned char> in = mpi::exchange_known(comm_, out, elem, take_cells_[which]);
-  const unsigned char* at = in.data();
-  for (int q = 0; q < ranks_; ++q)
-    for (uint32_t column : take_[which][size_t(q)])
-      for (int32_t k = 0; k < grid_.nz; ++k) {
-        const uint32_t c = column + uint32_t(k) * layer;
-        for (std::vector<Real>* a : fields) {
-          std::memcpy(&(*a)[c], at, sizeof(Real));
+          std::memcpy(at, &(*a)[column + uint32_t(k) * layer], sizeof(Real));
           at += sizeof(Real);
         }
-      }
-  if (at != in.data() + in.size()) throw std::logic_error("fluid ghost exchange: unexpected byte count");
+  }
+  std::vector<size_t> bytes(pe.from.size());
+  for (size_t i = 0; i < pe.from.size(); ++i) bytes[i] = pe.take_columns[i] * nz * elem;
+  const std::vector<std::vector<unsigned char>> in = mpi::exchange_with(comm_, pe.to, out, pe.from, bytes);
+  for (size_t i = 0; i < pe.from.size(); ++i)
+    for (const auto& [r, column] : pe.take[i]) {
+      const unsigned char* at = in[i].data() + size_t(r) * nz * elem;
+      for (size_t k = 0; k < nz; ++k)
+        for (std::vector<Real>* a : fields) {
+          std::memcpy(&(*a)[column + uint32_t(k) * layer], at, sizeof(Real));
+          at += sizeof(Real);
+        }
+    }
 }
 
 void SlabFluid::set_top_layers(const TopWall& top, Real t) {
   const int32_t k_top = fluid_top_layer(grid_, top);
   const Real pt = fluid_p_top(fp_, t);
-  for (size_t c = size_t(k_top) * size_t(grid_.nx) * size_t(grid_.ny); c < c_.p.size(); ++c) c_.p[c] = pt;
+  const FluidGrid& lg = win_.grid();
+  for (size_t c = size_t(k_top) * size_t(lg.nx) * size_t(lg.ny); c < c_.p.size(); ++c) c_.p[c] = pt;
 }
 
 void SlabFluid::grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, bool first) {
@@ -165,9 +202,15 @@ void SlabFluid::grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, b
   const Real dt_f = Real(fp_.n_dem) * dt;
   const int32_t fst = first ? 1 : 0;
   const int64_t n = int64_t(owned_.size());
-  // Each cell gathers the grains of its contact cells: parallel even on small grids.
+  // Each cell gathers the grains of its contact cells: parallel even on small grids. The lanes of
+  // fluid_cell_porosity, in its order, placed by the whole grid; the result into the window.
 #pragma omp parallel for schedule(dynamic, 16)
-  for (int64_t q = 0; q < n; ++q) fluid_cell_porosity(owned_[size_t(q)], v, cg, grid_, fp_, f, dt_f, fst);
+  for (int64_t q = 0; q < n; ++q) {
+    PorosityPart sum;
+    for (int32_t lane = 0; lane < kPorosityLanes; ++lane)
+      sum = porosity_part_add(sum, fluid_cell_porosity_part(owned_global_[size_t(q)], lane, v, cg, grid_));
+    fluid_cell_porosity_store(owned_[size_t(q)], sum, win_.grid(), fp_, f, dt_f, fst);
+  }
   exchange({&c_.phi, &c_.k});  // the source's porosity gradient and the rows' face permeabilities
 }
 
@@ -203,7 +246,7 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
   {
     const FluidView f = view();
     const JacobiResidual rho = max_over_owned([&](uint32_t c) {
-      return JacobiResidual{darcy_prepare_cell(c, grid_, fp_, f, dt_f, face, pt), 0};
+      return JacobiResidual{darcy_prepare_cell(c, win_.grid(), fp_, f, dt_f, face, pt), 0};
     });
     rho2 = JacobiSchedule::chebyshev_rho2(residual_over_ranks(comm_, rho));
   }
@@ -219,7 +262,7 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
     const FluidView f = view();
     // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
     auto update = [&](uint32_t c) {
-      return sched.update(darcy_jacobi_update(c, grid_, f, k_top, pt), f.p_next[c], omega, it);
+      return sched.update(darcy_jacobi_update(c, win_.grid(), f, k_top, pt), f.p_next[c], omega, it);
     };
     JacobiResidual res{};
     if (check)
@@ -247,24 +290,62 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
 
 void SlabFluid::gradients() {
   const FluidView f = view();
-  for_owned([&](uint32_t c) { fluid_cell_gradient(c, grid_, f); });
+  for_owned([&](uint32_t c) { fluid_cell_gradient(c, win_.grid(), f); });
   // A grain near a brick face reads the cells beyond it; near a corner, the diagonal column's.
   exchange({&c_.gx, &c_.gy, &c_.gz}, kFacesAndCorners);
 }
+
+namespace {
+
+// grain_fluid_force (physics/fluid.h) with the 2 x 2 x 2 cells placed on the whole grid `g` and
+// read from the window: the same operations in the same order. False when a cell with a weight
+// is not held (a grain beyond its brick's ghost margin).
+bool window_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidWindow& win,
+                        const FluidParams& fp, const FluidView& f, Vec3 gravity, Vec3* out) {
+  const Real r = gv.r[s];
+  const Real V = Real(4) / Real(3) * kPi * r * r * r;
+  int32_t i0, i1, j0, j1, k0, k1;
+  Real wx, wy, wz;
+  interp_axis(gv.x[s], g.origin.x, g.inv_h.x, g.nx, g.periodic_x, i0, i1, wx);
+  interp_axis(gv.y[s], g.origin.y, g.inv_h.y, g.ny, g.periodic_y, j0, j1, wy);
+  interp_axis(gv.z[s], g.origin.z, g.inv_h.z, g.nz, 0, k0, k1, wz);
+  Vec3 grad{0, 0, 0};
+  for (int32_t c = 0; c < 8; ++c) {
+    const int32_t ii = (c & 1) ? i1 : i0, jj = (c & 2) ? j1 : j0, kk = (c & 4) ? k1 : k0;
+    const Real w = ((c & 1) ? wx : Real(1) - wx) * ((c & 2) ? wy : Real(1) - wy) * ((c & 4) ? wz : Real(1) - wz);
+    if (w == Real(0)) continue;
+    const int64_t column = win.column(ii, jj);
+    if (column < 0) return false;
+    const uint32_t q = uint32_t(column) + uint32_t(kk) * uint32_t(win.grid().nx) * uint32_t(win.grid().ny);
+    grad += w * Vec3{f.gx[q], f.gy[q], f.gz[q]};
+  }
+  grad = grad + Vec3{fp.grad_x, fp.grad_y, 0};
+  *out = (-V) * grad - (fp.rho_f * V) * gravity;
+  return true;
+}
+
+}  // namespace
 
 void SlabFluid::forces(const GrainView& v, const Vec3& gravity, SlotMask m, std::vector<Real>& fx,
                        std::vector<Real>& fy, std::vector<Real>& fz) {
   const FluidView f = view();
   fx.resize(v.n), fy.resize(v.n), fz.resize(v.n);
-#pragma omp parallel for schedule(static)
+  int64_t outside = 0;
+#pragma omp parallel for schedule(static) reduction(+ : outside)
   for (int64_t s = 0; s < int64_t(v.n); ++s) {
     if (!m.has(uint32_t(s))) continue;
-    const Vec3 ff = grain_fluid_force(uint32_t(s), v, grid_, fp_, f, gravity);
+    Vec3 ff{0, 0, 0};
+    if (!window_fluid_force(uint32_t(s), v, grid_, win_, fp_, f, gravity, &ff)) {
+      ++outside;
+      continue;
+    }
     fx[size_t(s)] = ff.x, fy[size_t(s)] = ff.y, fz[size_t(s)] = ff.z;
     v.fx[s] += ff.x;
     v.fy[s] += ff.y;
     v.fz[s] += ff.z;
   }
+  // The skin keeps every owned grain within half a cell of its brick (docs/parallel.md).
+  if (outside > 0) throw std::logic_error("fluid force: a grain beyond its rank's ghost columns");
 }
 
 void SlabFluid::whole(FluidState& out) const {
@@ -273,10 +354,13 @@ void SlabFluid::whole(FluidState& out) const {
   std::vector<unsigned char> mine;
   mine.reserve(owned_.size() * elem);
   for_brick_cells(layout_, grid_, rank_, [&](uint32_t c) {
+    int32_t i, j, k;
+    fluid_ijk(c, grid_, i, j, k);
+    const uint32_t lc = win_.cell(i, j, k);
     for (const std::vector<Real>* a : fields) {
       const size_t at = mine.size();
       mine.resize(at + sizeof(Real));
-      std::memcpy(mine.data() + at, &(*a)[c], sizeof(Real));
+      std::memcpy(mine.data() + at, &(*a)[lc], sizeof(Real));
     }
   });
   uint32_t unused = 0;

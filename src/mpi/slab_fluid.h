@@ -7,16 +7,21 @@
 // the face columns; a grain's fluid force interpolates the 2 x 2 x 2 cells around it, which near
 // a brick corner include the diagonal column, so the gradients' exchange carries the corner
 // columns too. The cells are those of CpuBackend's fluid stage, computed by the same functions of
-// physics/fluid.h; each rank holds arrays of the whole grid (indexed as one rank does) and keeps
-// its columns and ghost columns up to date. Every member function is collective.
+// physics/fluid.h; each rank holds the arrays of its brick and ghost margin only (FluidWindow),
+// on which the index-only functions run as on the whole grid, while the grain -> grid and grid ->
+// grain steps, which place cells in space, compute on the whole grid's geometry and read and
+// write the window's cells. The ghost columns travel between neighbours only. Every member
+// function is collective.
 #pragma once
 #include <mpi.h>
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "cpu_stages.h"
 #include "fluid_cells.h"
+#include "mpi/fluid_window.h"
 #include "mpi/slab_layout.h"
 #include "tillsim/fluid.h"
 #include "tillsim/fluid_solve_log.h"
@@ -29,6 +34,8 @@ class SlabFluid {
   // The grid of p over `layout` (made with the fluid grid), this rank's columns, the arrays of
   // `staged` (stage_fluid_arrays: the same on every rank), the solve count of the file and the
   // solver's round-off floor (FluidNumbers::round_off_floor of the whole state).
+  // Rank 0's `staged` is sent to the others one array at a time, each cut to this rank's window
+  // at once, so that a rank never holds more than one array of the whole grid.
   void begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged, int32_t unconverged,
              Real round_off_floor);
   // The Dirichlet layers at p_top(t) (a fresh run's first fluid state, every cell of the grid).
@@ -50,6 +57,9 @@ class SlabFluid {
   // count of unconverged steps, into f.
   void whole(FluidState& f) const;
   void fill(BackendStatus& st) const { log_.fill(st); }
+  // Cells this rank holds arrays for (its brick and ghost margin) and owns (its brick).
+  uint64_t held_cells() const { return c_.p.size(); }
+  uint64_t owned_cells() const { return owned_.size(); }
 
  private:
   FluidView view();
@@ -64,16 +74,25 @@ class SlabFluid {
 
   MPI_Comm comm_ = MPI_COMM_NULL;
   int rank_ = 0, ranks_ = 1;
-  FluidGrid grid_{};
+  FluidGrid grid_{};  // the whole grid: the geometry of the grain <-> grid steps
+  FluidWindow win_;   // the held cells; win_.grid() indexes the arrays
   FluidParams fp_{};
   SlabLayout layout_{Domain{}, 1};
-  // Columns (i, j), as fluid_index(i, j, 0) = i + nx j, that this rank sends to each rank /
-  // receives from each rank, ascending (ghost columns of the receiver that the sender owns), for
-  // each kind of exchange (Ghosts).
-  std::vector<std::vector<uint32_t>> give_[2], take_[2];
-  std::vector<int> take_cells_[2];  // cells received from each rank per exchange
-  std::vector<uint32_t> owned_;     // the owned cells, in index order
-  FluidCells c_;                 // the whole grid's arrays; this rank computes its columns
+  // For each kind of exchange (Ghosts): the neighbours this rank sends to, and for each the local
+  // columns (i' + nx' j') it sends, in the ascending order of their global index; the neighbours
+  // it receives from, and for each the local columns that each received column fills (r, the
+  // column's place in the message, and the local column: a column held twice, across both
+  // periodic ends of a short axis, is filled twice).
+  struct Peers {
+    std::vector<int> to, from;
+    std::vector<std::vector<uint32_t>> give;
+    std::vector<std::vector<std::pair<uint32_t, uint32_t>>> take;
+    std::vector<size_t> take_columns;  // columns received from each of `from`
+  };
+  Peers peers_[2];
+  // The owned cells, in index order of the whole grid: their local and global index.
+  std::vector<uint32_t> owned_, owned_global_;
+  FluidCells c_;  // the window's arrays; this rank computes its brick's cells
   FluidSolveLog log_;
 };
 
