@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "tillsim/backend.h"
 
@@ -48,6 +49,15 @@ struct DecomposedTraffic {
   int64_t gathers = -1, spreads = -1;
 };
 DecomposedTraffic decomposed_traffic(const Backend& b);
+
+// The grid cells each rank holds arrays for, in rank order, as of the last upload (for tests and
+// the memory figures of docs/parallel.md); empty when `b` is not a decomposed backend.
+struct RankCells {
+  uint64_t fluid_held = 0;    // fluid cells: its brick's and its ghost margin's (0 without the fluid)
+  uint64_t fluid_owned = 0;   // fluid cells of its brick
+  uint64_t contact_held = 0;  // cells of the contact grid (the cell list of the Verlet build)
+};
+std::vector<RankCells> decomposed_cells(const Backend& b);
 
 // The ranks above 0 of `tillsim run`: run rank 0's backend calls on this rank's slab until rank 0
 // releases them; the exit status (0; errors are reported by rank 0, which meets the same ones).

@@ -108,6 +108,7 @@ class DecomposedBackend final : public Backend {
   DecomposedTraffic traffic() const {
     return engine_ ? DecomposedTraffic{engine_->gathers(), engine_->spreads()} : DecomposedTraffic{0, 0};
   }
+  std::vector<RankCells> cells() const { return engine_ ? engine_->rank_cells() : std::vector<RankCells>{}; }
   void set_params(const SimParams& p) override {
     send(Op::SetParams);
     engine_->set_params(p);
@@ -161,6 +162,11 @@ std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions& o) {
 DecomposedTraffic decomposed_traffic(const Backend& b) {
   const auto* d = dynamic_cast<const DecomposedBackend*>(&b);
   return d ? d->traffic() : DecomposedTraffic{};
+}
+
+std::vector<RankCells> decomposed_cells(const Backend& b) {
+  const auto* d = dynamic_cast<const DecomposedBackend*>(&b);
+  return d ? d->cells() : std::vector<RankCells>{};
 }
 
 int serve_decomposed_backend() {

@@ -12,6 +12,7 @@
 
 #include "cpu_stages.h"
 #include "grain_storage.h"
+#include "mpi/decomposed.h"
 #include "mpi/slab_fluid.h"
 #include "mpi/slab_layout.h"
 #include "tillsim/backend.h"
@@ -60,6 +61,8 @@ class SlabEngine {
   // Grains this rank owns / holds as ghosts now.
   uint32_t owned() const { return n_own_; }
   uint32_t ghosts() const { return g_.size() - n_own_; }
+  // The cells every rank holds, by rank, as of the last upload (the same on every rank).
+  const std::vector<RankCells>& rank_cells() const { return rank_cells_; }
 
  private:
   // The parameters, clock and sizes of rank 0's `s` on every rank; the bricks and the grid.
@@ -74,6 +77,8 @@ class SlabEngine {
   // The fluid stage at an upload: the grid to every rank, and at step 0 its first state.
   void begin_fluid(const State* s);
   void first_fluid_state();
+  // rank_cells_ from every rank.
+  void gather_rank_cells();
   // The vertical contact load (fluid/grain_load) of each owned grain, in slot order.
   std::vector<Real> owned_contact_load();
   // The fluid forces of the owned grains, as bytes in slot order (3 Reals each).
@@ -112,6 +117,7 @@ class SlabEngine {
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
   int64_t gathers_ = 0, spreads_ = 0;
+  std::vector<RankCells> rank_cells_;
   // Between builds: the slots whose x, v, w each rank q gets from this one (send_[q]), and the
   // ghost slots filled from what arrives, in arrival order (source rank, then its send order).
   std::vector<std::vector<uint32_t>> send_;

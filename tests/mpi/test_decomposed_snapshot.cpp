@@ -124,6 +124,30 @@ State saturated() {
   return s;
 }
 
+// Each rank holds the fluid cells of its brick and one ghost column beyond each cut face (across
+// the periodic x too, none beyond the y walls), every layer, not the whole grid: on 2 ranks slabs
+// of 3 of the 6 columns (5 held), on 3 slabs of 2 (4 held), on 4 bricks of 3 columns by 1 and 2
+// of the 3 rows (5 by 2 and 5 by 3 held).
+TEST_F(DecomposedSnapshot, EachRankHoldsTheFluidCellsOfItsBrickAndItsGhostColumnsOnly) {
+  BackendOptions o = options();
+  const int px = mpi_ranks == 4 ? 2 : mpi_ranks, py = mpi_ranks / px;
+  o.ranks_xy = RankGrid{px, py};
+  backend_ = make_decomposed_backend(o);
+  backend_->upload(saturated());
+  const std::vector<RankCells> cells = decomposed_cells(*backend_);
+  ASSERT_EQ(int(cells.size()), mpi_ranks);
+  const uint64_t nx = 6, ny = 3, nz = 5;
+  for (int q = 0; q < mpi_ranks; ++q) {
+    const int b = q / px;  // the brick's row: rows [b ny / py, (b + 1) ny / py)
+    const uint64_t rows = (uint64_t(b) + 1) * ny / uint64_t(py) - uint64_t(b) * ny / uint64_t(py);
+    const uint64_t held_rows = py == 1 ? ny : rows + 1;
+    EXPECT_EQ(cells[size_t(q)].fluid_owned, nx / uint64_t(px) * rows * nz) << "rank " << q;
+    EXPECT_EQ(cells[size_t(q)].fluid_held, (nx / uint64_t(px) + 2) * held_rows * nz) << "rank " << q;
+  }
+  backend_->advance(8);  // and it runs there: two fluid steps
+  EXPECT_EQ(backend_->status().step, 8);
+}
+
 // The snapshot of the run's state with what the run adds with the fluid: eq. 6's contact load.
 std::string serial_bytes(Backend& b, State whole, const fs::path& path, int64_t file_index) {
   b.download(whole);
