@@ -1,6 +1,6 @@
 // The slab bookkeeping of a decomposed run (src/mpi/slab_layout.h): who owns a position, which
 // positions a neighbour needs as ghosts (periodic images included), the neighbours of a rank,
-// the refusals of a decomposition that cannot run, and the grain records that carry a grain
+// the refusals of a decomposition that cannot run, the fluid cells a rank holds (FluidWindow), and the grain records that carry a grain
 // with its contact history between ranks (GrainStorage).
 #include <gtest/gtest.h>
 
@@ -8,6 +8,7 @@
 #include <limits>
 
 #include "grain_storage.h"
+#include "mpi/fluid_window.h"
 #include "mpi/slab_layout.h"
 #include "state_compare.h"
 #include "test_support.h"
@@ -295,6 +296,44 @@ TEST(GrainRecords, ARecordCarriesEveryFieldAndTheHistory) {
   packed.store(from_packed);
   test::expect_states_equal(from_packed, from_mixed, "kept and records");
   test::expect_states_equal(s, from_mixed, "kept and records against the state");
+}
+
+// A cut axis holds the brick and one ghost cell beyond each end that has a neighbour: across a
+// periodic boundary too (on 3 cells the brick [1, 3) holds cell 0 at both ends), none beyond a
+// wall; an uncut axis is held whole, with its wrap.
+TEST(FluidWindow, AnAxisHoldsItsBrickAndOneGhostCellBeyondEachNeighbour) {
+  const WindowAxis wrap = window_axis(3, true, 2, 1, 3);
+  EXPECT_EQ(wrap.global, (std::vector<int32_t>{0, 1, 2, 0}));
+  EXPECT_EQ(wrap.local, (std::vector<int32_t>{0, 1, 2}));
+  EXPECT_EQ(wrap.first_owned, 1);
+  EXPECT_EQ(wrap.owned, 2);
+  EXPECT_FALSE(wrap.periodic);
+  const WindowAxis wall = window_axis(7, false, 2, 0, 3);
+  EXPECT_EQ(wall.global, (std::vector<int32_t>{0, 1, 2, 3}));
+  EXPECT_EQ(wall.local, (std::vector<int32_t>{0, 1, 2, 3, -1, -1, -1}));
+  EXPECT_EQ(wall.first_owned, 0);
+  const WindowAxis first = window_axis(7, true, 3, 0, 2);
+  EXPECT_EQ(first.global, (std::vector<int32_t>{6, 0, 1, 2}));
+  const WindowAxis whole = window_axis(4, true, 1, 0, 4);
+  EXPECT_EQ(whole.global, (std::vector<int32_t>{0, 1, 2, 3}));
+  EXPECT_TRUE(whole.periodic);
+}
+
+// The window's grid indexes its cells as fluid_index does, each cell a cell of the whole grid.
+TEST(FluidWindow, ItsCellsAreCellsOfTheWholeGrid) {
+  FluidGrid g;
+  g.nx = 7, g.ny = 3, g.nz = 5, g.periodic_x = 1, g.periodic_y = 0;
+  const FluidWindow w(g, 2, 2, 3, 7, 1, 3);  // brick columns [3, 7) x rows [1, 3)
+  EXPECT_EQ(w.grid().nx, 6);                  // 2, 3 .. 6, 0
+  EXPECT_EQ(w.grid().ny, 3);                  // 0, 1, 2: the wall above row 2
+  EXPECT_EQ(w.grid().nz, 5);
+  EXPECT_EQ(w.grid().periodic_x, 0);
+  EXPECT_EQ(w.n_cells(), 6u * 3u * 5u);
+  EXPECT_EQ(w.column(0, 0), 5);  // the ghost beyond the periodic end, row 0
+  EXPECT_EQ(w.column(1, 1), -1);  // not held
+  EXPECT_EQ(w.cell(4, 2, 3), fluid_index(2, 2, 3, w.grid()));
+  EXPECT_EQ(w.global_cell(w.cell(4, 2, 3), g), fluid_index(4, 2, 3, g));
+  EXPECT_EQ(w.global_cell(fluid_index(5, 0, 1, w.grid()), g), fluid_index(0, 0, 1, g));
 }
 
 }  // namespace
