@@ -174,10 +174,10 @@ if(TILLSIM_HAVE_MPI)
                      ${MPIEXEC_POSTFLAGS})
     set_tests_properties(decomposed_snapshot_np${np} PROPERTIES LABELS mpi TIMEOUT 60 ENVIRONMENT "OMP_NUM_THREADS=1")
   endforeach()
-  # 2 x 2 bricks: only the test of the cells each rank holds.
+  # 2 x 2 bricks and 4 x 1 slabs: only the tests of the cells each rank holds and of its neighbours.
   add_test(NAME decomposed_snapshot_np4
            COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 4 ${MPIEXEC_PREFLAGS} --oversubscribe
                    --allow-run-as-root --mca mpi_yield_when_idle 1 $<TARGET_FILE:test_decomposed_snapshot>
-                   --gtest_filter=*HoldsTheFluidCells* ${MPIEXEC_POSTFLAGS})
+                   --gtest_filter=*HoldsTheFluidCells*:*GoToTheNeighboursOnly* ${MPIEXEC_POSTFLAGS})
   set_tests_properties(decomposed_snapshot_np4 PROPERTIES LABELS mpi TIMEOUT 60 ENVIRONMENT "OMP_NUM_THREADS=1")
 endif()

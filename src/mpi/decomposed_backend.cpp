@@ -108,7 +108,7 @@ class DecomposedBackend final : public Backend {
   DecomposedTraffic traffic() const {
     return engine_ ? DecomposedTraffic{engine_->gathers(), engine_->spreads()} : DecomposedTraffic{0, 0};
   }
-  std::vector<RankCells> cells() const { return engine_ ? engine_->rank_cells() : std::vector<RankCells>{}; }
+  std::vector<RankFootprint> cells() const { return engine_ ? engine_->footprint() : std::vector<RankFootprint>{}; }
   void set_params(const SimParams& p) override {
     send(Op::SetParams);
     engine_->set_params(p);
@@ -164,9 +164,9 @@ DecomposedTraffic decomposed_traffic(const Backend& b) {
   return d ? d->traffic() : DecomposedTraffic{};
 }
 
-std::vector<RankCells> decomposed_cells(const Backend& b) {
+std::vector<RankFootprint> decomposed_footprint(const Backend& b) {
   const auto* d = dynamic_cast<const DecomposedBackend*>(&b);
-  return d ? d->cells() : std::vector<RankCells>{};
+  return d ? d->cells() : std::vector<RankFootprint>{};
 }
 
 int serve_decomposed_backend() {

@@ -19,7 +19,7 @@ std::unique_ptr<Backend> make_decomposed_backend(const BackendOptions&) {
 }
 
 DecomposedTraffic decomposed_traffic(const Backend&) { return {}; }
-std::vector<RankCells> decomposed_cells(const Backend&) { return {}; }
+std::vector<RankFootprint> decomposed_footprint(const Backend&) { return {}; }
 
 int serve_decomposed_backend() { return 0; }
 

@@ -168,7 +168,7 @@ void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out,
   }
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
-  gather_rank_cells();
+  gather_footprint();
   owned_.assign(n_own_, 1);
   send_.assign(size_t(ranks_), {});
   recv_.clear();
@@ -186,15 +186,15 @@ void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out,
   }
 }
 
-void SlabEngine::gather_rank_cells() {
-  const RankCells mine{fluid_on_ ? fluid_.held_cells() : 0, fluid_on_ ? fluid_.owned_cells() : 0,
-                       uint64_t(g_.cell_start.size())};
+void SlabEngine::gather_footprint() {
+  const RankFootprint mine{fluid_on_ ? fluid_.held_cells() : 0, fluid_on_ ? fluid_.owned_cells() : 0,
+                           uint64_t(g_.cell_start.size()), fluid_on_ ? fluid_.neighbours() : 0};
   std::vector<unsigned char> bytes(sizeof mine);
   std::memcpy(bytes.data(), &mine, sizeof mine);
   uint32_t unused = 0;
   const std::vector<unsigned char> all = mpi::all_gather(comm_, bytes, &unused);
-  rank_cells_.assign(all.size() / sizeof mine, RankCells{});
-  std::memcpy(rank_cells_.data(), all.data(), rank_cells_.size() * sizeof mine);
+  footprint_.assign(all.size() / sizeof mine, RankFootprint{});
+  std::memcpy(footprint_.data(), all.data(), footprint_.size() * sizeof mine);
 }
 
 std::vector<unsigned char> SlabEngine::owned_fluid_forces(const std::vector<uint32_t>& slots) const {

@@ -62,7 +62,7 @@ class SlabEngine {
   uint32_t owned() const { return n_own_; }
   uint32_t ghosts() const { return g_.size() - n_own_; }
   // The cells every rank holds, by rank, as of the last upload (the same on every rank).
-  const std::vector<RankCells>& rank_cells() const { return rank_cells_; }
+  const std::vector<RankFootprint>& footprint() const { return footprint_; }
 
  private:
   // The parameters, clock and sizes of rank 0's `s` on every rank; the bricks and the grid.
@@ -77,8 +77,8 @@ class SlabEngine {
   // The fluid stage at an upload: the grid to every rank, and at step 0 its first state.
   void begin_fluid(const State* s);
   void first_fluid_state();
-  // rank_cells_ from every rank.
-  void gather_rank_cells();
+  // footprint_ from every rank.
+  void gather_footprint();
   // The vertical contact load (fluid/grain_load) of each owned grain, in slot order.
   std::vector<Real> owned_contact_load();
   // The fluid forces of the owned grains, as bytes in slot order (3 Reals each).
@@ -117,7 +117,7 @@ class SlabEngine {
   bool list_valid_ = false;
   int64_t list_builds_ = 0;
   int64_t gathers_ = 0, spreads_ = 0;
-  std::vector<RankCells> rank_cells_;
+  std::vector<RankFootprint> footprint_;
   // Between builds: the slots whose x, v, w each rank q gets from this one (send_[q]), and the
   // ghost slots filled from what arrives, in arrival order (source rank, then its send order).
   std::vector<std::vector<uint32_t>> send_;

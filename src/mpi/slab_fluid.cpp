@@ -134,6 +134,13 @@ void SlabFluid::begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layou
   log_.reset(unconverged, round_off_floor);
 }
 
+uint64_t SlabFluid::neighbours() const {
+  std::vector<int> q = peers_[kFacesAndCorners].to;  // (the faces' are among them)
+  q.insert(q.end(), peers_[kFacesAndCorners].from.begin(), peers_[kFacesAndCorners].from.end());
+  std::sort(q.begin(), q.end());
+  return uint64_t(std::unique(q.begin(), q.end()) - q.begin());
+}
+
 FluidView SlabFluid::view() { return c_.view(win_.n_cells()); }
 
 // As CpuBackend's fluid loops: one thread below kFluidParallelCells owned cells (a parallel region

@@ -60,6 +60,8 @@ class SlabFluid {
   // Cells this rank holds arrays for (its brick and ghost margin) and owns (its brick).
   uint64_t held_cells() const { return c_.p.size(); }
   uint64_t owned_cells() const { return owned_.size(); }
+  // Ranks this one sends ghost columns to or receives them from.
+  uint64_t neighbours() const;
 
  private:
   FluidView view();

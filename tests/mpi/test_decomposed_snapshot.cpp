@@ -124,6 +124,15 @@ State saturated() {
   return s;
 }
 
+std::unique_ptr<Backend> one_rank(const State& s) {
+  BackendOptions o;
+  o.threads = 1;
+  o.neighbour_list = BackendOptions::NeighbourList::Verlet;
+  std::unique_ptr<Backend> b = make_backend("cpu", o);
+  b->upload(s);
+  return b;
+}
+
 // Each rank holds the fluid cells of its brick and one ghost column beyond each cut face (across
 // the periodic x too, none beyond the y walls), every layer, not the whole grid: on 2 ranks slabs
 // of 3 of the 6 columns (5 held), on 3 slabs of 2 (4 held), on 4 bricks of 3 columns by 1 and 2
@@ -134,7 +143,7 @@ TEST_F(DecomposedSnapshot, EachRankHoldsTheFluidCellsOfItsBrickAndItsGhostColumn
   o.ranks_xy = RankGrid{px, py};
   backend_ = make_decomposed_backend(o);
   backend_->upload(saturated());
-  const std::vector<RankCells> cells = decomposed_cells(*backend_);
+  const std::vector<RankFootprint> cells = decomposed_footprint(*backend_);
   ASSERT_EQ(int(cells.size()), mpi_ranks);
   const uint64_t nx = 6, ny = 3, nz = 5;
   for (int q = 0; q < mpi_ranks; ++q) {
@@ -155,6 +164,23 @@ std::string serial_bytes(Backend& b, State whole, const fs::path& path, int64_t 
   whole.time.file_index = file_index;
   write_state(whole, path.string());
   return bytes_of(path);
+}
+
+// The fluid's ghost columns go to the neighbours only: on slabs along the periodic x to the ranks
+// on either side (the other one on 2 ranks; on 4 x 1 slabs two of the three others, not the
+// rank across), and the run gives one rank's bytes.
+TEST_F(DecomposedSnapshot, TheFluidGhostColumnsGoToTheNeighboursOnlyWithTheBytesOfOneRank) {
+  BackendOptions o = options();
+  o.ranks_xy = RankGrid{mpi_ranks, 1};
+  backend_ = make_decomposed_backend(o);
+  const State s = saturated();
+  backend_->upload(s);
+  for (const RankFootprint& c : decomposed_footprint(*backend_))
+    EXPECT_EQ(c.fluid_neighbours, uint64_t(std::min(mpi_ranks - 1, 2)));
+  const std::unique_ptr<Backend> one = one_rank(s);
+  backend_->advance(24);
+  one->advance(24);
+  EXPECT_EQ(serial_bytes(*backend_, s, dir_ / "many.bin", 0), serial_bytes(*one, s, dir_ / "one.bin", 0));
 }
 
 // With the fluid too every rank writes its grains, their fluid forces and contact loads, and the
@@ -300,14 +326,6 @@ void expect_one_ranks_report(Backend& many, Backend& one, const WatchdogLimits& 
   EXPECT_EQ(decomposed_traffic(many).gathers, 0);
 }
 
-std::unique_ptr<Backend> one_rank(const State& s) {
-  BackendOptions o;
-  o.threads = 1;
-  o.neighbour_list = BackendOptions::NeighbourList::Verlet;
-  std::unique_ptr<Backend> b = make_backend("cpu", o);
-  b->upload(s);
-  return b;
-}
 
 TEST_F(DecomposedSnapshot, TheWatchdogReportsTheOverlapOneRankReports) {
   const std::unique_ptr<Backend> one = one_rank(s_);
