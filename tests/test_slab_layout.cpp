@@ -324,12 +324,12 @@ TEST(FluidWindow, ItsCellsAreCellsOfTheWholeGrid) {
   FluidGrid g;
   g.nx = 7, g.ny = 3, g.nz = 5, g.periodic_x = 1, g.periodic_y = 0;
   const FluidWindow w(g, 2, 2, 3, 7, 1, 3);  // brick columns [3, 7) x rows [1, 3)
-  EXPECT_EQ(w.grid().nx, 6);                  // 2, 3 .. 6, 0
-  EXPECT_EQ(w.grid().ny, 3);                  // 0, 1, 2: the wall above row 2
+  EXPECT_EQ(w.grid().nx, 6);                 // 2, 3 .. 6, 0
+  EXPECT_EQ(w.grid().ny, 3);                 // 0, 1, 2: the wall above row 2
   EXPECT_EQ(w.grid().nz, 5);
   EXPECT_EQ(w.grid().periodic_x, 0);
   EXPECT_EQ(w.n_cells(), 6u * 3u * 5u);
-  EXPECT_EQ(w.column(0, 0), 5);  // the ghost beyond the periodic end, row 0
+  EXPECT_EQ(w.column(0, 0), 5);   // the ghost beyond the periodic end, row 0
   EXPECT_EQ(w.column(1, 1), -1);  // not held
   EXPECT_EQ(w.cell(4, 2, 3), fluid_index(2, 2, 3, w.grid()));
   EXPECT_EQ(w.global_cell(w.cell(4, 2, 3), g), fluid_index(4, 2, 3, g));

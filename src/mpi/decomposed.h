@@ -53,9 +53,9 @@ DecomposedTraffic decomposed_traffic(const Backend& b);
 // The grid cells each rank holds arrays for, and the ranks it exchanges fluid ghost columns with, in rank order, as of the last upload (for tests and
 // the memory figures of docs/parallel.md); empty when `b` is not a decomposed backend.
 struct RankFootprint {
-  uint64_t fluid_held = 0;    // fluid cells: its brick's and its ghost margin's (0 without the fluid)
-  uint64_t fluid_owned = 0;   // fluid cells of its brick
-  uint64_t contact_held = 0;  // cells of the contact grid (the cell list of the Verlet build)
+  uint64_t fluid_held = 0;        // fluid cells: its brick's and its ghost margin's (0 without the fluid)
+  uint64_t fluid_owned = 0;       // fluid cells of its brick
+  uint64_t contact_held = 0;      // cells of the contact grid (the cell list of the Verlet build)
   uint64_t fluid_neighbours = 0;  // ranks it exchanges fluid ghost columns with
 };
 std::vector<RankFootprint> decomposed_footprint(const Backend& b);

@@ -23,8 +23,7 @@ WindowAxis window_axis(int32_t n, bool periodic, int32_t parts, int32_t i0, int3
   return a;
 }
 
-FluidWindow::FluidWindow(const FluidGrid& whole, int32_t px, int32_t py, int32_t i0, int32_t i1, int32_t j0,
-                         int32_t j1)
+FluidWindow::FluidWindow(const FluidGrid& whole, int32_t px, int32_t py, int32_t i0, int32_t i1, int32_t j0, int32_t j1)
     : local_(whole),
       x_(window_axis(whole.nx, whole.periodic_x != 0, px, i0, i1)),
       y_(window_axis(whole.ny, whole.periodic_y != 0, py, j0, j1)) {

@@ -326,7 +326,6 @@ void expect_one_ranks_report(Backend& many, Backend& one, const WatchdogLimits& 
   EXPECT_EQ(decomposed_traffic(many).gathers, 0);
 }
 
-
 TEST_F(DecomposedSnapshot, TheWatchdogReportsTheOverlapOneRankReports) {
   const std::unique_ptr<Backend> one = one_rank(s_);
   one->advance(40);
