@@ -304,32 +304,16 @@ void SlabFluid::gradients() {
 
 namespace {
 
-// grain_fluid_force (physics/fluid.h) with the 2 x 2 x 2 cells placed on the whole grid `g` and
-// read from the window: the same operations in the same order. False when a cell with a weight
-// is not held (a grain beyond its brick's ghost margin).
-bool window_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidWindow& win,
-                        const FluidParams& fp, const FluidView& f, Vec3 gravity, Vec3* out) {
-  const Real r = gv.r[s];
-  const Real V = Real(4) / Real(3) * kPi * r * r * r;
-  int32_t i0, i1, j0, j1, k0, k1;
-  Real wx, wy, wz;
-  interp_axis(gv.x[s], g.origin.x, g.inv_h.x, g.nx, g.periodic_x, i0, i1, wx);
-  interp_axis(gv.y[s], g.origin.y, g.inv_h.y, g.ny, g.periodic_y, j0, j1, wy);
-  interp_axis(gv.z[s], g.origin.z, g.inv_h.z, g.nz, 0, k0, k1, wz);
-  Vec3 grad{0, 0, 0};
-  for (int32_t c = 0; c < 8; ++c) {
-    const int32_t ii = (c & 1) ? i1 : i0, jj = (c & 2) ? j1 : j0, kk = (c & 4) ? k1 : k0;
-    const Real w = ((c & 1) ? wx : Real(1) - wx) * ((c & 2) ? wy : Real(1) - wy) * ((c & 4) ? wz : Real(1) - wz);
-    if (w == Real(0)) continue;
-    const int64_t column = win.column(ii, jj);
-    if (column < 0) return false;
-    const uint32_t q = uint32_t(column) + uint32_t(kk) * uint32_t(win.grid().nx) * uint32_t(win.grid().ny);
-    grad += w * Vec3{f.gx[q], f.gy[q], f.gz[q]};
+// The cells of the window (a rank's part of the grid) by their (i, j, k) on the whole grid:
+// negative for a column the window does not hold.
+struct WindowCells {
+  const FluidWindow* win;
+  int64_t operator()(int32_t i, int32_t j, int32_t k) const {
+    const int64_t column = win->column(i, j);
+    if (column < 0) return -1;
+    return column + int64_t(k) * int64_t(win->grid().nx) * int64_t(win->grid().ny);
   }
-  grad = grad + Vec3{fp.grad_x, fp.grad_y, 0};
-  *out = (-V) * grad - (fp.rho_f * V) * gravity;
-  return true;
-}
+};
 
 }  // namespace
 
@@ -342,7 +326,7 @@ void SlabFluid::forces(const GrainView& v, const Vec3& gravity, SlotMask m, std:
   for (int64_t s = 0; s < int64_t(v.n); ++s) {
     if (!m.has(uint32_t(s))) continue;
     Vec3 ff{0, 0, 0};
-    if (!window_fluid_force(uint32_t(s), v, grid_, win_, fp_, f, gravity, &ff)) {
+    if (!grain_fluid_force_in(uint32_t(s), v, grid_, fp_, f, gravity, WindowCells{&win_}, &ff)) {
       ++outside;
       continue;
     }

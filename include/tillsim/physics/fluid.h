@@ -456,9 +456,19 @@ TILLSIM_HD inline void interp_axis(Real x, Real origin, Real inv_h, int32_t n, i
   }
 }
 
+// The cells of the whole grid g: cell (i, j, k)'s index in a FluidView of every cell (fluid_index).
+struct WholeGridCells {
+  const FluidGrid* g;
+  TILLSIM_HD int64_t operator()(int32_t i, int32_t j, int32_t k) const { return int64_t(fluid_index(i, j, k, *g)); }
+};
+
 // Gradient of the total pressure at a point: trilinear interpolation of the cell-centre grad p,
-// plus the background G. Pa/m
-TILLSIM_HD inline Vec3 fluid_total_gradient_at(Vec3 x, const FluidGrid& g, const FluidParams& fp, const FluidView& f) {
+// plus the background G (Pa/m), into *out. The cells are placed on the grid g; `cells` maps cell
+// (i, j, k) of g to its index in f's arrays (WholeGridCells, or a rank's part of the grid), negative
+// for a cell that f does not hold: then false, *out untouched.
+template <class Cells>
+TILLSIM_HD inline bool fluid_total_gradient_in(Vec3 x, const FluidGrid& g, const FluidParams& fp, const FluidView& f,
+                                               const Cells& cells, Vec3* out) {
   int32_t i0, i1, j0, j1, k0, k1;
   Real wx, wy, wz;
   interp_axis(x.x, g.origin.x, g.inv_h.x, g.nx, g.periodic_x, i0, i1, wx);
@@ -469,20 +479,41 @@ TILLSIM_HD inline Vec3 fluid_total_gradient_at(Vec3 x, const FluidGrid& g, const
     const int32_t ii = (c & 1) ? i1 : i0, jj = (c & 2) ? j1 : j0, kk = (c & 4) ? k1 : k0;
     const Real w = ((c & 1) ? wx : Real(1) - wx) * ((c & 2) ? wy : Real(1) - wy) * ((c & 4) ? wz : Real(1) - wz);
     if (w == Real(0)) continue;
-    const uint32_t q = fluid_index(ii, jj, kk, g);
+    const int64_t q = cells(ii, jj, kk);
+    if (q < 0) return false;
     grad += w * Vec3{f.gx[q], f.gy[q], f.gz[q]};
   }
-  return grad + Vec3{fp.grad_x, fp.grad_y, 0};
+  *out = grad + Vec3{fp.grad_x, fp.grad_y, 0};
+  return true;
+}
+
+// The same on the arrays of the whole grid. Pa/m
+TILLSIM_HD inline Vec3 fluid_total_gradient_at(Vec3 x, const FluidGrid& g, const FluidParams& fp, const FluidView& f) {
+  Vec3 grad{0, 0, 0};
+  fluid_total_gradient_in(x, g, fp, f, WholeGridCells{&g}, &grad);
+  return grad;
 }
 
 // Grid -> grain: fluid force on the grain in slot s, f = -V grad p_total - rho_f V g (seepage plus
-// buoyancy; p is the excess pressure, docs/physics.md "Fluid force on a grain"). N
-TILLSIM_HD inline Vec3 grain_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidParams& fp,
-                                         const FluidView& f, Vec3 gravity) {
+// buoyancy; p is the excess pressure, docs/physics.md "Fluid force on a grain"), N, into *out; the
+// cells as in fluid_total_gradient_in (false, *out untouched, where one is not held).
+template <class Cells>
+TILLSIM_HD inline bool grain_fluid_force_in(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidParams& fp,
+                                            const FluidView& f, Vec3 gravity, const Cells& cells, Vec3* out) {
   const Real r = gv.r[s];
   const Real V = Real(4) / Real(3) * kPi * r * r * r;
-  const Vec3 grad = fluid_total_gradient_at(Vec3{gv.x[s], gv.y[s], gv.z[s]}, g, fp, f);
-  return (-V) * grad - (fp.rho_f * V) * gravity;
+  Vec3 grad{0, 0, 0};
+  if (!fluid_total_gradient_in(Vec3{gv.x[s], gv.y[s], gv.z[s]}, g, fp, f, cells, &grad)) return false;
+  *out = (-V) * grad - (fp.rho_f * V) * gravity;
+  return true;
+}
+
+// The same on the arrays of the whole grid. N
+TILLSIM_HD inline Vec3 grain_fluid_force(uint32_t s, const GrainView& gv, const FluidGrid& g, const FluidParams& fp,
+                                         const FluidView& f, Vec3 gravity) {
+  Vec3 ff{0, 0, 0};
+  grain_fluid_force_in(s, gv, g, fp, f, gravity, WholeGridCells{&g}, &ff);
+  return ff;
 }
 
 // Darcy flux q = -(k/eta) grad p_total at the centre of cell c (needs f.gx/gy/gz), m/s.
