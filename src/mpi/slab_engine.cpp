@@ -123,7 +123,6 @@ void SlabEngine::begin_fluid(const State* s) {
     unconverged = s->fluid.unconverged;
     floor = fluid_numbers(*s).round_off_floor;
   }
-  for (std::vector<Real>* v : {&a.p, &a.phi, &a.dphi_dt, &a.k, &a.vx, &a.vy, &a.vz}) mpi::broadcast_elements(comm_, *v);
   mpi::broadcast(comm_, unconverged);
   mpi::broadcast(comm_, floor);
   fluid_.begin(comm_, params_, layout_, std::move(a), unconverged, floor);
@@ -169,6 +168,7 @@ void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out,
   }
   g_.cell_start.assign(grid_.n_cells(), 0);
   g_.cell_end.assign(grid_.n_cells(), 0);
+  gather_footprint();
   owned_.assign(n_own_, 1);
   send_.assign(size_t(ranks_), {});
   recv_.clear();
@@ -184,6 +184,17 @@ void SlabEngine::end_upload(const std::vector<std::vector<unsigned char>>& out,
   } else if (fluid_on_) {
     fluid_.gradients();  // a function of p alone: the bits of the solve that wrote p
   }
+}
+
+void SlabEngine::gather_footprint() {
+  const RankFootprint mine{fluid_on_ ? fluid_.held_cells() : 0, fluid_on_ ? fluid_.owned_cells() : 0,
+                           uint64_t(g_.cell_start.size()), fluid_on_ ? fluid_.neighbours() : 0};
+  std::vector<unsigned char> bytes(sizeof mine);
+  std::memcpy(bytes.data(), &mine, sizeof mine);
+  uint32_t unused = 0;
+  const std::vector<unsigned char> all = mpi::all_gather(comm_, bytes, &unused);
+  footprint_.assign(all.size() / sizeof mine, RankFootprint{});
+  std::memcpy(footprint_.data(), all.data(), footprint_.size() * sizeof mine);
 }
 
 std::vector<unsigned char> SlabEngine::owned_fluid_forces(const std::vector<uint32_t>& slots) const {
