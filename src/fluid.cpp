@@ -67,14 +67,33 @@ Real representative_porosity(const State& s) {
   return std::clamp(Real(phi), f.phi_min, f.phi_max);
 }
 
+// x with 3 significant digits.
+std::string three_digits(double x) {
+  std::ostringstream m;
+  m.precision(3);
+  m << x;
+  return m.str();
+}
+
+// The unit of the third significant digit of v > 0.
+double third_digit(Real v) { return std::pow(10.0, std::floor(std::log10(double(v))) - 2); }
+
 // v rounded down to 3 significant digits, for a limit the user may copy into the input.
 std::string floor3(Real v) {
   if (!(v > 0) || !std::isfinite(v)) return num(v);
-  const double scale = std::pow(10.0, std::floor(std::log10(double(v))) - 2);
-  std::ostringstream m;
-  m.precision(3);
-  m << std::floor(double(v) / scale * (1 + 1e-12)) * scale;
-  return m.str();
+  const double scale = third_digit(v);
+  return three_digits(std::floor(double(v) / scale * (1 + 1e-12)) * scale);
+}
+
+// v rounded up to 3 significant digits, for a bound the user may copy into the input and meet:
+// the text, read back as a Real, is at least v (a digit more where printing rounded it down).
+std::string ceil3(Real v) {
+  if (!(v > 0) || !std::isfinite(v)) return num(v);
+  const double scale = third_digit(v);
+  for (double digits = std::ceil(double(v) / scale);; digits += 1) {
+    const std::string text = three_digits(digits * scale);
+    if (Real(std::stod(text)) >= v) return text;
+  }
 }
 
 }  // namespace
@@ -128,7 +147,7 @@ void check_chebyshev_floor(const State& s, const std::string& where) {
   m.precision(3);
   m << "value " << f.tolerance << " is below what Chebyshev sweeps reach in this single-precision build (round-off "
     << "keeps max|dp|/max|p| near eps/(1 - r), r = " << n.chebyshev_factor << " per sweep): use fluid/tolerance >= "
-    << n.chebyshev_floor << ", fluid/solver 0 (Jacobi), or a double-precision build";
+    << ceil3(n.chebyshev_floor) << ", fluid/solver 0 (Jacobi), or a double-precision build";
   fail(where, "fluid/tolerance", m.str());
 }
 
@@ -277,7 +296,7 @@ std::string fluid_unconverged_message(int32_t count, int64_t step, Real residual
     m.precision(3);
     m << "fluid/tolerance is below the round-off floor of " << solver << " sweeps in this "
       << (single ? "single" : "double") << "-precision build (rounding alone keeps max|dp|/max|p| near it, "
-      << "whatever fluid/max_iter): use fluid/tolerance >= " << round_off_floor
+      << "whatever fluid/max_iter): use fluid/tolerance >= " << ceil3(round_off_floor)
       << (single ? " or a double-precision build" : "");
   } else {
     m << "raise fluid/max_iter, reduce n_dem or dt, or coarsen the fluid grid";

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 
 #include <cstdio>
@@ -484,9 +485,10 @@ TEST(FluidSolve, AStopBelowTheRoundOffFloorNamesTheFloorAndFluidTolerance) {
     EXPECT_NE(m.find("did not converge for 1 consecutive"), std::string::npos) << m;
     EXPECT_NE(m.find("after 8 " + name + " sweeps"), std::string::npos) << m;
     EXPECT_NE(m.find("fluid/tolerance is below the round-off floor of " + name + " sweeps"), std::string::npos) << m;
-    std::ostringstream f;
+    std::ostringstream f;  // the floor rounded up to 3 significant digits
     f.precision(3);
-    f << floor;
+    const double digit = std::pow(10.0, std::floor(std::log10(double(floor))) - 2);
+    f << std::ceil(double(floor) / digit) * digit;
     EXPECT_NE(m.find("use fluid/tolerance >= " + f.str()), std::string::npos) << m;
     EXPECT_EQ(m.find("raise fluid/max_iter"), std::string::npos) << m;
     EXPECT_EQ(m.find('\n'), std::string::npos) << m;
@@ -497,6 +499,29 @@ TEST(FluidSolve, AStopBelowTheRoundOffFloorNamesTheFloorAndFluidTolerance) {
     EXPECT_NE(m.find("did not converge for 1 consecutive"), std::string::npos) << m;
     EXPECT_NE(m.find("raise fluid/max_iter"), std::string::npos) << m;
     EXPECT_EQ(m.find("round-off floor"), std::string::npos) << m;
+  }
+}
+
+// The floor that such a stop tells the user to reach is rounded up: copied into fluid/tolerance
+// it is no longer below the floor, so the next stop (if any) gives the other advice.
+TEST(FluidSolve, TheToleranceAStopBelowTheFloorAsksForIsAtOrAboveTheFloor) {
+  for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
+    State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
+    s.params.fluid.solver = int32_t(solver);
+    s.params.fluid.max_iter = 8;
+    const Real floor = fluid_numbers(s).round_off_floor;
+    s.params.fluid.tolerance = floor / 10;
+    const std::string m = unconverged_stop(s);
+    const std::string ask = "use fluid/tolerance >= ";
+    const size_t at = m.find(ask);
+    ASSERT_NE(at, std::string::npos) << m;
+    const Real asked = Real(std::stod(m.substr(at + ask.size())));
+    EXPECT_GE(asked, floor) << m;
+    EXPECT_LE(asked, floor * Real(1.01)) << m;  // 3 significant digits
+    s.params.fluid.tolerance = asked;
+    const std::string again = unconverged_stop(s);
+    EXPECT_NE(again.find("raise fluid/max_iter"), std::string::npos) << again;
+    EXPECT_EQ(again.find("round-off floor"), std::string::npos) << again;
   }
 }
 
