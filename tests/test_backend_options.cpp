@@ -215,6 +215,12 @@ TEST(BackendOptions, RankGridsParseAndMustMatchTheRankCount) {
                  "--ranks-xy 2x2 makes 4 bricks, but the run has 6 MPI ranks: give px x py = 6, or launch 4 ranks "
                  "(mpirun -n 4)");
   }
+  // A grid whose product is beyond an int (65536 x 65537 = 2^32 + 65536) is no grid of 65536 ranks.
+  o.mpi_ranks = 65536;
+  o.ranks_xy = parse_rank_grid("65536x65537");
+  EXPECT_EQ(rank_grid_problem(o),
+            "--ranks-xy 65536x65537 makes 4295032832 bricks, but the run has 65536 MPI ranks: give px x py = 65536, "
+            "or launch 4295032832 ranks (mpirun -n 4295032832)");
 }
 
 }  // namespace

@@ -12,7 +12,8 @@ namespace tillsim {
 // none given (the program chooses).
 struct RankGrid {
   int x = 0, y = 0;
-  int ranks() const { return x * y; }
+  // int64: two counts of up to 6 digits each (--ranks-xy) multiply beyond an int.
+  int64_t ranks() const { return int64_t(x) * y; }
   bool given() const { return x > 0 && y > 0; }
 };
 

@@ -186,7 +186,7 @@ std::string no_grid_problem(int n, const Spec& s, double skin) {
 std::string given_grid_problem(RankGrid g, const Spec& s, double skin) {
   for (const auto& [a, parts] : {std::pair{&s.x, g.x}, std::pair{&s.y, g.y}})
     if (parts > 1 && drifts_too_far(*a, s)) return "--ranks-xy " + to_string(g) + ": " + drift_problem(*a, s, skin);
-  const RankGrid best = best_grid(g.ranks(), s);
+  const RankGrid best = best_grid(int(g.ranks()), s);  // (g.ranks() is the job's rank count)
   const std::string fix = best.given() ? "leave --ranks-xy out for " + to_string(best) + ", which fits"
                                        : "leave --ranks-xy out, or run on fewer ranks";
   for (const auto& [a, parts] : {std::pair{&s.x, g.x}, std::pair{&s.y, g.y}})
