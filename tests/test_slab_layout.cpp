@@ -257,6 +257,28 @@ TEST(SlabLayout, AFluidDecompositionThatCannotRunIsRefusedInOneLine) {
   EXPECT_NE(decomposition_problem(s, o, "in.bin").find("(fluid/grid: 6 cells of 0.02 m along y)"), std::string::npos);
 }
 
+// A y that the grains' drift keeps whole (cells of 0.02 m along y, a drift of 0.01045 m) and an x
+// too thin to cut (2 cells of 0.025 m, the range 0.0429 m): no grid of 2 ranks runs, and the
+// reason is the slabs' (y cannot be cut), not that "y takes at most 2", which 2 ranks contradict.
+TEST(SlabLayout, AnAxisThatTheDriftKeepsWholeIsNotOfferedForBricks) {
+  State s = test::settling_packing(1, 6, 6, 3);
+  s.params.domain.length.x = Real(0.05), s.params.domain.length.y = Real(0.4);
+  s.params.fluid.enabled = 1;
+  s.params.fluid.nx = 2, s.params.fluid.ny = 20, s.params.fluid.nz = 3;
+  for (Real& r : s.grains.radius) r = Real(0.011);
+  BackendOptions o;
+  o.skin = 0.95;
+  o.mpi_ranks = 2;
+  const std::string why = decomposition_problem(s, o, "in.bin");
+  EXPECT_EQ(why,
+            "in.bin: 2 MPI ranks cut the 2 fluid cells along x (fluid/grid, 0.025 m each) into slabs of whole cells, "
+            "the thinnest 1 cells = 0.025 m wide, thinner than the contact range 2 r_max (1 + skin) = 0.0429 m: run "
+            "it on one rank, without mpirun")
+      << why;
+  o.ranks_xy = {1, 2};  // given: the drift along y is the reason
+  EXPECT_NE(decomposition_problem(s, o, "in.bin").find("(fluid/grid: 20 cells of 0.02 m along y)"), std::string::npos);
+}
+
 // Records of every grain, packed in reverse slot order and loaded into a new storage, give back
 // the state (every field, the history rows of each grain in their order); record_x reads x; a
 // storage of kept grains and records is the one of all their records.

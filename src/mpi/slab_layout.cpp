@@ -172,7 +172,9 @@ std::string no_grid_problem(int n, const Spec& s, double skin) {
   for (int m = n - 1; m > 1 && !fit.given(); --m) fit = best_grid(m, s);
   const std::string fix = fit.given() ? "use at most " + std::to_string(fit.ranks()) + " ranks (" + to_string(fit) + ")"
                                       : "run it on one rank, without mpirun";
-  if (s.y.most(s.range, n) == 1)  // y cannot be cut: the slabs' reason
+  // y cannot be cut (too short for two parts, or the skin lets a grain drift half a fluid cell
+  // along it): the slabs' reason.
+  if (s.y.most(s.range, n) == 1 || drifts_too_far(s.y, s))
     return std::to_string(n) + " MPI ranks " + thin_problem(s.x, n, true, s) + ": " + fix;
   char b[400];
   std::snprintf(b, sizeof b,
