@@ -191,6 +191,9 @@ TEST(SlabLayout, TheRankGridHasTheLeastGhostSurface) {
   EXPECT_EQ(grid(4), "2x2");
   o.ranks_xy = {2, 2};
   EXPECT_EQ(grid(4), "2x2");
+  o.ranks_xy = {4, 1};  // not the least surface (the choice is 2 x 2), but it fits: taken as given
+  EXPECT_EQ(grid(4), "4x1");
+  o.ranks_xy = {2, 2};
   // The layout of a grid: rank q = qx + px qy, and each of its bricks' neighbours.
   const SlabLayout l(s.params.domain, RankGrid{2, 2});
   EXPECT_EQ(l.owner(Real(0.01), Real(0.01)), 0);
