@@ -29,9 +29,8 @@ class StopRules {
   // (a signal overrides the strain rate; the wall limit applies only when nothing else stopped
   // it and the chunk did not reach t_end). Sets s.stop.below_since when the strain rate stops it.
   // grain_rate: the free grains' rms speed over h (1/s, grain_rest_rate), asked for only when the
-  // mean strain rate and the wall are already at rest (it sums over the grains, Backend::grain_sums);
-  // none: the grain
-  // test is not made.
+  // mean strain rate and the wall are already at rest (it sums over the grains,
+  // Backend::grain_sums); none: the grain test is not made.
   using GrainRate = std::function<double(double h)>;
   std::optional<StopRequest> after_chunk(State& s, const BackendStatus& st, std::chrono::steady_clock::time_point now,
                                          const GrainRate& grain_rate = {});
