@@ -17,6 +17,8 @@
 namespace tillsim {
 namespace {
 
+__extension__ typedef __int128 Int128;  // (GCC and Clang: the exact total of the terms below)
+
 double exact(const std::vector<double>& terms) {
   ExactSum s;
   for (double x : terms) s.add(x);
@@ -77,6 +79,32 @@ TEST(ExactSum, IsTheCorrectlyRoundedSumInEveryOrder) {
   for (const ExactSum* s : {&b, &c})
     for (int i = 0; i < ExactSum::kWords; ++i) w[size_t(i)] += s->words()[size_t(i)];
   EXPECT_EQ(ExactSum::from_words(w).value(), want);
+}
+
+// The terms above add without rounding in any order (every partial sum is below 2^53 units of
+// 2^-20), so they cannot tell an exact sum from a running one. These span 110 binades: a running
+// sum rounds, and differs between orders, while the exact one is the correctly rounded sum of the
+// 128-bit integer total (units of 2^-60), whatever the order.
+TEST(ExactSum, IsTheCorrectlyRoundedSumOfTermsOverManyBinadesInEveryOrder) {
+  std::mt19937_64 rng(3);
+  std::vector<double> terms(2000);
+  Int128 total = 0;
+  for (double& x : terms) {
+    const int64_t v = int64_t(rng() >> 24) - (int64_t(1) << 39);  // |v| <= 2^39
+    const int shift = int(rng() % 71);                             // units of 2^-60 to 2^10
+    x = std::ldexp(double(v), shift - 60);
+    total += Int128(v) * (Int128(1) << shift);  // (v may be negative)
+  }
+  const double want = std::ldexp(double(total), -60);  // (one rounding: __int128 to double)
+  bool running_differs = false;
+  for (int order = 0; order < 4; ++order) {
+    std::shuffle(terms.begin(), terms.end(), rng);
+    EXPECT_EQ(exact(terms), want) << "order " << order;
+    double running = 0;
+    for (double x : terms) running += x;
+    running_differs = running_differs || running != want;
+  }
+  EXPECT_TRUE(running_differs) << "terms that a running sum adds exactly test nothing here";
 }
 
 TEST(ExactSum, CarriesThroughManyTermsOfFullDigits) {
