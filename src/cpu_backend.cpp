@@ -5,6 +5,7 @@
 #include <sstream>
 #include <utility>
 
+#include "host_jacobi.h"
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/limits.h"
@@ -108,14 +109,6 @@ void CpuBackend::upload(const State& s) {
   }
 }
 
-// Fluid loops over few cells are cheaper on one thread than a parallel region (the Jacobi loop
-// opens one per sweep).
-// The residual's max-reduction keeps NaNs (jacobi_residual_combine), as the CUDA one does.
-#pragma omp declare reduction(jmax:JacobiResidual                                   \
-                              : omp_out = jacobi_residual_combine(omp_out, omp_in)) \
-    initializer(omp_priv = JacobiResidual{})
-constexpr uint32_t kFluidParallelCells = 4096;
-
 FluidView CpuBackend::fluid_view() { return cells_.view(fgrid_.n_cells()); }
 
 void CpuBackend::fluid_grain_to_grid(bool first) {
@@ -135,8 +128,7 @@ void CpuBackend::fluid_grain_to_grid(bool first) {
 void CpuBackend::fluid_gradients() {
   const FluidView f = fluid_view();
   const FluidGrid fg = fgrid_;
-#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
-  for (int64_t c = 0; c < int64_t(f.n_cells); ++c) fluid_cell_gradient(uint32_t(c), fg, f);
+  HostCells{f.n_cells}.for_each([&](uint32_t c) { fluid_cell_gradient(c, fg, f); });
 }
 
 void CpuBackend::fluid_solve() {
@@ -147,52 +139,21 @@ void CpuBackend::fluid_solve() {
   const int32_t k_top = face.layer;
   const Real pt = fluid_p_top(fp, t_);
   const JacobiSchedule sched = JacobiSchedule::of(fp);
-  // Chebyshev: rho^2 of the bound of J's spectrum, omega of the next sweep.
-  Real rho2 = 0, omega = JacobiSchedule::first_omega();
+  // Chebyshev: rho^2 of the bound of J's spectrum.
+  Real rho2 = 0;
   {
     // Source, p_old, the rows of this step and the Dirichlet layers (darcy_prepare_cell); the max
     // of the rows' Jacobi ratios bounds J's spectrum (the device reduces it the same way).
     const FluidView f = fluid_view();
-    JacobiResidual rho{};  // max_dp holds the bound
-#pragma omp parallel for schedule(static) reduction(jmax : rho) if (f.n_cells >= kFluidParallelCells)
-    for (int64_t c = 0; c < int64_t(f.n_cells); ++c)
-      rho = jacobi_residual_combine(rho, JacobiResidual{darcy_prepare_cell(uint32_t(c), fg, fp, f, dt_f, face, pt), 0});
+    const JacobiResidual rho = HostCells{f.n_cells}.max_over([&](uint32_t c) {  // max_dp holds the bound
+      return JacobiResidual{darcy_prepare_cell(c, fg, fp, f, dt_f, face, pt), 0};
+    });
     rho2 = JacobiSchedule::chebyshev_rho2(rho);
   }
-  bool converged = false;
-  Real residual = 0;
-  int32_t it = 0;
-  while (it < sched.max_iter) {
-    ++it;
-    const bool check = sched.is_check(it);
-    const FluidView f = fluid_view();
-    JacobiResidual res{};
-    // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
-    auto update = [&](int64_t c) {
-      return sched.update(darcy_jacobi_update(uint32_t(c), fg, f, k_top, pt), f.p_next[c], omega, it);
-    };
-    if (check) {
-#pragma omp parallel for schedule(static) reduction(jmax : res) if (f.n_cells >= kFluidParallelCells)
-      for (int64_t c = 0; c < int64_t(f.n_cells); ++c) {
-        const Real pn = update(c);
-        f.p_next[c] = pn;
-        res = jacobi_residual_combine(res, jacobi_cell_residual(pn, f.p[c]));
-      }
-    } else {
-#pragma omp parallel for schedule(static) if (f.n_cells >= kFluidParallelCells)
-      for (int64_t c = 0; c < int64_t(f.n_cells); ++c) f.p_next[c] = update(c);
-    }
-    omega = sched.next_omega(it, rho2, omega);
-    cells_.p.swap(cells_.p_next);  // (the buffers alternate as JacobiSchedule::read_buffer)
-    if (check) {
-      residual = jacobi_scaled_residual(res);
-      if (sched.converged(residual)) {
-        converged = true;
-        break;
-      }
-    }
-  }
-  fluid_log_.record(converged, it, residual, step_, fp);
+  const JacobiOutcome out = host_jacobi_sweeps(
+      sched, rho2, fg, k_top, pt, HostCells{fg.n_cells()}, cells_, fg.n_cells(), [](JacobiResidual r) { return r; },
+      [] {});
+  fluid_log_.record(out.converged, out.sweeps, out.residual, step_, fp);
   fluid_gradients();
 }
 

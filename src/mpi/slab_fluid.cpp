@@ -143,28 +143,7 @@ uint64_t SlabFluid::neighbours() const {
 
 FluidView SlabFluid::view() { return c_.view(win_.n_cells()); }
 
-// As CpuBackend's fluid loops: one thread below kFluidParallelCells owned cells (a parallel region
-// per sweep costs more than it saves), except the grain -> grid gather.
-constexpr size_t kFluidParallelCells = 4096;
-#pragma omp declare reduction(jmax:JacobiResidual                                   \
-                              : omp_out = jacobi_residual_combine(omp_out, omp_in)) \
-    initializer(omp_priv = JacobiResidual{})
-
-template <class F>
-void SlabFluid::for_owned(F&& f) const {
-  const int64_t n = int64_t(owned_.size());
-#pragma omp parallel for schedule(static) if (owned_.size() >= kFluidParallelCells)
-  for (int64_t q = 0; q < n; ++q) f(owned_[size_t(q)]);
-}
-
-template <class F>
-JacobiResidual SlabFluid::max_over_owned(F&& f) const {
-  const int64_t n = int64_t(owned_.size());
-  JacobiResidual r{};
-#pragma omp parallel for schedule(static) reduction(jmax : r) if (owned_.size() >= kFluidParallelCells)
-  for (int64_t q = 0; q < n; ++q) r = jacobi_residual_combine(r, f(owned_[size_t(q)]));
-  return r;
-}
+HostCells SlabFluid::owned_cells_loop() const { return HostCells{uint32_t(owned_.size()), owned_.data()}; }
 
 void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields, Ghosts which) {
   const Peers& pe = peers_[which];
@@ -249,10 +228,10 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
   const int32_t k_top = face.layer;
   const Real pt = fluid_p_top(fp_, t);
   const JacobiSchedule sched = JacobiSchedule::of(fp_);
-  Real rho2 = 0, omega = JacobiSchedule::first_omega();
+  Real rho2 = 0;
   {
     const FluidView f = view();
-    const JacobiResidual rho = max_over_owned([&](uint32_t c) {
+    const JacobiResidual rho = owned_cells_loop().max_over([&](uint32_t c) {
       return JacobiResidual{darcy_prepare_cell(c, win_.grid(), fp_, f, dt_f, face, pt), 0};
     });
     rho2 = JacobiSchedule::chebyshev_rho2(residual_over_ranks(comm_, rho));
@@ -260,44 +239,16 @@ void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
   // A sweep of an edge cell reads the lower neighbours' upper faces along x and y and the face
   // neighbours' pressures (the Dirichlet layers now at p_top(t)).
   exchange({&c_.face_x, &c_.face_y, &c_.p});
-  bool converged = false;
-  Real residual = 0;
-  int32_t it = 0;
-  while (it < sched.max_iter) {
-    ++it;
-    const bool check = sched.is_check(it);
-    const FluidView f = view();
-    // p_next holds the iterate before last (Chebyshev reads it at its own cell only).
-    auto update = [&](uint32_t c) {
-      return sched.update(darcy_jacobi_update(c, win_.grid(), f, k_top, pt), f.p_next[c], omega, it);
-    };
-    JacobiResidual res{};
-    if (check)
-      res = max_over_owned([&](uint32_t c) {
-        const Real pn = update(c);
-        f.p_next[c] = pn;
-        return jacobi_cell_residual(pn, f.p[c]);
-      });
-    else
-      for_owned([&](uint32_t c) { f.p_next[c] = update(c); });
-    omega = sched.next_omega(it, rho2, omega);
-    c_.p.swap(c_.p_next);
-    exchange({&c_.p});
-    if (check) {
-      residual = jacobi_scaled_residual(residual_over_ranks(comm_, res));
-      if (sched.converged(residual)) {
-        converged = true;
-        break;
-      }
-    }
-  }
-  mpi::collectively(comm_, [&] { log_.record(converged, it, residual, step, fp_); });
+  const JacobiOutcome out = host_jacobi_sweeps(
+      sched, rho2, win_.grid(), k_top, pt, owned_cells_loop(), c_, win_.n_cells(),
+      [&](JacobiResidual r) { return residual_over_ranks(comm_, r); }, [&] { exchange({&c_.p}); });
+  mpi::collectively(comm_, [&] { log_.record(out.converged, out.sweeps, out.residual, step, fp_); });
   gradients();
 }
 
 void SlabFluid::gradients() {
   const FluidView f = view();
-  for_owned([&](uint32_t c) { fluid_cell_gradient(c, win_.grid(), f); });
+  owned_cells_loop().for_each([&](uint32_t c) { fluid_cell_gradient(c, win_.grid(), f); });
   // A grain near a brick face reads the cells beyond it; near a corner, the diagonal column's.
   exchange({&c_.gx, &c_.gy, &c_.gz}, kFacesAndCorners);
 }

@@ -21,6 +21,7 @@
 
 #include "cpu_stages.h"
 #include "fluid_cells.h"
+#include "host_jacobi.h"
 #include "mpi/fluid_window.h"
 #include "mpi/slab_layout.h"
 #include "tillsim/fluid.h"
@@ -69,10 +70,7 @@ class SlabFluid {
   enum Ghosts { kFaces = 0, kFacesAndCorners = 1 };
   // The ghost columns of each array of `fields` from their owners (one exchange).
   void exchange(std::initializer_list<std::vector<Real>*> fields, Ghosts which = kFaces);
-  template <class F>
-  void for_owned(F&& f) const;  // f(c) for each owned cell
-  template <class F>
-  JacobiResidual max_over_owned(F&& f) const;  // the max of f(c) over the owned cells
+  HostCells owned_cells_loop() const;  // the loops over the owned cells (host_jacobi.h)
 
   MPI_Comm comm_ = MPI_COMM_NULL;
   int rank_ = 0, ranks_ = 1;
