@@ -407,17 +407,23 @@ TEST(FluidSetup, BadSetupsRefusedWithOneLine) {
 // itself stays readable)
 // naming the floor and the ways out; the floor itself is accepted, and so is Jacobi (which
 // settles on its fixed point). A double build's floor is ~1e-15: the default 1e-8 runs there.
-void expect_floor_refused(const State& s, const std::string& words) {
-  EXPECT_NO_THROW(validate_state(s, "in.bin"));  // the file stays readable (info, convert)
+// `check` throws one line naming in.bin, `section` and `words`.
+template <class Check>
+void expect_one_line_refusal(Check&& check, const std::string& section, const std::string& words) {
   try {
-    check_chebyshev_floor(s, "in.bin");
-    ADD_FAILURE() << "accepted; expected an error naming fluid/tolerance";
+    check();
+    ADD_FAILURE() << "accepted; expected an error naming " << section;
   } catch (const InputError& e) {
     const std::string m = e.what();
-    EXPECT_NE(m.find("in.bin: section 'fluid/tolerance'"), std::string::npos) << m;
+    EXPECT_NE(m.find("in.bin: section '" + section + "'"), std::string::npos) << m;
     EXPECT_NE(m.find(words), std::string::npos) << m;
     EXPECT_EQ(m.find('\n'), std::string::npos) << m;
   }
+}
+
+void expect_floor_refused(const State& s, const std::string& words) {
+  EXPECT_NO_THROW(validate_state(s, "in.bin"));  // the file stays readable (info, convert)
+  expect_one_line_refusal([&] { check_chebyshev_floor(s, "in.bin"); }, "fluid/tolerance", words);
 }
 
 TEST(FluidSetup, ChebyshevToleranceBelowTheRoundOffFloorRefusedInSinglePrecision) {
@@ -529,15 +535,7 @@ TEST(FluidSolve, TheToleranceAStopBelowTheFloorAsksForIsAtOrAboveTheFloor) {
 // line naming fluid/eta and the largest stable value, which is accepted, as is the seed's scaled
 // viscosity; --force, or a porosity held fixed, runs it.
 void expect_coupling_refused(const State& s, const std::string& words) {
-  try {
-    check_fluid_coupling(s, "in.bin", false);
-    ADD_FAILURE() << "accepted; expected an error naming fluid/eta";
-  } catch (const InputError& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("in.bin: section 'fluid/eta'"), std::string::npos) << m;
-    EXPECT_NE(m.find(words), std::string::npos) << m;
-    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
-  }
+  expect_one_line_refusal([&] { check_fluid_coupling(s, "in.bin", false); }, "fluid/eta", words);
 }
 
 TEST(FluidSetup, UnstableCouplingRefusedNamingTheLargestStableEta) {

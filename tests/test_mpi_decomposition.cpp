@@ -207,6 +207,21 @@ class MpiRuns : public ::testing::Test {
     expect_same_snapshots(out(name + "1"), out(many), 0, int(std::lround(s.time.t_end / s.time.file_dt)));
     expect_same_log_and_status(out(name + "1"), out(many), s.name);
   }
+  // `input` run on `ranks` (with `flags`) to snapshot `mid`, which is continued on 3 ranks and on
+  // 1 to t_end: snapshots mid + 1 .. last byte for byte those of the uninterrupted `reference`.
+  static void expect_restarts_on_other_rank_counts(const std::string& input, int ranks, const std::string& flags,
+                                                   int mid, double t_end, int last, const std::string& reference,
+                                                   const std::string& name) {
+    const std::string half = out(name + "_half" + std::to_string(ranks));
+    ASSERT_EQ(run_on(ranks, input + " " + flags + " --output-dir " + half + " --t-end " + std::to_string(mid * kFileDt)),
+              0);
+    const std::string at_mid = snapshot(half, mid).string();
+    for (int again : {3, 1}) {
+      const std::string d = out(name + "_cont" + std::to_string(again));
+      ASSERT_EQ(run_on(again, at_mid + " --output-dir " + d + " --t-end " + std::to_string(t_end)), 0) << again;
+      expect_same_snapshots(reference, d, mid + 1, last);
+    }
+  }
   static fs::path* dir_;
 };
 fs::path* MpiRuns::dir_ = nullptr;
@@ -265,14 +280,7 @@ TEST_F(MpiDecomposition, TwoAndThreeRanksGiveTheBytesOfOne) {
 }
 
 TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
-  const std::string half = out("half2");
-  ASSERT_EQ(run_on(2, in() + " --output-dir " + half + " --t-end " + std::to_string(kSnapshots / 2 * kFileDt)), 0);
-  const std::string mid = snapshot(half, kSnapshots / 2).string();
-  for (int ranks : {3, 1}) {
-    const std::string d = out("cont" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
-    expect_same_snapshots(out("one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
-  }
+  expect_restarts_on_other_rank_counts(in(), 2, "", kSnapshots / 2, kEnd, kSnapshots - 1, out("one"), "dry");
 }
 
 // The saturated packing's grains cross the slab faces and the periodic boundary, the pressure
@@ -328,14 +336,8 @@ TEST_F(MpiDecomposition, ASaturatedRunOnTwoAndThreeRanksGivesTheBytesOfOne) {
 // A saturated snapshot of 2 ranks continued on 3 and on 1 gives the bytes of the uninterrupted run
 // (Chebyshev: the bound of its weights reduced over the ranks too).
 TEST_F(MpiDecomposition, ASaturatedRestartOnAnotherRankCountGivesTheSameBytes) {
-  const std::string half = out("wet_half2");
-  ASSERT_EQ(run_on(2, wet_in(true) + " --output-dir " + half + " --t-end " + std::to_string(kFileDt)), 0);
-  const std::string mid = snapshot(half, 1).string();
-  for (int ranks : {3, 1}) {
-    const std::string d = out("wet_cont" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kWetLast * kFileDt)), 0) << ranks;
-    expect_same_snapshots(out(wet("one", true)), d, 2, kWetLast);
-  }
+  expect_restarts_on_other_rank_counts(wet_in(true), 2, "", 1, kWetLast * kFileDt, kWetLast, out(wet("one", true)),
+                                       "wet");
 }
 
 // Cells wider than twice the contact range (3 cells of 0.056 m along x; the range is 0.0224 m):
@@ -539,16 +541,8 @@ TEST_F(MpiDecompositionBricks, FourRanksAsTwoByTwoBricksGiveTheBytesOfOne) {
 // A snapshot of 2 x 2 bricks continued on 3 ranks (3 x 1) and on 1 gives the bytes of the
 // uninterrupted run.
 TEST_F(MpiDecompositionBricks, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGivesTheSameBytes) {
-  const std::string half = out("bricks_half4");
-  ASSERT_EQ(run_on(4, bricks_in() + " --ranks-xy 2x2 --output-dir " + half + " --t-end " +
-                          std::to_string(kSnapshots / 2 * kFileDt)),
-            0);
-  const std::string mid = snapshot(half, kSnapshots / 2).string();
-  for (int ranks : {3, 1}) {
-    const std::string d = out("bricks_cont" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, mid + " --output-dir " + d + " --t-end " + std::to_string(kEnd)), 0) << ranks;
-    expect_same_snapshots(out("bricks_one"), d, kSnapshots / 2 + 1, kSnapshots - 1);
-  }
+  expect_restarts_on_other_rank_counts(bricks_in(), 4, "--ranks-xy 2x2", kSnapshots / 2, kEnd, kSnapshots - 1,
+                                       out("bricks_one"), "bricks");
 }
 
 // A saturated run on 2 x 2 bricks of whole cells (7 x 3 cells: columns 0-2 and 3-6 along x, rows
