@@ -108,11 +108,8 @@ struct Ran {
   std::string output;  // stdout and stderr
 };
 
-// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec); `launcher` adds flags of mpiexec, and
-// each rank runs the shell commands `before` first.
-Ran run_with(int ranks, const std::string& args, const std::string& launcher = "", const std::string& before = "") {
-  std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
-  if (!before.empty()) program = "sh -c '" + before + "exec " + program + "'";
+// `program` on `ranks` ranks (1: without mpiexec), with the launcher's flags `launcher`.
+Ran run_program(int ranks, const std::string& program, const std::string& launcher = "") {
   const std::string cmd = ranks == 1 ? program
                                      : std::string(TILLSIM_MPIEXEC) + " " + std::to_string(ranks) + " " +
                                            TILLSIM_MPIEXEC_PREFLAGS + " " + launcher + " " + program;
@@ -122,6 +119,14 @@ Ran run_with(int ranks, const std::string& args, const std::string& launcher = "
   fs::remove(log);
   r.output = cmd + ": exit status " + std::to_string(r.code) + "\n" + r.output;
   return r;
+}
+
+// `tillsim run ARGS` on `ranks` ranks (1: without mpiexec); `launcher` adds flags of mpiexec, and
+// each rank runs the shell commands `before` first.
+Ran run_with(int ranks, const std::string& args, const std::string& launcher = "", const std::string& before = "") {
+  std::string program = std::string(TILLSIM_BIN) + " run " + args + " --backend cpu --threads 1 --quiet";
+  if (!before.empty()) program = "sh -c '" + before + "exec " + program + "'";
+  return run_program(ranks, program, launcher);
 }
 
 // The same with the Verlet list (a decomposed run needs it); the exit status (the output printed
@@ -277,6 +282,16 @@ TEST_F(MpiDecomposition, TwoAndThreeRanksGiveTheBytesOfOne) {
     expect_same_snapshots(out("one"), d, 0, kSnapshots - 1);
     expect_same_log_and_status(out("one"), d);
   }
+}
+
+// The run's header names the grid of bricks chosen for the state (without --ranks-xy too).
+TEST_F(MpiDecomposition, TheRunHeaderNamesTheRankGridItChose) {
+  const Ran r = run_program(2, std::string(TILLSIM_BIN) + " run " + in() +
+                                   " --backend cpu --threads 1 --neighbour-list verlet --output-dir " + out("header"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("backend cpu (2 MPI ranks (bricks of 2x1) of 1 OpenMP thread, Verlet list"),
+            std::string::npos)
+      << r.output;
 }
 
 TEST_F(MpiDecomposition, ARestartOnAnotherRankCountGivesTheSameBytes) {
@@ -447,7 +462,7 @@ TEST_F(MpiDecomposition, SlabsThinnerThanTheRangeAreRefusedInOneLine) {
                       "the contact range"),
             std::string::npos)
       << a[0];
-  EXPECT_NE(a[0].find("at most 1 ranks fit along x; leave --ranks-xy out for 1x2, which fits"), std::string::npos)
+  EXPECT_NE(a[0].find("at most 1 rank fits along x; leave --ranks-xy out for 1x2, which fits"), std::string::npos)
       << a[0];
 
   EXPECT_FALSE(fs::exists(out("thin") + "/slabs.output00000.bin"));

@@ -62,10 +62,15 @@ class DecomposedBackend final : public Backend {
 #endif
     std::ostringstream m;
     m << options_.mpi_ranks << " MPI ranks ("
-      << (options_.ranks_xy.given() ? "bricks of " + to_string(options_.ranks_xy) : "bricks along x and y") << ") of "
+      << "bricks of " << grid_text() << ") of "
       << threads << " OpenMP thread" << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin
       << " of the largest diameter";
     return m.str();
+  }
+  // px x py: the engine's after an upload, the one asked for before, else not yet chosen.
+  std::string grid_text() const {
+    if (engine_) return to_string(engine_->rank_grid());
+    return options_.ranks_xy.given() ? to_string(options_.ranks_xy) : "px x py along x and y";
   }
   void upload(const State& s) override {
     send(Op::Upload);

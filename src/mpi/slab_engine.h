@@ -41,6 +41,7 @@ class SlabEngine {
   void advance(int64_t steps);
   // The same on every rank (the top wall, the clock and the contact count are agreed each step).
   BackendStatus status() const;
+  RankGrid rank_grid() const { return layout_.grid(); }  // px x py bricks
   // Rank 0's p to every rank (the others pass anything).
   void set_params(const SimParams& p);
 

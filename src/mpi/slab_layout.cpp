@@ -165,6 +165,9 @@ RankGrid best_grid(int n, const Spec& s) {
   return best;
 }
 
+// "at most 1 rank fits", "at most n ranks fit".
+std::string at_most_ranks_fit(int n) { return "at most " + std::to_string(n) + (n == 1 ? " rank fits" : " ranks fit"); }
+
 // No grid of n ranks runs: the reason and the most ranks below n that do run.
 std::string no_grid_problem(int n, const Spec& s, double skin) {
   if (drifts_too_far(s.x, s)) return drift_problem(s.x, s, skin);
@@ -194,7 +197,7 @@ std::string given_grid_problem(RankGrid g, const Spec& s, double skin) {
   for (const auto& [a, parts] : {std::pair{&s.x, g.x}, std::pair{&s.y, g.y}})
     if (!a->fits(parts, s.range))
       return "--ranks-xy " + to_string(g) + " would " + thin_problem(*a, parts, (a == &s.x ? g.y : g.x) == 1, s) +
-             ": at most " + std::to_string(a->most(s.range, parts)) + " ranks fit along " + a->name + "; " + fix;
+             ": " + at_most_ranks_fit(a->most(s.range, parts)) + " along " + a->name + "; " + fix;
   return {};
 }
 

@@ -105,11 +105,12 @@ void Run::open_outputs() {
     const std::string w = fluid_stiffness_warning(s_);
     if (!w.empty()) std::cerr << "tillsim: " << w << "\n";
   }
+  backend_->upload_from_file(s_, opt_.input);  // (s_ is opt_.input as read: the constructors)
+  // After the upload: a decomposed backend names the rank grid it chose for this state.
   if (!opt_.quiet)
     std::cerr << "tillsim: " << (opt_.name_lines ? s_.name + ": " : "") << s_.grains.size()
               << " grains, dt = " << s_.params.dt << " s, backend " << backend_->name() << " ("
               << backend_->description() << ")\n";
-  backend_->upload_from_file(s_, opt_.input);  // (s_ is opt_.input as read: the constructors)
   status_ = std::make_unique<StatusFile>(opt_.output_dir, s_.name, backend_->name());
   snapshots_ = std::make_unique<SnapshotWriter>(*backend_, *status_, opt_, s_);
   watchdog_ = std::make_unique<WatchdogGuard>(*backend_, opt_.output_dir, s_.name, opt_.input);
