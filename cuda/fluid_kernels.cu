@@ -17,7 +17,7 @@ __global__ void fluid_begin_kernel(FluidGrid g, FluidParams fp, const DeviceScal
                                    Real t_ahead) {
   FluidScalars s{};
   s.face = fluid_drained_face(g, sc->top);
-  s.p_top = fluid_p_top(fp, sc->t + t_ahead);
+  s.p_top = fluid_p_top(fp, clock_step(sc->t, t_ahead));
   s.residual = 0;
   s.done = 0;
   s.iterations = 0;

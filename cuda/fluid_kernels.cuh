@@ -26,9 +26,9 @@ struct FluidScalars {
 constexpr int kFluidBlock = 256;
 inline uint32_t fluid_blocks(uint32_t n) { return (n + kFluidBlock - 1) / kFluidBlock; }
 
-// Start of a fluid step: face = fluid_drained_face(grid, sc->top), p_top = fluid_p_top(fp, sc->t +
-// t_ahead) (t_ahead = dt inside a step, whose clock the device advances only in the next kernel;
-// 0 at upload), done = iterations = 0, residual = 0.
+// Start of a fluid step: face = fluid_drained_face(grid, sc->top), p_top = fluid_p_top(fp,
+// clock_step(sc->t, t_ahead)) (t_ahead = dt inside a step, whose clock the device advances only in
+// the next kernel: the CPU's clock after the step; 0 at upload), done = iterations = 0, residual = 0.
 void launch_fluid_begin(const FluidGrid& g, const FluidParams& fp, const DeviceScalars* sc, FluidScalars* fs,
                         Real t_ahead, cudaStream_t stream);
 

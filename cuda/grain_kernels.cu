@@ -3,6 +3,7 @@
 #include "contact_overflow.cuh"
 #include "cuda_check.cuh"
 #include "grain_kernels.cuh"
+#include "tillsim/physics/clock.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/integrator.h"
 #include "tillsim/physics/verlet_list.h"
@@ -73,10 +74,10 @@ __global__ void finish_kick_kernel(GrainView v, SimParams p) {
 __global__ void top_wall_kernel(DeviceScalars* sc, SimParams p, bool second_half, bool first_half) {
   const Real area = p.domain.length.x * p.domain.length.y;
   TopWall w = sc->top;
-  Real t = sc->t;
+  double t = sc->t;
   if (second_half) {
     sc->step += 1;
-    t += p.dt;
+    t = clock_step(t, p.dt);
     top_wall_half_kick(w, t, area, Real(0.5) * p.dt);
   }
   if (first_half) {

@@ -8,6 +8,7 @@
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/limits.h"
+#include "tillsim/physics/clock.h"
 #include "tillsim/physics/contact_gather.h"
 #include "tillsim/physics/walls.h"
 
@@ -364,7 +365,7 @@ void CpuBackend::advance(int64_t steps) {
     }
     compute_contacts(params_.dt, kick_in_gather);
     ++step_;
-    t_ += params_.dt;
+    t_ = clock_step(t_, params_.dt);
     if (fluid_on_) {
       if (step_ % params_.fluid.n_dem == 0) {
         if (!params_.fluid.fixed_porosity) fluid_grain_to_grid(false);

@@ -75,7 +75,7 @@ class CpuBackend final : public Backend {
   SimParams params_{};
   CellGrid grid_{};
   GrainStorage g_;
-  Real t_ = 0;
+  double t_ = 0;  // the clock, s (physics/clock.h)
   int64_t step_ = 0;
   uint32_t max_seen_ = 0;
   int64_t since_compact_ = 0;  // sorts since the history was last compacted

@@ -139,10 +139,7 @@ Section make_section(const std::string& name, DType t, std::initializer_list<uin
   return s;
 }
 
-Section f64_scalar(const std::string& name, Real v) {
-  const double d = double(v);
-  return make_section(name, DType::kF64, {}, &d, 1);
-}
+Section f64_scalar(const std::string& name, double v) { return make_section(name, DType::kF64, {}, &v, 1); }
 Section i32_scalar(const std::string& name, int32_t v) { return make_section(name, DType::kI32, {}, &v, 1); }
 Section i64_scalar(const std::string& name, int64_t v) { return make_section(name, DType::kI64, {}, &v, 1); }
 Section u64_scalar(const std::string& name, uint64_t v) { return make_section(name, DType::kU64, {}, &v, 1); }
@@ -315,10 +312,13 @@ class Decoder {
     return v;
   }
 
-  void f64(const std::string& name, Real& out, bool required) const {
+  // Into a Real setting, or a double time (the clock's, in every build).
+  template <class T>
+  void f64(const std::string& name, T& out, bool required) const {
+    static_assert(std::is_floating_point_v<T>, "an f64 scalar is read into a Real or a double");
     if (const Section* s = find(name, required)) {
       expect(*s, DType::kF64, {});
-      out = Real(raw_scalar<double>(*s));
+      out = T(raw_scalar<double>(*s));
     }
   }
   void i32(const std::string& name, int32_t& out, bool required) const {

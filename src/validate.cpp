@@ -24,7 +24,8 @@ namespace tillsim {
 
 namespace {
 
-std::string num(Real v) {  // shortest text that reads back as the same Real
+template <class T>
+std::string num(T v) {  // shortest text that reads back as the same value of its type (Real, or a double time)
   char b[64];
   auto r = std::to_chars(b, b + sizeof b, v);
   return std::string(b, r.ptr);
@@ -44,13 +45,17 @@ class Checker {
     throw InputError(where_ + ": section '" + section + "': " + msg + "; fix the input");
   }
 
-  void finite(const std::string& sec, Real v) const {
+  // (T: Real, or double for the times, which are doubles in every build.)
+  template <class T>
+  void finite(const std::string& sec, T v) const {
     if (!std::isfinite(v)) fail(sec, "value " + num(v) + " is not finite");
   }
-  void positive(const std::string& sec, Real v, const char* unit) const {
+  template <class T>
+  void positive(const std::string& sec, T v, const char* unit) const {
     if (!std::isfinite(v) || !(v > 0)) fail(sec, "value " + num(v) + " " + unit + " (must be finite and > 0)");
   }
-  void non_negative(const std::string& sec, Real v, const char* unit) const {
+  template <class T>
+  void non_negative(const std::string& sec, T v, const char* unit) const {
     if (!std::isfinite(v) || !(v >= 0)) fail(sec, "value " + num(v) + " " + unit + " (must be finite and >= 0)");
   }
   void flag01(const std::string& sec, int32_t v) const {
@@ -125,7 +130,7 @@ void check_initial_wall_overlaps(const State& s, const Checker& c) {
       Real delta;
       const char* name;
     } walls[] = {{s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), wall_name(kWallBottom)},
-                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (s.params.top.z - g.z[i]), wall_name(kWallTop)},
+                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (Real(s.params.top.z) - g.z[i]), wall_name(kWallTop)},
                  {!per[0], r - (g.x[i] - o[0]), wall_name(kWallXMin)},
                  {!per[0], r - (o[0] + L[0] - g.x[i]), wall_name(kWallXMax)},
                  {!per[1], r - (g.y[i] - o[1]), wall_name(kWallYMin)},
@@ -180,18 +185,19 @@ void check_time(const State& s, const Checker& c) {
                                "file_dt, or bring the clock near 0 (subtract a constant from time/t and time/t_end)");
 }
 
-// The clock t += dt (in Real, the clock's type) must advance by dt, up to rounding: at t = 1e12 s
-// the spacing of doubles is 1.2e-4 s and t + 1e-6 == t, so a run would never reach t_end; a step
-// of a few spacings is rounded to a whole number of them at every step, a drift of the clock.
-// Refused when a step's error, as the clock's type rounds it over the run, exceeds
-// kMaxClockStepError (clock_rule.h).
+// The clock t += dt (in double in every build: physics/clock.h) must advance by dt, up to
+// rounding: at t = 1e12 s the spacing of doubles is 1.2e-4 s and t + 1e-6 == t, so a run would
+// never reach t_end; a step of a few spacings is rounded to a whole number of them at every step,
+// a drift of the clock. Refused when a step's error, as the double clock rounds it over the run,
+// exceeds kMaxClockStepError (clock_rule.h). The step is the grains' Real dt, which the clock adds
+// exactly as a double.
 void check_clock(const State& s, const Checker& c) {
   const TimeState& t = s.time;
   const Real dt = s.params.dt > 0 ? s.params.dt : t.dt_eps * critical_time_step(s);
-  const double error = clock_step_error<Real>(t.t, t.t_end, dt);
+  const double error = clock_step_error<double>(t.t, t.t_end, double(dt));
   if (error <= kMaxClockStepError) return;
-  const Real big = std::max(t.t, t.t_end);
-  const Real spacing = std::nextafter(big, std::numeric_limits<Real>::infinity()) - big;
+  const double big = std::max(t.t, t.t_end);
+  const double spacing = std::nextafter(big, std::numeric_limits<double>::infinity()) - big;
   c.fail("time/t", "the step dt = " + num(dt) + " s" + (s.params.dt > 0 ? "" : " (automatic)") +
                        " does not advance the clock at t = " + num(big) + " s, where times are " + num(spacing) +
                        " s apart (t + dt " +
@@ -299,18 +305,41 @@ void check_grain_positive(const GrainArrays& g, const Checker& c) {
 // One floating-point section of the state: up to 3 columns of equal length (the components of an
 // (n,3) section), a scalar being one column of length 1. `entry` names a row ("grain", "cell",
 // "entry", "point"; "" for a scalar or a fixed vector).
+// A column of Real values, or of doubles (the times and the top wall's position: doubles in every
+// build, physics/clock.h).
+class FloatColumn {
+ public:
+  FloatColumn(const Real* v) : real_(v) {}  // NOLINT: implicit, a Real array is the usual column
+  static FloatColumn of_double(const double* v) {
+    FloatColumn c(nullptr);
+    c.wide_ = v;
+    return c;
+  }
+  bool finite(size_t i) const { return wide_ ? std::isfinite(wide_[i]) : std::isfinite(real_[i]); }
+  std::string text(size_t i) const { return wide_ ? num(wide_[i]) : num(real_[i]); }
+
+ private:
+  const Real* real_ = nullptr;
+  const double* wide_ = nullptr;
+};
+
 struct FloatSection {
   std::string section;
   const char* entry;
   const char* quantity;
   const char* unit;
-  std::vector<const Real*> cols;
+  std::vector<FloatColumn> cols;
   size_t rows;
 };
 
 void add_scalars(std::vector<FloatSection>& out, const std::string& sec, const char* unit,
                  std::initializer_list<const Real*> parts) {
-  out.push_back(FloatSection{sec, "", "value", unit, parts, 1});
+  out.push_back(FloatSection{sec, "", "value", unit, std::vector<FloatColumn>(parts.begin(), parts.end()), 1});
+}
+
+// A double scalar in every build (the times, the top wall's position).
+void add_double(std::vector<FloatSection>& out, const std::string& sec, const char* unit, const double* v) {
+  out.push_back(FloatSection{sec, "", "value", unit, {FloatColumn::of_double(v)}, 1});
 }
 
 void add_array(std::vector<FloatSection>& out, const std::string& sec, const char* entry, const char* quantity,
@@ -330,9 +359,9 @@ std::vector<FloatSection> floating_sections(const State& s) {
   const SimParams& p = s.params;
   const TimeState& t = s.time;
   std::vector<FloatSection> out;
-  add_scalars(out, "time/t", "s", {&t.t});
-  add_scalars(out, "time/t_end", "s", {&t.t_end});
-  add_scalars(out, "time/file_dt", "s", {&t.file_dt});
+  add_double(out, "time/t", "s", &t.t);
+  add_double(out, "time/t_end", "s", &t.t_end);
+  add_double(out, "time/file_dt", "s", &t.file_dt);
   add_scalars(out, "time/dt_eps", "", {&t.dt_eps});
   add_scalars(out, "params/dt", "s", {&p.dt});
   add_scalars(out, "material/E", "Pa", {&p.material.E});
@@ -342,7 +371,7 @@ std::vector<FloatSection> floating_sections(const State& s) {
   add_scalars(out, "domain/origin", "m", {&p.domain.origin.x, &p.domain.origin.y, &p.domain.origin.z});
   add_scalars(out, "domain/length", "m", {&p.domain.length.x, &p.domain.length.y, &p.domain.length.z});
   add_scalars(out, "gravity", "m/s^2", {&p.gravity.x, &p.gravity.y, &p.gravity.z});
-  add_scalars(out, "walls/top/z", "m", {&p.top.z});
+  add_double(out, "walls/top/z", "m", &p.top.z);
   add_scalars(out, "walls/top/vz", "m/s", {&p.top.vz});
   add_scalars(out, "walls/top/mass", "kg", {&p.top.mass});
   add_scalars(out, "walls/top/force", "N", {&p.top.force});
@@ -356,7 +385,7 @@ std::vector<FloatSection> floating_sections(const State& s) {
   out.push_back(FloatSection{"profile/vx", "point", "vx", "m/s", {p.profile.vx}, np});
   add_scalars(out, "stop/rate", "1/s", {&s.stop.rate});
   add_scalars(out, "stop/hold_time", "s", {&s.stop.hold_time});
-  add_scalars(out, "stop/below_since", "s", {&s.stop.below_since});
+  add_double(out, "stop/below_since", "s", &s.stop.below_since);
   for_each_grain_field(s.grains, [&](const GrainFieldInfo& f, const auto& a) {
     if constexpr (std::is_same_v<typename std::decay_t<decltype(a)>::value_type, Real>) {
       if (f.comp <= 0) out.push_back(FloatSection{f.section, "grain", f.quantity, f.unit, {}, a.size()});
@@ -396,10 +425,10 @@ void check_finite_everywhere(const State& s, const Checker& c) {
   for (const FloatSection& f : floating_sections(s))
     for (size_t i = 0; i < f.rows; ++i) {
       bool ok = true;
-      for (const Real* col : f.cols) ok = ok && std::isfinite(col[i]);
+      for (const FloatColumn& col : f.cols) ok = ok && col.finite(i);
       if (ok) continue;
       std::string v = f.cols.size() > 1 ? "(" : "";
-      for (size_t k = 0; k < f.cols.size(); ++k) v += (k ? ", " : "") + num(f.cols[k][i]);
+      for (size_t k = 0; k < f.cols.size(); ++k) v += (k ? ", " : "") + f.cols[k].text(i);
       if (f.cols.size() > 1) v += ")";
       const std::string unit = *f.unit ? std::string(" ") + f.unit : "";
       const std::string row = *f.entry ? std::string(f.entry) + " " + std::to_string(i) + " has " : "";

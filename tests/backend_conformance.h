@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 #include <random>
@@ -346,6 +347,78 @@ inline void stress_wall_settles(const std::string& backend) {
   EXPECT_EQ(e.params.top.z, st.top.z);
 }
 
+// The clock is a double in every build: after n steps from t0 it is the double sum t += dt, step
+// by step (bit for bit), within n half-spacings of t0 + n dt (each addition rounds to the nearest
+// double, by at most half a spacing of the largest time reached). The step here is 8.4 spacings
+// of float at 1 s: a float clock would take every step as 8 spacings, 4.6 % short. The phase of
+// the oscillating wall stress follows the same double clock: a free stress-controlled wall's
+// velocity is the integral of -sigma(t) A / m_w over [t0, t0 + n dt].
+inline void clock_keeps_time(const std::string& backend) {
+  State s = small_packing(2, 4, 4, 1);  // (3 contact cells along x and y for the Verlet list too)
+  const double area = double(s.params.domain.length.x) * double(s.params.domain.length.y);
+  s.params.top.mode = int32_t(TopWallMode::kStress);
+  s.params.top.z = s.params.domain.length.z;  // no grain in reach
+  s.params.top.mass = 2;
+  s.params.top.sigma0 = 1;
+  s.params.top.sigma_amp = 0.5;
+  s.params.top.sigma_freq = 250;  // a quarter period: the 46 us a float clock loses is 0.073 rad
+  s.time.t = 1.0;
+  s.time.t_end = 2.0;
+  s.params.dt = Real(1e-6);
+  const int64_t n = 1000;
+  auto b = test::make_backend_of(backend);
+  b->upload(s);
+  b->advance(n);
+  const BackendStatus st = b->status();
+  State e = s;
+  b->download(e);
+
+  double t = s.time.t;
+  for (int64_t k = 0; k < n; ++k) t += double(s.params.dt);
+  EXPECT_EQ(e.time.t, t);
+  EXPECT_EQ(st.t, t);
+  const double exact = s.time.t + double(n) * double(s.params.dt);
+  const double half_spacing = 0.5 * (std::nextafter(exact, 4.0) - exact);
+  EXPECT_NEAR(e.time.t, exact, double(n) * half_spacing);
+
+  // The half kicks at both ends of each step are the trapezoidal rule, (w dt)^2 / 12 = 2e-7
+  // relative; the wall's velocity sums 2n half kicks in Real (2n 2^-24 = 1.2e-4 in float). A
+  // float clock's phase makes it 1.8 % off.
+  const double t0 = s.time.t, w = 2 * 3.14159265358979323846 * double(s.params.top.sigma_freq);
+  const double impulse = double(s.params.top.sigma0) * (exact - t0) +
+                         double(s.params.top.sigma_amp) * (std::cos(w * t0) - std::cos(w * exact)) / w;
+  const double vz = -impulse * area / double(s.params.top.mass);
+  EXPECT_NEAR(double(e.params.top.vz), vz, 1e-3 * std::abs(vz));
+}
+
+// The top wall's position is a double in every build, like the clock: a wall at a prescribed
+// velocity is after n steps at the double sum z += dt v, step by step (bit for bit), within n
+// half-spacings of z0 + n dt v. Here dt v = 1e-9 m is an eighth of the float spacing at the wall
+// (7.5e-9 m at 0.08 m): a float position would not move at all.
+inline void prescribed_wall_keeps_pace(const std::string& backend) {
+  State s = small_packing(2, 4, 4, 1);  // (3 contact cells along x and y for the Verlet list too)
+  s.params.top.mode = int32_t(TopWallMode::kVelocity);
+  s.params.top.velocity = Real(-1e-3);
+  s.params.top.z = s.params.domain.length.z;  // 6 cm above the grains
+  s.params.dt = Real(1e-6);
+  const int64_t n = 1000;
+  auto b = test::make_backend_of(backend);
+  b->upload(s);
+  b->advance(n);
+  const BackendStatus st = b->status();
+  State e = s;
+  b->download(e);
+
+  double z = s.params.top.z;
+  for (int64_t k = 0; k < n; ++k) z += double(s.params.dt) * double(s.params.top.velocity);
+  EXPECT_EQ(e.params.top.z, z);
+  EXPECT_EQ(st.top.z, z);
+  const double exact = s.params.top.z + double(n) * double(s.params.dt) * double(s.params.top.velocity);
+  const double half_spacing = 0.5 * (std::nextafter(exact, 1.0) - exact);
+  EXPECT_NEAR(e.params.top.z, exact, double(n) * half_spacing);
+  EXPECT_EQ(st.top.force, 0);  // (no grain reached)
+}
+
 // One grain pressed against a fixed top wall by gravity pointing up (+z), sliding along x at v0,
 // not spinning, at its equilibrium overlap (normal force N = m g from the first step). own_mu < 0
 // leaves the wall with the grains' friction (no walls/top/mu), else gives it wall_mu.
@@ -361,7 +434,7 @@ inline State grain_under_top_wall(Real v0, Real grain_mu, int own_mu, Real wall_
   s.params.top.mu = wall_mu;
   const Real m = grain_mass(r, s.params.material.rho_s);
   const Real delta = m * g / contact_stiffness(s.params.material.E, r, r);
-  test::add_grain(s, {0.05, 0.05, s.params.top.z - r + delta}, r, {v0, 0, 0});
+  test::add_grain(s, {0.05, 0.05, Real(s.params.top.z) - r + delta}, r, {v0, 0, 0});
   s.params.dt = Real(0.07) * test::time_scale(s);
   return s;
 }

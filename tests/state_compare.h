@@ -64,7 +64,8 @@ inline void expect_history_equal(const ContactHistory& a, const ContactHistory& 
 inline void expect_top_wall_equal(const TopWall& p, const TopWall& q, const std::string& what) {
   EXPECT_EQ(p.mode, q.mode) << what << ": top wall mode";
   EXPECT_EQ(p.own_mu, q.own_mu) << what << ": top wall has its own friction";
-  for (auto m : {&TopWall::z, &TopWall::vz, &TopWall::mass, &TopWall::force, &TopWall::sigma0, &TopWall::sigma_amp,
+  EXPECT_TRUE(same_bits(p.z, q.z)) << what << ": top wall z " << p.z << " vs " << q.z;
+  for (auto m : {&TopWall::vz, &TopWall::mass, &TopWall::force, &TopWall::sigma0, &TopWall::sigma_amp,
                  &TopWall::sigma_freq, &TopWall::velocity, &TopWall::mu})
     EXPECT_TRUE(same_bits(p.*m, q.*m)) << what << ": top wall " << p.*m << " vs " << q.*m;
 }
@@ -104,8 +105,9 @@ inline void expect_setup_equal(const State& a, const State& b, const std::string
   EXPECT_EQ(a.time.file_index, b.time.file_index) << what;
   EXPECT_TRUE(same_bits(a.time.dt_eps, b.time.dt_eps)) << what;
   EXPECT_EQ(a.stop.enabled, b.stop.enabled) << what;
-  for (auto m : {&StopCriterion::rate, &StopCriterion::hold_time, &StopCriterion::below_since})
+  for (auto m : {&StopCriterion::rate, &StopCriterion::hold_time})
     EXPECT_TRUE(same_bits(a.stop.*m, b.stop.*m)) << what << ": stop criterion";
+  EXPECT_TRUE(same_bits(a.stop.below_since, b.stop.below_since)) << what << ": stop criterion";
 }
 
 // The parts of two states, bit for bit; `what` names the comparison in failures.

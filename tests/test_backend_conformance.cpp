@@ -41,6 +41,10 @@ TEST_P(Conformance, DrivenAndFixedGrains) { conformance::driven_and_fixed(backen
 
 TEST_P(Conformance, TopWallFriction) { conformance::top_wall_friction(backend()); }
 
+TEST_P(Conformance, ClockIsADoubleSumOfSteps) { conformance::clock_keeps_time(backend()); }
+
+TEST_P(Conformance, PrescribedWallKeepsItsPace) { conformance::prescribed_wall_keeps_pace(backend()); }
+
 TEST_P(Conformance, ContactOverflowIsAnError) {
   // A grain overlapping three others with max_contacts = 2.
   State s = test::empty_state({0, 0, 0}, {0.2, 0.2, 0.2}, true);

@@ -58,20 +58,20 @@ TEST(ClockRule, AFloatClockNearOneSecond) {
   EXPECT_EQ(clock_step_error<float>(1, 1, 1e-12f), 0.0);                                     // at t_end: no step
 }
 
-// validate_state applies the rule in the type of the build's clock (Real).
+// validate_state applies the rule in the type of the clock: double in every build.
 TEST(ClockRule, ValidationRefusesByWhatTheClockDoes) {
   State s = test::empty_state({0, 0, 0}, test::v3(0.1, 0.1, 0.1), false);
   s.name = "clock";
   test::add_grain(s, test::v3(0.05, 0.05, 0.05), Real(0.01));
   s.time.step = 10;
   s.time.file_index = 1;
-  // A clock near 2^k s (spacing u) with a step of exactly 4 u: no error, though under 8 spacings.
-  const int k = std::numeric_limits<Real>::digits == 24 ? 4 : 33;  // u = 2^-19 s = 1.9e-6 s in either type
-  const Real big = std::ldexp(Real(1), k);
-  const Real u = std::nextafter(big, Real(2) * big) - big;
+  // A clock near 2^33 s (spacing u = 2^-19 s = 1.9e-6 s) with a step of exactly 4 u: no error,
+  // though under 8 spacings.
+  const double big = std::ldexp(1.0, 33);
+  const double u = std::nextafter(big, 2 * big) - big;
   s.time.t = big;
-  s.time.t_end = big + Real(1000) * u;
-  s.time.file_dt = Real(100) * u;
+  s.time.t_end = big + 1000 * u;
+  s.time.file_dt = 100 * u;
   s.params.dt = Real(4) * u;
   EXPECT_NO_THROW(validate_state(s, "clock.bin"));
   s.params.dt = Real(1.5) * u;  // alternately 1 and 2 spacings: 33 %
@@ -80,6 +80,23 @@ TEST(ClockRule, ValidationRefusesByWhatTheClockDoes) {
     ADD_FAILURE() << "accepted";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("time/t"), std::string::npos) << e.what();
+  }
+}
+
+// Steps a float clock could not carry near 1 s (1.68 spacings of float there, taken as 2: 19 %;
+// 0.34 spacings: the float clock stops) are whole steps of the double clock, in every build.
+TEST(ClockRule, ValidationAcceptsWhatTheDoubleClockCarries) {
+  State s = test::empty_state({0, 0, 0}, test::v3(0.1, 0.1, 0.1), false);
+  s.name = "clock";
+  test::add_grain(s, test::v3(0.05, 0.05, 0.05), Real(0.01));
+  s.time.step = 10;
+  s.time.file_index = 1;
+  s.time.t = 1;
+  s.time.t_end = 1.5;
+  s.time.file_dt = 0.1;
+  for (Real dt : {Real(1e-7), Real(2e-8)}) {
+    s.params.dt = dt;
+    EXPECT_NO_THROW(validate_state(s, "clock.bin")) << "dt " << dt;
   }
 }
 

@@ -125,6 +125,18 @@ TEST(FluidPhysics, SourceTermOfALinearPorosityField) {
 // at the wall, gap (0, h] above the last solved centre; without a wall the top layer's centre.
 // Its coefficient is 1/(h R) (R = integral of dz/k), continuous in the gap, with the half-cell
 // face 2 k_c/h^2 at gap = h/2 and the inner face's harmonic mean, bit for bit, at gap = h.
+// p_top(t)'s phase 2 pi f t is taken from the double clock, in double, in every build (a float
+// time at 1e5 s + 1/3 s is 2.6 ms late: 0.016 rad at 1 Hz).
+TEST(FluidPhysics, TopPressurePhaseFromTheDoubleClock) {
+  FluidParams f;
+  f.p_top = Real(100);
+  f.p_top_amp = Real(50);
+  f.p_top_freq = Real(1);
+  const double t = 1e5 + 1.0 / 3.0;
+  const double want = 100.0 + 50.0 * std::sin(2 * 3.14159265358979323846 * t);
+  EXPECT_NEAR(double(fluid_p_top(f, t)), want, 2 * std::numeric_limits<Real>::epsilon() * 150);
+}
+
 TEST(FluidPhysics, DrainedFaceSitsAtTheWall) {
   SimParams p;
   p.domain.length = {Real(0.3), Real(0.3), Real(1.0)};

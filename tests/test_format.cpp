@@ -213,6 +213,28 @@ TEST(FormatRoundTrip, EveryFieldBitExact) {
   }
 }
 
+// The times and the top wall's position are f64 in the file and double in memory in every build
+// (the clock is a double): a value no float can hold comes back with its bits, in the float build too.
+TEST(FormatRoundTrip, TimesKeepTheirDoubleBits) {
+  State s = random_state(50, 7);
+  s.time.t = 1.0 + 0x1p-40;
+  s.time.t_end = 2.0 + 0x1p-41;
+  s.time.file_dt = 0.1;
+  s.stop.below_since = 1.0 + 0x1p-42;
+  const double z = s.params.top.z - 0x1p-45;
+  s.params.top.z = z;
+  ASSERT_NO_THROW(validate_state(s, "times"));
+  const std::string path = temp_path("times.bin");
+  write_state(s, path);
+  const State r = read_state(path);
+  std::remove(path.c_str());
+  EXPECT_EQ(r.time.t, 1.0 + 0x1p-40);
+  EXPECT_EQ(r.time.t_end, 2.0 + 0x1p-41);
+  EXPECT_EQ(r.time.file_dt, 0.1);
+  EXPECT_EQ(r.stop.below_since, 1.0 + 0x1p-42);
+  EXPECT_EQ(r.params.top.z, z);
+}
+
 TEST(FormatRoundTrip, LayoutOfHeaderAndSections) {
   const State s = random_state(3, 7);
   const std::string path = temp_path("layout.bin");

@@ -36,6 +36,18 @@ TEST(TopWall, StressModeFollowsTheOscillatingLoad) {
   EXPECT_EQ(st.top.force, 0.0);
 }
 
+// The stress's phase 2 pi f t is taken from the double clock, in double, in every build: at
+// t = 1e5 s + 1/3 s a float time would be 2.6 ms late (float spacing there 7.8 ms), 0.016 rad.
+TEST(TopWall, StressPhaseFromTheDoubleClock) {
+  TopWall w;
+  w.sigma0 = Real(2);
+  w.sigma_amp = Real(0.5);
+  w.sigma_freq = Real(1);
+  const double t = 1e5 + 1.0 / 3.0;
+  const double want = 2.0 + 0.5 * std::sin(2 * 3.14159265358979323846 * t);
+  EXPECT_NEAR(double(top_wall_stress(w, t)), want, 2 * std::numeric_limits<Real>::epsilon() * 2.5);
+}
+
 TEST(TopWall, VelocityModeMovesAtThePrescribedSpeed) {
   State s = small_packing(3, 4, 4, 2);
   const Real v = -0.02;

@@ -14,7 +14,7 @@ namespace tillsim {
 // Scalars a driver reads between steps (cheap: no grain arrays move).
 struct BackendStatus {
   TopWall top;       // top wall state after the last step
-  Real t = 0;        // simulated time, s
+  double t = 0;      // simulated time, s (the double clock, physics/clock.h)
   int64_t step = 0;  // steps since t = 0
   uint32_t max_contacts_seen = 0;
   // Pore-pressure stage (params.fluid): fluid steps taken by this backend since upload, fluid

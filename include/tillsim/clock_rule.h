@@ -1,11 +1,11 @@
-// How well the run's clock keeps time. The clock is t += dt in Real (float in a
-// -DTILLSIM_PRECISION=float build: the CPU backend's t_ and the CUDA device clock alike), so each
-// step moves it by dt rounded to the spacing u of that type near t. Within one binary octave
-// [2^e, 2^(e+1)) every step from a clock value there moves it by the multiple of u nearest dt:
-// the same relative error |round(dt/u) u - dt| / dt at every step, a drift of the clock against
-// step * dt (a step into the next octave rounds by up to u/2 once: an offset, not a drift). This
-// header computes that error exactly for the clock's type, so that the validation refuses a step
-// by what the clock will do, not by a bound on the spacing alone.
+// How well the run's clock keeps time. The clock is t += dt in double in every build (the CPU
+// backend's clock and the CUDA device clock alike: physics/clock.h), so each step moves it by dt
+// rounded to the spacing u of doubles near t. Within one binary octave [2^e, 2^(e+1)) every step
+// from a clock value there moves it by the multiple of u nearest dt: the same relative error
+// |round(dt/u) u - dt| / dt at every step, a drift of the clock against step * dt (a step into the
+// next octave rounds by up to u/2 once: an offset, not a drift). This header computes that error
+// exactly for a clock of type T (double for the run's; float for what a float clock would do), so
+// that the validation refuses a step by what the clock will do, not by a bound on the spacing alone.
 #pragma once
 #include <algorithm>
 #include <cmath>

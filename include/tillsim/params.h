@@ -41,7 +41,7 @@ constexpr int kMaxWalls = 6;
 
 struct TopWall {
   int32_t mode = int32_t(TopWallMode::kNone);
-  Real z = 0;           // position, m
+  double z = 0;         // position, m: a double in every build, like the clock (physics/clock.h)
   Real vz = 0;          // velocity, m/s
   Real mass = 1;        // kg (stress mode integrates m_w a_w = F_grains - sigma(t) Lx Ly)
   Real force = 0;       // z-force the grains exert on the wall at the last step, N (restart state)

@@ -34,10 +34,12 @@ struct ContactHistory {
   }
 };
 
+// The times are doubles in every build: the clock (physics/clock.h), and the times it is compared
+// with (the end, the snapshot times k * file_dt).
 struct TimeState {
-  Real t = 0;                // current simulated time, s
-  Real t_end = 1;            // s
-  Real file_dt = 0.1;        // snapshot interval, s
+  double t = 0;              // current simulated time, s
+  double t_end = 1;          // s
+  double file_dt = 0.1;      // snapshot interval, s
   int64_t step = 0;          // steps taken since t = 0
   int64_t file_index = 0;    // index of the next snapshot to write
   Real dt_eps = Real(0.07);  // safety factor of the automatic step
@@ -48,7 +50,7 @@ struct StopCriterion {
   int32_t enabled = 0;
   Real rate = 0;          // 1/s
   Real hold_time = 0;     // s
-  Real below_since = -1;  // time at which the rate first went below the threshold (-1: not below)
+  double below_since = -1;  // time (s, the clock's) at which the rate first went below the threshold (-1: not below)
 };
 
 // Pore-pressure grid state (params.fluid), cells in C order [nz][ny][nx]: index (k*ny + j)*nx + i.

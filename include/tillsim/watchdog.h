@@ -12,7 +12,7 @@ namespace tillsim {
 struct WatchdogReport {
   uint32_t code = kWatchOk;       // WatchdogCode
   int64_t step = 0;               // step of the scan
-  Real t = 0;                     // s
+  double t = 0;                   // s
   uint32_t grain = kNoPartner;    // grain id (kNoPartner for a wall problem)
   uint32_t partner = kNoPartner;  // overlap partner: grain id or kWallPartnerBase + wall index
   Real value = 0;                 // |v| dt / r, overlap / min r, or the wall's z

@@ -7,6 +7,7 @@
 
 #include "cpu_backend.h"
 #include "mpi/comm.h"
+#include "tillsim/physics/clock.h"
 #include "tillsim/physics/walls.h"
 
 namespace tillsim {
@@ -17,7 +18,7 @@ static_assert(std::is_trivially_copyable_v<SimParams>, "SimParams is broadcast a
 
 // The clock and sizes rank 0 broadcasts with the parameters at an upload.
 struct UploadHeader {
-  Real t = 0;
+  double t = 0;  // s
   int64_t step = 0;
   Real r_max = 0;  // m, of every grain
   uint32_t n = 0;  // grains of the whole simulation
@@ -142,7 +143,7 @@ void SlabEngine::step() {
     refresh_ghosts();
   compute_contacts(params_.dt);
   ++step_;
-  t_ += params_.dt;
+  t_ = clock_step(t_, params_.dt);
   top_wall_half_kick(params_.top, t_, area, Real(0.5) * params_.dt);
   finish_kick_grains(g_.view(), params_, mask());
 }

@@ -29,7 +29,7 @@ void apply_t_end(State& s, double t_end, const std::string& where) {
     throw InputError(where + ": --t-end " + num(t_end) + " s is before the snapshot's time time/t = " + num(t) +
                      " s (by more than a step of " + num(dt) + " s): use a later --t-end");
   const double file_t_end = double(s.time.t_end);
-  s.time.t_end = Real(t_end);
+  s.time.t_end = t_end;
   // A snapshot at its end is a finished run (nothing to do, exit 0); a fresh input has no end.
   if (is_fresh_input(s) && at_end_time(s))
     throw InputError(where + ": --t-end " + num(t_end) +

@@ -29,7 +29,7 @@ std::optional<StopRequest> StopRules::after_chunk(State& s, const BackendStatus&
   const double t = double(st.t);
   std::optional<StopRequest> stop;
   if (s.stop.enabled && consolidated(s, st, grain_rate)) {
-    s.stop.below_since = Real(strain_window_.window_start());
+    s.stop.below_since = strain_window_.window_start();
     stop = StopRequest{"strain rate"};
   }
   const int sig = stop_signal_ ? stop_signal_->load() : 0;

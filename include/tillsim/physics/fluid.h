@@ -15,6 +15,7 @@
 // physics/jacobi_schedule.h.
 #pragma once
 #include "tillsim/physics/cell_grid.h"
+#include "tillsim/physics/clock.h"
 #include "tillsim/physics/grain_view.h"
 #include "tillsim/physics/jacobi_schedule.h"
 
@@ -91,9 +92,9 @@ TILLSIM_HD inline Real harmonic_mean(Real a, Real b) {
   return s > Real(0) ? Real(2) * a * b / s : Real(0);
 }
 
-// Top Dirichlet pressure p_0 + A sin(2 pi f t), Pa.
-TILLSIM_HD inline Real fluid_p_top(const FluidParams& f, Real t) {
-  return f.p_top + f.p_top_amp * sin(Real(2) * kPi * f.p_top_freq * t);
+// Top Dirichlet pressure p_0 + A sin(2 pi f t) at time t (s, the double clock: clock.h), Pa.
+TILLSIM_HD inline Real fluid_p_top(const FluidParams& f, double t) {
+  return clock_sinusoid(f.p_top, f.p_top_amp, f.p_top_freq, t);
 }
 
 // The drained top face, where p = p_top(t). With a top wall it is the wall's plane z_w (the top
@@ -111,12 +112,13 @@ struct DrainedFace {
 TILLSIM_HD inline DrainedFace fluid_drained_face(const FluidGrid& g, const TopWall& top) {
   DrainedFace d{g.nz - 1, g.nz, g.h.z};
   if (top.mode == int32_t(TopWallMode::kNone)) return d;
-  int32_t k = cell_coord(top.z, g.origin.z, g.inv_h.z, g.nz);  // the wall's cell
-  if (fluid_centre_z(k, g) < top.z) ++k;                       // its centre lies below the wall: solved
+  const Real zw = Real(top.z);                             // (the grid's geometry is Real)
+  int32_t k = cell_coord(zw, g.origin.z, g.inv_h.z, g.nz);  // the wall's cell
+  if (fluid_centre_z(k, g) < zw) ++k;                       // its centre lies below the wall: solved
   if (k > g.nz - 1) k = g.nz - 1;
   d.layer = k, d.column = k;
   if (k > 0) {
-    const Real gap = top.z - fluid_centre_z(k - 1, g);
+    const Real gap = zw - fluid_centre_z(k - 1, g);
     d.gap = gap < g.h.z ? gap : g.h.z;
   }
   return d;

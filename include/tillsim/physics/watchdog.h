@@ -23,7 +23,11 @@ struct WatchdogLimits {
   Real overlap_fraction = Real(0.5);  // of the smaller radius (soft test materials reach 0.1-0.2 legitimately)
 };
 
-TILLSIM_HD inline bool watchdog_finite(Real v) { return v - v == Real(0); }  // false for inf and NaN
+// False for inf and NaN (T: Real, or the top wall's double position).
+template <class T>
+TILLSIM_HD inline bool watchdog_finite(T v) {
+  return v - v == T(0);
+}
 
 // The problem of slot s that does not need its neighbours (kWatchOk when none).
 TILLSIM_HD inline uint32_t watchdog_grain(uint32_t s, const GrainView& g, const SimParams& p,
