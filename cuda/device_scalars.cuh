@@ -17,7 +17,7 @@ constexpr unsigned long long kNoOverflow = ~0ull;
 struct DeviceScalars {
   TopWall top;    // top wall state (force: grain force of the last contact stage)
   WallSet walls;  // planes the next contact stage uses
-  double t;      // simulated time, s (the double clock, physics/clock.h)
+  double t;       // simulated time, s (the double clock, physics/clock.h)
   int64_t step;   // steps since t = 0
   OverflowRecord overflow;
 };

@@ -129,12 +129,13 @@ void check_initial_wall_overlaps(const State& s, const Checker& c) {
       bool on;
       Real delta;
       const char* name;
-    } walls[] = {{s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), wall_name(kWallBottom)},
-                 {s.params.top.mode != int32_t(TopWallMode::kNone), r - (Real(s.params.top.z) - g.z[i]), wall_name(kWallTop)},
-                 {!per[0], r - (g.x[i] - o[0]), wall_name(kWallXMin)},
-                 {!per[0], r - (o[0] + L[0] - g.x[i]), wall_name(kWallXMax)},
-                 {!per[1], r - (g.y[i] - o[1]), wall_name(kWallYMin)},
-                 {!per[1], r - (o[1] + L[1] - g.y[i]), wall_name(kWallYMax)}};
+    } walls[] = {
+        {s.params.bottom_wall != 0, r - (g.z[i] - d.origin.z), wall_name(kWallBottom)},
+        {s.params.top.mode != int32_t(TopWallMode::kNone), r - (Real(s.params.top.z) - g.z[i]), wall_name(kWallTop)},
+        {!per[0], r - (g.x[i] - o[0]), wall_name(kWallXMin)},
+        {!per[0], r - (o[0] + L[0] - g.x[i]), wall_name(kWallXMax)},
+        {!per[1], r - (g.y[i] - o[1]), wall_name(kWallYMin)},
+        {!per[1], r - (o[1] + L[1] - g.y[i]), wall_name(kWallYMax)}};
     for (const W& w : walls)
       if (w.on && w.delta > r_min_wall_ratio * r)
         c.fail("grains/x", "grain " + std::to_string(i) + " overlaps the " + w.name + " by " +
@@ -302,9 +303,6 @@ void check_grain_positive(const GrainArrays& g, const Checker& c) {
   });
 }
 
-// One floating-point section of the state: up to 3 columns of equal length (the components of an
-// (n,3) section), a scalar being one column of length 1. `entry` names a row ("grain", "cell",
-// "entry", "point"; "" for a scalar or a fixed vector).
 // A column of Real values, or of doubles (the times and the top wall's position: doubles in every
 // build, physics/clock.h).
 class FloatColumn {
@@ -323,6 +321,9 @@ class FloatColumn {
   const double* wide_ = nullptr;
 };
 
+// One floating-point section of the state: up to 3 columns of equal length (the components of an
+// (n,3) section), a scalar being one column of length 1. `entry` names a row ("grain", "cell",
+// "entry", "point"; "" for a scalar or a fixed vector).
 struct FloatSection {
   std::string section;
   const char* entry;

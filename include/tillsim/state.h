@@ -48,8 +48,8 @@ struct TimeState {
 // Stop when |volumetric strain rate| stays below `rate` for `hold_time` of simulated time.
 struct StopCriterion {
   int32_t enabled = 0;
-  Real rate = 0;          // 1/s
-  Real hold_time = 0;     // s
+  Real rate = 0;            // 1/s
+  Real hold_time = 0;       // s
   double below_since = -1;  // time (s, the clock's) at which the rate first went below the threshold (-1: not below)
 };
 

@@ -54,7 +54,7 @@ class SlabEngine {
   SlabLayout layout_{Domain{}, 1};
   CellGrid grid_{};  // the whole domain's grid: the cell walk and minimum images of one rank
   Real half_skin_ = 0, range_ = 0;  // m
-  double t_ = 0;  // the clock, s (physics/clock.h)
+  double t_ = 0;
   int64_t step_ = 0;
   uint32_t n_total_ = 0;  // grains of the whole simulation (the wall sum's chunk shape)
   uint32_t max_seen_ = 0;

@@ -112,7 +112,7 @@ struct DrainedFace {
 TILLSIM_HD inline DrainedFace fluid_drained_face(const FluidGrid& g, const TopWall& top) {
   DrainedFace d{g.nz - 1, g.nz, g.h.z};
   if (top.mode == int32_t(TopWallMode::kNone)) return d;
-  const Real zw = Real(top.z);                             // (the grid's geometry is Real)
+  const Real zw = Real(top.z);                              // (the grid's geometry is Real)
   int32_t k = cell_coord(zw, g.origin.z, g.inv_h.z, g.nz);  // the wall's cell
   if (fluid_centre_z(k, g) < zw) ++k;                       // its centre lies below the wall: solved
   if (k > g.nz - 1) k = g.nz - 1;
