@@ -20,11 +20,14 @@
 // 1.1-3.5e-2 of the drop at H/h = 20.96, converging to first order only; at the wall 1.0-1.7e-3).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "backend_spec.h"
 #include "test_support.h"
+#include "tillsim/fluid.h"
 #include "tillsim/physics/fluid.h"
 
 namespace tillsim {
@@ -61,7 +64,6 @@ DilationCase dilation_case(int n_layers, double T_end) {
   f.enabled = 1;
   f.nx = nxy, f.ny = nxy, f.nz = nz;
   f.eta = Real(1e-3), f.beta_f = Real(4.5e-10), f.k_c = Real(1e-10), f.rho_f = Real(1000);
-  f.tolerance = Real(1e-13);
   f.max_iter = 100000;
   f.solver = int32_t(FluidSolver::kChebyshev);
   s.params.top.mode = int32_t(TopWallMode::kFixed);
@@ -81,6 +83,8 @@ DilationCase dilation_case(int n_layers, double T_end) {
       for (int i = 0; i < nxy; ++i)
         test::add_grain(s, v3((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h), Real(r),
                         v3(0, 0, (k + 1) * h * c.eps_dot));
+  // 1e-13, or the Chebyshev round-off floor of this build where higher (single precision)
+  s.params.fluid.tolerance = Real(std::max(1e-13, double(fluid_numbers(s).chebyshev_floor)));
   return c;
 }
 
@@ -128,6 +132,10 @@ std::vector<double> dilation_errors(int n_layers, const std::vector<double>& Ts)
 }
 
 TEST(FluidDilation, UniformDilationUnderADrainedTopFollowsTheSeriesWithSecondOrderConvergence) {
+  // The top layer moves 1e-3 h in the run: phi changes by ~4e-7, a few single-precision spacings
+  // of phi ~ 0.6 (6e-8), so a float build does not resolve the grains' dphi/dt to the 1e-6 asked.
+  if (std::numeric_limits<Real>::digits < std::numeric_limits<double>::digits)
+    GTEST_SKIP() << "the case's porosity change (~4e-7) is a few single-precision spacings; a double build runs it";
   const std::vector<double> Ts{0.05, 0.2, 0.6};
   const std::vector<double> coarse = dilation_errors(21, Ts);  // H = 20.96 h
   const std::vector<double> fine = dilation_errors(42, Ts);    // H = 41.96 h: h about halved

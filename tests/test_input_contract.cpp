@@ -257,8 +257,8 @@ TEST(InputContract, OptionsWithoutTheOptionTheyBelongToAreRefused) {
 // A snapshot a rounding error past the new end time: nothing to do, not "0.100000 is before 0.100000".
 TEST(InputContract, TEndWithinAStepOfTheSnapshotIsAccepted) {
   State s = small_state();
-  s.time.t = Real(0.1000000220);
-  s.time.t_end = Real(0.2);
+  s.time.t = 0.1000000220;  // (the clock is a double in every build)
+  s.time.t_end = 0.2;
   s.time.step = 1000;
   s.time.file_index = 3;
   s.time.file_dt = Real(0.05);

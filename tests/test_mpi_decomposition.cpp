@@ -48,8 +48,8 @@ State crossing_packing() {
   o.spacing = 2.1;
   State s = test::lattice_packing(17, o);
   s.params.profile.vx[1] = Real(1.5);
-  s.time.t_end = Real(kEnd);
-  s.time.file_dt = Real(kFileDt);
+  s.time.t_end = kEnd;
+  s.time.file_dt = kFileDt;
   s.name = "slabs";
   return s;
 }
@@ -67,8 +67,8 @@ State brick_packing(int nx = 8, int ny = 6) {
   o.spacing = 2.1;
   State s = test::lattice_packing(17, o);
   s.params.profile.vx[1] = Real(1.5);
-  s.time.t_end = Real(kEnd);
-  s.time.file_dt = Real(kFileDt);
+  s.time.t_end = kEnd;
+  s.time.file_dt = kFileDt;
   s.params.gravity.y = Real(4);
   for (size_t i = 0; i < s.grains.size(); ++i)
     if (!(s.grains.flags[i] & kFlagDriven)) s.grains.vy[i] += Real(1.2);
@@ -83,7 +83,7 @@ State brick_packing(int nx = 8, int ny = 6) {
 constexpr int kWetLast = 2;
 State saturated_packing(bool chebyshev) {
   State s = crossing_packing();
-  s.time.t_end = Real(kWetLast * kFileDt);
+  s.time.t_end = kWetLast * kFileDt;
   FluidParams& f = s.params.fluid;
   f.enabled = 1;
   f.nx = 7, f.ny = 3, f.nz = 5;
@@ -92,8 +92,9 @@ State saturated_packing(bool chebyshev) {
   f.grad_x = Real(2000);
   f.side_bc_y = int32_t(FluidSideBC::kFixedPressure);
   f.p_top = Real(100), f.p_top_amp = Real(50), f.p_top_freq = Real(20);
-  f.tolerance = Real(1e-9);
   f.solver = int32_t(chebyshev ? FluidSolver::kChebyshev : FluidSolver::kJacobi);
+  // 1e-9, or twice the solver's round-off floor where higher (a single-precision build)
+  f.tolerance = Real(std::max(1e-9, 2 * double(fluid_numbers(s).round_off_floor)));
   s.name = "slabs";
   return s;
 }
@@ -415,8 +416,8 @@ TEST_F(MpiDecomposition, APairClosingAcrossAFaceFromWithinTheSkinMeets) {
   // The same across the periodic boundary x = 0.2 = 0, the other face of the two slabs.
   test::add_grain(s, {xa + Real(0.1), Real(0.02), Real(0.05)}, r, {Real(0.5), 0, 0});
   test::add_grain(s, {xb - Real(0.1), Real(0.02), Real(0.05)}, r, {Real(-0.5), 0, 0});
-  s.time.t_end = Real(0.004);
-  s.time.file_dt = Real(0.004);
+  s.time.t_end = 0.004;
+  s.time.file_dt = 0.004;
   s.name = "slabs";
   write_state(s, out("pair.bin"));
   ASSERT_EQ(run_on(1, out("pair.bin") + " --output-dir " + out("pair1")), 0);
@@ -551,7 +552,7 @@ TEST_F(MpiDecompositionBricks, ARestartOfTwoByTwoBricksOnThreeRanksAndOnOneGives
 // porosity's ghosts along y.
 TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksGivesTheBytesOfOne) {
   State s = saturated_packing(true);
-  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
+  s.time.t_end = s.time.file_dt = 0.5 * kFileDt;
   expect_the_bytes_of_one_rank(s, "wet_walls", 4, "--ranks-xy 2x2");
 }
 
@@ -563,7 +564,7 @@ TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnTwoByTwoBricksPeriodicInXAndYGi
   s.params.fluid = saturated_packing(true).params.fluid;
   s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
   s.params.fluid.grad_y = Real(1500);
-  s.time.t_end = s.time.file_dt = Real(0.5 * kFileDt);
+  s.time.t_end = s.time.file_dt = 0.5 * kFileDt;
   expect_the_bytes_of_one_rank(s, "wet_bricks", 4, "--ranks-xy 2x2");
 }
 
@@ -576,7 +577,7 @@ TEST_F(MpiDecompositionBrickRuns, ASaturatedRunOnCellsWiderThanTheContactRangeAl
   s.params.fluid = saturated_packing(true).params.fluid;
   s.params.fluid.side_bc_y = int32_t(FluidSideBC::kNoFlow);
   s.params.fluid.nx = 4, s.params.fluid.ny = 3;
-  s.time.t_end = Real(kFileDt);
+  s.time.t_end = kFileDt;
   expect_the_bytes_of_one_rank(s, "coarse_y", 2, "--ranks-xy 1x2");
 }
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include "grain_storage.h"
@@ -149,10 +150,12 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
             "ranks (mpirun -n 12)");
   o.ranks_xy = {};
   o.mpi_ranks = 31;  // 31 x 1 and 1 x 31 are both too thin
+  // The range as the messages print it (%.6g): 0.022439 m in double, 0.0224391 m in float.
+  char range[32];
+  std::snprintf(range, sizeof range, "%.6g", double(decomposition_range(s, o.skin)));
   const std::string none = decomposition_problem(s, o, "in.bin");
-  EXPECT_EQ(none,
-            "in.bin: 31 MPI ranks fit no grid of px x py bricks at least the contact range 2 r_max (1 + skin) = "
-            "0.022439 m wide (x takes at most 5, y at most 5): use at most 25 ranks (5x5)")
+  EXPECT_EQ(none, "in.bin: 31 MPI ranks fit no grid of px x py bricks at least the contact range 2 r_max (1 + skin) = " +
+                      std::string(range) + " m wide (x takes at most 5, y at most 5): use at most 25 ranks (5x5)")
       << none;
   // A y that cannot be cut (walls 0.03 m apart): the slabs' reason.
   s.params.domain.length.y = Real(0.03);
@@ -161,7 +164,8 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
   const std::string slabs = decomposition_problem(s, o, "in.bin");
   EXPECT_EQ(slabs,
             "in.bin: 6 MPI ranks cut domain/length x = 0.12 m into slabs 0.02 m wide, thinner than the contact range "
-            "2 r_max (1 + skin) = 0.022439 m: use at most 5 ranks (5x1)")
+            "2 r_max (1 + skin) = " +
+                std::string(range) + " m: use at most 5 ranks (5x1)")
       << slabs;
 }
 

@@ -176,7 +176,7 @@ void SlabFluid::exchange(std::initializer_list<std::vector<Real>*> fields, Ghost
     }
 }
 
-void SlabFluid::set_top_layers(const TopWall& top, Real t) {
+void SlabFluid::set_top_layers(const TopWall& top, double t) {
   const int32_t k_top = fluid_top_layer(grid_, top);
   const Real pt = fluid_p_top(fp_, t);
   const FluidGrid& lg = win_.grid();
@@ -222,7 +222,7 @@ JacobiResidual residual_over_ranks(MPI_Comm comm, JacobiResidual mine) {
 
 // CpuBackend::fluid_solve over the owned cells, with the ghost columns exchanged after the rows
 // and after every sweep, and the two max-reductions over the ranks.
-void SlabFluid::solve(const TopWall& top, Real t, Real dt, int64_t step) {
+void SlabFluid::solve(const TopWall& top, double t, Real dt, int64_t step) {
   const Real dt_f = Real(fp_.n_dem) * dt;
   const DrainedFace face = fluid_drained_face(grid_, top);
   const int32_t k_top = face.layer;

@@ -40,14 +40,14 @@ class SlabFluid {
   void begin(MPI_Comm comm, const SimParams& p, const SlabLayout& layout, FluidArrays staged, int32_t unconverged,
              Real round_off_floor);
   // The Dirichlet layers at p_top(t) (a fresh run's first fluid state, every cell of the grid).
-  void set_top_layers(const TopWall& top, Real t);
+  void set_top_layers(const TopWall& top, double t);
   // The grain -> grid step of the owned cells from the owned and ghost grains (binned), then the
   // ghost face columns' porosity and permeability.
   void grain_to_grid(const GrainView& v, const CellGrid& cg, Real dt, bool first);
   // The pressure solve of a fluid step at time t (the top wall `top`), then the gradients; the
   // stop test on the max over every rank of the residual. Throws RunError (on every rank) after
   // fluid/max_unconverged unconverged steps.
-  void solve(const TopWall& top, Real t, Real dt, int64_t step);
+  void solve(const TopWall& top, double t, Real dt, int64_t step);  // t: s, the double clock
   // grad p of the owned cells and then of the ghost columns, corners included.
   void gradients();
   // The fluid force of each slot of the mask added to its force, and kept in fx/fy/fz (slot order,
