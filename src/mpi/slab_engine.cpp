@@ -14,6 +14,7 @@
 #include "tillsim/error.h"
 #include "tillsim/fluid.h"
 #include "tillsim/mpi/snapshot_io.h"
+#include "tillsim/physics/clock.h"
 #include "tillsim/physics/walls.h"
 
 namespace tillsim {
@@ -24,7 +25,7 @@ static_assert(std::is_trivially_copyable_v<SimParams>, "SimParams is broadcast a
 
 // The clock and sizes rank 0 broadcasts with the parameters at an upload.
 struct UploadHeader {
-  Real t = 0;
+  double t = 0;  // s
   int64_t step = 0;
   Real r_max = 0;  // m, of every grain
   uint32_t n = 0;  // grains of the whole simulation
@@ -343,7 +344,7 @@ void SlabEngine::step() {
     refresh_ghosts();
   compute_contacts(params_.dt);
   ++step_;
-  t_ += params_.dt;
+  t_ = clock_step(t_, params_.dt);
   if (fluid_on_) {
     if (step_ % fp.n_dem == 0) {
       if (!fp.fixed_porosity) fluid_.grain_to_grid(g_.view(), grid_, params_.dt, false);

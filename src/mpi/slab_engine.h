@@ -105,7 +105,7 @@ class SlabEngine {
   Real half_skin_ = 0, range_ = 0;  // m
   // m, along x and y: range_, or half a fluid cell along the axis when wider (the porosity's reach)
   Real ghost_range_x_ = 0, ghost_range_y_ = 0;
-  Real t_ = 0;
+  double t_ = 0;  // s, a double in every build (physics/clock.h)
   int64_t step_ = 0;
   uint32_t n_total_ = 0;  // grains of the whole simulation (the wall sum's chunk shape)
   uint32_t max_seen_ = 0;
