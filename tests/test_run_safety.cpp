@@ -214,5 +214,22 @@ TEST(Progress, TheEtaSaysWhenAStopCriterionMayEndTheRunSooner) {
             "t = 1 s ( 25.0%)  100 steps/s  ETA 0:00:30 at the latest (the stop criterion may end the run sooner)");
 }
 
+// A chunk's warning counts its unconverged solves and does not pass the last solve's figures off
+// as those of an unconverged one: here the chunk's last solve converged (0 in a row).
+TEST(Progress, TheUnconvergedWarningCountsTheChunksSolvesAndNamesTheLastOneAsSuch) {
+  BackendStatus st;
+  st.step = 500;
+  st.fluid_unconverged_total = 7;
+  st.fluid_unconverged_run = 0;
+  st.fluid_residual = Real(2e-9);
+  st.fluid_iterations = 40;
+  EXPECT_EQ(fluid_unconverged_warning(st, 4),
+            "tillsim: warning: the fluid pressure solve did not converge in 3 fluid steps up to step 500 (7 so far, "
+            "0 in a row at its end); the last solve: scaled residual 2e-09 after 40 sweeps");
+  st.fluid_unconverged_run = 1;
+  EXPECT_NE(fluid_unconverged_warning(st, 6).find("in 1 fluid step up to step 500 (7 so far, 1 in a row"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace tillsim

@@ -45,13 +45,21 @@ void ProgressLine::update(RunClock::time_point now, double t, double t_end, doub
   std::fprintf(stderr, "%s%s%s%s\n", label_.c_str(), line.c_str(), detail_.empty() ? "" : "  ", detail_.c_str());
 }
 
+std::string fluid_unconverged_warning(const BackendStatus& st, int64_t reported) {
+  const long long fresh = static_cast<long long>(st.fluid_unconverged_total - reported);
+  char line[400];
+  std::snprintf(line, sizeof line,
+                "tillsim: warning: the fluid pressure solve did not converge in %lld fluid step%s up to step %lld "
+                "(%lld so far, %d in a row at its end); the last solve: scaled residual %.3g after %d sweeps",
+                fresh, fresh == 1 ? "" : "s", static_cast<long long>(st.step),
+                static_cast<long long>(st.fluid_unconverged_total), st.fluid_unconverged_run, double(st.fluid_residual),
+                st.fluid_iterations);
+  return line;
+}
+
 void FluidSolveWarnings::update(const BackendStatus& st) {
   if (st.fluid_unconverged_total <= reported_) return;
-  std::fprintf(stderr,
-               "tillsim: warning: fluid pressure solve did not converge at step %lld (scaled residual %.3g "
-               "after %d sweeps; %lld unconverged fluid steps so far, %d in a row)\n",
-               static_cast<long long>(st.step), double(st.fluid_residual), st.fluid_iterations,
-               static_cast<long long>(st.fluid_unconverged_total), st.fluid_unconverged_run);
+  std::fprintf(stderr, "%s\n", fluid_unconverged_warning(st, reported_).c_str());
   reported_ = st.fluid_unconverged_total;
 }
 

@@ -44,6 +44,11 @@ class ProgressLine {
   int64_t step0_;
 };
 
+// The warning of a chunk that ended at st.step with unconverged fluid solves beyond the
+// `reported` ones: how many, the count so far and in a row, and the chunk's last solve (which may
+// have converged again: the backend keeps only the last solve's figures).
+std::string fluid_unconverged_warning(const BackendStatus& st, int64_t reported);
+
 // A warning for each chunk with new unconverged fluid solves: never silent (the backend stops
 // the run later, after too many in a row).
 class FluidSolveWarnings {
