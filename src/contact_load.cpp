@@ -53,8 +53,7 @@ std::vector<Real> vertical_contact_load(const State& s) {
   const size_t n = s.grains.size();
   std::vector<Real> load(n, Real(0));
   if (s.history.offset.size() != n + 1) return load;
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real r_max = largest_radius(s);
   const CellGrid grid = make_cell_grid(s.params, r_max);
   const WallSet walls = make_walls(s.params);
   for (size_t i = 0; i < n; ++i) load[i] = load_of_row(i, s, grid, walls, [](uint32_t id) { return size_t(id); });

@@ -59,8 +59,7 @@ void CpuBackend::upload(const State& s) {
   step_ = s.time.step;
   g_.load(s);
   since_compact_ = 0;
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real r_max = largest_radius(s);
   list_valid_ = false;
   pairs_.history_in_list = false;
   list_builds_ = 0;

@@ -105,8 +105,7 @@ FluidCoupling fluid_coupling(const State& s, Real phi) {
   const FluidGrid g = make_fluid_grid(s.params);
   FluidCoupling c;
   c.phi = phi;
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real r_max = largest_radius(s);
   const Real v = Real(4) / Real(3) * kPi * r_max * r_max * r_max;  // m^3
   const Real v_cell = g.h.x * g.h.y * g.h.z;
   const Real h_min = std::min({g.h.x, g.h.y, g.h.z});
@@ -158,8 +157,7 @@ void validate_fluid(const State& s, const std::string& where) {
   const Domain& d = s.params.domain;
   const int32_t n[3] = {f.nx, f.ny, f.nz};
   const Real L[3] = {d.length.x, d.length.y, d.length.z};
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real r_max = largest_radius(s);
   for (int a = 0; a < 3; ++a) {
     const char axis = "xyz"[a];
     if (n[a] < 3)

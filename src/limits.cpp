@@ -122,8 +122,7 @@ uint64_t cpu_backend_bytes(uint64_t n, int32_t max_contacts, uint64_t contact_ce
 }
 
 uint64_t contact_cell_count(const State& s, const BackendOptions& o) {
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
+  const Real r_max = largest_radius(s);
   const bool verlet = o.neighbour_list == BackendOptions::NeighbourList::Verlet;
   const double width = std::max(2.0 * double(r_max) * (verlet ? 1.0 + o.skin : 1.0), 1e-300);
   uint64_t cells = 1;

@@ -30,12 +30,6 @@ BackendOptions verlet_options(double skin = 0.1, int threads = 0) {
   return o;
 }
 
-Real largest_radius(const State& s) {
-  Real r = 0;
-  for (Real q : s.grains.radius) r = std::max(r, q);
-  return r;
-}
-
 CellGrid image_grid(const SimParams& p) {  // what min_image reads: the lengths and periodic axes
   CellGrid g;
   g.length = p.domain.length;

@@ -82,4 +82,7 @@ struct State {
   std::string name = "sim";  // simulation name (output/NAME.outputNNNNN.bin)
 };
 
+// The largest grain radius, m (0 without grains): the contact range and the cell grid's scale.
+Real largest_radius(const State& s);
+
 }  // namespace tillsim

@@ -73,11 +73,7 @@ std::vector<int> SlabLayout::neighbours(int q) const {
 
 Real decomposition_range(Real r_max, double skin) { return Real(2) * r_max * (Real(1) + Real(skin)); }
 
-Real decomposition_range(const State& s, double skin) {
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
-  return decomposition_range(r_max, skin);
-}
+Real decomposition_range(const State& s, double skin) { return decomposition_range(largest_radius(s), skin); }
 
 namespace {
 
@@ -224,9 +220,7 @@ SlabLayout slab_layout_of(const SimParams& p, Real r_max, const BackendOptions& 
 
 std::string decomposition_problem(const State& s, const BackendOptions& o, const std::string& file) {
   if (o.mpi_ranks <= 1) return {};
-  Real r_max = 0;
-  for (Real r : s.grains.radius) r_max = std::max(r_max, r);
-  const RankGridChoice c = choose_rank_grid(s.params, r_max, o);
+  const RankGridChoice c = choose_rank_grid(s.params, largest_radius(s), o);
   return c.problem.empty() ? std::string() : file + ": " + c.problem;
 }
 
