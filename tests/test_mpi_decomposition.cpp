@@ -81,6 +81,13 @@ State brick_packing(int nx = 8, int ny = 6) {
 // y sides, an oscillating top pressure and a permeability that needs tens of sweeps a fluid step,
 // a fluid step every 4 grain steps, to snapshot kWetLast. `chebyshev`: the accelerated solver.
 constexpr int kWetLast = 2;
+
+// fluid/tolerance = `wanted`, or twice the solver's round-off floor for s where higher (a
+// single-precision build; call it again after a change that makes the solve stiffer).
+void raise_tolerance_to_the_floor(State& s, double wanted) {
+  s.params.fluid.tolerance = Real(std::max(wanted, 2 * double(fluid_numbers(s).round_off_floor)));
+}
+
 State saturated_packing(bool chebyshev) {
   State s = crossing_packing();
   s.time.t_end = kWetLast * kFileDt;
@@ -93,8 +100,7 @@ State saturated_packing(bool chebyshev) {
   f.side_bc_y = int32_t(FluidSideBC::kFixedPressure);
   f.p_top = Real(100), f.p_top_amp = Real(50), f.p_top_freq = Real(20);
   f.solver = int32_t(chebyshev ? FluidSolver::kChebyshev : FluidSolver::kJacobi);
-  // 1e-9, or twice the solver's round-off floor where higher (a single-precision build)
-  f.tolerance = Real(std::max(1e-9, 2 * double(fluid_numbers(s).round_off_floor)));
+  raise_tolerance_to_the_floor(s, 1e-9);
   s.name = "slabs";
   return s;
 }
