@@ -225,8 +225,8 @@ class MpiRuns : public ::testing::Test {
                                                    int mid, double t_end, int last, const std::string& reference,
                                                    const std::string& name) {
     const std::string half = out(name + "_half" + std::to_string(ranks));
-    ASSERT_EQ(run_on(ranks, input + " " + flags + " --output-dir " + half + " --t-end " + std::to_string(mid * kFileDt)),
-              0);
+    ASSERT_EQ(
+        run_on(ranks, input + " " + flags + " --output-dir " + half + " --t-end " + std::to_string(mid * kFileDt)), 0);
     const std::string at_mid = snapshot(half, mid).string();
     for (int again : {3, 1}) {
       const std::string d = out(name + "_cont" + std::to_string(again));

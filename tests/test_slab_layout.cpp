@@ -154,8 +154,9 @@ TEST(SlabLayout, ADecompositionThatCannotRunIsRefusedInOneLine) {
   char range[32];
   std::snprintf(range, sizeof range, "%.6g", double(decomposition_range(s, o.skin)));
   const std::string none = decomposition_problem(s, o, "in.bin");
-  EXPECT_EQ(none, "in.bin: 31 MPI ranks fit no grid of px x py bricks at least the contact range 2 r_max (1 + skin) = " +
-                      std::string(range) + " m wide (x takes at most 5, y at most 5): use at most 25 ranks (5x5)")
+  EXPECT_EQ(none,
+            "in.bin: 31 MPI ranks fit no grid of px x py bricks at least the contact range 2 r_max (1 + skin) = " +
+                std::string(range) + " m wide (x takes at most 5, y at most 5): use at most 25 ranks (5x5)")
       << none;
   // A y that cannot be cut (walls 0.03 m apart): the slabs' reason.
   s.params.domain.length.y = Real(0.03);

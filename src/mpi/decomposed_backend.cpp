@@ -62,9 +62,8 @@ class DecomposedBackend final : public Backend {
 #endif
     std::ostringstream m;
     m << options_.mpi_ranks << " MPI ranks ("
-      << "bricks of " << grid_text() << ") of "
-      << threads << " OpenMP thread" << (threads == 1 ? "" : "s") << ", Verlet list with a skin of " << options_.skin
-      << " of the largest diameter";
+      << "bricks of " << grid_text() << ") of " << threads << " OpenMP thread" << (threads == 1 ? "" : "s")
+      << ", Verlet list with a skin of " << options_.skin << " of the largest diameter";
     return m.str();
   }
   // px x py: the engine's after an upload, the one asked for before, else not yet chosen.
