@@ -358,6 +358,13 @@ inline Real top_wall_grain_E(Real r, Real rho, Real g, Real z) {
   return Real(std::min(7e8, E_resolved));
 }
 
+// A double sum of n terms (each addition rounded to the nearest double) is within n half-spacings
+// of the exact value (positive, the largest reached).
+inline void expect_within_half_spacings(double sum, double exact, int64_t n) {
+  const double half_spacing = 0.5 * (std::nextafter(exact, 2 * exact) - exact);
+  EXPECT_NEAR(sum, exact, double(n) * half_spacing);
+}
+
 // The clock is a double in every build: after n steps from t0 it is the double sum t += dt, step
 // by step (bit for bit), within n half-spacings of t0 + n dt (each addition rounds to the nearest
 // double, by at most half a spacing of the largest time reached). The step here is 8.4 spacings
@@ -378,19 +385,15 @@ inline void clock_keeps_time(const std::string& backend) {
   s.params.dt = Real(1e-6);
   const int64_t n = 1000;
   auto b = test::make_backend_of(backend);
-  b->upload(s);
-  b->advance(n);
+  const State e = test::run(*b, s, n);
   const BackendStatus st = b->status();
-  State e = s;
-  b->download(e);
 
   double t = s.time.t;
   for (int64_t k = 0; k < n; ++k) t += double(s.params.dt);
   EXPECT_EQ(e.time.t, t);
   EXPECT_EQ(st.t, t);
   const double exact = s.time.t + double(n) * double(s.params.dt);
-  const double half_spacing = 0.5 * (std::nextafter(exact, 4.0) - exact);
-  EXPECT_NEAR(e.time.t, exact, double(n) * half_spacing);
+  expect_within_half_spacings(e.time.t, exact, n);
 
   // The half kicks at both ends of each step are the trapezoidal rule, (w dt)^2 / 12 = 2e-7
   // relative; the wall's velocity sums 2n half kicks in Real (2n 2^-24 = 1.2e-4 in float). A
@@ -414,19 +417,15 @@ inline void prescribed_wall_keeps_pace(const std::string& backend) {
   s.params.dt = Real(1e-6);
   const int64_t n = 1000;
   auto b = test::make_backend_of(backend);
-  b->upload(s);
-  b->advance(n);
+  const State e = test::run(*b, s, n);
   const BackendStatus st = b->status();
-  State e = s;
-  b->download(e);
 
   double z = s.params.top.z;
   for (int64_t k = 0; k < n; ++k) z += double(s.params.dt) * double(s.params.top.velocity);
   EXPECT_EQ(e.params.top.z, z);
   EXPECT_EQ(st.top.z, z);
   const double exact = s.params.top.z + double(n) * double(s.params.dt) * double(s.params.top.velocity);
-  const double half_spacing = 0.5 * (std::nextafter(exact, 1.0) - exact);
-  EXPECT_NEAR(e.params.top.z, exact, double(n) * half_spacing);
+  expect_within_half_spacings(e.params.top.z, exact, n);
   EXPECT_EQ(st.top.force, 0);  // (no grain reached)
 }
 

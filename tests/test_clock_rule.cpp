@@ -58,13 +58,19 @@ TEST(ClockRule, AFloatClockNearOneSecond) {
   EXPECT_EQ(clock_step_error<float>(1, 1, 1e-12f), 0.0);                                     // at t_end: no step
 }
 
-// validate_state applies the rule in the type of the clock: double in every build.
-TEST(ClockRule, ValidationRefusesByWhatTheClockDoes) {
+// One grain in a closed 0.1 m box, 10 steps and one snapshot into the run: the clock's cases.
+State one_grain_at_step_10() {
   State s = test::empty_state({0, 0, 0}, test::v3(0.1, 0.1, 0.1), false);
   s.name = "clock";
   test::add_grain(s, test::v3(0.05, 0.05, 0.05), Real(0.01));
   s.time.step = 10;
   s.time.file_index = 1;
+  return s;
+}
+
+// validate_state applies the rule in the type of the clock: double in every build.
+TEST(ClockRule, ValidationRefusesByWhatTheClockDoes) {
+  State s = one_grain_at_step_10();
   // A clock near 2^33 s (spacing u = 2^-19 s = 1.9e-6 s) with a step of exactly 4 u: no error,
   // though under 8 spacings.
   const double big = std::ldexp(1.0, 33);
@@ -86,11 +92,7 @@ TEST(ClockRule, ValidationRefusesByWhatTheClockDoes) {
 // Steps a float clock could not carry near 1 s (1.68 spacings of float there, taken as 2: 19 %;
 // 0.34 spacings: the float clock stops) are whole steps of the double clock, in every build.
 TEST(ClockRule, ValidationAcceptsWhatTheDoubleClockCarries) {
-  State s = test::empty_state({0, 0, 0}, test::v3(0.1, 0.1, 0.1), false);
-  s.name = "clock";
-  test::add_grain(s, test::v3(0.05, 0.05, 0.05), Real(0.01));
-  s.time.step = 10;
-  s.time.file_index = 1;
+  State s = one_grain_at_step_10();
   s.time.t = 1;
   s.time.t_end = 1.5;
   s.time.file_dt = 0.1;

@@ -491,13 +491,20 @@ std::string unconverged_stop(State s) {
   return "";
 }
 
+// The porous frame solved by `solver` with 8 sweeps a step and fluid/tolerance a tenth of its
+// round-off floor.
+State below_the_floor(FluidSolver solver) {
+  State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
+  s.params.fluid.solver = int32_t(solver);
+  s.params.fluid.max_iter = 8;
+  s.params.fluid.tolerance = fluid_numbers(s).round_off_floor / 10;
+  return s;
+}
+
 TEST(FluidSolve, AStopBelowTheRoundOffFloorNamesTheFloorAndFluidTolerance) {
   for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
-    State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
-    s.params.fluid.solver = int32_t(solver);
-    s.params.fluid.max_iter = 8;
+    State s = below_the_floor(solver);
     const Real floor = fluid_numbers(s).round_off_floor;
-    s.params.fluid.tolerance = floor / 10;
     std::string m = unconverged_stop(s);
     const std::string name = solver == FluidSolver::kJacobi ? "Jacobi" : "Chebyshev";
     EXPECT_NE(m.find("did not converge for 1 consecutive"), std::string::npos) << m;
@@ -524,11 +531,8 @@ TEST(FluidSolve, AStopBelowTheRoundOffFloorNamesTheFloorAndFluidTolerance) {
 // it is no longer below the floor, so the next stop (if any) gives the other advice.
 TEST(FluidSolve, TheToleranceAStopBelowTheFloorAsksForIsAtOrAboveTheFloor) {
   for (FluidSolver solver : {FluidSolver::kJacobi, FluidSolver::kChebyshev}) {
-    State s = fluid_test::porous_frame(3, 3, 10, 0.01, 0.3, 1e4);
-    s.params.fluid.solver = int32_t(solver);
-    s.params.fluid.max_iter = 8;
+    State s = below_the_floor(solver);
     const Real floor = fluid_numbers(s).round_off_floor;
-    s.params.fluid.tolerance = floor / 10;
     const std::string m = unconverged_stop(s);
     const std::string ask = "use fluid/tolerance >= ";
     const size_t at = m.find(ask);
