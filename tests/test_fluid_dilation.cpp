@@ -26,8 +26,8 @@
 #include <limits>
 
 #include "backend_spec.h"
+#include "fluid_conformance.h"
 #include "test_support.h"
-#include "tillsim/fluid.h"
 #include "tillsim/physics/fluid.h"
 
 namespace tillsim {
@@ -84,7 +84,7 @@ DilationCase dilation_case(int n_layers, double T_end) {
         test::add_grain(s, v3((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h), Real(r),
                         v3(0, 0, (k + 1) * h * c.eps_dot));
   // 1e-13, or the Chebyshev round-off floor of this build where higher (single precision)
-  s.params.fluid.tolerance = Real(std::max(1e-13, double(fluid_numbers(s).chebyshev_floor)));
+  s.params.fluid.tolerance = Real(fluid_test::chebyshev_tolerance(s, 1e-13));
   return c;
 }
 
