@@ -216,11 +216,7 @@ std::vector<Rule> rules() {
 }
 
 std::filesystem::path work_dir() {
-  static const std::filesystem::path d = [] {
-    auto p = std::filesystem::temp_directory_path() / ("tillsim_vt_" + std::to_string(::getpid()));
-    std::filesystem::create_directories(p);
-    return p;
-  }();
+  static const std::filesystem::path d = test::fresh_dir("vt");
   return d;
 }
 

@@ -42,6 +42,7 @@ std::string test_dir() {
       fs::path(::testing::TempDir()) / ("tillsim_vtk_" + std::string(info->test_suite_name()) + "_" + info->name());
   fs::remove_all(d);
   fs::create_directories(d);
+  test::scratch_dirs().paths.push_back(d);  // (removed at exit)
   return d.string();
 }
 

@@ -22,6 +22,7 @@
 #include "collective_error.h"
 #include "section_split.h"
 #include "state_compare.h"
+#include "test_support.h"
 #include "tillsim/error.h"
 #include "tillsim/format.h"
 #include "tillsim/mpi/snapshot_io.h"
@@ -160,6 +161,7 @@ std::string shared_dir(const std::string& tag) {
   if (world_rank() == 0) {
     std::filesystem::remove_all(d);
     std::filesystem::create_directories(d);
+    test::scratch_dirs().paths.push_back(d);  // (removed at exit)
   }
   MPI_Barrier(MPI_COMM_WORLD);
   return d.string();
