@@ -38,31 +38,31 @@ inline Vec3 v3_draw(F&& f) {
 constexpr double kRoundoffScale = double(std::numeric_limits<Real>::epsilon()) / std::numeric_limits<double>::epsilon();
 inline double roundoff(double tol_in_double) { return tol_in_double * kRoundoffScale; }
 
-// The directories fresh_dir made, removed when the test program exits normally unless a test
+// The directories scratch_dir made, removed when the test program exits normally unless a test
 // failed (then they stay for a look). Without this every run of the suite leaves its outputs in
 // the temp dir, and a later process with the same pid would find a stale series there.
 struct ScratchDirs {
   std::vector<std::filesystem::path> paths;
   ~ScratchDirs() {
-    const ::testing::UnitTest* u = ::testing::UnitTest::GetInstance();
-    if (u != nullptr && u->Failed()) return;
+    if (::testing::UnitTest::GetInstance()->Failed()) return;
     std::error_code ec;  // (best effort: a directory already removed by its test is no error)
     for (const auto& p : paths) std::filesystem::remove_all(p, ec);
   }
 };
-inline ScratchDirs& scratch_dirs() {
-  static ScratchDirs dirs;
-  return dirs;
-}
 
-// An empty directory of its own under the system temp dir (tag and pid: parallel ctest safe; a
-// stale one of an earlier process with this pid is emptied first), removed at exit.
-inline std::filesystem::path fresh_dir(const std::string& tag) {
-  auto d = std::filesystem::temp_directory_path() / ("tillsim_" + tag + "_" + std::to_string(::getpid()));
+// Directory d, emptied (a stale one of an earlier process is removed first) and removed at exit.
+inline std::filesystem::path scratch_dir(const std::filesystem::path& d) {
+  static ScratchDirs dirs;
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
-  scratch_dirs().paths.push_back(d);
+  dirs.paths.push_back(d);
   return d;
+}
+
+// An empty directory of its own under the system temp dir (tag and pid: parallel ctest safe),
+// removed at exit.
+inline std::filesystem::path fresh_dir(const std::string& tag) {
+  return scratch_dir(std::filesystem::temp_directory_path() / ("tillsim_" + tag + "_" + std::to_string(::getpid())));
 }
 
 // A state with no grains: box [origin, origin + length), gravity off, no walls.

@@ -40,10 +40,7 @@ std::string test_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   const fs::path d =
       fs::path(::testing::TempDir()) / ("tillsim_vtk_" + std::string(info->test_suite_name()) + "_" + info->name());
-  fs::remove_all(d);
-  fs::create_directories(d);
-  test::scratch_dirs().paths.push_back(d);  // (removed at exit)
-  return d.string();
+  return test::scratch_dir(d).string();
 }
 
 // Reads a file with a VTK XML reader, failing the test on any VTK error or warning.

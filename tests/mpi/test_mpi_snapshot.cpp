@@ -158,11 +158,7 @@ std::string shared_dir(const std::string& tag) {
   long pid = long(::getpid());
   MPI_Bcast(&pid, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   const auto d = std::filesystem::temp_directory_path() / ("tillsim_mpi_" + tag + "_" + std::to_string(pid));
-  if (world_rank() == 0) {
-    std::filesystem::remove_all(d);
-    std::filesystem::create_directories(d);
-    test::scratch_dirs().paths.push_back(d);  // (removed at exit)
-  }
+  if (world_rank() == 0) test::scratch_dir(d);
   MPI_Barrier(MPI_COMM_WORLD);
   return d.string();
 }
